@@ -1,0 +1,56 @@
+"""coopreach: cooperative reaching control for dual (bimanual) manipulators on Pinocchio.
+
+Each arm obeys M(q) a + C(q, v) v + g(q) = τ. Arimoto's reaching law
+u = g − K_d v − Jᵀ K_p (x − x_d) brings each end point to a common target, and a coupling
+τ̄ (spring, velocity or output, with a sign map S) makes the two arms move as one.
+"""
+
+from .arm import Arm, load_arm
+from .closed_loop import ClosedLoop, reaching_loop
+from .controllers import JointRegulation, JointTracking, TaskSpaceReaching
+from .couplings import Coupling, make_coupling, no_coupling
+from .dual_arm import DualArm, MirrorPlane
+from .exceptions import (
+    CoopreachError,
+    DimensionError,
+    FrameNotFoundError,
+    GainError,
+    MirrorMapError,
+    ModelError,
+    ScenarioError,
+    SimulationDiverged,
+    UnreachableTargetError,
+)
+from .mirror import check_mirror_map
+from .simulation import simulate
+from .trajectory import Trajectory, load_trajectory
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Arm",
+    "ClosedLoop",
+    "CoopreachError",
+    "Coupling",
+    "DimensionError",
+    "DualArm",
+    "FrameNotFoundError",
+    "GainError",
+    "JointRegulation",
+    "JointTracking",
+    "MirrorMapError",
+    "MirrorPlane",
+    "ModelError",
+    "ScenarioError",
+    "SimulationDiverged",
+    "TaskSpaceReaching",
+    "Trajectory",
+    "UnreachableTargetError",
+    "check_mirror_map",
+    "load_arm",
+    "load_trajectory",
+    "make_coupling",
+    "no_coupling",
+    "reaching_loop",
+    "simulate",
+]

@@ -1,0 +1,261 @@
+"""Closing the loop in time: :func:`simulate` integrates a :class:`ClosedLoop`.
+
+Two families of integrators:
+
+- adaptive (default ``"DOP853"``, any explicit method of :mod:`scipy.integrate`): the state
+  (q, v, D) is integrated in coordinates; needs joints that integrate by addition
+  (revolute, prismatic). Output samples come from the method's dense output.
+- fixed-step ``"rk4"`` and ``"euler"`` (semi-implicit), moving q with ``pin.integrate``.
+
+Either way the trajectory is stored at the output rate ``dt_out`` only, never at every
+internal step. A non-finite or exploding state stops the run with
+:class:`~coopreach.exceptions.SimulationDiverged`, which names the time and the last finite
+state and carries the trajectory computed up to there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from scipy import integrate as sci
+
+from ._checks import Vector, check_positive_float
+from .closed_loop import ClosedLoop
+from .exceptions import DimensionError, SimulationDiverged
+from .integrators import FIXED_STEP_METHODS
+from .trajectory import Trajectory
+
+DEFAULT_METHOD = "DOP853"
+DEFAULT_RTOL = 1e-10
+DEFAULT_ATOL = 1e-12
+"""Defaults measured on seed 000's 60 s run: end points within 1e-6 m of a reference run at
+rtol 1e-13 (see tests/test_simulation.py and the README's accuracy table)."""
+BLOWUP_LIMIT = 1e6
+"""|q| [rad] or |v| [rad/s] above this is a blow-up: no arm joint turns a million radians
+per second, and a stable closed loop stays within a few rad of its start."""
+
+ADAPTIVE_METHODS = {"DOP853": sci.DOP853, "RK45": sci.RK45, "RK23": sci.RK23,
+                    "Radau": sci.Radau, "BDF": sci.BDF, "LSODA": sci.LSODA}
+Callback = Callable[[float, Vector, Vector], Any]
+
+
+def _finite(q: Vector, v: Vector) -> bool:
+    return bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v))
+                and np.max(np.abs(q)) < BLOWUP_LIMIT and np.max(np.abs(v)) < BLOWUP_LIMIT)
+
+
+def simulate(
+    loop: ClosedLoop,
+    q0: Any,
+    v0: Any,
+    t_final: float,
+    *,
+    dt_out: float = 0.01,
+    method: str = DEFAULT_METHOD,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    dt: float = 1e-3,
+    callback: Callback | None = None,
+    progress: Callable[[float], Any] | None = None,
+    info: dict[str, Any] | None = None,
+) -> Trajectory:
+    """Simulate the closed loop from (q0, v0) for ``t_final`` seconds.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        Arms, laws and coupling.
+    q0, v0 : array_like, shape (nq,), (nv,)
+        Stacked initial state in the combined model's order [rad, rad/s]
+        (``system.join(q_left, q_right, "q")``).
+    t_final : float
+        Duration [s], > 0.
+    dt_out : float
+        Output sampling period [s].
+    method : str
+        ``"DOP853"`` (default), another scipy method (``"RK45"``, ``"Radau"``, ...), or a
+        fixed-step method ``"rk4"`` / ``"euler"``.
+    rtol, atol : float
+        Tolerances of adaptive methods.
+    dt : float
+        Step of fixed-step methods [s]; ``dt_out`` must be a multiple of it.
+    callback : callable, optional
+        Called as ``callback(t, q, v)`` at each output sample (e.g. a live viewer).
+    progress : callable, optional
+        Called with the simulated time reached [s] as the run advances.
+    info : dict, optional
+        Extra metadata stored in ``Trajectory.info``.
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    SimulationDiverged
+        With ``.t``, ``.last_state`` and ``.partial`` (the trajectory up to there).
+    """
+    system = loop.system
+    q0 = system.check_q(q0)
+    v0 = system.check_v(v0, "stacked v0")
+    t_final = check_positive_float(t_final, "t_final [s]")
+    dt_out = check_positive_float(dt_out, "dt_out [s]")
+    n_out = int(np.floor(t_final / dt_out + 1e-9)) + 1
+    t_out = np.arange(n_out) * dt_out
+    if t_out[-1] < t_final - 1e-12:
+        t_out = np.append(t_out, t_final)
+    Q = np.full((len(t_out), system.nq), np.nan)
+    Vv = np.full((len(t_out), system.nv), np.nan)
+    D = np.zeros(len(t_out))
+    meta = dict(info or {})
+    meta.update(method=method, proof_applies=loop.proof_applies,
+                proof_note=loop.coupling.note, coupling=loop.coupling.kind)
+    evals0 = loop.n_evaluations
+    if method in FIXED_STEP_METHODS:
+        dt = check_positive_float(dt, "dt [s]")
+        ratio = dt_out / dt
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise DimensionError(f"dt_out = {dt_out} s must be a multiple of dt = {dt} s")
+        meta.update(dt=dt)
+        filled = _run_fixed(loop, q0, v0, t_out, int(round(ratio)), dt, method, Q, Vv, D,
+                            callback, progress)
+    else:
+        if not system.euclidean:
+            raise DimensionError(
+                f"method {method!r} integrates q in coordinates and needs revolute or prismatic "
+                "joints (nq = nv); use method='rk4', which moves q with pin.integrate"
+            )
+        meta.update(rtol=rtol, atol=atol)
+        filled = _run_adaptive(loop, q0, v0, t_out, method, rtol, atol, Q, Vv, D, callback,
+                               progress)
+    meta["n_evaluations"] = loop.n_evaluations - evals0
+    traj = _assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta)
+    if filled < len(t_out):
+        t_bad = float(meta.pop("_diverged_at"))
+        q_last, v_last = Q[filled - 1], Vv[filled - 1]
+        raise SimulationDiverged(
+            f"simulation diverged at t = {t_bad:.6g} s (state non-finite or beyond "
+            f"{BLOWUP_LIMIT:g}); last finite state at t = {t_out[filled - 1]:.6g} s: "
+            f"q = {np.round(q_last, 6).tolist()}, v = {np.round(v_last, 6).tolist()}; "
+            "check the gains (a waived gain condition voids the stability proof) or reduce dt",
+            t=t_bad, last_state=(q_last.copy(), v_last.copy()), partial=traj)
+    return traj
+
+
+def _run_fixed(loop: ClosedLoop, q: Vector, v: Vector, t_out: Vector, every: int, dt: float,
+               method: str, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
+               progress: Callable[[float], Any] | None) -> int:
+    step = FIXED_STEP_METHODS[method]
+    f, rate, integ = loop.acceleration, loop.dissipation_rate, loop.system.integrate
+    Q[0], Vv[0] = q, v
+    if callback is not None:
+        callback(0.0, q, v)
+    d, t = 0.0, 0.0
+    for i in range(1, len(t_out)):
+        n_steps = every if i < len(t_out) - 1 else max(int(round((t_out[i] - t) / dt)), 1)
+        h = (t_out[i] - t) / n_steps
+        for _ in range(n_steps):
+            q, v, d = step(f, rate, integ, t, q, v, d, h)
+            t += h
+        t = float(t_out[i])
+        if not _finite(q, v):
+            _mark(loop, t)
+            return i
+        Q[i], Vv[i], D[i] = q, v, d
+        if callback is not None:
+            callback(t, q, v)
+        if progress is not None:
+            progress(t)
+    return len(t_out)
+
+
+def _mark(loop: ClosedLoop, t: float) -> None:
+    loop._diverged_t = t  # type: ignore[attr-defined]
+
+
+def _run_adaptive(loop: ClosedLoop, q0: Vector, v0: Vector, t_out: Vector, method: str,
+                  rtol: float, atol: float, Q: Vector, Vv: Vector, D: Vector,
+                  callback: Callback | None, progress: Callable[[float], Any] | None) -> int:
+    nq, nv = loop.system.nq, loop.system.nv
+    f, rate = loop.acceleration, loop.dissipation_rate
+    dy = np.empty(nq + nv + 1)
+
+    def rhs(t: float, y: Vector) -> Vector:
+        q, v = y[:nq], y[nq: nq + nv]
+        dy[:nq] = v
+        dy[nq: nq + nv] = f(t, q, v)
+        dy[-1] = rate(t, q, v)
+        return dy.copy()
+
+    y0 = np.concatenate([q0, v0, [0.0]])
+    solver_cls = ADAPTIVE_METHODS.get(method)
+    if solver_cls is None:
+        raise DimensionError(f"unknown integration method {method!r}; use 'DOP853', 'RK45', "
+                             f"'Radau', 'BDF', 'LSODA', 'rk4' or 'euler'")
+    solver = solver_cls(rhs, 0.0, y0, t_out[-1], rtol=rtol, atol=atol)
+    Q[0], Vv[0], D[0] = q0, v0, 0.0
+    if callback is not None:
+        callback(0.0, q0, v0)
+    i = 1
+    while i < len(t_out):
+        t_prev = solver.t
+        try:
+            with np.errstate(all="ignore"):
+                msg = solver.step()
+        except (FloatingPointError, ValueError, OverflowError):
+            msg = "failed"
+        y_now = solver.y
+        ok = msg is None and _finite(y_now[:nq], y_now[nq: nq + nv])
+        if not ok:
+            _mark(loop, float(solver.t if np.isfinite(solver.t) else t_prev))
+            return i
+        interp = solver.dense_output()
+        while i < len(t_out) and t_out[i] <= solver.t + 1e-12:
+            y = interp(t_out[i]) if t_out[i] < solver.t else y_now
+            if not _finite(y[:nq], y[nq: nq + nv]):
+                _mark(loop, float(t_out[i]))
+                return i
+            Q[i], Vv[i], D[i] = y[:nq], y[nq: nq + nv], y[-1]
+            if callback is not None:
+                callback(float(t_out[i]), Q[i], Vv[i])
+            i += 1
+        if progress is not None:
+            progress(float(solver.t))
+        if solver.status == "finished" and i < len(t_out):
+            Q[i:], Vv[i:], D[i:] = y_now[:nq], y_now[nq: nq + nv], y_now[-1]
+            i = len(t_out)
+    return i
+
+
+def _assemble(loop: ClosedLoop, t: Vector, Q: Vector, Vv: Vector, D: Vector,
+              meta: dict[str, Any]) -> Trajectory:
+    system = loop.system
+    N, k = len(t), system.task_dim
+    ql, qr = system.split(Q, "q")
+    vl, vr = system.split(Vv, "v")
+    xl, xr = np.empty((N, k)), np.empty((N, k))
+    tau = np.empty((N, system.nv))
+    parts = np.empty((N, 3))
+    for j in range(N):
+        xl[j], xr[j] = loop.end_points(Q[j])
+        tau[j] = loop.torques(float(t[j]), Q[j], Vv[j])
+        s = loop.storage(float(t[j]), Q[j], Vv[j])
+        parts[j] = (s.left, s.right, s.coupling)
+    taul, taur = system.split(tau, "v")
+    law = loop.laws[0]
+    x_d = np.asarray(getattr(law, "x_d", np.full(k, np.nan)), dtype=float).copy()
+    if hasattr(loop, "_diverged_t"):
+        meta["_diverged_at"] = loop._diverged_t
+        del loop._diverged_t
+    S = loop.coupling.S if loop.coupling.kind != "none" else meta.get(
+        "sync_sign_map", np.ones(system.left.nv))
+    return Trajectory(
+        t=t.copy(), q_left=ql.copy(), q_right=qr.copy(), v_left=vl.copy(), v_right=vr.copy(),
+        tau_left=taul.copy(), tau_right=taur.copy(), x_left=xl, x_right=xr, x_d=x_d,
+        storage=parts.sum(axis=1), storage_left=parts[:, 0].copy(),
+        storage_right=parts[:, 1].copy(), storage_coupling=parts[:, 2].copy(),
+        dissipation=D.copy(), sign_map=np.asarray(S, dtype=float).copy(), q=Q.copy(),
+        info={k_: v_ for k_, v_ in meta.items() if k_ != "sync_sign_map"},
+    )

@@ -1,0 +1,186 @@
+"""The result of a simulation: a sampled trajectory that audits itself (SPEC §5).
+
+A :class:`Trajectory` holds t, q, v, τ of both arms, the end points, the target, the
+storage function and the dissipation integral, sampled at the output rate the user chose.
+:meth:`Trajectory.metrics` gives final errors, settling times, synchronisation errors, the
+largest storage increase and the power-balance residual. :meth:`save` writes an ``.npz``
+atomically; :func:`load_trajectory` reads it back.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._checks import Vector
+
+SETTLING_TOLERANCES_M = (1e-3, 1e-4)
+"""Settling thresholds of SPEC §5: 1 mm and 0.1 mm."""
+
+
+@dataclass(eq=False)
+class Trajectory:
+    """A sampled closed-loop trajectory of two arms.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s].
+    q_left, q_right : ndarray, shape (N, n)
+        Joint positions [rad].
+    v_left, v_right : ndarray, shape (N, n)
+        Joint velocities [rad/s].
+    tau_left, tau_right : ndarray, shape (N, n)
+        Applied joint torques τ = u + τ̄ [N·m].
+    x_left, x_right : ndarray, shape (N, k)
+        End points, world frame [m].
+    x_d : ndarray, shape (k,)
+        Common target, world frame [m] (NaN for joint-space laws).
+    storage : ndarray, shape (N,)
+        Total storage V = V_L + V_R + V_c [J].
+    storage_left, storage_right, storage_coupling : ndarray, shape (N,)
+        Its parts [J].
+    dissipation : ndarray, shape (N,)
+        ∫₀ᵗ (Σ vᵀK_d v + ėᵀD_cė) dt [J].
+    sign_map : ndarray, shape (n,)
+        S used for the synchronisation error e = q_L − S q_R.
+    info : dict
+        Scenario, coupling, integrator, tolerances, number of evaluations, proof status.
+    """
+
+    t: Vector
+    q_left: Vector
+    q_right: Vector
+    v_left: Vector
+    v_right: Vector
+    tau_left: Vector
+    tau_right: Vector
+    x_left: Vector
+    x_right: Vector
+    x_d: Vector
+    storage: Vector
+    storage_left: Vector
+    storage_right: Vector
+    storage_coupling: Vector
+    dissipation: Vector
+    sign_map: Vector
+    q: Vector = field(default_factory=lambda: np.zeros((0, 0)))
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def __repr__(self) -> str:
+        return (f"Trajectory(N={len(self)}, t=[{self.t[0]:.3g}, {self.t[-1]:.3g}] s, "
+                f"n={self.q_left.shape[1]}, k={self.x_left.shape[1]})")
+
+    # ---- derived signals -----------------------------------------------------------------
+    def reach_error(self, side: str) -> Vector:
+        """‖x_i − x_d‖ over time, shape (N,) [m]."""
+        x = self.x_left if side == "left" else self.x_right
+        return np.linalg.norm(x - self.x_d, axis=1)
+
+    def sync_error(self) -> Vector:
+        """‖q_L − S q_R‖ over time, shape (N,) [rad]."""
+        return np.linalg.norm(self.q_left - self.sign_map * self.q_right, axis=1)
+
+    def sync_velocity_error(self) -> Vector:
+        """‖v_L − S v_R‖ over time, shape (N,) [rad/s]."""
+        return np.linalg.norm(self.v_left - self.sign_map * self.v_right, axis=1)
+
+    def power_balance_residual(self) -> Vector:
+        """V(t) + ∫dissipation − V(0), shape (N,) [J]; zero along exact trajectories."""
+        return self.storage + self.dissipation - self.storage[0]
+
+    def settling_time(self, side: str, tol: float) -> float:
+        """First time after which ‖x_i − x_d‖ stays below ``tol`` [s]; inf if never."""
+        err = self.reach_error(side)
+        above = np.flatnonzero(err >= tol)
+        if above.size == 0:
+            return float(self.t[0])
+        if above[-1] == len(err) - 1:
+            return float("inf")
+        return float(self.t[above[-1] + 1])
+
+    def final_reach_error(self, side: str) -> float:
+        """‖x_i(T) − x_d‖ [m]."""
+        return float(self.reach_error(side)[-1])
+
+    def metrics(self) -> dict[str, float]:
+        """The figures of SPEC §5, with units in the keys."""
+        out: dict[str, float] = {}
+        for side in ("left", "right"):
+            out[f"final_error_{side}_m"] = self.final_reach_error(side)
+            for tol in SETTLING_TOLERANCES_M:
+                label = f"{tol * 1e3:g}mm".replace(".", "p")
+                out[f"settle_time_{label}_{side}_s"] = self.settling_time(side, tol)
+        e, de = self.sync_error(), self.sync_velocity_error()
+        out["sync_error_max_rad"] = float(e.max())
+        out["sync_error_integral_rad_s"] = float(np.trapezoid(e, self.t))
+        out["sync_error_final_rad"] = float(e[-1])
+        out["sync_velocity_error_max_rad_per_s"] = float(de.max())
+        out["sync_velocity_error_integral_rad"] = float(np.trapezoid(de, self.t))
+        dV = np.diff(self.storage)
+        out["storage_initial_J"] = float(self.storage[0])
+        out["storage_final_J"] = float(self.storage[-1])
+        out["storage_max_increase_J"] = float(max(dV.max(initial=0.0), 0.0))
+        out["power_balance_residual_max_J"] = float(np.abs(self.power_balance_residual()).max())
+        out["peak_torque_left_Nm"] = float(np.abs(self.tau_left).max())
+        out["peak_torque_right_Nm"] = float(np.abs(self.tau_right).max())
+        out["t_final_s"] = float(self.t[-1])
+        return out
+
+    # ---- files -------------------------------------------------------------------------
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every array field by name (``info`` excluded)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "info"}
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the trajectory to ``path`` (.npz) atomically; return the path.
+
+        The file holds every array field (``t``, ``q_left``, ``x_d``, ``storage``, ...) and
+        ``info`` as a JSON string; the scenario name is also stored as ``scenario``.
+        """
+        path = Path(path)
+        payload = dict(self.arrays())
+        payload["info_json"] = np.array(json.dumps(self.info, default=_jsonable))
+        payload["scenario"] = np.array(str(self.info.get("scenario", "")))
+        atomic_write(path, lambda fh: np.savez_compressed(fh, **payload))
+        return path
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return str(obj)
+
+
+def atomic_write(path: Path, write: Any, mode: str = "wb") -> None:
+    """Write a file through a temporary sibling and ``os.replace`` (never half-written)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as fh:
+            write(fh)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_trajectory(path: str | os.PathLike[str]) -> Trajectory:
+    """Read a trajectory written by :meth:`Trajectory.save`."""
+    with np.load(Path(path), allow_pickle=False) as data:
+        kwargs = {f.name: data[f.name] for f in fields(Trajectory)
+                  if f.name != "info" and f.name in data.files}
+        info = json.loads(str(data["info_json"])) if "info_json" in data.files else {}
+    return Trajectory(**kwargs, info=info)

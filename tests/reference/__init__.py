@@ -1,0 +1,1 @@
+"""Closed-form numpy reference models used to cross-check the dynamics code."""
