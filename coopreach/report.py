@@ -1,0 +1,193 @@
+"""``coopreach reproduce``: every experiment of both decks, and a Markdown report.
+
+Each experiment runs one scenario with several couplings, writes every run's results, a
+comparison figure set, and a table; the report answers the decks' claims in numbers: does
+coupling help when the arms differ, and does the redundant pair end mirror-symmetric?
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from . import scenarios
+from .results import run_folder_name, save_plots, write_json, write_run
+from .trajectory import Trajectory, atomic_write
+
+MIRROR_SYMMETRY_TOLERANCE_RAD = 1e-6
+"""The pair ends mirror-symmetric when ‖q_L − S q_R‖ at the end is below this: the runs
+settle to 1e-9 m and integrate to rtol 1e-10, so a symmetric end state is far below it."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One deck experiment: a scenario run with several couplings."""
+
+    title: str
+    scenario: str
+    couplings: tuple[str, ...]
+    question: str
+
+
+EXPERIMENTS = (
+    Experiment("Seed 000: cooperative reaching on a shared base", "planar2-shared-base",
+               ("mirror", "joint", "none"),
+               "Does the mirror spring bring both arms to the target with q_L = -q_R?"),
+    Experiment("Seed 001: non-redundant pair, equal arms", "planar2-shoulders",
+               ("none", "velocity", "output"),
+               "With equal arms and mirrored starts, coupling has nothing to correct."),
+    Experiment("Seed 001: non-redundant pair, left arm x5", "planar2-shoulders-heavy-left",
+               ("none", "velocity", "output"),
+               "Does coupling help when the arms differ, and by how much?"),
+    Experiment("Seed 001: redundant pair, equal arms", "planar4-shoulders",
+               ("none", "velocity", "output"),
+               "With equal arms and mirrored starts, coupling has nothing to correct."),
+    Experiment("Seed 001: redundant pair, left arm x2", "planar4-shoulders-heavy-left",
+               ("none", "velocity", "output"),
+               "Does coupling help, and does the redundant pair end mirror-symmetric?"),
+)
+
+COLUMNS = (
+    ("coupling", "coupling", "{}"),
+    ("final error L / R [m]", ("final_error_left_m", "final_error_right_m"), "{:.2e}"),
+    ("settle 1 mm L / R [s]", ("settle_time_1mm_left_s", "settle_time_1mm_right_s"), "{:.2f}"),
+    ("settle 0.1 mm L / R [s]", ("settle_time_0p1mm_left_s", "settle_time_0p1mm_right_s"),
+     "{:.2f}"),
+    ("sync max [rad]", "sync_error_max_rad", "{:.4f}"),
+    ("sync integral [rad s]", "sync_error_integral_rad_s", "{:.4f}"),
+    ("sync final [rad]", "sync_error_final_rad", "{:.1e}"),
+    ("max ΔV [J]", "storage_max_increase_J", "{:.1e}"),
+    ("power balance [J]", "power_balance_residual_max_J", "{:.1e}"),
+)
+
+
+def _fmt(fmt: str, value: Any) -> str:
+    if isinstance(value, float) and math.isinf(value):
+        return "never"
+    return fmt.format(value)
+
+
+def table(rows: list[tuple[str, dict[str, float]]]) -> str:
+    """A Markdown table of metrics, one row per coupling."""
+    head = "| " + " | ".join(c[0] for c in COLUMNS) + " |"
+    sep = "|" + "---|" * len(COLUMNS)
+    lines = [head, sep]
+    for label, m in rows:
+        cells = []
+        for _, key, fmt in COLUMNS:
+            if key == "coupling":
+                cells.append(label)
+            elif isinstance(key, tuple):
+                cells.append(" / ".join(_fmt(fmt, m[k]) for k in key))
+            else:
+                cells.append(_fmt(fmt, m[key]))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def verdict(exp: Experiment, rows: dict[str, dict[str, float]], default: str) -> list[str]:
+    """Sentences answering the experiment's question from the measured numbers."""
+    out = []
+    base = rows.get("none")
+    for label, m in rows.items():
+        if label == "none" or base is None:
+            continue
+        b_int, c_int = base["sync_error_integral_rad_s"], m["sync_error_integral_rad_s"]
+        if b_int > 1e-9:
+            change = 100.0 * (c_int - b_int) / b_int
+            word = "lowers" if change < 0 else "raises"
+            out.append(
+                f"- `{label}` {word} the synchronisation-error integral by {abs(change):.0f} % "
+                f"({b_int:.4f} → {c_int:.4f} rad·s) and its maximum from "
+                f"{base['sync_error_max_rad']:.4f} to {m['sync_error_max_rad']:.4f} rad; "
+                f"final reaching errors {m['final_error_left_m']:.1e} / "
+                f"{m['final_error_right_m']:.1e} m (without: {base['final_error_left_m']:.1e} / "
+                f"{base['final_error_right_m']:.1e} m); settling to 1 mm "
+                f"{_fmt('{:.2f}', m['settle_time_1mm_left_s'])} / "
+                f"{_fmt('{:.2f}', m['settle_time_1mm_right_s'])} s (without: "
+                f"{_fmt('{:.2f}', base['settle_time_1mm_left_s'])} / "
+                f"{_fmt('{:.2f}', base['settle_time_1mm_right_s'])} s)."
+            )
+        else:
+            out.append(f"- without coupling the arms already stay synchronised "
+                       f"(integral {b_int:.1e} rad·s); `{label}` changes nothing measurable.")
+    for label, m in rows.items():
+        sym = m["sync_error_final_rad"] < MIRROR_SYMMETRY_TOLERANCE_RAD
+        out.append(f"- `{label}`: the pair ends {'mirror-symmetric' if sym else 'NOT symmetric'}"
+                   f" (‖q_L − S q_R‖ = {m['sync_error_final_rad']:.1e} rad at the end).")
+    return out
+
+
+def reproduce(out: Path, t_final: float | None = None,
+              progress: Callable[[str], Any] | None = None,
+              experiments: tuple[Experiment, ...] | None = None) -> Path:
+    """Run every experiment, write its results and ``report.md``; return the report's path.
+
+    Parameters
+    ----------
+    out : Path
+        Output folder (created).
+    t_final : float, optional
+        Override every run's duration [s] (for quick checks); ``None`` uses each scenario's.
+    """
+    exps = list(EXPERIMENTS if experiments is None else experiments)
+    exps += [e for e in _robot_experiments() if experiments is None]
+    lines = ["# coopreach: the decks' experiments reproduced", "",
+             f"Generated {time.strftime('%Y-%m-%d %H:%M')} by `coopreach reproduce`. Each run "
+             "integrates with DOP853 (rtol 1e-10, atol 1e-12) and samples every 10 ms.", ""]
+    summary: dict[str, Any] = {}
+    for exp in exps:
+        sc = scenarios.get(exp.scenario)
+        trajs: dict[str, Trajectory] = {}
+        rows = {}
+        for label in exp.couplings:
+            if progress:
+                progress(f"{exp.scenario} [{label}]")
+            traj = sc.simulate(label, t_final=t_final)
+            trajs[label] = traj
+            rows[label] = traj.metrics()
+            write_run(out / run_folder_name(exp.scenario, label, sc.default_coupling), traj,
+                      sc.system)
+        fig_dir = out / "figures" / exp.scenario
+        pngs = save_plots(trajs, fig_dir, sc.system)
+        lines += [f"## {exp.title}", "", f"Scenario `{exp.scenario}`: {sc.description} "
+                  f"({sc.source}); {sc.arms}; {trajs[exp.couplings[0]].t[-1]:.0f} s.", "",
+                  f"**Question.** {exp.question}", "", table(list(rows.items())), ""]
+        lines += verdict(exp, rows, sc.default_coupling) + [""]
+        lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in pngs] + [""]
+        summary[exp.scenario] = rows
+    lines += ["## Notes", "",
+              "- `joint` is plain synchronisation q_L → q_R (S = +I). On mirrored pairs it "
+              "pulls the arms towards the same joint angles, which cannot both reach a target "
+              "on the mirror line: the arms stop at a stretched equilibrium where Jᵀ K_p Δx "
+              "balances the spring (SPEC §3.3, LaSalle's set). The storage still never "
+              "increases; the theorem only promises local stability.",
+              "- max ΔV is the largest increase of the storage function between samples; the "
+              "power balance is max |V(t) + ∫ dissipation − V(0)|. Both are integration error.",
+              ""]
+    text = "\n".join(lines)
+    report = out / "report.md"
+    atomic_write(report, lambda fh: fh.write(text), mode="w")
+    write_json(out / "report.json", _jsonable(summary))
+    return report
+
+
+def _robot_experiments() -> list[Experiment]:
+    extra = []
+    for name in scenarios.names():
+        sc = scenarios.get(name)
+        if sc.extra.get("robot"):
+            extra.append(Experiment(f"{sc.arms}: cooperative reaching in 3-D", name,
+                                    ("none", sc.default_coupling), sc.extra.get(
+                                        "question", "Does coupling keep the arms mirrored?")))
+    return extra
+
+
+def _jsonable(summary: dict[str, Any]) -> dict[str, Any]:
+    from .results import json_ready
+
+    return {k: {c: json_ready(m) for c, m in v.items()} for k, v in summary.items()}
