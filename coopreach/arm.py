@@ -95,6 +95,18 @@ class Arm:
         """End-point position x(q), shape (k,), world frame [m]."""
         return self.placement(q).translation[: self.task_dim].copy()
 
+    def joint_positions(self, q: Any) -> Matrix:
+        """Origins of every joint and the end point, world frame [m], shape (nj + 1, 3).
+
+        For stick figures: row 0 is the first joint (the shoulder), the last row the end point.
+        """
+        q = self.check_q(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        pts = [self.data.oMi[j].translation.copy() for j in range(1, self.model.njoints)]
+        pts.append(pin.updateFramePlacement(self.model, self.data,
+                                            self.ee_frame_id).translation.copy())
+        return np.array(pts)
+
     def jacobian(self, q: Any) -> Matrix:
         """Translational Jacobian of the end point, shape (k, nv), world-aligned axes [m/rad]."""
         q = self.check_q(q)
@@ -137,7 +149,7 @@ class Arm:
                                               self.check_v(v)))
 
     def integrate(self, q: Any, dq: Any) -> Vector:
-        """q ⊕ dq on the configuration manifold (``pin.integrate``)."""
+        """Q ⊕ dq on the configuration manifold (``pin.integrate``)."""
         return pin.integrate(self.model, self.check_q(q), self.check_v(dq, "dq"))
 
     def random_configuration(self, rng: np.random.Generator) -> Vector:

@@ -174,11 +174,20 @@ def cmd_view(args: argparse.Namespace) -> int:
         sc = _scenario(args.target)
         _check_coupling(args.coupling)
         traj = sc.simulate(args.coupling, t_final=args.t_final)
+    system = sc.viewer_system()
     if args.html is not None:
-        path = viz.export_html(sc.system, traj, args.html)
+        path = viz.export_html(system, traj, args.html)
         print(f"wrote {path}")
         return 0
-    viz.replay(sc.system, traj)
+    viewer = viz.replay(system, traj)
+    print("replayed in meshcat; press Ctrl-C to stop the server")
+    try:
+        import time
+
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        viewer.close()
     return 0
 
 

@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from ._checks import Vector, check_vector
 from .arm import Arm
-from .exceptions import ModelError
+from .exceptions import DimensionError, ModelError
 from .model import RobotModel, frame_id, joint_id, prefixed
 
 LEFT_PREFIX = "left/"
@@ -82,6 +82,7 @@ class DualArm:
             )
         self.model = model
         self.data = model.createData()
+        self.joint_names = (tuple(left_joints), tuple(right_joints))
         self.left, self.right = left, right
         self.task_dim = left.task_dim
         self.q_slices = (self._slice(left_joints, "q"), self._slice(right_joints, "q"))
@@ -167,21 +168,51 @@ class DualArm:
         return cls(robot.model, arms[0], arms[1], left_joints, right_joints, left_ee, right_ee,
                    mirror_plane, robot.visual_model, robot.package_dirs)
 
+    def scaled(self, left: float = 1.0, right: float = 1.0) -> DualArm:
+        """A copy with every link of each arm's mass and inertia multiplied by a factor.
+
+        Seed 001's mismatched arms ("M_L, I_L = 5 M_L, 5 I_L"): centres of mass stay put.
+        """
+        for value in (left, right):
+            if not np.isfinite(value) or value <= 0:
+                raise ModelError(f"mass scale must be a finite number > 0; received {value!r}")
+        model = pin.Model(self.model)
+        for names, factor in zip(self.joint_names, (left, right), strict=True):
+            for j in names:
+                jid = joint_id(model, j)
+                inertia = model.inertias[jid]
+                model.inertias[jid] = pin.Inertia(inertia.mass * factor, inertia.lever,
+                                                  inertia.inertia * factor)
+        return DualArm(model, self.left.scaled(left), self.right.scaled(right),
+                       self.joint_names[0], self.joint_names[1], self.ee_frames[0],
+                       self.ee_frames[1], self.mirror_plane, self.visual_model,
+                       self.package_dirs)
+
     # ---- stacked state -----------------------------------------------------------------
     def split(self, x: Any, kind: str = "v") -> tuple[Vector, Vector]:
         """Split a stacked vector into (left, right); ``kind`` is ``"q"`` or ``"v"``."""
-        sl = self.q_slices if kind == "q" else self.v_slices
+        sl = self._slices(kind)
         x = np.asarray(x)
+        size = self.nq if kind == "q" else self.nv
+        if x.ndim == 0 or x.shape[-1] != size:
+            raise DimensionError(
+                f"stacked {kind} has shape {x.shape}, expected (..., {size}) = n{kind}_left + "
+                f"n{kind}_right of {self.model.name!r}"
+            )
         return x[..., sl[0]], x[..., sl[1]]
+
+    def _slices(self, kind: str) -> tuple[slice, slice]:
+        if kind not in ("q", "v"):
+            raise DimensionError(f"kind must be 'q' or 'v'; received {kind!r}")
+        return self.q_slices if kind == "q" else self.v_slices
 
     def join(self, left: Any, right: Any, kind: str = "v") -> Vector:
         """Stack (left, right) into the combined model's order; ``kind`` is ``"q"`` or ``"v"``."""
         arms = (self.left, self.right)
-        size = self.nq if kind == "q" else self.nv
-        out = np.empty(size)
-        for side, arm, sl, part in zip(("left", "right"), arms,
-                                       self.q_slices if kind == "q" else self.v_slices,
-                                       (left, right), strict=True):
+        slices = self._slices(kind)
+        out = np.empty(self.nq if kind == "q" else self.nv)
+        for side, arm, sl, part in zip(("left", "right"), arms, slices, (left, right),
+                                       strict=True):
             n = arm.nq if kind == "q" else arm.nv
             out[sl] = check_vector(part, n, f"{kind} for arm {side!r}", f"n{kind} of {arm.name!r}")
         return out
@@ -236,7 +267,7 @@ class DualArm:
 
     def integrate(self, q: Vector, dq: Vector) -> Vector:
         """q ⊕ dq on the combined configuration manifold (``pin.integrate``)."""
-        return pin.integrate(self.model, q, dq)
+        return pin.integrate(self.model, self.check_q(q), self.check_v(dq, "stacked dq"))
 
     @property
     def euclidean(self) -> bool:

@@ -122,6 +122,15 @@ def _example_robot_files(name: str) -> tuple[Path, list[str], Path | None, str, 
 # --------------------------------------------------------------------------------------
 # Validation
 # --------------------------------------------------------------------------------------
+def _number(text: str, link: str | None, what: str, path: Path) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ModelError(
+            f"link {link!r} in {path.name} has {what} = {text!r}; expected a number"
+        ) from None
+
+
 def _check_urdf_file(path: Path) -> None:
     """Raise :class:`ModelError` for a missing file, broken XML or invalid inertias."""
     if not path.is_file():
@@ -145,7 +154,8 @@ def _check_urdf_file(path: Path) -> None:
             continue
         lname = link.get("name")
         mass_el = inertial.find("mass")
-        mass = float(mass_el.get("value", "nan")) if mass_el is not None else 0.0
+        mass = _number(mass_el.get("value", "nan"), lname, "mass", path) \
+            if mass_el is not None else 0.0
         if not np.isfinite(mass) or mass < 0:
             raise ModelError(
                 f"link {lname!r} in {path.name} has mass {mass}; expected a finite mass >= 0 kg"
@@ -153,7 +163,8 @@ def _check_urdf_file(path: Path) -> None:
         el = inertial.find("inertia")
         if el is None:
             continue
-        g = {k: float(el.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        g = {k: _number(el.get(k, "0"), lname, k, path)
+             for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
         inertia = np.array(
             [
                 [g["ixx"], g["ixy"], g["ixz"]],
@@ -175,12 +186,9 @@ def _check_urdf_file(path: Path) -> None:
 def check_mass_matrix(model: pin.Model, name: str, samples: int = 3, seed: int = 0) -> None:
     """Raise :class:`ModelError` if M(q) is singular: a moving joint carries no inertia."""
     data = model.createData()
-    np.random.seed(seed)  # pin.randomConfiguration draws from numpy's global generator
-    lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
-    hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+    rng = np.random.default_rng(seed)
     for _ in range(samples):
-        q = pin.randomConfiguration(model, np.maximum(lo, -np.pi), np.minimum(hi, np.pi))
-        q = q if np.all(np.isfinite(q)) else pin.neutral(model)
+        q = pin.integrate(model, pin.neutral(model), rng.uniform(-np.pi, np.pi, model.nv))
         M = pin.crba(model, data, q)
         diag = np.diag(M)
         bad = np.flatnonzero(diag <= MASS_MATRIX_RTOL * max(float(diag.max()), 1e-300))
@@ -211,15 +219,23 @@ def as_placement(value: Any, name: str = "base placement") -> pin.SE3:
     if value is None:
         return pin.SE3.Identity()
     if isinstance(value, pin.SE3):
-        return pin.SE3(value)
-    T = np.asarray(value, dtype=float)
+        value = value.homogeneous
+    try:
+        T = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(
+            f"{name} must be a pin.SE3, a 4x4 homogeneous matrix or a translation (3,); "
+            f"received {value!r}"
+        ) from None
     if T.shape == (3,):
-        return pin.SE3(np.eye(3), T)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        T = np.vstack([np.hstack([np.eye(3), T[:, None]]), [0.0, 0.0, 0.0, 1.0]])
+    if T.shape != (4, 4):
         raise ModelError(
             f"{name} must be a pin.SE3, a 4x4 homogeneous matrix or a translation (3,); "
             f"received an array of shape {T.shape}"
         )
+    if not np.all(np.isfinite(T)):
+        raise ModelError(f"{name} must be finite; received {np.round(T, 6).tolist()}")
     R = T[:3, :3]
     # 1e-9: a rotation typed or computed in double precision is orthonormal to ~1e-15.
     if (

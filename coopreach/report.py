@@ -15,8 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from . import scenarios
+from ._io import atomic_write
 from .results import run_folder_name, save_plots, write_json, write_run
-from .trajectory import Trajectory, atomic_write
+from .trajectory import Trajectory
 
 MIRROR_SYMMETRY_TOLERANCE_RAD = 1e-6
 """The pair ends mirror-symmetric when ‖q_L − S q_R‖ at the end is below this: the runs
@@ -117,9 +118,46 @@ def verdict(exp: Experiment, rows: dict[str, dict[str, float]], default: str) ->
                        f"(integral {b_int:.1e} rad·s); `{label}` changes nothing measurable.")
     for label, m in rows.items():
         sym = m["sync_error_final_rad"] < MIRROR_SYMMETRY_TOLERANCE_RAD
-        out.append(f"- `{label}`: the pair ends {'mirror-symmetric' if sym else 'NOT symmetric'}"
-                   f" (‖q_L − S q_R‖ = {m['sync_error_final_rad']:.1e} rad at the end).")
+        out.append(f"- `{label}`: the pair ends {'mirror-symmetric' if sym else 'NOT mirrored'}"
+                   f" (‖q_L − S q_R‖ = {m['sync_error_final_rad']:.1e} rad at the end, S the "
+                   "scenario's mirror map).")
     return out
+
+
+REDUNDANT_ALPHA = 0.05
+"""α of the redundant storage W (001-eq9): small, as the deck asks, so that W ≥ 0."""
+
+
+def redundancy_lines(sc: Any, trajs: dict[str, Trajectory]) -> list[str]:
+    """Final postures, W with α, joint limits and peak torques for redundant arms."""
+    import numpy as np
+
+    from .limits import limit_report
+    from .storage import decay_rate, redundant_storage
+
+    system = sc.system
+    n, k = system.left.nv, system.task_dim
+    if n <= k:
+        return []
+    kp = float(np.asarray(sc.Kp)[0, 0])
+    lines = [f"Redundancy ({n} joints for {k} task coordinates): final postures, the "
+             f"storage W = V + α √k_p Δxᵀ (J⁺)ᵀ M q̇ with α = {REDUNDANT_ALPHA} (001-eq9), "
+             "and the URDF's limits.", "",
+             "| coupling | final q_L [deg] | final q_R [deg] | min W [J] | fitted γ [1/s] | "
+             "max W increase [J] | joint-limit violation L / R [rad] | peak |τ|/limit L / R |",
+             "|---|---|---|---|---|---|---|---|"]
+    for label, traj in trajs.items():
+        WL, WR = redundant_storage(system, traj, kp, REDUNDANT_ALPHA)
+        W = WL + WR + traj.storage_coupling
+        lim = limit_report(system, traj)
+        lines.append(
+            f"| {label} | {np.round(np.degrees(traj.q_left[-1]), 1).tolist()} | "
+            f"{np.round(np.degrees(traj.q_right[-1]), 1).tolist()} | {W.min():.3g} | "
+            f"{decay_rate(traj.t, W):.3g} | {max(np.diff(W).max(), 0.0):.2e} | "
+            f"{lim['joint_limit_violation_left_rad']:.3g} / "
+            f"{lim['joint_limit_violation_right_rad']:.3g} | "
+            f"{lim['peak_torque_ratio_left']:.2f} / {lim['peak_torque_ratio_right']:.2f} |")
+    return lines + [""]
 
 
 def reproduce(out: Path, t_final: float | None = None,
@@ -158,6 +196,7 @@ def reproduce(out: Path, t_final: float | None = None,
                   f"({sc.source}); {sc.arms}; {trajs[exp.couplings[0]].t[-1]:.0f} s.", "",
                   f"**Question.** {exp.question}", "", table(list(rows.items())), ""]
         lines += verdict(exp, rows, sc.default_coupling) + [""]
+        lines += redundancy_lines(sc, trajs)
         lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in pngs] + [""]
         summary[exp.scenario] = rows
     lines += ["## Notes", "",

@@ -14,8 +14,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from ._io import atomic_write
 from .exceptions import CoopreachError
-from .trajectory import Trajectory, atomic_write
+from .trajectory import Trajectory
 
 
 def json_ready(metrics: dict[str, Any]) -> dict[str, Any]:
@@ -82,6 +83,10 @@ def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool
                    "proof_applies": traj.info.get("proof_applies"),
                    "method": traj.info.get("method"),
                    **json_ready(traj.metrics())}
+        if system is not None:
+            from .limits import limit_report
+
+            summary.update(limit_report(system, traj))
         write_json(tmp / "summary.json", summary)
         if plots:
             save_plots(traj, tmp, system)

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ._checks import Vector, check_vector
-from .arm import Arm, load_arm
+from .arm import load_arm
 from .closed_loop import ClosedLoop
 from .controllers import TaskSpaceReaching
 from .couplings import make_coupling
@@ -93,8 +93,8 @@ class Scenario:
     ----------
     name, description, source : str
         Registry name, one-line description, source deck.
-    build_arms : callable
-        () -> (left Arm, right Arm, MirrorPlane) for :meth:`system`.
+    build_system : callable
+        ``(with_visuals: bool) -> DualArm``, the two arms at unit mass scale.
     x_d : ndarray, shape (k,)
         Target, world frame [m].
     Kp : ndarray, shape (k, k)
@@ -121,7 +121,7 @@ class Scenario:
     description: str
     source: str
     arms: str
-    build_arms: Callable[[], tuple[Arm, Arm, MirrorPlane]]
+    build_system: Callable[[bool], DualArm]
     x_d: Vector
     Kp: Any
     Kd: Any
@@ -141,14 +141,18 @@ class Scenario:
     @cached_property
     def system(self) -> DualArm:
         """The two arms in one world (built once per scenario object)."""
-        left, right, plane = self.build_arms()
-        if self.left_mass_scale != 1.0:
-            left = left.scaled(self.left_mass_scale)
-        if self.right_mass_scale != 1.0:
-            right = right.scaled(self.right_mass_scale)
-        if isinstance(left, DualArm):  # a bimanual robot builds its system directly
-            return left
-        return DualArm.from_arms(left, right, plane)
+        return self._scaled(self.build_system(False))
+
+    def viewer_system(self) -> DualArm:
+        """The two arms with their visual geometry loaded (for the meshcat viewer)."""
+        system = self.system
+        return system if system.visual_model is not None else self._scaled(
+            self.build_system(True))
+
+    def _scaled(self, system: DualArm) -> DualArm:
+        if (self.left_mass_scale, self.right_mass_scale) != (1.0, 1.0):
+            system = system.scaled(self.left_mass_scale, self.right_mass_scale)
+        return system
 
     @cached_property
     def sign_map(self) -> Vector:
@@ -184,7 +188,7 @@ class Scenario:
         """Run the scenario; keyword arguments go to :func:`coopreach.simulate`."""
         label = coupling or self.default_coupling
         loop = self.closed_loop(label, enforce_theorem)
-        sync_S = np.ones(self.system.left.nv) if label == "joint" else self.sign_map
+        sync_S = self.sign_map  # one yardstick for every coupling: the scenario's mirror
         info = dict(scenario=self.name, coupling_label=label, source=self.source,
                     left_mass_scale=self.left_mass_scale, right_mass_scale=self.right_mass_scale,
                     sync_sign_map=sync_S)
@@ -200,13 +204,13 @@ X_AXIS = MirrorPlane(point=(0.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0))
 """The mirror line of the planar pairs: the world x axis (normal along y)."""
 
 
-def _planar_pair(arm: str, y_left: float, y_right: float) -> Callable[[], tuple]:
-    def build() -> tuple[Arm, Arm, MirrorPlane]:
+def _planar_pair(arm: str, y_left: float, y_right: float) -> Callable[[bool], DualArm]:
+    def build(with_visuals: bool = True) -> DualArm:  # primitives: cheap, always loaded
         left = load_arm(arm, "end_point", name="left", base_placement=[0.0, y_left, 0.0],
                         with_visuals=True)
         right = load_arm(arm, "end_point", name="right", base_placement=[0.0, y_right, 0.0],
                          with_visuals=True)
-        return left, right, X_AXIS
+        return DualArm.from_arms(left, right, X_AXIS)
 
     return build
 
@@ -219,7 +223,7 @@ def planar2_shared_base() -> Scenario:
         description="two 2-link arms on one base reach (0.3, 0) m; mirror spring coupling",
         source="seed 000 (Cooperative Reaching Control for Dual-manipulators)",
         arms="2 x planar 2-link A",
-        build_arms=_planar_pair("planar_2link_a", 0.0, 0.0),
+        build_system=_planar_pair("planar_2link_a", 0.0, 0.0),
         x_d=np.array([0.3, 0.0]),
         Kp=np.diag([40.0, 40.0]),
         Kd=np.diag([4.0, 1.0]),
@@ -243,7 +247,7 @@ def _shoulders(name: str, arm: str, n_links: int, heavy: float) -> Scenario:
         description=desc + "; velocity coupling",
         source="seed 001 (Cooperative reaching control for bimanual robotic system)",
         arms=f"2 x planar {'2-link B' if two else '4-link'}",
-        build_arms=_planar_pair(arm, -0.15, 0.15),
+        build_system=_planar_pair(arm, -0.15, 0.15),
         x_d=np.array([0.40 if two else 0.45, 0.0]),
         Kp=100.0 * np.eye(2),
         Kd=np.diag([1.5, 0.6] if two else [1.5, 0.6, 0.05, 0.01]),

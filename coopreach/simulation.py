@@ -249,8 +249,9 @@ def _assemble(loop: ClosedLoop, t: Vector, Q: Vector, Vv: Vector, D: Vector,
     if hasattr(loop, "_diverged_t"):
         meta["_diverged_at"] = loop._diverged_t
         del loop._diverged_t
-    S = loop.coupling.S if loop.coupling.kind != "none" else meta.get(
-        "sync_sign_map", np.ones(system.left.nv))
+    S = meta.get("sync_sign_map")
+    if S is None:
+        S = loop.coupling.S if loop.coupling.kind != "none" else np.ones(system.left.nv)
     return Trajectory(
         t=t.copy(), q_left=ql.copy(), q_right=qr.copy(), v_left=vl.copy(), v_right=vr.copy(),
         tau_left=taul.copy(), tau_right=taur.copy(), x_left=xl, x_right=xr, x_d=x_d,

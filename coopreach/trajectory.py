@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ._checks import Vector
+from ._io import atomic_write
 
 SETTLING_TOLERANCES_M = (1e-3, 1e-4)
 """Settling thresholds of SPEC §5: 1 mm and 0.1 mm."""
@@ -161,20 +161,6 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.generic):
         return obj.item()
     return str(obj)
-
-
-def atomic_write(path: Path, write: Any, mode: str = "wb") -> None:
-    """Write a file through a temporary sibling and ``os.replace`` (never half-written)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def load_trajectory(path: str | os.PathLike[str]) -> Trajectory:

@@ -15,12 +15,12 @@ import pinocchio as pin
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference import planar as ref
 from scipy.integrate import solve_ivp
 from strategies import joint_states, joint_vectors, joint_velocities
 
 from coopreach.arm import Arm, load_arm
 from coopreach.planar import END_POINT_FRAME, PLANAR_ARMS
-from reference import planar as ref
 
 # --- tolerances ---------------------------------------------------------------------------
 CLOSED_FORM_ATOL = 1e-13
@@ -48,6 +48,8 @@ Panda (|M| <= 3.7), truncation h²|v|³|M'''| ~ 1e-10 (measured worst 2.8e-9).""
 YOURDFPY_ATOL = 1e-12
 """Homogeneous transform [m, -] from yourdfpy vs Pinocchio: a chain of <= 9 rigid transforms of
 unit-size entries, round-off ~1e-15 (measured worst 7.8e-16)."""
+YOURDFPY_SNAP = 1e-6
+"""Joint angles below this [rad] are set to 0 before comparing with yourdfpy (see the test)."""
 ENERGY_DRIFT_RTOL = 1e-8
 """|T(t) - T(0)| / T(0) over 2 s of torque-free motion with DOP853 (rtol 1e-11, atol 1e-12):
 ~1e3 steps of local error 1e-11 (measured worst 1.3e-10 over 20 random starts per arm)."""
@@ -265,15 +267,15 @@ def test_jacobian_is_derivative_of_end_point(serial_arm, data):
 
 @HYPOTHESIS
 @given(data=st.data())
-def test_forward_kinematics_agrees_with_yourdfpy(serial_arm, yourdfpy_loader, data):
+def test_forward_kinematics_agrees_with_yourdfpy(serial_arm, yourdfpy_fk, data):
     """yourdfpy's FK of the same URDF file gives Pinocchio's end-frame placement."""
     q = data.draw(joint_vectors(serial_arm.nq), label="q")
-    urdf = yourdfpy_loader(serial_arm.robot.urdf_path)
+    # trimesh (under yourdfpy) drops every edge transform within 1e-8 of identity when it
+    # composes a path, so 0 < |q_i| < 1e-8 reads as q_i = 0 there: snap such angles to 0.
+    q = np.where(np.abs(q) < YOURDFPY_SNAP, 0.0, q)
+    # Joints locked in the Pinocchio model (Panda's fingers) stay at yourdfpy's default 0.
     cfg = dict(zip(list(serial_arm.model.names)[1:], q, strict=True))
-    # Joints locked in the Pinocchio model (Panda's fingers) sit at 0 in yourdfpy too.
-    cfg.update({j: 0.0 for j in urdf.actuated_joint_names if j not in cfg})
-    urdf.update_cfg(cfg)
-    T = urdf.get_transform(serial_arm.ee_frame, urdf.base_link)
+    T = yourdfpy_fk(serial_arm.robot.urdf_path, cfg, serial_arm.ee_frame)
     np.testing.assert_allclose(T, serial_arm.placement(q).homogeneous,
                                rtol=0, atol=YOURDFPY_ATOL)
 

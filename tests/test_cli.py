@@ -19,7 +19,8 @@ def test_list_names_every_scenario_with_its_source(capsys: pytest.CaptureFixture
     out = capsys.readouterr().out.splitlines()
     assert len(out) == len(scenarios.names())
     for name, line in zip(scenarios.names(), out, strict=True):
-        assert line.startswith(name) and "seed" in line
+        source = scenarios.get(name).source.split(" (")[0]
+        assert line.startswith(name) and f"[{source}]" in line
 
 
 def test_run_writes_trajectory_summary_and_plots(tmp_path: Path, capsys) -> None:

@@ -1,0 +1,71 @@
+"""coopreach.planar: the parameters are SPEC §2's table and the committed URDFs are generated."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from coopreach.planar import PLANAR_ARMS, planar_urdf
+
+URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
+"""The repository's committed URDF folder."""
+
+# SPEC §2, copied by hand: name -> (L [m], m [kg], I [kg·m²], source).
+SPEC_TABLE = {
+    "planar_2link_a": ((0.2, 0.2), (12.27, 2.083), (0.1149, 0.0144), "seed 000"),
+    "planar_2link_b": ((0.28, 0.28), (1.407, 1.108), (9.758e-3, 7.73e-3), "seed 001"),
+    "planar_4link": (
+        (0.28, 0.28, 0.095, 0.09),
+        (1.407, 1.078, 0.242, 0.0255),
+        (9.758e-3, 7.73e-3, 2.004e-4, 1.78e-5),
+        "seed 001",
+    ),
+}
+
+
+def test_planar_arms_are_the_spec_arms():
+    """PLANAR_ARMS holds exactly the three arms of SPEC §2."""
+    assert sorted(PLANAR_ARMS) == sorted(SPEC_TABLE)
+
+
+@pytest.mark.parametrize("name", sorted(SPEC_TABLE))
+def test_parameters_equal_spec_table(name):
+    """Lengths, masses, inertias and source equal SPEC §2's table, number for number."""
+    lengths, masses, inertias, source = SPEC_TABLE[name]
+    params = PLANAR_ARMS[name]
+    assert params.name == name
+    # Exact equality: both sides are the same decimal literals parsed to float64.
+    assert tuple(params.lengths) == lengths
+    assert tuple(params.masses) == masses
+    assert tuple(params.inertias) == inertias
+    assert params.source == source
+    assert params.n == len(lengths)
+    assert params.reach == pytest.approx(sum(lengths), rel=1e-15)  # a sum of <= 4 floats
+
+
+@pytest.mark.parametrize("name", sorted(SPEC_TABLE))
+def test_committed_urdf_matches_generator(name):
+    """urdf/<name>.urdf is byte-for-byte what planar_urdf(PLANAR_ARMS[name]) writes."""
+    path = URDF_DIR / f"{name}.urdf"
+    assert path.is_file(), f"{path} missing; run `python -m coopreach.planar`"
+    assert path.read_text() == planar_urdf(PLANAR_ARMS[name]), (
+        f"{path} is stale; run `python -m coopreach.planar`"
+    )
+
+
+@pytest.mark.parametrize("name", sorted(SPEC_TABLE))
+def test_urdf_carries_the_parameters(name, yourdfpy_load):
+    """The URDF places the centre of mass at mid-link and stores m and the centroidal I_zz."""
+    robot = yourdfpy_load(URDF_DIR / f"{name}.urdf").robot
+    lengths, masses, inertias, _ = SPEC_TABLE[name]
+    links = {link.name: link for link in robot.links}
+    joints = {joint.name: joint for joint in robot.joints}
+    for k, (L, m, izz) in enumerate(zip(lengths, masses, inertias, strict=True), start=1):
+        inertial = links[f"link{k}"].inertial
+        # 1e-15: the URDF prints repr() of the float, which parses back to the same double.
+        assert inertial.mass == pytest.approx(m, rel=1e-15)
+        assert inertial.inertia[2, 2] == pytest.approx(izz, rel=1e-15)
+        assert inertial.origin[0, 3] == pytest.approx(L / 2, rel=1e-15)
+        next_joint = joints[f"joint{k + 1}"] if k < len(lengths) else joints["end_point_joint"]
+        assert next_joint.origin[0, 3] == pytest.approx(L, rel=1e-15)
