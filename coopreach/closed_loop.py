@@ -83,11 +83,36 @@ class ClosedLoop:
         self._qs, self._vs = system.q_slices, system.v_slices
         self._frames = system.ee_frame_ids
         self.n_evaluations = 0
+        self._proof_notes = self._check_tracking_references()
 
     @property
     def proof_applies(self) -> bool:
-        """False if a gain condition of the stability theorem was waived."""
-        return self.coupling.proof_applies
+        """False if a condition of the stability theorem was waived or does not hold."""
+        return self.coupling.proof_applies and not self._proof_notes
+
+    @property
+    def proof_note(self) -> str:
+        """Why the stability proof does not apply, or ``""``."""
+        return "; ".join(n for n in (self.coupling.note, *self._proof_notes) if n)
+
+    def _check_tracking_references(self) -> list[str]:
+        """Coupled tracking laws need mirror-consistent references, q_dL(t) = S q_dR(t)."""
+        laws = self.laws
+        if self.coupling.kind == "none" or not any(isinstance(law, JointTracking)
+                                                   for law in laws):
+            return []
+        if not all(isinstance(law, JointTracking) for law in laws):
+            return ["the coupling's storage needs both laws in the same error coordinates "
+                    "(a tracking law on one arm only)"]
+        for t in (0.0, 0.37, 1.3, 2.9):  # a few incommensurate sample times [s]
+            ql, vl, _ = laws[0].reference(t)
+            qr, vr, _ = laws[1].reference(t)
+            S = self.coupling.S
+            if not (np.allclose(ql, S * qr, atol=1e-12) and np.allclose(vl, S * vr, atol=1e-12)):
+                return [f"the coupled tracking laws need q_dL(t) = S q_dR(t) (and the same for "
+                        f"velocities); at t = {t} s they differ by "
+                        f"{float(np.abs(ql - S * qr).max()):.3g} rad"]
+        return []
 
     # ---- the hot path ------------------------------------------------------------------
     def _kinematics(self, q: Vector) -> tuple[list[Vector], list[Any]]:

@@ -36,6 +36,7 @@ def _builder(robot: str) -> Callable[[bool], DualArm]:
     def build(with_visuals: bool = False) -> DualArm:
         return robots.build_dual_arm(robot, with_visuals=with_visuals)
 
+    build.cache_key = ("robot", robot)  # type: ignore[attr-defined]
     return build
 
 

@@ -35,6 +35,9 @@ COUPLINGS = ("none", "joint", "mirror", "velocity", "output")
 velocity and output couplings with the mirror map (the decks' symmetric synchronisation)."""
 
 _REGISTRY: dict[str, Callable[[], Scenario]] = {}
+_SYSTEMS: dict[tuple[Any, ...], DualArm] = {}
+_SYSTEM_CACHE_SIZE = 64
+"""Built systems kept for reuse: sweeps build thousands of scenarios over a few arms."""
 
 
 def register(name: str) -> Callable[[Callable[[], Scenario]], Callable[[], Scenario]]:
@@ -140,8 +143,14 @@ class Scenario:
 
     @cached_property
     def system(self) -> DualArm:
-        """The two arms in one world (built once per scenario object)."""
-        return self._scaled(self.build_system(False))
+        """The two arms in one world (built once per arms and mass scales, then shared)."""
+        key = (self.name, getattr(self.build_system, "cache_key", id(self.build_system)),
+               self.left_mass_scale, self.right_mass_scale)
+        if key not in _SYSTEMS:
+            if len(_SYSTEMS) >= _SYSTEM_CACHE_SIZE:
+                _SYSTEMS.pop(next(iter(_SYSTEMS)))
+            _SYSTEMS[key] = self._scaled(self.build_system(False))
+        return _SYSTEMS[key]
 
     def viewer_system(self) -> DualArm:
         """The two arms with their visual geometry loaded (for the meshcat viewer)."""
@@ -183,15 +192,20 @@ class Scenario:
         cpl = make_coupling(kind, law_l, law_r, self.lam, None, S, self.Lambda, enforce_theorem)
         return ClosedLoop(system, law_l, law_r, cpl)
 
+    def run_info(self, coupling: str | None = None) -> dict[str, Any]:
+        """Metadata of a run with ``coupling``, stored in ``Trajectory.info``."""
+        return dict(scenario=self.name, coupling_label=coupling or self.default_coupling,
+                    source=self.source, left_mass_scale=self.left_mass_scale,
+                    right_mass_scale=self.right_mass_scale,
+                    # one yardstick for every coupling: the scenario's mirror map
+                    sync_sign_map=self.sign_map)
+
     def simulate(self, coupling: str | None = None, t_final: float | None = None,
                  enforce_theorem: bool = True, **kwargs: Any) -> Trajectory:
         """Run the scenario; keyword arguments go to :func:`coopreach.simulate`."""
         label = coupling or self.default_coupling
         loop = self.closed_loop(label, enforce_theorem)
-        sync_S = self.sign_map  # one yardstick for every coupling: the scenario's mirror
-        info = dict(scenario=self.name, coupling_label=label, source=self.source,
-                    left_mass_scale=self.left_mass_scale, right_mass_scale=self.right_mass_scale,
-                    sync_sign_map=sync_S)
+        info = self.run_info(label)
         info.update(kwargs.pop("info", {}))
         return simulate(loop, self.q0(), np.zeros(self.system.nv),
                         self.t_final if t_final is None else t_final, info=info, **kwargs)
@@ -212,6 +226,7 @@ def _planar_pair(arm: str, y_left: float, y_right: float) -> Callable[[bool], Du
                          with_visuals=True)
         return DualArm.from_arms(left, right, X_AXIS)
 
+    build.cache_key = ("planar", arm, y_left, y_right)  # type: ignore[attr-defined]
     return build
 
 

@@ -32,13 +32,23 @@ DEFAULT_RTOL = 1e-10
 DEFAULT_ATOL = 1e-12
 """Defaults measured on seed 000's 60 s run: end points within 1e-6 m of a reference run at
 rtol 1e-13 (see tests/test_simulation.py and the README's accuracy table)."""
-BLOWUP_LIMIT = 1e6
-"""|q| [rad] or |v| [rad/s] above this is a blow-up: no arm joint turns a million radians
-per second, and a stable closed loop stays within a few rad of its start."""
+BLOWUP_LIMIT = 1e4
+"""|q| [rad] or |v| [rad/s] above this is a blow-up: real arm joints stay below ~100 rad/s
+and a stable closed loop stays within a few turns of its start. A higher limit only makes an
+adaptive integrator resolve thousands of useless turns before it reports."""
 
 ADAPTIVE_METHODS = {"DOP853": sci.DOP853, "RK45": sci.RK45, "RK23": sci.RK23,
                     "Radau": sci.Radau, "BDF": sci.BDF, "LSODA": sci.LSODA}
 Callback = Callable[[float, Vector, Vector], Any]
+
+
+def _output_times(t_final: float, dt_out: float) -> Vector:
+    """Sample times 0, dt_out, ..., and t_final itself [s]."""
+    n_out = int(np.floor(t_final / dt_out + 1e-9)) + 1
+    t_out = np.arange(n_out) * dt_out
+    if t_out[-1] < t_final - 1e-12:
+        t_out = np.append(t_out, t_final)
+    return t_out
 
 
 def _finite(q: Vector, v: Vector) -> bool:
@@ -60,6 +70,7 @@ def simulate(
     callback: Callback | None = None,
     progress: Callable[[float], Any] | None = None,
     info: dict[str, Any] | None = None,
+    backend: str = "auto",
 ) -> Trajectory:
     """Simulate the closed loop from (q0, v0) for ``t_final`` seconds.
 
@@ -87,6 +98,9 @@ def simulate(
         Called with the simulated time reached [s] as the run advances.
     info : dict, optional
         Extra metadata stored in ``Trajectory.info``.
+    backend : str
+        ``"auto"`` (the compiled loop of :mod:`coopreach.fast` when it applies, else
+        Python), ``"python"`` (the reference implementation) or ``"compiled"`` (required).
 
     Returns
     -------
@@ -102,25 +116,28 @@ def simulate(
     v0 = system.check_v(v0, "stacked v0")
     t_final = check_positive_float(t_final, "t_final [s]")
     dt_out = check_positive_float(dt_out, "dt_out [s]")
-    n_out = int(np.floor(t_final / dt_out + 1e-9)) + 1
-    t_out = np.arange(n_out) * dt_out
-    if t_out[-1] < t_final - 1e-12:
-        t_out = np.append(t_out, t_final)
+    t_out = _output_times(t_final, dt_out)
     Q = np.full((len(t_out), system.nq), np.nan)
     Vv = np.full((len(t_out), system.nv), np.nan)
     D = np.zeros(len(t_out))
     meta = dict(info or {})
     meta.update(method=method, proof_applies=loop.proof_applies,
-                proof_note=loop.coupling.note, coupling=loop.coupling.kind)
+                proof_note=loop.proof_note, coupling=loop.coupling.kind)
     evals0 = loop.n_evaluations
+    fast = _compiled(loop, backend, callback)
+    meta.update(backend="compiled" if fast is not None else "python")
     if method in FIXED_STEP_METHODS:
         dt = check_positive_float(dt, "dt [s]")
         ratio = dt_out / dt
         if abs(ratio - round(ratio)) > 1e-9:
             raise DimensionError(f"dt_out = {dt_out} s must be a multiple of dt = {dt} s")
         meta.update(dt=dt)
-        filled = _run_fixed(loop, q0, v0, t_out, int(round(ratio)), dt, method, Q, Vv, D,
-                            callback, progress)
+        if fast is not None:
+            filled = _run_fixed_compiled(fast, loop, q0, v0, t_out, int(round(ratio)), dt,
+                                         method, Q, Vv, D, progress)
+        else:
+            filled = _run_fixed(loop, q0, v0, t_out, int(round(ratio)), dt, method, Q, Vv, D,
+                                callback, progress)
     else:
         if not system.euclidean:
             raise DimensionError(
@@ -129,9 +146,9 @@ def simulate(
             )
         meta.update(rtol=rtol, atol=atol)
         filled = _run_adaptive(loop, q0, v0, t_out, method, rtol, atol, Q, Vv, D, callback,
-                               progress)
+                               progress, fast)
     meta["n_evaluations"] = loop.n_evaluations - evals0
-    traj = _assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta)
+    traj = _assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast)
     if filled < len(t_out):
         t_bad = float(meta.pop("_diverged_at"))
         q_last, v_last = Q[filled - 1], Vv[filled - 1]
@@ -153,12 +170,17 @@ def _run_fixed(loop: ClosedLoop, q: Vector, v: Vector, t_out: Vector, every: int
     if callback is not None:
         callback(0.0, q, v)
     d, t = 0.0, 0.0
+    last_steps, last_dt = _last_interval(t_out, every, dt)
     for i in range(1, len(t_out)):
-        n_steps = every if i < len(t_out) - 1 else max(int(round((t_out[i] - t) / dt)), 1)
-        h = (t_out[i] - t) / n_steps
-        for _ in range(n_steps):
-            q, v, d = step(f, rate, integ, t, q, v, d, h)
-            t += h
+        n_steps, h = (every, dt) if i < len(t_out) - 1 else (last_steps, last_dt)
+        try:
+            with np.errstate(all="ignore"):
+                for _ in range(n_steps):
+                    q, v, d = step(f, rate, integ, t, q, v, d, h)
+                    t += h
+        except DimensionError:  # the state turned non-finite inside a step
+            _mark(loop, t)
+            return i
         t = float(t_out[i])
         if not _finite(q, v):
             _mark(loop, t)
@@ -171,23 +193,70 @@ def _run_fixed(loop: ClosedLoop, q: Vector, v: Vector, t_out: Vector, every: int
     return len(t_out)
 
 
+def _last_interval(t_out: Vector, every: int, dt: float) -> tuple[int, float]:
+    """Steps and step size of the last output interval (shorter when t_final is off-grid)."""
+    if len(t_out) < 2:
+        return every, dt
+    span = float(t_out[-1] - t_out[-2])
+    if abs(span - every * dt) <= 1e-12 * max(1.0, span):
+        return every, dt
+    steps = max(int(round(span / dt)), 1)
+    return steps, span / steps
+
+
+def _run_fixed_compiled(fast: Any, loop: ClosedLoop, q: Vector, v: Vector, t_out: Vector,
+                        every: int, dt: float, method: str, Q: Vector, Vv: Vector, D: Vector,
+                        progress: Callable[[float], Any] | None) -> int:
+    """The fixed-step run in C++ (coopreach._fastloop), in chunks for progress reports."""
+    last_steps, last_dt = _last_interval(t_out, every, dt)
+    n_out = len(t_out)
+    chunk = max(1, (n_out - 1) // 50) if progress is not None else n_out - 1
+    i0, d0 = 0, 0.0
+    Q[0], Vv[0], D[0] = q, v, 0.0
+    while i0 < n_out - 1:
+        i1 = min(i0 + chunk, n_out - 1)
+        final = i1 == n_out - 1
+        filled, Qc, Vc, Dc = fast.run_fixed(
+            q, v, dt, every, i1 - i0 + 1, last_dt if final else dt,
+            last_steps if final else every, method == "rk4", BLOWUP_LIMIT)
+        loop.n_evaluations += (4 if method == "rk4" else 1) * every * (filled - 1)
+        Q[i0 + 1: i0 + filled], Vv[i0 + 1: i0 + filled] = Qc[1:filled], Vc[1:filled]
+        D[i0 + 1: i0 + filled] = d0 + Dc[1:filled]
+        if filled < i1 - i0 + 1:
+            _mark(loop, float(t_out[i0 + filled]))
+            return i0 + filled
+        q, v, d0 = Qc[-1].copy(), Vc[-1].copy(), d0 + float(Dc[-1])
+        i0 = i1
+        if progress is not None:
+            progress(float(t_out[i0]))
+    return n_out
+
+
 def _mark(loop: ClosedLoop, t: float) -> None:
     loop._diverged_t = t  # type: ignore[attr-defined]
 
 
 def _run_adaptive(loop: ClosedLoop, q0: Vector, v0: Vector, t_out: Vector, method: str,
                   rtol: float, atol: float, Q: Vector, Vv: Vector, D: Vector,
-                  callback: Callback | None, progress: Callable[[float], Any] | None) -> int:
+                  callback: Callback | None, progress: Callable[[float], Any] | None,
+                  fast: Any = None) -> int:
     nq, nv = loop.system.nq, loop.system.nv
     f, rate = loop.acceleration, loop.dissipation_rate
     dy = np.empty(nq + nv + 1)
 
-    def rhs(t: float, y: Vector) -> Vector:
-        q, v = y[:nq], y[nq: nq + nv]
-        dy[:nq] = v
-        dy[nq: nq + nv] = f(t, q, v)
-        dy[-1] = rate(t, q, v)
-        return dy.copy()
+    if fast is not None:
+        fast_rhs = fast.rhs
+
+        def rhs(t: float, y: Vector) -> Vector:
+            loop.n_evaluations += 1
+            return fast_rhs(t, y)
+    else:
+        def rhs(t: float, y: Vector) -> Vector:
+            q, v = y[:nq], y[nq: nq + nv]
+            dy[:nq] = v
+            dy[nq: nq + nv] = f(t, q, v)
+            dy[-1] = rate(t, q, v)
+            return dy.copy()
 
     y0 = np.concatenate([q0, v0, [0.0]])
     solver_cls = ADAPTIVE_METHODS.get(method)
@@ -229,8 +298,43 @@ def _run_adaptive(loop: ClosedLoop, q0: Vector, v0: Vector, t_out: Vector, metho
     return i
 
 
+def _compiled(loop: ClosedLoop, backend: str, callback: Callback | None) -> Any:
+    """The compiled loop for ``backend``, or ``None`` for the Python path."""
+    if backend not in ("auto", "python", "compiled"):
+        raise DimensionError(f"backend must be 'auto', 'python' or 'compiled'; got {backend!r}")
+    if backend == "python" or (backend == "auto" and callback is not None):
+        return None
+    from .fast import available, compile_loop
+
+    fast = compile_loop(loop)
+    if fast is None and backend == "compiled":
+        why = "it was not built (no C++ compiler at install)" if not available() else \
+            "this loop uses a law or joint it does not support (joint tracking)"
+        raise DimensionError(f"the compiled loop cannot run this simulation: {why}; "
+                             "use backend='python'")
+    return fast
+
+
+def _potential(law: Any, q: Vector, x: Vector) -> Vector:
+    """The law's potential along samples (vectorised ``law.potential``) [J]."""
+    if hasattr(law, "x_d"):
+        dx = x - law.x_d
+        return 0.5 * np.einsum("ni,ij,nj->n", dx, law.Kp, dx)
+    e = q - law.q_d
+    return 0.5 * np.einsum("ni,ij,nj->n", e, law.Kp, e)
+
+
+def _coupling_storage(cpl: Any, q_left: Vector, q_right: Vector) -> Vector:
+    """``Coupling.storage`` along samples [J]."""
+    if cpl.kind not in ("spring", "output"):
+        return np.zeros(len(q_left))
+    e = q_left - cpl.S * q_right
+    K = cpl.K_c if cpl.kind == "spring" else cpl.K_c @ cpl.Lambda
+    return 0.5 * np.einsum("ni,ij,nj->n", e, K, e)
+
+
 def _assemble(loop: ClosedLoop, t: Vector, Q: Vector, Vv: Vector, D: Vector,
-              meta: dict[str, Any]) -> Trajectory:
+              meta: dict[str, Any], fast: Any = None) -> Trajectory:
     system = loop.system
     N, k = len(t), system.task_dim
     ql, qr = system.split(Q, "q")
@@ -238,11 +342,18 @@ def _assemble(loop: ClosedLoop, t: Vector, Q: Vector, Vv: Vector, D: Vector,
     xl, xr = np.empty((N, k)), np.empty((N, k))
     tau = np.empty((N, system.nv))
     parts = np.empty((N, 3))
-    for j in range(N):
-        xl[j], xr[j] = loop.end_points(Q[j])
-        tau[j] = loop.torques(float(t[j]), Q[j], Vv[j])
-        s = loop.storage(float(t[j]), Q[j], Vv[j])
-        parts[j] = (s.left, s.right, s.coupling)
+    if fast is not None and N:
+        X, tau, K = fast.diagnostics(np.ascontiguousarray(Q), np.ascontiguousarray(Vv))
+        xl, xr = X[:, :k].copy(), X[:, k:].copy()
+        for i, (law, qi, xi) in enumerate(zip(loop.laws, (ql, qr), (xl, xr), strict=True)):
+            parts[:, i] = K[:, i] + _potential(law, qi, xi)
+        parts[:, 2] = _coupling_storage(loop.coupling, ql, qr)
+    else:
+        for j in range(N):
+            xl[j], xr[j] = loop.end_points(Q[j])
+            tau[j] = loop.torques(float(t[j]), Q[j], Vv[j])
+            s = loop.storage(float(t[j]), Q[j], Vv[j])
+            parts[j] = (s.left, s.right, s.coupling)
     taul, taur = system.split(tau, "v")
     law = loop.laws[0]
     x_d = np.asarray(getattr(law, "x_d", np.full(k, np.nan)), dtype=float).copy()

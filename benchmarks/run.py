@@ -1,0 +1,324 @@
+"""coopreach benchmarks: per-step cost of each simulation path against a straightforward loop.
+
+Workloads (10 s simulated at 1 ms steps):
+  W1  the two planar 2-link arms of seed 000 (SPEC §4), mirror spring coupling;
+  W2  two 7-DOF Panda arms under gravity with gravity compensation (scenario panda-pair).
+
+Baseline ("straightforward"): a plain Python loop over Pinocchio, per arm and step
+forwardKinematics, updateFramePlacement, computeFrameJacobian, (computeGeneralizedGravity,)
+aba and numpy glue, semi-implicit Euler or RK4 with the controller evaluated at every stage.
+Every option runs in this same process, interleaved with the baseline, repeated, and the
+median is reported with its ratio to the baseline of the same workload and integrator.
+
+Usage: python benchmarks/run.py [--json PATH] [--repeats N] [--quick] [--skip-sweep]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+import tracemalloc
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from coopreach import scenarios  # noqa: E402
+from coopreach.batch import simulate_batch  # noqa: E402
+from coopreach.fast import available  # noqa: E402
+
+DT = 1e-3
+T_SIM = 10.0
+LWA = pin.LOCAL_WORLD_ALIGNED
+
+
+# --------------------------------------------------------------------------------------
+# The straightforward loop (baseline)
+# --------------------------------------------------------------------------------------
+class Straightforward:
+    """Reaching law + mirror spring, one Pinocchio model per arm, numpy glue."""
+
+    def __init__(self, sc: Any) -> None:
+        system = sc.system
+        loop = sc.closed_loop("mirror")
+        self.arms = [(a.model, a.model.createData(), a.ee_frame_id) for a in
+                     (system.left, system.right)]
+        self.k = system.task_dim
+        self.Kp = [law.Kp for law in loop.laws]
+        self.Kd = [law.Kd for law in loop.laws]
+        self.x_d = loop.laws[0].x_d
+        self.Kc = loop.coupling.K_c
+        self.S = loop.coupling.S
+        self.gravity = not system.planar
+        self.q0 = list(system.split(sc.q0(), "q"))
+
+    def accelerations(self, qs: list, vs: list) -> list:
+        e = qs[0] - self.S * qs[1]
+        cpl = [-(self.Kc @ e), self.S * (self.Kc @ e)]
+        out = []
+        for i, (m, d, f) in enumerate(self.arms):
+            pin.forwardKinematics(m, d, qs[i])
+            x = pin.updateFramePlacement(m, d, f).translation[: self.k]
+            J = pin.computeFrameJacobian(m, d, qs[i], f, LWA)[: self.k]
+            tau = -(self.Kd[i] @ vs[i]) - J.T @ (self.Kp[i] @ (x - self.x_d)) + cpl[i]
+            if self.gravity:
+                tau = tau + pin.computeGeneralizedGravity(m, d, qs[i])
+            out.append(pin.aba(m, d, qs[i], vs[i], tau))
+        return out
+
+    def run(self, steps: int, method: str) -> list:
+        qs = [q.copy() for q in self.q0]
+        vs = [np.zeros_like(q) for q in qs]
+        ms = [a[0] for a in self.arms]
+        h = DT
+        for _ in range(steps):
+            if method == "euler":
+                acc = self.accelerations(qs, vs)
+                vs = [v + h * a for v, a in zip(vs, acc)]
+                qs = [pin.integrate(m, q, h * v) for m, q, v in zip(ms, qs, vs)]
+            else:
+                a1 = self.accelerations(qs, vs)
+                q2 = [pin.integrate(m, q, 0.5 * h * v) for m, q, v in zip(ms, qs, vs)]
+                v2 = [v + 0.5 * h * a for v, a in zip(vs, a1)]
+                a2 = self.accelerations(q2, v2)
+                q3 = [pin.integrate(m, q, 0.5 * h * v) for m, q, v in zip(ms, qs, v2)]
+                v3 = [v + 0.5 * h * a for v, a in zip(vs, a2)]
+                a3 = self.accelerations(q3, v3)
+                q4 = [pin.integrate(m, q, h * v) for m, q, v in zip(ms, qs, v3)]
+                v4 = [v + h * a for v, a in zip(vs, a3)]
+                a4 = self.accelerations(q4, v4)
+                qs = [pin.integrate(m, q, h / 6 * (va + 2 * vb + 2 * vc + vd))
+                      for m, q, va, vb, vc, vd in zip(ms, qs, vs, v2, v3, v4)]
+                vs = [v + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+                      for v, b1, b2, b3, b4 in zip(vs, a1, a2, a3, a4)]
+        return qs
+
+
+# --------------------------------------------------------------------------------------
+# MuJoCo with the same controller in Python (W1 only: the planar arms as MJCF)
+# --------------------------------------------------------------------------------------
+def mujoco_w1(sc: Any) -> Callable[[int], Any] | None:
+    try:
+        import mujoco
+    except ImportError:
+        return None
+    from coopreach.planar import PLANAR_ARMS
+
+    p = PLANAR_ARMS["planar_2link_a"]
+
+    def chain(side: str) -> str:
+        xml, close = "", ""
+        for i, (L, m, I) in enumerate(zip(p.lengths, p.masses, p.inertias, strict=True)):
+            pos = "0 0 0" if i == 0 else f"{p.lengths[i - 1]} 0 0"
+            xml += (f'<body name="{side}{i}" pos="{pos}"><joint name="{side}j{i}" type="hinge" '
+                    f'axis="0 0 1" damping="0"/><inertial pos="{L / 2} 0 0" mass="{m}" '
+                    f'diaginertia="{0.01 * I} {I} {I}"/>')
+            close += "</body>"
+        xml += f'<site name="{side}ee" pos="{p.lengths[-1]} 0 0"/>'
+        return xml + close
+
+    mjcf = (f'<mujoco><option timestep="{DT}" integrator="Euler" gravity="0 0 -9.81"/>'
+            f'<worldbody>{chain("L")}{chain("R")}</worldbody></mujoco>')
+    model = mujoco.MjModel.from_xml_string(mjcf)
+    data = mujoco.MjData(model)
+    loop = sc.closed_loop("mirror")
+    Kp, Kd, x_d = loop.laws[0].Kp, loop.laws[0].Kd, loop.laws[0].x_d
+    Kc, S = loop.coupling.K_c, loop.coupling.S
+    sites = [model.site("Lee").id, model.site("Ree").id]
+    jacp = np.zeros((3, model.nv))
+    q0 = sc.q0()
+
+    def run(steps: int) -> Any:
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = q0
+        mujoco.mj_forward(model, data)
+        for _ in range(steps):
+            q, v = data.qpos, data.qvel
+            e = q[:2] - S * q[2:]
+            tau = np.empty(4)
+            for i, sl in enumerate((slice(0, 2), slice(2, 4))):
+                mujoco.mj_jacSite(model, data, jacp, None, sites[i])
+                x = data.site_xpos[sites[i]][:2]
+                tau[sl] = -(Kd @ v[sl]) - jacp[:2, sl].T @ (Kp @ (x - x_d))
+            tau[:2] -= Kc @ e
+            tau[2:] += S * (Kc @ e)
+            data.qfrc_applied[:] = tau
+            mujoco.mj_step(model, data)
+        return data.qpos.copy()
+
+    return run
+
+
+# --------------------------------------------------------------------------------------
+# Measurement
+# --------------------------------------------------------------------------------------
+def peak_memory(fn: Callable[[], Any]) -> tuple[float, Any]:
+    """Peak memory traced by tracemalloc during one (untimed) call [MiB], and its result.
+
+    tracemalloc slows every allocation, so timings come from separate, untraced calls.
+    numpy arrays, including those the compiled loop returns, are traced.
+    """
+    tracemalloc.start()
+    out = fn()
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    return peak, out
+
+
+def interleaved(options: dict[str, Callable[[], Any]], repeats: int) -> dict[str, tuple]:
+    """Run every option ``repeats`` times round-robin; median wall time and peak memory."""
+    times: dict[str, list[float]] = {k: [] for k in options}
+    for _ in range(repeats):
+        for name, fn in options.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {k: (statistics.median(times[k]), peak_memory(fn)[0]) for k, fn in options.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="1 s workloads, 1 repeat (smoke test)")
+    ap.add_argument("--skip-sweep", action="store_true")
+    args = ap.parse_args(argv)
+    t_sim = 1.0 if args.quick else T_SIM
+    repeats = 1 if args.quick else args.repeats
+    steps = int(round(t_sim / DT))
+    records: list[dict[str, Any]] = []
+    started = time.perf_counter()
+    print(f"coopreach benchmarks, {time.strftime('%Y-%m-%d')}, {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} CPUs, Python {platform.python_version()}, Pinocchio {pin.__version__}, "
+          f"compiled loop {'built' if available() else 'NOT built'}")
+    print(f"{'workload':9s} {'option':34s} {'integ':6s} {'us/step':>9s} {'run [s]':>8s} "
+          f"{'peak MiB':>9s} {'ratio':>7s}")
+
+    def record(workload: str, option: str, integrator: str, whole: float, n_steps: int,
+               peak: float, base: float | None) -> None:
+        us = whole / n_steps * 1e6
+        ratio = us / base if base else 1.0
+        records.append(dict(workload=workload, option=option, integrator=integrator,
+                            us_per_step=us, whole_run_s=whole, peak_mib=peak,
+                            ratio_to_baseline=ratio))
+        print(f"{workload:9s} {option:34s} {integrator:6s} {us:9.2f} {whole:8.3f} {peak:9.2f} "
+              f"{ratio:7.3f}")
+
+    # ---- goal 1: fixed step, W1 and W2 ----------------------------------------------------
+    for workload, name in (("W1", "planar2-shared-base"), ("W2", "panda-pair")):
+        sc = scenarios.get(name)
+        base = Straightforward(sc)
+        mj = mujoco_w1(sc) if workload == "W1" else None
+        for integ in ("euler", "rk4"):
+            opts: dict[str, Callable[[], Any]] = {
+                "straightforward (baseline)": lambda integ=integ: base.run(steps, integ),
+                "coopreach python backend": lambda integ=integ: sc.simulate(
+                    "mirror", t_final=t_sim, method=integ, dt=DT, backend="python"),
+                "coopreach compiled (default)": lambda integ=integ: sc.simulate(
+                    "mirror", t_final=t_sim, method=integ, dt=DT, backend="compiled"),
+            }
+            if mj is not None and integ == "euler":
+                opts["mujoco, same controller in Python"] = lambda: mj(steps)
+            res = interleaved(opts, repeats)
+            b = res["straightforward (baseline)"][0] / steps * 1e6
+            for opt, (el, peak) in res.items():
+                record(workload, opt, integ, el, steps, peak, b)
+
+    # ---- goal 2: the default simulation of seed 000 (60 s) to 1e-6 m ----------------------
+    sc = scenarios.get("planar2-shared-base")
+    t60 = 6.0 if args.quick else 60.0
+    n60 = int(round(t60 / DT))
+    ref = sc.simulate(t_final=t60, rtol=1e-13, atol=1e-15)
+    base = Straightforward(sc)
+    res = interleaved({"straightforward rk4 1 ms (baseline)": lambda: base.run(n60, "rk4"),
+                       "coopreach default (DOP853 compiled)": lambda: sc.simulate(t_final=t60),
+                       "coopreach default, python backend": lambda: sc.simulate(
+                           t_final=t60, backend="python")}, repeats)
+    b = res["straightforward rk4 1 ms (baseline)"][0] / n60 * 1e6
+    for opt, (el, peak) in res.items():
+        record("W1-60s", opt, "rk4" if "rk4" in opt else "DOP853", el, n60, peak, b)
+    default = sc.simulate(t_final=t60)
+    err = max(np.abs(default.x_left - ref.x_left).max(), np.abs(default.x_right - ref.x_right).max())
+    print(f"  default accuracy on seed 000 over {t60:g} s: {err:.2e} m end-point error "
+          f"against rtol 1e-13 ({default.info['n_evaluations']} evaluations)")
+
+    # ---- goal 3: batches --------------------------------------------------------------------
+    n_batch = 32 if args.quick else 256
+    rng = np.random.default_rng(0)
+    couplings = ("none", "joint", "mirror", "velocity", "output")
+    loops, q0s, v0s, scs = [], [], [], []
+    for i in range(n_batch):
+        s = scenarios.get("planar2-shared-base", lam=float(rng.uniform(0.1, 1.0)),
+                          Kd=np.diag(rng.uniform(1.0, 5.0, 2)),
+                          left_mass_scale=float(rng.choice([1.0, 2.0, 5.0])),
+                          q0_left=np.radians([-90.0, 0.0]) + rng.normal(0, 0.1, 2))
+        scs.append((s, couplings[i % 5]))
+        loops.append(s.closed_loop(couplings[i % 5]))
+        q0s.append(s.q0())
+        v0s.append(np.zeros(4))
+    res = interleaved({
+        f"batch of {n_batch}, 1 thread": lambda: simulate_batch(
+            loops, q0s, v0s, t_sim, method="euler", dt=DT, threads=1),
+        f"batch of {n_batch}, 2 threads": lambda: simulate_batch(
+            loops, q0s, v0s, t_sim, method="euler", dt=DT, threads=2),
+    }, repeats)
+    base_euler = next(r["us_per_step"] for r in records
+                      if r["workload"] == "W1" and r["integrator"] == "euler"
+                      and r["option"].startswith("straightforward"))
+    for opt, (el, peak) in res.items():
+        record("W1-batch", opt + " (per scenario)", "euler", el, steps * n_batch, peak,
+               base_euler)
+    batch = simulate_batch(loops[:5], q0s[:5], v0s[:5], t_sim, method="euler", dt=DT)
+    single = [s.simulate(c, t_final=t_sim, method="euler", dt=DT, backend="python")
+              for s, c in scs[:5]]
+    diff = max(np.abs(a.q - b.q).max() for a, b in zip(batch, single, strict=True))
+    print(f"  batch vs one-at-a-time Python runs: max |Δq| = {diff:.1e} rad")
+
+    # ---- goal 4: memory of 1000 W1 scenarios -----------------------------------------------
+    n_mem = 100 if args.quick else 1000
+    mem_loops = [loops[i % n_batch] for i in range(n_mem)]
+    def mem_run() -> Any:
+        return simulate_batch(mem_loops, [q0s[i % n_batch] for i in range(n_mem)],
+                              [v0s[0]] * n_mem, t_sim, method="euler", dt=DT, threads=2)
+
+    t0 = time.perf_counter()
+    mem_run()
+    el = time.perf_counter() - t0
+    peak, out = peak_memory(mem_run)
+    samples = len(out[0].t)
+    record("W1-batch", f"batch of {n_mem}, memory ({samples} samples each)", "euler", el,
+           steps * n_mem, peak, base_euler)
+    print(f"  {n_mem} trajectories of {samples} samples: peak traced memory {peak:.0f} MiB "
+          f"({peak / n_mem * 1024:.0f} KiB per run; every internal step would be "
+          f"{steps / (samples - 1):.0f}x more)")
+
+    # ---- sweeps (issue 8) -------------------------------------------------------------------
+    if not args.skip_sweep:
+        try:
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            from sweep_bench import bench_sweep
+        except ImportError as exc:
+            print(f"  sweep benchmark skipped ({exc})")
+        else:
+            for rec in bench_sweep(n_runs=100 if args.quick else 1000, t_final=t_sim):
+                records.append(rec)
+                print(f"{rec['workload']:9s} {rec['option']:34s} {rec['integrator']:6s} "
+                      f"{rec['us_per_step']:9.2f} {rec['whole_run_s']:8.3f} "
+                      f"{rec['peak_mib']:9.2f} {rec['ratio_to_baseline']:7.3f}")
+
+    print(f"finished in {time.perf_counter() - started:.0f} s")
+    if args.json:
+        args.json.write_text(json.dumps(records, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,302 @@
+// coopreach's compiled closed loop: Arimoto reaching + linear couplings on Pinocchio.
+//
+// The model is rebuilt from the Python-side pin.Model (joint types RX/RY/RZ, placements,
+// inertias, armature, gravity, end-point frames), header-only, so the extension links to
+// nothing but Python. The closed loop is
+//     tau = c - A q - B v - sum_i J_i^T Kp_i (x_i - x_d)   (+ g(q) if gravity compensation)
+//     a   = ABA(q, v, tau)
+// where A, B, c collect the joint damping, the joint-space laws and every coupling (all are
+// linear in q and v), and the dissipation rate is v^T D v. It integrates with RK4 or
+// semi-implicit Euler on the manifold (pinocchio::integrate), exactly like
+// coopreach/integrators.py, and evaluates the adaptive right-hand side for scipy.
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/multibody.hpp>
+
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace py = pybind11;
+namespace pin = pinocchio;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+struct JointSpec {
+  int parent;
+  char axis;  // 'x', 'y' or 'z'
+  Eigen::Matrix4d placement;
+  double mass;
+  Eigen::Vector3d lever;
+  Eigen::Matrix3d inertia;
+  std::string name;
+};
+
+class FastLoop {
+ public:
+  FastLoop(const std::vector<JointSpec>& joints, const Eigen::Vector3d& gravity,
+           const VectorXd& armature, const std::vector<int>& ee_parents,
+           const std::vector<Eigen::Matrix4d>& ee_placements, const std::vector<int>& v_starts,
+           const std::vector<int>& v_sizes, int k, const MatrixXd& Kp_left,
+           const MatrixXd& Kp_right, const VectorXd& x_d, bool reaching, const MatrixXd& A,
+           const MatrixXd& B, const VectorXd& c, const MatrixXd& D,
+           const std::vector<int>& gravity_arms)
+      : k_(k), reaching_(reaching), gravity_arms_(gravity_arms), A_(A), B_(B), c_(c), D_(D),
+        x_d_(x_d) {
+    for (const auto& j : joints) {
+      pin::SE3 M(j.placement.topLeftCorner<3, 3>(), j.placement.topRightCorner<3, 1>());
+      pin::JointIndex id;
+      if (j.axis == 'x')
+        id = model_.addJoint(j.parent, pin::JointModelRX(), M, j.name);
+      else if (j.axis == 'y')
+        id = model_.addJoint(j.parent, pin::JointModelRY(), M, j.name);
+      else
+        id = model_.addJoint(j.parent, pin::JointModelRZ(), M, j.name);
+      model_.appendBodyToJoint(id, pin::Inertia(j.mass, j.lever, j.inertia), pin::SE3::Identity());
+    }
+    if (armature.size() != model_.nv) throw std::invalid_argument("armature size");
+    model_.armature = armature;
+    model_.gravity.linear(gravity);
+    for (size_t i = 0; i < ee_parents.size(); ++i) {
+      pin::SE3 M(ee_placements[i].topLeftCorner<3, 3>(), ee_placements[i].topRightCorner<3, 1>());
+      frames_.push_back(model_.addFrame(
+          pin::Frame("ee" + std::to_string(i), ee_parents[i], M, pin::OP_FRAME)));
+    }
+    Kp_ = {Kp_left, Kp_right};
+    v_starts_ = v_starts;
+    v_sizes_ = v_sizes;
+    data_ = pin::Data(model_);
+    J_ = pin::Data::Matrix6x::Zero(6, model_.nv);
+    tau_ = VectorXd::Zero(model_.nv);
+    nv_ = model_.nv;
+    dx_ = VectorXd::Zero(k_);
+    f_ = VectorXd::Zero(k_);
+    Dv_ = VectorXd::Zero(model_.nv);
+  }
+
+  int nv() const { return nv_; }
+
+  // a = ABA(q, v, tau(q, v)); also leaves tau_ set.
+  const VectorXd& acceleration(const VectorXd& q, const VectorXd& v) {
+    torques(q, v);
+    return pin::aba(model_, data_, q, v, tau_);
+  }
+
+  const VectorXd& torques(const VectorXd& q, const VectorXd& v) {
+    tau_.noalias() = c_;
+    tau_.noalias() -= A_ * q;
+    tau_.noalias() -= B_ * v;
+    if (reaching_) {
+      pin::computeJointJacobians(model_, data_, q);
+      for (size_t i = 0; i < frames_.size(); ++i) {
+        const pin::SE3& oMf = pin::updateFramePlacement(model_, data_, frames_[i]);
+        J_.setZero();
+        pin::getFrameJacobian(model_, data_, frames_[i], pin::LOCAL_WORLD_ALIGNED, J_);
+        dx_ = oMf.translation().head(k_) - x_d_;
+        f_.noalias() = Kp_[i] * dx_;
+        tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
+            J_.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * f_;
+      }
+    }
+    if (gravity_arms_[0] || gravity_arms_[1]) {
+      const VectorXd& g = pin::computeGeneralizedGravity(model_, data_, q);
+      for (size_t i = 0; i < v_starts_.size(); ++i)
+        if (gravity_arms_[i]) tau_.segment(v_starts_[i], v_sizes_[i]) += g.segment(v_starts_[i], v_sizes_[i]);
+    }
+    return tau_;
+  }
+
+  double rate(const VectorXd& v) {
+    Dv_.noalias() = D_ * v;
+    return v.dot(Dv_);
+  }
+
+  // Fixed-step run: returns the number of samples filled (stops at a non-finite state).
+  int run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int every, int n_out,
+                double last_dt, int last_steps, bool rk4, double blowup, RowMatrixXd& Q,
+                RowMatrixXd& V, VectorXd& Dint) {
+    VectorXd q = q0, v = v0, q2(nv_), q3(nv_), q4(nv_), v2(nv_), v3(nv_), v4(nv_), a1(nv_),
+        a2(nv_), a3(nv_), a4(nv_), tmp(nv_), dq(nv_);
+    double d = 0.0;
+    Q.row(0) = q;
+    V.row(0) = v;
+    Dint(0) = 0.0;
+    for (int i = 1; i < n_out; ++i) {
+      const int steps = (i < n_out - 1) ? every : last_steps;
+      const double h = (i < n_out - 1) ? dt : last_dt;
+      for (int s = 0; s < steps; ++s) {
+        if (rk4) {
+          const double h2 = 0.5 * h;
+          a1 = acceleration(q, v);
+          const double r1 = rate(v);
+          dq = h2 * v;
+          pin::integrate(model_, q, dq, q2);
+          v2 = v + h2 * a1;
+          a2 = acceleration(q2, v2);
+          const double r2 = rate(v2);
+          dq = h2 * v2;
+          pin::integrate(model_, q, dq, q3);
+          v3 = v + h2 * a2;
+          a3 = acceleration(q3, v3);
+          const double r3 = rate(v3);
+          dq = h * v3;
+          pin::integrate(model_, q, dq, q4);
+          v4 = v + h * a3;
+          a4 = acceleration(q4, v4);
+          const double r4 = rate(v4);
+          const double w = h / 6.0;
+          dq = w * (v + 2.0 * v2 + 2.0 * v3 + v4);
+          pin::integrate(model_, q, dq, tmp);
+          v = v + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+          q = tmp;
+          d = d + w * (r1 + 2.0 * r2 + 2.0 * r3 + r4);
+        } else {
+          v += h * acceleration(q, v);
+          dq = h * v;
+          pin::integrate(model_, q, dq, tmp);
+          q = tmp;
+          d = d + h * rate(v);
+        }
+      }
+      if (!q.allFinite() || !v.allFinite() || q.cwiseAbs().maxCoeff() >= blowup ||
+          v.cwiseAbs().maxCoeff() >= blowup)
+        return i;
+      Q.row(i) = q;
+      V.row(i) = v;
+      Dint(i) = d;
+    }
+    return n_out;
+  }
+
+  // scipy right-hand side of y = [q, v, D].
+  VectorXd rhs(const VectorXd& y) {
+    VectorXd dy(2 * nv_ + 1);
+    const VectorXd q = y.head(nv_), v = y.segment(nv_, nv_);
+    dy.head(nv_) = v;
+    dy.segment(nv_, nv_) = acceleration(q, v);
+    dy(2 * nv_) = rate(v);
+    return dy;
+  }
+
+  // Per sample: end points (N, 2k), torques (N, nv), mass matrices for storage (N, nv, nv)
+  // are too big; return the kinetic energy of each arm's block instead.
+  py::tuple diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
+    const int N = static_cast<int>(Q.rows());
+    RowMatrixXd X(N, 2 * k_), T(N, nv_), K(N, 2);
+    for (int j = 0; j < N; ++j) {
+      const VectorXd q = Q.row(j).transpose(), v = V.row(j).transpose();
+      T.row(j) = torques(q, v).transpose();
+      pin::forwardKinematics(model_, data_, q);
+      for (size_t i = 0; i < frames_.size(); ++i)
+        X.row(j).segment(i * k_, k_) =
+            pin::updateFramePlacement(model_, data_, frames_[i]).translation().head(k_).transpose();
+      pin::crba(model_, data_, q);
+      data_.M.triangularView<Eigen::StrictlyLower>() =
+          data_.M.transpose().triangularView<Eigen::StrictlyLower>();
+      for (size_t i = 0; i < frames_.size(); ++i) {
+        const auto vi = v.segment(v_starts_[i], v_sizes_[i]);
+        K(j, i) = 0.5 * vi.dot(data_.M.block(v_starts_[i], v_starts_[i], v_sizes_[i],
+                                              v_sizes_[i]) * vi);
+      }
+    }
+    return py::make_tuple(X, T, K);
+  }
+
+ private:
+  pin::Model model_;
+  pin::Data data_;
+  int k_, nv_ = 0;
+  bool reaching_;
+  std::vector<int> gravity_arms_;
+  std::vector<pin::FrameIndex> frames_;
+  std::vector<MatrixXd> Kp_;
+  std::vector<int> v_starts_, v_sizes_;
+  MatrixXd A_, B_;
+  VectorXd c_;
+  MatrixXd D_;
+  VectorXd x_d_;
+  pin::Data::Matrix6x J_;
+  VectorXd tau_, dx_, f_, Dv_;
+};
+
+// Run many loops in parallel threads (each owns its model and data).
+std::vector<py::tuple> run_many(std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s,
+                                const std::vector<VectorXd>& v0s, double dt, int every,
+                                int n_out, double last_dt, int last_steps, bool rk4,
+                                double blowup, int threads) {
+  const size_t n = loops.size();
+  std::vector<RowMatrixXd> Qs(n), Vs(n);
+  std::vector<VectorXd> Ds(n);
+  std::vector<int> filled(n, 0);
+  for (size_t i = 0; i < n; ++i) {
+    Qs[i] = RowMatrixXd::Constant(n_out, loops[i]->nv(), NAN);
+    Vs[i] = RowMatrixXd::Constant(n_out, loops[i]->nv(), NAN);
+    Ds[i] = VectorXd::Zero(n_out);
+  }
+  {
+    py::gil_scoped_release release;
+    auto work = [&](size_t start, size_t stride) {
+      for (size_t i = start; i < n; i += stride)
+        filled[i] = loops[i]->run_fixed(q0s[i], v0s[i], dt, every, n_out, last_dt, last_steps,
+                                        rk4, blowup, Qs[i], Vs[i], Ds[i]);
+    };
+    const size_t T = std::max(1, threads);
+    std::vector<std::thread> pool;
+    for (size_t t = 1; t < T; ++t) pool.emplace_back(work, t, T);
+    work(0, T);
+    for (auto& th : pool) th.join();
+  }
+  std::vector<py::tuple> out;
+  for (size_t i = 0; i < n; ++i) out.push_back(py::make_tuple(filled[i], Qs[i], Vs[i], Ds[i]));
+  return out;
+}
+
+PYBIND11_MODULE(_fastloop, m) {
+  m.doc() = "coopreach's compiled closed loop (Pinocchio, header-only).";
+  py::class_<JointSpec>(m, "JointSpec")
+      .def(py::init([](int parent, const std::string& axis, const Eigen::Matrix4d& placement,
+                       double mass, const Eigen::Vector3d& lever, const Eigen::Matrix3d& inertia,
+                       const std::string& name) {
+        return JointSpec{parent, axis.at(0), placement, mass, lever, inertia, name};
+      }));
+  py::class_<FastLoop>(m, "FastLoop")
+      .def(py::init<const std::vector<JointSpec>&, const Eigen::Vector3d&, const VectorXd&,
+                    const std::vector<int>&, const std::vector<Eigen::Matrix4d>&,
+                    const std::vector<int>&, const std::vector<int>&, int, const MatrixXd&,
+                    const MatrixXd&, const VectorXd&, bool, const MatrixXd&, const MatrixXd&,
+                    const VectorXd&, const MatrixXd&, const std::vector<int>&>())
+      .def("acceleration", [](FastLoop& s, const VectorXd& q, const VectorXd& v) {
+        return VectorXd(s.acceleration(q, v));
+      })
+      .def("torques", [](FastLoop& s, const VectorXd& q, const VectorXd& v) {
+        return VectorXd(s.torques(q, v));
+      })
+      .def("rate", &FastLoop::rate)
+      .def("rhs", [](FastLoop& s, double, const VectorXd& y) { return s.rhs(y); })
+      .def("diagnostics", &FastLoop::diagnostics)
+      .def("run_fixed", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0, double dt,
+                           int every, int n_out, double last_dt, int last_steps, bool rk4,
+                           double blowup) {
+        RowMatrixXd Q = RowMatrixXd::Constant(n_out, s.nv(), NAN), V = Q;
+        VectorXd D = VectorXd::Zero(n_out);
+        int filled;
+        {
+          py::gil_scoped_release release;
+          filled = s.run_fixed(q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup, Q, V, D);
+        }
+        return py::make_tuple(filled, Q, V, D);
+      });
+  m.def("run_many", &run_many);
+}

@@ -1,0 +1,159 @@
+"""Many closed loops at once: the compiled fixed-step loops run side by side in C++ threads.
+
+:func:`simulate_batch` takes closed loops that may differ in anything (gains, couplings,
+start states, mass ratios, arms) and returns one result per loop, equal to running
+:func:`coopreach.simulate` on each with the same integrator (tests check 1e-12). Fixed-step
+methods (``"rk4"``, ``"euler"``) run in ``coopreach._fastloop.run_many`` with the GIL
+released; adaptive methods and loops that cannot be compiled run one at a time.
+:func:`run_batch` does the same for scenarios, which is what sweeps call.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ._checks import check_positive_float
+from .closed_loop import ClosedLoop
+from .exceptions import CoopreachError, DimensionError, SimulationDiverged
+from .integrators import FIXED_STEP_METHODS
+from .simulation import (
+    BLOWUP_LIMIT,
+    DEFAULT_ATOL,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+    _assemble,
+    _last_interval,
+    _output_times,
+    simulate,
+)
+from .trajectory import Trajectory
+
+Result = Trajectory | CoopreachError
+
+
+def simulate_batch(loops: Sequence[ClosedLoop], q0s: Sequence[Any], v0s: Sequence[Any],
+                   t_final: float, *, dt_out: float = 0.01, method: str = DEFAULT_METHOD,
+                   dt: float = 1e-3, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+                   threads: int | None = None, infos: Sequence[dict[str, Any]] | None = None
+                   ) -> list[Result]:
+    """Simulate every loop from its start state; return a Trajectory or the error per loop.
+
+    Parameters
+    ----------
+    loops : sequence of ClosedLoop
+        The closed loops (each with its own system, gains and coupling).
+    q0s, v0s : sequence of array_like
+        Stacked start states, one per loop [rad, rad/s].
+    t_final, dt_out, method, dt, rtol, atol :
+        As for :func:`coopreach.simulate`; the same for every loop.
+    threads : int, optional
+        C++ threads for fixed-step methods (default: the number of CPUs).
+    infos : sequence of dict, optional
+        Metadata per loop, stored in each ``Trajectory.info``.
+
+    Returns
+    -------
+    list
+        Per loop, a :class:`Trajectory`, or the :class:`CoopreachError` it raised (for
+        divergence, a :class:`SimulationDiverged` whose ``partial`` holds the samples up to
+        the last finite state). A failing loop never stops the others.
+    """
+    from .fast import compile_loop
+
+    n = len(loops)
+    if len(q0s) != n or len(v0s) != n:
+        raise DimensionError(f"need one start state per loop: {n} loops, {len(q0s)} q0, "
+                             f"{len(v0s)} v0")
+    infos = list(infos) if infos is not None else [{} for _ in range(n)]
+    results: list[Result | None] = [None] * n
+    fixed = method in FIXED_STEP_METHODS
+    compiled = [compile_loop(loop) if fixed else None for loop in loops]
+    kwargs = dict(dt_out=dt_out, method=method, dt=dt, rtol=rtol, atol=atol)
+    for i, loop in enumerate(loops):
+        if compiled[i] is None:
+            results[i] = _one(loop, q0s[i], v0s[i], t_final, infos[i], kwargs)
+    todo = [i for i in range(n) if compiled[i] is not None]
+    if todo:
+        t_final = check_positive_float(t_final, "t_final [s]")
+        dt_out = check_positive_float(dt_out, "dt_out [s]")
+        dt = check_positive_float(dt, "dt [s]")
+        ratio = dt_out / dt
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise DimensionError(f"dt_out = {dt_out} s must be a multiple of dt = {dt} s")
+        every = int(round(ratio))
+        t_out = _output_times(t_final, dt_out)
+        last_steps, last_dt = _last_interval(t_out, every, dt)
+        starts = [(loops[i].system.check_q(q0s[i]), loops[i].system.check_v(v0s[i]))
+                  for i in todo]
+        from . import _fastloop
+
+        runs = _fastloop.run_many([compiled[i] for i in todo], [s[0] for s in starts],
+                                  [s[1] for s in starts], dt, every, len(t_out), last_dt,
+                                  last_steps, method == "rk4", BLOWUP_LIMIT,
+                                  threads or os.cpu_count() or 1)
+        per_step = 4 if method == "rk4" else 1
+        for i, (filled, Q, V, D) in zip(todo, runs, strict=True):
+            loop = loops[i]
+            meta = dict(infos[i])
+            meta.update(method=method, dt=dt, backend="compiled",
+                        proof_applies=loop.proof_applies, proof_note=loop.proof_note,
+                        coupling=loop.coupling.kind,
+                        n_evaluations=per_step * every * (filled - 1))
+            traj = _assemble(loop, t_out[:filled], Q[:filled], V[:filled], D[:filled], meta,
+                             compiled[i])
+            if filled < len(t_out):
+                q_last, v_last = Q[filled - 1], V[filled - 1]
+                results[i] = SimulationDiverged(
+                    f"simulation diverged at t = {t_out[filled]:.6g} s (state non-finite or "
+                    f"beyond {BLOWUP_LIMIT:g}); last finite state at t = "
+                    f"{t_out[filled - 1]:.6g} s: q = {np.round(q_last, 6).tolist()}, "
+                    f"v = {np.round(v_last, 6).tolist()}",
+                    t=float(t_out[filled]), last_state=(q_last.copy(), v_last.copy()),
+                    partial=traj)
+            else:
+                results[i] = traj
+    return results  # type: ignore[return-value]
+
+
+def _one(loop: ClosedLoop, q0: Any, v0: Any, t_final: float, info: dict[str, Any],
+         kwargs: dict[str, Any]) -> Result:
+    try:
+        return simulate(loop, q0, v0, t_final, info=info, **kwargs)
+    except CoopreachError as exc:
+        return exc
+
+
+def run_batch(scenarios: Sequence[Any], couplings: Sequence[str | None], t_final: float | None,
+              dt_out: float = 0.01, method: str = DEFAULT_METHOD, dt: float = 1e-3,
+              threads: int | None = None) -> list[Result]:
+    """Run scenarios (each with its coupling label) as one batch; errors are returned.
+
+    Equal to ``[sc.simulate(c, t_final, method=..., dt_out=...) for sc, c in ...]``.
+    ``t_final=None`` uses each scenario's own duration (they must then agree).
+    """
+    loops, q0s, v0s, infos, results = [], [], [], [], {}
+    slots = []
+    for idx, (sc, label) in enumerate(zip(scenarios, couplings, strict=True)):
+        try:
+            loop = sc.closed_loop(label)
+        except CoopreachError as exc:
+            results[idx] = exc
+            continue
+        slots.append(idx)
+        loops.append(loop)
+        q0s.append(sc.q0())
+        v0s.append(np.zeros(sc.system.nv))
+        infos.append(sc.run_info(label))
+    durations = {sc.t_final for sc in scenarios} if t_final is None else {t_final}
+    if len(durations) > 1:
+        raise DimensionError(f"scenarios of one batch need one duration; got {sorted(durations)}")
+    t = durations.pop() if durations else 1.0
+    for idx, res in zip(slots, simulate_batch(loops, q0s, v0s, t, dt_out=dt_out, method=method,
+                                              dt=dt, threads=threads, infos=infos),
+                        strict=True):
+        results[idx] = res
+    return [results[i] for i in range(len(scenarios))]

@@ -1,0 +1,124 @@
+"""The compiled loop (coopreach.fast, coopreach.batch) equals the Python reference path."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from coopreach import scenarios
+from coopreach.batch import run_batch, simulate_batch
+from coopreach.exceptions import DimensionError, SimulationDiverged
+from coopreach.fast import available, compile_loop, linear_terms
+
+if not available():
+    if os.environ.get("COOPREACH_REQUIRE_NATIVE") == "1":
+        raise RuntimeError("the compiled loop coopreach._fastloop was not built")
+    pytest.skip("the compiled loop was not built (no C++ compiler at install)",
+                allow_module_level=True)
+
+FIXED_TOL = 1e-12
+"""Same integrator, same step: the two paths differ only by floating-point summation order
+(~1e-16 per step); over a few thousand steps of a dissipative loop that stays below 1e-12
+(measured up to 4e-13 on the 4-link pair)."""
+
+FIELDS = ("q_left", "q_right", "v_left", "v_right", "tau_left", "tau_right", "x_left",
+          "x_right", "storage", "storage_coupling", "dissipation")
+SCENARIOS = ("planar2-shared-base", "planar4-shoulders-heavy-left", "talos-arms", "panda-pair")
+
+
+def _max_diff(a, b) -> float:
+    return max(float(np.abs(getattr(a, f) - getattr(b, f)).max()) for f in FIELDS)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("coupling", scenarios.COUPLINGS)
+def test_accelerations_and_rates_agree(name: str, coupling: str) -> None:
+    loop = scenarios.get(name).closed_loop(coupling)
+    fast = compile_loop(loop)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = rng.uniform(-1.5, 1.5, loop.system.nq)
+        v = rng.uniform(-2.0, 2.0, loop.system.nv)
+        a = loop.acceleration(0.0, q, v)
+        # 1e-12 relative: ABA in both paths, only summation order differs (measured 4e-15).
+        np.testing.assert_allclose(fast.acceleration(q, v), a, rtol=0,
+                                   atol=1e-12 * max(1.0, np.abs(a).max()))
+        np.testing.assert_allclose(fast.torques(q, v), loop.torques(0.0, q, v), rtol=0,
+                                   atol=1e-12)
+        assert fast.rate(v) == pytest.approx(loop.dissipation_rate(0.0, q, v), rel=1e-13,
+                                             abs=1e-13)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("method", ["rk4", "euler"])
+@pytest.mark.parametrize("coupling", ["none", "mirror", "output"])
+def test_fixed_step_runs_agree(name: str, method: str, coupling: str) -> None:
+    sc = scenarios.get(name)
+    a = sc.simulate(coupling, t_final=0.5, method=method, backend="python")
+    b = sc.simulate(coupling, t_final=0.5, method=method, backend="compiled")
+    assert b.info["backend"] == "compiled" and a.info["backend"] == "python"
+    assert _max_diff(a, b) < FIXED_TOL
+    assert a.info["n_evaluations"] == b.info["n_evaluations"]
+
+
+def test_adaptive_runs_agree_to_the_tolerance() -> None:
+    # DOP853 picks its steps from error estimates; a 1e-16 difference in the right-hand side
+    # can move one step, so the paths agree to the integrator's tolerance, not to 1e-12.
+    sc = scenarios.get("planar2-shared-base")
+    a = sc.simulate(t_final=5.0, backend="python")
+    b = sc.simulate(t_final=5.0, backend="compiled")
+    assert _max_diff(a, b) < 1e-9  # rtol 1e-10 on states of size ~1
+
+
+def test_linear_terms_rebuild_the_coupling_torques() -> None:
+    loop = scenarios.get("planar4-shoulders").closed_loop("output")
+    A, B, c, _ = linear_terms(loop)
+    rng = np.random.default_rng(1)
+    q, v = rng.normal(size=8), rng.normal(size=8)
+    ql, qr = loop.system.split(q, "q")
+    vl, vr = loop.system.split(v, "v")
+    tl, tr = loop.coupling.torques(ql, qr, vl, vr)
+    damping = -np.concatenate([loop.laws[0].Kd @ vl, loop.laws[1].Kd @ vr])
+    np.testing.assert_allclose(c - A @ q - B @ v, np.concatenate([tl, tr]) + damping,
+                               atol=1e-13)  # round-off of 8-term sums of O(1) numbers
+
+
+def test_batch_equals_one_at_a_time_runs() -> None:
+    base = "planar2-shared-base"
+    scs = [scenarios.get(base, lam=lam, left_mass_scale=m)
+           for lam, m in ((0.2, 1.0), (0.5, 2.0), (0.9, 5.0))]
+    labels = ["mirror", "velocity", "output"]
+    for method in ("euler", "rk4"):
+        batch = run_batch(scs, labels, 0.5, method=method, threads=2)
+        for sc, label, res in zip(scs, labels, batch, strict=True):
+            single = sc.simulate(label, t_final=0.5, method=method, backend="python")
+            assert _max_diff(single, res) < FIXED_TOL
+            assert res.info["scenario"] == base and res.info["coupling_label"] == label
+
+
+def test_batch_keeps_going_past_a_failing_run() -> None:
+    good = scenarios.get("planar2-shared-base")
+    bad = scenarios.get("planar2-shared-base", Kp=0.0)  # not positive definite
+    res = run_batch([good, bad, good], ["mirror", "mirror", "none"], 0.2, method="rk4")
+    assert res[0].t[-1] == pytest.approx(0.2) and res[2].t[-1] == pytest.approx(0.2)
+    assert "positive definite" in str(res[1])
+
+
+def test_batch_reports_divergence_with_the_partial_run() -> None:
+    sc = scenarios.get("planar2-shared-base")
+    loop = sc.closed_loop("mirror")
+    from dataclasses import replace
+
+    law = replace(loop.laws[0], Kd=-50.0 * np.eye(2))  # negative damping: energy grows
+    loop.laws = (law, loop.laws[1])
+    res = simulate_batch([loop], [sc.q0()], [np.zeros(4)], 30.0, method="euler")
+    assert isinstance(res[0], SimulationDiverged)
+    assert res[0].partial.t[-1] < res[0].t <= 30.0
+
+
+def test_backend_choice_is_checked() -> None:
+    sc = scenarios.get("planar2-shared-base")
+    with pytest.raises(DimensionError, match="backend must be"):
+        sc.simulate(t_final=0.1, backend="gpu")
