@@ -30,6 +30,7 @@ from coopreach import (
     simulate,
 )
 from coopreach.planar import PLANAR_ARMS
+from report_table import print_table
 
 ENERGY_RTOL = 1e-9
 """Bound on the storage increase between samples and on the power-balance residual, relative
@@ -120,20 +121,7 @@ def report(request):
     """Collects the measured figures and prints them as a table after the module."""
     rows: list[str] = []
     yield rows
-    _print_table(request, "test_closed_loop.py: measured figures (DOP853, rtol 1e-10)", rows)
-
-
-def _print_table(request, title, rows):
-    """Write ``rows`` to the terminal, outside pytest's output capture."""
-    tr = request.config.pluginmanager.get_plugin("terminalreporter")
-    cap = request.config.pluginmanager.get_plugin("capturemanager")
-    if tr is None or cap is None or not rows:
-        return
-    with cap.global_and_fixture_disabled():
-        tr.write_line("")
-        tr.write_line(title)
-        for row in rows:
-            tr.write_line("  " + row)
+    print_table(request, "test_closed_loop.py: measured figures (DOP853, rtol 1e-10)", rows)
 
 
 def _backends(law):

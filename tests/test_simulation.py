@@ -24,6 +24,7 @@ from coopreach import (
 )
 from coopreach.fast import available as compiled_available
 from coopreach.simulation import BLOWUP_LIMIT, DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
+from report_table import print_table
 
 needs_compiled = pytest.mark.skipif(not compiled_available(),
                                     reason="coopreach._fastloop was not built")
@@ -38,25 +39,12 @@ def seed000():
     return scenarios.get("planar2-shared-base")
 
 
-def _print_table(request, title, rows):
-    """Write ``rows`` to the terminal, outside pytest's output capture."""
-    tr = request.config.pluginmanager.get_plugin("terminalreporter")
-    cap = request.config.pluginmanager.get_plugin("capturemanager")
-    if tr is None or cap is None or not rows:
-        return
-    with cap.global_and_fixture_disabled():
-        tr.write_line("")
-        tr.write_line(title)
-        for row in rows:
-            tr.write_line("  " + row)
-
-
 @pytest.fixture(scope="module")
 def accuracy_table(request):
     """Rows of the accuracy table, printed after the module (the README cites them)."""
     rows: list[str] = []
     yield rows
-    _print_table(request, "test_simulation.py: seed 000, 60 s, max end-point deviation from "
+    print_table(request, "test_simulation.py: seed 000, 60 s, max end-point deviation from "
                           "DOP853 rtol 1e-13 atol 1e-15", rows)
 
 
