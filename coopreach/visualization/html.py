@@ -1,0 +1,168 @@
+"""A replay as one self-contained HTML page, with meshcat's ``main.min.js`` inlined.
+
+The page opens offline; :func:`notebook_html` wraps it in an ``<iframe srcdoc=...>``.
+"""
+
+from __future__ import annotations
+
+import base64
+import html as html_lib
+import os
+from collections.abc import Collection, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._checks import check_positive_float
+from .._io import atomic_write
+from ..dual_arm import DualArm
+from ._common import PARTS, _meshcat
+from .drawing import _draw_scene
+from .frames import _kinematics, frame_transforms
+from .motion import as_motion
+
+
+class _SceneRecorder:
+    """A stand-in for meshcat's ``ViewerWindow`` that records the scene instead of sending it.
+
+    It keeps the scene tree as meshcat's server does and renders it as meshcat's static
+    page, with ``main.min.js`` inlined.
+    """
+
+    def __init__(self) -> None:
+        from meshcat.servers.tree import SceneTree
+
+        self.tree = SceneTree()
+        self.animation: bytes | None = None
+
+    def send(self, command: Any) -> None:
+        import umsgpack
+        from meshcat.servers.tree import SceneTree, find_node
+
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        if data["type"] == "set_animation":
+            self.animation = packed
+            return
+        path = [p for p in data["path"].split("/") if p]
+        if data["type"] == "delete":
+            if path:
+                find_node(self.tree, path[:-1]).pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+            return
+        node = find_node(self.tree, path)
+        if data["type"] == "set_object":
+            node.object, node.properties = packed, []
+        elif data["type"] == "set_transform":
+            node.transform = packed
+        elif data["type"] == "set_property":
+            node.properties.append(packed)
+
+    def get_scene(self) -> str:
+        from meshcat.servers.tree import walk
+
+        blobs: list[bytes] = []
+        for node in walk(self.tree):
+            blobs += [b for b in (node.object, *node.properties, node.transform) if b]
+        if self.animation is not None:
+            blobs.append(self.animation)
+        commands = ",\n".join(f'"{base64.b64encode(b).decode("ascii")}"' for b in blobs)
+        js = Path(_meshcat().__file__).parent / "viewer" / "dist" / "main.min.js"
+        return _PAGE.format(mainminjs=js.read_text(encoding="utf-8"), commands=commands)
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+  <head> <meta charset=utf-8> <title>coopreach · MeshCat</title> </head>
+  <body>
+    <div id="meshcat-pane"></div>
+    <script>
+{mainminjs}
+    </script>
+    <script>
+      var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+      [{commands}].forEach(function (b64) {{
+        var bytes = Uint8Array.from(atob(b64), function (c) {{ return c.charCodeAt(0); }});
+        viewer.handle_command_bytearray(bytes);
+      }});
+      window.coopreachSceneLoaded = true;
+    </script>
+    <style>
+      body {{ margin: 0; }}
+      #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+    </style>
+  </body>
+</html>
+"""
+
+
+def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
+               speed: float = 1.0, show: Collection[str] = PARTS,
+               colors: Mapping[str, Any] | None = None) -> str:
+    """Return the self-contained HTML page of :func:`export_html` as a string."""
+    meshcat = _meshcat()
+    fps = check_positive_float(fps, "fps")
+    speed = check_positive_float(speed, "speed")
+    system, motion = as_motion(system, trajectory)
+    recorder = _SceneRecorder()
+    vis = meshcat.Visualizer(window=recorder)
+    points = [motion.x_left, motion.x_right] + ([motion.x_d[None]] if motion.x_d is not None
+                                                else [])
+    _draw_scene(vis, system, motion.q[0], show=show, x_d=motion.x_d,
+                paths=(motion.x_left, motion.x_right), colors=colors,
+                points=np.concatenate(points))
+    if {"robot", "frames"} & set(show):
+        kin = _kinematics(system)
+        animation = meshcat.animation.Animation(default_framerate=fps)
+        for i, (_, q) in enumerate(motion.frames(system.model, fps, speed)):
+            with animation.at_frame(vis, i) as frame:
+                for path, T in frame_transforms(system, q).items():
+                    drawn = path.startswith("robot/") if "robot" in show else False
+                    drawn |= path.endswith("/ee") and "frames" in show
+                    if path in kin.dynamic and drawn:
+                        frame[path].set_transform(T)
+        vis.set_animation(animation, play=True, repetitions=1)
+    return recorder.get_scene()
+
+
+def export_html(system: DualArm | None, trajectory: Any, path: str | os.PathLike[str],
+                fps: float = 30.0, *, speed: float = 1.0, show: Collection[str] = PARTS,
+                colors: Mapping[str, Any] | None = None) -> Path:
+    """Write a self-contained HTML replay of ``trajectory`` (opens offline); return its path.
+
+    Parameters
+    ----------
+    system : DualArm or None
+        The arms; ``None`` resolves the ``scenario`` named in a ``.npz`` file.
+    trajectory : object or path
+        See :func:`~coopreach.visualization.as_motion`.
+    path : path
+        The ``.html`` file, written atomically (temporary sibling, then ``os.replace``).
+    fps : float
+        Animation frames per second of playback [1/s].
+    speed : float
+        Playback speed; 1 is real time, 2 twice as fast.
+    show : collection of str
+        Parts of :data:`~coopreach.visualization.PARTS` to draw; ``()`` gives an empty
+        scene with the same camera.
+    colors : mapping of str to rgba, optional
+        Colour per side (``"left"``, ``"right"``, ``"body"``); ``None`` keeps the URDF's.
+    """
+    text = scene_html(system, trajectory, fps, speed=speed, show=show, colors=colors)
+    path = Path(path)
+    atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
+    return path
+
+
+def notebook_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
+                  height: int = 400, **kwargs: Any) -> str:
+    """Return an ``<iframe srcdoc=...>`` snippet of :func:`scene_html` for a notebook.
+
+    Show it with ``IPython.display.HTML(notebook_html(...))``; no server is needed.
+    """
+    page = html_lib.escape(scene_html(system, trajectory, fps, **kwargs), quote=True)
+    return (f'<iframe srcdoc="{page}" style="width: 100%; height: {int(height)}px; '
+            'border: none"></iframe>')
+
