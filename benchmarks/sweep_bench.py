@@ -1,0 +1,180 @@
+"""Sweep throughput: runs per second on the local process pool and on a 2-worker Dask cluster.
+
+The workload is a Monte Carlo sweep of the seed 000 pair (``planar2-shared-base``, mirror
+spring coupling): ``n_runs`` runs of ``t_final`` seconds each, λ drawn uniformly in
+[0.25, 1] and the start postures perturbed by 0.02 rad (σ), DOP853 at the default
+tolerances, output every 10 ms. The same sweep runs twice, into fresh folders: on the local
+pool (``workers`` processes) and on a ``distributed.LocalCluster`` with ``workers`` worker
+processes of one thread each, started beforehand (a user passes the address of a running
+cluster; its start-up time is reported apart). Each record::
+
+    workload, option, integrator, us_per_step, whole_run_s, peak_mib, ratio_to_baseline,
+    runs_per_s, worker_s_per_run, cluster_start_s, notes
+
+``us_per_step`` is wall time per output sample over the whole sweep [µs] (all workers
+together), ``peak_mib`` the largest resident memory of the process tree (this process, the
+pool's workers or the cluster's nannies and workers) sampled every 0.2 s, and
+``ratio_to_baseline`` the wall time against the local pool's (Dask's overhead = ratio − 1),
+``worker_s_per_run`` the mean time a worker spent per run (the same on both engines unless
+the machine is busy: it separates contention from the engines' overhead).
+
+Run ``python benchmarks/sweep_bench.py [N_RUNS [T_FINAL [REPEATS]]]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from coopreach.sweep import SweepSpec, run_sweep
+
+SCENARIO = "planar2-shared-base"
+WORKERS = 2
+DT_OUT = 0.01
+
+
+def workload_spec(n_runs: int, t_final: float, chunk_size: int = 16) -> SweepSpec:
+    """The benchmark's sweep: ``n_runs`` seeded draws on the seed 000 pair."""
+    return SweepSpec.from_dict({
+        "sweep": {"scenario": SCENARIO, "mode": "random", "seed": 0, "samples": n_runs},
+        "random": {"lam": {"low": 0.25, "high": 1.0}},
+        "fixed": {"q0_perturbation": 0.02},
+        "run": {"t_final": t_final, "dt_out": DT_OUT, "chunk_size": chunk_size},
+    })
+
+
+class PeakMemory:
+    """Largest summed RSS of this process and all its descendants [MiB], sampled in a thread."""
+
+    def __init__(self, period_s: float = 0.2) -> None:
+        import psutil
+
+        self._me = psutil.Process()
+        self._period = period_s
+        self._stop = threading.Event()
+        self.peak_mib = 0.0
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _sample(self) -> None:
+        import psutil
+
+        total = 0
+        for p in [self._me, *self._me.children(recursive=True)]:
+            try:
+                total += p.memory_info().rss
+            except psutil.Error:
+                pass
+        self.peak_mib = max(self.peak_mib, total / 2**20)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._sample()
+            self._stop.wait(self._period)
+
+    def __enter__(self) -> PeakMemory:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stop.set()
+        self._thread.join()
+        self._sample()
+
+
+def _record(option: str, spec: SweepSpec, seconds: float, peak: float, base: float | None,
+            worker_s: float, notes: str, cluster_start_s: float = 0.0) -> dict[str, Any]:
+    n, t_final = spec.n_runs, spec.data["run"]["t_final"]
+    steps = n * round(t_final / DT_OUT)
+    return {
+        "workload": f"{n} runs x {t_final:g} s, {SCENARIO} (seed 000), mirror coupling, "
+                    f"random lam and q0, chunks of {spec.chunk_size}",
+        "option": option,
+        "integrator": _integrator(),
+        "us_per_step": 1e6 * seconds / steps,
+        "whole_run_s": seconds,
+        "peak_mib": peak,
+        "ratio_to_baseline": seconds / base if base else 1.0,
+        "runs_per_s": n / seconds,
+        "worker_s_per_run": worker_s,
+        "cluster_start_s": cluster_start_s,
+        "notes": notes,
+    }
+
+
+def _integrator() -> str:
+    """The default integrator and the backend a run of the workload takes."""
+    from coopreach import scenarios
+    from coopreach.simulation import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
+
+    info = scenarios.get(SCENARIO).simulate(t_final=DT_OUT, dt_out=DT_OUT).info
+    return (f"{DEFAULT_METHOD} rtol {DEFAULT_RTOL:g} atol {DEFAULT_ATOL:g}, dt_out 10 ms, "
+            f"{info.get('backend', 'python')} backend")
+
+
+def _timed(spec: SweepSpec, out: Path, **where: Any) -> tuple[float, float, float]:
+    """Wall time [s], peak memory [MiB] and mean worker time per run [s] of one sweep."""
+    with PeakMemory() as mem:
+        t0 = time.perf_counter()
+        res = run_sweep(spec, out, progress=False, **where)
+        seconds = time.perf_counter() - t0
+    if not res.complete or res.failed.any():
+        raise RuntimeError(f"benchmark sweep incomplete or failed: {res}")
+    return seconds, mem.peak_mib, float(res["elapsed_s"].mean())
+
+
+def bench_sweep(n_runs: int = 1000, t_final: float = 10.0, workers: int = WORKERS,
+                repeats: int = 1) -> list[dict[str, Any]]:
+    """Run the workload on the local pool and on a Dask LocalCluster; one record each.
+
+    Each repeat runs the pool, then starts a cluster and runs on it; with ``repeats`` > 1
+    each engine keeps its fastest run (the machine may be shared).
+    """
+    import distributed
+
+    from coopreach.sweep import _start_method
+
+    spec = workload_spec(n_runs, t_final)
+    best: dict[str, tuple[float, float, float]] = {}
+    method, started = _start_method(), 0.0
+    with tempfile.TemporaryDirectory(prefix="coopreach-bench-") as tmp:
+        for rep in range(repeats):
+            got = _timed(spec, Path(tmp) / f"pool-{rep}", workers=workers)
+            if "pool" not in best or got[0] < best["pool"][0]:
+                best["pool"] = got
+            t0 = time.perf_counter()
+            with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
+                                          processes=True, host="127.0.0.1",
+                                          dashboard_address=":0") as cluster:
+                started = time.perf_counter() - t0
+                got = _timed(spec, Path(tmp) / f"dask-{rep}",
+                             scheduler=cluster.scheduler_address)
+            if "dask" not in best or got[0] < best["dask"][0]:
+                best["dask"] = got
+    pool, dask = best["pool"], best["dask"]
+    return [_record("local-pool", spec, pool[0], pool[1], None, pool[2],
+                    f"ProcessPoolExecutor, {workers} processes, {method} start"),
+            _record(f"dask-localcluster-{workers}", spec, dask[0], dask[1], pool[0], dask[2],
+                    f"LocalCluster, {workers} worker processes x 1 thread, default config",
+                    started)]
+
+
+if __name__ == "__main__":
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
+    t = float(sys.argv[2]) if len(sys.argv) > 2 else 10.0
+    r = int(sys.argv[3]) if len(sys.argv) > 3 else 1
+    rows = bench_sweep(n, t, repeats=r)
+    for r in rows:
+        print(f"{r['option']:22s} {r['runs_per_s']:7.2f} runs/s  {r['whole_run_s']:8.2f} s  "
+              f"{r['us_per_step']:8.2f} us/step  peak {r['peak_mib']:7.1f} MiB  "
+              f"x{r['ratio_to_baseline']:.3f}  worker {r['worker_s_per_run']:.3f} s/run"
+              + (f"  (cluster start {r['cluster_start_s']:.2f} s)" if r["cluster_start_s"]
+                 else ""))
+    overhead = 100 * (rows[1]["ratio_to_baseline"] - 1)
+    print(f"workload: {rows[0]['workload']}")
+    for r in rows:
+        print(f"{r['option']}: {r['notes']}")
+    print(f"Dask overhead over the local pool: {overhead:+.1f} %")

@@ -1,0 +1,129 @@
+"""The ``coopreach sweep`` and ``coopreach sweep-plot`` commands (see :mod:`coopreach.sweep`).
+
+``coopreach sweep SPEC_FILE [--out DIR] [--scheduler ADDRESS] [--workers N]`` runs or
+resumes a sweep; ``coopreach sweep-plot DIR --metric NAME --x PARAM --y PARAM`` draws a heat
+map of one metric over two swept parameters into ``DIR``. :func:`add_commands` is called by
+:func:`coopreach.cli.build_parser`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+
+def positive_int(text: str) -> int:
+    """Parse an integer >= 1 (an argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def add_commands(sub: Any) -> None:
+    """Add the ``sweep`` and ``sweep-plot`` subcommands to ``sub`` (argparse subparsers)."""
+    run = sub.add_parser("sweep", help="run or resume a parameter sweep (grid or Monte Carlo)",
+                         description="Run the sweep described in SPEC_FILE (.toml or .json). "
+                                     "Rerunning it resumes: finished chunks are kept.")
+    run.add_argument("spec", type=Path, metavar="SPEC_FILE", help="sweep description")
+    run.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="results folder (default: results/SPEC_STEM, or the folder of "
+                          "SPEC_FILE if it is a results folder's sweep.toml)")
+    run.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (default: a "
+                          "local process pool)")
+    run.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                     help="processes of the local pool (default: one per core)")
+    bar = run.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
+                     help="always show the progress bar (default: only on a terminal)")
+    bar.add_argument("--no-progress", dest="progress", action="store_false")
+    run.set_defaults(handler=cmd_sweep)
+
+    plot = sub.add_parser("sweep-plot", help="heat map of one metric over two swept parameters")
+    plot.add_argument("out", type=Path, metavar="DIR", help="results folder of a sweep")
+    plot.add_argument("--metric", required=True, metavar="NAME",
+                      help="metric column, e.g. sync_error_integral_rad_s")
+    plot.add_argument("--x", required=True, metavar="PARAM", help="parameter on the x axis")
+    plot.add_argument("--y", required=True, metavar="PARAM", help="parameter on the y axis")
+    plot.add_argument("--where", action="append", default=None, metavar="PARAM=VALUE",
+                      help="keep only these runs (repeatable), e.g. coupling=velocity")
+    plot.add_argument("--baseline", action="append", default=None, metavar="PARAM=VALUE",
+                      help="plot the change [%%] against these runs, e.g. coupling=none")
+    plot.add_argument("--reduce", default="mean", choices=("mean", "median", "min", "max"),
+                      help="how runs sharing a cell combine (default: mean)")
+    plot.add_argument("--png", type=Path, default=None, metavar="FILE",
+                      help="output file (default: DIR/heatmap-METRIC-X-Y.png)")
+    plot.set_defaults(handler=cmd_sweep_plot)
+
+
+def _default_out(spec_path: Path) -> Path:
+    if spec_path.name == "sweep.toml" and (spec_path.parent / "chunks").is_dir():
+        return spec_path.parent
+    return Path("results") / spec_path.stem
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run or resume a sweep; print where its rows went."""
+    from .cli import UsageError
+    from .sweep import connect, dask_summary, finished_chunks, load_spec, run_sweep
+
+    if args.scheduler is not None and args.workers is not None:
+        raise UsageError("--workers sizes the local pool; a Dask cluster has its own workers "
+                         "(leave out --workers or --scheduler)")
+    spec = load_spec(args.spec)
+    out = args.out or _default_out(args.spec)
+    done = len(finished_chunks(out, spec)) if (out / "sweep.toml").is_file() else 0
+    print(f"sweep {spec.summary()}" + (f"; {done} chunks already done" if done else ""))
+    client = executor = None
+    if args.scheduler is not None:
+        client = connect(args.scheduler)
+        print(dask_summary(client))
+        executor = client.get_executor(pure=False)
+    try:
+        res = run_sweep(spec, out, executor=executor, workers=args.workers,
+                        progress=args.progress)
+    except KeyboardInterrupt:
+        n = len(finished_chunks(out, spec))
+        print(f"interrupted: {n} of {spec.n_chunks} chunks are saved in {out}/chunks; rerun "
+              f"`coopreach sweep {out / 'sweep.toml'}` to resume", file=sys.stderr)
+        raise
+    finally:
+        if client is not None:
+            client.close()
+    failed = Counter(str(e) for e, bad in zip(res["error_type"], res.failed, strict=True)
+                     if bad)
+    rate = res.timing.get("runs_per_s", float("nan"))
+    new = int(res.timing.get("new_runs", 0))
+    print(f"{len(res)} runs ({new} new"
+          + (f", {rate:.2f} runs/s" if new else "") + ")"
+          + (f"; {sum(failed.values())} failed: "
+             + ", ".join(f"{k} x{v}" for k, v in failed.items()) if failed else "; none failed"))
+    print(f"wrote {res.path}")
+    return 0
+
+
+def cmd_sweep_plot(args: argparse.Namespace) -> int:
+    """Draw a heat map of a finished (or partial) sweep into its folder."""
+    from .cli import UsageError
+    from .sweep import SweepError, load_results, save_heatmap
+
+    if not args.out.is_dir():
+        raise UsageError(f"no folder {str(args.out)!r}; pass the --out DIR of a sweep")
+    try:
+        res = load_results(args.out)
+    except SweepError as exc:
+        raise UsageError(str(exc)) from None
+    if not res.complete:
+        print(f"note: the sweep is incomplete ({len(res)} of {res.spec.n_runs} runs); "
+              "plotting the finished ones", file=sys.stderr)
+    path = save_heatmap(args.out, args.metric, args.x, args.y, where=args.where,
+                        baseline=args.baseline, reduce=args.reduce, path=args.png)
+    print(f"wrote {path}")
+    return 0
