@@ -173,15 +173,23 @@ def peak_memory(fn: Callable[[], Any]) -> tuple[float, Any]:
     return peak, out
 
 
-def interleaved(options: dict[str, Callable[[], Any]], repeats: int) -> dict[str, tuple]:
-    """Run every option ``repeats`` times round-robin; median wall time and peak memory."""
+def interleaved(options: dict[str, Callable[[], Any]], repeats: int,
+                memory: dict[str, Callable[[], Any]] | None = None) -> dict[str, tuple]:
+    """Run every option ``repeats`` times round-robin; median wall time and peak memory.
+
+    ``memory`` may give a shorter stand-in run for an option's memory measurement: the
+    straightforward loops store nothing, so their peak does not grow with the duration, and
+    tracemalloc slows their per-step allocations about fivefold.
+    """
     times: dict[str, list[float]] = {k: [] for k in options}
     for _ in range(repeats):
         for name, fn in options.items():
             t0 = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t0)
-    return {k: (statistics.median(times[k]), peak_memory(fn)[0]) for k, fn in options.items()}
+    memory = memory or {}
+    return {k: (statistics.median(times[k]), peak_memory(memory.get(k, fn))[0])
+            for k, fn in options.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -227,7 +235,8 @@ def main(argv: list[str] | None = None) -> int:
             }
             if mj is not None and integ == "euler":
                 opts["mujoco, same controller in Python"] = lambda: mj(steps)
-            res = interleaved(opts, repeats)
+            res = interleaved(opts, repeats, memory={
+                "straightforward (baseline)": lambda integ=integ: base.run(steps // 10, integ)})
             b = res["straightforward (baseline)"][0] / steps * 1e6
             for opt, (el, peak) in res.items():
                 record(workload, opt, integ, el, steps, peak, b)
@@ -241,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     res = interleaved({"straightforward rk4 1 ms (baseline)": lambda: base.run(n60, "rk4"),
                        "coopreach default (DOP853 compiled)": lambda: sc.simulate(t_final=t60),
                        "coopreach default, python backend": lambda: sc.simulate(
-                           t_final=t60, backend="python")}, repeats)
+                           t_final=t60, backend="python")}, repeats,
+                      memory={"straightforward rk4 1 ms (baseline)": lambda: base.run(1000, "rk4")})
     b = res["straightforward rk4 1 ms (baseline)"][0] / n60 * 1e6
     for opt, (el, peak) in res.items():
         record("W1-60s", opt, "rk4" if "rk4" in opt else "DOP853", el, n60, peak, b)
@@ -308,7 +318,8 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError as exc:
             print(f"  sweep benchmark skipped ({exc})")
         else:
-            for rec in bench_sweep(n_runs=100 if args.quick else 1000, t_final=t_sim):
+            for rec in bench_sweep(n_runs=100 if args.quick else 1000, t_final=t_sim,
+                                   repeats=1 if args.quick else 2):
                 records.append(rec)
                 print(f"{rec['workload']:9s} {rec['option']:34s} {rec['integrator']:6s} "
                       f"{rec['us_per_step']:9.2f} {rec['whole_run_s']:8.3f} "

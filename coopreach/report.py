@@ -144,7 +144,7 @@ def redundancy_lines(sc: Any, trajs: dict[str, Trajectory]) -> list[str]:
              f"storage W = V + α √k_p Δxᵀ (J⁺)ᵀ M q̇ with α = {REDUNDANT_ALPHA} (001-eq9), "
              "and the URDF's limits.", "",
              "| coupling | final q_L [deg] | final q_R [deg] | min W [J] | fitted γ [1/s] | "
-             "max W increase [J] | joint-limit violation L / R [rad] | peak |τ|/limit L / R |",
+             "max W increase [J] | joint-limit violation L / R [rad] | peak abs(τ)/limit L / R |",
              "|---|---|---|---|---|---|---|---|"]
     for label, traj in trajs.items():
         WL, WR = redundant_storage(system, traj, kp, REDUNDANT_ALPHA)
