@@ -66,6 +66,14 @@ class OptionalDependencyError(CoopreachError, ImportError):
     """An optional extra (viewer, plots, sweeps) is not installed."""
 
 
+class SweepError(CoopreachError, ValueError):
+    """A sweep description, results folder or plot request is invalid."""
+
+
+class SchedulerUnreachable(CoopreachError, ConnectionError):
+    """No Dask scheduler answered at the given address."""
+
+
 __all__ = [
     "CoopreachError",
     "DimensionError",
@@ -75,6 +83,8 @@ __all__ = [
     "ModelError",
     "OptionalDependencyError",
     "ScenarioError",
+    "SchedulerUnreachable",
     "SimulationDiverged",
+    "SweepError",
     "UnreachableTargetError",
 ]

@@ -112,7 +112,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_sweep_plot(args: argparse.Namespace) -> int:
     """Draw a heat map of a finished (or partial) sweep into its folder."""
     from .cli import UsageError
-    from .sweep import SweepError, load_results, save_heatmap
+    from .exceptions import SweepError
+    from .sweep import load_results, save_heatmap
 
     if not args.out.is_dir():
         raise UsageError(f"no folder {str(args.out)!r}; pass the --out DIR of a sweep")

@@ -347,11 +347,11 @@ def test_the_stored_description_reruns_exactly(tmp_path: Path) -> None:
 
 def test_csv_without_pyarrow_holds_the_same_rows(tmp_path: Path,
                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    from coopreach import sweep
+    from coopreach.sweep import tables
 
     parquet = run_sweep(grid_spec(), tmp_path / "pq", executor=InlineExecutor(),
                         progress=False)
-    monkeypatch.setattr(sweep, "table_suffix", lambda: ".csv")
+    monkeypatch.setattr(tables, "table_suffix", lambda: ".csv")
     csv = run_sweep(grid_spec(), tmp_path / "csv", executor=InlineExecutor(), progress=False)
     assert (tmp_path / "csv" / "results.csv").is_file()
     assert_same_rows(parquet.rows(), csv.rows())  # floats written with repr: exact

@@ -1,0 +1,99 @@
+r"""Sweeps: gain maps and Monte Carlo over a scenario, on a local pool or a Dask cluster.
+
+A sweep description (:class:`SweepSpec`, read from TOML or JSON) names a base scenario and
+the parameters to vary (:data:`PARAMETERS`), as a grid or as seeded random samples. It expands
+to a deterministic list of runs with stable ids: run ``r`` is grid point ``r // samples`` and
+sample ``r % samples`` (grid points in row-major order of the ``[grid]`` keys as written).
+Runs are cut into chunks of ``chunk_size``; a worker runs a chunk with the top-level function
+:func:`run_chunk` and returns one row per run: its parameters and the metrics of SPEC §5, or
+the error that stopped it (``error`` column, NaN metrics).
+
+The results folder of :func:`run_sweep`::
+
+    DIR/sweep.toml                  the normalised description; rerun it to resume
+    DIR/chunks/chunk-00000.parquet  one table per finished chunk, written atomically
+    DIR/results.parquet             every row, sorted by run id, once the sweep is complete
+
+(``.csv`` instead of ``.parquet`` where pyarrow is missing). A chunk whose file exists never
+runs again, so an interrupted sweep resumes where it stopped.
+
+A description in TOML (every table but ``[sweep]`` is optional)::
+
+    [sweep]
+    scenario = "planar2-shoulders-heavy-left"
+    mode = "grid"                   # or "random": `samples` seeded draws of [random]
+    seed = 1                        # random draws and start-state perturbations
+
+    [grid]                          # the Cartesian product of these lists
+    lam = [0.0, 0.25, 0.5, 1.0]
+    left_mass_scale = [1.0, 2.0, 5.0]
+
+    [fixed]                         # one value for every run
+    coupling = "velocity"
+
+    [run]
+    t_final = 5.0                   # [s]; default: the scenario's
+    dt_out = 0.01                   # [s]
+    chunk_size = 16
+
+In ``mode = "random"`` the ``[random]`` table gives distributions, ``{low, high}`` (uniform,
+``log = true`` for log-uniform), ``{mean, std}`` (normal) or ``{choices = [...]}``, and
+``[sweep] samples`` the number of draws. A ``[grid]`` may be added: every grid point then
+sees the same draws (paired comparisons). Each draw comes from its own stream
+``default_rng([seed, sample, crc32(name)])``, so adding a parameter leaves the others' draws
+unchanged.
+
+One concept per module, dependencies pointing down the list:
+
+- ``parameters``: :data:`PARAMETERS`, the checks of values and distributions, random streams
+- ``normalise``: checking a raw description and filling in its defaults
+- ``spec``: :class:`SweepSpec`, :func:`load_spec`
+- ``chunk``: :func:`run_chunk`, which a worker runs
+- ``tables``: :func:`write_table`, :func:`read_table`, :func:`table_suffix`, chunk files
+- ``results``: :class:`SweepResults`, :class:`Pivot`, :func:`load_results`
+- ``engines``: :func:`connect`, :func:`dask_summary`, the local process pool
+- ``run``: :func:`run_sweep`
+- ``heatmap``: :func:`plot_heatmap`, :func:`save_heatmap`
+
+:class:`~coopreach.exceptions.SweepError` and
+:class:`~coopreach.exceptions.SchedulerUnreachable` live in :mod:`coopreach.exceptions`.
+"""
+
+# ``X as X``: also reachable as before but outside __all__: the other public names of the
+# former single module, and ``_start_method``, which the benchmarks use.
+from ..exceptions import SchedulerUnreachable, SweepError
+from .chunk import ERROR_TEXT_LIMIT as ERROR_TEXT_LIMIT
+from .chunk import run_chunk
+from .engines import BLAS_THREAD_VARIABLES as BLAS_THREAD_VARIABLES
+from .engines import _start_method as _start_method
+from .engines import connect, dask_summary
+from .heatmap import plot_heatmap, save_heatmap
+from .parameters import PARAMETERS
+from .results import Pivot, SweepResults, load_results
+from .run import run_sweep
+from .spec import SweepSpec, load_spec
+from .tables import CHUNK_DIR as CHUNK_DIR
+from .tables import chunk_path as chunk_path
+from .tables import finished_chunks as finished_chunks
+from .tables import merge_chunks as merge_chunks
+from .tables import read_table, table_suffix, write_table
+
+__all__ = [
+    "PARAMETERS",
+    "Pivot",
+    "SchedulerUnreachable",
+    "SweepError",
+    "SweepResults",
+    "SweepSpec",
+    "connect",
+    "dask_summary",
+    "load_results",
+    "load_spec",
+    "plot_heatmap",
+    "read_table",
+    "run_chunk",
+    "run_sweep",
+    "save_heatmap",
+    "table_suffix",
+    "write_table",
+]

@@ -1,0 +1,117 @@
+"""Running one chunk of a sweep, in a worker: :func:`run_chunk`, one row per run.
+
+:func:`run_chunk` is a top-level function, importable by its qualified name
+``coopreach.sweep.chunk.run_chunk``, so that any executor (a process pool, Dask) can pickle
+it. A run that raises records its error in its row; the other runs go on.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+from .spec import SweepSpec
+
+
+def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> list[Any]:
+    """Simulate runs: a Trajectory or the exception that stopped it, for each (batch switch).
+
+    Uses ``coopreach.batch.run_batch(scenarios, couplings, t_final, dt_out, method=...,
+    threads=1)`` when that module exists, the runs share ``t_final`` and the options are ones
+    it takes (no rtol/atol, theorem enforced); one thread, since the sweep's parallelism is
+    its workers. Anything else, or a batch that raises, runs :meth:`Scenario.simulate` one at
+    a time.
+    """
+    setups: list[Any] = []
+    for r in run_ids:
+        try:
+            setups.append(spec.setup(r))
+        except Exception as exc:  # noqa: BLE001 - recorded in the run's row
+            setups.append(exc)
+    kw = spec.simulate_kwargs()
+    ok = [s for s in setups if not isinstance(s, Exception)]
+    batch = _batch_api()
+    if (batch is not None and ok and len({s[2] for s in ok}) == 1
+            and set(kw) == {"dt_out", "method", "enforce_theorem"} and kw["enforce_theorem"]):
+        try:
+            results = list(batch([s[0] for s in ok], [s[1] for s in ok], ok[0][2],
+                                 dt_out=kw["dt_out"], method=kw["method"], threads=1))
+        except Exception:  # noqa: BLE001 - fall back to single runs, which record errors
+            results = []
+        if len(results) == len(ok):
+            it = iter(results)
+            return [s if isinstance(s, Exception) else next(it) for s in setups]
+    out: list[Any] = []
+    for s in setups:
+        if isinstance(s, Exception):
+            out.append(s)
+            continue
+        sc, coupling, t_final = s
+        try:
+            out.append(sc.simulate(coupling, t_final, **kw))
+        except Exception as exc:  # noqa: BLE001 - recorded in the run's row
+            out.append(exc)
+    return out
+
+
+def _batch_api() -> Callable[..., Any] | None:
+    try:
+        from .. import batch  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return getattr(batch, "run_batch", None)
+
+
+ERROR_TEXT_LIMIT = 2000
+"""Characters of an error message kept in a row (a message may print whole arrays)."""
+
+
+def _one_line(text: str, limit: int = ERROR_TEXT_LIMIT) -> str:
+    """``text`` on one line, cut to ``limit`` characters."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 1] + "…"
+
+
+def _cell(value: Any, text: bool) -> Any:
+    """Return a parameter value as a table cell: in a text column, numbers, lists as JSON."""
+    return value if not text or isinstance(value, str) else json.dumps(value)
+
+
+def run_chunk(spec_data: Mapping[str, Any], run_ids: Sequence[int]) -> list[dict[str, Any]]:
+    """Run the runs ``run_ids`` of a sweep; one row (dict) per run.
+
+    A top-level function, so that any executor can pickle it. A run that raises (divergence,
+    a violated gain condition, ...) gets its message in ``error`` and its type in
+    ``error_type``, and no metrics; the other runs go on.
+
+    Parameters
+    ----------
+    spec_data : dict
+        :meth:`SweepSpec.to_dict` of the sweep.
+    run_ids : sequence of int
+        Which runs.
+    """
+    spec = SweepSpec.from_dict(spec_data)
+    names, text = spec.parameter_names, set(spec.text_columns)
+    rows = []
+    t0 = time.perf_counter()
+    results = _simulate_all(spec, list(run_ids))
+    elapsed = (time.perf_counter() - t0) / max(len(results), 1)
+    for r, res in zip(run_ids, results, strict=True):
+        try:
+            params = spec.parameters(r)
+        except Exception:  # noqa: BLE001 - cannot happen for ids from chunk_runs
+            params = {}
+        row: dict[str, Any] = {"run_id": int(r), "sample": int(r % spec.samples)}
+        row.update({n: _cell(params.get(n), n in text) for n in names})
+        if isinstance(res, Exception):
+            row.update(error=_one_line(f"{type(res).__name__}: {res}"),
+                       error_type=type(res).__name__)
+        else:
+            row.update(res.metrics())
+            row.update(error="", error_type="")
+        row["elapsed_s"] = elapsed
+        rows.append(row)
+    return rows

@@ -1,0 +1,123 @@
+"""Where chunks run: a Dask cluster (:func:`connect`) or a local process pool.
+
+``_executor`` picks the caller's executor, a Dask client's, or a local pool whose workers
+start with one BLAS thread each (:data:`BLAS_THREAD_VARIABLES`), forked where that is safe
+(``_start_method``).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import multiprocessing
+import os
+import sys
+import threading
+from collections.abc import Iterator
+from typing import Any
+
+from ..exceptions import OptionalDependencyError, SchedulerUnreachable, SweepError
+
+
+def connect(scheduler: str, timeout_s: float = 5.0) -> Any:
+    """Connect a ``distributed.Client`` to the Dask scheduler at ``scheduler``.
+
+    ``scheduler`` is an address such as ``tcp://host:8786``.
+
+    Raises
+    ------
+    SchedulerUnreachable
+        If nothing answers within ``timeout_s`` seconds or the address is malformed.
+    OptionalDependencyError
+        Without dask.distributed (``pip install coopreach[sweep]``).
+    """
+    try:
+        import distributed
+    except ImportError:
+        raise OptionalDependencyError(
+            "a Dask scheduler needs dask.distributed; pip install coopreach[sweep]") from None
+    try:
+        return distributed.Client(scheduler, timeout=f"{timeout_s}s")
+    except (OSError, ValueError, TypeError) as exc:
+        raise SchedulerUnreachable(
+            f"no Dask scheduler answered at {scheduler!r} within {timeout_s:g} s ({exc}); "
+            "start one with `dask scheduler` (and `dask worker ADDRESS`), check the address, "
+            "or leave out --scheduler to use the local process pool"
+        ) from None
+
+
+def dask_summary(client: Any) -> str:
+    """One line: the scheduler, its dashboard link and how many workers it has."""
+    n = len(client.scheduler_info().get("workers", {}))
+    wait = "; no workers yet: tasks wait for `dask worker ADDRESS`" if n == 0 else ""
+    return (f"dask scheduler {client.scheduler.address} with {n} workers, dashboard "
+            f"{client.dashboard_link}{wait}")
+
+
+def _local_pool(workers: int | None, n_chunks: int) -> cf.ProcessPoolExecutor:
+    n = workers or os.cpu_count() or 1
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise SweepError(f"workers must be an integer >= 1; received {workers!r}")
+    ctx = multiprocessing.get_context(_start_method())
+    return cf.ProcessPoolExecutor(max_workers=min(n, max(n_chunks, 1)), mp_context=ctx)
+
+
+def _start_method() -> str:
+    """``fork`` from a single-threaded process on Linux, else ``forkserver`` (or ``spawn``).
+
+    A forked worker inherits the imported modules (fast start, and a script needs no
+    ``if __name__ == "__main__"`` guard); forking a process that runs other threads (a Jupyter
+    kernel, a Dask client) can deadlock, so those start workers from a fresh interpreter,
+    which re-imports the main module: guard scripts there.
+    """
+    methods = multiprocessing.get_all_start_methods()
+    if sys.platform.startswith("linux") and "fork" in methods and threading.active_count() == 1:
+        return "fork"
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
+@contextlib.contextmanager
+def _executor(executor: cf.Executor | None, workers: int | None, scheduler: str | None,
+              n_chunks: int) -> Iterator[tuple[cf.Executor, str]]:
+    """Yield the executor to use and a note to show (the Dask dashboard link)."""
+    if executor is not None:
+        yield executor, ""  # the caller's: never shut down here
+        return
+    if scheduler is not None:
+        client = connect(scheduler)
+        note = dask_summary(client)
+        try:
+            yield client.get_executor(pure=False), note
+        finally:
+            client.close()
+        return
+    with _single_threaded_blas():
+        pool = _local_pool(workers, n_chunks)
+        try:
+            yield pool, ""
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+
+
+BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+"""Set to 1 for the local pool's workers, as Dask's nanny does for its workers
+(``distributed.nanny.pre-spawn-environ``): on 2 cores, two fresh workers whose OpenBLAS each
+spun two threads took 0.34 s per 10 s run of the seed 000 pair, against 0.21 s with one."""
+
+
+@contextlib.contextmanager
+def _single_threaded_blas() -> Iterator[None]:
+    """While the pool starts its workers: one BLAS thread each, unless the user chose."""
+    saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARIABLES}
+    for k in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

@@ -1,0 +1,135 @@
+"""Checking a raw sweep description and filling in its defaults.
+
+:func:`normalise` turns nested dicts in the TOML/JSON layout into the normalised tables that
+:class:`~coopreach.sweep.spec.SweepSpec` holds, or raises a
+:class:`~coopreach.exceptions.SweepError` that lists the valid tables, keys or parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from .. import scenarios
+from ..exceptions import SweepError
+from .parameters import (
+    _RUN_DEFAULTS,
+    _RUN_KEYS,
+    _SWEEP_KEYS,
+    _TABLES,
+    PARAMETERS,
+    _check_distribution,
+    _check_value,
+    _number,
+    _unknown,
+)
+
+
+def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenario]:
+    """Check a description given as nested dicts; return its normalised tables and base scenario.
+
+    See :meth:`SweepSpec.from_dict <coopreach.sweep.spec.SweepSpec.from_dict>`, which wraps
+    the result, for what is checked and raised.
+    """
+    if not isinstance(raw, Mapping):
+        raise SweepError(f"a sweep description is a table of tables; received {raw!r}")
+    for table in raw:
+        if table not in _TABLES:
+            raise _unknown("table", table, _TABLES, "the sweep description")
+        if not isinstance(raw[table], Mapping):
+            raise SweepError(f"[{table}] must be a table; received {raw[table]!r}")
+    head = dict(raw.get("sweep", {}))
+    for key in head:
+        if key not in _SWEEP_KEYS:
+            raise _unknown("key", key, _SWEEP_KEYS, "[sweep]")
+    if "scenario" not in head:
+        raise SweepError("[sweep] needs scenario = NAME; registered: "
+                         f"{', '.join(scenarios.names())}")
+    base = scenarios.get(str(head["scenario"]))
+    mode = head.get("mode", "grid")
+    if mode not in ("grid", "random"):
+        raise SweepError(f"[sweep] mode must be 'grid' or 'random'; received {mode!r}")
+    seed = head.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SweepError(f"[sweep] seed must be an integer >= 0; received {seed!r}")
+    samples = head.get("samples", 1 if mode == "grid" else None)
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise SweepError(f"[sweep] samples must be an integer >= 1 (the number of random "
+                         f"draws); received {samples!r}")
+    grid = {}
+    for name, values in raw.get("grid", {}).items():
+        if name not in PARAMETERS:
+            raise _unknown("sweep parameter", name, list(PARAMETERS), "[grid]")
+        if not isinstance(values, list):
+            values = [values]
+        if not values:
+            raise SweepError(f"the grid is empty: [grid] {name} = [] has no values; give "
+                             f"at least one, e.g. {name} = [{_example(name)}]")
+        grid[name] = [_check_value(name, v, f"[grid] {name}") for v in values]
+    rand = {}
+    for name, dist in raw.get("random", {}).items():
+        if name not in PARAMETERS:
+            raise _unknown("sweep parameter", name, list(PARAMETERS), "[random]")
+        rand[name] = _check_distribution(name, dist)
+    fixed = {}
+    for name, value in raw.get("fixed", {}).items():
+        if name not in PARAMETERS:
+            raise _unknown("sweep parameter", name, list(PARAMETERS), "[fixed]")
+        fixed[name] = _check_value(name, value, f"[fixed] {name}")
+    seen: dict[str, str] = {}
+    for table, names in (("grid", grid), ("random", rand), ("fixed", fixed)):
+        for name in names:
+            if name in seen:
+                raise SweepError(f"parameter {name!r} is given in both [{seen[name]}] and "
+                                 f"[{table}]; keep one")
+            seen[name] = table
+    if "Kd" in seen and "Kd_scale" in seen:
+        raise SweepError("give Kd or Kd_scale, not both (Kd_scale multiplies the "
+                         "scenario's Kd)")
+    if "x_d_z" in seen and len(base.x_d) < 3:
+        raise SweepError(f"x_d_z needs a spatial target; scenario {base.name!r} has a "
+                         f"{len(base.x_d)}-D target (use x_d_x, x_d_y)")
+    if mode == "grid":
+        if rand:
+            raise SweepError("mode 'grid' takes no [random] table; set [sweep] mode = "
+                             "'random' and samples = N to draw from it")
+        if not grid:
+            raise SweepError("the grid is empty: mode 'grid' needs a [grid] table with at "
+                             "least one parameter, e.g. [grid] lam = [0.0, 0.5]")
+        if samples > 1 and "q0_perturbation" not in seen:
+            raise SweepError(f"samples = {samples} in mode 'grid' would repeat identical "
+                             "runs; add a q0_perturbation, or use mode 'random'")
+    elif not rand and "q0_perturbation" not in seen:
+        raise SweepError("mode 'random' needs a [random] table, e.g. [random] lam = "
+                         "{low = 0.0, high = 1.0}, or a q0_perturbation")
+    run = dict(_RUN_DEFAULTS)
+    run["t_final"] = float(base.t_final)
+    for key, value in raw.get("run", {}).items():
+        if key not in _RUN_KEYS:
+            raise _unknown("key", key, _RUN_KEYS, "[run]")
+        run[key] = value
+    run["t_final"] = _check_value("t_final", run["t_final"], "[run] t_final")
+    for key in ("dt_out", "rtol", "atol"):
+        if key in run:
+            run[key] = _number(key, run[key], "[run]")
+            if run[key] <= 0:
+                raise SweepError(f"[run] {key} must be > 0; received {run[key]!r}")
+    if isinstance(run["chunk_size"], bool) or not isinstance(run["chunk_size"], int) \
+            or run["chunk_size"] < 1:
+        raise SweepError(f"[run] chunk_size must be an integer >= 1; received "
+                         f"{run['chunk_size']!r}")
+    if not isinstance(run["enforce_theorem"], bool):
+        raise SweepError("[run] enforce_theorem must be true or false")
+    if not isinstance(run["method"], str):
+        raise SweepError(f"[run] method must be a string; received {run['method']!r}")
+    head_out = {"scenario": base.name, "mode": mode, "seed": seed, "samples": samples}
+    if "description" in head:
+        head_out["description"] = str(head["description"])
+    data = {"sweep": head_out, "grid": grid, "random": rand, "fixed": fixed,
+            "run": {k: run[k] for k in _RUN_KEYS if k in run}}
+    return data, base
+
+
+def _example(name: str) -> str:
+    return {"coupling": '"none", "velocity"', "left_mass_scale": "1.0, 2.0",
+            "right_mass_scale": "1.0, 2.0", "t_final": "5.0"}.get(name, "0.0, 0.5")

@@ -1,0 +1,249 @@
+"""The sweep description :class:`SweepSpec`: its runs, and its TOML/JSON files.
+
+A description expands to a deterministic list of runs with stable ids: run ``r`` is grid
+point ``r // samples`` and sample ``r % samples``; runs are cut into chunks of
+``chunk_size``. :func:`load_spec` reads one from a file, :meth:`SweepSpec.to_toml` writes it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomllib
+
+from .. import scenarios
+from ..exceptions import SweepError
+from .normalise import normalise
+from .parameters import _MATRIX_PARAMS, _TABLES, _draw, _stream
+
+
+@dataclass(frozen=True, eq=False)
+class SweepSpec:
+    """A normalised sweep description; build it with :meth:`from_dict` or :func:`load_spec`.
+
+    Attributes
+    ----------
+    data : dict
+        The normalised tables ``sweep``, ``grid``, ``random``, ``fixed``, ``run`` (defaults
+        filled in); :meth:`to_toml` writes exactly this.
+    """
+
+    data: dict[str, Any]
+    _base: Any = field(default=None, repr=False)
+
+    # ---- construction ------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any]) -> SweepSpec:
+        """Check and normalise a description given as nested dicts (TOML/JSON layout).
+
+        Raises
+        ------
+        SweepError
+            Unknown table, key or parameter (the message lists the valid ones), an empty
+            grid, a value out of range (e.g. a mass scale <= 0), a malformed distribution.
+        ScenarioError
+            Unknown scenario name.
+        """
+        data, base = normalise(raw)
+        return cls(data, base)
+
+    @classmethod
+    def coerce(cls, spec: SweepSpec | Mapping[str, Any] | str | os.PathLike[str]
+               ) -> SweepSpec:
+        """Return ``spec`` as a :class:`SweepSpec`: a spec, a dict, or a path to TOML/JSON."""
+        if isinstance(spec, SweepSpec):
+            return spec
+        if isinstance(spec, Mapping):
+            return cls.from_dict(spec)
+        return load_spec(spec)
+
+    # ---- the runs ----------------------------------------------------------------------
+    @property
+    def scenario(self) -> str:
+        """Name of the base scenario."""
+        return self.data["sweep"]["scenario"]
+
+    @property
+    def base(self) -> scenarios.Scenario:
+        """The base scenario (before overrides)."""
+        return self._base if self._base is not None else scenarios.get(self.scenario)
+
+    @property
+    def samples(self) -> int:
+        """Random draws per grid point (1 in grid mode)."""
+        return int(self.data["sweep"]["samples"])
+
+    @property
+    def chunk_size(self) -> int:
+        """Runs per chunk."""
+        return int(self.data["run"]["chunk_size"])
+
+    @property
+    def grid_shape(self) -> tuple[int, ...]:
+        """Number of values of each ``[grid]`` parameter, in order."""
+        return tuple(len(v) for v in self.data["grid"].values())
+
+    @property
+    def n_runs(self) -> int:
+        """Total number of runs: grid points × samples."""
+        return math.prod(self.grid_shape) * self.samples
+
+    @property
+    def n_chunks(self) -> int:
+        """Number of chunks."""
+        return -(-self.n_runs // self.chunk_size)
+
+    def chunk_runs(self, chunk: int) -> range:
+        """Run ids of chunk ``chunk``."""
+        return range(chunk * self.chunk_size, min((chunk + 1) * self.chunk_size, self.n_runs))
+
+    @property
+    def text_columns(self) -> list[str]:
+        """Parameter columns stored as text: ``coupling``, and Kp/Kd if a value is a list."""
+        out = ["coupling"]
+        for name in _MATRIX_PARAMS:
+            values = [*self.data["grid"].get(name, []),
+                      *self.data["random"].get(name, {}).get("choices", [])]
+            if name in self.data["fixed"]:
+                values.append(self.data["fixed"][name])
+            if any(isinstance(v, list) for v in values):
+                out.append(name)
+        return out
+
+    @property
+    def parameter_names(self) -> list[str]:
+        """Parameter columns of a row: grid, random, fixed, then ``coupling`` if not given."""
+        names = [*self.data["grid"], *self.data["random"], *self.data["fixed"]]
+        return names if "coupling" in names else [*names, "coupling"]
+
+    def parameters(self, run_id: int) -> dict[str, Any]:
+        """Return the parameter values of run ``run_id`` (every parameter column of its row)."""
+        if not 0 <= run_id < self.n_runs:
+            raise SweepError(f"run id {run_id} is out of range; this sweep has runs 0.."
+                             f"{self.n_runs - 1}")
+        point, sample = divmod(run_id, self.samples)
+        out: dict[str, Any] = {}
+        grid = self.data["grid"]
+        index = np.unravel_index(point, self.grid_shape) if grid else ()
+        for (name, values), i in zip(grid.items(), index, strict=True):
+            out[name] = values[int(i)]
+        seed = self.data["sweep"]["seed"]
+        for name, dist in self.data["random"].items():
+            out[name] = _draw(dist, _stream(seed, sample, name))
+        out.update(self.data["fixed"])
+        out.setdefault("coupling", self.base.default_coupling)
+        return out
+
+    def setup(self, run_id: int) -> tuple[scenarios.Scenario, str, float]:
+        """``(scenario, coupling, t_final)`` of run ``run_id``, ready to simulate."""
+        p = self.parameters(run_id)
+        base = self.base
+        o: dict[str, Any] = {}
+        for name in ("lam", "Lambda", "left_mass_scale", "right_mass_scale"):
+            if name in p:
+                o[name] = p[name]
+        for name in _MATRIX_PARAMS:
+            if name in p:
+                o[name] = np.asarray(p[name], dtype=float)
+                if getattr(base, f"{name}_right") is not None:
+                    o[f"{name}_right"] = o[name]
+        if "Kd_scale" in p:
+            o["Kd"] = p["Kd_scale"] * np.asarray(base.Kd, dtype=float)
+            if base.Kd_right is not None:
+                o["Kd_right"] = p["Kd_scale"] * np.asarray(base.Kd_right, dtype=float)
+        if any(f"x_d_{c}" in p for c in "xyz"):
+            x_d = np.array(base.x_d, dtype=float)
+            for i, c in enumerate("xyz"):
+                if f"x_d_{c}" in p:
+                    x_d[i] = p[f"x_d_{c}"]
+            o["x_d"] = x_d
+        if p.get("q0_perturbation"):
+            sample = run_id % self.samples
+            n_l, n_r = len(base.q0_left), len(base.q0_right)
+            z = _stream(self.data["sweep"]["seed"], sample, "q0").standard_normal(n_l + n_r)
+            o["q0_left"] = np.asarray(base.q0_left, dtype=float) + p["q0_perturbation"] * z[:n_l]
+            o["q0_right"] = np.asarray(base.q0_right, dtype=float) + p["q0_perturbation"] * z[n_l:]
+        t_final = float(p.get("t_final", self.data["run"]["t_final"]))
+        return scenarios.get(self.scenario, **o), p["coupling"], t_final
+
+    def simulate_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :meth:`Scenario.simulate` shared by every run."""
+        run = self.data["run"]
+        kw = {k: run[k] for k in ("dt_out", "method", "rtol", "atol", "enforce_theorem")
+              if k in run}
+        return kw
+
+    def summary(self) -> str:
+        """One line: scenario, what varies, number of runs and chunks."""
+        parts = [f"{n} ({len(v)})" for n, v in self.data["grid"].items()]
+        if self.data["random"]:
+            parts.append(f"{self.samples} draws of {', '.join(self.data['random'])}")
+        elif self.samples > 1:
+            parts.append(f"{self.samples} samples")
+        return (f"{self.scenario}: {' x '.join(parts) or 'one run'} = {self.n_runs} runs in "
+                f"{self.n_chunks} chunks of {self.chunk_size}")
+
+    # ---- files -------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """Return the normalised tables (a deep copy), loadable by :meth:`from_dict`."""
+        return json.loads(json.dumps(self.data))
+
+    def to_toml(self) -> str:
+        """Return the normalised description as TOML text (re-read by :func:`load_spec`)."""
+        lines = ["# coopreach sweep description (normalised; rerun with `coopreach sweep "
+                 "THIS_FILE --out DIR` to resume)"]
+        for table in _TABLES:
+            body = self.data[table]
+            if not body:
+                continue
+            lines.append(f"\n[{table}]")
+            lines.extend(f"{key} = {_toml(value)}" for key, value in body.items())
+        return "\n".join(lines) + "\n"
+
+
+def _toml(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else str(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
+    raise SweepError(f"cannot write {value!r} to TOML")
+
+
+def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
+    """Read a sweep description from a ``.toml`` or ``.json`` file.
+
+    Raises
+    ------
+    SweepError
+        Missing file, unknown suffix, a parse error (with the file name), or an invalid
+        description (see :meth:`SweepSpec.from_dict`).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SweepError(f"no sweep description {str(path)!r}; pass a .toml or .json file")
+    try:
+        text = path.read_text(encoding="utf-8")
+        if path.suffix == ".toml":
+            raw = tomllib.loads(text)
+        elif path.suffix == ".json":
+            raw = json.loads(text)
+        else:
+            raise SweepError(f"{str(path)!r}: a sweep description ends in .toml or .json")
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SweepError(f"cannot parse {str(path)!r}: {exc}") from None
+    return SweepSpec.from_dict(raw)
