@@ -82,23 +82,23 @@ class Straightforward:
         for _ in range(steps):
             if method == "euler":
                 acc = self.accelerations(qs, vs)
-                vs = [v + h * a for v, a in zip(vs, acc)]
-                qs = [pin.integrate(m, q, h * v) for m, q, v in zip(ms, qs, vs)]
+                vs = [v + h * a for v, a in zip(vs, acc, strict=True)]
+                qs = [pin.integrate(m, q, h * v) for m, q, v in zip(ms, qs, vs, strict=True)]
             else:
                 a1 = self.accelerations(qs, vs)
-                q2 = [pin.integrate(m, q, 0.5 * h * v) for m, q, v in zip(ms, qs, vs)]
-                v2 = [v + 0.5 * h * a for v, a in zip(vs, a1)]
+                q2 = [pin.integrate(m, q, 0.5 * h * v) for m, q, v in zip(ms, qs, vs, strict=True)]
+                v2 = [v + 0.5 * h * a for v, a in zip(vs, a1, strict=True)]
                 a2 = self.accelerations(q2, v2)
-                q3 = [pin.integrate(m, q, 0.5 * h * v) for m, q, v in zip(ms, qs, v2)]
-                v3 = [v + 0.5 * h * a for v, a in zip(vs, a2)]
+                q3 = [pin.integrate(m, q, 0.5 * h * v) for m, q, v in zip(ms, qs, v2, strict=True)]
+                v3 = [v + 0.5 * h * a for v, a in zip(vs, a2, strict=True)]
                 a3 = self.accelerations(q3, v3)
-                q4 = [pin.integrate(m, q, h * v) for m, q, v in zip(ms, qs, v3)]
-                v4 = [v + h * a for v, a in zip(vs, a3)]
+                q4 = [pin.integrate(m, q, h * v) for m, q, v in zip(ms, qs, v3, strict=True)]
+                v4 = [v + h * a for v, a in zip(vs, a3, strict=True)]
                 a4 = self.accelerations(q4, v4)
                 qs = [pin.integrate(m, q, h / 6 * (va + 2 * vb + 2 * vc + vd))
-                      for m, q, va, vb, vc, vd in zip(ms, qs, vs, v2, v3, v4)]
+                      for m, q, va, vb, vc, vd in zip(ms, qs, vs, v2, v3, v4, strict=True)]
                 vs = [v + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
-                      for v, b1, b2, b3, b4 in zip(vs, a1, a2, a3, a4)]
+                      for v, b1, b2, b3, b4 in zip(vs, a1, a2, a3, a4, strict=True)]
         return qs
 
 
@@ -204,8 +204,9 @@ def main(argv: list[str] | None = None) -> int:
     steps = int(round(t_sim / DT))
     records: list[dict[str, Any]] = []
     started = time.perf_counter()
-    print(f"coopreach benchmarks, {time.strftime('%Y-%m-%d')}, {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} CPUs, Python {platform.python_version()}, Pinocchio {pin.__version__}, "
+    print(f"coopreach benchmarks, {time.strftime('%Y-%m-%d')}, "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"Python {platform.python_version()}, Pinocchio {pin.__version__}, "
           f"compiled loop {'built' if available() else 'NOT built'}")
     print(f"{'workload':9s} {'option':34s} {'integ':6s} {'us/step':>9s} {'run [s]':>8s} "
           f"{'peak MiB':>9s} {'ratio':>7s}")
@@ -227,16 +228,18 @@ def main(argv: list[str] | None = None) -> int:
         mj = mujoco_w1(sc) if workload == "W1" else None
         for integ in ("euler", "rk4"):
             opts: dict[str, Callable[[], Any]] = {
-                "straightforward (baseline)": lambda integ=integ: base.run(steps, integ),
-                "coopreach python backend": lambda integ=integ: sc.simulate(
+                "straightforward (baseline)": lambda integ=integ, base=base: base.run(
+                    steps, integ),
+                "coopreach python backend": lambda integ=integ, sc=sc: sc.simulate(
                     "mirror", t_final=t_sim, method=integ, dt=DT, backend="python"),
-                "coopreach compiled (default)": lambda integ=integ: sc.simulate(
+                "coopreach compiled (default)": lambda integ=integ, sc=sc: sc.simulate(
                     "mirror", t_final=t_sim, method=integ, dt=DT, backend="compiled"),
             }
             if mj is not None and integ == "euler":
-                opts["mujoco, same controller in Python"] = lambda: mj(steps)
+                opts["mujoco, same controller in Python"] = lambda mj=mj: mj(steps)
             res = interleaved(opts, repeats, memory={
-                "straightforward (baseline)": lambda integ=integ: base.run(steps // 10, integ)})
+                "straightforward (baseline)": lambda integ=integ, base=base: base.run(
+                    steps // 10, integ)})
             b = res["straightforward (baseline)"][0] / steps * 1e6
             for opt, (el, peak) in res.items():
                 record(workload, opt, integ, el, steps, peak, b)
@@ -256,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
     for opt, (el, peak) in res.items():
         record("W1-60s", opt, "rk4" if "rk4" in opt else "DOP853", el, n60, peak, b)
     default = sc.simulate(t_final=t60)
-    err = max(np.abs(default.x_left - ref.x_left).max(), np.abs(default.x_right - ref.x_right).max())
+    err = max(np.abs(default.x_left - ref.x_left).max(),
+              np.abs(default.x_right - ref.x_right).max())
     print(f"  default accuracy on seed 000 over {t60:g} s: {err:.2e} m end-point error "
           f"against rtol 1e-13 ({default.info['n_evaluations']} evaluations)")
 

@@ -1,10 +1,10 @@
-"""The compiled closed loop: the same physics as :class:`ClosedLoop`, in one C++ call.
+r"""The compiled closed loop: the same physics as :class:`ClosedLoop`, in one C++ call.
 
 :func:`compile_loop` turns a :class:`~coopreach.closed_loop.ClosedLoop` into a
 ``coopreach._fastloop.FastLoop``: Pinocchio's model rebuilt from the Python model (joint
 placements, inertias, armature, gravity, end-point frames) and the controller written as
 
-.. math:: \\tau = c - A q - B v - \\sum_i J_i^T K_{p,i} (x_i - x_d) \\; (+\\, g(q)),
+.. math:: \tau = c - A q - B v - \sum_i J_i^T K_{p,i} (x_i - x_d) \; (+\, g(q)),
 
 where A, B and c collect the joint damping, the joint-space laws and the coupling (spring,
 velocity and output couplings are all linear in q and v). Laws that need M and C at every

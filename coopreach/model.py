@@ -359,7 +359,8 @@ def load_robot_model(
             continue
         jid = joint_id(model, j)
         if model.nqs[jid] != 1:
-            raise ModelError(f"joint {j!r} has {model.nqs[jid]} coordinates; lock it without a value")
+            raise ModelError(
+                f"joint {j!r} has {model.nqs[jid]} coordinates; lock it without a value")
         q_lock[model.idx_qs[jid]] = float(value)
     if locked:
         full = model

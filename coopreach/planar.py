@@ -129,9 +129,9 @@ def planar_robot(params: PlanarArmParameters):  # noqa: ANN201 - yourdfpy type
 
 def planar_urdf(params: PlanarArmParameters) -> str:
     """Return the URDF text of a planar arm, generated from its parameters."""
-    import yourdfpy as y
-
     from xml.dom import minidom
+
+    import yourdfpy as y
 
     raw = y.URDF(robot=planar_robot(params), build_scene_graph=False,
                  load_meshes=False).write_xml_string()

@@ -133,10 +133,10 @@ def simulate(
             raise DimensionError(f"dt_out = {dt_out} s must be a multiple of dt = {dt} s")
         meta.update(dt=dt)
         if fast is not None:
-            filled = _run_fixed_compiled(fast, loop, q0, v0, t_out, int(round(ratio)), dt,
+            filled, t_bad = _run_fixed_compiled(fast, loop, q0, v0, t_out, int(round(ratio)), dt,
                                          method, Q, Vv, D, progress)
         else:
-            filled = _run_fixed(loop, q0, v0, t_out, int(round(ratio)), dt, method, Q, Vv, D,
+            filled, t_bad = _run_fixed(loop, q0, v0, t_out, int(round(ratio)), dt, method, Q, Vv, D,
                                 callback, progress)
     else:
         if not system.euclidean:
@@ -145,12 +145,11 @@ def simulate(
                 "joints (nq = nv); use method='rk4', which moves q with pin.integrate"
             )
         meta.update(rtol=rtol, atol=atol)
-        filled = _run_adaptive(loop, q0, v0, t_out, method, rtol, atol, Q, Vv, D, callback,
+        filled, t_bad = _run_adaptive(loop, q0, v0, t_out, method, rtol, atol, Q, Vv, D, callback,
                                progress, fast)
     meta["n_evaluations"] = loop.n_evaluations - evals0
     traj = _assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast)
-    if filled < len(t_out):
-        t_bad = float(meta.pop("_diverged_at"))
+    if t_bad is not None:
         q_last, v_last = Q[filled - 1], Vv[filled - 1]
         raise SimulationDiverged(
             f"simulation diverged at t = {t_bad:.6g} s (state non-finite or beyond "
@@ -163,7 +162,7 @@ def simulate(
 
 def _run_fixed(loop: ClosedLoop, q: Vector, v: Vector, t_out: Vector, every: int, dt: float,
                method: str, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
-               progress: Callable[[float], Any] | None) -> int:
+               progress: Callable[[float], Any] | None) -> tuple[int, float | None]:
     step = FIXED_STEP_METHODS[method]
     f, rate, integ = loop.acceleration, loop.dissipation_rate, loop.system.integrate
     Q[0], Vv[0] = q, v
@@ -179,18 +178,16 @@ def _run_fixed(loop: ClosedLoop, q: Vector, v: Vector, t_out: Vector, every: int
                     q, v, d = step(f, rate, integ, t, q, v, d, h)
                     t += h
         except DimensionError:  # the state turned non-finite inside a step
-            _mark(loop, t)
-            return i
+            return i, t
         t = float(t_out[i])
         if not _finite(q, v):
-            _mark(loop, t)
-            return i
+            return i, t
         Q[i], Vv[i], D[i] = q, v, d
         if callback is not None:
             callback(t, q, v)
         if progress is not None:
             progress(t)
-    return len(t_out)
+    return len(t_out), None
 
 
 def _last_interval(t_out: Vector, every: int, dt: float) -> tuple[int, float]:
@@ -206,7 +203,7 @@ def _last_interval(t_out: Vector, every: int, dt: float) -> tuple[int, float]:
 
 def _run_fixed_compiled(fast: Any, loop: ClosedLoop, q: Vector, v: Vector, t_out: Vector,
                         every: int, dt: float, method: str, Q: Vector, Vv: Vector, D: Vector,
-                        progress: Callable[[float], Any] | None) -> int:
+                        progress: Callable[[float], Any] | None) -> tuple[int, float | None]:
     """The fixed-step run in C++ (coopreach._fastloop), in chunks for progress reports."""
     last_steps, last_dt = _last_interval(t_out, every, dt)
     n_out = len(t_out)
@@ -223,23 +220,18 @@ def _run_fixed_compiled(fast: Any, loop: ClosedLoop, q: Vector, v: Vector, t_out
         Q[i0 + 1: i0 + filled], Vv[i0 + 1: i0 + filled] = Qc[1:filled], Vc[1:filled]
         D[i0 + 1: i0 + filled] = d0 + Dc[1:filled]
         if filled < i1 - i0 + 1:
-            _mark(loop, float(t_out[i0 + filled]))
-            return i0 + filled
+            return i0 + filled, float(t_out[i0 + filled])
         q, v, d0 = Qc[-1].copy(), Vc[-1].copy(), d0 + float(Dc[-1])
         i0 = i1
         if progress is not None:
             progress(float(t_out[i0]))
-    return n_out
-
-
-def _mark(loop: ClosedLoop, t: float) -> None:
-    loop._diverged_t = t  # type: ignore[attr-defined]
+    return n_out, None
 
 
 def _run_adaptive(loop: ClosedLoop, q0: Vector, v0: Vector, t_out: Vector, method: str,
                   rtol: float, atol: float, Q: Vector, Vv: Vector, D: Vector,
                   callback: Callback | None, progress: Callable[[float], Any] | None,
-                  fast: Any = None) -> int:
+                  fast: Any = None) -> tuple[int, float | None]:
     nq, nv = loop.system.nq, loop.system.nv
     f, rate = loop.acceleration, loop.dissipation_rate
     dy = np.empty(nq + nv + 1)
@@ -278,14 +270,12 @@ def _run_adaptive(loop: ClosedLoop, q0: Vector, v0: Vector, t_out: Vector, metho
         y_now = solver.y
         ok = msg is None and _finite(y_now[:nq], y_now[nq: nq + nv])
         if not ok:
-            _mark(loop, float(solver.t if np.isfinite(solver.t) else t_prev))
-            return i
+            return i, float(solver.t if np.isfinite(solver.t) else t_prev)
         interp = solver.dense_output()
         while i < len(t_out) and t_out[i] <= solver.t + 1e-12:
             y = interp(t_out[i]) if t_out[i] < solver.t else y_now
             if not _finite(y[:nq], y[nq: nq + nv]):
-                _mark(loop, float(t_out[i]))
-                return i
+                return i, float(t_out[i])
             Q[i], Vv[i], D[i] = y[:nq], y[nq: nq + nv], y[-1]
             if callback is not None:
                 callback(float(t_out[i]), Q[i], Vv[i])
@@ -295,7 +285,7 @@ def _run_adaptive(loop: ClosedLoop, q0: Vector, v0: Vector, t_out: Vector, metho
         if solver.status == "finished" and i < len(t_out):
             Q[i:], Vv[i:], D[i:] = y_now[:nq], y_now[nq: nq + nv], y_now[-1]
             i = len(t_out)
-    return i
+    return i, None
 
 
 def _compiled(loop: ClosedLoop, backend: str, callback: Callback | None) -> Any:
@@ -357,9 +347,6 @@ def _assemble(loop: ClosedLoop, t: Vector, Q: Vector, Vv: Vector, D: Vector,
     taul, taur = system.split(tau, "v")
     law = loop.laws[0]
     x_d = np.asarray(getattr(law, "x_d", np.full(k, np.nan)), dtype=float).copy()
-    if hasattr(loop, "_diverged_t"):
-        meta["_diverged_at"] = loop._diverged_t
-        del loop._diverged_t
     S = meta.get("sync_sign_map")
     if S is None:
         S = loop.coupling.S if loop.coupling.kind != "none" else np.ones(system.left.nv)

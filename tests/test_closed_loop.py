@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from reference.planar import fk, jacobian
+from report_table import print_table
 from strategies import joint_states
 
 from coopreach import (
@@ -30,7 +31,6 @@ from coopreach import (
     simulate,
 )
 from coopreach.planar import PLANAR_ARMS
-from report_table import print_table
 
 ENERGY_RTOL = 1e-9
 """Bound on the storage increase between samples and on the power-balance residual, relative

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from report_table import print_table
 
 from coopreach import (
     ClosedLoop,
@@ -24,7 +25,6 @@ from coopreach import (
 )
 from coopreach.fast import available as compiled_available
 from coopreach.simulation import BLOWUP_LIMIT, DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
-from report_table import print_table
 
 needs_compiled = pytest.mark.skipif(not compiled_available(),
                                     reason="coopreach._fastloop was not built")
