@@ -18,7 +18,7 @@ import numpy as np
 
 from ._checks import check_positive_float
 from .closed_loop import ClosedLoop
-from .exceptions import CoopreachError, DimensionError, SimulationDiverged
+from .exceptions import CoopreachError, DimensionError
 from .integrators import FIXED_STEP_METHODS
 from .simulation import (
     BLOWUP_LIMIT,
@@ -28,7 +28,9 @@ from .simulation import (
     _assemble,
     _last_interval,
     _output_times,
+    diverged,
     simulate,
+    steps_per_sample,
 )
 from .trajectory import Trajectory
 
@@ -81,10 +83,7 @@ def simulate_batch(loops: Sequence[ClosedLoop], q0s: Sequence[Any], v0s: Sequenc
         t_final = check_positive_float(t_final, "t_final [s]")
         dt_out = check_positive_float(dt_out, "dt_out [s]")
         dt = check_positive_float(dt, "dt [s]")
-        ratio = dt_out / dt
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise DimensionError(f"dt_out = {dt_out} s must be a multiple of dt = {dt} s")
-        every = int(round(ratio))
+        every = steps_per_sample(dt_out, dt)
         t_out = _output_times(t_final, dt_out)
         last_steps, last_dt = _last_interval(t_out, every, dt)
         starts = [(loops[i].system.check_q(q0s[i]), loops[i].system.check_v(v0s[i]))
@@ -105,17 +104,8 @@ def simulate_batch(loops: Sequence[ClosedLoop], q0s: Sequence[Any], v0s: Sequenc
                         n_evaluations=per_step * every * (filled - 1))
             traj = _assemble(loop, t_out[:filled], Q[:filled], V[:filled], D[:filled], meta,
                              compiled[i])
-            if filled < len(t_out):
-                q_last, v_last = Q[filled - 1], V[filled - 1]
-                results[i] = SimulationDiverged(
-                    f"simulation diverged at t = {t_out[filled]:.6g} s (state non-finite or "
-                    f"beyond {BLOWUP_LIMIT:g}); last finite state at t = "
-                    f"{t_out[filled - 1]:.6g} s: q = {np.round(q_last, 6).tolist()}, "
-                    f"v = {np.round(v_last, 6).tolist()}",
-                    t=float(t_out[filled]), last_state=(q_last.copy(), v_last.copy()),
-                    partial=traj)
-            else:
-                results[i] = traj
+            results[i] = traj if filled == len(t_out) else diverged(
+                float(t_out[filled]), Q[filled - 1], V[filled - 1], traj)
     return results  # type: ignore[return-value]
 
 

@@ -18,7 +18,7 @@ import pinocchio as pin
 from ._checks import Vector, check_vector
 from .arm import Arm
 from .exceptions import DimensionError, ModelError
-from .model import RobotModel, frame_id, joint_id, prefixed
+from .model import RobotModel, frame_id, joint_id, prefixed, scaled_inertias
 
 LEFT_PREFIX = "left/"
 RIGHT_PREFIX = "right/"
@@ -173,16 +173,9 @@ class DualArm:
 
         Seed 001's mismatched arms ("M_L, I_L = 5 M_L, 5 I_L"): centres of mass stay put.
         """
-        for value in (left, right):
-            if not np.isfinite(value) or value <= 0:
-                raise ModelError(f"mass scale must be a finite number > 0; received {value!r}")
-        model = pin.Model(self.model)
+        model = self.model
         for names, factor in zip(self.joint_names, (left, right), strict=True):
-            for j in names:
-                jid = joint_id(model, j)
-                inertia = model.inertias[jid]
-                model.inertias[jid] = pin.Inertia(inertia.mass * factor, inertia.lever,
-                                                  inertia.inertia * factor)
+            model = scaled_inertias(model, factor, [joint_id(model, j) for j in names])
         return DualArm(model, self.left.scaled(left), self.right.scaled(right),
                        self.joint_names[0], self.joint_names[1], self.ee_frames[0],
                        self.ee_frames[1], self.mirror_plane, self.visual_model,

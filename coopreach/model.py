@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ._checks import Vector, check_vector
+from ._checks import Vector
 from .exceptions import FrameNotFoundError, ModelError
 from .planar import PLANAR_ARMS, planar_urdf
 
@@ -407,15 +407,12 @@ def prefixed(model: pin.Model, prefix: str) -> pin.Model:
     return out
 
 
-def check_configuration(model: pin.Model, q: Any, name: str) -> Vector:
-    """Return ``q`` checked against ``model.nq`` (shape and finiteness)."""
-    return check_vector(q, model.nq, name, hint=f"nq of {model.name!r}")
-
-
-def scaled_inertias(model: pin.Model, factor: float) -> pin.Model:
-    """A copy of ``model`` with every body's mass and rotational inertia times ``factor``.
+def scaled_inertias(model: pin.Model, factor: float,
+                    joints: Sequence[int] | None = None) -> pin.Model:
+    """A copy of ``model`` with each body's mass and rotational inertia times ``factor``.
 
     This is seed 001's "M_L, I_L = 5 M_L, 5 I_L": centres of mass stay where they are.
+    ``joints`` (indices) limits the scaling to those joints' bodies; ``None`` means all.
 
     Raises
     ------
@@ -425,7 +422,7 @@ def scaled_inertias(model: pin.Model, factor: float) -> pin.Model:
     if not np.isfinite(factor) or factor <= 0:
         raise ModelError(f"mass scale must be a finite number > 0; received {factor!r}")
     out = pin.Model(model)
-    for j in range(1, out.njoints):
+    for j in range(1, out.njoints) if joints is None else joints:
         inertia = out.inertias[j]
         out.inertias[j] = pin.Inertia(inertia.mass * factor, inertia.lever,
                                       inertia.inertia * factor)

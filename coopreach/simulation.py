@@ -128,16 +128,14 @@ def simulate(
     meta.update(backend="compiled" if fast is not None else "python")
     if method in FIXED_STEP_METHODS:
         dt = check_positive_float(dt, "dt [s]")
-        ratio = dt_out / dt
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise DimensionError(f"dt_out = {dt_out} s must be a multiple of dt = {dt} s")
+        every = steps_per_sample(dt_out, dt)
         meta.update(dt=dt)
         if fast is not None:
-            filled, t_bad = _run_fixed_compiled(fast, loop, q0, v0, t_out, int(round(ratio)), dt,
-                                         method, Q, Vv, D, progress)
+            filled, t_bad = _run_fixed_compiled(fast, loop, q0, v0, t_out, every, dt, method,
+                                                Q, Vv, D, progress)
         else:
-            filled, t_bad = _run_fixed(loop, q0, v0, t_out, int(round(ratio)), dt, method, Q, Vv, D,
-                                callback, progress)
+            filled, t_bad = _run_fixed(loop, q0, v0, t_out, every, dt, method, Q, Vv, D,
+                                       callback, progress)
     else:
         if not system.euclidean:
             raise DimensionError(
@@ -150,14 +148,27 @@ def simulate(
     meta["n_evaluations"] = loop.n_evaluations - evals0
     traj = _assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast)
     if t_bad is not None:
-        q_last, v_last = Q[filled - 1], Vv[filled - 1]
-        raise SimulationDiverged(
-            f"simulation diverged at t = {t_bad:.6g} s (state non-finite or beyond "
-            f"{BLOWUP_LIMIT:g}); last finite state at t = {t_out[filled - 1]:.6g} s: "
-            f"q = {np.round(q_last, 6).tolist()}, v = {np.round(v_last, 6).tolist()}; "
-            "check the gains (a waived gain condition voids the stability proof) or reduce dt",
-            t=t_bad, last_state=(q_last.copy(), v_last.copy()), partial=traj)
+        raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
     return traj
+
+
+def steps_per_sample(dt_out: float, dt: float) -> int:
+    """Fixed steps per output sample; ``dt_out`` must be a multiple of ``dt``."""
+    ratio = dt_out / dt
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise DimensionError(f"dt_out = {dt_out} s must be a multiple of dt = {dt} s")
+    return int(round(ratio))
+
+
+def diverged(t_bad: float, q_last: Vector, v_last: Vector, partial: Trajectory
+             ) -> SimulationDiverged:
+    """The error of a run that diverged at ``t_bad`` [s], after the finite ``partial``."""
+    return SimulationDiverged(
+        f"simulation diverged at t = {t_bad:.6g} s (state non-finite or beyond "
+        f"{BLOWUP_LIMIT:g}); last finite state at t = {partial.t[-1]:.6g} s: "
+        f"q = {np.round(q_last, 6).tolist()}, v = {np.round(v_last, 6).tolist()}; "
+        "check the gains (a waived gain condition voids the stability proof) or reduce dt",
+        t=t_bad, last_state=(q_last.copy(), v_last.copy()), partial=partial)
 
 
 def _run_fixed(loop: ClosedLoop, q: Vector, v: Vector, t_out: Vector, every: int, dt: float,
