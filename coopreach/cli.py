@@ -12,11 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from . import scenarios
-from .exceptions import CoopreachError, SimulationDiverged
-
-
-class UsageError(Exception):
-    """Bad command-line input: exit status 2."""
+from .exceptions import CoopreachError, SimulationDiverged, UsageError
+from .sweep_cli import add_commands as add_sweep_commands
 
 
 def positive_float(text: str) -> float:
@@ -59,16 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="write a self-contained HTML animation instead of serving")
     view.add_argument("--coupling", default=None)
     view.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS")
-    _add_sweep_commands(sub)
+    add_sweep_commands(sub)
     return p
-
-
-def _add_sweep_commands(sub: Any) -> None:
-    try:
-        from .sweep_cli import add_commands
-    except ImportError:
-        return
-    add_commands(sub)
 
 
 def _progress_bar(total: float, desc: str) -> Any:

@@ -18,8 +18,15 @@ class ModelError(CoopreachError, ValueError):
     """A robot model (URDF file, inertias, joints to lock) is missing or malformed."""
 
 
-class FrameNotFoundError(CoopreachError, LookupError):
-    """A frame, joint or robot name does not exist in the model or registry."""
+class UnknownNameError(CoopreachError, LookupError):
+    """A name (robot, scenario, coupling kind, term kind, parameter) is not in its registry.
+
+    The message lists the names that are known.
+    """
+
+
+class FrameNotFoundError(UnknownNameError):
+    """A frame or joint name does not exist in the model."""
 
 
 class DimensionError(CoopreachError, ValueError):
@@ -38,8 +45,16 @@ class UnreachableTargetError(CoopreachError, ValueError):
     """A target lies outside the workspace of an arm."""
 
 
-class ScenarioError(CoopreachError, LookupError):
+class ScenarioError(UnknownNameError):
     """A scenario or coupling name is unknown, or registered twice."""
+
+
+class OptionError(CoopreachError, ValueError):
+    """An option has a value outside its known set (integration method, backend, ...)."""
+
+
+class UsageError(CoopreachError, ValueError):
+    """Bad command-line input: the command exits with status 2 and one line."""
 
 
 class SimulationDiverged(CoopreachError, RuntimeError):
@@ -62,6 +77,22 @@ class SimulationDiverged(CoopreachError, RuntimeError):
         self.partial = partial
 
 
+class BudgetExceeded(CoopreachError, RuntimeError):
+    """A run or an input is larger than its budget (samples, memory, wall time, evaluations).
+
+    The message says which budget, its value, and how to raise it.
+
+    Attributes
+    ----------
+    partial : Any
+        What was finished before the budget ran out (a Trajectory for a run), or ``None``.
+    """
+
+    def __init__(self, message: str, partial: Any = None) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
 class OptionalDependencyError(CoopreachError, ImportError):
     """An optional extra (viewer, plots, sweeps) is not installed."""
 
@@ -75,16 +106,20 @@ class SchedulerUnreachable(CoopreachError, ConnectionError):
 
 
 __all__ = [
+    "BudgetExceeded",
     "CoopreachError",
     "DimensionError",
     "FrameNotFoundError",
     "GainError",
     "MirrorMapError",
     "ModelError",
+    "OptionError",
     "OptionalDependencyError",
     "ScenarioError",
     "SchedulerUnreachable",
     "SimulationDiverged",
     "SweepError",
+    "UnknownNameError",
     "UnreachableTargetError",
+    "UsageError",
 ]

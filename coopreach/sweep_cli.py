@@ -71,7 +71,7 @@ def _default_out(spec_path: Path) -> Path:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run or resume a sweep; print where its rows went."""
-    from .cli import UsageError
+    from .exceptions import UsageError
     from .sweep import connect, dask_summary, finished_chunks, load_spec, run_sweep
 
     if args.scheduler is not None and args.workers is not None:
@@ -111,8 +111,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_sweep_plot(args: argparse.Namespace) -> int:
     """Draw a heat map of a finished (or partial) sweep into its folder."""
-    from .cli import UsageError
-    from .exceptions import SweepError
+    from .exceptions import SweepError, UsageError
     from .sweep import load_results, save_heatmap
 
     if not args.out.is_dir():
