@@ -32,8 +32,10 @@ import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from coopreach import scenarios  # noqa: E402
-from coopreach.batch import simulate_batch  # noqa: E402
-from coopreach.fast import available  # noqa: E402
+from coopreach.sim import (
+    available,  # noqa: E402
+    simulate_batch,  # noqa: E402
+)
 
 DT = 1e-3
 T_SIM = 10.0
@@ -56,7 +58,7 @@ class Straightforward:
         self.Kd = [law.Kd for law in loop.laws]
         self.x_d = loop.laws[0].x_d
         self.Kc = loop.coupling.K_c
-        self.S = loop.coupling.S
+        self.S = loop.coupling.sign_map
         self.gravity = not system.planar
         self.q0 = list(system.split(sc.q0(), "q"))
 
@@ -131,7 +133,7 @@ def mujoco_w1(sc: Any) -> Callable[[int], Any] | None:
     data = mujoco.MjData(model)
     loop = sc.closed_loop("mirror")
     Kp, Kd, x_d = loop.laws[0].Kp, loop.laws[0].Kd, loop.laws[0].x_d
-    Kc, S = loop.coupling.K_c, loop.coupling.S
+    Kc, S = loop.coupling.K_c, loop.coupling.sign_map
     sites = [model.site("Lee").id, model.site("Ree").id]
     jacp = np.zeros((3, model.nv))
     q0 = sc.q0()

@@ -108,7 +108,7 @@ def _record(option: str, spec: SweepSpec, seconds: float, peak: float, base: flo
 def _integrator() -> str:
     """The default integrator and the backend a run of the workload takes."""
     from coopreach import scenarios
-    from coopreach.simulation import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
+    from coopreach.sim import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
 
     info = scenarios.get(SCENARIO).simulate(t_final=DT_OUT, dt_out=DT_OUT).info
     return (f"{DEFAULT_METHOD} rtol {DEFAULT_RTOL:g} atol {DEFAULT_ATOL:g}, dt_out 10 ms, "

@@ -22,7 +22,8 @@ from .exceptions import (
     UnreachableTargetError,
 )
 from .mirror import check_mirror_map
-from .simulation import simulate
+from .sim import simulate, simulate_batch
+from .terms import Term, register_term
 from .trajectory import Trajectory, load_trajectory
 
 __version__ = "0.1.0"
@@ -44,6 +45,7 @@ __all__ = [
     "ScenarioError",
     "SimulationDiverged",
     "TaskSpaceReaching",
+    "Term",
     "Trajectory",
     "UnreachableTargetError",
     "check_mirror_map",
@@ -52,5 +54,7 @@ __all__ = [
     "make_coupling",
     "no_coupling",
     "reaching_loop",
+    "register_term",
     "simulate",
+    "simulate_batch",
 ]

@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._checks import Matrix, Vector, check_vector
+from .exceptions import UnreachableTargetError
 from .model import RobotModel, frame_id, load_robot_model
 
 PLANAR_TOLERANCE = 1e-12
@@ -212,3 +213,38 @@ def load_arm(
     robot = load_robot_model(source, base_placement=base_placement, active_joints=active_joints,
                              locked_joints=locked_joints, with_visuals=with_visuals)
     return Arm(robot, ee_frame, name=name, task_dim=task_dim)
+
+
+def reach_bound(arm: Any) -> tuple[Vector, float]:
+    """Origin of the first joint (world, first k axes) and an upper bound of the reach [m].
+
+    The bound sums the distances between successive joint origins and the end-point offset
+    along the chain from the first joint to the end-point frame.
+    """
+    model = arm.model
+    frame = model.frames[arm.ee_frame_id]
+    chain = []
+    j = frame.parentJoint
+    while j > 0:
+        chain.append(j)
+        j = model.parents[j]
+    chain.reverse()
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    origin = data.oMi[chain[0]].translation[: arm.task_dim].copy() if chain else \
+        np.zeros(arm.task_dim)
+    reach = sum(float(np.linalg.norm(model.jointPlacements[c].translation)) for c in chain[1:])
+    reach += float(np.linalg.norm(frame.placement.translation))
+    return origin, reach
+
+
+def check_reachable(arm: Any, x_d: Vector) -> None:
+    """Raise :class:`UnreachableTargetError` if ‖x_d − first joint‖ exceeds the reach bound."""
+    origin, reach = reach_bound(arm)
+    dist = float(np.linalg.norm(np.asarray(x_d) - origin))
+    if dist > reach * (1 + 1e-9):
+        raise UnreachableTargetError(
+            f"target x_d = {np.round(x_d, 4).tolist()} m is {dist:.4f} m from the first joint "
+            f"of arm {arm.name!r} at {np.round(origin, 4).tolist()} m, but the arm reaches at "
+            f"most {reach:.4f} m; move the target closer"
+        )

@@ -1,11 +1,20 @@
-"""The closed loop of both arms: τ_i = u_i + τ̄_i applied to M a + C v + g = τ.
+r"""The closed loop of both arms: a list of terms applied to M a + C v + g = τ.
 
-:class:`ClosedLoop` evaluates the torques, the accelerations (one ABA call on the combined
-model), the storage function V = V_L + V_R + V_c (SPEC §3.3) and its dissipation rate.
+:class:`ClosedLoop` evaluates τ = Σ τ_term, the accelerations (one ABA call on the combined
+model), the storage V and its dissipation rate, generically over its terms:
+
+.. math::
+
+    V = \sum_i \Big(\tfrac12 w_i^T M_{ii} w_i + P_i(q)\Big) + \sum_{\text{terms}} V_\text{term},
+    \qquad -\dot V = \sum_{\text{terms}} \text{dissipation}_\text{term}
+
+with w_i = v_i − v_ref,i (v_ref from a tracking term, else 0) and P_i the arm's gravity
+potential (cancelled by a gravity-compensation term's storage −P_i).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,10 +22,11 @@ import numpy as np
 import pinocchio as pin
 
 from ._checks import Vector
-from .controllers import JointTracking, Law, TaskSpaceReaching
-from .couplings import Coupling
+from .controllers import Law, TaskSpaceReaching
+from .couplings import Coupling, make_coupling, no_coupling
 from .dual_arm import DualArm
 from .exceptions import DimensionError
+from .terms import LoopState, Samples, Term, enforce
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 
@@ -36,16 +46,21 @@ class StorageParts:
 
 
 class ClosedLoop:
-    """Two arms, their primary laws and a coupling.
+    """Two arms and the terms of their controller.
 
     Parameters
     ----------
     system : DualArm
         The two arms.
-    law_left, law_right : TaskSpaceReaching, JointRegulation or JointTracking
-        Primary laws, sized to each arm.
-    coupling : Coupling
-        The coupling (``no_coupling(n)`` for none).
+    terms : sequence of Term
+        The controller (see :mod:`coopreach.terms`); build the usual ones with
+        :meth:`from_laws` or :func:`reaching_loop`.
+    enforce_theorem : bool
+        Raise :class:`GainError` if a term's gain condition fails (default); with False the
+        loop records ``proof_applies = False`` and why.
+    laws, coupling :
+        The named compositions the terms came from, kept for reports (``None`` if built from
+        terms directly).
 
     Notes
     -----
@@ -53,145 +68,193 @@ class ClosedLoop:
     :meth:`DualArm.split`.
     """
 
-    def __init__(self, system: DualArm, law_left: Law, law_right: Law, coupling: Coupling
-                 ) -> None:
-        for side, arm, law in (("left", system.left, law_left), ("right", system.right,
-                                                                 law_right)):
+    def __init__(self, system: DualArm, terms: Sequence[Term], *, enforce_theorem: bool = True,
+                 laws: tuple[Law, Law] | None = None, coupling: Coupling | None = None,
+                 notes: Sequence[str] = ()) -> None:
+        self.system = system
+        self.terms = tuple(terms)
+        for term in self.terms:
+            if not isinstance(term, Term):
+                raise DimensionError(f"a closed loop is built from Term instances; received "
+                                     f"{term!r}; subclass coopreach.terms.Term")
+        self.laws = laws
+        self.coupling = coupling if coupling is not None else no_coupling(system.left.nv)
+        conditions = [c for term in self.terms for c in term.conditions(self.terms)]
+        self._proof_notes = [*notes, *enforce(conditions, enforce_theorem)]
+        self._model, self._data = system.model, system.model.createData()
+        needs = set().union(*(term.needs for term in self.terms))
+        self._need_J = "J" in needs
+        self._need_x = "x" in needs or self._need_J
+        self._need_dyn = bool({"M", "C"} & needs)
+        self._need_g = "g" in needs
+        self._k = system.task_dim
+        self._vs = system.v_slices
+        self._frames = system.ee_frame_ids
+        self.n_evaluations = 0
+
+    @classmethod
+    def from_laws(cls, system: DualArm, law_left: Law, law_right: Law,
+                  coupling: Coupling | None = None) -> ClosedLoop:
+        """The loop of two primary laws and a coupling (their terms, in that order)."""
+        coupling = coupling if coupling is not None else no_coupling(law_left.n)
+        for side, arm, law in (("left", system.left, law_left),
+                               ("right", system.right, law_right)):
             if law.n != arm.nv:
                 raise DimensionError(
                     f"the {side} law is sized for {law.n} joints, but the {side} arm has "
-                    f"nv = {arm.nv}; build the law with n = {arm.nv}"
-                )
-            if isinstance(law, TaskSpaceReaching):
-                if law.Kp.shape[0] != arm.task_dim:
-                    raise DimensionError(
-                        f"the {side} law's Kp is {law.Kp.shape}, but the arm has k = "
-                        f"{arm.task_dim} task coordinates"
-                    )
-                law.check_reachable(arm)
+                    f"nv = {arm.nv}; build the law with n = {arm.nv}")
+            law.check_arm(arm, side)
         if coupling.n != system.left.nv:
             raise DimensionError(f"the coupling is sized for {coupling.n} joints per arm, "
                                  f"the arms have {system.left.nv}")
-        self.system = system
-        self.laws = (law_left, law_right)
-        self.coupling = coupling
-        self._model, self._data = system.model, system.model.createData()
-        self._need_J = any(getattr(law, "needs_jacobian", False) for law in self.laws)
-        self._need_dyn = any(getattr(law, "needs_dynamics", False) for law in self.laws)
-        self._need_g = not system.planar and any(law.gravity_compensation for law in self.laws)
-        self._k = system.task_dim
-        self._qs, self._vs = system.q_slices, system.v_slices
-        self._frames = system.ee_frame_ids
-        self.n_evaluations = 0
-        self._proof_notes = self._check_tracking_references()
+        terms = [*law_left.terms(system, 0), *law_right.terms(system, 1), *coupling.terms]
+        notes = [coupling.note] if coupling.note else []
+        return cls(system, terms, enforce_theorem=False, laws=(law_left, law_right),
+                   coupling=coupling, notes=notes)
 
+    def with_terms(self, *terms: Term, enforce_theorem: bool = True) -> ClosedLoop:
+        """A new loop with ``terms`` added after this loop's terms."""
+        extra = [c for t in terms for c in t.conditions((*self.terms, *terms))]
+        enforce(extra, enforce_theorem)
+        return ClosedLoop(self.system, (*self.terms, *terms), enforce_theorem=False,
+                          laws=self.laws, coupling=self.coupling, notes=self._proof_notes)
+
+    # ---- what the run records ------------------------------------------------------------
     @property
     def proof_applies(self) -> bool:
         """False if a condition of the stability theorem was waived or does not hold."""
-        return self.coupling.proof_applies and not self._proof_notes
+        return not self._proof_notes
 
     @property
     def proof_note(self) -> str:
         """Why the stability proof does not apply, or ``""``."""
-        return "; ".join(n for n in (self.coupling.note, *self._proof_notes) if n)
+        return "; ".join(n for n in self._proof_notes if n)
 
-    def _check_tracking_references(self) -> list[str]:
-        """Coupled tracking laws need mirror-consistent references, q_dL(t) = S q_dR(t)."""
-        laws = self.laws
-        if self.coupling.kind == "none" or not any(isinstance(law, JointTracking)
-                                                   for law in laws):
-            return []
-        if not all(isinstance(law, JointTracking) for law in laws):
-            return ["the coupling's storage needs both laws in the same error coordinates "
-                    "(a tracking law on one arm only)"]
-        for t in (0.0, 0.37, 1.3, 2.9):  # a few incommensurate sample times [s]
-            ql, vl, _ = laws[0].reference(t)
-            qr, vr, _ = laws[1].reference(t)
-            S = self.coupling.S
-            if not (np.allclose(ql, S * qr, atol=1e-12) and np.allclose(vl, S * vr, atol=1e-12)):
-                return [f"the coupled tracking laws need q_dL(t) = S q_dR(t) (and the same for "
-                        f"velocities); at t = {t} s they differ by "
-                        f"{float(np.abs(ql - S * qr).max()):.3g} rad"]
-        return []
+    @property
+    def coupling_kind(self) -> str:
+        """The coupling's kind (``"none"`` when no coupling term), for run metadata."""
+        extra = [t.kind for t in self.terms if t.part == "coupling"
+                 and t not in self.coupling.terms]
+        return "+".join([self.coupling.kind, *extra]) if extra else self.coupling.kind
 
-    # ---- the hot path ------------------------------------------------------------------
-    def _kinematics(self, q: Vector) -> tuple[list[Vector], list[Any]]:
+    @property
+    def sign_map(self) -> Vector:
+        """S of the coupling (ones when uncoupled)."""
+        for t in self.terms:
+            S = getattr(t, "sign_map", None)
+            if S is not None:
+                return np.asarray(S, dtype=float)
+        return np.ones(self.system.left.nv)
+
+    def python_only_terms(self) -> list[str]:
+        """The terms that have no compiled form (they keep the run on the Python path)."""
+        return [t.describe() for t in self.terms if t.primitives(self.system) is None]
+
+    # ---- the hot path --------------------------------------------------------------------
+    def state(self, t: float, q: Vector, v: Vector, everything: bool = False) -> LoopState:
+        """The state the terms read, with what they need (or everything) computed."""
         model, data, k = self._model, self._data, self._k
-        if self._need_J:
+        need_J = self._need_J or everything
+        s = LoopState(t, q, v, self.system)
+        if need_J:
             pin.computeJointJacobians(model, data, q)
-        else:
+        elif self._need_x:
             pin.forwardKinematics(model, data, q)
-        xs, Js = [], []
-        for f, sl in zip(self._frames, self._vs, strict=True):
-            xs.append(pin.updateFramePlacement(model, data, f).translation[:k].copy())
-            Js.append(pin.getFrameJacobian(model, data, f, LWA)[:k, sl] if self._need_J
-                      else None)
-        return xs, Js
+        if need_J or self._need_x:
+            xs, Js = [], []
+            for f, sl in zip(self._frames, self._vs, strict=True):
+                xs.append(pin.updateFramePlacement(model, data, f).translation[:k].copy())
+                if need_J:
+                    Js.append(pin.getFrameJacobian(model, data, f, LWA)[:k, sl])
+            s.x = (xs[0], xs[1])
+            s.J = (Js[0], Js[1]) if need_J else None
+        if self._need_g or everything:
+            s.g = pin.computeGeneralizedGravity(model, data, q).copy()
+        if self._need_dyn or everything:
+            M = pin.crba(model, data, q)
+            s.M = np.triu(M) + np.triu(M, 1).T
+            s.C = pin.computeCoriolisMatrix(model, data, q, v).copy()
+        return s
+
+    def _torques(self, s: LoopState) -> Vector:
+        tau = np.zeros(self.system.nv)
+        for term in self.terms:
+            term.add_torque(s, tau)
+        return tau
 
     def torques(self, t: float, q: Vector, v: Vector) -> Vector:
-        """Stacked τ = u + τ̄ (nv,) [N·m] at time t [s] and state (q, v)."""
-        xs, Js = self._kinematics(q)
-        return self._torques(t, q, v, xs, Js)
-
-    def _torques(self, t: float, q: Vector, v: Vector, xs: list[Vector], Js: list[Any]
-                 ) -> Vector:
-        model, data = self._model, self._data
-        g = pin.computeGeneralizedGravity(model, data, q) if self._need_g else None
-        if self._need_dyn:
-            M = pin.crba(model, data, q)
-            M = np.triu(M) + np.triu(M, 1).T
-            C = pin.computeCoriolisMatrix(model, data, q, v)
-        tau = np.empty(self.system.nv)
-        qs, vs = self._qs, self._vs
-        for i, law in enumerate(self.laws):
-            qi, vi, sl = q[qs[i]], v[vs[i]], vs[i]
-            gi = g[sl] if g is not None else None
-            if isinstance(law, JointTracking):
-                tau[sl] = law.torque_with_dynamics(t, qi, vi, M[sl, sl], C[sl, sl], gi)
-            else:
-                tau[sl] = law.torque(t, qi, vi, xs[i], Js[i], gi)
-        if self.coupling.kind != "none":
-            tl, tr = self.coupling.torques(q[qs[0]], q[qs[1]], v[vs[0]], v[vs[1]])
-            tau[vs[0]] += tl
-            tau[vs[1]] += tr
-        return tau
+        """Stacked τ = Σ τ_term (nv,) [N·m] at time t [s] and state (q, v)."""
+        return self._torques(self.state(t, q, v))
 
     def acceleration(self, t: float, q: Vector, v: Vector) -> Vector:
         """a (nv,) [rad/s²] of the closed loop (one ABA call for both arms)."""
         self.n_evaluations += 1
-        xs, Js = self._kinematics(q)
-        tau = self._torques(t, q, v, xs, Js)
+        tau = self._torques(self.state(t, q, v))
         return pin.aba(self._model, self._data, q, v, tau)
 
-    # ---- storage -----------------------------------------------------------------------
+    # ---- storage -------------------------------------------------------------------------
+    def _kinetic_velocity(self, side: int, t: float, v_side: Vector) -> Vector:
+        for term in self.terms:
+            v_ref = term.reference_velocity(side, t)
+            if v_ref is not None:
+                return v_side - v_ref
+        return v_side
+
     def storage(self, t: float, q: Vector, v: Vector) -> StorageParts:
-        """V_L, V_R (kinetic + law potential) and the coupling storage at (q, v) [J]."""
-        model, data = self._model, self._data
-        xs, _ = self._kinematics(q)
-        M = pin.crba(model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        parts = []
-        for i, law in enumerate(self.laws):
+        """V_L, V_R (plant and arm terms) and the coupling storage at (q, v) [J]."""
+        s = self.state(t, q, v, everything=True)
+        parts = dict(zip(("left", "right"), self.system.gravity_potentials(q), strict=True))
+        parts["coupling"] = 0.0
+        for term in self.terms:
+            parts[term.part] += term.storage(s)
+        for i, side in enumerate(("left", "right")):
             sl = self._vs[i]
-            w = law.kinetic_velocity(t, v[sl])
-            parts.append(0.5 * float(w @ M[sl, sl] @ w) + law.potential(t, q[self._qs[i]], xs[i]))
-        Vc = self.coupling.storage(q[self._qs[0]], q[self._qs[1]])
-        return StorageParts(parts[0], parts[1], Vc)
+            w = self._kinetic_velocity(i, t, v[sl])
+            parts[side] += 0.5 * float(w @ s.M[sl, sl] @ w)
+        return StorageParts(parts["left"], parts["right"], parts["coupling"])
+
+    def storage_samples(self, t: Vector, Q: Vector, Vv: Vector, X: tuple[Vector, Vector],
+                        kinetic: Vector | None = None) -> Vector:
+        """Storage parts (N, 3) [J] (left, right, coupling) along samples.
+
+        ``kinetic`` (N, 2) gives each arm's ½ vᵀ M v when known (the compiled engine
+        computes it); otherwise it is computed here.
+        """
+        N = len(t)
+        samples = Samples(t, Q, Vv, X, self.system,
+                          lambda j: self.state(float(t[j]), Q[j], Vv[j], everything=True))
+        parts = np.zeros((N, 3))
+        if not self.system.planar:
+            parts[:, :2] = [self.system.gravity_potentials(q) for q in Q]
+        index = {"left": 0, "right": 1, "coupling": 2}
+        for term in self.terms:
+            parts[:, index[term.part]] += term.storage_samples(samples)
+        if kinetic is None or any(term.reference_velocity(i, 0.0) is not None
+                                  for term in self.terms for i in (0, 1)):
+            kinetic = np.empty((N, 2))
+            for j in range(N):
+                M = self.system.mass_matrix(Q[j])
+                for i, sl in enumerate(self._vs):
+                    w = self._kinetic_velocity(i, float(t[j]), Vv[j, sl])
+                    kinetic[j, i] = 0.5 * float(w @ M[sl, sl] @ w)
+        parts[:, :2] += kinetic
+        return parts
 
     def dissipation_rate(self, t: float, q: Vector, v: Vector) -> float:
-        """−dV/dt predicted by the theorem: Σ vᵀ K_d v + ėᵀ D_c ė [W]."""
-        vl, vr = v[self._vs[0]], v[self._vs[1]]
-        return (self.laws[0].dissipation(t, vl) + self.laws[1].dissipation(t, vr)
-                + self.coupling.dissipation(vl, vr))
+        """−dV/dt predicted by the theorem: Σ over the terms' dissipation [W].
+
+        Dissipation rates read t, q and v only (no kinematics), so this stays cheap.
+        """
+        s = LoopState(t, q, v, self.system)
+        return float(sum(term.dissipation(s) for term in self.terms))
 
     def end_points(self, q: Vector) -> tuple[Vector, Vector]:
         """(x_L, x_R), each (k,), world frame [m]."""
-        xs, _ = self._kinematics(q)
-        return xs[0].copy(), xs[1].copy()
+        return self.system.end_points(q)
 
 
 def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str = "spring",
-                  lam: Any = 0.5, lam_RL: Any = None, S: Any = -1.0, Lambda: Any = None,
+                  lam: Any = 0.5, lam_RL: Any = None, sign_map: Any = -1.0, Lambda: Any = None,
                   Kp_right: Any = None, Kd_right: Any = None, enforce_theorem: bool = True
                   ) -> ClosedLoop:
     """Cooperative reaching: Arimoto's law on both arms plus a coupling.
@@ -210,20 +273,17 @@ def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str 
         ``"none"``, ``"spring"``, ``"velocity"`` or ``"output"``.
     lam, lam_RL : float or array_like
         λ_LR and λ_RL (``lam_RL=None``: equal to ``lam``).
-    S : float or array_like, shape (n,)
-        Sign map diagonal (−1: mirror; +1: plain synchronisation).
+    sign_map : float or array_like, shape (n,)
+        Diagonal of the sign map S (−1: mirror; +1: plain synchronisation).
     Lambda : float or array_like, optional
         Λ of the output coupling [1/s].
     enforce_theorem : bool
         See :func:`coopreach.couplings.make_coupling`.
     """
-    from .controllers import TaskSpaceReaching
-    from .couplings import make_coupling
-
     k = system.task_dim
     law_l = TaskSpaceReaching.create(Kp, Kd, x_d, system.left.nv, k)
     law_r = TaskSpaceReaching.create(Kp if Kp_right is None else Kp_right,
                                      Kd if Kd_right is None else Kd_right, x_d,
                                      system.right.nv, k)
-    cpl = make_coupling(coupling, law_l, law_r, lam, lam_RL, S, Lambda, enforce_theorem)
-    return ClosedLoop(system, law_l, law_r, cpl)
+    cpl = make_coupling(coupling, law_l, law_r, lam, lam_RL, sign_map, Lambda, enforce_theorem)
+    return ClosedLoop.from_laws(system, law_l, law_r, cpl)

@@ -1,24 +1,38 @@
-"""Per-arm primary laws u_i (SPEC §3.1): task-space reaching and joint-space laws.
+"""Per-arm primary laws u_i (SPEC §3.1), as named compositions of terms.
 
-Each law is a frozen dataclass of gains with three methods used by the closed loop:
-``torque`` (the law itself), ``potential`` (its part of the storage function, besides the
-kinetic energy) and ``dissipation`` (the power its damping removes). Laws speak numpy only:
-the kinematic quantities are passed in.
+A law is a frozen record of gains; :meth:`terms` turns it into the terms of
+:mod:`coopreach.terms` for one arm of a system. The loop never asks which law it holds.
+
+=====================  ==========================================================
+law                    terms
+=====================  ==========================================================
+TaskSpaceReaching      gravity compensation, joint damping, task spring (Arimoto)
+JointRegulation        gravity compensation, joint damping, joint spring
+JointTracking          gravity compensation, joint tracking (001-eq2)
+=====================  ==========================================================
+
+Gravity compensation is left out on planar arms, where g ≡ 0.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import terms as T
 from ._checks import Matrix, Vector, check_matrix, check_positive_definite, check_vector
-from .exceptions import GainError, UnreachableTargetError
+from .arm import check_reachable
+from .exceptions import DimensionError, GainError
+from .terms.tracking import Reference
 
-Reference = Callable[[float], tuple[Vector, Vector, Vector]]
-"""A joint-space reference t -> (q_d, v_d, a_d), each shape (n,) [rad, rad/s, rad/s²]."""
+if TYPE_CHECKING:
+    from .dual_arm import DualArm
+
+
+def _gravity(system: DualArm, side: int, on: bool) -> list[T.Term]:
+    return [T.GravityCompensation(side)] if on and not system.planar else []
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,8 +60,6 @@ class TaskSpaceReaching:
     Kd: Matrix
     x_d: Vector
     gravity_compensation: bool = True
-    needs_jacobian: bool = field(default=True, init=False)
-    needs_dynamics: bool = field(default=False, init=False)
 
     @classmethod
     def create(cls, Kp: Any, Kd: Any, x_d: Any, n: int, k: int,
@@ -67,26 +79,17 @@ class TaskSpaceReaching:
         """Number of joints."""
         return self.Kd.shape[0]
 
-    def torque(self, t: float, q: Vector, v: Vector, x: Vector, J: Matrix, g: Vector | None
-               ) -> Vector:
-        """u (n,) [N·m] at end point ``x`` (k,) [m] with Jacobian ``J`` (k, n) [m/rad]."""
-        u = -(self.Kd @ v) - J.T @ (self.Kp @ (x - self.x_d))
-        if self.gravity_compensation and g is not None:
-            u += g
-        return u
+    def terms(self, system: DualArm, side: int) -> list[T.Term]:
+        """[gravity compensation], joint damping, task spring, for arm ``side``."""
+        return [*_gravity(system, side, self.gravity_compensation),
+                T.JointDamping(side, self.Kd), T.TaskSpring(side, self.Kp, self.x_d)]
 
-    def potential(self, t: float, q: Vector, x: Vector) -> float:
-        """½ Δxᵀ K_p Δx [J]."""
-        dx = x - self.x_d
-        return 0.5 * float(dx @ self.Kp @ dx)
-
-    def dissipation(self, t: float, v: Vector) -> float:
-        """vᵀ K_d v [W]."""
-        return float(v @ self.Kd @ v)
-
-    def kinetic_velocity(self, t: float, v: Vector) -> Vector:
-        """The velocity whose kinetic energy enters the storage: v [rad/s]."""
-        return v
+    def check_arm(self, arm: Any, side: str) -> None:
+        """Raise if the task dimension differs from the arm's, or the target is out of reach."""
+        if self.Kp.shape[0] != arm.task_dim:
+            raise DimensionError(f"the {side} law's Kp is {self.Kp.shape}, but the arm has "
+                                 f"k = {arm.task_dim} task coordinates")
+        self.check_reachable(arm)
 
     def coupling_stiffness(self, lam: Matrix) -> Matrix:
         """K_p λ as a joint stiffness (n, n) [N·m/rad] (SPEC §3.2).
@@ -128,8 +131,6 @@ class JointRegulation:
     Kd: Matrix
     q_d: Vector
     gravity_compensation: bool = True
-    needs_jacobian: bool = field(default=False, init=False)
-    needs_dynamics: bool = field(default=False, init=False)
 
     @classmethod
     def create(cls, Kp: Any, Kd: Any, q_d: Any, n: int, gravity_compensation: bool = True
@@ -147,26 +148,13 @@ class JointRegulation:
         """Number of joints."""
         return self.Kd.shape[0]
 
-    def torque(self, t: float, q: Vector, v: Vector, x: Vector, J: Matrix, g: Vector | None
-               ) -> Vector:
-        """u (n,) [N·m]."""
-        u = -(self.Kd @ v) - self.Kp @ (q - self.q_d)
-        if self.gravity_compensation and g is not None:
-            u += g
-        return u
+    def terms(self, system: DualArm, side: int) -> list[T.Term]:
+        """[gravity compensation], joint damping, joint spring, for arm ``side``."""
+        return [*_gravity(system, side, self.gravity_compensation),
+                T.JointDamping(side, self.Kd), T.JointSpring(side, self.Kp, self.q_d)]
 
-    def potential(self, t: float, q: Vector, x: Vector) -> float:
-        """½ (q − q_d)ᵀ K_p (q − q_d) [J]."""
-        e = q - self.q_d
-        return 0.5 * float(e @ self.Kp @ e)
-
-    def dissipation(self, t: float, v: Vector) -> float:
-        """vᵀ K_d v [W]."""
-        return float(v @ self.Kd @ v)
-
-    def kinetic_velocity(self, t: float, v: Vector) -> Vector:
-        """v [rad/s]."""
-        return v
+    def check_arm(self, arm: Any, side: str) -> None:
+        """Nothing beyond the joint count (checked by the loop)."""
 
     def coupling_stiffness(self, lam: Matrix) -> Matrix:
         """K_p λ (n, n) [N·m/rad]."""
@@ -193,8 +181,6 @@ class JointTracking:
     Kd: Matrix
     reference: Reference
     gravity_compensation: bool = True
-    needs_jacobian: bool = field(default=False, init=False)
-    needs_dynamics: bool = field(default=True, init=False)
 
     @classmethod
     def create(cls, Kp: Any, Kd: Any, reference: Reference, n: int,
@@ -213,28 +199,13 @@ class JointTracking:
         """Number of joints."""
         return self.Kd.shape[0]
 
-    def torque_with_dynamics(self, t: float, q: Vector, v: Vector, M: Matrix, C: Matrix,
-                             g: Vector | None) -> Vector:
-        """u (n,) [N·m] given M (n, n) and C (n, n) at (q, v)."""
-        q_d, v_d, a_d = self.reference(t)
-        u = M @ a_d + C @ v_d - self.Kd @ (v - v_d) - self.Kp @ (q - q_d)
-        if self.gravity_compensation and g is not None:
-            u += g
-        return u
+    def terms(self, system: DualArm, side: int) -> list[T.Term]:
+        """[gravity compensation], joint tracking, for arm ``side``."""
+        return [*_gravity(system, side, self.gravity_compensation),
+                T.JointTracking(side, self.Kp, self.Kd, self.reference)]
 
-    def potential(self, t: float, q: Vector, x: Vector) -> float:
-        """½ eᵀ K_p e [J]."""
-        e = q - self.reference(t)[0]
-        return 0.5 * float(e @ self.Kp @ e)
-
-    def dissipation(self, t: float, v: Vector) -> float:
-        """ėᵀ K_d ė [W]."""
-        de = v - self.reference(t)[1]
-        return float(de @ self.Kd @ de)
-
-    def kinetic_velocity(self, t: float, v: Vector) -> Vector:
-        """ė = v − v_d [rad/s]: the storage uses ½ ėᵀ M ė."""
-        return v - self.reference(t)[1]
+    def check_arm(self, arm: Any, side: str) -> None:
+        """Nothing beyond the joint count (checked by the loop)."""
 
     def coupling_stiffness(self, lam: Matrix) -> Matrix:
         """K_p λ (n, n) [N·m/rad]."""
@@ -242,40 +213,6 @@ class JointTracking:
 
 
 Law = TaskSpaceReaching | JointRegulation | JointTracking
-
-
-def reach_bound(arm: Any) -> tuple[Vector, float]:
-    """Origin of the first joint (world, first k axes) and an upper bound of the reach [m].
-
-    The bound sums the distances between successive joint origins and the end-point offset
-    along the chain from the first joint to the end-point frame.
-    """
-    import pinocchio as pin
-
-    model = arm.model
-    frame = model.frames[arm.ee_frame_id]
-    chain = []
-    j = frame.parentJoint
-    while j > 0:
-        chain.append(j)
-        j = model.parents[j]
-    chain.reverse()
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    origin = data.oMi[chain[0]].translation[: arm.task_dim].copy() if chain else \
-        np.zeros(arm.task_dim)
-    reach = sum(float(np.linalg.norm(model.jointPlacements[c].translation)) for c in chain[1:])
-    reach += float(np.linalg.norm(frame.placement.translation))
-    return origin, reach
-
-
-def check_reachable(arm: Any, x_d: Vector) -> None:
-    """Raise :class:`UnreachableTargetError` if ‖x_d − first joint‖ exceeds the reach bound."""
-    origin, reach = reach_bound(arm)
-    dist = float(np.linalg.norm(np.asarray(x_d) - origin))
-    if dist > reach * (1 + 1e-9):
-        raise UnreachableTargetError(
-            f"target x_d = {np.round(x_d, 4).tolist()} m is {dist:.4f} m from the first joint "
-            f"of arm {arm.name!r} at {np.round(origin, 4).tolist()} m, but the arm reaches at "
-            f"most {reach:.4f} m; move the target closer"
-        )
+LAWS: dict[str, type[Law]] = {"reaching": TaskSpaceReaching, "regulation": JointRegulation,
+                              "tracking": JointTracking}
+"""The primary laws by name."""

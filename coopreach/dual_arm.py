@@ -104,6 +104,8 @@ class DualArm:
         self.nq = int(model.nq)
         self.nv = int(model.nv)
         self.planar = left.planar and right.planar
+        self._arm_joint_ids = tuple(tuple(joint_id(model, j) for j in js)
+                                    for js in self.joint_names)
 
     def _slice(self, joints: Sequence[str], kind: str) -> slice:
         idx = []
@@ -252,6 +254,29 @@ class DualArm:
     def gravity(self, q: Any) -> Vector:
         """g(q) of both arms, shape (nv,) [N·m]."""
         return pin.computeGeneralizedGravity(self.model, self.data, self.check_q(q)).copy()
+
+    def gravity_potentials(self, q: Any) -> tuple[float, float]:
+        r"""Gravity potentials (P_left, P_right) [J], world frame, zero at the world origin.
+
+        .. math:: P_i(q) = -\sum_{b \in i} m_b \, g \cdot c_b(q)
+
+        summed over the bodies moved by arm i's joints (c_b the centre of mass in world), so
+        ∂P_i/∂q = g_i(q). Planar arms move perpendicular to gravity: P is constant and
+        returned as 0. Bodies that no arm joint moves have constant potential and are left out.
+        """
+        if self.planar:
+            return 0.0, 0.0
+        q = self.check_q(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        grav = np.asarray(self.model.gravity.linear)
+        out = []
+        for ids in self._arm_joint_ids:
+            P = 0.0
+            for j in ids:
+                inertia = self.model.inertias[j]
+                P -= inertia.mass * float(grav @ self.data.oMi[j].act(inertia.lever))
+            out.append(P)
+        return out[0], out[1]
 
     def forward_dynamics(self, q: Any, v: Any, tau: Any) -> Vector:
         """a = M⁻¹(τ − h) of both arms (one ABA call), shape (nv,) [rad/s²]."""

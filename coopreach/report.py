@@ -219,10 +219,10 @@ def _robot_experiments() -> list[Experiment]:
     extra = []
     for name in scenarios.names():
         sc = scenarios.get(name)
-        if sc.extra.get("robot"):
+        if sc.robot:
             extra.append(Experiment(f"{sc.arms}: cooperative reaching in 3-D", name,
-                                    ("none", sc.default_coupling), sc.extra.get(
-                                        "question", "Does coupling keep the arms mirrored?")))
+                                    ("none", sc.default_coupling),
+                                    sc.question or "Does coupling keep the arms mirrored?"))
     return extra
 
 

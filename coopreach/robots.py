@@ -3,7 +3,7 @@ r"""Real bimanual robots (Talos, Baxter, a pair of Pandas) and their mirror maps
 A :class:`BimanualRobot` is a frozen record of one robot: which example-robot-data model, which
 14 joints stay free, the end-effector frames, the mirror plane, a start posture and a target.
 :func:`build_dual_arm` turns it into a :class:`~coopreach.dual_arm.DualArm`;
-:func:`mirror_map` derives its sign map S from the joint screws and checks it numerically.
+:func:`sign_map` derives its sign map S from the joint screws and checks it numerically.
 
 Deriving S (SPEC §3.2). Write the right arm as a product of exponentials about the joint
 screws at q = 0, :math:`x_R(q) = e^{\hat\xi_1 q_1} \cdots e^{\hat\xi_n q_n} x_R(0)`. A
@@ -18,7 +18,7 @@ line is the reflected right joint line and x_L(0) = reflect(x_R(0)); then
 A joint whose axis lies in the plane keeps its direction under P, so its angle flips
 (S_j = −1); a joint whose axis is normal to the plane has P a = −a and keeps its angle
 (S_j = +1). When some left line is not a reflected right line there is no sign-only mirror
-and :func:`mirror_map` raises :class:`~coopreach.exceptions.MirrorMapError`.
+and :func:`sign_map` raises :class:`~coopreach.exceptions.MirrorMapError`.
 
 All three registered robots have one: Talos S = (−, −, −, +, −, −, +) (axes z x z y z x y:
 only the pitch joints 4 and 7 are normal to the plane); Baxter and the Panda pair
@@ -39,7 +39,7 @@ import pinocchio as pin
 from ._checks import Vector
 from .arm import load_arm
 from .dual_arm import LEFT_PREFIX, RIGHT_PREFIX, DualArm, MirrorPlane
-from .exceptions import FrameNotFoundError
+from .exceptions import UnknownNameError
 from .mirror import (
     MIRROR_ORIENTATION_TOLERANCE,
     check_mirror_map,
@@ -192,13 +192,13 @@ def get_robot(robot: str | BimanualRobot) -> BimanualRobot:
 
     Raises
     ------
-    FrameNotFoundError
+    UnknownNameError
         If no robot of that name is registered; the message lists the valid names.
     """
     if isinstance(robot, BimanualRobot):
         return robot
     if not isinstance(robot, str) or robot not in ROBOTS:
-        raise FrameNotFoundError(
+        raise UnknownNameError(
             f"no bimanual robot {robot!r}; registered robots: {names()}"
         )
     return ROBOTS[robot]
@@ -216,8 +216,9 @@ def build_dual_arm(robot: str | BimanualRobot, *, with_visuals: bool = False) ->
 
     Raises
     ------
-    FrameNotFoundError
-        Unknown robot name, end-effector frame, or joint to keep or lock.
+    UnknownNameError
+        Unknown robot name (a :class:`FrameNotFoundError`, its subclass, for an unknown
+        end-effector frame or joint to keep or lock).
     ModelError
         The locked model does not leave exactly the two arms free.
     """
@@ -242,17 +243,17 @@ def build_dual_arm(robot: str | BimanualRobot, *, with_visuals: bool = False) ->
 
 
 @functools.lru_cache(maxsize=None)
-def _mirror_map_cached(spec: BimanualRobot) -> tuple[float, ...]:
-    return _mirror_map(spec)
+def _sign_map_cached(spec: BimanualRobot) -> tuple[float, ...]:
+    return _sign_map(spec)
 
 
-def _mirror_map(spec: BimanualRobot) -> tuple[float, ...]:
+def _sign_map(spec: BimanualRobot) -> tuple[float, ...]:
     system = build_dual_arm(spec)
     S = check_mirror_map(system, derive_mirror_map(system))
     return tuple(S.tolist())
 
 
-def mirror_map(robot: str | BimanualRobot) -> Vector:
+def sign_map(robot: str | BimanualRobot) -> Vector:
     """Return the sign map S of a robot, derived (:func:`derive_mirror_map`) and checked.
 
     The check is :func:`coopreach.mirror.check_mirror_map` (end points, random q) plus
@@ -262,15 +263,15 @@ def mirror_map(robot: str | BimanualRobot) -> Vector:
     ------
     MirrorMapError
         If the robot has no sign-only mirror map; mirror couplings must then be refused.
-    FrameNotFoundError
+    UnknownNameError
         If the robot name is unknown.
     """
     spec = get_robot(robot)
     try:
         hash(spec)
     except TypeError:  # a record built with list fields: no cache
-        return np.array(_mirror_map(spec))
-    return np.array(_mirror_map_cached(spec))
+        return np.array(_sign_map(spec))
+    return np.array(_sign_map_cached(spec))
 
 
 __all__ = [
@@ -283,7 +284,7 @@ __all__ = [
     "build_dual_arm",
     "derive_mirror_map",
     "get_robot",
-    "mirror_map",
+    "sign_map",
     "mirror_orientation_residual",
     "names",
 ]

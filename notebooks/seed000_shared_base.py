@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -52,10 +54,10 @@ assert np.allclose(left.end_point(q), x_closed, atol=1e-12)
 q0 = pair.join(np.radians([-90.0, 0.0]), np.radians([80.0, 0.0]), "q")
 runs = {}
 for label, kind, S in (("mirror", "spring", -1.0), ("joint", "spring", 1.0), ("none", "none", -1.0)):
-    loop = reaching_loop(pair, x_d=[0.3, 0.0], Kp=[40, 40], Kd=[4, 1], coupling=kind, lam=0.5, S=S)
+    loop = reaching_loop(pair, x_d=[0.3, 0.0], Kp=[40, 40], Kd=[4, 1], coupling=kind, lam=0.5, sign_map=S)
     runs[label] = simulate(loop, q0, np.zeros(4), t_final=T_FINAL,
-                           info={"scenario": "seed 000", "coupling_label": label,
-                                 "sync_sign_map": -np.ones(2)})
+                           info={"scenario": "seed 000", "coupling_label": label},
+                           sign_map=-np.ones(2))
 for label, traj in runs.items():
     m = traj.metrics()
     print(f"{label:7s} final errors {m['final_error_left_m']:.1e} / {m['final_error_right_m']:.1e} m, "

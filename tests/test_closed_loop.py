@@ -113,7 +113,7 @@ def build_loop(pair, law, coupling):
     cpl = make_coupling(kind, laws[0], laws[1], 0.5, None, S, 5.0)
     q0 = system.join(P["q0_left"], P["q0_right"], "q")
     v0 = system.join(P["v0_left"], P["v0_right"], "v")
-    return ClosedLoop(system, laws[0], laws[1], cpl), q0, v0
+    return ClosedLoop.from_laws(system, laws[0], laws[1], cpl), q0, v0
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +128,7 @@ def _backends(law):
     # joint tracking is not compiled: simulate runs it in Python whatever the backend
     if law == "tracking":
         return ["python"]
-    from coopreach.fast import available
+    from coopreach.sim import available
 
     return ["python", "compiled"] if available() else ["python"]
 
@@ -185,7 +185,8 @@ def test_tracking_needs_mirror_consistent_references(coupling):
     laws = [JointTracking.create(P["Kp_joint"], P["Kd"],
                                  _sine_reference(P["q0_right"], P["amp"], OMEGA, s), 2)
             for s in (-S, 1.0)]
-    loop = ClosedLoop(system, laws[0], laws[1], make_coupling(kind, *laws, 0.5, None, S, 5.0))
+    loop = ClosedLoop.from_laws(system, laws[0], laws[1],
+                                make_coupling(kind, *laws, 0.5, None, S, 5.0))
     traj = simulate(loop, system.join(P["q0_left"], P["q0_right"], "q"),
                     system.join(P["v0_left"], P["v0_right"], "v"), 3.0)
     assert not loop.proof_applies and "q_dL(t) = S q_dR(t)" in loop.proof_note
@@ -346,11 +347,11 @@ def test_loop_parts_of_the_wrong_size(seed000):
     law4 = JointRegulation.create(np.eye(4), np.eye(4), np.zeros(4), 4)
     with pytest.raises(DimensionError, match=r"the left law is sized for 4 joints, but the left "
                                              r"arm has nv = 2; build the law with n = 2"):
-        ClosedLoop(system, law4, law2, no_coupling(2))
+        ClosedLoop.from_laws(system, law4, law2, no_coupling(2))
     law3d = TaskSpaceReaching.create(40.0, [4.0, 1.0], [0.3, 0.0, 0.0], 2, 3)
     with pytest.raises(DimensionError, match=r"the right law's Kp is \(3, 3\), but the arm has "
                                              r"k = 2 task coordinates"):
-        ClosedLoop(system, law2, law3d, no_coupling(2))
+        ClosedLoop.from_laws(system, law2, law3d, no_coupling(2))
     with pytest.raises(DimensionError, match=r"the coupling is sized for 4 joints per arm, the "
                                              r"arms have 2"):
-        ClosedLoop(system, law2, law2, no_coupling(4))
+        ClosedLoop.from_laws(system, law2, law2, no_coupling(4))

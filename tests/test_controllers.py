@@ -10,7 +10,9 @@ from reference.planar import fk, jacobian
 from strategies import joint_states, joint_vectors
 
 from coopreach import (
+    ClosedLoop,
     DimensionError,
+    DualArm,
     GainError,
     JointRegulation,
     JointTracking,
@@ -18,9 +20,11 @@ from coopreach import (
     UnreachableTargetError,
     load_arm,
     reaching_loop,
+    scenarios,
 )
-from coopreach.controllers import check_reachable, reach_bound
+from coopreach.arm import check_reachable, reach_bound
 from coopreach.planar import PLANAR_ARMS
+from coopreach.terms import GravityCompensation
 
 KP_TASK = np.diag([40.0, 40.0])
 """Seed 000's task stiffness [N/m]."""
@@ -56,56 +60,98 @@ def _sine_reference(center, amp, omega):
     return ref
 
 
+@pytest.fixture(scope="module")
+def pair_4():
+    """Two copies of the 4-link arm on one base."""
+    left = load_arm("planar_4link", "end_point", name="left")
+    right = load_arm("planar_4link", "end_point", name="right")
+    return DualArm.from_arms(left, right)
+
+
+@pytest.fixture(scope="module")
+def pair_a(arm_a):
+    """Two copies of arm A on one base: the laws are evaluated on the left arm."""
+    left = load_arm("planar_2link_a", "end_point", name="left")
+    right = load_arm("planar_2link_a", "end_point", name="right")
+    return DualArm.from_arms(left, right)
+
+
+def evaluate(system, law, t, q, v):
+    """The left arm's torque, potential, dissipation and kinetic velocity under ``law``,
+    from the terms the law is made of (the right arm runs the same law)."""
+    loop = ClosedLoop.from_laws(system, law, law)
+    s = loop.state(t, np.concatenate([q, q]), np.concatenate([v, v]), everything=True)
+    mine = [term for term in loop.terms if term.part == "left"]
+    n = len(q)
+    tau = sum(term.torque(s) for term in mine)[:n]
+    potential = sum(term.storage(s) for term in mine)
+    dissipation = sum(term.dissipation(s) for term in mine)
+    w = v - next((r for term in mine if (r := term.reference_velocity(0, t)) is not None), 0.0)
+    return tau, potential, dissipation, w
+
+
 # ---- formulas ------------------------------------------------------------------------------
 @settings(max_examples=40, deadline=None, database=None)
 @given(state=joint_states(2))
-def test_task_space_law_is_arimotos(arm_a, state):
+def test_task_space_law_is_arimotos(arm_a, pair_a, state):
     """u = −K_d v − Jᵀ K_p (x − x_d) with x, J from the closed forms 000-eq14/15."""
     q, v = state
     L = PLANAR_ARMS["planar_2link_a"].lengths
     law = TaskSpaceReaching.create(KP_TASK, KD_JOINT, X_D, n=2, k=2)
-    x, J = arm_a.end_point(q), arm_a.jacobian(q)
-    np.testing.assert_allclose(x, fk(q, L), rtol=0, atol=1e-14)  # fk of 0.4 m: round-off
+    np.testing.assert_allclose(arm_a.end_point(q), fk(q, L), rtol=0, atol=1e-14)  # round-off
     expected = -KD_JOINT @ v - jacobian(q, L).T @ KP_TASK @ (fk(q, L) - X_D)
-    np.testing.assert_allclose(law.torque(0.0, q, v, x, J, None), expected, **ROUNDOFF)
+    tau, potential, dissipation, w = evaluate(pair_a, law, 0.0, q, v)
+    np.testing.assert_allclose(tau, expected, **ROUNDOFF)
     dx = fk(q, L) - X_D
-    assert law.potential(0.0, q, x) == pytest.approx(0.5 * dx @ KP_TASK @ dx, rel=1e-12)
-    assert law.dissipation(0.0, v) == pytest.approx(v @ KD_JOINT @ v, rel=1e-12, abs=1e-300)
-    np.testing.assert_array_equal(law.kinetic_velocity(0.0, v), v)
+    assert potential == pytest.approx(0.5 * dx @ KP_TASK @ dx, rel=1e-12, abs=1e-300)
+    assert dissipation == pytest.approx(v @ KD_JOINT @ v, rel=1e-12, abs=1e-300)
+    np.testing.assert_array_equal(w, v)
 
 
 def test_gravity_compensation_adds_g():
-    """With gravity compensation the laws add the g passed in; without, they ignore it."""
-    q, v, g = np.array([0.1, 0.2]), np.array([0.3, -0.4]), np.array([1.5, -2.5])
-    J = np.eye(2)
+    """In space the laws add g(q) (a gravity-compensation term) unless told not to; on planar
+    arms g ≡ 0 and no term is added."""
+    system = scenarios.get("panda-pair").system
+    n, k = system.left.nv, system.task_dim
+    rng = np.random.default_rng(0)
+    q, v = rng.uniform(-1, 1, system.nq), rng.uniform(-1, 1, system.nv)
+    g = system.gravity(q)
     for comp in (True, False):
-        law = TaskSpaceReaching.create(KP_TASK, KD_JOINT, X_D, 2, 2, gravity_compensation=comp)
-        base = law.torque(0.0, q, v, X_D, J, None)
-        np.testing.assert_allclose(law.torque(0.0, q, v, X_D, J, g), base + (g if comp else 0),
-                                   **ROUNDOFF)
-        jr = JointRegulation.create(np.eye(2), KD_JOINT, q, 2, gravity_compensation=comp)
-        np.testing.assert_allclose(jr.torque(0.0, q, v, None, None, g) - jr.torque(
-            0.0, q, v, None, None, None), g if comp else np.zeros(2), **ROUNDOFF)
+        laws = [TaskSpaceReaching.create(60.0, np.ones(n), [0.5, 0.0, 0.6], n, k,
+                                         gravity_compensation=comp),
+                JointRegulation.create(np.eye(n), np.ones(n), np.zeros(n), n,
+                                       gravity_compensation=comp)]
+        for law in laws:
+            grav = [t for t in law.terms(system, 0) if isinstance(t, GravityCompensation)]
+            assert len(grav) == int(comp)
+            loop = ClosedLoop.from_laws(system, law, law)
+            without = ClosedLoop(system, [t for t in loop.terms
+                                          if not isinstance(t, GravityCompensation)])
+            np.testing.assert_allclose(loop.torques(0.0, q, v) - without.torques(0.0, q, v),
+                                       g if comp else np.zeros(system.nv), **ROUNDOFF)
+    planar = TaskSpaceReaching.create(KP_TASK, KD_JOINT, X_D, 2, 2)
+    pair = scenarios.get("planar2-shared-base").system
+    assert not any(isinstance(t, GravityCompensation) for t in planar.terms(pair, 0))
 
 
 @settings(max_examples=40, deadline=None, database=None)
 @given(state=joint_states(4), q_d=joint_vectors(4))
-def test_joint_regulation_law(state, q_d):
+def test_joint_regulation_law(pair_4, state, q_d):
     """u = −K_d v − K_p (q − q_d); potential ½ eᵀK_p e; dissipation vᵀK_d v."""
     q, v = state
     Kp = np.array([[20.0, 2.0, 0, 0], [2.0, 10.0, 0, 0], [0, 0, 1.0, 0.1], [0, 0, 0.1, 0.5]])
     Kd = np.diag([1.5, 0.6, 0.05, 0.01])
     law = JointRegulation.create(Kp, Kd, q_d, 4)
     e = q - q_d
-    np.testing.assert_allclose(law.torque(0.0, q, v, None, None, None), -Kd @ v - Kp @ e,
-                               **ROUNDOFF)
-    assert law.potential(0.0, q, None) == pytest.approx(0.5 * e @ Kp @ e, rel=1e-12, abs=1e-300)
-    assert law.dissipation(0.0, v) == pytest.approx(v @ Kd @ v, rel=1e-12, abs=1e-300)
+    tau, potential, dissipation, _ = evaluate(pair_4, law, 0.0, q, v)
+    np.testing.assert_allclose(tau, -Kd @ v - Kp @ e, **ROUNDOFF)
+    assert potential == pytest.approx(0.5 * e @ Kp @ e, rel=1e-12, abs=1e-300)
+    assert dissipation == pytest.approx(v @ Kd @ v, rel=1e-12, abs=1e-300)
 
 
 @settings(max_examples=40, deadline=None, database=None)
 @given(state=joint_states(2), t=st.floats(0.0, 10.0))
-def test_joint_tracking_law(arm_a, state, t):
+def test_joint_tracking_law(arm_a, pair_a, state, t):
     """u = M q̈_d + C q̇_d − K_d ė − K_p e (001-eq2); storage uses ė = v − v_d."""
     q, v = state
     Kp, Kd = np.diag([20.0, 5.0]), KD_JOINT
@@ -114,13 +160,13 @@ def test_joint_tracking_law(arm_a, state, t):
     q_d, v_d, a_d = ref(t)
     M, C = arm_a.mass_matrix(q), arm_a.coriolis_matrix(q, v)
     expected = M @ a_d + C @ v_d - Kd @ (v - v_d) - Kp @ (q - q_d)
-    np.testing.assert_allclose(law.torque_with_dynamics(t, q, v, M, C, None), expected,
-                               **ROUNDOFF)
-    np.testing.assert_allclose(law.kinetic_velocity(t, v), v - v_d, **ROUNDOFF)
+    tau, potential, dissipation, w = evaluate(pair_a, law, t, q, v)
+    np.testing.assert_allclose(tau, expected, **ROUNDOFF)
+    np.testing.assert_allclose(w, v - v_d, **ROUNDOFF)
     e = q - q_d
-    assert law.potential(t, q, None) == pytest.approx(0.5 * e @ Kp @ e, rel=1e-12, abs=1e-300)
+    assert potential == pytest.approx(0.5 * e @ Kp @ e, rel=1e-12, abs=1e-300)
     de = v - v_d
-    assert law.dissipation(t, v) == pytest.approx(de @ Kd @ de, rel=1e-12, abs=1e-300)
+    assert dissipation == pytest.approx(de @ Kd @ de, rel=1e-12, abs=1e-300)
 
 
 def test_coupling_stiffness_products():

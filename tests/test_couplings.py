@@ -98,7 +98,7 @@ def test_spring_torques_are_minus_the_gradient_of_its_storage(kind, n, label, da
     grad_r = _grad(lambda x: c.storage(q_l, x), q_r)
     np.testing.assert_allclose(tau_l, -grad_l, rtol=0, atol=FD_ATOL)
     np.testing.assert_allclose(tau_r, -grad_r, rtol=0, atol=FD_ATOL)
-    e = q_l - c.S * q_r
+    e = q_l - c.sign_map * q_r
     assert c.storage(q_l, q_r) == pytest.approx(0.5 * e @ c.K_c @ e, rel=1e-12, abs=1e-300)
     assert c.dissipation(v_l, v_r) == 0.0  # a spring stores, it does not dissipate
 
@@ -114,7 +114,7 @@ def test_damper_dissipates_exactly_edot_Dc_edot(kind, n, label, data):
     # dV_c/dt along (v_L, v_R): a central difference of the quadratic storage, exact.
     dVc = (c.storage(q_l + H * v_l, q_r + H * v_r)
            - c.storage(q_l - H * v_l, q_r - H * v_r)) / (2 * H)
-    de = v_l - c.S * v_r
+    de = v_l - c.sign_map * v_r
     D_c = c.K_c  # = K_dL λ_LR, checked in _coupling
     injected = -(tau_l @ v_l + tau_r @ v_r) - dVc
     assert injected == pytest.approx(de @ D_c @ de, rel=1e-9, abs=FD_ATOL)
@@ -135,7 +135,7 @@ def test_mirror_spring_is_000_eq12(q_l, q_r, v_l, v_r):
     lam_lr, lam_rl = np.diag([0.5, 1.0]), np.diag([1.0, 0.5])
     law_l = TaskSpaceReaching.create(Kp_l, Kd, [0.3, 0.0], 2, 2)
     law_r = TaskSpaceReaching.create(Kp_r, Kd, [0.3, 0.0], 2, 2)
-    c = make_coupling("spring", law_l, law_r, lam_lr, lam_rl, S=-1.0)
+    c = make_coupling("spring", law_l, law_r, lam_lr, lam_rl, sign_map=-1.0)
     assert c.proof_applies
     tau_l, tau_r = c.torques(q_l, q_r, v_l, v_r)
     np.testing.assert_allclose(tau_l, -Kp_l @ lam_lr @ (q_l + q_r), **ROUNDOFF)
@@ -153,7 +153,7 @@ def test_seed_000_coupling_gain():
     c = make_coupling("spring", law, law, 0.5)
     np.testing.assert_array_equal(c.K_left, np.diag([20.0, 20.0]))
     np.testing.assert_array_equal(c.K_right, np.diag([20.0, 20.0]))
-    np.testing.assert_array_equal(c.S, [-1.0, -1.0])  # default: the decks' mirror
+    np.testing.assert_array_equal(c.sign_map, [-1.0, -1.0])  # default: the decks' mirror
     v = make_coupling("velocity", law, law, 0.5)
     np.testing.assert_array_equal(v.K_c, np.diag([2.0, 0.5]))  # D_c = K_d λ
 
@@ -284,7 +284,7 @@ def test_sign_map_entries_must_be_plus_or_minus_one(planar_pair, S, received):
         check_mirror_map(planar_pair, S)
     law_l, law_r = _task_pair()
     with pytest.raises(DimensionError, match=match):
-        make_coupling("spring", law_l, law_r, 0.5, S=S)
+        make_coupling("spring", law_l, law_r, 0.5, sign_map=S)
 
 
 def test_sign_map_accepts_diagonal_matrix():

@@ -1,4 +1,4 @@
-"""The compiled loop (coopreach.fast, coopreach.batch) equals the Python reference path."""
+"""The compiled engine (coopreach.sim.compiled, batches) equals the Python reference path."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.batch import run_batch, simulate_batch
-from coopreach.exceptions import DimensionError, SimulationDiverged
-from coopreach.fast import available, compile_loop, linear_terms
+from coopreach.closed_loop import ClosedLoop
+from coopreach.exceptions import OptionError, SimulationDiverged
+from coopreach.sim import available, compile_loop, run_batch, simulate_batch
+from coopreach.terms import LinearJointBlock, combine
 
 if not available():
     if os.environ.get("COOPREACH_REQUIRE_NATIVE") == "1":
@@ -72,9 +73,12 @@ def test_adaptive_runs_agree_to_the_tolerance() -> None:
     assert _max_diff(a, b) < 1e-9  # rtol 1e-10 on states of size ~1
 
 
-def test_linear_terms_rebuild_the_coupling_torques() -> None:
+def test_linear_blocks_rebuild_the_coupling_torques() -> None:
     loop = scenarios.get("planar4-shoulders").closed_loop("output")
-    A, B, c, _ = linear_terms(loop)
+    blocks = [p for t in loop.terms for p in t.primitives(loop.system)
+              if isinstance(p, LinearJointBlock)]
+    form = combine(blocks, loop.system.nv)
+    A, B, c = form.A, form.B, form.c
     rng = np.random.default_rng(1)
     q, v = rng.normal(size=8), rng.normal(size=8)
     ql, qr = loop.system.split(q, "q")
@@ -112,7 +116,7 @@ def test_batch_reports_divergence_with_the_partial_run() -> None:
     from dataclasses import replace
 
     law = replace(loop.laws[0], Kd=-50.0 * np.eye(2))  # negative damping: energy grows
-    loop.laws = (law, loop.laws[1])
+    loop = ClosedLoop.from_laws(loop.system, law, loop.laws[1], loop.coupling)
     res = simulate_batch([loop], [sc.q0()], [np.zeros(4)], 30.0, method="euler")
     assert isinstance(res[0], SimulationDiverged)
     assert res[0].partial.t[-1] < res[0].t <= 30.0
@@ -120,5 +124,5 @@ def test_batch_reports_divergence_with_the_partial_run() -> None:
 
 def test_backend_choice_is_checked() -> None:
     sc = scenarios.get("planar2-shared-base")
-    with pytest.raises(DimensionError, match="backend must be"):
+    with pytest.raises(OptionError, match="backend must be"):
         sc.simulate(t_final=0.1, backend="gpu")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.integrators import FIXED_STEP_METHODS, rk4_step, semi_implicit_euler_step
+from coopreach.sim.integrators import FIXED_STEP_METHODS, rk4_step, semi_implicit_euler_step
 
 RK4_ORDER_BAND = (3.7, 4.3)
 """rk4 is fourth order: measured 4.07 and 4.03 on seed 000 (h = 1/100 → 1/200 → 1/400 s) and
@@ -41,7 +41,7 @@ def _end_point_error(traj, ref):
 
 
 def _backends():
-    from coopreach.fast import available
+    from coopreach.sim import available
 
     return ["python", "compiled"] if available() else ["python"]
 

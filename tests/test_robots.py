@@ -14,7 +14,7 @@ import pinocchio as pin
 import pytest
 
 from coopreach import robots
-from coopreach.exceptions import FrameNotFoundError, MirrorMapError
+from coopreach.exceptions import FrameNotFoundError, MirrorMapError, UnknownNameError
 from coopreach.mirror import MIRROR_TOLERANCE, check_mirror_map, mirror_residual
 from coopreach.model import load_robot_model
 
@@ -235,7 +235,7 @@ def test_gravity_equals_rnea_at_rest_and_is_not_zero(system):
 # Mirror maps
 # --------------------------------------------------------------------------------------
 def test_mirror_map_derived_and_checked(system, name):
-    S = robots.mirror_map(name)
+    S = robots.sign_map(name)
     np.testing.assert_array_equal(S, EXPECTED_S[name])
     np.testing.assert_array_equal(robots.derive_mirror_map(system), S)
     np.testing.assert_array_equal(check_mirror_map(system, S, samples=64, seed=7), S)
@@ -244,7 +244,7 @@ def test_mirror_map_derived_and_checked(system, name):
 
 def test_mirror_map_maps_the_joint_limits(system, name):
     """S maps the right arm's joint box onto the left arm's: a mirrored posture is feasible."""
-    S = robots.mirror_map(name)
+    S = robots.sign_map(name)
     lo, hi = system.model.lowerPositionLimit, system.model.upperPositionLimit
     (lo_left, lo_right), (hi_left, hi_right) = system.split(lo, "q"), system.split(hi, "q")
     # Limits are copied between the arms' URDF entries digit for digit.
@@ -254,7 +254,7 @@ def test_mirror_map_maps_the_joint_limits(system, name):
 
 @pytest.mark.parametrize("joint", range(7))
 def test_a_flipped_sign_is_caught(system, name, joint):
-    S = robots.mirror_map(name)
+    S = robots.sign_map(name)
     S[joint] *= -1
     # A wrong sign moves the hand by centimetres (measured >= 0.11 m), or, for a joint whose
     # axis passes through the end point, turns it by ~ 2.8 in Frobenius norm.
@@ -275,7 +275,7 @@ def test_no_sign_mirror_for_an_asymmetric_panda_pair(pose):
     spec = robots.get_robot("panda_pair")
     skewed = dataclasses.replace(spec, base_poses=(pose, spec.base_poses[1]))
     with pytest.raises(MirrorMapError, match=r"no sign-only mirror map: joint \d .*S = \+I"):
-        robots.mirror_map(skewed)
+        robots.sign_map(skewed)
 
 
 # --------------------------------------------------------------------------------------
@@ -288,7 +288,7 @@ def test_start_posture_inside_limits_and_not_mirrored(system, name):
     assert np.all(q0 > lo) and np.all(q0 < hi)
     q_left, q_right = system.split(q0, "q")
     # The synchronisation error starts at ~0.4 rad: there is something to synchronise.
-    assert np.linalg.norm(q_left - robots.mirror_map(name) * q_right) > 0.2
+    assert np.linalg.norm(q_left - robots.sign_map(name) * q_right) > 0.2
 
 
 def test_target_on_mirror_plane_and_reachable(system, name):
@@ -306,12 +306,14 @@ def test_target_on_mirror_plane_and_reachable(system, name):
 # Errors
 # --------------------------------------------------------------------------------------
 def test_unknown_robot():
-    with pytest.raises(FrameNotFoundError,
+    with pytest.raises(UnknownNameError,
                        match=r"no bimanual robot 'atlas'; registered robots: "
                              r"\['baxter', 'panda_pair', 'talos'\]"):
         robots.build_dual_arm("atlas")
-    with pytest.raises(FrameNotFoundError, match="no bimanual robot"):
-        robots.mirror_map("atlas")
+    with pytest.raises(UnknownNameError, match="no bimanual robot"):
+        robots.sign_map("atlas")
+    with pytest.raises(LookupError):  # an unknown name is a lookup error, not a frame error
+        robots.get_robot("atlas")
 
 
 def test_unknown_frame():

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from coopreach import ScenarioError, Trajectory, check_mirror_map, scenarios
-from coopreach.controllers import check_reachable
+from coopreach.arm import check_reachable
 
 T_SHORT = 0.5
 """Duration of the contract runs [s]: 51 samples, long enough for every coupling to act."""
@@ -80,8 +80,8 @@ def test_scenario_is_well_formed(name):
     assert sc.description and sc.arms
     assert sc.default_coupling in scenarios.COUPLINGS
     assert sc.t_final > 0
-    S = check_mirror_map(sc.system, sc.mirror_map)
-    np.testing.assert_array_equal(sc.sign_map, S)
+    S = check_mirror_map(sc.system, sc.sign_map)
+    np.testing.assert_array_equal(sc.checked_sign_map, S)
     for arm in (sc.system.left, sc.system.right):
         check_reachable(arm, sc.x_d)
     assert sc.q0().shape == (sc.system.nq,)
@@ -101,7 +101,7 @@ def test_registry_errors():
     unknown coupling label raise ScenarioError."""
     with pytest.raises(ScenarioError, match=r"scenario 'planar2-shared-base' is registered "
                                             r"twice; pick another name"):
-        scenarios.register("planar2-shared-base")(scenarios.planar2_shared_base)
+        scenarios.register("planar2-shared-base")(scenarios.decks.planar2_shared_base)
     assert scenarios.names() == NAMES  # the failed registration changed nothing
     with pytest.raises(ScenarioError, match=r"no scenario 'nope'; registered: \['planar2-shared-"
                                             r"base', 'planar2-shoulders', .*\]") as info:
@@ -138,12 +138,12 @@ def test_seed000_setting():
     np.testing.assert_array_equal(law.Kd, np.diag([4.0, 1.0]))
     np.testing.assert_array_equal(law.x_d, [0.3, 0.0])
     np.testing.assert_array_equal(loop.coupling.K_c, np.diag([20.0, 20.0]))
-    np.testing.assert_array_equal(loop.coupling.S, [-1.0, -1.0])
+    np.testing.assert_array_equal(loop.coupling.sign_map, [-1.0, -1.0])
     xl, xr = sc.system.end_points(sc.q0())
     np.testing.assert_allclose(xl, [0.0, -0.4], atol=1e-15)  # fk round-off
     np.testing.assert_allclose(xr, [0.0695, 0.3939], atol=1e-4)  # the deck's 2 digits: ±5e-3
     np.testing.assert_allclose(xr, [0.07, 0.39], atol=5e-3)
-    assert sc.closed_loop("joint").coupling.S.tolist() == [1.0, 1.0]
+    assert sc.closed_loop("joint").coupling.sign_map.tolist() == [1.0, 1.0]
 
 
 @pytest.mark.parametrize("name, n, x_d, heavy", [

@@ -23,8 +23,9 @@ from coopreach import (
     scenarios,
     simulate,
 )
-from coopreach.fast import available as compiled_available
-from coopreach.simulation import BLOWUP_LIMIT, DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
+from coopreach.exceptions import OptionError
+from coopreach.sim import BLOWUP_LIMIT, DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
+from coopreach.sim import available as compiled_available
 
 needs_compiled = pytest.mark.skipif(not compiled_available(),
                                     reason="coopreach._fastloop was not built")
@@ -179,7 +180,7 @@ def _unstable_loop(system, damping):
     directly, bypassing create()'s definiteness check, so u = +|damping| v pumps energy in."""
     bad = JointRegulation(np.eye(2), -abs(damping) * np.eye(2), np.zeros(2))
     good = JointRegulation.create(np.eye(2), 5.0 * np.eye(2), np.zeros(2), 2)
-    return ClosedLoop(system, bad, good, no_coupling(2))
+    return ClosedLoop.from_laws(system, bad, good, no_coupling(2))
 
 
 DIVERGENCE_CASES = {
@@ -274,7 +275,7 @@ def test_divergence_of_a_waived_coupling(seed000):
     cpl = make_coupling("output", law_l, law_r, 0.5, None, -1.0, Lambda=-50.0,
                         enforce_theorem=False)
     assert not cpl.proof_applies
-    loop = ClosedLoop(seed000.system, law_l, law_r, cpl)
+    loop = ClosedLoop.from_laws(seed000.system, law_l, law_r, cpl)
     with pytest.raises(SimulationDiverged, match=r"simulation diverged at t = ") as info:
         simulate(loop, seed000.q0(), np.zeros(4), 10.0, method="rk4", dt=1e-3, dt_out=1e-3)
     exc = info.value
@@ -302,21 +303,30 @@ def test_bad_input_to_simulate(seed000):
         (dict(dt_out=-0.01), r"dt_out \[s\] must be finite and > 0"),
         (dict(method="rk4", dt=0.003), r"dt_out = 0.01 s must be a multiple of dt = 0.003 s"),
         (dict(method="rk4", dt=0.0), r"dt \[s\] must be finite and > 0"),
-        (dict(method="leapfrog"), r"unknown integration method 'leapfrog'; use 'DOP853', "
-                                  r"'RK45', 'Radau', 'BDF', 'LSODA', 'rk4' or 'euler'"),
-        (dict(backend="gpu"), r"backend must be 'auto', 'python' or 'compiled'; got 'gpu'"),
+        (dict(rtol=float("nan")), r"rtol must be finite and > 0; received nan"),
+        (dict(atol=0.0), r"atol must be finite and > 0; received 0.0"),
     ]
     for overrides, match in cases:
         kw = dict(q0=q0, v0=v0, t_final=1.0)
         kw.update(overrides)
         with pytest.raises(DimensionError, match=match):
             simulate(loop, kw.pop("q0"), kw.pop("v0"), kw.pop("t_final"), **kw)
+    # unknown names of options are value errors of their own kind
+    for overrides, match in [
+        (dict(method="leapfrog"), r"unknown integration method 'leapfrog'; use one of "
+                                  r"\['DOP853', 'RK45', 'RK23', 'Radau', 'BDF', 'LSODA', 'rk4', "
+                                  r"'euler'\]"),
+        (dict(backend="gpu"), r"backend must be 'auto', 'python' or 'compiled'; got 'gpu'"),
+    ]:
+        with pytest.raises(OptionError, match=match) as info:
+            simulate(loop, q0, v0, 1.0, **overrides)
+        assert isinstance(info.value, ValueError)
 
 
 def test_reaching_loop_runs_under_simulate(seed000):
     """reaching_loop + simulate is the scenario's loop: identical trajectories."""
     loop = reaching_loop(seed000.system, [0.3, 0.0], np.diag([40.0, 40.0]), [4.0, 1.0],
-                         coupling="spring", lam=0.5, S=-1.0)
+                         coupling="spring", lam=0.5, sign_map=-1.0)
     a = simulate(loop, seed000.q0(), np.zeros(4), 0.5)
     b = simulate(seed000.closed_loop("mirror"), seed000.q0(), np.zeros(4), 0.5)
     np.testing.assert_array_equal(a.q, b.q)
@@ -354,7 +364,7 @@ def test_backends_agree_with_mixed_gravity_compensation():
     n, k = system.left.nv, system.task_dim
     law_l = TaskSpaceReaching.create(sc.Kp, sc.Kd, sc.x_d, n, k)
     law_r = TaskSpaceReaching.create(sc.Kp, sc.Kd, sc.x_d, n, k, gravity_compensation=False)
-    loop = ClosedLoop(system, law_l, law_r, no_coupling(n))
+    loop = ClosedLoop.from_laws(system, law_l, law_r, no_coupling(n))
     a = simulate(loop, sc.q0(), np.zeros(system.nv), 0.2, backend="python")
     b = simulate(loop, sc.q0(), np.zeros(system.nv), 0.2, backend="compiled")
     np.testing.assert_allclose(b.q, a.q, rtol=0, atol=BACKEND_ATOL_RAD)

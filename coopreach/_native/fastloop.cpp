@@ -1,12 +1,13 @@
-// coopreach's compiled closed loop: Arimoto reaching + linear couplings on Pinocchio.
+// coopreach's compiled closed loop: the primitives of coopreach.terms on Pinocchio.
 //
 // The model is rebuilt from the Python-side pin.Model (joint types RX/RY/RZ, placements,
 // inertias, armature, gravity, end-point frames), header-only, so the extension links to
-// nothing but Python. The closed loop is
-//     tau = c - A q - B v - sum_i J_i^T Kp_i (x_i - x_d)   (+ g(q) if gravity compensation)
+// nothing but Python. It runs three primitives (coopreach/terms/primitives.py):
+//     tau = c - A q - B v                 linear joint block (every linear term, summed)
+//         - sum_s J_{i(s)}^T Kp_s (x_{i(s)} - x_d,s)   task springs on end frames
+//         + g_i(q) for the arms flagged     gravity compensation
 //     a   = ABA(q, v, tau)
-// where A, B, c collect the joint damping, the joint-space laws and every coupling (all are
-// linear in q and v), and the dissipation rate is v^T D v. It integrates with RK4 or
+// and the dissipation rate is v^T D v. It integrates with RK4 or
 // semi-implicit Euler on the manifold (pinocchio::integrate), exactly like
 // coopreach/integrators.py, and evaluates the adaptive right-hand side for scipy.
 #include <pinocchio/algorithm/aba.hpp>
@@ -49,12 +50,14 @@ class FastLoop {
   FastLoop(const std::vector<JointSpec>& joints, const Eigen::Vector3d& gravity,
            const VectorXd& armature, const std::vector<int>& ee_parents,
            const std::vector<Eigen::Matrix4d>& ee_placements, const std::vector<int>& v_starts,
-           const std::vector<int>& v_sizes, int k, const MatrixXd& Kp_left,
-           const MatrixXd& Kp_right, const VectorXd& x_d, bool reaching, const MatrixXd& A,
-           const MatrixXd& B, const VectorXd& c, const MatrixXd& D,
+           const std::vector<int>& v_sizes, int k, const std::vector<int>& spring_arms,
+           const std::vector<MatrixXd>& spring_Kp, const std::vector<VectorXd>& spring_xd,
+           const MatrixXd& A, const MatrixXd& B, const VectorXd& c, const MatrixXd& D,
            const std::vector<int>& gravity_arms)
-      : k_(k), reaching_(reaching), gravity_arms_(gravity_arms), A_(A), B_(B), c_(c), D_(D),
-        x_d_(x_d) {
+      : k_(k), spring_arms_(spring_arms), spring_Kp_(spring_Kp), spring_xd_(spring_xd),
+        gravity_arms_(gravity_arms), A_(A), B_(B), c_(c), D_(D) {
+    if (spring_Kp_.size() != spring_arms_.size() || spring_xd_.size() != spring_arms_.size())
+      throw std::invalid_argument("one Kp and one x_d per task spring");
     for (const auto& j : joints) {
       pin::SE3 M(j.placement.topLeftCorner<3, 3>(), j.placement.topRightCorner<3, 1>());
       pin::JointIndex id;
@@ -74,7 +77,6 @@ class FastLoop {
       frames_.push_back(model_.addFrame(
           pin::Frame("ee" + std::to_string(i), ee_parents[i], M, pin::OP_FRAME)));
     }
-    Kp_ = {Kp_left, Kp_right};
     v_starts_ = v_starts;
     v_sizes_ = v_sizes;
     data_ = pin::Data(model_);
@@ -98,14 +100,15 @@ class FastLoop {
     tau_.noalias() = c_;
     tau_.noalias() -= A_ * q;
     tau_.noalias() -= B_ * v;
-    if (reaching_) {
+    if (!spring_arms_.empty()) {
       pin::computeJointJacobians(model_, data_, q);
-      for (size_t i = 0; i < frames_.size(); ++i) {
+      for (size_t s = 0; s < spring_arms_.size(); ++s) {
+        const int i = spring_arms_[s];
         const pin::SE3& oMf = pin::updateFramePlacement(model_, data_, frames_[i]);
         J_.setZero();
         pin::getFrameJacobian(model_, data_, frames_[i], pin::LOCAL_WORLD_ALIGNED, J_);
-        dx_ = oMf.translation().head(k_) - x_d_;
-        f_.noalias() = Kp_[i] * dx_;
+        dx_ = oMf.translation().head(k_) - spring_xd_[s];
+        f_.noalias() = spring_Kp_[s] * dx_;
         tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
             J_.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * f_;
       }
@@ -218,15 +221,15 @@ class FastLoop {
   pin::Model model_;
   pin::Data data_;
   int k_, nv_ = 0;
-  bool reaching_;
+  std::vector<int> spring_arms_;
+  std::vector<MatrixXd> spring_Kp_;
+  std::vector<VectorXd> spring_xd_;
   std::vector<int> gravity_arms_;
   std::vector<pin::FrameIndex> frames_;
-  std::vector<MatrixXd> Kp_;
   std::vector<int> v_starts_, v_sizes_;
   MatrixXd A_, B_;
   VectorXd c_;
   MatrixXd D_;
-  VectorXd x_d_;
   pin::Data::Matrix6x J_;
   VectorXd tau_, dx_, f_, Dv_;
 };
@@ -274,8 +277,9 @@ PYBIND11_MODULE(_fastloop, m) {
   py::class_<FastLoop>(m, "FastLoop")
       .def(py::init<const std::vector<JointSpec>&, const Eigen::Vector3d&, const VectorXd&,
                     const std::vector<int>&, const std::vector<Eigen::Matrix4d>&,
-                    const std::vector<int>&, const std::vector<int>&, int, const MatrixXd&,
-                    const MatrixXd&, const VectorXd&, bool, const MatrixXd&, const MatrixXd&,
+                    const std::vector<int>&, const std::vector<int>&, int,
+                    const std::vector<int>&, const std::vector<MatrixXd>&,
+                    const std::vector<VectorXd>&, const MatrixXd&, const MatrixXd&,
                     const VectorXd&, const MatrixXd&, const std::vector<int>&>())
       .def("acceleration", [](FastLoop& s, const VectorXd& q, const VectorXd& v) {
         return VectorXd(s.acceleration(q, v));

@@ -9,16 +9,17 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..sim import run_batch
 from .spec import SweepSpec
 
 
 def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> list[Any]:
     """Simulate runs: a Trajectory or the exception that stopped it, for each (batch switch).
 
-    Uses ``coopreach.batch.run_batch(scenarios, couplings, t_final, dt_out, method=...,
+    Uses ``coopreach.sim.run_batch(scenarios, couplings, t_final, dt_out, method=...,
     threads=1)`` when that module exists, the runs share ``t_final`` and the options are ones
     it takes (no rtol/atol, theorem enforced); one thread, since the sweep's parallelism is
     its workers. Anything else, or a batch that raises, runs :meth:`Scenario.simulate` one at
@@ -32,8 +33,8 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> list[Any]:
             setups.append(exc)
     kw = spec.simulate_kwargs()
     ok = [s for s in setups if not isinstance(s, Exception)]
-    batch = _batch_api()
-    if (batch is not None and ok and len({s[2] for s in ok}) == 1
+    batch = run_batch
+    if (ok and len({s[2] for s in ok}) == 1
             and set(kw) == {"dt_out", "method", "enforce_theorem"} and kw["enforce_theorem"]):
         try:
             results = list(batch([s[0] for s in ok], [s[1] for s in ok], ok[0][2],
@@ -54,14 +55,6 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> list[Any]:
         except Exception as exc:  # noqa: BLE001 - recorded in the run's row
             out.append(exc)
     return out
-
-
-def _batch_api() -> Callable[..., Any] | None:
-    try:
-        from .. import batch  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    return getattr(batch, "run_batch", None)
 
 
 ERROR_TEXT_LIMIT = 2000

@@ -1,10 +1,10 @@
-"""Many closed loops at once: the compiled fixed-step loops run side by side in C++ threads.
+"""Many closed loops at once: compiled fixed-step loops run side by side in C++ threads.
 
 :func:`simulate_batch` takes closed loops that may differ in anything (gains, couplings,
 start states, mass ratios, arms) and returns one result per loop, equal to running
 :func:`coopreach.simulate` on each with the same integrator (tests check 1e-12). Fixed-step
-methods (``"rk4"``, ``"euler"``) run in ``coopreach._fastloop.run_many`` with the GIL
-released; adaptive methods and loops that cannot be compiled run one at a time.
+methods (``"rk4"``, ``"euler"``) run in the engine's ``run_many`` with the GIL released;
+adaptive methods and loops that cannot be compiled run one at a time.
 :func:`run_batch` does the same for scenarios, which is what sweeps call.
 """
 
@@ -16,32 +16,34 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import check_positive_float
-from .closed_loop import ClosedLoop
-from .exceptions import CoopreachError, DimensionError
-from .integrators import FIXED_STEP_METHODS
-from .simulation import (
+from .._checks import check_positive_float
+from ..exceptions import CoopreachError, DimensionError
+from ..trajectory import Trajectory
+from .assemble import assemble
+from .common import (
     BLOWUP_LIMIT,
     DEFAULT_ATOL,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
-    _assemble,
-    _last_interval,
-    _output_times,
+    check_method,
     diverged,
-    simulate,
+    last_interval,
+    output_times,
+    run_metadata,
     steps_per_sample,
 )
-from .trajectory import Trajectory
+from .compiled import compile_loop, run_many
+from .integrators import FIXED_STEP_METHODS
+from .simulate import simulate
 
 Result = Trajectory | CoopreachError
 
 
-def simulate_batch(loops: Sequence[ClosedLoop], q0s: Sequence[Any], v0s: Sequence[Any],
+def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
                    t_final: float, *, dt_out: float = 0.01, method: str = DEFAULT_METHOD,
                    dt: float = 1e-3, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
-                   threads: int | None = None, infos: Sequence[dict[str, Any]] | None = None
-                   ) -> list[Result]:
+                   threads: int | None = None, infos: Sequence[dict[str, Any]] | None = None,
+                   sign_maps: Sequence[Any] | None = None) -> list[Result]:
     """Simulate every loop from its start state; return a Trajectory or the error per loop.
 
     Parameters
@@ -56,6 +58,8 @@ def simulate_batch(loops: Sequence[ClosedLoop], q0s: Sequence[Any], v0s: Sequenc
         C++ threads for fixed-step methods (default: the number of CPUs).
     infos : sequence of dict, optional
         Metadata per loop, stored in each ``Trajectory.info``.
+    sign_maps : sequence of array_like, optional
+        S of each run's reported synchronisation error (default: each loop's coupling's).
 
     Returns
     -------
@@ -64,55 +68,49 @@ def simulate_batch(loops: Sequence[ClosedLoop], q0s: Sequence[Any], v0s: Sequenc
         divergence, a :class:`SimulationDiverged` whose ``partial`` holds the samples up to
         the last finite state). A failing loop never stops the others.
     """
-    from .fast import compile_loop
-
     n = len(loops)
     if len(q0s) != n or len(v0s) != n:
         raise DimensionError(f"need one start state per loop: {n} loops, {len(q0s)} q0, "
                              f"{len(v0s)} v0")
+    check_method(method)
     infos = list(infos) if infos is not None else [{} for _ in range(n)]
+    signs = list(sign_maps) if sign_maps is not None else [None] * n
     results: list[Result | None] = [None] * n
     fixed = method in FIXED_STEP_METHODS
     compiled = [compile_loop(loop) if fixed else None for loop in loops]
     kwargs = dict(dt_out=dt_out, method=method, dt=dt, rtol=rtol, atol=atol)
     for i, loop in enumerate(loops):
         if compiled[i] is None:
-            results[i] = _one(loop, q0s[i], v0s[i], t_final, infos[i], kwargs)
+            results[i] = _one(loop, q0s[i], v0s[i], t_final, infos[i], signs[i], kwargs)
     todo = [i for i in range(n) if compiled[i] is not None]
     if todo:
         t_final = check_positive_float(t_final, "t_final [s]")
         dt_out = check_positive_float(dt_out, "dt_out [s]")
         dt = check_positive_float(dt, "dt [s]")
         every = steps_per_sample(dt_out, dt)
-        t_out = _output_times(t_final, dt_out)
-        last_steps, last_dt = _last_interval(t_out, every, dt)
+        t_out = output_times(t_final, dt_out)
+        last_steps, last_dt = last_interval(t_out, every, dt)
         starts = [(loops[i].system.check_q(q0s[i]), loops[i].system.check_v(v0s[i]))
                   for i in todo]
-        from . import _fastloop
-
-        runs = _fastloop.run_many([compiled[i] for i in todo], [s[0] for s in starts],
-                                  [s[1] for s in starts], dt, every, len(t_out), last_dt,
-                                  last_steps, method == "rk4", BLOWUP_LIMIT,
-                                  threads or os.cpu_count() or 1)
+        runs = run_many([compiled[i] for i in todo], [s[0] for s in starts],
+                        [s[1] for s in starts], dt, every, len(t_out), last_dt, last_steps,
+                        method == "rk4", BLOWUP_LIMIT, threads or os.cpu_count() or 1)
         per_step = 4 if method == "rk4" else 1
         for i, (filled, Q, V, D) in zip(todo, runs, strict=True):
-            loop = loops[i]
-            meta = dict(infos[i])
-            meta.update(method=method, dt=dt, backend="compiled",
-                        proof_applies=loop.proof_applies, proof_note=loop.proof_note,
-                        coupling=loop.coupling.kind,
-                        n_evaluations=per_step * every * (filled - 1))
-            traj = _assemble(loop, t_out[:filled], Q[:filled], V[:filled], D[:filled], meta,
-                             compiled[i])
+            meta = run_metadata(loops[i], method, "compiled", infos[i], dt=dt)
+            meta["n_evaluations"] = per_step * every * (filled - 1)
+            S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
+            traj = assemble(loops[i], t_out[:filled], Q[:filled], V[:filled], D[:filled],
+                            meta, compiled[i], S)
             results[i] = traj if filled == len(t_out) else diverged(
                 float(t_out[filled]), Q[filled - 1], V[filled - 1], traj)
     return results  # type: ignore[return-value]
 
 
-def _one(loop: ClosedLoop, q0: Any, v0: Any, t_final: float, info: dict[str, Any],
+def _one(loop: Any, q0: Any, v0: Any, t_final: float, info: dict[str, Any], sign_map: Any,
          kwargs: dict[str, Any]) -> Result:
     try:
-        return simulate(loop, q0, v0, t_final, info=info, **kwargs)
+        return simulate(loop, q0, v0, t_final, info=info, sign_map=sign_map, **kwargs)
     except CoopreachError as exc:
         return exc
 
@@ -125,11 +123,12 @@ def run_batch(scenarios: Sequence[Any], couplings: Sequence[str | None], t_final
     Equal to ``[sc.simulate(c, t_final, method=..., dt_out=...) for sc, c in ...]``.
     ``t_final=None`` uses each scenario's own duration (they must then agree).
     """
-    loops, q0s, v0s, infos, results = [], [], [], [], {}
+    loops, q0s, v0s, infos, signs, results = [], [], [], [], [], {}
     slots = []
     for idx, (sc, label) in enumerate(zip(scenarios, couplings, strict=True)):
         try:
             loop = sc.closed_loop(label)
+            signs.append(sc.checked_sign_map)
         except CoopreachError as exc:
             results[idx] = exc
             continue
@@ -143,7 +142,7 @@ def run_batch(scenarios: Sequence[Any], couplings: Sequence[str | None], t_final
         raise DimensionError(f"scenarios of one batch need one duration; got {sorted(durations)}")
     t = durations.pop() if durations else 1.0
     for idx, res in zip(slots, simulate_batch(loops, q0s, v0s, t, dt_out=dt_out, method=method,
-                                              dt=dt, threads=threads, infos=infos),
-                        strict=True):
+                                              dt=dt, threads=threads, infos=infos,
+                                              sign_maps=signs), strict=True):
         results[idx] = res
     return [results[i] for i in range(len(scenarios))]

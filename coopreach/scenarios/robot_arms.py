@@ -14,19 +14,40 @@ so that the synchronisation torques on the light wrists stay within their limits
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
-from . import robots
-from .dual_arm import DualArm
-from .scenarios import Scenario, register
+from .. import robots
+from ..dual_arm import DualArm
+from .registry import Scenario, register
 
-ROBOT_GAINS: dict[str, dict[str, object]] = {
-    "talos": dict(kp=60.0, Kd=(4.0, 4.0, 2.0, 2.0, 0.4, 0.4, 0.4), lam=0.1),
-    "baxter": dict(kp=60.0, Kd=(6.0, 6.0, 3.0, 3.0, 0.6, 0.6, 0.4), lam=0.1),
-    "panda_pair": dict(kp=60.0, Kd=(5.0, 5.0, 3.0, 3.0, 0.6, 0.6, 0.3), lam=0.1),
+
+@dataclass(frozen=True)
+class RobotGains:
+    """The gains of one robot scenario (see the module docstring for the reasoning).
+
+    Attributes
+    ----------
+    kp : float
+        Isotropic task stiffness k_p, K_p = k_p I [N/m].
+    Kd : tuple of float
+        Joint damping per joint, shoulder to wrist [N·m·s/rad].
+    lam : float
+        Coupling gain λ_LR = λ_RL, K_c = k_p λ I [-].
+    """
+
+    kp: float
+    Kd: tuple[float, ...]
+    lam: float
+
+
+ROBOT_GAINS: dict[str, RobotGains] = {
+    "talos": RobotGains(60.0, (4.0, 4.0, 2.0, 2.0, 0.4, 0.4, 0.4), 0.1),
+    "baxter": RobotGains(60.0, (6.0, 6.0, 3.0, 3.0, 0.6, 0.6, 0.4), 0.1),
+    "panda_pair": RobotGains(60.0, (5.0, 5.0, 3.0, 3.0, 0.6, 0.6, 0.3), 0.1),
 }
-"""Gains of each robot scenario (see the module docstring for the reasoning)."""
+"""Gains of each robot scenario."""
 
 _ARMS = {"talos": "Talos, two 7-DOF arms", "baxter": "Baxter, two 7-DOF arms",
          "panda_pair": "two 7-DOF Panda arms side by side"}
@@ -51,18 +72,18 @@ def _robot_scenario(name: str, robot: str) -> Scenario:
         arms=_ARMS[robot],
         build_system=_builder(robot),
         x_d=np.array(spec.x_target, dtype=float),
-        Kp=float(gains["kp"]) * np.eye(3),
-        Kd=np.diag(np.asarray(gains["Kd"], dtype=float)),
+        Kp=gains.kp * np.eye(3),
+        Kd=np.diag(np.asarray(gains.Kd, dtype=float)),
         q0_left=np.array(spec.q_start_left, dtype=float),
         q0_right=np.array(spec.q_start_right, dtype=float),
-        lam=float(gains["lam"]),  # type: ignore[arg-type]
+        lam=gains.lam,
         Lambda=5.0,
-        mirror_map=robots.mirror_map(robot),
+        sign_map=robots.sign_map(robot),
         default_coupling="mirror",
         t_final=15.0,
-        extra={"robot": robot,
-               "question": "Does the mirror coupling make the redundant arms end mirrored, "
-                           "and do the torques stay within the URDF's effort limits?"},
+        robot=robot,
+        question="Does the mirror coupling make the redundant arms end mirrored, and do the "
+                 "torques stay within the URDF's effort limits?",
     )
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ._checks import Vector
+from .._checks import Vector
 
 Acceleration = Callable[[float, Vector, Vector], Vector]
 """(t, q, v) -> a, shape (nv,) [rad/s²]."""

@@ -1,0 +1,213 @@
+"""The scenario record and its registry, like dm_control's suite.
+
+A scenario is a factory that returns a :class:`Scenario`: two arms, gains, a start state, a
+target and a default coupling. Every scenario runs with every coupling label of
+:data:`COUPLINGS`. ``names()`` lists them, ``get(name)`` builds one; registering a name twice
+is an error. The scenario modules (:mod:`.decks`, :mod:`.robot_arms`) register themselves;
+the package's ``__init__`` imports them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .._checks import Vector, check_vector
+from ..closed_loop import ClosedLoop, reaching_loop
+from ..dual_arm import DualArm
+from ..exceptions import ScenarioError
+from ..mirror import check_mirror_map
+from ..sim import simulate
+from ..trajectory import Trajectory
+
+COUPLINGS = ("none", "joint", "mirror", "velocity", "output")
+"""Coupling labels: none; joint spring (S = +I); mirror spring (the scenario's mirror map S);
+velocity and output couplings with the mirror map (the decks' symmetric synchronisation)."""
+COUPLING_OF_LABEL = {"none": "none", "joint": "spring", "mirror": "spring",
+                     "velocity": "velocity", "output": "output"}
+"""The coupling kind (:func:`coopreach.make_coupling`) behind each label."""
+
+Gain = npt.ArrayLike
+"""A gain as the laws accept it: a scalar (× I), a diagonal, or a matrix."""
+
+_REGISTRY: dict[str, Callable[[], Scenario]] = {}
+_SYSTEMS: dict[tuple[Any, ...], DualArm] = {}
+_SYSTEM_CACHE_SIZE = 64
+"""Built systems kept for reuse: sweeps build thousands of scenarios over a few arms."""
+
+
+def register(name: str) -> Callable[[Callable[[], Scenario]], Callable[[], Scenario]]:
+    """Decorator registering a scenario factory under ``name``.
+
+    Raises
+    ------
+    ScenarioError
+        If ``name`` is already registered.
+    """
+
+    def deco(factory: Callable[[], Scenario]) -> Callable[[], Scenario]:
+        if name in _REGISTRY:
+            raise ScenarioError(f"scenario {name!r} is registered twice; pick another name")
+        _REGISTRY[name] = factory
+        return factory
+
+    return deco
+
+
+def names() -> list[str]:
+    """Registered scenario names, in registration order."""
+    return list(_REGISTRY)
+
+
+def get(name: str, **overrides: Any) -> Scenario:
+    """Build the scenario ``name``; keyword arguments replace its fields.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name (a ``LookupError``; the message lists the registered ones).
+    """
+    if name not in _REGISTRY:
+        raise ScenarioError(f"no scenario {name!r}; registered: {list(_REGISTRY)}")
+    sc = _REGISTRY[name]()
+    return replace(sc, **overrides) if overrides else sc
+
+
+def check_coupling_label(label: str) -> str:
+    """``label`` if it is one of :data:`COUPLINGS`; :class:`ScenarioError` otherwise."""
+    if label not in COUPLINGS:
+        raise ScenarioError(f"no coupling {label!r}; couplings: {list(COUPLINGS)}")
+    return label
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A cooperative-reaching experiment: arms, gains, start state, target, coupling.
+
+    Attributes
+    ----------
+    name, description, source, arms : str
+        Registry name, one-line description, source deck, the arms in words.
+    build_system : callable
+        ``(with_visuals: bool) -> DualArm``, the two arms at unit mass scale.
+    x_d : ndarray, shape (k,)
+        Target, world frame [m].
+    Kp : scalar or ndarray, shape (k,) or (k, k)
+        Task stiffness of both arms [N/m] (the right arm's is ``Kp_right`` if given).
+    Kd : scalar or ndarray, shape (n,) or (n, n)
+        Joint damping of both arms [N·m·s/rad] (the right arm's is ``Kd_right`` if given).
+    q0_left, q0_right : ndarray, shape (n,)
+        Start postures [rad]; both arms start at rest.
+    lam : float
+        Coupling gain λ_LR = λ_RL [-].
+    Lambda : float
+        Λ of the output coupling [1/s].
+    sign_map : float or ndarray, shape (n,)
+        S of the mirror, velocity and output couplings, as declared; checked against the
+        kinematics by :attr:`checked_sign_map`.
+    default_coupling : str
+        One of :data:`COUPLINGS`.
+    t_final : float
+        Default duration [s].
+    left_mass_scale, right_mass_scale : float
+        Factors on every link's mass and inertia [-].
+    robot : str
+        The robot record of :mod:`coopreach.robots` behind a robot scenario, or ``""``.
+    question : str
+        What the scenario asks, for reports.
+    """
+
+    name: str
+    description: str
+    source: str
+    arms: str
+    build_system: Callable[[bool], DualArm]
+    x_d: Vector
+    Kp: Gain
+    Kd: Gain
+    q0_left: Vector
+    q0_right: Vector
+    lam: float = 0.5
+    Lambda: float = 5.0
+    sign_map: Gain = -1.0
+    default_coupling: str = "mirror"
+    t_final: float = 20.0
+    left_mass_scale: float = 1.0
+    right_mass_scale: float = 1.0
+    Kp_right: Gain | None = None
+    Kd_right: Gain | None = None
+    robot: str = ""
+    question: str = ""
+
+    @cached_property
+    def system(self) -> DualArm:
+        """The two arms in one world (built once per arms and mass scales, then shared)."""
+        key = (self.name, getattr(self.build_system, "cache_key", id(self.build_system)),
+               self.left_mass_scale, self.right_mass_scale)
+        if key not in _SYSTEMS:
+            if len(_SYSTEMS) >= _SYSTEM_CACHE_SIZE:
+                _SYSTEMS.pop(next(iter(_SYSTEMS)))
+            _SYSTEMS[key] = self._scaled(self.build_system(False))
+        return _SYSTEMS[key]
+
+    def viewer_system(self) -> DualArm:
+        """The two arms with their visual geometry loaded (for the meshcat viewer)."""
+        system = self.system
+        return system if system.visual_model is not None else self._scaled(
+            self.build_system(True))
+
+    def _scaled(self, system: DualArm) -> DualArm:
+        if (self.left_mass_scale, self.right_mass_scale) != (1.0, 1.0):
+            system = system.scaled(self.left_mass_scale, self.right_mass_scale)
+        return system
+
+    @cached_property
+    def checked_sign_map(self) -> Vector:
+        """:attr:`sign_map`, checked against the kinematics (see :mod:`coopreach.mirror`)."""
+        return check_mirror_map(self.system, self.sign_map)
+
+    def q0(self) -> Vector:
+        """Stacked start configuration [rad]."""
+        n = self.system.left.nq
+        return self.system.join(check_vector(self.q0_left, n, "q0_left"),
+                                check_vector(self.q0_right, n, "q0_right"), "q")
+
+    def closed_loop(self, coupling: str | None = None, enforce_theorem: bool = True
+                    ) -> ClosedLoop:
+        """The closed loop with the coupling label ``coupling`` (default: the scenario's).
+
+        It is :func:`coopreach.reaching_loop` with the scenario's gains: one loop builder for
+        the API and the scenarios.
+        """
+        label = check_coupling_label(coupling or self.default_coupling)
+        S: Any = 1.0 if label in ("joint", "none") else self.checked_sign_map
+        return reaching_loop(self.system, self.x_d, self.Kp, self.Kd,
+                             coupling=COUPLING_OF_LABEL[label], lam=self.lam, sign_map=S,
+                             Lambda=self.Lambda, Kp_right=self.Kp_right,
+                             Kd_right=self.Kd_right, enforce_theorem=enforce_theorem)
+
+    def run_info(self, coupling: str | None = None) -> dict[str, Any]:
+        """Metadata of a run with ``coupling``, stored in ``Trajectory.info``."""
+        return dict(scenario=self.name, coupling_label=coupling or self.default_coupling,
+                    source=self.source, left_mass_scale=self.left_mass_scale,
+                    right_mass_scale=self.right_mass_scale)
+
+    def simulate(self, coupling: str | None = None, t_final: float | None = None,
+                 enforce_theorem: bool = True, **kwargs: Any) -> Trajectory:
+        """Run the scenario; keyword arguments go to :func:`coopreach.simulate`.
+
+        The synchronisation error is measured with the scenario's mirror map whatever the
+        coupling: one yardstick for every run.
+        """
+        label = coupling or self.default_coupling
+        loop = self.closed_loop(label, enforce_theorem)
+        info = self.run_info(label)
+        info.update(kwargs.pop("info", {}))
+        return simulate(loop, self.q0(), np.zeros(self.system.nv),
+                        self.t_final if t_final is None else t_final, info=info,
+                        sign_map=self.checked_sign_map, **kwargs)

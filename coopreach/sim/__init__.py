@@ -1,0 +1,42 @@
+"""Simulation drivers: :func:`simulate` one closed loop, :func:`simulate_batch` many.
+
+Modules: :mod:`~.common` (defaults, sample times, budgets, metadata, errors),
+:mod:`~.integrators` (fixed steps on the manifold), :mod:`~.reference` (the Python drivers),
+:mod:`~.compiled` (the compiled engine: the only module importing the extension),
+:mod:`~.assemble` (samples to a Trajectory), :mod:`~.simulate`, :mod:`~.batch`.
+"""
+
+from .batch import run_batch, simulate_batch
+from .common import (
+    ADAPTIVE_METHODS,
+    BLOWUP_LIMIT,
+    DEFAULT_ATOL,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+    MAX_EVALUATIONS,
+    MAX_WALL_S,
+    METHODS,
+)
+from .compiled import available, compile_loop, why_not_compiled
+from .integrators import FIXED_STEP_METHODS, rk4_step, semi_implicit_euler_step
+from .simulate import simulate
+
+__all__ = [
+    "ADAPTIVE_METHODS",
+    "BLOWUP_LIMIT",
+    "DEFAULT_ATOL",
+    "DEFAULT_METHOD",
+    "DEFAULT_RTOL",
+    "FIXED_STEP_METHODS",
+    "MAX_EVALUATIONS",
+    "MAX_WALL_S",
+    "METHODS",
+    "available",
+    "compile_loop",
+    "rk4_step",
+    "run_batch",
+    "semi_implicit_euler_step",
+    "simulate",
+    "simulate_batch",
+    "why_not_compiled",
+]

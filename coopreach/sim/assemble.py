@@ -1,0 +1,58 @@
+"""Turning sampled states into a :class:`~coopreach.trajectory.Trajectory`.
+
+End points, torques and storage along the samples come from the compiled engine's
+diagnostics when it ran, else from the Python loop. The storage always comes from the terms.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._checks import Vector
+from ..trajectory import Trajectory
+
+
+def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[str, Any],
+             fast: Any = None, sign_map: Vector | None = None) -> Trajectory:
+    """The trajectory of ``loop`` at samples (t, Q, V) with dissipation integral D.
+
+    Parameters
+    ----------
+    sign_map : ndarray, shape (n,), optional
+        S of the synchronisation error the trajectory reports (default: the loop's).
+    """
+    system = loop.system
+    N, k = len(t), system.task_dim
+    tau = np.empty((N, system.nv))
+    kinetic = None
+    if fast is not None and N:
+        X, tau, kinetic = fast.diagnostics(np.ascontiguousarray(Q), np.ascontiguousarray(Vv))
+        xl, xr = X[:, :k].copy(), X[:, k:].copy()
+    else:
+        xl, xr = np.empty((N, k)), np.empty((N, k))
+        for j in range(N):
+            xl[j], xr[j] = loop.end_points(Q[j])
+            tau[j] = loop.torques(float(t[j]), Q[j], Vv[j])
+    parts = loop.storage_samples(t, Q, Vv, (xl, xr), kinetic) if N else np.empty((0, 3))
+    ql, qr = system.split(Q, "q")
+    vl, vr = system.split(Vv, "v")
+    taul, taur = system.split(tau, "v")
+    S = loop.sign_map if sign_map is None else sign_map
+    return Trajectory(
+        t=t.copy(), q_left=ql.copy(), q_right=qr.copy(), v_left=vl.copy(), v_right=vr.copy(),
+        tau_left=taul.copy(), tau_right=taur.copy(), x_left=xl, x_right=xr,
+        x_d=_target(loop, k), storage=parts.sum(axis=1), storage_left=parts[:, 0].copy(),
+        storage_right=parts[:, 1].copy(), storage_coupling=parts[:, 2].copy(),
+        dissipation=D.copy(), sign_map=np.asarray(S, dtype=float).copy(), q=Q.copy(),
+        info=meta)
+
+
+def _target(loop: Any, k: int) -> Vector:
+    """The left arm's task-spring target x_d (k,) [m], NaN when it has none."""
+    for term in loop.terms:
+        x_d = getattr(term, "x_d", None)
+        if x_d is not None and getattr(term, "side", None) == 0:
+            return np.asarray(x_d, dtype=float).copy()
+    return np.full(k, np.nan)

@@ -1,0 +1,118 @@
+r"""The compiled engine: the one module that imports the extension ``coopreach._fastloop``.
+
+:func:`compile_loop` turns a :class:`~coopreach.closed_loop.ClosedLoop` into the engine's
+``FastLoop``: Pinocchio's model rebuilt from the Python model (joint placements, inertias,
+armature, gravity, end-point frames) and the controller as the sum of its terms' primitives
+(:mod:`coopreach.terms.primitives`):
+
+.. math:: \tau = c - A q - B v - \sum_s J_{i(s)}^T K_{p,s} (x_{i(s)} - x_{d,s}) + \sum g_i(q).
+
+A loop compiles when every term gives primitives and every joint is revolute about x, y or z;
+otherwise :func:`compile_loop` says why, and the run takes the Python reference path (its
+info names the terms that kept it there). Tests check both paths agree to 1e-12.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..terms import combine
+from .common import last_interval
+
+try:  # the optional extension (setup.py builds it)
+    from .. import _fastloop
+except ImportError:  # pragma: no cover - exercised only without a compiler
+    _fastloop = None  # type: ignore[assignment]
+
+AXES = {"JointModelRX": "x", "JointModelRY": "y", "JointModelRZ": "z"}
+
+
+def available() -> bool:
+    """True when the compiled engine was built."""
+    return _fastloop is not None
+
+
+def why_not_compiled(loop: Any) -> str | None:
+    """Why ``loop`` cannot run on the compiled engine, or ``None`` if it can."""
+    if _fastloop is None:
+        return "it was not built (no C++ compiler at install)"
+    slow = loop.python_only_terms()
+    if slow:
+        return f"the terms {slow} have no compiled form"
+    model = loop.system.model
+    bad = sorted({model.joints[j].shortname() for j in range(1, model.njoints)
+                  if model.joints[j].shortname() not in AXES})
+    if bad:
+        return f"it runs revolute joints about x, y or z only, and this model has {bad}"
+    return None
+
+
+def compile_loop(loop: Any) -> Any:
+    """The compiled twin of ``loop`` (a ``FastLoop``), or ``None`` when it cannot be compiled.
+
+    See :func:`why_not_compiled` for the reason.
+    """
+    if why_not_compiled(loop) is not None:
+        return None
+    system = loop.system
+    form = combine([p for t in loop.terms for p in t.primitives(system)], system.nv)
+    model = system.model
+    joints = []
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j]
+        joints.append(_fastloop.JointSpec(
+            int(model.parents[j]), AXES[model.joints[j].shortname()],
+            model.jointPlacements[j].homogeneous, float(inertia.mass),
+            np.array(inertia.lever), np.array(inertia.inertia), model.names[j]))
+    frames = [model.frames[f] for f in system.ee_frame_ids]
+    starts = [sl.start for sl in system.v_slices]
+    sizes = [sl.stop - sl.start for sl in system.v_slices]
+    return _fastloop.FastLoop(
+        joints, np.array(model.gravity.linear), np.array(model.armature),
+        [int(f.parentJoint) for f in frames], [f.placement.homogeneous for f in frames],
+        starts, sizes, system.task_dim, [s.side for s in form.springs],
+        [np.asarray(s.Kp, dtype=float) for s in form.springs],
+        [np.asarray(s.x_d, dtype=float) for s in form.springs],
+        form.A, form.B, form.c, form.D, [int(g) for g in form.gravity])
+
+
+def run_many(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: float,
+             every: int, n_out: int, last_dt: float, last_steps: int, rk4: bool,
+             blowup: float, threads: int) -> list[Any]:
+    """Fixed-step runs of many compiled loops in C++ threads (GIL released)."""
+    return _fastloop.run_many(list(fasts), list(q0s), list(v0s), dt, every, n_out, last_dt,
+                              last_steps, rk4, blowup, threads)
+
+
+def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: int,
+                       dt: float, method: str, Q: Any, Vv: Any, D: Any, progress: Any,
+                       blowup: float) -> tuple[int, float | None, str | None]:
+    """The fixed-step run in C++, in chunks when progress is reported.
+
+    Returns ``(filled, t_bad, None)`` as the drivers of :mod:`coopreach.sim.reference` do
+    (the evaluation budget of a fixed-step run is checked before it starts).
+    """
+    last_steps, last_dt = last_interval(t_out, every, dt)
+    n_out = len(t_out)
+    chunk = max(1, (n_out - 1) // 50) if progress is not None else n_out - 1
+    i0, d0 = 0, 0.0
+    Q[0], Vv[0], D[0] = q, v, 0.0
+    while i0 < n_out - 1:
+        i1 = min(i0 + chunk, n_out - 1)
+        final = i1 == n_out - 1
+        filled, Qc, Vc, Dc = fast.run_fixed(
+            q, v, dt, every, i1 - i0 + 1, last_dt if final else dt,
+            last_steps if final else every, method == "rk4", blowup)
+        loop.n_evaluations += (4 if method == "rk4" else 1) * every * (filled - 1)
+        Q[i0 + 1: i0 + filled], Vv[i0 + 1: i0 + filled] = Qc[1:filled], Vc[1:filled]
+        D[i0 + 1: i0 + filled] = d0 + Dc[1:filled]
+        if filled < i1 - i0 + 1:
+            return i0 + filled, float(t_out[i0 + filled]), None
+        q, v, d0 = Qc[-1].copy(), Vc[-1].copy(), d0 + float(Dc[-1])
+        i0 = i1
+        if progress is not None:
+            progress(float(t_out[i0]))
+    return n_out, None, None

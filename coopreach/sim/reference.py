@@ -1,0 +1,123 @@
+"""The drivers in Python: fixed-step runs, and adaptive runs of scipy's methods.
+
+Adaptive runs use either right-hand side (the Python loop's or the compiled engine's).
+
+Both fill preallocated sample arrays (Q, V, D) and return ``(filled, t_bad, why)``: how many
+samples are valid, the time of a divergence (or ``None``), and a budget message (or ``None``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from scipy import integrate as sci
+
+from .._checks import Vector
+from ..exceptions import DimensionError
+from .common import Budget, finite, last_interval
+from .integrators import FIXED_STEP_METHODS
+
+Callback = Callable[[float, Vector, Vector], Any]
+Progress = Callable[[float], Any] | None
+Outcome = tuple[int, float | None, str | None]
+
+
+def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: float,
+              method: str, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
+              progress: Progress, budget: Budget) -> Outcome:
+    """Fixed-step RK4 or semi-implicit Euler with the Python loop, ``every`` steps a sample."""
+    step = FIXED_STEP_METHODS[method]
+    f, rate, integ = loop.acceleration, loop.dissipation_rate, loop.system.integrate
+    Q[0], Vv[0] = q, v
+    if callback is not None:
+        callback(0.0, q, v)
+    d, t = 0.0, 0.0
+    evals0 = loop.n_evaluations
+    last_steps, last_dt = last_interval(t_out, every, dt)
+    for i in range(1, len(t_out)):
+        n_steps, h = (every, dt) if i < len(t_out) - 1 else (last_steps, last_dt)
+        try:
+            with np.errstate(all="ignore"):
+                for _ in range(n_steps):
+                    q, v, d = step(f, rate, integ, t, q, v, d, h)
+                    t += h
+        except DimensionError:  # the state turned non-finite inside a step
+            return i, t, None
+        t = float(t_out[i])
+        if not finite(q, v):
+            return i, t, None
+        Q[i], Vv[i], D[i] = q, v, d
+        if callback is not None:
+            callback(t, q, v)
+        if progress is not None:
+            progress(t)
+        why = budget.check(loop.n_evaluations - evals0, t)
+        if why is not None and i < len(t_out) - 1:
+            return i + 1, None, why
+    return len(t_out), None, None
+
+
+def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, rtol: float,
+                 atol: float, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
+                 progress: Progress, budget: Budget, fast: Any = None) -> Outcome:
+    """A scipy method stepped one step at a time, sampled through its dense output.
+
+    The state y = (q, v, D) is integrated in coordinates (joints that add: nq = nv). The
+    right-hand side is the compiled engine's when ``fast`` is given, else the Python loop's.
+    """
+    nq, nv = loop.system.nq, loop.system.nv
+    f, rate = loop.acceleration, loop.dissipation_rate
+    dy = np.empty(nq + nv + 1)
+
+    if fast is not None:
+        fast_rhs = fast.rhs
+
+        def rhs(t: float, y: Vector) -> Vector:
+            loop.n_evaluations += 1
+            return fast_rhs(t, y)
+    else:
+        def rhs(t: float, y: Vector) -> Vector:
+            q, v = y[:nq], y[nq: nq + nv]
+            dy[:nq] = v
+            dy[nq: nq + nv] = f(t, q, v)
+            dy[-1] = rate(t, q, v)
+            return dy.copy()
+
+    y0 = np.concatenate([q0, v0, [0.0]])
+    solver = getattr(sci, method)(rhs, 0.0, y0, t_out[-1], rtol=rtol, atol=atol)
+    Q[0], Vv[0], D[0] = q0, v0, 0.0
+    if callback is not None:
+        callback(0.0, q0, v0)
+    evals0 = loop.n_evaluations
+    i = 1
+    while i < len(t_out):
+        t_prev = solver.t
+        try:
+            with np.errstate(all="ignore"):
+                msg = solver.step()
+        except (FloatingPointError, ValueError, OverflowError):
+            msg = "failed"
+        y_now = solver.y
+        ok = msg is None and finite(y_now[:nq], y_now[nq: nq + nv])
+        if not ok:
+            return i, float(solver.t if np.isfinite(solver.t) else t_prev), None
+        interp = solver.dense_output()
+        while i < len(t_out) and t_out[i] <= solver.t + 1e-12:
+            y = interp(t_out[i]) if t_out[i] < solver.t else y_now
+            if not finite(y[:nq], y[nq: nq + nv]):
+                return i, float(t_out[i]), None
+            Q[i], Vv[i], D[i] = y[:nq], y[nq: nq + nv], y[-1]
+            if callback is not None:
+                callback(float(t_out[i]), Q[i], Vv[i])
+            i += 1
+        if progress is not None:
+            progress(float(solver.t))
+        if solver.status == "finished" and i < len(t_out):
+            Q[i:], Vv[i:], D[i:] = y_now[:nq], y_now[nq: nq + nv], y_now[-1]
+            i = len(t_out)
+        why = budget.check(loop.n_evaluations - evals0, float(solver.t))
+        if why is not None and i < len(t_out):
+            return i, None, why
+    return i, None, None

@@ -1,0 +1,174 @@
+"""Closing the loop in time: :func:`simulate` integrates a :class:`ClosedLoop`.
+
+Two families of integrators:
+
+- adaptive (default ``"DOP853"``, any explicit method of :mod:`scipy.integrate`): the state
+  (q, v, D) is integrated in coordinates; needs joints that integrate by addition
+  (revolute, prismatic). Output samples come from the method's dense output.
+- fixed-step ``"rk4"`` and ``"euler"`` (semi-implicit), moving q with ``pin.integrate``.
+
+Either way the trajectory is stored at the output rate ``dt_out`` only, never at every
+internal step. A non-finite or exploding state stops the run with
+:class:`~coopreach.exceptions.SimulationDiverged`; a run over its evaluation or wall-time
+budget stops with :class:`~coopreach.exceptions.BudgetExceeded`. Both carry the trajectory
+computed up to there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .._checks import check_positive_float
+from ..exceptions import BudgetExceeded, DimensionError, OptionError
+from ..trajectory import Trajectory
+from .assemble import assemble
+from .common import (
+    BLOWUP_LIMIT,
+    DEFAULT_ATOL,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+    Budget,
+    check_backend,
+    check_method,
+    diverged,
+    output_times,
+    over_budget,
+    run_metadata,
+    steps_per_sample,
+)
+from .compiled import compile_loop, run_fixed_compiled, why_not_compiled
+from .integrators import FIXED_STEP_METHODS
+from .reference import Callback, run_adaptive, run_fixed
+
+
+def simulate(
+    loop: Any,
+    q0: Any,
+    v0: Any,
+    t_final: float,
+    *,
+    dt_out: float = 0.01,
+    method: str = DEFAULT_METHOD,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    dt: float = 1e-3,
+    callback: Callback | None = None,
+    progress: Callable[[float], Any] | None = None,
+    info: dict[str, Any] | None = None,
+    backend: str = "auto",
+    sign_map: Any = None,
+    max_evaluations: int | None = None,
+    max_wall_s: float | None = None,
+) -> Trajectory:
+    """Simulate the closed loop from (q0, v0) for ``t_final`` seconds.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        Arms and the terms of their controller.
+    q0, v0 : array_like, shape (nq,), (nv,)
+        Stacked initial state in the combined model's order [rad, rad/s]
+        (``system.join(q_left, q_right, "q")``).
+    t_final : float
+        Duration [s], > 0.
+    dt_out : float
+        Output sampling period [s].
+    method : str
+        ``"DOP853"`` (default), another scipy method (``"RK45"``, ``"Radau"``, ...), or a
+        fixed-step method ``"rk4"`` / ``"euler"``.
+    rtol, atol : float
+        Tolerances of adaptive methods.
+    dt : float
+        Step of fixed-step methods [s]; ``dt_out`` must be a multiple of it.
+    callback : callable, optional
+        Called as ``callback(t, q, v)`` at each output sample (e.g. a live viewer).
+    progress : callable, optional
+        Called with the simulated time reached [s] as the run advances.
+    info : dict, optional
+        Extra metadata stored in ``Trajectory.info``.
+    backend : str
+        ``"auto"`` (the compiled engine when every term compiles, else Python),
+        ``"python"`` (the reference implementation) or ``"compiled"`` (required).
+    sign_map : array_like, shape (n,), optional
+        S of the synchronisation error the trajectory reports (default: the coupling's).
+    max_evaluations, max_wall_s : optional
+        The run's budget of right-hand-side evaluations and wall time [s] (defaults
+        :data:`~coopreach.sim.common.MAX_EVALUATIONS`, :data:`~coopreach.sim.common.MAX_WALL_S`).
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    SimulationDiverged
+        With ``.t``, ``.last_state`` and ``.partial`` (the trajectory up to there).
+    BudgetExceeded
+        Over the evaluation or wall-time budget, with ``.partial``.
+    """
+    system = loop.system
+    q0 = system.check_q(q0)
+    v0 = system.check_v(v0, "stacked v0")
+    t_final = check_positive_float(t_final, "t_final [s]")
+    dt_out = check_positive_float(dt_out, "dt_out [s]")
+    check_method(method)
+    check_backend(backend)
+    budget = Budget.create(max_evaluations, max_wall_s)
+    t_out = output_times(t_final, dt_out)
+    fast = _compiled(loop, backend, callback)
+    backend_used = "compiled" if fast is not None else "python"
+    fixed = method in FIXED_STEP_METHODS
+    if fixed:
+        dt = check_positive_float(dt, "dt [s]")
+        every = steps_per_sample(dt_out, dt)
+        settings: dict[str, Any] = dict(dt=dt)
+        evals = (4 if method == "rk4" else 1) * int(np.ceil(t_final / dt))
+        if evals > budget.max_evaluations:
+            raise BudgetExceeded(
+                f"{method} at dt = {dt:g} s over {t_final:g} s needs {evals} evaluations, over "
+                f"the budget of {budget.max_evaluations}; raise max_evaluations= (or "
+                "$COOPREACH_MAX_EVALUATIONS), shorten the run or lengthen dt")
+    else:
+        if not system.euclidean:
+            raise DimensionError(
+                f"method {method!r} integrates q in coordinates and needs revolute or prismatic "
+                "joints (nq = nv); use method='rk4', which moves q with pin.integrate")
+        settings = dict(rtol=check_positive_float(rtol, "rtol"),
+                        atol=check_positive_float(atol, "atol"))
+    Q = np.full((len(t_out), system.nq), np.nan)
+    Vv = np.full((len(t_out), system.nv), np.nan)
+    D = np.zeros(len(t_out))
+    evals0 = loop.n_evaluations
+    if fixed and fast is not None:
+        filled, t_bad, why = run_fixed_compiled(fast, loop, q0, v0, t_out, every, dt, method,
+                                                Q, Vv, D, progress, BLOWUP_LIMIT)
+    elif fixed:
+        filled, t_bad, why = run_fixed(loop, q0, v0, t_out, every, dt, method, Q, Vv, D,
+                                       callback, progress, budget)
+    else:
+        filled, t_bad, why = run_adaptive(loop, q0, v0, t_out, method, settings["rtol"],
+                                          settings["atol"], Q, Vv, D, callback, progress,
+                                          budget, fast)
+    meta = run_metadata(loop, method, backend_used, info, **settings)
+    meta["n_evaluations"] = loop.n_evaluations - evals0
+    S = None if sign_map is None else np.asarray(sign_map, dtype=float)
+    traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast, S)
+    if t_bad is not None:
+        raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
+    if why is not None:
+        raise over_budget(why, traj)
+    return traj
+
+
+def _compiled(loop: Any, backend: str, callback: Callback | None) -> Any:
+    """The compiled engine for ``backend``, or ``None`` for the Python path."""
+    if backend == "python" or (backend == "auto" and callback is not None):
+        return None
+    fast = compile_loop(loop)
+    if fast is None and backend == "compiled":
+        raise OptionError(f"the compiled engine cannot run this simulation: "
+                          f"{why_not_compiled(loop)}; use backend='python'")
+    return fast

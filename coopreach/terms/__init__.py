@@ -1,0 +1,67 @@
+"""Control terms: the pieces a controller is made of (see :mod:`coopreach.terms.base`).
+
+Built-in terms, each in its own module and registered under its kind:
+
+=========================  ==========================================  ================
+kind                       torque                                      compiled
+=========================  ==========================================  ================
+``gravity_compensation``   g_i(q)                                      gravity block
+``joint_damping``          −K_d v_i                                    linear block
+``task_spring``            −J_iᵀ K_p (x_i − x_d)  (Arimoto)             task spring
+``joint_spring``           −K_p (q_i − q_d)                            linear block
+``joint_tracking``         M q̈_d + C q̇_d − K_d ė − K_p e                Python only
+``coupling_spring``        (−K_L e, +S K_R e)                          linear block
+``coupling_damper``        (−D_L ė, +S D_R ė)                          linear block
+``output_coupling``        (−D_L (ė + Λe), +S D_R (ė + Λe))            linear block
+=========================  ==========================================  ================
+
+A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
+"""
+
+from .base import Condition, LoopState, Samples, Term, enforce
+from .coupling_base import SignMapCoupling
+from .coupling_damper import CouplingDamper
+from .coupling_spring import CouplingSpring
+from .damping import JointDamping
+from .gravity import GravityCompensation
+from .joint_spring import JointSpring
+from .output_coupling import OutputCoupling
+from .primitives import (
+    CompiledForm,
+    GravityBlock,
+    LinearJointBlock,
+    Primitive,
+    TaskSpringBlock,
+    combine,
+    coupling_pattern,
+)
+from .registry import register_term, term_class, term_kinds
+from .task_spring import TaskSpring
+from .tracking import JointTracking
+
+__all__ = [
+    "CompiledForm",
+    "Condition",
+    "CouplingDamper",
+    "CouplingSpring",
+    "GravityBlock",
+    "GravityCompensation",
+    "JointDamping",
+    "JointSpring",
+    "JointTracking",
+    "LinearJointBlock",
+    "LoopState",
+    "OutputCoupling",
+    "Primitive",
+    "Samples",
+    "SignMapCoupling",
+    "TaskSpring",
+    "TaskSpringBlock",
+    "Term",
+    "combine",
+    "coupling_pattern",
+    "enforce",
+    "register_term",
+    "term_class",
+    "term_kinds",
+]

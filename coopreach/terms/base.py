@@ -1,0 +1,268 @@
+r"""What every control term is: the :class:`Term` contract, the state it reads, its conditions.
+
+A controller is a list of terms; the closed loop applies τ = Σ τ_term to the plant
+M(q) a + C(q, v) v + g(q) = τ. Each term owns everything about itself:
+
+- its torque, split into a **conservative** part (minus the gradient of its storage), a
+  **dissipative** part (whose power, against the storage's velocity w, is minus its
+  dissipation rate) and a **feedforward** part (cancels plant dynamics, e.g. M q̈_d);
+- its **storage** [J] and **dissipation rate** [W] ≥ 0, so the power balance
+  V(t) + ∫ dissipation = V(0) is generic, not written per law;
+- its **gain conditions** (the theorem's hypotheses) with their messages;
+- its **compiled form**: a tuple of :mod:`~coopreach.terms.primitives`, or ``None`` when it
+  runs on the Python reference path only.
+
+The storage of the whole loop is the plant's (kinetic ½ wᵀ M w per arm, w = v − v_ref, plus
+the gravity potential P(q)) plus every term's; see :class:`coopreach.ClosedLoop`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from .._checks import Matrix, Vector
+from ..exceptions import GainError, OptionError
+
+if TYPE_CHECKING:
+    from ..dual_arm import DualArm
+    from .primitives import Primitive
+
+SIDES = ("left", "right")
+"""The two arms, in the order of the stacked state."""
+PARTS = ("left", "right", "coupling")
+"""The storage parts a term can add to: one arm's, or the coupling's."""
+NEEDS = frozenset({"x", "J", "M", "C", "g"})
+"""What a term can ask the loop to compute at a state: end points x, Jacobians J,
+the inertia matrix M, the Coriolis matrix C, the generalised gravity g."""
+
+
+def side_index(side: str) -> int:
+    """0 for ``"left"``, 1 for ``"right"``; :class:`OptionError` otherwise."""
+    if side not in SIDES:
+        raise OptionError(f"side must be 'left' or 'right'; received {side!r}")
+    return SIDES.index(side)
+
+
+@dataclass
+class LoopState:
+    """The closed loop at one instant, as the terms read it.
+
+    Attributes
+    ----------
+    t : float
+        Time [s].
+    q, v : ndarray, shape (nq,), (nv,)
+        Stacked configuration [rad] and velocity [rad/s], left then right.
+    system : DualArm
+        The two arms (slices, task dimension, model).
+    x : tuple of ndarray, shape (k,)
+        End points (left, right), world frame [m] (``None`` unless a term needs ``"x"``).
+    J : tuple of ndarray, shape (k, n)
+        Translational end-point Jacobians, ``LOCAL_WORLD_ALIGNED``, each arm's own columns
+        [m/rad] (``None`` unless needed).
+    M, C : ndarray, shape (nv, nv)
+        Inertia [kg·m²] and Coriolis [N·m·s/rad] matrices of both arms (``None`` unless needed).
+    g : ndarray, shape (nv,)
+        Generalised gravity [N·m] (``None`` unless needed).
+    """
+
+    t: float
+    q: Vector
+    v: Vector
+    system: DualArm
+    x: tuple[Vector, Vector] | None = None
+    J: tuple[Matrix, Matrix] | None = None
+    M: Matrix | None = None
+    C: Matrix | None = None
+    g: Vector | None = None
+
+    def q_of(self, side: int) -> Vector:
+        """q of arm ``side`` (0 left, 1 right) [rad]."""
+        return self.q[self.system.q_slices[side]]
+
+    def v_of(self, side: int) -> Vector:
+        """v of arm ``side`` [rad/s]."""
+        return self.v[self.system.v_slices[side]]
+
+
+@dataclass(frozen=True)
+class Samples:
+    """A trajectory's samples, for computing a term's storage along it at once.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+    q, v : ndarray, shape (N, nq), (N, nv)
+    x : tuple of ndarray, shape (N, k)
+        End points (left, right), world frame [m].
+    state : callable
+        ``state(j) -> LoopState`` with everything computed at sample j, for terms whose
+        storage needs more than q, v and x.
+    """
+
+    t: Vector
+    q: Vector
+    v: Vector
+    x: tuple[Vector, Vector]
+    system: DualArm
+    state: Callable[[int], LoopState]
+
+    def q_of(self, side: int) -> Vector:
+        """(N, n) configurations of arm ``side`` [rad]."""
+        return self.q[:, self.system.q_slices[side]]
+
+    def v_of(self, side: int) -> Vector:
+        """(N, n) velocities of arm ``side`` [rad/s]."""
+        return self.v[:, self.system.v_slices[side]]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One hypothesis of a stability theorem, evaluated for a term's gains.
+
+    Attributes
+    ----------
+    name : str
+        What is required, in the math's words (``"K_pL λ_LR = K_pR λ_RL"``).
+    holds : bool
+        Whether it holds for these gains.
+    message : str
+        Why it fails (what was received), or ``""``.
+    fix : str
+        How to make it hold.
+    gain : bool
+        True for a condition on the gains, which raises unless the user waives it; False
+        for another hypothesis (e.g. mirrored references), which is only recorded.
+    """
+
+    name: str
+    holds: bool
+    message: str = ""
+    fix: str = ""
+    gain: bool = True
+
+
+class Term:
+    """One control term: its torque, storage, dissipation, conditions and compiled form.
+
+    Subclasses are frozen dataclasses of their parameters (units in their docstrings) and
+    set the class attributes below. Override what the term has; the defaults are "none".
+
+    Attributes
+    ----------
+    kind : str
+        Registry name (:func:`coopreach.terms.register_term`).
+    part : str
+        The storage part it adds to: ``"left"``, ``"right"`` or ``"coupling"``.
+    needs : frozenset of str
+        What it reads from the :class:`LoopState` besides t, q, v (subset of :data:`NEEDS`).
+    """
+
+    kind: ClassVar[str] = ""
+    needs: ClassVar[frozenset[str]] = frozenset()
+    part: str = "coupling"
+
+    # ---- torque ----------------------------------------------------------------------
+    def conservative(self, s: LoopState) -> Vector:
+        """The part of the torque that is minus the gradient of :meth:`storage` (nv,) [N·m]."""
+        return np.zeros(s.system.nv)
+
+    def dissipative(self, s: LoopState) -> Vector:
+        """The part whose power −wᵀτ equals :meth:`dissipation` (nv,) [N·m]."""
+        return np.zeros(s.system.nv)
+
+    def feedforward(self, s: LoopState) -> Vector:
+        """The part that cancels plant dynamics and enters no storage (nv,) [N·m]."""
+        return np.zeros(s.system.nv)
+
+    def torque(self, s: LoopState) -> Vector:
+        """The whole torque of the term (nv,) [N·m]."""
+        return self.conservative(s) + self.dissipative(s) + self.feedforward(s)
+
+    def add_torque(self, s: LoopState, tau: Vector) -> None:
+        """Add the torque to ``tau`` (nv,) in place: the hot path of the reference loop."""
+        tau += self.torque(s)
+
+    # ---- energy ----------------------------------------------------------------------
+    def storage(self, s: LoopState) -> float:
+        """The term's storage [J] (0 for pure dampers)."""
+        return 0.0
+
+    def dissipation(self, s: LoopState) -> float:
+        """The power the term removes [W], ≥ 0."""
+        return 0.0
+
+    def storage_samples(self, samples: Samples) -> Vector:
+        """:meth:`storage` along N samples (N,) [J]; override with a vectorised form."""
+        return np.array([self.storage(samples.state(j)) for j in range(len(samples.t))])
+
+    def reference_velocity(self, side: int, t: float) -> Vector | None:
+        """v_ref of arm ``side`` in its kinetic storage ½ (v − v_ref)ᵀ M (v − v_ref), or None."""
+        return None
+
+    # ---- theory and compilation ---------------------------------------------------------
+    def conditions(self, terms: Sequence[Term] = ()) -> tuple[Condition, ...]:
+        """The theorem's hypotheses for these gains; ``terms`` is the whole controller."""
+        return ()
+
+    def primitives(self, system: DualArm) -> tuple[Primitive, ...] | None:
+        """The compiled form, or ``None`` if the term runs on the Python path only."""
+        return None
+
+    @classmethod
+    def example(cls, system: DualArm) -> Term:
+        """A representative instance on ``system`` (used by the contract tests)."""
+        raise NotImplementedError(f"term {cls.kind!r} gives no example")
+
+    def describe(self) -> str:
+        """One line for run metadata: the kind and its side or sign map."""
+        return f"{self.kind}({self.part})"
+
+
+def failed(conditions: Sequence[Condition]) -> list[Condition]:
+    """The conditions that do not hold."""
+    return [c for c in conditions if not c.holds]
+
+
+def enforce(conditions: Sequence[Condition], enforce_theorem: bool) -> list[str]:
+    """Raise :class:`GainError` for failed conditions, or return their notes if waived.
+
+    Parameters
+    ----------
+    conditions : sequence of Condition
+    enforce_theorem : bool
+        True: any failure raises, naming each and how to fix it. False: the failures are
+        returned as notes (the run records ``proof_applies = False`` and why).
+    """
+    bad = failed(conditions)
+    notes = [c.message or f"the theorem needs {c.name}" for c in bad]
+    raising = [c for c in bad if c.gain]
+    if raising and enforce_theorem:
+        notes = [c.message or f"the theorem needs {c.name}" for c in raising]
+        fixes = "; ".join(dict.fromkeys(c.fix for c in raising if c.fix))
+        raise GainError("; ".join(notes) + (f"; {fixes}" if fixes else "")
+                        + "; or pass enforce_theorem=False to study the pair without the proof")
+    return notes
+
+
+def stacked(system: DualArm, side: int, value: Vector) -> Vector:
+    """An (nv,) torque that is ``value`` on arm ``side`` and zero elsewhere."""
+    out = np.zeros(system.nv)
+    out[system.v_slices[side]] = value
+    return out
+
+
+def quadratic_samples(E: Vector, K: Matrix) -> Vector:
+    """½ eᵢᵀ K eᵢ for each row of E (N, m) [J]."""
+    return 0.5 * np.einsum("ni,ij,nj->n", E, K, E)
+
+
+def as_pair(value: Any) -> tuple[Any, Any]:
+    """``value`` as a (left, right) pair (a single value is used for both)."""
+    if isinstance(value, tuple) and len(value) == 2:
+        return value
+    return value, value

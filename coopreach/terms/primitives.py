@@ -1,0 +1,134 @@
+r"""The primitives the compiled engine executes, and how terms' primitives are combined.
+
+A term compiles when it can be written with these (``Term.primitives``):
+
+- :class:`LinearJointBlock`: τ = c − A q − B v across both arms, dissipating vᵀ D v;
+- :class:`TaskSpringBlock`: τ_i = −J_iᵀ K_p (x_i − x_d) on one arm's end frame;
+- :class:`GravityBlock`: τ_i = g_i(q) on one arm.
+
+:func:`combine` sums the linear blocks (every spring, damper and coupling that is linear in
+q and v) and lists the task springs and gravity blocks per arm: that is all the engine in
+``coopreach/_native/fastloop.cpp`` runs. The delayed and sampled blocks of later issues are
+further primitives of the same kind.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._checks import Matrix, Vector
+
+
+@dataclass(frozen=True, eq=False)
+class LinearJointBlock:
+    """τ = c − A q − B v over the stacked state; dissipation rate vᵀ D v [W].
+
+    Attributes
+    ----------
+    A : ndarray, shape (nv, nv)
+        Stiffness [N·m/rad].
+    B : ndarray, shape (nv, nv)
+        Damping [N·m·s/rad].
+    c : ndarray, shape (nv,)
+        Constant torque [N·m].
+    D : ndarray, shape (nv, nv)
+        The dissipation rate's quadratic form [N·m·s/rad] (symmetric PSD).
+    """
+
+    A: Matrix
+    B: Matrix
+    c: Vector
+    D: Matrix
+
+
+@dataclass(frozen=True, eq=False)
+class TaskSpringBlock:
+    """τ_side = −J_sideᵀ K_p (x_side − x_d), J and x at the arm's end frame (world axes).
+
+    Attributes
+    ----------
+    side : int
+        0 left, 1 right.
+    Kp : ndarray, shape (k, k)
+        Task stiffness [N/m].
+    x_d : ndarray, shape (k,)
+        Target, world frame [m].
+    """
+
+    side: int
+    Kp: Matrix
+    x_d: Vector
+
+
+@dataclass(frozen=True)
+class GravityBlock:
+    """τ_side = g_side(q): gravity compensation of one arm."""
+
+    side: int
+
+
+Primitive = LinearJointBlock | TaskSpringBlock | GravityBlock
+
+
+@dataclass(eq=False)
+class CompiledForm:
+    """Everything the engine runs: the summed linear block, task springs, gravity flags."""
+
+    A: Matrix
+    B: Matrix
+    c: Vector
+    D: Matrix
+    springs: list[TaskSpringBlock] = field(default_factory=list)
+    gravity: list[bool] = field(default_factory=lambda: [False, False])
+
+
+def zero_block(nv: int) -> LinearJointBlock:
+    """A linear block with every gain zero."""
+    return LinearJointBlock(np.zeros((nv, nv)), np.zeros((nv, nv)), np.zeros(nv),
+                            np.zeros((nv, nv)))
+
+
+def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
+    """Sum the linear blocks and collect the springs and gravity blocks, in order."""
+    form = CompiledForm(np.zeros((nv, nv)), np.zeros((nv, nv)), np.zeros(nv),
+                        np.zeros((nv, nv)))
+    for p in primitives:
+        if isinstance(p, LinearJointBlock):
+            form.A += p.A
+            form.B += p.B
+            form.c += p.c
+            form.D += p.D
+        elif isinstance(p, TaskSpringBlock):
+            form.springs.append(p)
+        elif isinstance(p, GravityBlock):
+            form.gravity[p.side] = True
+        else:
+            raise TypeError(f"not a compiled primitive: {p!r}; primitives are "
+                            "LinearJointBlock, TaskSpringBlock and GravityBlock")
+    return form
+
+
+def coupling_pattern(nv: int, slices: tuple[slice, slice], S: Vector, K_left: Matrix,
+                     K_right: Matrix) -> Matrix:
+    r"""The (nv, nv) matrix P with −P z = (−K_L (z_L − S z_R), +S K_R (z_L − S z_R)).
+
+    Every coupling through e = q_L − S q_R (or ė) is linear in this pattern.
+    """
+    L, R = slices
+    Sm = np.diag(S)
+    P = np.zeros((nv, nv))
+    P[L, L] += K_left
+    P[L, R] -= K_left @ Sm
+    P[R, L] -= Sm @ K_right
+    P[R, R] += Sm @ K_right @ Sm
+    return P
+
+
+def arm_block(nv: int, sl: slice, K: Matrix) -> Matrix:
+    """The (nv, nv) matrix with K on one arm's diagonal block."""
+    P = np.zeros((nv, nv))
+    P[sl, sl] = K
+    return P
