@@ -79,7 +79,7 @@ class ClosedLoop:
                                      f"{term!r}; subclass coopreach.terms.Term")
         self.laws = laws
         self.coupling = coupling if coupling is not None else no_coupling(system.left.nv)
-        conditions = [c for term in self.terms for c in term.conditions(self.terms)]
+        conditions = [c for term in self.terms for c in term.conditions(self.terms, system)]
         self._proof_notes = [*notes, *enforce(conditions, enforce_theorem)]
         self._model, self._data = system.model, system.model.createData()
         needs = set().union(*(term.needs for term in self.terms))
@@ -114,7 +114,7 @@ class ClosedLoop:
 
     def with_terms(self, *terms: Term, enforce_theorem: bool = True) -> ClosedLoop:
         """A new loop with ``terms`` added after this loop's terms."""
-        extra = [c for t in terms for c in t.conditions((*self.terms, *terms))]
+        extra = [c for t in terms for c in t.conditions((*self.terms, *terms), self.system)]
         enforce(extra, enforce_theorem)
         return ClosedLoop(self.system, (*self.terms, *terms), enforce_theorem=False,
                           laws=self.laws, coupling=self.coupling, notes=self._proof_notes)

@@ -20,9 +20,8 @@ import pinocchio as pin
 
 from ._checks import Vector
 from .exceptions import FrameNotFoundError, ModelError
-from .planar import PLANAR_ARMS, planar_urdf
+from .planar import PLANAR_ARMS, URDF_DIR, planar_urdf
 
-URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
 """The repository's ``urdf/`` folder, holding the generated planar arms."""
 
 MASS_MATRIX_RTOL = 1e-10

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
+"""The repository's folder of built-in URDFs (written by :func:`write_planar_urdfs`)."""
 END_POINT_FRAME = "end_point"
 LINK_WIDTH = 0.03
 """Width and height of the drawn link boxes [m]; visual only."""
@@ -158,7 +160,5 @@ def write_planar_urdfs(directory: str | Path) -> list[Path]:
 
 
 if __name__ == "__main__":  # pragma: no cover - maintenance entry point
-    from .model import URDF_DIR
-
     for written in write_planar_urdfs(URDF_DIR):
         print(written)

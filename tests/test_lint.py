@@ -26,7 +26,8 @@ def _ruff() -> list[str]:
 
 def test_ruff_passes() -> None:
     proc = subprocess.run([*_ruff(), "check", "--no-cache", "coopreach", "tests", "benchmarks",
-                           "notebooks"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                           "notebooks", "examples"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 

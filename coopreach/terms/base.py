@@ -205,8 +205,13 @@ class Term:
         return None
 
     # ---- theory and compilation ---------------------------------------------------------
-    def conditions(self, terms: Sequence[Term] = ()) -> tuple[Condition, ...]:
-        """The theorem's hypotheses for these gains; ``terms`` is the whole controller."""
+    def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
+                   ) -> tuple[Condition, ...]:
+        """The theorem's hypotheses for these gains.
+
+        ``terms`` is the whole controller and ``system`` the arms it runs on (both optional:
+        a term's own gain conditions need neither).
+        """
         return ()
 
     def primitives(self, system: DualArm) -> tuple[Primitive, ...] | None:

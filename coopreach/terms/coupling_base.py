@@ -9,13 +9,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from .._checks import Matrix, Vector, check_positive_definite
 from ..exceptions import GainError
 from .base import Condition, LoopState, Term
+
+if TYPE_CHECKING:
+    from ..dual_arm import DualArm
 
 GAIN_CONDITION_RTOL = 1e-9
 """Relative tolerance of the theorem's gain equality: gains typed as decimals agree to
@@ -81,7 +84,8 @@ class SignMapCoupling(Term):
         """``kind(S=[...])``."""
         return f"{self.kind}(S={self.sign_map.astype(int).tolist()})"
 
-    def conditions(self, terms: Sequence[Term] = ()) -> tuple[Condition, ...]:
+    def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
+                   ) -> tuple[Condition, ...]:
         """K_L = K_R (to :data:`GAIN_CONDITION_RTOL`) and K_c ⪰ 0."""
         a, b, c = self.names
         scale = max(float(np.max(np.abs(self.K_left))), float(np.max(np.abs(self.K_right))),

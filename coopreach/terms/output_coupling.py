@@ -58,9 +58,10 @@ class OutputCoupling(SignMapCoupling):
         de = self.errors(s)[1]
         return float(de @ self.K_c @ de)
 
-    def conditions(self, terms: Sequence[Term] = ()) -> tuple[Condition, ...]:
+    def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
+                   ) -> tuple[Condition, ...]:
         """Those of every coupling, and D_c Λ ⪰ 0."""
-        return super().conditions(terms) + (psd_condition(self.K_c @ self.Lambda, "D_c Λ"),)
+        return super().conditions(terms, system) + (psd_condition(self.K_c @ self.Lambda, "D_c Λ"),)
 
     def primitives(self, system: DualArm) -> tuple[LinearJointBlock]:
         """B = pattern(D_L, D_R), A = pattern(D_L Λ, D_R Λ), D = pattern(D_c, D_c)."""

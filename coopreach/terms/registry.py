@@ -22,12 +22,16 @@ def register_term(cls: T) -> T:
     Raises
     ------
     CoopreachError
-        If the kind is empty or already registered by another class.
+        If the kind is empty or already registered by another class (a class of the same
+        module and name, e.g. a notebook cell run again, replaces the old one).
     """
     kind = getattr(cls, "kind", "")
     if not kind:
         raise CoopreachError(f"{cls.__name__} has no kind; set the class attribute `kind`")
-    if kind in _KINDS and _KINDS[kind] is not cls:
+    old = _KINDS.get(kind)
+    same = old is not None and (old.__module__, old.__qualname__) == (cls.__module__,
+                                                                      cls.__qualname__)
+    if old is not None and old is not cls and not same:  # a re-run cell or file may redefine
         raise CoopreachError(f"term kind {kind!r} is registered twice ({_KINDS[kind].__name__} "
                              f"and {cls.__name__}); pick another kind")
     _KINDS[kind] = cls

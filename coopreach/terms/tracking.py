@@ -18,6 +18,7 @@ import numpy as np
 from .._checks import Matrix, Vector, check_positive_definite, check_vector
 from .arm_term import ArmTerm, arm_matrix, resolve_side
 from .base import Condition, LoopState, Term, stacked
+from .gravity import GravityCompensation
 from .registry import register_term
 
 if TYPE_CHECKING:
@@ -106,28 +107,44 @@ class JointTracking(ArmTerm):
         """q̇_d(t) for this arm: its kinetic storage is ½ ėᵀ M ė."""
         return self.reference(t)[1] if side == self.side else None
 
-    def conditions(self, terms: Sequence[Term] = ()) -> tuple[Condition, ...]:
-        """A coupling on top needs both arms tracking mirrored references q_dL = S q_dR."""
+    def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
+                   ) -> tuple[Condition, ...]:
+        """Gravity compensated on this arm, and mirrored references under a coupling.
+
+        The kinetic storage ½ ėᵀ M ė balances against the plant's gravity only when g is
+        compensated on the arm (otherwise q̇_dᵀ g(q) is unaccounted work); a coupling on top
+        needs both arms tracking mirrored references q_dL = S q_dR.
+        """
+        out: list[Condition] = []
+        planar = system is not None and system.planar  # g ≡ 0: nothing to compensate
+        compensated = any(isinstance(t, GravityCompensation) and t.side == self.side
+                          for t in terms)
+        if terms and not planar and not compensated:
+            gname = "gravity compensated on the tracking arm"
+            out.append(Condition(gname, False, f"the tracking storage needs {gname} (the "
+                                 "reference does work q̇_dᵀ g otherwise)",
+                                 "add GravityCompensation on that arm", gain=False))
         couplings = [t for t in terms if getattr(t, "sign_map", None) is not None]
         if not couplings:
-            return ()
+            return tuple(out)
         name = "q_dL(t) = S q_dR(t) for the coupled tracking laws"
         other = [t for t in terms if isinstance(t, JointTracking) and t.side != self.side]
         if not other:
-            return (Condition(name, False, "the coupling's storage needs both laws in the same "
-                              "error coordinates (a tracking law on one arm only)",
-                              "track on both arms", gain=False),)
+            return (*out, Condition(name, False, "the coupling's storage needs both laws in "
+                                    "the same error coordinates (a tracking law on one arm "
+                                    "only)", "track on both arms", gain=False))
         left, right = (self, other[0]) if self.side == 0 else (other[0], self)
         S = couplings[0].sign_map
         for t in REFERENCE_CHECK_TIMES:
             ql, vl, _ = left.reference(t)
             qr, vr, _ = right.reference(t)
             if not (np.allclose(ql, S * qr, atol=1e-12) and np.allclose(vl, S * vr, atol=1e-12)):
-                return (Condition(name, False, f"the coupled tracking laws need q_dL(t) = "
-                                  f"S q_dR(t) (and the same for velocities); at t = {t} s they "
-                                  f"differ by {float(np.abs(ql - S * qr).max()):.3g} rad",
-                                  "mirror the references", gain=False),)
-        return (Condition(name, True, gain=False),)
+                return (*out, Condition(
+                    name, False, f"the coupled tracking laws need q_dL(t) = S q_dR(t) (and "
+                    f"the same for velocities); at t = {t} s they differ by "
+                    f"{float(np.abs(ql - S * qr).max()):.3g} rad", "mirror the references",
+                    gain=False))
+        return (*out, Condition(name, True, gain=False))
 
     @classmethod
     def example(cls, system: DualArm) -> JointTracking:

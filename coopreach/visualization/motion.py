@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -12,6 +11,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .. import scenarios
 from .._checks import Matrix, Vector
 from ..dual_arm import DualArm
 from ..exceptions import DimensionError, ScenarioError
@@ -58,13 +58,6 @@ class Motion:
 
 def resolve_system(name: str) -> DualArm:
     """Return the system of the registered scenario ``name`` (``scenarios.get``)."""
-    try:
-        scenarios = importlib.import_module("coopreach.scenarios")
-    except ImportError:
-        raise ScenarioError(
-            f"cannot resolve scenario {name!r}: coopreach.scenarios is not available; "
-            "pass the system explicitly"
-        ) from None
     return scenarios.get(name).system
 
 

@@ -1,0 +1,159 @@
+"""The contract every term keeps, as checks that take any Term on any DualArm.
+
+Used over every registered term kind (tests/test_terms.py) and over the user's own terms of
+examples/custom_coupling.py (tests/test_examples.py).
+
+1. torque = conservative + dissipative + feedforward, and add_torque adds exactly that;
+2. conservative = −∂(storage)/∂q, by central differences through pin.integrate;
+3. dissipation ≥ 0 and = −wᵀ dissipative, w = v − v_ref (the storage's velocity);
+4. storage_samples equals storage at each sample;
+5. a term with primitives: the compiled engine's torque and dissipation rate equal the
+   Python term's;
+6. along a short run of the plant with this term (plus light joint damping), the storage
+   V(t) + ∫ dissipation = V(0) to integration accuracy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from coopreach import ClosedLoop, simulate
+from coopreach.sim import available, compile_loop
+from coopreach.terms import GravityCompensation, JointDamping, Samples
+
+FD_STEP = 1e-6
+"""Central-difference step along each tangent direction [rad]."""
+FD_ATOL = 2e-7
+"""Central differences err by h²/6 · V''' (~1e-12 · 1e3 for O(100) stiffness over O(1) m)
+plus round-off eps·V/h ~ 2e-16 · 100 J / 1e-6 = 2e-8: 2e-7 is ten times that."""
+ROUNDOFF = 1e-10
+"""Sums of a few O(100) products: double round-off is ~1e-13; 1e-10 leaves margin for the
+gravity terms of a 7-DOF arm (O(50) N·m)."""
+COMPILED_ATOL = 1e-12
+"""Compiled and Python evaluations differ by summation order only (measured ≤ 4e-15)."""
+ENERGY_RTOL = 1e-9
+"""Power-balance residual relative to the storage's scale, DOP853 at rtol 1e-10 (the loops'
+own residuals measure ≤ 2.2e-12 of V(0))."""
+RUN_T = 0.5
+"""Duration of the power-balance run [s]."""
+
+
+def random_state(system, rng, t=0.7):
+    q = pin.randomConfiguration(system.model, -np.ones(system.nq), np.ones(system.nq))
+    q = np.clip(q, -1.2, 1.2) + 0.1 * rng.standard_normal(system.nq)
+    v = rng.uniform(-1.0, 1.0, system.nv)
+    return t, q, v
+
+
+def loop_of(system, term):
+    return ClosedLoop(system, [term], enforce_theorem=False)
+
+
+def check_split(system, term, rng):
+    loop = loop_of(system, term)
+    for _ in range(5):
+        t, q, v = random_state(system, rng)
+        s = loop.state(t, q, v, everything=True)
+        parts = term.conservative(s) + term.dissipative(s) + term.feedforward(s)
+        np.testing.assert_allclose(term.torque(s), parts, rtol=0, atol=ROUNDOFF)
+        tau = np.zeros(system.nv)
+        term.add_torque(s, tau)
+        np.testing.assert_allclose(tau, parts, rtol=0, atol=ROUNDOFF)
+        assert tau.shape == (system.nv,) and np.all(np.isfinite(tau))
+
+
+def check_gradient(system, term, rng):
+    loop = loop_of(system, term)
+    for _ in range(5):
+        t, q, v = random_state(system, rng)
+        s = loop.state(t, q, v, everything=True)
+        grad = np.empty(system.nv)
+        for i in range(system.nv):
+            dq = np.zeros(system.nv)
+            dq[i] = FD_STEP
+            up = term.storage(loop.state(t, pin.integrate(system.model, q, dq), v, True))
+            down = term.storage(loop.state(t, pin.integrate(system.model, q, -dq), v, True))
+            grad[i] = (up - down) / (2 * FD_STEP)
+        np.testing.assert_allclose(term.conservative(s), -grad, rtol=0,
+                                   atol=FD_ATOL * max(1.0, float(np.abs(grad).max())))
+
+
+def check_dissipation(system, term, rng):
+    loop = loop_of(system, term)
+    for _ in range(5):
+        t, q, v = random_state(system, rng)
+        s = loop.state(t, q, v, everything=True)
+        w = v.copy()
+        for side in (0, 1):
+            v_ref = term.reference_velocity(side, t)
+            if v_ref is not None:
+                w[system.v_slices[side]] -= v_ref
+        d = term.dissipation(s)
+        assert d >= 0.0
+        assert abs(d + float(w @ term.dissipative(s))) <= ROUNDOFF * max(1.0, abs(d))
+
+
+def check_samples(system, term, rng):
+    loop = loop_of(system, term)
+    states = [random_state(system, rng) for _ in range(4)]
+    t = np.array([s[0] for s in states])
+    Q = np.array([s[1] for s in states])
+    V = np.array([s[2] for s in states])
+    X = [np.array([system.end_points(q)[i] for q in Q]) for i in (0, 1)]
+    samples = Samples(t, Q, V, (X[0], X[1]), system,
+                      lambda j: loop.state(float(t[j]), Q[j], V[j], everything=True))
+    one_by_one = [term.storage(samples.state(j)) for j in range(len(t))]
+    np.testing.assert_allclose(term.storage_samples(samples), one_by_one, rtol=1e-12,
+                               atol=1e-12)
+
+
+def check_compiled(system, term, rng):
+    """True if the term compiled (and agreed), False if it has no compiled form."""
+    if term.primitives(system) is None or not available():
+        return False
+    loop = loop_of(system, term)
+    fast = compile_loop(loop)
+    assert fast is not None
+    for _ in range(5):
+        t, q, v = random_state(system, rng)
+        np.testing.assert_allclose(fast.torques(q, v), loop.torques(t, q, v), rtol=0,
+                                   atol=COMPILED_ATOL * max(1.0, float(np.abs(q).max())) * 1e2)
+        rate = loop.dissipation_rate(t, q, v)
+        assert abs(fast.rate(v) - rate) <= COMPILED_ATOL * max(1.0, abs(rate)) * 1e2
+    return True
+
+
+def check_power_balance(system, term, rng):
+    n = (system.left.nv, system.right.nv)
+    # light damping on the arms whose storage velocity is v (a tracking arm's is v − v_d,
+    # against which plain joint damping is not dissipative)
+    damping = [JointDamping(i, 0.2 * np.eye(n[i])) for i in (0, 1)
+               if term.reference_velocity(i, 0.0) is None]
+    # a tracking arm in space needs its gravity compensated (the term's own condition)
+    gravity = [GravityCompensation(i) for i in (0, 1) if not system.planar
+               and term.reference_velocity(i, 0.0) is not None]
+    loop = ClosedLoop(system, [*gravity, *damping, term], enforce_theorem=False)
+    assert loop.proof_applies, loop.proof_note
+    _, q0, v0 = random_state(system, rng, t=0.0)
+    q0 = np.clip(q0, -0.8, 0.8)
+    backends = ["python"] + (["compiled"] if check_compiled(system, term, rng) else [])
+    out = {}
+    for backend in backends:
+        traj = simulate(loop, q0, 0.3 * v0, RUN_T, backend=backend, dt_out=0.05)
+        scale = max(1.0, float(np.abs(traj.storage).max()))
+        residual = float(np.abs(traj.power_balance_residual()).max())
+        assert residual <= ENERGY_RTOL * scale, (backend, residual, scale)
+        assert float(np.diff(traj.storage).max()) <= ENERGY_RTOL * scale
+        out[backend] = residual / scale
+    return out
+
+
+def check_term(system, term, seed=0):
+    """Every check above; returns the power-balance residuals (relative) per backend."""
+    rng = np.random.default_rng(seed)
+    check_split(system, term, rng)
+    check_gradient(system, term, rng)
+    check_dissipation(system, term, rng)
+    check_samples(system, term, rng)
+    return check_power_balance(system, term, rng)
