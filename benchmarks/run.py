@@ -32,10 +32,7 @@ import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from coopreach import scenarios  # noqa: E402
-from coopreach.sim import (
-    available,  # noqa: E402
-    simulate_batch,  # noqa: E402
-)
+from coopreach.sim import available, simulate_batch  # noqa: E402
 
 DT = 1e-3
 T_SIM = 10.0

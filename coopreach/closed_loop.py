@@ -214,18 +214,24 @@ class ClosedLoop:
         return StorageParts(parts["left"], parts["right"], parts["coupling"])
 
     def storage_samples(self, t: Vector, Q: Vector, Vv: Vector, X: tuple[Vector, Vector],
-                        kinetic: Vector | None = None) -> Vector:
+                        kinetic: Vector | None = None, potential: Vector | None = None
+                        ) -> Vector:
         """Storage parts (N, 3) [J] (left, right, coupling) along samples.
 
-        ``kinetic`` (N, 2) gives each arm's ½ vᵀ M v when known (the compiled engine
-        computes it); otherwise it is computed here.
+        ``kinetic`` (N, 2) gives each arm's ½ vᵀ M v and ``potential`` (N, 2) each arm's
+        gravity potential when known (the compiled engine computes both); otherwise they
+        are computed here.
         """
         N = len(t)
+        if self.system.planar:
+            potential = np.zeros((N, 2))  # gravity ⟂ the plane: constant, taken as 0
+        elif potential is None:
+            potential = np.array([self.system.gravity_potentials(q) for q in Q])
         samples = Samples(t, Q, Vv, X, self.system,
-                          lambda j: self.state(float(t[j]), Q[j], Vv[j], everything=True))
+                          lambda j: self.state(float(t[j]), Q[j], Vv[j], everything=True),
+                          potential)
         parts = np.zeros((N, 3))
-        if not self.system.planar:
-            parts[:, :2] = [self.system.gravity_potentials(q) for q in Q]
+        parts[:, :2] = potential
         index = {"left": 0, "right": 1, "coupling": 2}
         for term in self.terms:
             parts[:, index[term.part]] += term.storage_samples(samples)

@@ -32,3 +32,21 @@ def test_readme_gives_the_two_commands() -> None:
     ci = (README.parent / ".ci" / "run").read_text()
     test_cmd = re.search(r"The tests.*?```bash\n(.*?)\n```", text, re.S)
     assert test_cmd and test_cmd.group(1).strip() in ci, "CI must run the README's test command"
+
+
+def test_readme_shows_the_whole_custom_term_file_and_its_output() -> None:
+    """The "Adding a term" section shows examples/custom_coupling.py whole, and what it prints
+    (the file's own run is tests/test_examples.py; this keeps the README from drifting)."""
+    import subprocess
+    import sys
+
+    text = README.read_text()
+    section = re.search(r"## Adding a term\n(.*?)\n## ", text, re.S)
+    assert section, "README must have an 'Adding a term' section"
+    code = re.search(r"```python\n(.*?)```", section.group(1), re.S)
+    out = re.search(r"prints\s+```\n(.*?)```", section.group(1), re.S)
+    example = README.parent / "examples" / "custom_coupling.py"
+    assert code and code.group(1).strip() == example.read_text().strip()
+    proc = subprocess.run([sys.executable, str(example)], capture_output=True, text=True,
+                          timeout=120)
+    assert out and proc.stdout.strip() == out.group(1).strip()

@@ -368,3 +368,44 @@ def test_backends_agree_with_mixed_gravity_compensation():
     a = simulate(loop, sc.q0(), np.zeros(system.nv), 0.2, backend="python")
     b = simulate(loop, sc.q0(), np.zeros(system.nv), 0.2, backend="compiled")
     np.testing.assert_allclose(b.q, a.q, rtol=0, atol=BACKEND_ATOL_RAD)
+
+
+# ---- budgets (issue: runs that never end) ----------------------------------------------
+def _stiff_loop(seed000):
+    """K_d = 1e9 N·m·s/rad: the adaptive integrator needs ~1e-10 s steps (it used to crawl)."""
+    from coopreach import reaching_loop
+
+    return reaching_loop(seed000.system, seed000.x_d, seed000.Kp, 1e9, coupling="spring",
+                         sign_map=-1.0)
+
+
+@pytest.mark.parametrize("backend", ["python", "auto"])
+def test_stiff_run_stops_at_its_evaluation_budget(seed000, backend):
+    from coopreach.exceptions import BudgetExceeded
+
+    loop = _stiff_loop(seed000)
+    with pytest.raises(BudgetExceeded, match=r"the run used \d+ right-hand-side evaluations "
+                       r"by t = .* s, over its budget of 5000; the system is stiff") as info:
+        simulate(loop, seed000.q0(), np.zeros(4), 60.0, max_evaluations=5000, backend=backend)
+    partial = info.value.partial
+    assert len(partial.t) >= 1 and partial.t[-1] < 60.0 and np.all(np.isfinite(partial.q))
+
+
+def test_wall_time_budget_and_fixed_step_budget(seed000, monkeypatch):
+    from coopreach.exceptions import BudgetExceeded, OptionError
+
+    loop = _stiff_loop(seed000)
+    with pytest.raises(BudgetExceeded, match=r"took .* s of wall time .* over its budget of "
+                                             r"0.2 s; raise max_wall_s="):
+        simulate(loop, seed000.q0(), np.zeros(4), 60.0, max_wall_s=0.2)
+    # fixed steps: the count is known, so the budget is checked before any work
+    with pytest.raises(BudgetExceeded, match=r"rk4 at dt = 1e-09 s over 10 s needs 40000000000 "
+                                             r"evaluations, over the budget of 100000000"):
+        simulate(seed000.closed_loop(), seed000.q0(), np.zeros(4), 10.0, method="rk4",
+                 dt=1e-9, dt_out=0.01)
+    monkeypatch.setenv("COOPREACH_MAX_EVALUATIONS", "100")
+    with pytest.raises(BudgetExceeded, match="over the budget of 100"):
+        simulate(seed000.closed_loop(), seed000.q0(), np.zeros(4), 1.0, method="rk4")
+    monkeypatch.setenv("COOPREACH_MAX_EVALUATIONS", "lots")
+    with pytest.raises(OptionError, match=r"max_evaluations must be a number; received 'lots'"):
+        simulate(seed000.closed_loop(), seed000.q0(), np.zeros(4), 1.0)

@@ -193,11 +193,11 @@ class FastLoop {
     return dy;
   }
 
-  // Per sample: end points (N, 2k), torques (N, nv), mass matrices for storage (N, nv, nv)
-  // are too big; return the kinetic energy of each arm's block instead.
+  // Per sample: end points (N, 2k), torques (N, nv), each arm's kinetic energy (N, 2) (its
+  // block of M, not M itself) and gravity potential (N, 2).
   py::tuple diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
     const int N = static_cast<int>(Q.rows());
-    RowMatrixXd X(N, 2 * k_), T(N, nv_), K(N, 2);
+    RowMatrixXd X(N, 2 * k_), T(N, nv_), K(N, 2), P = RowMatrixXd::Zero(N, 2);
     for (int j = 0; j < N; ++j) {
       const VectorXd q = Q.row(j).transpose(), v = V.row(j).transpose();
       T.row(j) = torques(q, v).transpose();
@@ -205,6 +205,15 @@ class FastLoop {
       for (size_t i = 0; i < frames_.size(); ++i)
         X.row(j).segment(i * k_, k_) =
             pin::updateFramePlacement(model_, data_, frames_[i]).translation().head(k_).transpose();
+      // gravity potential of each arm's bodies: P_i = -sum m g . c (DualArm.gravity_potentials)
+      for (int jj = 1; jj < model_.njoints; ++jj) {
+        const int idx = model_.joints[jj].idx_v();
+        for (size_t i = 0; i < v_starts_.size(); ++i)
+          if (idx >= v_starts_[i] && idx < v_starts_[i] + v_sizes_[i]) {
+            const pin::Inertia& I = model_.inertias[jj];
+            P(j, i) -= I.mass() * model_.gravity.linear().dot(data_.oMi[jj].act(I.lever()));
+          }
+      }
       pin::crba(model_, data_, q);
       data_.M.triangularView<Eigen::StrictlyLower>() =
           data_.M.transpose().triangularView<Eigen::StrictlyLower>();
@@ -214,7 +223,7 @@ class FastLoop {
                                               v_sizes_[i]) * vi);
       }
     }
-    return py::make_tuple(X, T, K);
+    return py::make_tuple(X, T, K, P);
   }
 
  private:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -42,15 +43,38 @@ class RobotGains:
     lam: float
 
 
-ROBOT_GAINS: dict[str, RobotGains] = {
-    "talos": RobotGains(60.0, (4.0, 4.0, 2.0, 2.0, 0.4, 0.4, 0.4), 0.1),
-    "baxter": RobotGains(60.0, (6.0, 6.0, 3.0, 3.0, 0.6, 0.6, 0.4), 0.1),
-    "panda_pair": RobotGains(60.0, (5.0, 5.0, 3.0, 3.0, 0.6, 0.6, 0.3), 0.1),
-}
-"""Gains of each robot scenario."""
+@dataclass(frozen=True)
+class RobotScenario:
+    """One robot scenario: its name, the robot record it runs, the arms in words, the gains.
 
-_ARMS = {"talos": "Talos, two 7-DOF arms", "baxter": "Baxter, two 7-DOF arms",
-         "panda_pair": "two 7-DOF Panda arms side by side"}
+    Attributes
+    ----------
+    name : str
+        Scenario name (``coopreach list``).
+    robot : str
+        Name of the record in :mod:`coopreach.robots` (model, joints, start, target).
+    arms : str
+        The arms in words, for tables.
+    gains : RobotGains
+    """
+
+    name: str
+    robot: str
+    arms: str
+    gains: RobotGains
+
+
+ROBOT_SCENARIOS = (
+    RobotScenario("talos-arms", "talos", "Talos, two 7-DOF arms",
+                  RobotGains(60.0, (4.0, 4.0, 2.0, 2.0, 0.4, 0.4, 0.4), 0.1)),
+    RobotScenario("baxter-arms", "baxter", "Baxter, two 7-DOF arms",
+                  RobotGains(60.0, (6.0, 6.0, 3.0, 3.0, 0.6, 0.6, 0.4), 0.1)),
+    RobotScenario("panda-pair", "panda_pair", "two 7-DOF Panda arms side by side",
+                  RobotGains(60.0, (5.0, 5.0, 3.0, 3.0, 0.6, 0.6, 0.3), 0.1)),
+)
+"""The robot scenarios: a new robot is a record in :mod:`coopreach.robots` and a line here."""
+ROBOT_GAINS = {r.robot: r.gains for r in ROBOT_SCENARIOS}
+"""Gains by robot name."""
 
 
 def _builder(robot: str) -> Callable[[bool], DualArm]:
@@ -61,16 +85,16 @@ def _builder(robot: str) -> Callable[[bool], DualArm]:
     return build
 
 
-def _robot_scenario(name: str, robot: str) -> Scenario:
-    spec = robots.get_robot(robot)
-    gains = ROBOT_GAINS[robot]
+def _robot_scenario(rs: RobotScenario) -> Scenario:
+    spec = robots.get_robot(rs.robot)
+    gains = rs.gains
     return Scenario(
-        name=name,
-        description=(f"{_ARMS[robot]} reach {np.round(spec.x_target, 2).tolist()} m on the "
+        name=rs.name,
+        description=(f"{rs.arms} reach {np.round(spec.x_target, 2).tolist()} m on the "
                      "sagittal plane in 3-D under gravity (g(q) compensated); mirror spring"),
         source="beyond the decks (seed 001's future work: real redundant bimanual arms)",
-        arms=_ARMS[robot],
-        build_system=_builder(robot),
+        arms=rs.arms,
+        build_system=_builder(rs.robot),
         x_d=np.array(spec.x_target, dtype=float),
         Kp=gains.kp * np.eye(3),
         Kd=np.diag(np.asarray(gains.Kd, dtype=float)),
@@ -78,28 +102,14 @@ def _robot_scenario(name: str, robot: str) -> Scenario:
         q0_right=np.array(spec.q_start_right, dtype=float),
         lam=gains.lam,
         Lambda=5.0,
-        sign_map=robots.sign_map(robot),
+        sign_map=robots.sign_map(rs.robot),
         default_coupling="mirror",
         t_final=15.0,
-        robot=robot,
+        robot=rs.robot,
         question="Does the mirror coupling make the redundant arms end mirrored, and do the "
                  "torques stay within the URDF's effort limits?",
     )
 
 
-@register("talos-arms")
-def talos_arms() -> Scenario:
-    """Talos's two arms, legs, torso and head locked at half_sitting."""
-    return _robot_scenario("talos-arms", "talos")
-
-
-@register("baxter-arms")
-def baxter_arms() -> Scenario:
-    """Baxter's two arms, head and grippers locked."""
-    return _robot_scenario("baxter-arms", "baxter")
-
-
-@register("panda-pair")
-def panda_pair() -> Scenario:
-    """Two Panda arms 0.6 m apart, fingers locked."""
-    return _robot_scenario("panda-pair", "panda_pair")
+for _rs in ROBOT_SCENARIOS:
+    register(_rs.name)(partial(_robot_scenario, _rs))

@@ -26,16 +26,18 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
     system = loop.system
     N, k = len(t), system.task_dim
     tau = np.empty((N, system.nv))
-    kinetic = None
+    kinetic = potential = None
     if fast is not None and N:
-        X, tau, kinetic = fast.diagnostics(np.ascontiguousarray(Q), np.ascontiguousarray(Vv))
+        X, tau, kinetic, potential = fast.diagnostics(np.ascontiguousarray(Q),
+                                                      np.ascontiguousarray(Vv))
         xl, xr = X[:, :k].copy(), X[:, k:].copy()
     else:
         xl, xr = np.empty((N, k)), np.empty((N, k))
         for j in range(N):
             xl[j], xr[j] = loop.end_points(Q[j])
             tau[j] = loop.torques(float(t[j]), Q[j], Vv[j])
-    parts = loop.storage_samples(t, Q, Vv, (xl, xr), kinetic) if N else np.empty((0, 3))
+    parts = (loop.storage_samples(t, Q, Vv, (xl, xr), kinetic, potential) if N
+             else np.empty((0, 3)))
     ql, qr = system.split(Q, "q")
     vl, vr = system.split(Vv, "v")
     taul, taur = system.split(tau, "v")

@@ -31,13 +31,14 @@ ADAPTIVE_METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 METHODS = (*ADAPTIVE_METHODS, *FIXED_STEP_METHODS)
 BACKENDS = ("auto", "python", "compiled")
 
-MAX_EVALUATIONS = 20_000_000
-"""Default budget of right-hand-side evaluations per run: 1700× the 11 948 of seed 000's
-60 s default run; a run that needs more is stiff or diverging (K_d = 1e9 asks for ~1e9).
-Raise it with ``max_evaluations=`` or the environment variable COOPREACH_MAX_EVALUATIONS."""
-MAX_WALL_S = 3600.0
-"""Default wall-time budget of one run [s] (the longest shipped run takes under 10 s).
-Raise it with ``max_wall_s=`` or COOPREACH_MAX_WALL_S."""
+MAX_EVALUATIONS = 100_000_000
+"""Default budget of right-hand-side evaluations per run: 400× the 240 000 of seed 000's
+60 s at RK4 1 ms, 8000× its default adaptive run; fixed-step runs are checked before they
+start, adaptive runs as they go (a stiff loop, K_d = 1e9, asks for ~1e10). Raise it with
+``max_evaluations=`` or the environment variable COOPREACH_MAX_EVALUATIONS."""
+MAX_WALL_S = 600.0
+"""Default wall-time budget of one run on the Python-stepped paths [s] (the longest shipped
+run takes under 10 s). Raise it with ``max_wall_s=`` or COOPREACH_MAX_WALL_S."""
 
 
 def check_method(method: str) -> str:

@@ -102,6 +102,9 @@ class Samples:
     state : callable
         ``state(j) -> LoopState`` with everything computed at sample j, for terms whose
         storage needs more than q, v and x.
+    potential : ndarray, shape (N, 2), optional
+        Each arm's gravity potential P_i [J] (:meth:`DualArm.gravity_potentials`), when
+        the loop has computed it.
     """
 
     t: Vector
@@ -110,6 +113,7 @@ class Samples:
     x: tuple[Vector, Vector]
     system: DualArm
     state: Callable[[int], LoopState]
+    potential: Vector | None = None
 
     def q_of(self, side: int) -> Vector:
         """(N, n) configurations of arm ``side`` [rad]."""

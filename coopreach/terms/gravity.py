@@ -58,6 +58,8 @@ class GravityCompensation(ArmTerm):
 
     def storage_samples(self, samples: Samples) -> Vector:
         """−P_side along the samples [J]."""
+        if samples.potential is not None:
+            return -samples.potential[:, self.side]
         return np.array([-samples.system.gravity_potentials(q)[self.side] for q in samples.q])
 
     def primitives(self, system: DualArm) -> tuple[GravityBlock]:
