@@ -8,7 +8,7 @@ import numpy as np
 
 
 def limit_report(system: Any, traj: Any) -> dict[str, Any]:
-    """Per arm: the largest joint-limit violation [rad] and peak |τ| / effort limit.
+    """Per arm: the largest joint-limit violation [rad] and peak ``|τ|`` / effort limit.
 
     Returns
     -------

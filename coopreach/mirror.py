@@ -131,7 +131,7 @@ def derive_mirror_map(system: Any, tol: float = MIRROR_TOLERANCE) -> Vector:
     ------
     MirrorMapError
         If a left joint line is not the mirror image of the right one (to ``tol`` [m, and
-        1 − |cos| of the axes]) or x_L(0) is not the mirror image of x_R(0).
+        1 − ``|cos|`` of the axes]) or x_L(0) is not the mirror image of x_R(0).
     """
     left, right, plane = system.left, system.right, system.mirror_plane
     if left.nv != right.nv:

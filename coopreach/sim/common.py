@@ -23,7 +23,7 @@ DEFAULT_ATOL = 1e-12
 """Defaults measured on seed 000's 60 s run: end points within 1e-6 m of a reference run at
 rtol 1e-13 (see tests/test_simulation.py and the README's accuracy table)."""
 BLOWUP_LIMIT = 1e4
-"""|q| [rad] or |v| [rad/s] above this is a blow-up: real arm joints stay below ~100 rad/s
+"""``|q|`` [rad] or ``|v|`` [rad/s] above this is a blow-up: real arm joints stay below ~100 rad/s
 and a stable closed loop stays within a few turns of its start. A higher limit only makes an
 adaptive integrator resolve thousands of useless turns before it reports."""
 ADAPTIVE_METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
