@@ -1,5 +1,6 @@
 """The linter is live: ruff (pinned in the test extra) passes on the package, tests,
-benchmarks and notebooks, with the rules of pyproject.toml (STYLE §8)."""
+benchmarks, notebooks, examples and the docs' conf.py, with the rules of pyproject.toml
+(STYLE §8)."""
 
 from __future__ import annotations
 
@@ -26,8 +27,8 @@ def _ruff() -> list[str]:
 
 def test_ruff_passes() -> None:
     proc = subprocess.run([*_ruff(), "check", "--no-cache", "coopreach", "tests", "benchmarks",
-                           "notebooks", "examples"], cwd=ROOT, capture_output=True, text=True,
-                          timeout=120)
+                           "notebooks", "examples", "docs"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 

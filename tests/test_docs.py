@@ -1,0 +1,194 @@
+"""The documentation site builds with warnings as errors, and a real browser shows it cleanly.
+
+The site is built once per session into a temporary folder, exactly as CI and the README
+build it (``sphinx-build -W --keep-going -b html docs OUT``); nothing is written under
+``docs/``. Headless Chromium then opens the pages as file:// URLs: no console errors, the
+expected titles, the architecture picture drawn, MathJax served from the build folder. Skipped
+without the ``docs`` extra (sphinx, numpydoc, myst-nb, sphinx-mathjax-offline), and the browser
+tests without Chromium, chromedriver or selenium.
+"""
+
+from __future__ import annotations
+
+import json
+import pkgutil
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+for _name in ("sphinx", "numpydoc", "myst_nb", "sphinx-mathjax-offline"):
+    pytest.importorskip(_name, reason=f"{_name} is not installed (pip install -e '.[docs]')")
+
+import coopreach  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMEDRIVER = Path("/usr/bin/chromedriver")
+SCREENSHOTS = {"index": Path("/tmp/docs_index.png"),
+               "adding_a_term": Path("/tmp/docs_adding_a_term.png")}
+WINDOW = (1280, 1000)
+BUILD_TIMEOUT_S = 300
+"""The build takes ~20 s on the project's 2-core machine; 300 s only stops a hung build."""
+BRIEF_PACKAGES = ("coopreach.visualization.", "coopreach.sweep.")
+"""The optional parts are documented in brief, by their package page (docs/api/optional.rst)."""
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    """The built site (the HTML folder), built with ``-W --keep-going``."""
+    out = tmp_path_factory.mktemp("docs-html")
+    start = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+         "-d", str(out / ".doctrees"), str(DOCS), str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+    assert proc.returncode == 0, f"sphinx-build failed:\n{proc.stdout}\n{proc.stderr}"
+    print(f"docs built in {time.monotonic() - start:.1f} s")
+    return out
+
+
+def _text(html_file: Path) -> str:
+    return re.sub(r"\s+", " ", re.sub(r"<[^>]+>", " ", html_file.read_text()))
+
+
+# ---- the build -----------------------------------------------------------------------------
+def test_every_public_module_has_a_page() -> None:
+    documented = {m for page in DOCS.rglob("*.rst")
+                  for m in re.findall(r"^\.\. automodule:: (\S+)", page.read_text(), re.M)}
+    public = {m.name for m in pkgutil.walk_packages(coopreach.__path__, "coopreach.")
+              if not any(part.startswith("_") for part in m.name.split("."))
+              and not m.name.startswith(BRIEF_PACKAGES)}
+    assert public | {"coopreach"} <= documented, sorted(public - documented)
+
+
+def test_site_builds_and_links_the_api(site: Path) -> None:
+    for page in ("index", "architecture", "adding_a_term", "notebooks", "api/index",
+                 "api/coopreach", "api/terms/base", "api/closed_loop", "api/sim/compiled"):
+        assert (site / f"{page}.html").is_file(), page
+    base = (site / "api" / "terms" / "base.html").read_text()
+    assert 'id="coopreach.terms.base.Term"' in base
+    # a re-exported name in a docstring links to where the object is documented (conf.py)
+    assert 'href="../closed_loop.html#coopreach.closed_loop.ClosedLoop"' in base
+
+
+def test_site_loads_nothing_from_the_network(site: Path) -> None:
+    remote = re.compile(r"""<(?:script|link|img)\b[^>]*\b(?:src|href)=["'](?:https?:)?//""")
+    offenders = [str(p.relative_to(site)) for p in site.rglob("*.html")
+                 if remote.search(p.read_text())]
+    assert not offenders, offenders
+    assert (site / "_static" / "mathjax" / "tex-chtml.js").is_file()
+
+
+def test_tutorial_shows_the_example_whole(site: Path) -> None:
+    text = _text(site / "adding_a_term.html")
+    for line in (ROOT / "examples" / "custom_coupling.py").read_text().splitlines():
+        if line.strip().startswith(("class ", "def ")):
+            assert line.strip().split("(")[0] in text, line
+
+
+def test_tutorial_output_is_what_the_example_prints() -> None:
+    page = (DOCS / "adding_a_term.rst").read_text()
+    block = re.search(r":name: custom-coupling-output\n\n(.*?)\n\n", page, re.S)
+    assert block, "the tutorial must hold the example's output"
+    expected = "\n".join(line[3:] for line in block.group(1).splitlines())
+    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "custom_coupling.py")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == expected.strip()
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_notebooks_rendered_as_committed(site: Path, path: Path) -> None:
+    built = site / "notebooks" / f"{path.stem}.html"
+    assert built.is_file()
+    nb = json.loads(path.read_text())
+    html = built.read_text()
+    text = _text(built)
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    assert html.count('class="cell docutils container"') == len(code)
+    # outputs only where the committed notebook has them: nothing was executed
+    with_outputs = [c for c in code if c.get("outputs")]
+    assert html.count('class="cell_output docutils container"') == len(with_outputs)
+    title = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
+    heading = "".join(title["source"]).splitlines()[0].lstrip("# ").strip()
+    assert heading.split(":")[0] in text
+
+
+# ---- in a browser --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
+        pytest.skip(f"no Chromium at {CHROMIUM} or no chromedriver at {CHROMEDRIVER}")
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed")
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = str(CHROMIUM)
+    profile = tmp_path_factory.mktemp("chromium-profile")
+    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", f"--user-data-dir={profile}",
+                 f"--window-size={WINDOW[0]},{WINDOW[1]}"):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
+    yield driver
+    driver.quit()
+
+
+def open_page(driver, page: Path, timeout: float = 15.0) -> list[dict]:
+    """Open ``page``, wait until it has loaded; return the console's SEVERE entries."""
+    driver.get_log("browser")  # drop what an earlier page logged
+    driver.get(page.as_uri())
+    deadline = time.monotonic() + timeout
+    while driver.execute_script("return document.readyState") != "complete":
+        assert time.monotonic() < deadline, f"{page} never finished loading"
+        time.sleep(0.05)
+    return [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+
+
+@pytest.mark.browser
+def test_index_page_in_a_browser(site: Path, browser) -> None:
+    severe = open_page(browser, site / "index.html")
+    assert not severe, severe
+    assert browser.title == f"coopreach — coopreach {coopreach.__version__}"
+    heading = browser.execute_script("return document.querySelector('h1').textContent")
+    assert heading.rstrip("¶").strip() == "coopreach"
+    browser.save_screenshot(str(SCREENSHOTS["index"]))
+
+
+@pytest.mark.browser
+def test_tutorial_page_in_a_browser(site: Path, browser) -> None:
+    severe = open_page(browser, site / "adding_a_term.html")
+    assert not severe, severe
+    assert browser.title.startswith("Adding a term")
+    browser.save_screenshot(str(SCREENSHOTS["adding_a_term"]))
+
+
+@pytest.mark.browser
+def test_architecture_picture_is_drawn(site: Path, browser) -> None:
+    severe = open_page(browser, site / "architecture.html")
+    assert not severe, severe
+    width = browser.execute_script(
+        "const img = document.querySelector('img[src$=\"architecture.svg\"]');"
+        "return img && img.complete ? img.naturalWidth : 0;")
+    assert width > 0, "the architecture SVG did not load"
+
+
+@pytest.mark.browser
+def test_math_is_typeset_offline(site: Path, browser) -> None:
+    severe = open_page(browser, site / "api" / "closed_loop.html")
+    deadline = time.monotonic() + 15.0
+    while not browser.execute_script("return document.querySelector('mjx-container') !== null"):
+        assert time.monotonic() < deadline, "MathJax typeset nothing"
+        time.sleep(0.1)
+    severe += [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not severe, severe
