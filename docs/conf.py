@@ -66,42 +66,57 @@ html_sidebars = {"**": ["about.html", "navigation.html", "relations.html", "sear
 
 
 # ---- cross-references to re-exported names -------------------------------------------------
-def _canonical(target: str) -> str | None:
-    """``coopreach.ClosedLoop`` -> ``coopreach.closed_loop.ClosedLoop`` (where it is defined)."""
-    module, _, name = target.rpartition(".")
-    if not module.startswith("coopreach"):
-        return None
+PUBLIC_NAMESPACES = ("coopreach", "coopreach.exceptions", "coopreach.terms", "coopreach.sim")
+"""Where a bare name in a docstring is looked up after the docstring's own module."""
+
+
+def _home(obj: object) -> str | None:
+    """``module.qualname`` of a class or function defined in coopreach, else None."""
+    home, qualname = getattr(obj, "__module__", None), getattr(obj, "__qualname__", None)
+    if isinstance(home, str) and home.startswith("coopreach") and qualname:
+        return f"{home}.{qualname}"
+    return None
+
+
+def _lookup(module: str, name: str) -> str | None:
     try:
-        obj = getattr(importlib.import_module(module), name)
+        return _home(getattr(importlib.import_module(module), name))
     except (ImportError, AttributeError):
         return None
-    home = getattr(obj, "__module__", None)
-    qualname = getattr(obj, "__qualname__", name)
-    return f"{home}.{qualname}" if home and f"{home}.{qualname}" != target else None
+
+
+def _canonical(target: str, current: str | None) -> str | None:
+    """Where the object a docstring names is documented, if that is not ``target`` itself.
+
+    ``coopreach.ClosedLoop`` -> ``coopreach.closed_loop.ClosedLoop``; a bare ``GainError`` (or
+    ``DualArm.split``) is what that name means in the docstring's module ``current``, or else
+    in :data:`PUBLIC_NAMESPACES`.
+    """
+    module, _, name = target.rpartition(".")
+    if module.startswith("coopreach"):
+        found = _lookup(module, name)
+    else:  # a bare name, or Class.member
+        head, _, member = target.partition(".")
+        found = next(filter(None, (_lookup(m, head) for m in (current, *PUBLIC_NAMESPACES)
+                                   if m)), None)
+        if found and member:
+            found = f"{found}.{member}"
+    return found if found != target else None
 
 
 def _resolve_reexport(app, env, node, contnode):
     """Resolve a re-exported or bare name to the one place its object is documented.
 
-    Docstrings name public, re-exported names (``coopreach.ClosedLoop``) and, inside a module,
-    bare names of other modules' objects (``GainError``). The API pages document each object
-    once, in its own module. A bare name resolves only if exactly one object carries it.
+    Docstrings name public, re-exported names (``coopreach.ClosedLoop``) and bare names of
+    other modules' objects (``GainError``); the API pages document each object once, in the
+    module that defines it.
     """
     if node.get("refdomain") != "py":
         return None
-    domain = env.get_domain("py")
-    reftarget = node.get("reftarget", "")
-    target = _canonical(reftarget)
-    if target is None and reftarget and "." not in reftarget:
-        types = domain.objtypes_for_role(node["reftype"]) or []
-        matches = [(name, entry) for name, entry in domain.objects.items()
-                   if name.startswith("coopreach.") and name.endswith("." + reftarget)
-                   and entry.objtype in types]
-        canonical = [m for m in matches if not m[1].aliased]
-        if len(canonical) == 1:
-            target = canonical[0][0]
+    target = _canonical(node.get("reftarget", ""), node.get("py:module"))
     if target is None:
         return None
+    domain = env.get_domain("py")
     return domain.resolve_xref(env, node.get("refdoc"), app.builder, node["reftype"], target,
                                node, contnode)
 

@@ -1,11 +1,12 @@
 """The documentation site builds with warnings as errors, and a real browser shows it cleanly.
 
-The site is built once per session into a temporary folder, exactly as CI and the README
+The site is built once (a module fixture) into a temporary folder, exactly as CI and the README
 build it (``sphinx-build -W --keep-going -b html docs OUT``); nothing is written under
 ``docs/``. Headless Chromium then opens the pages as file:// URLs: no console errors, the
 expected titles, the architecture picture drawn, MathJax served from the build folder. Skipped
 without the ``docs`` extra (sphinx, numpydoc, myst-nb, sphinx-mathjax-offline), and the browser
-tests without Chromium, chromedriver or selenium.
+tests without Chromium, chromedriver or selenium. Everything that needs the built site is marked
+slow (the build takes ~20 s on the project's 2-core machine).
 """
 
 from __future__ import annotations
@@ -34,11 +35,9 @@ SCREENSHOTS = {"index": Path("/tmp/docs_index.png"),
                "adding_a_term": Path("/tmp/docs_adding_a_term.png")}
 WINDOW = (1280, 1000)
 BUILD_TIMEOUT_S = 300
-"""The build takes ~20 s on the project's 2-core machine; 300 s only stops a hung build."""
+"""The build takes 17-20 s on the project's 2-core machine; 300 s only stops a hung build."""
 BRIEF_PACKAGES = ("coopreach.visualization.", "coopreach.sweep.")
 """The optional parts are documented in brief, by their package page (docs/api/optional.rst)."""
-
-pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +68,7 @@ def test_every_public_module_has_a_page() -> None:
     assert public | {"coopreach"} <= documented, sorted(public - documented)
 
 
+@pytest.mark.slow
 def test_site_builds_and_links_the_api(site: Path) -> None:
     for page in ("index", "architecture", "adding_a_term", "notebooks", "api/index",
                  "api/coopreach", "api/terms/base", "api/closed_loop", "api/sim/compiled"):
@@ -79,6 +79,7 @@ def test_site_builds_and_links_the_api(site: Path) -> None:
     assert 'href="../closed_loop.html#coopreach.closed_loop.ClosedLoop"' in base
 
 
+@pytest.mark.slow
 def test_site_loads_nothing_from_the_network(site: Path) -> None:
     remote = re.compile(r"""<(?:script|link|img)\b[^>]*\b(?:src|href)=["'](?:https?:)?//""")
     offenders = [str(p.relative_to(site)) for p in site.rglob("*.html")
@@ -87,6 +88,7 @@ def test_site_loads_nothing_from_the_network(site: Path) -> None:
     assert (site / "_static" / "mathjax" / "tex-chtml.js").is_file()
 
 
+@pytest.mark.slow
 def test_tutorial_shows_the_example_whole(site: Path) -> None:
     text = _text(site / "adding_a_term.html")
     for line in (ROOT / "examples" / "custom_coupling.py").read_text().splitlines():
@@ -94,6 +96,7 @@ def test_tutorial_shows_the_example_whole(site: Path) -> None:
             assert line.strip().split("(")[0] in text, line
 
 
+@pytest.mark.slow
 def test_tutorial_output_is_what_the_example_prints() -> None:
     page = (DOCS / "adding_a_term.rst").read_text()
     block = re.search(r":name: custom-coupling-output\n\n(.*?)\n\n", page, re.S)
@@ -105,6 +108,7 @@ def test_tutorial_output_is_what_the_example_prints() -> None:
     assert proc.stdout.strip() == expected.strip()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebooks_rendered_as_committed(site: Path, path: Path) -> None:
     built = site / "notebooks" / f"{path.stem}.html"
@@ -155,6 +159,7 @@ def open_page(driver, page: Path, timeout: float = 15.0) -> list[dict]:
     return [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_index_page_in_a_browser(site: Path, browser) -> None:
     severe = open_page(browser, site / "index.html")
@@ -165,6 +170,7 @@ def test_index_page_in_a_browser(site: Path, browser) -> None:
     browser.save_screenshot(str(SCREENSHOTS["index"]))
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_tutorial_page_in_a_browser(site: Path, browser) -> None:
     severe = open_page(browser, site / "adding_a_term.html")
@@ -173,6 +179,7 @@ def test_tutorial_page_in_a_browser(site: Path, browser) -> None:
     browser.save_screenshot(str(SCREENSHOTS["adding_a_term"]))
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_architecture_picture_is_drawn(site: Path, browser) -> None:
     severe = open_page(browser, site / "architecture.html")
@@ -183,6 +190,7 @@ def test_architecture_picture_is_drawn(site: Path, browser) -> None:
     assert width > 0, "the architecture SVG did not load"
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_math_is_typeset_offline(site: Path, browser) -> None:
     severe = open_page(browser, site / "api" / "closed_loop.html")
