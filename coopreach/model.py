@@ -9,7 +9,6 @@ to a set of active joints (all others locked at given values).
 from __future__ import annotations
 
 import os
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,8 +18,15 @@ import numpy as np
 import pinocchio as pin
 
 from ._checks import Vector
-from .exceptions import FrameNotFoundError, ModelError
+from .exceptions import CoopreachError, FrameNotFoundError, ModelError
 from .planar import PLANAR_ARMS, planar_urdf
+from .urdf_guard import UrdfLimits, check_urdf
+
+_FOREIGN_ERRORS = (ArithmeticError, LookupError, MemoryError, OSError, RuntimeError, TypeError,
+                   ValueError, np.linalg.LinAlgError)
+"""What Pinocchio, NumPy and the XML parser raise on bad input; the loader turns each into a
+:class:`ModelError` naming the file (Pinocchio's parser errors are ``ValueError`` and
+``RuntimeError``, ``std::bad_alloc`` becomes ``MemoryError``)."""
 
 URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
 """The repository's ``urdf/`` folder, holding the generated planar arms."""
@@ -122,74 +128,23 @@ def _example_robot_files(name: str) -> tuple[Path, list[str], Path | None, str, 
 # --------------------------------------------------------------------------------------
 # Validation
 # --------------------------------------------------------------------------------------
-def _number(text: str, link: str | None, what: str, path: Path) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise ModelError(
-            f"link {link!r} in {path.name} has {what} = {text!r}; expected a number"
-        ) from None
-
-
-def _check_urdf_file(path: Path) -> None:
-    """Raise :class:`ModelError` for a missing file, broken XML or invalid inertias."""
-    if not path.is_file():
-        raise ModelError(
-            f"URDF file not found: {str(path)!r}; pass the path of an existing .urdf file, "
-            f"a built-in arm {sorted(PLANAR_ARMS)} or an example-robot-data name"
-        )
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise ModelError(
-            f"URDF file {str(path)!r} is not well-formed XML ({exc}); fix the file"
-        ) from None
-    if root.tag != "robot":
-        raise ModelError(
-            f"URDF file {str(path)!r} has root element <{root.tag}>, expected <robot>"
-        )
-    for link in root.iter("link"):
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        lname = link.get("name")
-        mass_el = inertial.find("mass")
-        mass = _number(mass_el.get("value", "nan"), lname, "mass", path) \
-            if mass_el is not None else 0.0
-        if not np.isfinite(mass) or mass < 0:
-            raise ModelError(
-                f"link {lname!r} in {path.name} has mass {mass}; expected a finite mass >= 0 kg"
-            )
-        el = inertial.find("inertia")
-        if el is None:
-            continue
-        g = {k: _number(el.get(k, "0"), lname, k, path)
-             for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-        inertia = np.array(
-            [
-                [g["ixx"], g["ixy"], g["ixz"]],
-                [g["ixy"], g["iyy"], g["iyz"]],
-                [g["ixz"], g["iyz"], g["izz"]],
-            ]
-        )
-        eig = np.linalg.eigvalsh(inertia)
-        scale = max(float(np.max(np.abs(eig))), 1e-300)
-        # 1e-9 relative: URDF files print inertias with ~6-9 significant digits.
-        if eig[0] < -1e-9 * scale or eig[0] + eig[1] < eig[2] * (1 - 1e-6):
-            raise ModelError(
-                f"link {lname!r} in {path.name} has an invalid inertia tensor with principal "
-                f"moments {np.round(eig, 9).tolist()} kg·m²; expected a positive semi-definite "
-                "tensor whose moments satisfy the triangle inequality"
-            )
-
-
 def check_mass_matrix(model: pin.Model, name: str, samples: int = 3, seed: int = 0) -> None:
-    """Raise :class:`ModelError` if M(q) is singular: a moving joint carries no inertia."""
+    """Raise :class:`ModelError` if the model cannot move or M(q) is not finite or singular."""
+    if model.nv == 0:
+        raise ModelError(
+            f"{name!r} has no moving joint (nv = 0); an arm needs at least one revolute, "
+            "prismatic or continuous joint: check the URDF or unlock some joints")
     data = model.createData()
     rng = np.random.default_rng(seed)
     for _ in range(samples):
         q = pin.integrate(model, pin.neutral(model), rng.uniform(-np.pi, np.pi, model.nv))
         M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        if not np.all(np.isfinite(M)):
+            raise ModelError(
+                f"the mass matrix of {name!r} is not finite at q = {np.round(q, 4).tolist()} "
+                f"({int(np.sum(~np.isfinite(M)))} entries inf or nan): its masses, inertias or "
+                "link lengths overflow a double; check the numbers of the URDF")
         diag = np.diag(M)
         bad = np.flatnonzero(diag <= MASS_MATRIX_RTOL * max(float(diag.max()), 1e-300))
         if bad.size:
@@ -272,9 +227,12 @@ def joint_id(model: pin.Model, joint: str) -> int:
 # --------------------------------------------------------------------------------------
 # Loading
 # --------------------------------------------------------------------------------------
-def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, list[str], Path | None,
-                                                            str, bool, str]:
-    text = os.fspath(source)
+def _resolve_source(source: Any) -> tuple[Path, list[str], Path | None, str, bool, str]:
+    text = os.fspath(source) if isinstance(source, (str, os.PathLike)) else None
+    if not isinstance(text, str) or "\0" in text:
+        raise ModelError(
+            f"the robot source must be a URDF path, a built-in arm {sorted(PLANAR_ARMS)} or an "
+            f"example-robot-data name, as a str or path; received {source!r}")
     if text in PLANAR_ARMS:
         return builtin_urdf_path(text), [], None, "", False, text
     looks_like_path = text.endswith(".urdf") or os.sep in text or Path(text).exists()
@@ -285,6 +243,43 @@ def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, list[str], Pa
     return urdf, dirs, srdf, posture, rotor, text
 
 
+def _lock_values(model: pin.Model, locked_joints: Any,
+                 active_joints: Any) -> dict[str, float | None]:
+    """Joint name -> lock value (``None``: the reference posture), every name and value checked."""
+    if locked_joints is not None and not isinstance(locked_joints, Mapping):
+        raise ModelError("locked_joints must be a mapping of joint name to value [rad or m]; "
+                         f"received {locked_joints!r}")
+    locked: dict[str, float | None] = {}
+    for j, value in (locked_joints or {}).items():
+        jid = joint_id(model, j)
+        if value is not None:
+            try:
+                x = float(value)
+            except (TypeError, ValueError):
+                x = None
+            if x is None or not np.isfinite(x):
+                raise ModelError(f"locked joint {j!r} has value {value!r}; expected a finite "
+                                 "number [rad or m] (or None for the reference posture)")
+            if model.nqs[jid] != 1:
+                raise ModelError(
+                    f"joint {j!r} has {model.nqs[jid]} coordinates; lock it without a value")
+            value = x
+        locked[j] = value
+    if active_joints is not None:
+        if isinstance(active_joints, str) or not isinstance(active_joints, Sequence):
+            raise ModelError("active_joints must be a sequence of joint names; received "
+                             f"{active_joints!r}")
+        for j in active_joints:
+            joint_id(model, j)
+        overlap = set(active_joints) & set(locked)
+        if overlap:
+            raise ModelError(f"joints {sorted(overlap)} are both active and locked; pick one")
+        for j in list(model.names)[1:]:
+            if j not in active_joints:
+                locked.setdefault(j, None)
+    return locked
+
+
 def load_robot_model(
     source: str | os.PathLike[str],
     *,
@@ -292,8 +287,12 @@ def load_robot_model(
     active_joints: Sequence[str] | None = None,
     locked_joints: Mapping[str, float] | None = None,
     with_visuals: bool = False,
+    urdf_limits: UrdfLimits | None = None,
 ) -> RobotModel:
     """Load a fixed-base robot from a URDF path, a built-in arm or an example-robot-data name.
+
+    The URDF is checked before Pinocchio parses it (:func:`coopreach.urdf_guard.check_urdf`):
+    size limits, one tree of links and joints, finite numbers, complete inertias.
 
     Parameters
     ----------
@@ -311,76 +310,67 @@ def load_robot_model(
         reference posture (SRDF) value.
     with_visuals : bool
         Also build the visual ``GeometryModel`` (for the viewer).
+    urdf_limits : UrdfLimits, optional
+        Size limits of the URDF (bytes, links, joints, chain depth, DOFs); ``None`` takes the
+        ``COOPREACH_URDF_MAX_*`` environment variables, else the constants of
+        :mod:`coopreach.urdf_guard`.
 
     Raises
     ------
     ModelError
-        Missing or malformed URDF, invalid inertias, singular mass matrix, bad placement.
+        Missing, oversized or malformed URDF, invalid inertias or numbers, singular mass
+        matrix, bad placement or lock value; also wraps any error Pinocchio raises.
     FrameNotFoundError
         Unknown robot name or joint name.
     """
-    urdf, package_dirs, srdf, posture, rotor, name = _resolve_source(source)
-    _check_urdf_file(urdf)
-    placement = as_placement(base_placement)
+    where = repr(source)[:200]
     try:
-        model = pin.buildModelFromUrdf(str(urdf))
-    except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"Pinocchio could not build {str(urdf)!r}: {exc}") from None
-    visual = None
-    if with_visuals:
-        try:
-            visual = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL,
-                                           package_dirs=package_dirs)
-        except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"could not load the visual meshes of {str(urdf)!r}: {exc}") from None
-    q_ref = pin.neutral(model)
-    if srdf is not None:
-        pin.loadReferenceConfigurations(model, str(srdf), False)
-        if posture in model.referenceConfigurations:
-            q_ref = np.array(model.referenceConfigurations[posture], dtype=float)
-        if rotor:
-            pin.loadRotorParameters(model, str(srdf), False)
-    # Locking.
-    locked = dict(locked_joints or {})
-    for j in locked:
-        joint_id(model, j)
-    if active_joints is not None:
-        for j in active_joints:
-            joint_id(model, j)
-        overlap = set(active_joints) & set(locked)
-        if overlap:
-            raise ModelError(f"joints {sorted(overlap)} are both active and locked; pick one")
-        for j in list(model.names)[1:]:
-            if j not in active_joints:
-                locked.setdefault(j, None)  # type: ignore[arg-type]
-    q_lock = q_ref.copy()
-    for j, value in locked.items():
-        if value is None:
-            continue
-        jid = joint_id(model, j)
-        if model.nqs[jid] != 1:
-            raise ModelError(
-                f"joint {j!r} has {model.nqs[jid]} coordinates; lock it without a value")
-        q_lock[model.idx_qs[jid]] = float(value)
-    if locked:
-        full = model
-        ids = [joint_id(full, j) for j in locked]
-        if visual is not None:
-            model, visual = pin.buildReducedModel(full, visual, ids, q_lock)
-        else:
-            model = pin.buildReducedModel(full, ids, q_lock)
-        q_ref = _reduced_reference(full, model, q_lock)
-    if not placement.isIdentity():
-        world = pin.Model()
-        world.name = model.name
-        if visual is not None:
-            model, visual = pin.appendModel(world, model, pin.GeometryModel(), visual, 0,
-                                            placement)
-        else:
-            model = pin.appendModel(world, model, 0, placement)
-        model.name = name
-    model.name = model.name or name
-    check_mass_matrix(model, name)
+        urdf, package_dirs, srdf, posture, rotor, name = _resolve_source(source)
+        where = repr(str(urdf))
+        xml = check_urdf(urdf, urdf_limits)
+        placement = as_placement(base_placement)
+        model = pin.buildModelFromXML(xml)
+        visual = None
+        if with_visuals:
+            visual = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
+                                                 package_dirs=package_dirs)
+        q_ref = pin.neutral(model)
+        if srdf is not None:
+            pin.loadReferenceConfigurations(model, str(srdf), False)
+            if posture in model.referenceConfigurations:
+                q_ref = np.array(model.referenceConfigurations[posture], dtype=float)
+            if rotor:
+                pin.loadRotorParameters(model, str(srdf), False)
+        locked = _lock_values(model, locked_joints, active_joints)
+        q_lock = q_ref.copy()
+        for j, value in locked.items():
+            if value is not None:
+                q_lock[model.idx_qs[joint_id(model, j)]] = value
+        if locked:
+            full = model
+            ids = [joint_id(full, j) for j in locked]
+            if visual is not None:
+                model, visual = pin.buildReducedModel(full, visual, ids, q_lock)
+            else:
+                model = pin.buildReducedModel(full, ids, q_lock)
+            q_ref = _reduced_reference(full, model, q_lock)
+        if not placement.isIdentity():
+            world = pin.Model()
+            world.name = model.name
+            if visual is not None:
+                model, visual = pin.appendModel(world, model, pin.GeometryModel(), visual, 0,
+                                                placement)
+            else:
+                model = pin.appendModel(world, model, 0, placement)
+            model.name = name
+        model.name = model.name or name
+        check_mass_matrix(model, name)
+    except CoopreachError:
+        raise
+    except _FOREIGN_ERRORS as exc:
+        raise ModelError(
+            f"could not load the robot model from {where}: {type(exc).__name__}: "
+            f"{str(exc)[:300]}; check the file (and its meshes when loading visuals)") from None
     return RobotModel(model=model, name=name, urdf_path=urdf, package_dirs=package_dirs,
                       q_reference=np.asarray(q_ref, dtype=float), visual_model=visual)
 

@@ -8,7 +8,10 @@ what was received (checked with ``match=``).
 from __future__ import annotations
 
 import math
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -353,3 +356,409 @@ def test_arm_rejects_bad_vectors(left_arm, method, bad):
     assert_coopreach_error(exc, DimensionError)
     if bad.startswith("too") or bad in ("row_matrix", "scalar"):
         assert "nq of 'planar_2link_a'" in str(exc.value) or "nv of" in str(exc.value)
+
+
+# --------------------------------------------------------------------------------------------
+# Issue 12: size guards before Pinocchio parses a URDF (crashes, memory)
+# --------------------------------------------------------------------------------------------
+ROOT = Path(__file__).resolve().parent.parent
+CHILD_MEMORY = 2 << 30
+"""Address-space limit of a child that loads a URDF [bytes]: Python with Pinocchio maps
+~0.45 GB; the models the default guards let through need < 0.6 GB per pin.Data."""
+CHILD_TIMEOUT = 120.0
+"""Wall time allowed to a child [s]: a refusal takes < 2 s (mostly the imports); generous
+for a shared 2-core machine."""
+
+
+def tree_urdf(n: int, branch: bool = False, kind: str = "revolute", loose_links: int = 0,
+              pad: int = 0) -> str:
+    """A robot whose root ``link0`` carries a revolute ``j1`` to ``link1``, then ``n`` more
+    joints of ``kind`` below ``link1`` (one chain, or ``n`` one-joint branches); every link
+    has a mass. ``loose_links`` adds links no joint connects; ``pad`` a comment of that many
+    bytes."""
+    body = ('<inertial><mass value="0.1"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" '
+            'iyz="0" izz="0.001"/></inertial>')
+    joint = ('<joint name="j{i}" type="{kind}"><parent link="link{p}"/><child link="link{i}"/>'
+             '<origin xyz="0.01 0 0"/><axis xyz="0 0 1"/>'
+             '<limit effort="1" velocity="1" lower="-1" upper="1"/></joint>\n')
+    parts = ['<?xml version="1.0"?>\n<robot name="tree">\n', f'<link name="link0">{body}</link>\n',
+             f'<link name="link1">{body}</link>\n', joint.format(i=1, p=0, kind="revolute")]
+    for i in range(2, n + 2):
+        parts.append(f'<link name="link{i}">{body}</link>\n')
+        parts.append(joint.format(i=i, p=1 if branch else i - 1, kind=kind))
+    parts += [f'<link name="loose{i}"/>\n' for i in range(loose_links)]
+    if pad:
+        parts.append("<!--" + "x" * pad + "-->\n")
+    parts.append("</robot>\n")
+    return "".join(parts)
+
+
+def _limit_child() -> None:  # runs in the child between fork and exec
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (CHILD_MEMORY, CHILD_MEMORY))
+    resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    hard = resource.getrlimit(resource.RLIMIT_STACK)[1]
+    soft = 8 << 20 if hard == resource.RLIM_INFINITY else min(8 << 20, hard)
+    resource.setrlimit(resource.RLIMIT_STACK, (soft, hard))  # Linux's usual 8 MB
+
+
+def load_in_child(path: Path, env: dict[str, str] | None = None) -> tuple[int, str]:
+    """Load ``path`` in a child with an 8 MB stack and a 2 GB address space, so a crash
+    cannot take the test session with it; returns (exit status, "Kind: message" or the
+    traceback)."""
+    code = ("import sys\n"
+            "from coopreach.exceptions import CoopreachError\n"
+            "from coopreach.model import load_robot_model\n"
+            "try:\n"
+            "    robot = load_robot_model(sys.argv[1])\n"
+            "except CoopreachError as exc:\n"
+            "    print(f'{type(exc).__name__}: {exc}')\n"
+            "else:\n"
+            "    print(f'loaded nv = {robot.model.nv}')\n")
+    env = dict(os.environ, **(env or {}), PYTHONPATH=os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    proc = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                          text=True, timeout=CHILD_TIMEOUT, env=env, preexec_fn=_limit_child)
+    return proc.returncode, (proc.stdout + proc.stderr[-500:]).strip()
+
+
+@pytest.mark.parametrize(("env", "message"), [
+    ({}, r"has 4000 <joint> elements, more than the limit of 1000; .*max_joints=4000\)\) or "
+     r"the environment variable COOPREACH_URDF_MAX_JOINTS=4000"),
+    ({"COOPREACH_URDF_MAX_JOINTS": "5000", "COOPREACH_URDF_MAX_LINKS": "5000"},
+     r"has a chain of 4000 joints, more than the limit of 200 \(Pinocchio's parser .*\); if "
+     r"the robot really is that large, raise the limit: load_robot_model\(\.\.\., "
+     r"urdf_limits=UrdfLimits\(max_depth=4000\)\) or the environment variable "
+     r"COOPREACH_URDF_MAX_DEPTH=4000"),
+], ids=["joint_count", "depth"])
+def test_long_chain_refused_before_pinocchio_parses_it(tmp_path, env, message):
+    """A 4,000-joint chain overflows the 8 MB stack of Pinocchio's recursive parseTree (a
+    segfault on 3da80a2; the threshold on this machine lies between 3,760 and 3,780). With
+    the count limits raised, the depth guard still refuses it."""
+    path = write(tmp_path, tree_urdf(3999), "chain.urdf")
+    status, out = load_in_child(path, env)
+    assert status == 0, f"child died with status {status}: {out}"
+    assert re.fullmatch(rf"ModelError: URDF file 'chain\.urdf' {message}", out), out
+
+
+def test_chain_deeper_than_limit_refused(tmp_path):
+    """250 joints in a chain (fixed, so only one DOF) loaded on 3da80a2; the default depth
+    limit is 200."""
+    path = write(tmp_path, tree_urdf(249, kind="fixed"), "chain.urdf")
+    with pytest.raises(ModelError, match=r"URDF file 'chain\.urdf' has a chain of 250 joints, "
+                                         r"more than the limit of 200") as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_many_dofs_refused_before_create_data(tmp_path):
+    """400 one-joint branches: 400 DOFs, and createData allocates ~32·nv³ bytes = 2 GB (a
+    MemoryError under the child's 2 GB limit on 3da80a2; without a limit, a 1,000-DOF chain
+    needs 32 GB and was SIGKILLed after 77 s on this 23 GB machine)."""
+    path = write(tmp_path, tree_urdf(399, branch=True), "wide.urdf")
+    status, out = load_in_child(path)
+    assert status == 0, f"child died with status {status}: {out}"
+    assert re.fullmatch(
+        r"ModelError: URDF file 'wide\.urdf' has 400 degrees of freedom, more than the limit "
+        r"of 256 \(pin\.Data would need about 2\.05 GB\); .*UrdfLimits\(max_dofs=400\).*"
+        r"COOPREACH_URDF_MAX_DOFS=400", out), out
+
+
+def test_too_many_joints_refused(tmp_path):
+    path = write(tmp_path, tree_urdf(1100, branch=True, kind="fixed"), "many.urdf")
+    with pytest.raises(ModelError, match=r"URDF file 'many\.urdf' has 1101 <joint> elements, "
+                                         r"more than the limit of 1000; .*max_joints=1101"
+                       ) as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_too_many_links_refused(tmp_path):
+    path = write(tmp_path, tree_urdf(1, loose_links=1500), "loose.urdf")
+    with pytest.raises(ModelError, match=r"URDF file 'loose\.urdf' has 1503 <link> elements, "
+                                         r"more than the limit of 1000; .*max_links=1503"
+                       ) as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_huge_file_refused_before_reading(tmp_path):
+    """21 MiB (a comment pads a valid arm) is above the 20 MiB default."""
+    path = write(tmp_path, tree_urdf(1, pad=21 << 20), "huge.urdf")
+    size = path.stat().st_size
+    with pytest.raises(ModelError, match=rf"URDF file 'huge\.urdf' has {size} bytes, more "
+                                         rf"than the limit of 20971520; .*max_bytes={size}"
+                       ) as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_size_limits_can_be_raised_and_lowered(tmp_path, monkeypatch):
+    """The message's two ways to raise a limit work; a bad environment value is refused."""
+    from coopreach.urdf_guard import UrdfLimits
+
+    path = write(tmp_path, tree_urdf(1100, branch=True, kind="fixed"), "many.urdf")
+    robot = load_robot_model(path, urdf_limits=UrdfLimits(max_joints=1101, max_links=1102))
+    assert robot.model.nv == 1
+    monkeypatch.setenv("COOPREACH_URDF_MAX_JOINTS", "1101")
+    monkeypatch.setenv("COOPREACH_URDF_MAX_LINKS", "1102")
+    assert load_robot_model(path).model.nv == 1
+    # planar_2link_a: joint1, joint2 and the fixed end_point_joint.
+    with pytest.raises(ModelError, match=r"has a chain of 3 joints, more than the limit of 1"):
+        load_robot_model("planar_2link_a", urdf_limits=UrdfLimits(max_depth=1))
+    monkeypatch.setenv("COOPREACH_URDF_MAX_DEPTH", "lots")
+    with pytest.raises(ModelError, match=r"COOPREACH_URDF_MAX_DEPTH must be an integer >= 1; "
+                                         r"received 'lots'") as exc:
+        load_robot_model("planar_2link_a")
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_deep_xml_nesting_refused(tmp_path):
+    path = write(tmp_path, two_link_urdf().replace("</robot>", "<n>" * 1000 + "</n>" * 1000
+                                                   + "</robot>"))
+    with pytest.raises(ModelError, match=r"'tiny\.urdf' nests elements more than 100 deep"):
+        load_robot_model(path)
+
+
+# --------------------------------------------------------------------------------------------
+# Issue 12: nonsense that urdfdom drops or Pinocchio accepts
+# --------------------------------------------------------------------------------------------
+INERTIA = 'ixx="0.0001" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"'
+
+
+@pytest.mark.parametrize("body", [GOOD_LINK1.replace('<mass value="1.0"/>', ""),
+                                  GOOD_LINK1.replace('<mass value="1.0"/>', "<mass/>")],
+                         ids=["no_mass_element", "mass_without_value"])
+def test_inertial_without_mass(tmp_path, body):
+    """urdfdom drops such an <inertial> (stderr only): link1 became a 0 kg link."""
+    path = write(tmp_path, two_link_urdf(link1=body))
+    with pytest.raises(ModelError, match=r"link 'link1' in tiny\.urdf has an <inertial> "
+                                         r"without <mass value=\.\.\.>; urdfdom would make it a "
+                                         r"0 kg link") as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_inertia_with_missing_component(tmp_path):
+    path = write(tmp_path, two_link_urdf(link1=GOOD_LINK1.replace(' ixy="0"', "")))
+    with pytest.raises(ModelError, match=r"link 'link1' in tiny\.urdf has an <inertial> whose "
+                                         r"<inertia> lacks \['ixy'\]") as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+@pytest.mark.parametrize(("value", "why"), [
+    ("inf", "expected a decimal number"), ("nan", "expected a decimal number"),
+    ("-inf", "expected a decimal number"), ("1e400", "which overflows a double"),
+])
+@pytest.mark.parametrize("attr", ["ixx", "ixy"])
+def test_inertia_not_finite(tmp_path, attr, value, why):
+    """NaN eigenvalues compare False, so the PSD check of 3da80a2 let NaN or inf through."""
+    body = GOOD_LINK1.replace(INERTIA, INERTIA.replace(f'{attr}="', f'{attr}="{value}" x="'))
+    path = write(tmp_path, two_link_urdf(link1=body.replace(' x="0.0001"', "").replace(
+        ' x="0"', "")))
+    with pytest.raises(ModelError, match=rf"link 'link1' in tiny\.urdf has <inertia {attr}> = "
+                                         rf"'{re.escape(value)}'[;,] {why}") as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+@pytest.mark.parametrize(("attr", "value"), [("xyz", "nan 0 0"), ("xyz", "0.1 inf 0"),
+                                             ("rpy", "0 0 1e400"), ("xyz", "0.1 0")])
+def test_inertial_origin_not_finite(tmp_path, attr, value):
+    """urdfdom drops an <inertial> whose origin it cannot read: a 0 kg link on 3da80a2."""
+    body = GOOD_LINK1.replace('<origin xyz="0.1 0 0"/>', f'<origin {attr}="{value}"/>')
+    path = write(tmp_path, two_link_urdf(link1=body))
+    with pytest.raises(ModelError, match=rf"link 'link1' in tiny\.urdf has <origin {attr}> = "
+                                         rf"'{value}'.*expected 3 finite numbers") as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+JOINT2 = ('<origin xyz="0.2 0 0"/>\n    <axis xyz="0 0 1"/><limit effort="1" velocity="1" '
+          'lower="-3" upper="3"/>')
+
+
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ('<origin xyz="0.2 0 0"/>', '<origin xyz="0.2 nan 0"/>', r"has <origin xyz> = '0\.2 nan 0'"),
+    ('<origin xyz="0.2 0 0"/>', '<origin rpy="0 inf 0"/>', r"has <origin rpy> = '0 inf 0'"),
+    ('<axis xyz="0 0 1"/>', '<axis xyz="0 0 nan"/>', r"has <axis xyz> = '0 0 nan'"),
+    ('lower="-3"', 'lower="nan"', r"has <limit lower> = 'nan'; expected a decimal number"),
+    ('upper="3"', 'upper="inf"', r"has <limit upper> = 'inf'; expected a decimal number"),
+    ('effort="1"', 'effort="1e400"', r"has <limit effort> = '1e400', which overflows"),
+    ('velocity="1"', 'velocity="-1"', r"has <limit velocity> = '-1'; expected a number >= 0"),
+], ids=["origin_xyz_nan", "origin_rpy_inf", "axis_nan", "lower_nan", "upper_inf",
+        "effort_1e400", "velocity_negative"])
+def test_joint_numbers_not_finite(tmp_path, old, new, message):
+    """3da80a2 said only "does not contain a valid URDF model" (urdfdom's reason on stderr)."""
+    path = write(tmp_path, two_link_urdf().replace(JOINT2, JOINT2.replace(old, new)))
+    with pytest.raises(ModelError, match=rf"joint 'joint2' in tiny\.urdf {message}") as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ('<axis xyz="0 0 1"/>', '<axis xyz="0 0 0"/>',
+     r"joint 'joint2' in tiny\.urdf has the zero axis '0 0 0'; expected a non-zero direction"),
+    ('lower="-3" upper="3"', 'lower="3" upper="-3"',
+     r"joint 'joint2' in tiny\.urdf has lower limit 3 above upper limit -3; swap them"),
+], ids=["zero_axis", "lower_above_upper"])
+def test_joint_nonsense_accepted_by_pinocchio(tmp_path, old, new, message):
+    """Both loaded silently on 3da80a2 (a zero axis gives a NaN joint axis)."""
+    path = write(tmp_path, two_link_urdf().replace(JOINT2, JOINT2.replace(old, new)))
+    with pytest.raises(ModelError, match=message) as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+STRUCTURE_CASES = {
+    # name: (old, new, message)
+    "loop": ('<parent link="link2"/><child link="tip"/>', '<parent link="link2"/><child '
+             'link="base"/>', r"the joints of tiny\.urdf form a kinematic loop through links "
+             r"\['base', 'link1', 'link2'\]"),
+    "self_loop": ('<parent link="link2"/><child link="tip"/>', '<parent link="link2"/><child '
+                  'link="link2"/>', r"joint 'tip_joint' in tiny\.urdf connects link 'link2' "
+                  "to itself"),
+    "missing_link": ('<child link="tip"/>', '<child link="hand"/>',
+                     r"joint 'tip_joint' in tiny\.urdf has child link 'hand', which is not a "
+                     r"<link> of the file"),
+    "two_parents": ('<parent link="link2"/><child link="tip"/>', '<parent link="link1"/><child '
+                    'link="link2"/>', r"link 'link2' in tiny\.urdf is the child of joints "
+                    r"'joint2' and 'tip_joint'"),
+    "unknown_type": ('name="joint2" type="revolute"', 'name="joint2" type="spherical"',
+                     r"joint 'joint2' in tiny\.urdf has type 'spherical'; expected one of "
+                     r"\['continuous', 'fixed', 'floating', 'planar', 'prismatic', "
+                     r"'revolute'\]"),
+    "no_limit": ('<limit effort="1" velocity="1" lower="-3" upper="3"/>\n  </joint>\n  '
+                 '<joint name="tip_joint"', '\n  </joint>\n  <joint name="tip_joint"',
+                 r"joint 'joint2' in tiny\.urdf is revolute but has no <limit>"),
+    "duplicate_link": ('<link name="tip"/>', '<link name="link1"/>',
+                       r"URDF file 'tiny\.urdf' has two <link> named 'link1'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(STRUCTURE_CASES))
+def test_link_and_joint_graph_is_one_tree(tmp_path, case):
+    """A loop gave a 0-DOF model and a bare ValueError on 3da80a2; the others a ModelError
+    that only said "does not contain a valid URDF model"."""
+    old, new, message = STRUCTURE_CASES[case]
+    text = two_link_urdf()
+    assert old in text
+    path = write(tmp_path, text.replace(old, new, 1))
+    with pytest.raises(ModelError, match=message) as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_no_moving_joint(tmp_path):
+    text = two_link_urdf().replace('type="revolute"', 'type="fixed"')
+    with pytest.raises(ModelError, match=r"'tiny' has no moving joint \(nv = 0\)") as exc:
+        load_robot_model(write(tmp_path, text))
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_mass_matrix_overflow(tmp_path):
+    """1e200 m links: M ~ m·r² = 1e400 overflows; 3da80a2 raised a bare LinAlgError."""
+    text = two_link_urdf().replace('<origin xyz="0.2 0 0"/>', '<origin xyz="1e200 0 0"/>')
+    with pytest.raises(ModelError, match=r"the mass matrix of 'tiny' is not finite .*overflow "
+                                         r"a double") as exc:
+        load_robot_model(write(tmp_path, text))
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_entity_declarations_refused(tmp_path):
+    """ElementTree expands &m; to 1.0, urdfdom reads "&m;" and drops the <inertial>: the
+    check and Pinocchio saw different files on 3da80a2 (link1 loaded with 0 kg)."""
+    text = two_link_urdf().replace('<robot name="tiny">',
+                                   '<!DOCTYPE robot [<!ENTITY m "1.0">]>\n<robot name="tiny">')
+    path = write(tmp_path, text.replace('<mass value="1.0"/>', '<mass value="&m;"/>', 1))
+    with pytest.raises(ModelError, match=r"'.*tiny\.urdf' declares XML entities") as exc:
+        load_robot_model(path)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_pinocchio_parses_the_checked_text(tmp_path):
+    """A tab inside xyz: XML normalises it to a space, urdfdom does not and dropped the
+    <inertial> (0 kg on 3da80a2). Pinocchio now parses the checked, re-serialised tree."""
+    path = write(tmp_path, two_link_urdf(link1=GOOD_LINK1.replace('xyz="0.1 0 0"',
+                                                                  'xyz="0.1\t0\t0"')))
+    inertia = load_robot_model(path).model.inertias[1]
+    # Exact: 1.0 kg and 0.1 m are parsed, not computed; link2 (0.5 kg) is on joint2.
+    assert inertia.mass == 1.0
+    np.testing.assert_array_equal(inertia.lever, [0.1, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("name", ["panda", "talos", "planar_4link"])
+def test_checked_text_gives_the_same_model(name):
+    """Re-serialising the URDF changes nothing: same joints, frames, inertias, limits as
+    Pinocchio's own parse of the file."""
+    robot = load_robot_model(name)
+    direct = pin.buildModelFromUrdf(str(robot.urdf_path))
+    model = robot.model
+    assert list(model.names) == list(direct.names)
+    assert [f.name for f in model.frames] == [f.name for f in direct.frames]
+    for j in range(direct.njoints):
+        assert model.jointPlacements[j] == direct.jointPlacements[j]
+        np.testing.assert_array_equal(model.inertias[j].toDynamicParameters(),
+                                      direct.inertias[j].toDynamicParameters())
+    for attr in ("lowerPositionLimit", "upperPositionLimit", "effortLimit", "velocityLimit"):
+        np.testing.assert_array_equal(getattr(model, attr), getattr(direct, attr))
+
+
+# --------------------------------------------------------------------------------------------
+# Issue 12: bad arguments, and no foreign exception out of the loader
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, "abc", [1.0, 2.0]],
+                         ids=["nan", "inf", "-inf", "text", "list"])
+def test_locked_joint_value_not_finite(value):
+    """nan gave NaN end points on 3da80a2; "abc" and a list raised bare ValueError/TypeError."""
+    with pytest.raises(ModelError, match=rf"locked joint 'joint2' has value "
+                                         rf"{re.escape(repr(value))}; expected a finite "
+                                         r"number \[rad or m\]") as exc:
+        load_arm("planar_2link_a", "end_point", locked_joints={"joint2": value})
+    assert_coopreach_error(exc, ModelError)
+
+
+def _bogus_encoding(tmp_path: Path) -> Path:
+    text = two_link_urdf().replace('<?xml version="1.0"?>',
+                                   '<?xml version="1.0" encoding="bogus"?>')
+    return write(tmp_path, text)
+
+
+FOREIGN_CASES = {
+    # name: (source from tmp_path, keyword arguments, message); the error each raised on
+    # 3da80a2 is in the comment.
+    "bogus_encoding": (_bogus_encoding, {},  # LookupError
+                       r"URDF file '.*tiny\.urdf' is not well-formed XML \(unknown encoding"),
+    "source_not_a_path": (lambda tmp: 42, {},  # TypeError
+                          r"the robot source must be a URDF path, .*; received 42"),
+    "inertia_minus_1e400": (
+        lambda tmp: write(tmp, two_link_urdf(link1=GOOD_LINK1.replace(
+            'iyy="0.01"', 'iyy="-1e400"'))), {},  # LinAlgError: Eigenvalues did not converge
+        r"link 'link1' in tiny\.urdf has <inertia iyy> = '-1e400', which overflows a double"),
+    "locked_joints_not_a_mapping": (lambda tmp: "planar_2link_a",
+                                    {"locked_joints": ["joint2"]},  # ValueError
+                                    r"locked_joints must be a mapping of joint name to value"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(FOREIGN_CASES))
+def test_loader_raises_no_foreign_exception(tmp_path, case):
+    make_source, kwargs, message = FOREIGN_CASES[case]
+    with pytest.raises(CoopreachError, match=message) as exc:
+        load_robot_model(make_source(tmp_path), **kwargs)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_pinocchio_errors_become_model_errors_naming_the_file(tmp_path):
+    """What the checks leave to Pinocchio (here a mesh that does not exist) is wrapped (as
+    on 3da80a2, whose message differed)."""
+    text = two_link_urdf().replace(
+        "<inertial>", '<visual><geometry><mesh filename="no_such_mesh.stl"/></geometry>'
+        "</visual><inertial>", 1)
+    path = write(tmp_path, text)
+    load_robot_model(path)  # the dynamics do not need the mesh
+    with pytest.raises(ModelError, match=r"'.*tiny\.urdf'.*no_such_mesh\.stl") as exc:
+        load_robot_model(path, with_visuals=True)
+    assert_coopreach_error(exc, ModelError)
