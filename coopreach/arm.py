@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._checks import Matrix, Vector, check_vector
+from .exceptions import ModelError
 from .model import RobotModel, frame_id, load_robot_model
 
 PLANAR_TOLERANCE = 1e-12
@@ -51,6 +52,13 @@ class Arm:
         k, the number of task coordinates: 2 (x, y) for planar arms, 3 in space. ``None``
         picks 2 when :func:`is_planar` holds, else 3.
 
+    Raises
+    ------
+    ModelError
+        If ``task_dim`` is not 2, 3 or ``None``.
+    FrameNotFoundError
+        If ``ee_frame`` is not a frame of the model.
+
     Notes
     -----
     Positions are in the world frame [m]; ``J`` has world-aligned axes
@@ -66,7 +74,12 @@ class Arm:
         self.ee_frame_id = frame_id(self.model, ee_frame)
         self.name = name or robot.name
         self.planar = is_planar(self.model)
-        self.task_dim = task_dim if task_dim is not None else (2 if self.planar else 3)
+        numeric = isinstance(task_dim, (int, float, np.integer)) and not isinstance(task_dim, bool)
+        if task_dim is not None and not (numeric and task_dim in (2, 3)):
+            raise ModelError(
+                f"task_dim for arm {self.name!r} is {task_dim!r}; expected 2 (x, y: planar "
+                "arms), 3 (x, y, z) or None (chosen from the geometry)")
+        self.task_dim = int(task_dim) if task_dim is not None else (2 if self.planar else 3)
         self.nq = int(self.model.nq)
         self.nv = int(self.model.nv)
 

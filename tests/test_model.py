@@ -720,6 +720,20 @@ def test_locked_joint_value_not_finite(value):
     assert_coopreach_error(exc, ModelError)
 
 
+@pytest.mark.parametrize("task_dim", [7, 0, 1, True, "3", 2.5])
+def test_task_dim_must_be_2_or_3(task_dim):
+    with pytest.raises(ModelError, match=rf"task_dim for arm 'planar_2link_a' is "
+                                         rf"{re.escape(repr(task_dim))}; expected 2 \(x, y: "
+                                         r"planar arms\), 3 \(x, y, z\) or None") as exc:
+        load_arm("planar_2link_a", "end_point", task_dim=task_dim)
+    assert_coopreach_error(exc, ModelError)
+
+
+def test_task_dim_2_and_3_accepted():
+    assert load_arm("planar_2link_a", "end_point", task_dim=3).end_point([0.0, 0.0]).shape == (3,)
+    assert load_arm("planar_2link_a", "end_point", task_dim=2).task_dim == 2
+
+
 def _bogus_encoding(tmp_path: Path) -> Path:
     text = two_link_urdf().replace('<?xml version="1.0"?>',
                                    '<?xml version="1.0" encoding="bogus"?>')
