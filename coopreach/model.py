@@ -128,21 +128,32 @@ def _example_robot_files(name: str) -> tuple[Path, list[str], Path | None, str, 
 # --------------------------------------------------------------------------------------
 # Validation
 # --------------------------------------------------------------------------------------
-def check_mass_matrix(model: pin.Model, name: str, samples: int = 3, seed: int = 0) -> None:
-    """Raise :class:`ModelError` if the model cannot move or M(q) is not finite or singular."""
+def _brief(q: Vector) -> str:
+    """``q`` rounded to 4 decimals, at most 8 entries shown."""
+    shown = np.round(q[:8], 4).tolist()
+    return str(shown) if len(q) <= 8 else f"{str(shown)[:-1]}, ... ({len(q)} entries)]"
+
+
+def check_mass_matrix(model: pin.Model, name: str, samples: int = 3, seed: int = 0,
+                      q_reference: Vector | None = None) -> None:
+    """Raise :class:`ModelError` if the model cannot move, or if M(q) is not finite or singular,
+    or the accelerations under gravity (ABA at v = 0, τ = 0) are not finite, at ``samples``
+    random postures and at ``q_reference`` when given."""
     if model.nv == 0:
         raise ModelError(
             f"{name!r} has no moving joint (nv = 0); an arm needs at least one revolute, "
             "prismatic or continuous joint: check the URDF or unlock some joints")
     data = model.createData()
     rng = np.random.default_rng(seed)
-    for _ in range(samples):
-        q = pin.integrate(model, pin.neutral(model), rng.uniform(-np.pi, np.pi, model.nv))
+    postures = [pin.integrate(model, pin.neutral(model), rng.uniform(-np.pi, np.pi, model.nv))
+                for _ in range(samples)]
+    zero = np.zeros(model.nv)
+    for q in postures + ([] if q_reference is None else [np.asarray(q_reference, float)]):
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
         if not np.all(np.isfinite(M)):
             raise ModelError(
-                f"the mass matrix of {name!r} is not finite at q = {np.round(q, 4).tolist()} "
+                f"the mass matrix of {name!r} is not finite at q = {_brief(q)} "
                 f"({int(np.sum(~np.isfinite(M)))} entries inf or nan): its masses, inertias or "
                 "link lengths overflow a double; check the numbers of the URDF")
         diag = np.diag(M)
@@ -157,9 +168,15 @@ def check_mass_matrix(model: pin.Model, name: str, samples: int = 3, seed: int =
             )
         if np.min(np.linalg.eigvalsh(M)) <= MASS_MATRIX_RTOL * float(diag.max()):
             raise ModelError(
-                f"the mass matrix of {name!r} is singular at q = {np.round(q, 4).tolist()}; "
+                f"the mass matrix of {name!r} is singular at q = {_brief(q)}; "
                 "check the inertias of its links"
             )
+        a = pin.aba(model, data, q, zero, zero)
+        if not np.all(np.isfinite(a)):
+            raise ModelError(
+                f"the accelerations of {name!r} under gravity are not finite at q = {_brief(q)}: "
+                "its masses, inertias or link lengths overflow a double; check the numbers of "
+                "the URDF")
 
 
 def as_placement(value: Any, name: str = "base placement") -> pin.SE3:
@@ -364,7 +381,7 @@ def load_robot_model(
                 model = pin.appendModel(world, model, 0, placement)
             model.name = name
         model.name = model.name or name
-        check_mass_matrix(model, name)
+        check_mass_matrix(model, name, q_reference=q_ref)
     except CoopreachError:
         raise
     except _FOREIGN_ERRORS as exc:

@@ -667,6 +667,19 @@ def test_mass_matrix_overflow(tmp_path):
     assert_coopreach_error(exc, ModelError)
 
 
+def test_gravity_accelerations_overflow(tmp_path):
+    """20 links 1e308 m along the z axes of their joints: M(q) stays finite (the offsets lie on
+    the rotation axes) but ABA overflows; 3da80a2 loaded the model, whose aba gives NaN."""
+    branches = tree_urdf(20, branch=True).replace('<origin xyz="0.01 0 0"/>',
+                                                  '<origin xyz="0.01 0 -1e308"/>')
+    text = branches.replace('<origin xyz="0.01 0 -1e308"/>', '<origin xyz="0.01 0 0"/>', 1)
+    with pytest.raises(ModelError, match=r"the accelerations of 'tree' under gravity are not "
+                                         r"finite at q = \[.*, \.\.\. \(21 entries\)\]: its "
+                                         r"masses, inertias or link lengths overflow") as exc:
+        load_robot_model(write(tmp_path, text, "tree.urdf"))
+    assert_coopreach_error(exc, ModelError)
+
+
 def test_entity_declarations_refused(tmp_path):
     """ElementTree expands &m; to 1.0, urdfdom reads "&m;" and drops the <inertial>: the
     check and Pinocchio saw different files on 3da80a2 (link1 loaded with 0 kg)."""
