@@ -136,9 +136,11 @@ def _brief(q: Vector) -> str:
 
 def check_mass_matrix(model: pin.Model, name: str, samples: int = 3, seed: int = 0,
                       q_reference: Vector | None = None) -> None:
-    """Raise :class:`ModelError` if the model cannot move, or if M(q) is not finite or singular,
-    or the accelerations under gravity (ABA at v = 0, τ = 0) are not finite, at ``samples``
-    random postures and at ``q_reference`` when given."""
+    """Raise :class:`ModelError` if the model cannot move or its dynamics are unusable.
+
+    Unusable: M(q) not finite or singular, or the accelerations under gravity (ABA at v = 0,
+    τ = 0) not finite, at ``samples`` random postures and at ``q_reference`` when given.
+    """
     if model.nv == 0:
         raise ModelError(
             f"{name!r} has no moving joint (nv = 0); an arm needs at least one revolute, "
