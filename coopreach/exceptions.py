@@ -33,6 +33,14 @@ class DimensionError(CoopreachError, ValueError):
     """An array has the wrong shape or contains non-finite values."""
 
 
+class DataFileError(CoopreachError, ValueError):
+    """A data file (a trajectory ``.npz``) is unreadable or holds the wrong arrays.
+
+    Missing, empty, truncated or corrupted; or its arrays have the wrong keys, dtypes or
+    shapes, or non-finite values, or times that do not increase.
+    """
+
+
 class GainError(CoopreachError, ValueError):
     """Gains are not positive (semi-)definite or violate a theorem's condition."""
 
@@ -108,6 +116,7 @@ class SchedulerUnreachable(CoopreachError, ConnectionError):
 __all__ = [
     "BudgetExceeded",
     "CoopreachError",
+    "DataFileError",
     "DimensionError",
     "FrameNotFoundError",
     "GainError",

@@ -1,0 +1,260 @@
+"""Budgets and integration settings, checked before any work starts.
+
+A run samples its trajectory every ``dt_out`` seconds for ``t_final`` seconds; its arrays
+take :func:`bytes_per_sample` bytes a sample. :func:`check_run_size` refuses a run whose
+sample count or memory is above a budget that no sane run meets, with
+:class:`~coopreach.exceptions.BudgetExceeded` naming the numbers, the limit and how to raise
+it. Each limit is, in order of precedence, the keyword argument, the environment variable
+(:data:`ENV_MAX_SAMPLES`, :data:`ENV_MAX_BYTES`, :data:`ENV_MAX_FRAMES`), or the default.
+
+The validators :func:`check_duration`, :func:`check_tolerances` and :func:`check_steps`
+refuse settings that today make an integrator spin forever or produce a one-sample run
+(``rtol = nan``, ``rtol = atol = 0``, ``t_final = 1e-300``), with
+:class:`~coopreach.exceptions.OptionError`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+from .exceptions import BudgetExceeded, OptionError
+
+DEFAULT_MAX_SAMPLES = 10_000_000
+"""Output samples of one run: 28 hours at the default 10 ms, far above any deck run (60 s)."""
+DEFAULT_MAX_BYTES = 2 * 1024**3
+"""Memory of one run's trajectory arrays [bytes] (2 GiB)."""
+DEFAULT_MAX_FRAMES = 18_000
+"""Frames of one viewer replay or HTML animation: 10 minutes at 30 frames per second. The
+HTML export records ~2.5 kB and ~0.6 ms a frame for the planar pairs, so the cap bounds a
+page to ~45 MB and ~11 s of work; the longest deck run (60 s) needs 1,800 frames."""
+ENV_MAX_SAMPLES = "COOPREACH_MAX_SAMPLES"
+ENV_MAX_BYTES = "COOPREACH_MAX_BYTES"
+ENV_MAX_FRAMES = "COOPREACH_MAX_FRAMES"
+TASK_DIM_BOUND = 3
+"""Coordinates of an end point (3 spatial, 2 planar): the sizes below assume the larger."""
+
+
+def resolve_limit(value: int | float | None, env: str, default: int, what: str) -> int:
+    """Return the limit to use: ``value``, else the variable ``env``, else ``default``.
+
+    The limit is a whole number >= 1; the variable's text may be ``1e7`` or ``10_000_000``.
+
+    Raises
+    ------
+    OptionError
+        If the value (or the variable's text) is not a whole number >= 1.
+    """
+    source = "argument"
+    if value is None:
+        text = os.environ.get(env)
+        if text is None or not text.strip():
+            return default
+        source = f"environment variable {env}"
+        try:
+            value = float(text.replace("_", ""))
+        except ValueError:
+            raise OptionError(f"{source} = {text!r} is not a number; expected a whole number "
+                              f">= 1 of {what} (default {default:,})") from None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise OptionError(f"the {what} limit must be a number; received {value!r}") from None
+    if not (math.isfinite(number) and number >= 1 and number == int(number)):
+        raise OptionError(f"{source}: the {what} limit must be a whole number >= 1; received "
+                          f"{value!r} (default {default:,})")
+    return int(number)
+
+
+def output_sample_count(t_final: float, dt_out: float) -> float:
+    """Number of output samples 0, dt_out, ..., and t_final itself (as ``simulate`` takes).
+
+    Returned as a float so that absurd requests (``t_final / dt_out`` beyond 2⁶³, or inf)
+    are counted, not overflowed.
+    """
+    ratio = t_final / dt_out
+    if not math.isfinite(ratio) or ratio > 2.0**53:
+        return ratio + 1.0
+    n = math.floor(ratio + 1e-9) + 1
+    return float(n + 1 if (n - 1) * dt_out < t_final - 1e-12 else n)
+
+
+def bytes_per_sample(nq: int, nv: int) -> int:
+    """Bytes a run allocates per output sample [bytes].
+
+    Float64 arrays: the integrator's working copies of q, v and the dissipation integral,
+    then the trajectory's t, q (stacked and per arm), v, τ, two end points of at most
+    :data:`TASK_DIM_BOUND` coordinates, four storage series and the dissipation.
+    """
+    working = nq + nv + 1
+    trajectory = 1 + 2 * nq + nv + nv + 2 * TASK_DIM_BOUND + 4 + 1
+    return 8 * (working + trajectory)
+
+
+@dataclass(frozen=True)
+class RunSize:
+    """What a run will hold: its output samples and the bytes of its arrays."""
+
+    samples: int
+    bytes: int
+
+
+def check_run_size(t_final: float, dt_out: float, nq: int, nv: int, *,
+                   max_samples: int | None = None, max_bytes: int | None = None) -> RunSize:
+    """Return the size of a run of ``t_final`` s sampled every ``dt_out`` s, or refuse it.
+
+    Parameters
+    ----------
+    t_final, dt_out : float
+        Duration and output period [s], finite and > 0 (see :func:`check_duration`).
+    nq, nv : int
+        Stacked configuration and velocity sizes of the two arms.
+    max_samples, max_bytes : int, optional
+        Budgets; ``None`` reads :data:`ENV_MAX_SAMPLES` / :data:`ENV_MAX_BYTES`, else uses
+        :data:`DEFAULT_MAX_SAMPLES` / :data:`DEFAULT_MAX_BYTES`.
+
+    Raises
+    ------
+    BudgetExceeded
+        If the run needs more samples or bytes than its budget.
+    OptionError
+        If a duration or limit is not valid.
+    """
+    t_final, dt_out = check_duration(t_final, dt_out, allow_short=True)
+    limit_n = resolve_limit(max_samples, ENV_MAX_SAMPLES, DEFAULT_MAX_SAMPLES, "output samples")
+    limit_b = resolve_limit(max_bytes, ENV_MAX_BYTES, DEFAULT_MAX_BYTES, "bytes")
+    n = output_sample_count(t_final, dt_out)
+    per = bytes_per_sample(int(nq), int(nv))
+    need = n * per
+    what = f"a run of {t_final:g} s sampled every {dt_out:g} s"
+    if n > limit_n:
+        count = f"{n:,.0f} output samples ({_size(need)})" if math.isfinite(need) else \
+            "more output samples than a float can count (t_final / dt_out overflows)"
+        raise BudgetExceeded(
+            f"{what} needs {count}, above the budget of "
+            f"{limit_n:,} samples; shorten t_final, raise dt_out, or raise the budget with "
+            f"max_samples= or the environment variable {ENV_MAX_SAMPLES}")
+    if need > limit_b:
+        raise BudgetExceeded(
+            f"{what} needs {_size(need)} for its {n:,.0f} samples ({per} bytes each for nq = "
+            f"{nq}, nv = {nv}), above the budget of {_size(limit_b)}; shorten t_final, raise "
+            f"dt_out, or raise the budget with max_bytes= or the environment variable "
+            f"{ENV_MAX_BYTES} (in bytes)")
+    return RunSize(int(n), int(need))
+
+
+def check_frame_count(duration: float, fps: float, speed: float,
+                      max_frames: int | None = None) -> int:
+    """Return the frames a replay of ``duration`` s at ``fps`` and ``speed`` draws, or refuse.
+
+    Raises
+    ------
+    BudgetExceeded
+        If the frames exceed ``max_frames`` (``None``: :data:`ENV_MAX_FRAMES`, else
+        :data:`DEFAULT_MAX_FRAMES`).
+    """
+    limit = resolve_limit(max_frames, ENV_MAX_FRAMES, DEFAULT_MAX_FRAMES, "viewer frames")
+    frames = duration / speed * fps  # as Motion.frames counts them
+    count = math.floor(frames + 1e-9) + 1 if math.isfinite(frames) and frames < 2.0**53 \
+        else frames + 1.0
+    if count > limit:
+        raise BudgetExceeded(
+            f"replaying {duration:g} s of trajectory at speed {speed:g} and {fps:g} frames/s "
+            f"takes {count:,.0f} frames, above the budget of {limit:,}; raise the speed "
+            f"(--speed), lower fps, or raise the budget with max_frames= (--max-frames) or the "
+            f"environment variable {ENV_MAX_FRAMES}")
+    return int(count)
+
+
+def _size(n_bytes: float) -> str:
+    for unit, scale in (("TiB", 1024**4), ("GiB", 1024**3), ("MiB", 1024**2), ("kiB", 1024)):
+        if n_bytes >= scale:
+            return f"{n_bytes / scale:,.3g} {unit}"
+    return f"{n_bytes:,.0f} bytes"
+
+
+def _positive(value: object, name: str, fix: str) -> float:
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise OptionError(f"{name} must be a number; received {value!r}; {fix}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise OptionError(f"{name} must be finite and > 0; received {value!r}; {fix}")
+    return x
+
+
+def check_duration(t_final: float, dt_out: float, allow_short: bool = False
+                   ) -> tuple[float, float]:
+    """Return ``(t_final, dt_out)`` [s] as floats, or refuse them.
+
+    Both must be finite and > 0, and the run must last at least one output period
+    (``t_final >= dt_out``), so that its trajectory has a sample after t = 0; a shorter
+    run (e.g. ``t_final = 1e-300``) would "succeed" with the initial state alone.
+    ``allow_short=True`` skips that last rule.
+
+    Raises
+    ------
+    OptionError
+        With the values received and what to pass instead.
+    """
+    t_final = _positive(t_final, "t_final [s]", "pass a duration such as 1.0")
+    dt_out = _positive(dt_out, "dt_out [s]", "pass an output period such as 0.01")
+    if not allow_short and t_final < dt_out:
+        raise OptionError(
+            f"t_final = {t_final:g} s is shorter than one output sample (dt_out = {dt_out:g} s), "
+            "so the run would hold the initial state only; pass t_final >= dt_out or a "
+            "smaller dt_out")
+    return t_final, dt_out
+
+
+def check_tolerances(rtol: float, atol: float) -> tuple[float, float]:
+    """Return the adaptive integrator's ``(rtol, atol)``, both finite and > 0, or refuse.
+
+    ``rtol = nan`` or ``rtol = atol = 0`` make the step-size control reject every step, so
+    the integrator never leaves t = 0.
+
+    Raises
+    ------
+    OptionError
+        With the value received.
+    """
+    fix = "the defaults are rtol = 1e-10, atol = 1e-12"
+    return _positive(rtol, "rtol", fix), _positive(atol, "atol", fix)
+
+
+def check_steps(dt: float, dt_out: float) -> tuple[float, float]:
+    """Return the fixed step ``dt`` and the output period ``dt_out`` [s], or refuse them.
+
+    Both must be finite and > 0, and ``dt_out >= dt`` (an output sample every step at most).
+
+    Raises
+    ------
+    OptionError
+        With the values received.
+    """
+    dt = _positive(dt, "dt [s]", "pass a step such as 1e-3")
+    dt_out = _positive(dt_out, "dt_out [s]", "pass an output period such as 0.01")
+    if dt_out < dt:
+        raise OptionError(f"dt_out = {dt_out:g} s is shorter than the step dt = {dt:g} s; "
+                          "pass dt_out >= dt (a sample every step at most)")
+    return dt, dt_out
+
+
+__all__ = [
+    "DEFAULT_MAX_BYTES",
+    "DEFAULT_MAX_FRAMES",
+    "DEFAULT_MAX_SAMPLES",
+    "ENV_MAX_BYTES",
+    "ENV_MAX_FRAMES",
+    "ENV_MAX_SAMPLES",
+    "RunSize",
+    "bytes_per_sample",
+    "check_duration",
+    "check_frame_count",
+    "check_run_size",
+    "check_steps",
+    "check_tolerances",
+    "output_sample_count",
+    "resolve_limit",
+]
