@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from coopreach import Trajectory, load_trajectory, scenarios
+from coopreach.exceptions import BudgetExceeded
 from coopreach.trajectory import SETTLING_TOLERANCES_M, atomic_write
 
 
@@ -203,3 +204,49 @@ def test_atomic_write_on_interrupt(tmp_path):
     atomic_write(tmp_path / "x.bin", lambda fh: fh.write(b"done"))
     assert (tmp_path / "x.bin").read_bytes() == b"done"
     assert not any(name.endswith(".tmp") for name in os.listdir(tmp_path))
+
+
+# ---- reading files, checked ----------------------------------------------------------------
+def test_load_refuses_a_bad_file_with_a_data_file_error(short_run, tmp_path):
+    """Truncated, misshapen or incomplete files raise DataFileError (a ValueError) naming
+    what was found and what is expected; today: BadZipFile, or a Trajectory of wrong shapes,
+    or a TypeError from the constructor. (More cases: tests/test_cli_bad_input.py.)"""
+    from coopreach.exceptions import DataFileError
+
+    assert issubclass(DataFileError, ValueError)
+    data = short_run.save(tmp_path / "run.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(DataFileError, match=r"'.*cut\.npz' is truncated or corrupted: not a "
+                                            r"readable zip archive"):
+        load_trajectory(tmp_path / "cut.npz")
+    arrays = {k: v for k, v in np.load(tmp_path / "run.npz").items()}
+    np.savez(tmp_path / "shape.npz", **{**arrays, "q_right": arrays["q_right"][:, :1]})
+    with pytest.raises(DataFileError, match=r"has 'q_right' of shape \(51, 1\), expected "
+                                            r"\(51, 2\) \(N = 51 samples"):
+        load_trajectory(tmp_path / "shape.npz")
+    np.savez(tmp_path / "part.npz", **{k: v for k, v in arrays.items() if k != "storage"})
+    with pytest.raises(DataFileError, match=r"lacks \['storage'\]; it holds \['dissipation'"):
+        load_trajectory(tmp_path / "part.npz")
+
+
+def test_load_keeps_to_the_sample_and_byte_budgets(short_run, tmp_path, monkeypatch):
+    """Sizes are read from the array headers and refused before any data is read."""
+    path = short_run.save(tmp_path / "run.npz")
+    with pytest.raises(BudgetExceeded, match=r"holds 51 samples, above the budget of 50; "
+                       r"raise it with max_samples= or the environment variable "
+                       r"COOPREACH_MAX_SAMPLES"):
+        load_trajectory(path, max_samples=50)
+    assert len(load_trajectory(path, max_samples=51)) == 51
+    monkeypatch.setenv("COOPREACH_MAX_BYTES", "1000")
+    with pytest.raises(BudgetExceeded, match=r"holds [\d,]+ bytes of arrays, above the budget "
+                                             r"of 1,000; .*COOPREACH_MAX_BYTES"):
+        load_trajectory(path)
+
+
+def test_a_file_without_the_stacked_q_still_loads(short_run, tmp_path):
+    """``q`` is optional, as in the class (an empty (0, 0) array)."""
+    path = short_run.save(tmp_path / "run.npz")
+    arrays = {k: v for k, v in np.load(path).items() if k != "q"}
+    np.savez(tmp_path / "old.npz", **arrays)
+    back = load_trajectory(tmp_path / "old.npz")
+    assert back.q.shape == (0, 0) and back.metrics() == short_run.metrics()
