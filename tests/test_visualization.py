@@ -251,6 +251,78 @@ def test_unknown_part_is_an_error(planar_pair, tmp_path):
                         tmp_path / "x.html", show=("robot", "sky"))
 
 
+# ---- bounded work ----------------------------------------------------------------------
+def test_export_html_keeps_to_the_frame_budget(planar_pair, tmp_path, monkeypatch):
+    """1 s at 20 fps is 21 frames: max_frames=20 (or COOPREACH_MAX_FRAMES=20) refuses it
+    before anything is drawn or written; 21 fits. Today t up to 1e12 s draws forever."""
+    from coopreach.exceptions import BudgetExceeded
+
+    traj = short_trajectory(planar_pair, [0.35, 0.0], duration=1.0)
+    with pytest.raises(BudgetExceeded, match=r"replaying 1 s of trajectory at speed 1 and 20 "
+                       r"frames/s takes 21 frames, above the budget of 20; raise the speed"):
+        viz.export_html(planar_pair, traj, tmp_path / "x.html", fps=20, max_frames=20)
+    monkeypatch.setenv("COOPREACH_MAX_FRAMES", "20")
+    with pytest.raises(BudgetExceeded, match="above the budget of 20"):
+        viz.export_html(planar_pair, traj, tmp_path / "x.html", fps=20)
+    assert list(tmp_path.iterdir()) == []
+    viz.export_html(planar_pair, traj, tmp_path / "x.html", fps=20, max_frames=21)
+    assert (tmp_path / "x.html").is_file()
+
+
+@pytest.mark.parametrize("change, pattern", [
+    ("nan", r"trajectory has 1 non-finite value in 'q' \(the first, at index \(10, 2\)"),
+    ("reversed", r"trajectory has sample times that do not increase: t\[0\] = 1\.0 s"),
+    ("x rows", r"trajectory has x_left of shape \(20, 2\); expected \(21, 2\)"),
+])
+def test_as_motion_refuses_samples_it_cannot_draw(planar_pair, change, pattern):
+    """Non-finite q, times that do not increase, and paths of the wrong length are refused
+    up front; today they pass and fail mid-replay, or are drawn."""
+    traj = short_trajectory(planar_pair, [0.35, 0.0])
+    if change == "nan":
+        traj.q[10, 2] = np.nan
+    elif change == "reversed":
+        traj.t = traj.t[::-1].copy()
+    else:
+        traj.x_left = traj.x_left[:-1]
+    with pytest.raises(ValueError, match=pattern):
+        viz.as_motion(planar_pair, traj)
+
+
+class PathRecorder:
+    """Stands in for a meshcat visualizer: records the objects set on each path."""
+
+    def __init__(self):
+        self.objects = {}
+
+    def __getitem__(self, path):
+        recorder = self
+
+        class Node:
+            def set_object(self, obj, *args):
+                recorder.objects[path] = obj
+
+        return Node()
+
+
+def test_long_paths_are_strided(planar_pair):
+    """A 100,000-sample run without end points: at most MAX_PATH_POINTS are computed and
+    drawn per arm, first and last included (today: all, one forward-kinematics call each)."""
+    from coopreach.visualization.drawing import _draw_paths
+    from coopreach.visualization.motion import MAX_PATH_POINTS
+
+    n = 100_000
+    t = np.linspace(0.0, 10.0, n)
+    q = np.outer(np.sin(t), np.linspace(0.2, 0.6, planar_pair.nq))
+    _, motion = viz.as_motion(planar_pair, SimpleNamespace(t=t, q=q))
+    assert motion.x_left.shape == (MAX_PATH_POINTS, 3)
+    np.testing.assert_allclose(motion.x_left[-1], viz.frame_transforms(planar_pair, q[-1])[
+        "left/ee"][:3, 3], atol=FK_ATOL)
+    vis = PathRecorder()
+    _draw_paths(vis, np.zeros((n, 3)), np.zeros((n, 3)))
+    for side in ("left", "right"):
+        assert vis.objects[f"{side}/path"].geometry.position.shape == (3, MAX_PATH_POINTS)
+
+
 # ---- live display --------------------------------------------------------------------
 class RecordingViewer:
     """Stands in for :class:`Viewer`: records what LiveView sends."""

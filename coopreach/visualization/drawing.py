@@ -18,6 +18,7 @@ from ..dual_arm import DualArm
 from ._common import _Y_TO_Z, PARTS, SIDES, ViewerInputError, _meshcat
 from .camera import camera_placement, scene_box
 from .frames import _kinematics, frame_transforms
+from .motion import path_indices
 
 PATH_COLORS = {"left": 0x1F77B4, "right": 0xFF7F0E}
 TARGET_COLOR = 0xD62728
@@ -118,6 +119,7 @@ def _draw_paths(vis: Any, x_left: Any, x_right: Any) -> None:
     mg = _meshcat().geometry
     for side, x in zip(SIDES, (x_left, x_right), strict=True):
         x = np.asarray(x, dtype=np.float32).reshape(-1, 3)
+        x = x[path_indices(len(x))]  # at most MAX_PATH_POINTS
         if len(x) >= 2:
             vis[f"{side}/path"].set_object(mg.Line(mg.PointsGeometry(x.T.copy()),
                                                    mg.LineBasicMaterial(color=PATH_COLORS[side])))

@@ -100,12 +100,13 @@ _PAGE = """<!DOCTYPE html>
 
 def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
                speed: float = 1.0, show: Collection[str] = PARTS,
-               colors: Mapping[str, Any] | None = None) -> str:
+               colors: Mapping[str, Any] | None = None, max_frames: int | None = None) -> str:
     """Return the self-contained HTML page of :func:`export_html` as a string."""
     meshcat = _meshcat()
     fps = check_positive_float(fps, "fps")
     speed = check_positive_float(speed, "speed")
     system, motion = as_motion(system, trajectory)
+    motion.frame_count(fps, speed, max_frames)  # refuse before drawing anything
     recorder = _SceneRecorder()
     vis = meshcat.Visualizer(window=recorder)
     points = [motion.x_left, motion.x_right] + ([motion.x_d[None]] if motion.x_d is not None
@@ -116,7 +117,7 @@ def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
     if {"robot", "frames"} & set(show):
         kin = _kinematics(system)
         animation = meshcat.animation.Animation(default_framerate=fps)
-        for i, (_, q) in enumerate(motion.frames(system.model, fps, speed)):
+        for i, (_, q) in enumerate(motion.frames(system.model, fps, speed, max_frames)):
             with animation.at_frame(vis, i) as frame:
                 for path, T in frame_transforms(system, q).items():
                     drawn = path.startswith("robot/") if "robot" in show else False
@@ -129,7 +130,8 @@ def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
 
 def export_html(system: DualArm | None, trajectory: Any, path: str | os.PathLike[str],
                 fps: float = 30.0, *, speed: float = 1.0, show: Collection[str] = PARTS,
-                colors: Mapping[str, Any] | None = None) -> Path:
+                colors: Mapping[str, Any] | None = None, max_frames: int | None = None
+                ) -> Path:
     """Write a self-contained HTML replay of ``trajectory`` (opens offline); return its path.
 
     Parameters
@@ -149,8 +151,17 @@ def export_html(system: DualArm | None, trajectory: Any, path: str | os.PathLike
         scene with the same camera.
     colors : mapping of str to rgba, optional
         Colour per side (``"left"``, ``"right"``, ``"body"``); ``None`` keeps the URDF's.
+    max_frames : int, optional
+        Most animation frames to record (duration / speed × fps + 1); ``None`` reads
+        ``COOPREACH_MAX_FRAMES``, else :data:`coopreach.budget.DEFAULT_MAX_FRAMES`.
+
+    Raises
+    ------
+    BudgetExceeded
+        If the animation needs more than ``max_frames`` frames (checked before drawing).
     """
-    text = scene_html(system, trajectory, fps, speed=speed, show=show, colors=colors)
+    text = scene_html(system, trajectory, fps, speed=speed, show=show, colors=colors,
+                      max_frames=max_frames)
     path = Path(path)
     atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
     return path

@@ -87,13 +87,20 @@ class Viewer:
         """Draw the end-point paths, each (N, 3) world frame [m]."""
         _draw_paths(self.vis, x_left, x_right)
 
-    def replay(self, trajectory: Any, speed: float = 1.0, fps: float = 30.0) -> None:
-        """Play ``trajectory`` at ``speed`` × real time, ``fps`` frames per wall-clock second."""
+    def replay(self, trajectory: Any, speed: float = 1.0, fps: float = 30.0,
+               max_frames: int | None = None) -> None:
+        """Play ``trajectory`` at ``speed`` × real time, ``fps`` frames per wall-clock second.
+
+        At most ``max_frames`` frames (``None``: ``COOPREACH_MAX_FRAMES``, else
+        :data:`coopreach.budget.DEFAULT_MAX_FRAMES`); above, BudgetExceeded is raised
+        before anything is drawn.
+        """
         speed, fps = check_positive_float(speed, "speed"), check_positive_float(fps, "fps")
         _, motion = as_motion(self.system, trajectory)
+        motion.frame_count(fps, speed, max_frames)
         self.reset(motion.q[0], x_d=motion.x_d, paths=(motion.x_left, motion.x_right))
         start = time.perf_counter()
-        for tau, q in motion.frames(self.system.model, fps, speed):
+        for tau, q in motion.frames(self.system.model, fps, speed, max_frames):
             delay = start + tau - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
@@ -106,11 +113,17 @@ class Viewer:
 
 
 def replay(system: DualArm | None, trajectory: Any, speed: float = 1.0, *, fps: float = 30.0,
-           viewer: Viewer | None = None) -> Viewer:
-    """Replay ``trajectory`` (object or ``.npz`` path) in a live viewer; return the viewer."""
-    system, _ = as_motion(system, trajectory)
+           viewer: Viewer | None = None, max_frames: int | None = None) -> Viewer:
+    """Replay ``trajectory`` (object or ``.npz`` path) in a live viewer; return the viewer.
+
+    The trajectory and the frame budget (see :meth:`Viewer.replay`) are checked before a
+    server starts.
+    """
+    speed, fps = check_positive_float(speed, "speed"), check_positive_float(fps, "fps")
+    system, motion = as_motion(system, trajectory)
+    motion.frame_count(fps, speed, max_frames)
     viewer = viewer or Viewer(system)
-    viewer.replay(trajectory, speed=speed, fps=fps)
+    viewer.replay(trajectory, speed=speed, fps=fps, max_frames=max_frames)
     return viewer
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import atexit
+import os
 import subprocess
 import sys
 import tempfile
@@ -14,9 +15,14 @@ from ._common import _meshcat
 LOCALHOST = "127.0.0.1"
 
 _SERVER_CODE = """
-import sys
+import os, sys, threading, time
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
-host = sys.argv[1]
+host, parent = sys.argv[1], int(sys.argv[2])
+def watch_parent():  # stop when the parent dies, however it dies (SIGKILL included)
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(0)
+threading.Thread(target=watch_parent, daemon=True).start()
 class LocalBridge(ZMQWebSocketBridge):
     def make_app(self):
         app = super().make_app()
@@ -29,7 +35,9 @@ print("web_url=" + bridge.web_url, flush=True)
 bridge.run()
 """
 """meshcat's server with both sockets bound to ``host``: meshcat binds ZeroMQ to
-127.0.0.1 but its web server (tornado ``listen(port)``) to every interface."""
+127.0.0.1 but its web server (tornado ``listen(port)``) to every interface. It exits when
+its parent process is gone (it checks every 0.5 s; PR_SET_PDEATHSIG would fire when the
+*thread* that started it ends), so a killed viewer never leaves a server listening."""
 
 
 class LocalServer:
@@ -45,7 +53,8 @@ class LocalServer:
         _meshcat()
         self._log = tempfile.TemporaryFile()
         self.process = subprocess.Popen(
-            [sys.executable, "-u", "-c", _SERVER_CODE, LOCALHOST], stdout=subprocess.PIPE,
+            [sys.executable, "-u", "-c", _SERVER_CODE, LOCALHOST, str(os.getpid())],
+            stdout=subprocess.PIPE,
             stderr=self._log, stdin=subprocess.DEVNULL, start_new_session=True)
         urls: dict[str, str] = {}
         deadline = time.monotonic() + timeout
