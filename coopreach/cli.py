@@ -1,19 +1,29 @@
 """The ``coopreach`` command line: list, run, reproduce, view.
 
-Bad input exits with status 2 and a one-line message (no traceback, no half-written files).
+Bad input exits with status 2 and a one-line message: no traceback, and no files or folders
+left behind. Output paths, durations and sizes (:mod:`coopreach.budget`) are checked before
+any work starts; a command that fails later removes what it created, never what existed.
+SIGTERM and SIGHUP stop a command as Ctrl-C does (``view`` then stops its meshcat server).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from . import scenarios
-from .exceptions import CoopreachError, SimulationDiverged, UsageError
+from .exceptions import BudgetExceeded, CoopreachError, SimulationDiverged, UsageError
 from .sweep_cli import add_commands as add_sweep_commands
+
+VIEW_FPS = 30.0
+"""Frames per second of ``coopreach view``'s replay and HTML animation."""
 
 
 def positive_float(text: str) -> float:
@@ -25,6 +35,28 @@ def positive_float(text: str) -> float:
             f"expected a number of seconds > 0, got {text!r}") from None
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def positive_factor(text: str) -> float:
+    """argparse type: a finite number > 0 (a speed factor)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
     return value
 
 
@@ -56,6 +88,11 @@ def build_parser() -> argparse.ArgumentParser:
                       help="write a self-contained HTML animation instead of serving")
     view.add_argument("--coupling", default=None)
     view.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS")
+    view.add_argument("--speed", type=positive_factor, default=1.0, metavar="FACTOR",
+                      help="playback speed, 1 = real time (default 1)")
+    view.add_argument("--max-frames", type=positive_int, default=None, metavar="N",
+                      help="most frames to replay, duration / speed x 30 fps + 1 (default "
+                           "18000, or $COOPREACH_MAX_FRAMES)")
     add_sweep_commands(sub)
     return p
 
@@ -92,18 +129,71 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _usage(call: Callable[..., Any], *args: Any) -> Any:
+    """Call ``call(*args)``; re-raise a CoopreachError as a UsageError (exit 2)."""
+    try:
+        return call(*args)
+    except (UsageError, BudgetExceeded):
+        raise
+    except CoopreachError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _check_run(sc: scenarios.Scenario, t_final: float, dt_out: float) -> None:
+    """Refuse a run too short for one output sample or above the sample/memory budget."""
+    from .budget import check_run_size
+
+    _check_duration(t_final, dt_out)
+    check_run_size(t_final, dt_out, sc.system.nq, sc.system.nv)
+
+
+def _check_duration(t_final: float, dt_out: float) -> None:
+    """:func:`coopreach.budget.check_duration`, its message in the options' names."""
+    from .budget import check_duration
+
+    try:
+        check_duration(t_final, dt_out)
+    except CoopreachError as exc:
+        raise UsageError(str(exc).replace("t_final", "--t-final").replace(
+            "dt_out", "--dt-out")) from None
+
+
+@contextmanager
+def _undo_on_failure(out: Path, outputs: Sequence[Path] = ()) -> Iterator[None]:
+    """Create ``out``; on any failure remove what this command created, never what existed.
+
+    ``outputs`` are the paths the command may write; those absent before are removed on
+    failure (whatever else appears in ``out`` meanwhile, e.g. another run's folder, stays),
+    then the folders made for ``out`` if they are empty.
+    """
+    from ._io import make_folders, remove_folders
+
+    new = [p for p in outputs if not os.path.lexists(p)]
+    made = make_folders(out)
+    try:
+        yield
+    except BaseException:
+        for path in new:
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path, ignore_errors=True)
+            elif os.path.lexists(path):
+                path.unlink()
+        remove_folders(made)
+        raise
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario, print its summary, write its files."""
-    from .results import check_writable, run_folder_name, write_run
+    from .results import check_run_folder, check_writable, run_folder_name, write_run
 
     sc = _scenario(args.name)
     _check_coupling(args.coupling)
     label = args.coupling or sc.default_coupling
-    try:
-        check_writable(args.out)
-    except CoopreachError as exc:
-        raise UsageError(str(exc)) from None
+    folder = args.out / run_folder_name(sc.name, label, sc.default_coupling)
+    _usage(check_writable, args.out)
+    _usage(check_run_folder, folder)
     t_final = args.t_final or sc.t_final
+    _check_run(sc, t_final, args.dt_out)
     bar = _progress_bar(t_final, f"{sc.name} [{label}]")
     last = [0.0]
 
@@ -117,8 +207,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    folder = write_run(args.out / run_folder_name(sc.name, label, sc.default_coupling), traj,
-                       sc.system, plots=not args.no_plots)
+    try:
+        with _undo_on_failure(args.out):
+            write_run(folder, traj, sc.system, plots=not args.no_plots)
+    except OSError as exc:
+        raise UsageError(f"cannot write the run folder {str(folder)!r} ({exc.strerror}: "
+                         f"{exc.filename!s}); pass --out with a folder you can write to"
+                         ) from None
     print(f"{sc.name} with coupling {label!r} ({sc.source}), {t_final:g} s:")
     for key, value in traj.metrics().items():
         print(f"  {key:40s} {value:.6g}")
@@ -130,55 +225,132 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run every experiment and write the report."""
-    from .report import reproduce
-    from .results import check_writable
+    from .report import planned_experiments, reproduce
+    from .results import check_writable, run_folder_name
 
-    try:
-        check_writable(args.out)
-    except CoopreachError as exc:
-        raise UsageError(str(exc)) from None
+    _usage(check_writable, args.out)
+    if args.t_final is not None:  # the scenarios' own durations are all >= 10 ms
+        from .report import DT_OUT
+
+        _check_duration(args.t_final, DT_OUT)
     tty = sys.stderr.isatty()
 
     def progress(what: str) -> None:
         if tty:
             print(f"running {what} ...", file=sys.stderr)
 
-    report = reproduce(args.out, t_final=args.t_final, progress=progress)
+    outputs = [args.out / name for name in ("report.md", "report.json")]
+    for exp in planned_experiments():
+        sc = scenarios.get(exp.scenario)
+        outputs += [args.out / run_folder_name(exp.scenario, label, sc.default_coupling)
+                    for label in exp.couplings]
+        outputs.append(args.out / "figures" / exp.scenario)
+    outputs.append(args.out / "figures")  # last: removed once its new entries are gone
+    try:
+        with _undo_on_failure(args.out, outputs):
+            report = reproduce(args.out, t_final=args.t_final, progress=progress)
+    except OSError as exc:
+        raise UsageError(f"cannot write the report into {str(args.out)!r} ({exc.strerror}: "
+                         f"{exc.filename!s}); pass --out with a folder you can write to"
+                         ) from None
     print(f"wrote {report}")
     return 0
 
 
-def cmd_view(args: argparse.Namespace) -> int:
-    """Show a scenario's run or a saved trajectory in meshcat."""
-    from . import visualization as viz
-    from .trajectory import load_trajectory
+def _check_html(path: Path) -> None:
+    """Refuse an ``--html`` path that is a folder or cannot be created; create nothing."""
+    from .results import check_writable
 
+    if path.is_dir():
+        raise UsageError(f"--html {str(path)!r} is a folder; pass the path of an .html file")
+    try:
+        check_writable(path.parent, "--html")
+    except CoopreachError as exc:
+        raise UsageError(f"cannot write --html {str(path)!r}: {exc}") from None
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Show a scenario's run or a saved trajectory in meshcat (or write it as HTML)."""
+    from types import SimpleNamespace
+
+    from . import visualization as viz
+    from .budget import check_frame_count
+    from .trajectory import read_trajectory_file
+
+    if args.html is not None:
+        _check_html(args.html)
     target = Path(args.target)
-    if target.suffix == ".npz" or target.exists():
-        if not target.is_file():
-            raise UsageError(f"no trajectory file {str(target)!r}; pass PATH/trajectory.npz")
-        traj = load_trajectory(target)
-        name = str(traj.info.get("scenario") or "")
-        sc = _scenario(name)
+    if target.suffix == ".npz" or os.path.lexists(target):
+        found = _usage(read_trajectory_file, target, ("t",))
+        traj: Any = SimpleNamespace(**found.arrays)
+        if not found.scenario:
+            raise UsageError(f"trajectory file {str(target)!r} names no scenario (its "
+                             "'scenario' and 'info_json' are empty), so the arms to draw are "
+                             "unknown; pass a file written by coopreach run")
+        sc = _scenario(found.scenario)
     else:
         sc = _scenario(args.target)
         _check_coupling(args.coupling)
-        traj = sc.simulate(args.coupling, t_final=args.t_final)
+        t_final = args.t_final or sc.t_final
+        _check_run(sc, t_final, 0.01)
+        check_frame_count(t_final, VIEW_FPS, args.speed, args.max_frames)
+        traj = sc.simulate(args.coupling, t_final=t_final)
     system = sc.viewer_system()
+    _, motion = _usage(viz.as_motion, system, traj)
+    motion.frame_count(VIEW_FPS, args.speed, args.max_frames)  # before drawing anything
     if args.html is not None:
-        path = viz.export_html(system, traj, args.html)
+        try:
+            path = viz.export_html(system, traj, args.html, VIEW_FPS, speed=args.speed,
+                                   max_frames=args.max_frames)
+        except OSError as exc:
+            raise UsageError(f"cannot write --html {str(args.html)!r} ({exc.strerror})"
+                             ) from None
         print(f"wrote {path}")
         return 0
-    viewer = viz.replay(system, traj)
-    print("replayed in meshcat; press Ctrl-C to stop the server")
+    viewer = viz.Viewer(system)
     try:
+        print(f"meshcat serves {viewer.url}", flush=True)
+        viewer.replay(traj, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames)
+        print("replayed in meshcat; press Ctrl-C to stop the server", flush=True)
         import time
 
         while True:
             time.sleep(1.0)
-    except KeyboardInterrupt:
+    except Terminated:
+        raise
+    except KeyboardInterrupt:  # Ctrl-C is how the viewer is meant to end
+        return 0
+    finally:
         viewer.close()
-    return 0
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread so that cleanup runs as for Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated(signum)
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator[None]:
+    """While inside, SIGTERM and SIGHUP raise :class:`Terminated` (in the main thread)."""
+    import threading
+
+    names = [n for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {n: signal.signal(getattr(signal, n), _raise_terminated) for n in names}
+    try:
+        yield
+    finally:
+        for n, handler in previous.items():
+            signal.signal(getattr(signal, n), handler)
 
 
 COMMANDS = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "view": cmd_view}
@@ -190,8 +362,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     handler = COMMANDS.get(args.command) or getattr(args, "handler", None)
     try:
+        if args.command in COMMANDS:
+            with _stop_on_signals():
+                return int(handler(args))
         return int(handler(args))
     except UsageError as exc:
+        print(f"coopreach {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BudgetExceeded as exc:
         print(f"coopreach {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except SimulationDiverged as exc:
@@ -200,6 +378,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CoopreachError as exc:
         print(f"coopreach {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(f"coopreach {args.command}: error: out of memory; ask for a smaller run "
+              "(--t-final, --dt-out)", file=sys.stderr)
+        return 1
+    except Terminated as exc:
+        print(f"coopreach {args.command}: stopped by {exc}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print(f"coopreach {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -8,6 +8,7 @@ coupling help when the arms differ, and does the redundant pair end mirror-symme
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -16,9 +17,13 @@ from typing import Any
 
 from . import scenarios
 from ._io import atomic_write
-from .results import run_folder_name, save_plots, write_json, write_run
+from .budget import check_duration, check_run_size
+from .exceptions import CoopreachError
+from .results import check_run_folder, run_folder_name, save_plots, write_json, write_run
 from .trajectory import Trajectory
 
+DT_OUT = 0.01
+"""Output period of every run of the report [s] (the text says "samples every 10 ms")."""
 MIRROR_SYMMETRY_TOLERANCE_RAD = 1e-6
 """The pair ends mirror-symmetric when ‖q_L − S q_R‖ at the end is below this: the runs
 settle to 1e-9 m and integrate to rtol 1e-10, so a symmetric end state is far below it."""
@@ -171,9 +176,21 @@ def reproduce(out: Path, t_final: float | None = None,
         Output folder (created).
     t_final : float, optional
         Override every run's duration [s] (for quick checks); ``None`` uses each scenario's.
+
+    Raises
+    ------
+    CoopreachError
+        Before any run starts, if an output path is taken by something coopreach would not
+        overwrite (:func:`check_outputs`), a duration is invalid, or a run is above its
+        budget (:func:`coopreach.budget.check_run_size`).
     """
-    exps = list(EXPERIMENTS if experiments is None else experiments)
-    exps += [e for e in _robot_experiments() if experiments is None]
+    exps = planned_experiments(experiments)
+    check_outputs(out, exps)
+    for exp in exps:  # every run's size, before the first starts
+        sc = scenarios.get(exp.scenario)
+        duration = sc.t_final if t_final is None else t_final
+        check_duration(duration, DT_OUT)
+        check_run_size(duration, DT_OUT, sc.system.nq, sc.system.nv)
     lines = ["# coopreach: the decks' experiments reproduced", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M')} by `coopreach reproduce`. Each run "
              "integrates with DOP853 (rtol 1e-10, atol 1e-12) and samples every 10 ms.", ""]
@@ -185,7 +202,7 @@ def reproduce(out: Path, t_final: float | None = None,
         for label in exp.couplings:
             if progress:
                 progress(f"{exp.scenario} [{label}]")
-            traj = sc.simulate(label, t_final=t_final)
+            traj = sc.simulate(label, t_final=t_final, dt_out=DT_OUT)
             trajs[label] = traj
             rows[label] = traj.metrics()
             write_run(out / run_folder_name(exp.scenario, label, sc.default_coupling), traj,
@@ -213,6 +230,34 @@ def reproduce(out: Path, t_final: float | None = None,
     atomic_write(report, lambda fh: fh.write(text), mode="w")
     write_json(out / "report.json", _jsonable(summary))
     return report
+
+
+def planned_experiments(experiments: tuple[Experiment, ...] | None = None
+                        ) -> list[Experiment]:
+    """The experiments :func:`reproduce` runs: ``experiments``, or the decks' and robots'."""
+    exps = list(EXPERIMENTS if experiments is None else experiments)
+    return exps + [e for e in _robot_experiments() if experiments is None]
+
+
+def check_outputs(out: Path, experiments: list[Experiment]) -> None:
+    """Raise :class:`CoopreachError` if a path :func:`reproduce` writes is taken.
+
+    Each run folder must be absent or a run folder (:func:`check_run_folder`);
+    ``figures`` and ``figures/SCENARIO`` absent or folders; ``report.md`` and
+    ``report.json`` absent or files. Nothing is created.
+    """
+    for exp in experiments:
+        sc = scenarios.get(exp.scenario)
+        for label in exp.couplings:
+            check_run_folder(out / run_folder_name(exp.scenario, label, sc.default_coupling))
+    for folder in [out / "figures", *(out / "figures" / e.scenario for e in experiments)]:
+        if os.path.lexists(folder) and not folder.is_dir():
+            raise CoopreachError(f"{str(folder)!r} is a file, where coopreach reproduce writes "
+                                 "a folder of figures; move it away or pass another --out")
+    for name in ("report.md", "report.json"):
+        if (out / name).is_dir():
+            raise CoopreachError(f"{str(out / name)!r} is a folder, where coopreach reproduce "
+                                 "writes a file; move it away or pass another --out")
 
 
 def _robot_experiments() -> list[Experiment]:

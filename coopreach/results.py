@@ -1,20 +1,31 @@
 """Writing a run's results: ``trajectory.npz``, ``summary.json`` and the plots, atomically.
 
-A run folder is assembled in a hidden temporary sibling and renamed into place at the end, so
-an interrupted or failed run never leaves a half-written folder.
+A run folder is assembled in a hidden temporary sibling, fsynced, and renamed into place at
+the end, so an interrupted or failed run never leaves a half-written folder. The checks here
+(:func:`check_writable`, :func:`check_run_folder`) create nothing, so a command can refuse its
+output paths before it starts work.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from ._io import atomic_write
+from ._io import (
+    atomic_write,
+    fsync_dir,
+    make_folders,
+    remove_folders,
+    remove_stale_temps,
+    temp_sibling,
+)
 from .exceptions import CoopreachError
 from .trajectory import Trajectory
 
@@ -36,18 +47,106 @@ def write_json(path: Path, payload: Any) -> None:
     atomic_write(path, lambda fh: fh.write(text), mode="w")
 
 
-def check_writable(directory: Path) -> None:
-    """Raise :class:`CoopreachError` unless ``directory`` can be created and written to."""
+def _nearest_existing(path: Path) -> Path:
+    p = path
+    while not os.path.lexists(p) and p.parent != p:
+        p = p.parent
+    return p
+
+
+def _link_note(path: Path) -> str:
     try:
-        directory.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".probe-", dir=directory)
+        return f" (a symbolic link to {os.readlink(path)!r})" if path.is_symlink() else ""
+    except OSError:  # pragma: no cover - raced away
+        return ""
+
+
+def check_writable(directory: Path, flag: str = "--out") -> None:
+    """Raise :class:`CoopreachError` unless ``directory`` is, or can be made, a writable folder.
+
+    Nothing is created: the nearest existing ancestor must be a folder (a symbolic link to
+    one is followed) in which a probe file can be made and removed, and every missing name
+    must fit the file system's name limit.
+    """
+    directory = Path(directory)
+    fix = f"pass {flag} with a folder you can write to"
+    label = repr(str(directory))
+    if os.path.lexists(directory):
+        try:
+            st = os.stat(directory)
+        except OSError as exc:
+            why = ("a symbolic link loop" if exc.errno == errno.ELOOP else
+                   f"a symbolic link to {os.readlink(directory)!r}, which does not exist"
+                   if directory.is_symlink() else exc.strerror)
+            raise CoopreachError(f"output folder {label} is {why}; {fix}") from None
+        if not stat.S_ISDIR(st.st_mode):
+            raise CoopreachError(f"output folder {label} is a file{_link_note(directory)}, "
+                                 f"not a folder; {fix}")
+        base = directory
+    else:
+        base = _nearest_existing(directory)
+        try:
+            st = os.stat(base)
+        except OSError as exc:
+            raise CoopreachError(f"cannot create output folder {label}: {str(base)!r} is "
+                                 f"{exc.strerror}{_link_note(base)}; {fix}") from None
+        if not stat.S_ISDIR(st.st_mode):
+            raise CoopreachError(f"cannot create output folder {label}: {str(base)!r} is a "
+                                 f"file{_link_note(base)}, not a folder; {fix}")
+        try:
+            name_max = os.pathconf(base, "PC_NAME_MAX")
+        except (OSError, ValueError):
+            name_max = 255
+        for part in directory.relative_to(base).parts:
+            if len(os.fsencode(part)) > name_max:
+                raise CoopreachError(f"cannot create output folder {label}: the name "
+                                     f"{part[:20]!r}... has {len(os.fsencode(part))} bytes, "
+                                     f"more than the {name_max} allowed; {fix}")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".probe-", dir=base)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
+        raise CoopreachError(f"output folder {label} is not writable ({exc.strerror}"
+                             f"{' in ' + repr(str(base)) if base != directory else ''}); "
+                             f"{fix}") from None
+
+
+RUN_FILES = ("trajectory.npz", "summary.json")
+"""What :func:`write_run` writes into a run folder, besides the ``*.png`` plots."""
+
+
+def check_run_folder(directory: Path, flag: str = "--out") -> None:
+    """Raise :class:`CoopreachError` unless ``directory`` is absent or a run folder.
+
+    A run folder is replaced whole, so :func:`write_run` refuses a symbolic link (it would
+    not follow it, nor delete what it points to), a file, and a folder that holds anything
+    but ``trajectory.npz``, ``summary.json`` and ``*.png`` files.
+    """
+    directory = Path(directory)
+    label = repr(str(directory))
+    fix = f"move it away or pass another {flag}"
+    if not os.path.lexists(directory):
+        return
+    if directory.is_symlink():
+        raise CoopreachError(f"run folder {label} is a symbolic link to "
+                             f"{os.readlink(directory)!r}; coopreach replaces a run folder "
+                             f"whole and will neither follow nor delete a link; {fix}")
+    if not directory.is_dir():
+        raise CoopreachError(f"run folder {label} is a file, not a folder; {fix}")
+    foreign = []
+    for entry in sorted(os.scandir(directory), key=lambda e: e.name):
+        ours = entry.name in RUN_FILES or entry.name.endswith(".png")
+        if not ours or not entry.is_file(follow_symlinks=False):
+            kind = "folder" if entry.is_dir(follow_symlinks=False) else (
+                "link" if entry.is_symlink() else "file")
+            foreign.append(f"{entry.name!r} ({kind})")
+    if foreign:
         raise CoopreachError(
-            f"output folder {str(directory)!r} is not writable ({exc.strerror}); "
-            "pass --out with a folder you can write to"
-        ) from None
+            f"run folder {label} holds {', '.join(foreign[:5])}"
+            f"{' and more' if len(foreign) > 5 else ''}, which coopreach does not write there "
+            f"(it writes the files {list(RUN_FILES)} and *.png); it replaces a run folder "
+            f"whole, so {fix}")
 
 
 def run_folder_name(scenario: str, coupling: str, default: str) -> str:
@@ -71,11 +170,24 @@ def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool
               ) -> Path:
     """Write ``trajectory.npz``, ``summary.json`` and the PNG plots into ``directory``.
 
-    The folder appears complete or not at all (built in a temporary sibling).
+    The folder appears complete or not at all: it is built in a hidden sibling
+    ``.NAME.PID-RANDOM.tmp`` (every file fsynced), renamed into place, and the parent
+    fsynced. An existing run folder is first moved aside and removed after the rename; a
+    folder that is not a run folder is refused (:func:`check_run_folder`). Folders get the
+    umask's permissions, like files. Siblings left by killed runs are removed.
+
+    Raises
+    ------
+    CoopreachError
+        If ``directory`` is a link, a file, or a folder with files coopreach did not write.
     """
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", dir=directory.parent))
+    directory = Path(directory)
+    check_run_folder(directory)
+    made = make_folders(directory.parent)
+    tmp = temp_sibling(directory)
+    old = None
     try:
+        os.mkdir(tmp)  # mode 0o777 & ~umask, unlike tempfile.mkdtemp's 0700
         traj.save(tmp / "trajectory.npz")
         summary = {"scenario": traj.info.get("scenario"),
                    "coupling": traj.info.get("coupling_label"),
@@ -90,10 +202,20 @@ def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool
         write_json(tmp / "summary.json", summary)
         if plots:
             save_plots(traj, tmp, system)
-        if directory.exists():
-            shutil.rmtree(directory)
+        fsync_dir(tmp)
+        if os.path.lexists(directory):
+            old = temp_sibling(directory, "old")
+            os.replace(directory, old)
         os.replace(tmp, directory)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and not os.path.lexists(directory):
+            os.replace(old, directory)  # put the previous run back
+            old = None
+        remove_folders(made)
         raise
+    fsync_dir(directory.parent)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    remove_stale_temps(directory)
     return directory

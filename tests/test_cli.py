@@ -90,3 +90,18 @@ def test_reproduce_writes_a_report_with_tables(tmp_path: Path) -> None:
     report = (tmp_path / "report.md").read_text()
     assert report.count("| coupling |") >= 5
     assert "synchronisation-error integral" in report and "mirror-symmetric" in report
+
+
+def test_out_may_be_a_link_to_a_folder_and_a_rerun_replaces_the_run(tmp_path: Path) -> None:
+    """A link to a folder is a fine --out; rerunning replaces the run folder whole and leaves
+    no temporary or previous folder next to it."""
+    import os
+
+    real = tmp_path / "real"
+    real.mkdir()
+    os.symlink(real, tmp_path / "link")
+    argv = ["run", "planar2-shoulders", "--no-plots", "--out", str(tmp_path / "link")]
+    assert main([*argv, "--t-final", "0.1"]) == 0
+    assert main([*argv, "--t-final", "0.2"]) == 0
+    assert len(load_trajectory(real / "planar2-shoulders" / "trajectory.npz")) == 21
+    assert sorted(p.name for p in real.iterdir()) == ["planar2-shoulders"]
