@@ -299,8 +299,6 @@ def read_trajectory_file(path: str | os.PathLike[str],
             raise npz.error(f"lacks {missing}; it holds {held}; a trajectory file holds "
                             f"{list(REQUIRED_FIELDS)}, as Trajectory.save writes them")
         dims = _check_layout(npz)
-        if "t" not in dims and "N" not in dims and "t" in required:  # pragma: no cover
-            raise npz.error("holds no sample times 't'")
         n = dims.get("N", 0)
         limit_n = resolve_limit(max_samples, ENV_MAX_SAMPLES, DEFAULT_MAX_SAMPLES,
                                 "output samples")

@@ -68,8 +68,9 @@ class LocalServer:
         if len(urls) < 2:
             self.close()
             self._log.seek(0)
-            raise CoopreachError("the meshcat server did not start: "
-                                 + self._log.read().decode("utf-8", "replace")[-2000:])
+            log = " | ".join(self._log.read().decode("utf-8", "replace").split("\n")[-6:])
+            raise CoopreachError(f"the meshcat server did not start (waited up to {timeout:g} s); "
+                                 f"its last output: {log.strip(' |')[-1000:]}")
         self.zmq_url, self.web_url = urls["zmq_url"], urls["web_url"]
         atexit.register(self.close)
 
