@@ -11,12 +11,16 @@ The validators :func:`check_duration`, :func:`check_tolerances` and :func:`check
 refuse settings that today make an integrator spin forever or produce a one-sample run
 (``rtol = nan``, ``rtol = atol = 0``, ``t_final = 1e-300``), with
 :class:`~coopreach.exceptions.OptionError`.
+
+While a run goes, :class:`RunBudget` bounds its right-hand-side evaluations and wall time
+(:data:`DEFAULT_MAX_EVALUATIONS`, :data:`DEFAULT_MAX_WALL_S`).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import dataclass
 
 from .exceptions import BudgetExceeded, OptionError
@@ -29,6 +33,15 @@ DEFAULT_MAX_FRAMES = 18_000
 """Frames of one viewer replay or HTML animation: 10 minutes at 30 frames per second. The
 HTML export records ~2.5 kB and ~0.6 ms a frame for the planar pairs, so the cap bounds a
 page to ~45 MB and ~11 s of work; the longest deck run (60 s) needs 1,800 frames."""
+DEFAULT_MAX_EVALUATIONS = 100_000_000
+"""Right-hand-side evaluations of one run: 400× the 240 000 of seed 000's 60 s at RK4 1 ms,
+8000× its default adaptive run; fixed-step runs are checked before they start, adaptive
+runs as they go (a stiff loop, K_d = 1e9, asks for ~1e10)."""
+DEFAULT_MAX_WALL_S = 600
+"""Wall time of one run on the Python-stepped paths [s] (the longest shipped run takes under
+10 s)."""
+ENV_MAX_EVALUATIONS = "COOPREACH_MAX_EVALUATIONS"
+ENV_MAX_WALL_S = "COOPREACH_MAX_WALL_S"
 ENV_MAX_SAMPLES = "COOPREACH_MAX_SAMPLES"
 ENV_MAX_BYTES = "COOPREACH_MAX_BYTES"
 ENV_MAX_FRAMES = "COOPREACH_MAX_FRAMES"
@@ -241,13 +254,62 @@ def check_steps(dt: float, dt_out: float) -> tuple[float, float]:
     return dt, dt_out
 
 
+@dataclass
+class RunBudget:
+    """The evaluation and wall-time budget of one run, checked as it goes.
+
+    Attributes
+    ----------
+    max_evaluations : int
+        Right-hand-side evaluations allowed.
+    max_wall_s : float
+        Wall time allowed [s].
+    start : float
+        ``time.monotonic()`` when the run started [s].
+    """
+
+    max_evaluations: int
+    max_wall_s: float
+    start: float = 0.0
+
+    @classmethod
+    def create(cls, max_evaluations: int | None = None, max_wall_s: float | None = None
+               ) -> RunBudget:
+        """Limits from the arguments, else the environment, else the defaults."""
+        wall: object = max_wall_s
+        if wall is None:
+            wall = os.environ.get(ENV_MAX_WALL_S) or DEFAULT_MAX_WALL_S
+        return cls(resolve_limit(max_evaluations, ENV_MAX_EVALUATIONS, DEFAULT_MAX_EVALUATIONS,
+                                 "right-hand-side evaluations"),
+                   _positive(wall, "max_wall_s [s]", f"or set ${ENV_MAX_WALL_S}"),
+                   time.monotonic())
+
+    def check(self, evaluations: int, t: float) -> str | None:
+        """Why the run must stop now (a message), or ``None``."""
+        if evaluations > self.max_evaluations:
+            return (f"the run used {evaluations} right-hand-side evaluations by t = {t:.6g} s, "
+                    f"over its budget of {self.max_evaluations}; the system is stiff or "
+                    f"diverging (check the gains), or raise max_evaluations= (or "
+                    f"${ENV_MAX_EVALUATIONS})")
+        wall = time.monotonic() - self.start
+        if wall > self.max_wall_s:
+            return (f"the run took {wall:.1f} s of wall time by t = {t:.6g} s, over its budget "
+                    f"of {self.max_wall_s:g} s; raise max_wall_s= (or ${ENV_MAX_WALL_S})")
+        return None
+
+
 __all__ = [
     "DEFAULT_MAX_BYTES",
+    "DEFAULT_MAX_EVALUATIONS",
+    "DEFAULT_MAX_WALL_S",
     "DEFAULT_MAX_FRAMES",
     "DEFAULT_MAX_SAMPLES",
     "ENV_MAX_BYTES",
+    "ENV_MAX_EVALUATIONS",
     "ENV_MAX_FRAMES",
     "ENV_MAX_SAMPLES",
+    "ENV_MAX_WALL_S",
+    "RunBudget",
     "RunSize",
     "bytes_per_sample",
     "check_duration",

@@ -303,8 +303,6 @@ def test_bad_input_to_simulate(seed000):
         (dict(dt_out=-0.01), r"dt_out \[s\] must be finite and > 0"),
         (dict(method="rk4", dt=0.003), r"dt_out = 0.01 s must be a multiple of dt = 0.003 s"),
         (dict(method="rk4", dt=0.0), r"dt \[s\] must be finite and > 0"),
-        (dict(rtol=float("nan")), r"rtol must be finite and > 0; received nan"),
-        (dict(atol=0.0), r"atol must be finite and > 0; received 0.0"),
     ]
     for overrides, match in cases:
         kw = dict(q0=q0, v0=v0, t_final=1.0)
@@ -317,6 +315,9 @@ def test_bad_input_to_simulate(seed000):
                                   r"\['DOP853', 'RK45', 'RK23', 'Radau', 'BDF', 'LSODA', 'rk4', "
                                   r"'euler'\]"),
         (dict(backend="gpu"), r"backend must be 'auto', 'python' or 'compiled'; got 'gpu'"),
+        (dict(rtol=float("nan")), r"rtol must be finite and > 0; received nan"),
+        (dict(atol=0.0), r"atol must be finite and > 0; received 0.0"),
+        (dict(rtol=0.0, atol=0.0), r"rtol must be finite and > 0; received 0.0"),
     ]:
         with pytest.raises(OptionError, match=match) as info:
             simulate(loop, q0, v0, 1.0, **overrides)
@@ -407,5 +408,17 @@ def test_wall_time_budget_and_fixed_step_budget(seed000, monkeypatch):
     with pytest.raises(BudgetExceeded, match="over the budget of 100"):
         simulate(seed000.closed_loop(), seed000.q0(), np.zeros(4), 1.0, method="rk4")
     monkeypatch.setenv("COOPREACH_MAX_EVALUATIONS", "lots")
-    with pytest.raises(OptionError, match=r"max_evaluations must be a number; received 'lots'"):
+    with pytest.raises(OptionError, match=r"environment variable COOPREACH_MAX_EVALUATIONS = "
+                                          r"'lots' is not a number"):
         simulate(seed000.closed_loop(), seed000.q0(), np.zeros(4), 1.0)
+
+
+def test_sample_and_memory_budgets_are_checked_before_the_run(seed000):
+    """t_final = 1e12 s used to allocate 728 TiB (MemoryError); now a clear error at once."""
+    from coopreach.exceptions import BudgetExceeded
+
+    with pytest.raises(BudgetExceeded, match=r"a run of 1e\+12 s sampled every 0.01 s needs "
+                                             r"100,000,000,000,001 output samples"):
+        simulate(seed000.closed_loop(), seed000.q0(), np.zeros(4), 1e12)
+    with pytest.raises(BudgetExceeded, match=r"above the budget of 10 samples"):
+        simulate(seed000.closed_loop(), seed000.q0(), np.zeros(4), 1.0, max_samples=10)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import check_positive_float
+from ..budget import check_run_size
 from ..exceptions import CoopreachError, DimensionError
 from ..trajectory import Trajectory
 from .assemble import assemble
@@ -87,6 +88,8 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
         t_final = check_positive_float(t_final, "t_final [s]")
         dt_out = check_positive_float(dt_out, "dt_out [s]")
         dt = check_positive_float(dt, "dt [s]")
+        nq, nv = max(loops[i].system.nq for i in todo), max(loops[i].system.nv for i in todo)
+        check_run_size(t_final, dt_out, nq, nv)
         every = steps_per_sample(dt_out, dt)
         t_out = output_times(t_final, dt_out)
         last_steps, last_dt = last_interval(t_out, every, dt)

@@ -6,14 +6,12 @@ written once, used by the reference path, the compiled path and batches.
 
 from __future__ import annotations
 
-import os
-import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .._checks import Vector
+from ..budget import DEFAULT_MAX_EVALUATIONS, DEFAULT_MAX_WALL_S
 from ..exceptions import BudgetExceeded, DimensionError, OptionError, SimulationDiverged
 from .integrators import FIXED_STEP_METHODS
 
@@ -31,14 +29,8 @@ ADAPTIVE_METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 METHODS = (*ADAPTIVE_METHODS, *FIXED_STEP_METHODS)
 BACKENDS = ("auto", "python", "compiled")
 
-MAX_EVALUATIONS = 100_000_000
-"""Default budget of right-hand-side evaluations per run: 400× the 240 000 of seed 000's
-60 s at RK4 1 ms, 8000× its default adaptive run; fixed-step runs are checked before they
-start, adaptive runs as they go (a stiff loop, K_d = 1e9, asks for ~1e10). Raise it with
-``max_evaluations=`` or the environment variable COOPREACH_MAX_EVALUATIONS."""
-MAX_WALL_S = 600.0
-"""Default wall-time budget of one run on the Python-stepped paths [s] (the longest shipped
-run takes under 10 s). Raise it with ``max_wall_s=`` or COOPREACH_MAX_WALL_S."""
+MAX_EVALUATIONS = DEFAULT_MAX_EVALUATIONS
+MAX_WALL_S = DEFAULT_MAX_WALL_S
 
 
 def check_method(method: str) -> str:
@@ -53,49 +45,6 @@ def check_backend(backend: str) -> str:
     if backend not in BACKENDS:
         raise OptionError(f"backend must be 'auto', 'python' or 'compiled'; got {backend!r}")
     return backend
-
-
-@dataclass
-class Budget:
-    """The evaluation and wall-time budget of one run, checked as it goes."""
-
-    max_evaluations: int
-    max_wall_s: float
-    start: float = 0.0
-
-    @classmethod
-    def create(cls, max_evaluations: int | None = None, max_wall_s: float | None = None
-               ) -> Budget:
-        """Defaults from :data:`MAX_EVALUATIONS`, :data:`MAX_WALL_S` or the environment."""
-        def pick(value: Any, env: str, default: float, name: str) -> float:
-            if value is None:
-                value = os.environ.get(env, default)
-            try:
-                x = float(value)
-            except (TypeError, ValueError):
-                raise OptionError(f"{name} must be a number; received {value!r} "
-                                  f"(argument or ${env})") from None
-            if not x > 0:
-                raise OptionError(f"{name} must be > 0; received {value!r}")
-            return x
-
-        return cls(int(pick(max_evaluations, "COOPREACH_MAX_EVALUATIONS", MAX_EVALUATIONS,
-                            "max_evaluations")),
-                   pick(max_wall_s, "COOPREACH_MAX_WALL_S", MAX_WALL_S, "max_wall_s"),
-                   time.monotonic())
-
-    def check(self, evaluations: int, t: float) -> str | None:
-        """Why the run must stop now (a message), or ``None``."""
-        if evaluations > self.max_evaluations:
-            return (f"the run used {evaluations} right-hand-side evaluations by t = {t:.6g} s, "
-                    f"over its budget of {self.max_evaluations}; the system is stiff or "
-                    "diverging (check the gains), or raise max_evaluations= "
-                    "(or $COOPREACH_MAX_EVALUATIONS)")
-        wall = time.monotonic() - self.start
-        if wall > self.max_wall_s:
-            return (f"the run took {wall:.1f} s of wall time by t = {t:.6g} s, over its budget "
-                    f"of {self.max_wall_s:g} s; raise max_wall_s= (or $COOPREACH_MAX_WALL_S)")
-        return None
 
 
 def output_times(t_final: float, dt_out: float) -> Vector:

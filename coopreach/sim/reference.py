@@ -15,8 +15,9 @@ import numpy as np
 from scipy import integrate as sci
 
 from .._checks import Vector
+from ..budget import RunBudget
 from ..exceptions import DimensionError
-from .common import Budget, finite, last_interval
+from .common import finite, last_interval
 from .integrators import FIXED_STEP_METHODS
 
 Callback = Callable[[float, Vector, Vector], Any]
@@ -26,7 +27,7 @@ Outcome = tuple[int, float | None, str | None]
 
 def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: float,
               method: str, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
-              progress: Progress, budget: Budget) -> Outcome:
+              progress: Progress, budget: RunBudget) -> Outcome:
     """Fixed-step RK4 or semi-implicit Euler with the Python loop, ``every`` steps a sample."""
     step = FIXED_STEP_METHODS[method]
     f, rate, integ = loop.acceleration, loop.dissipation_rate, loop.system.integrate
@@ -61,7 +62,7 @@ def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: fl
 
 def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, rtol: float,
                  atol: float, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
-                 progress: Progress, budget: Budget, fast: Any = None) -> Outcome:
+                 progress: Progress, budget: RunBudget, fast: Any = None) -> Outcome:
     """A scipy method stepped one step at a time, sampled through its dense output.
 
     The state y = (q, v, D) is integrated in coordinates (joints that add: nq = nv). The

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import check_positive_float
+from ..budget import RunBudget, check_run_size, check_tolerances
 from ..exceptions import BudgetExceeded, DimensionError, OptionError
 from ..trajectory import Trajectory
 from .assemble import assemble
@@ -30,7 +31,6 @@ from .common import (
     DEFAULT_ATOL,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
-    Budget,
     check_backend,
     check_method,
     diverged,
@@ -62,6 +62,8 @@ def simulate(
     sign_map: Any = None,
     max_evaluations: int | None = None,
     max_wall_s: float | None = None,
+    max_samples: int | None = None,
+    max_bytes: int | None = None,
 ) -> Trajectory:
     """Simulate the closed loop from (q0, v0) for ``t_final`` seconds.
 
@@ -95,8 +97,11 @@ def simulate(
     sign_map : array_like, shape (n,), optional
         S of the synchronisation error the trajectory reports (default: the coupling's).
     max_evaluations, max_wall_s : optional
-        The run's budget of right-hand-side evaluations and wall time [s] (defaults
-        :data:`~coopreach.sim.common.MAX_EVALUATIONS`, :data:`~coopreach.sim.common.MAX_WALL_S`).
+        The run's budget of right-hand-side evaluations and wall time [s] (see
+        :class:`coopreach.budget.RunBudget`).
+    max_samples, max_bytes : optional
+        The budget of output samples and of the trajectory's memory [bytes], checked before
+        the run starts (see :func:`coopreach.budget.check_run_size`).
 
     Returns
     -------
@@ -107,16 +112,19 @@ def simulate(
     SimulationDiverged
         With ``.t``, ``.last_state`` and ``.partial`` (the trajectory up to there).
     BudgetExceeded
-        Over the evaluation or wall-time budget, with ``.partial``.
+        Over the sample or memory budget (before it starts), or over the evaluation or
+        wall-time budget, with ``.partial``.
     """
     system = loop.system
     q0 = system.check_q(q0)
     v0 = system.check_v(v0, "stacked v0")
     t_final = check_positive_float(t_final, "t_final [s]")
     dt_out = check_positive_float(dt_out, "dt_out [s]")
+    check_run_size(t_final, dt_out, system.nq, system.nv, max_samples=max_samples,
+                   max_bytes=max_bytes)
     check_method(method)
     check_backend(backend)
-    budget = Budget.create(max_evaluations, max_wall_s)
+    budget = RunBudget.create(max_evaluations, max_wall_s)
     t_out = output_times(t_final, dt_out)
     fast = _compiled(loop, backend, callback)
     backend_used = "compiled" if fast is not None else "python"
@@ -136,8 +144,8 @@ def simulate(
             raise DimensionError(
                 f"method {method!r} integrates q in coordinates and needs revolute or prismatic "
                 "joints (nq = nv); use method='rk4', which moves q with pin.integrate")
-        settings = dict(rtol=check_positive_float(rtol, "rtol"),
-                        atol=check_positive_float(atol, "atol"))
+        rtol, atol = check_tolerances(rtol, atol)
+        settings = dict(rtol=rtol, atol=atol)
     Q = np.full((len(t_out), system.nq), np.nan)
     Vv = np.full((len(t_out), system.nv), np.nan)
     D = np.zeros(len(t_out))
