@@ -1,16 +1,23 @@
 """The ``coopreach sweep`` and ``coopreach sweep-plot`` commands (see :mod:`coopreach.sweep`).
 
-``coopreach sweep SPEC_FILE [--out DIR] [--scheduler ADDRESS] [--workers N]`` runs or
-resumes a sweep; ``coopreach sweep-plot DIR --metric NAME --x PARAM --y PARAM`` draws a heat
-map of one metric over two swept parameters into ``DIR``. :func:`add_commands` is called by
+``coopreach sweep SPEC_FILE [--out DIR] [--scheduler ADDRESS] [--workers N] [--max-runs N]``
+runs or resumes a sweep (SIGTERM and SIGHUP stop it as Ctrl-C does: finished chunks are kept,
+the workers end, the exit status is 128 + the signal number);
+``coopreach sweep-plot DIR --metric NAME --x PARAM --y PARAM`` draws a heat map of one metric
+over two swept parameters into ``DIR``. :func:`add_commands` is called by
 :func:`coopreach.cli.build_parser`.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import logging
+import signal
 import sys
+import threading
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +47,8 @@ def add_commands(sub: Any) -> None:
                           "local process pool)")
     run.add_argument("--workers", type=positive_int, default=None, metavar="N",
                      help="processes of the local pool (default: one per core)")
+    run.add_argument("--max-runs", type=positive_int, default=None, metavar="N",
+                     help="refuse a sweep of more than N runs (default: 10000000)")
     bar = run.add_mutually_exclusive_group()
     bar.add_argument("--progress", dest="progress", action="store_true", default=None,
                      help="always show the progress bar (default: only on a terminal)")
@@ -69,6 +78,54 @@ def _default_out(spec_path: Path) -> Path:
     return Path("results") / spec_path.stem
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread so that the sweep stops as on Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _stop_signals() -> list[signal.Signals]:
+    return [s for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None]
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    for s in _stop_signals():  # a second one must not break the clean-up
+        signal.signal(s, signal.SIG_IGN)
+    raise _Terminated(signum)
+
+
+@contextlib.contextmanager
+def _stop_signals_interrupt() -> Iterator[None]:
+    """While the sweep runs: SIGTERM and SIGHUP raise :class:`_Terminated` (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, _raise_terminated) for s in _stop_signals()}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+@contextlib.contextmanager
+def _warnings_to_stderr() -> Iterator[None]:
+    """Show the sweep's warnings (rejected chunks) on stderr, one line each."""
+    logger = logging.getLogger("coopreach.sweep")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("coopreach sweep: %(message)s"))
+    handler.setLevel(logging.WARNING)
+    logger.addHandler(handler)
+    propagate, logger.propagate = logger.propagate, False
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run or resume a sweep; print where its rows went."""
     from .exceptions import UsageError
@@ -79,20 +136,27 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                          "(leave out --workers or --scheduler)")
     spec = load_spec(args.spec)
     out = args.out or _default_out(args.spec)
-    done = len(finished_chunks(out, spec)) if (out / "sweep.toml").is_file() else 0
-    print(f"sweep {spec.summary()}" + (f"; {done} chunks already done" if done else ""))
+
+    def started(done: int) -> None:
+        print(f"sweep {spec.summary()}" + (f"; {done} chunks already done" if done else ""),
+              flush=True)
+
     client = executor = None
-    if args.scheduler is not None:
-        client = connect(args.scheduler)
-        print(dask_summary(client))
-        executor = client.get_executor(pure=False)
     try:
-        res = run_sweep(spec, out, executor=executor, workers=args.workers,
-                        progress=args.progress)
-    except KeyboardInterrupt:
+        with _stop_signals_interrupt(), _warnings_to_stderr():
+            if args.scheduler is not None:
+                client = connect(args.scheduler)
+                print(dask_summary(client))
+                executor = client.get_executor(pure=False)
+            res = run_sweep(spec, out, executor=executor, workers=args.workers,
+                            progress=args.progress, max_runs=args.max_runs, on_start=started)
+    except KeyboardInterrupt as exc:
         n = len(finished_chunks(out, spec))
-        print(f"interrupted: {n} of {spec.n_chunks} chunks are saved in {out}/chunks; rerun "
+        what = f"stopped by {exc}" if isinstance(exc, _Terminated) else "interrupted"
+        print(f"{what}: {n} of {spec.n_chunks} chunks are saved in {out}/chunks; rerun "
               f"`coopreach sweep {out / 'sweep.toml'}` to resume", file=sys.stderr)
+        if isinstance(exc, _Terminated):
+            return 128 + exc.signum
         raise
     finally:
         if client is not None:

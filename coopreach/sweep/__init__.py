@@ -11,11 +11,20 @@ the error that stopped it (``error`` column, NaN metrics).
 The results folder of :func:`run_sweep`::
 
     DIR/sweep.toml                  the normalised description; rerun it to resume
+    DIR/sweep.lock                  held (fcntl.flock) by the process running the sweep
     DIR/chunks/chunk-00000.parquet  one table per finished chunk, written atomically
     DIR/results.parquet             every row, sorted by run id, once the sweep is complete
 
-(``.csv`` instead of ``.parquet`` where pyarrow is missing). A chunk whose file exists never
-runs again, so an interrupted sweep resumes where it stopped.
+(``.csv`` instead of ``.parquet`` where pyarrow is missing). Every table records the hash of
+the description and the run ids it holds (see :mod:`~coopreach.sweep.tables`). A chunk whose
+file passes its check never runs again, so an interrupted sweep resumes where it stopped; a
+chunk file that fails it (unreadable, truncated, another sweep's, another chunk's) is renamed
+``*.rejected`` and recomputed, with a warning. The final merge checks that every run id
+appears exactly once. A folder with chunks but no ``sweep.toml`` is refused, and so is a
+folder another process is running. A sweep of more than ``max_runs`` runs (default
+:data:`~coopreach.sweep.run.DEFAULT_MAX_RUNS`, 10^7; ``coopreach sweep --max-runs N``) is
+refused before anything is enumerated; chunks are submitted a few at a time, and each
+worker computes its runs' parameters from their ids, so no list of all runs is ever built.
 
 A description in TOML (every table but ``[sweep]`` is optional)::
 
@@ -50,6 +59,8 @@ One concept per module, dependencies pointing down the list:
 - ``spec``: :class:`SweepSpec`, :func:`load_spec`
 - ``chunk``: :func:`run_chunk`, which a worker runs
 - ``tables``: :func:`write_table`, :func:`read_table`, :func:`table_suffix`, chunk files
+  and their checks
+- ``lock``: :func:`~coopreach.sweep.lock.folder_lock`, one process per results folder
 - ``results``: :class:`SweepResults`, :class:`Pivot`, :func:`load_results`
 - ``engines``: :func:`connect`, :func:`dask_summary`, the local process pool
 - ``run``: :func:`run_sweep`
@@ -68,8 +79,10 @@ from .engines import BLAS_THREAD_VARIABLES as BLAS_THREAD_VARIABLES
 from .engines import _start_method as _start_method
 from .engines import connect, dask_summary
 from .heatmap import plot_heatmap, save_heatmap
+from .lock import folder_lock as folder_lock
 from .parameters import PARAMETERS
 from .results import Pivot, SweepResults, load_results
+from .run import DEFAULT_MAX_RUNS as DEFAULT_MAX_RUNS
 from .run import run_sweep
 from .spec import SweepSpec, load_spec
 from .tables import CHUNK_DIR as CHUNK_DIR

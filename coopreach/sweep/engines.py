@@ -3,20 +3,32 @@
 ``_executor`` picks the caller's executor, a Dask client's, or a local pool whose workers
 start with one BLAS thread each (:data:`BLAS_THREAD_VARIABLES`), forked where that is safe
 (``_start_method``).
+
+The local pool leaves no orphan: each worker starts with ``_worker_init``, which on Linux asks
+the kernel to SIGKILL it when its parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``, however
+the parent dies, SIGKILL included), and everywhere starts a watchdog thread that kills it
+within :data:`WATCHDOG_PERIOD_S` once its parent is gone (``os.getppid()`` changed): the
+fallback where prctl is missing or fails. On an exception or interrupt in the parent
+(Ctrl-C, the SIGTERM that ``coopreach sweep`` turns into one) the pool's workers are
+terminated before it returns.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import ctypes
 import multiprocessing
 import os
+import signal
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
 from ..exceptions import OptionalDependencyError, SchedulerUnreachable, SweepError
+from .lock import close_inherited
 
 
 def connect(scheduler: str, timeout_s: float = 5.0) -> Any:
@@ -58,8 +70,74 @@ def _local_pool(workers: int | None, n_chunks: int) -> cf.ProcessPoolExecutor:
     n = workers or os.cpu_count() or 1
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise SweepError(f"workers must be an integer >= 1; received {workers!r}")
-    ctx = multiprocessing.get_context(_start_method())
-    return cf.ProcessPoolExecutor(max_workers=min(n, max(n_chunks, 1)), mp_context=ctx)
+    method = _start_method()
+    ctx = multiprocessing.get_context(method)
+    # Under forkserver the worker's parent is the fork server, which exits with this process.
+    parent = None if method == "forkserver" else os.getpid()
+    return cf.ProcessPoolExecutor(max_workers=min(n, max(n_chunks, 1)), mp_context=ctx,
+                                  initializer=_worker_init, initargs=(parent,))
+
+
+PR_SET_PDEATHSIG = 1
+"""``prctl`` option of <linux/prctl.h>: the signal a process gets when its parent dies."""
+WATCHDOG_PERIOD_S = 0.5
+"""How often a worker's watchdog thread checks that its parent is alive [s]."""
+
+
+def _parent_death_signal() -> bool:
+    """Ask Linux to SIGKILL this process when its parent dies; whether that took effect."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return int(libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(WATCHDOG_PERIOD_S)
+        if os.getppid() != parent:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _start_watchdog(parent: int) -> None:
+    """Kill this process once its parent ``parent`` is gone (a daemon thread polling)."""
+    threading.Thread(target=_watch_parent, args=(parent,), name="coopreach-parent-watchdog",
+                     daemon=True).start()
+
+
+def _worker_init(parent: int | None) -> None:
+    """Start of a local pool worker: die with the parent; default SIGTERM; drop the lock.
+
+    ``parent`` is the pid of the process that made the pool (None under forkserver, where
+    the worker's parent is the fork server).
+    """
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None:  # not the handler `coopreach sweep` installed before forking
+            signal.signal(sig, signal.SIG_DFL)
+    close_inherited()
+    _parent_death_signal()
+    ppid = os.getppid()
+    if parent is not None and ppid != parent:  # the parent died before prctl took effect
+        os.kill(os.getpid(), signal.SIGKILL)
+    _start_watchdog(ppid)
+
+
+def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Cancel what has not started and end the workers now (they may be mid-chunk)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + 5.0  # a worker ends within ms of SIGTERM (default action)
+    for p in procs:
+        p.join(timeout=max(deadline - time.monotonic(), 0.0))
+        if p.is_alive():
+            p.kill()
+            p.join(timeout=1.0)
 
 
 def _start_method() -> str:
@@ -96,7 +174,7 @@ def _executor(executor: cf.Executor | None, workers: int | None, scheduler: str 
         try:
             yield pool, ""
         except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
+            _stop_pool(pool)
             raise
         pool.shutdown(wait=True)
 

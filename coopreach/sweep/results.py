@@ -18,7 +18,7 @@ from ..exceptions import OptionalDependencyError, SweepError
 from . import tables
 from .parameters import PARAMETERS, _unknown
 from .spec import SweepSpec, load_spec
-from .tables import _py, merge_chunks, read_table
+from .tables import _py, check_run_ids, merge_chunks, read_meta, read_table, results_meta
 
 
 @dataclass(eq=False)
@@ -177,10 +177,14 @@ def _levels(col: np.ndarray, bins: int) -> tuple[np.ndarray, list[Any]]:
 def load_results(out: str | os.PathLike[str]) -> SweepResults:
     """Read the rows of the sweep in folder ``out``: ``results.*``, or its finished chunks.
 
+    The results table must carry the record of this folder's sweep.toml and hold each run id
+    exactly once; each chunk is checked as :func:`~coopreach.sweep.tables.merge_chunks` does.
+
     Raises
     ------
     SweepError
-        If ``out`` holds no sweep (no ``sweep.toml``).
+        If ``out`` holds no sweep (no ``sweep.toml``), its results table is unreadable or
+        another sweep's, or a chunk fails its check.
     """
     out = Path(out)
     if not (out / "sweep.toml").is_file():
@@ -190,9 +194,31 @@ def load_results(out: str | os.PathLike[str]) -> SweepResults:
     for suffix in (tables.table_suffix(), ".parquet", ".csv"):
         final = out / f"results{suffix}"
         if final.is_file():
-            cols = read_table(final)
+            cols = _read_results(final, spec)
             break
     else:
         final, cols = None, merge_chunks(out, spec)
     n = len(cols.get("run_id", ()))
     return SweepResults(cols, spec, complete=n == spec.n_runs, path=final)
+
+
+def _read_results(path: Path, spec: SweepSpec) -> dict[str, np.ndarray]:
+    """The columns of a final results table, checked against ``spec``."""
+    fix = (f"delete it and rerun `coopreach sweep {path.parent / 'sweep.toml'}` to rebuild "
+           "it from the chunks")
+    try:
+        meta = read_meta(path)
+        cols = read_table(path)
+    except Exception as exc:  # noqa: BLE001 - any reader error: the file cannot be used
+        raise SweepError(f"cannot read {str(path)!r} ({type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())[:200]}); {fix}") from None
+    want = results_meta(spec)
+    if meta is None or {k: meta.get(k) for k in want} != want:
+        why = ("carries no coopreach record" if meta is None
+               else "belongs to another sweep" if meta.get("spec_sha256") != spec.sha256
+               else f"has the record {meta}, expected {want}")
+        raise SweepError(f"{str(path)!r} {why}; {fix}")
+    if "run_id" not in cols:
+        raise SweepError(f"{str(path)!r} has no run_id column; {fix}")
+    check_run_ids(cols["run_id"], spec, True, repr(str(path)))
+    return cols

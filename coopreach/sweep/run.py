@@ -1,34 +1,60 @@
 """Running (or resuming) a whole sweep into a results folder: :func:`run_sweep`.
 
-Chunks whose table exists are not rerun; each new chunk's table is written as it arrives,
-so an interrupted sweep keeps every finished chunk. A progress bar shows runs/s.
+The folder is locked for the run (:func:`~coopreach.sweep.lock.folder_lock`). Chunks whose
+table exists and passes its check are not rerun; any other chunk file is set aside and its
+chunk recomputed, with a warning saying why. Each new chunk's table is written as it arrives,
+so an interrupted sweep keeps every finished chunk; at most :data:`MAX_IN_FLIGHT` chunks are
+submitted at a time, and no list of every chunk is ever built, so a huge sweep starts at once.
+A sweep larger than ``max_runs`` (default :data:`DEFAULT_MAX_RUNS`) is refused before
+anything is enumerated or written. A progress bar shows runs/s.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import logging
 import math
 import os
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from ..exceptions import CoopreachError, SweepError
 from ..trajectory import atomic_write
 from . import tables
 from .chunk import _one_line, run_chunk
 from .engines import _executor
+from .lock import folder_lock
 from .parameters import _TABLES
 from .results import SweepResults
 from .spec import SweepSpec, load_spec
-from .tables import CHUNK_DIR, _py, chunk_path, finished_chunks, merge_chunks, write_table
+from .tables import (
+    CHUNK_DIR,
+    check_rows,
+    chunk_files,
+    chunk_meta,
+    chunk_path,
+    merge_chunks,
+    results_meta,
+    verified_chunks,
+    write_columns,
+    write_table,
+)
 
 # ``tables.table_suffix()`` is looked up on its module at each call, so that replacing it
 # there (the tests do, to write CSV without uninstalling pyarrow) reaches every caller.
+
+DEFAULT_MAX_RUNS = 10_000_000
+"""Largest sweep :func:`run_sweep` accepts unless told otherwise (``max_runs``,
+``coopreach sweep --max-runs N``): 10^7 runs of a few ms each already take hours on a large
+cluster and hold about 2 GB of rows in the final merge."""
+MAX_IN_FLIGHT = 256
+"""Chunks submitted to the executor and not yet finished, at most: enough to keep a cluster of
+a hundred workers busy, few enough that a huge sweep costs no memory before it runs."""
+
+log = logging.getLogger("coopreach.sweep")
 
 
 def _progress(total: int, initial: int, desc: str, enabled: bool | None) -> Any:
@@ -42,23 +68,74 @@ def _progress(total: int, initial: int, desc: str, enabled: bool | None) -> Any:
                 smoothing=0.1)
 
 
+def _check_size(spec: SweepSpec, max_runs: int | None) -> None:
+    """Refuse a sweep of more than ``max_runs`` runs (from its shape alone: O(1))."""
+    limit = DEFAULT_MAX_RUNS if max_runs is None else max_runs
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise SweepError(f"max_runs must be an integer >= 1; received {max_runs!r}")
+    if spec.n_runs > limit:
+        shape = " x ".join(str(n) for n in spec.grid_shape) or "1"
+        raise SweepError(
+            f"the sweep has {spec.n_runs:,} runs (grid {shape} x {spec.samples} samples), above "
+            f"the limit of {limit:,} runs; shrink the grid or the samples, or raise the limit "
+            f"with `coopreach sweep --max-runs {spec.n_runs}` (run_sweep(..., "
+            f"max_runs={spec.n_runs}))")
+
+
+def _differs(old: SweepSpec, spec: SweepSpec) -> list[str]:
+    """Tables of two descriptions that differ (their values, or the order of their keys)."""
+    return [f"[{t}]" for t in _TABLES
+            if old.data[t] != spec.data[t] or list(old.data[t]) != list(spec.data[t])]
+
+
+def _check_folder(out: Path, spec: SweepSpec) -> None:
+    """Refuse ``out`` before anything is written.
+
+    A file, a folder with chunks but no description, or another sweep's folder.
+    """
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"the results folder {str(out)!r} is a file; pass --out with a "
+                         "folder (it is created if missing)")
+    stored = out / "sweep.toml"
+    if stored.exists() and not stored.is_file():
+        raise SweepError(f"{str(stored)!r} is not a file; move it away or pick another --out")
+    if stored.is_file():
+        old = load_spec(stored)
+        if old.sha256 != spec.sha256:
+            raise SweepError(
+                f"{str(out)!r} holds a different sweep (differs in "
+                f"{', '.join(_differs(old, spec)) or 'its hash'}); resume it with "
+                f"`coopreach sweep {stored}`, or pick another --out")
+        return
+    found = chunk_files(out)
+    if found:
+        raise SweepError(
+            f"{str(out)!r} has {len(found)} chunk file{'s' if len(found) > 1 else ''} in "
+            f"{CHUNK_DIR}/ but no sweep.toml, so nothing says which sweep they belong to; "
+            f"put that sweep's sweep.toml back to resume it, or move {CHUNK_DIR}/ away, or "
+            "pick another --out")
+
+
 def _prepare(out: Path, spec: SweepSpec) -> None:
+    """Under the lock: check ``out`` again, write its sweep.toml if new, make chunks/."""
+    _check_folder(out, spec)
     try:
-        (out / CHUNK_DIR).mkdir(parents=True, exist_ok=True)
+        (out / CHUNK_DIR).mkdir(exist_ok=True)
+        stored = out / "sweep.toml"
+        if not stored.is_file():
+            text = spec.to_toml()
+            atomic_write(stored, lambda fh: fh.write(text), mode="w")
+    except OSError as exc:
+        raise SweepError(f"cannot write to the results folder {str(out)!r} ({exc.strerror}); "
+                         "pass --out with a folder you can write to") from None
+
+
+def _make_folder(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SweepError(f"cannot create the results folder {str(out)!r} ({exc.strerror}); "
                          "pass --out with a folder you can write to") from None
-    stored = out / "sweep.toml"
-    if stored.is_file():
-        old = load_spec(stored)
-        if old.data != spec.data:
-            diff = [f"[{t}]" for t in _TABLES if old.data[t] != spec.data[t]]
-            raise SweepError(
-                f"{str(out)!r} holds a different sweep (differs in {', '.join(diff)}); "
-                f"resume it with `coopreach sweep {stored}`, or pick another --out")
-    else:
-        text = spec.to_toml()
-        atomic_write(stored, lambda fh: fh.write(text), mode="w")
 
 
 def run_sweep(
@@ -68,6 +145,8 @@ def run_sweep(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: bool | None = None,
+    max_runs: int | None = None,
+    on_start: Callable[[int], Any] | None = None,
 ) -> SweepResults:
     """Run (or resume) a sweep into the folder ``out``; return every row.
 
@@ -76,7 +155,9 @@ def run_sweep(
     spec : SweepSpec, dict, or path to a .toml/.json file
         The description.
     out : path
-        Results folder (see :mod:`coopreach.sweep`). Chunks already there are not rerun.
+        Results folder (see :mod:`coopreach.sweep`). Chunks already there that pass their
+        check are not rerun; other chunk files are renamed ``*.rejected`` and recomputed,
+        with a warning (logger ``coopreach.sweep``) saying which and why.
     executor : concurrent.futures.Executor, optional
         Where chunks run; left open. None: a Dask cluster if ``scheduler`` is given, else a
         local process pool.
@@ -86,22 +167,43 @@ def run_sweep(
         Address of a Dask scheduler (``tcp://host:8786``); its dashboard link is shown.
     progress : bool, optional
         Show a progress bar over runs (runs/s); None: only on a terminal.
+    max_runs : int, optional
+        Refuse a sweep of more runs than this; None: :data:`DEFAULT_MAX_RUNS` (10^7).
+    on_start : callable, optional
+        Called with the number of finished chunks found valid, once the folder is locked and
+        checked, before any chunk runs.
 
     Raises
     ------
     SweepError
-        Invalid description, or ``out`` holds a different sweep.
+        Invalid description; more runs than ``max_runs``; ``out`` is a file, holds a
+        different sweep, or has chunks but no sweep.toml; another process is running a
+        sweep in ``out``; an executor returned another chunk's rows; the final merge does
+        not find every run id exactly once.
     SchedulerUnreachable
         Nothing answered at ``scheduler``.
     KeyboardInterrupt
         Interrupted: every chunk finished so far is written; rerun to resume.
     """
     spec = SweepSpec.coerce(spec)
+    _check_size(spec, max_runs)
     out = Path(out)
+    _check_folder(out, spec)
+    _make_folder(out)
+    with folder_lock(out):
+        return _run_locked(spec, out, executor, workers, scheduler, progress, on_start)
+
+
+def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, workers: int | None,
+                scheduler: str | None, progress: bool | None,
+                on_start: Callable[[int], Any] | None) -> SweepResults:
     _prepare(out, spec)
-    done = finished_chunks(out, spec)
-    todo = [c for c in range(spec.n_chunks) if c not in done]
-    initial = spec.n_runs - sum(len(spec.chunk_runs(c)) for c in todo)
+    done = verified_chunks(out, spec)
+    if on_start is not None:
+        on_start(len(done))
+    n_todo = spec.n_chunks - len(done)
+    initial = sum(len(spec.chunk_runs(c)) for c in done)
+    todo = (c for c in range(spec.n_chunks) if c not in done)
     bars: list[Any] = []
 
     def make_bar(note: str) -> Any:  # after submitting: a forked pool has no tqdm thread
@@ -114,60 +216,67 @@ def run_sweep(
 
     t0 = time.perf_counter()
     try:
-        if todo:
-            with _executor(executor, workers, scheduler, len(todo)) as (ex, note):
+        if n_todo:
+            with _executor(executor, workers, scheduler, n_todo) as (ex, note):
                 _execute(spec, out, ex, todo, lambda: make_bar(note))
     finally:
         for bar in bars:
             bar.close()
     elapsed = time.perf_counter() - t0
-    cols = merge_chunks(out, spec)
+    cols = merge_chunks(out, spec, complete=True)  # every run id exactly once, or SweepError
     final = out / f"results{tables.table_suffix()}"
-    if len(cols.get("run_id", ())) == spec.n_runs:
-        write_table(final, _rows(cols))
+    write_columns(final, cols, results_meta(spec))
     new = spec.n_runs - initial
-    res = SweepResults(cols, spec, complete=len(cols.get("run_id", ())) == spec.n_runs,
-                       path=final)
+    res = SweepResults(cols, spec, complete=True, path=final)
     res.timing = {"new_runs": float(new), "elapsed_s": elapsed,
                   "runs_per_s": new / elapsed if new and elapsed > 0 else math.nan}
     return res
 
 
-def _rows(cols: Mapping[str, np.ndarray]) -> list[dict[str, Any]]:
-    n = len(cols.get("run_id", ()))
-    return [{k: _py(c[i]) for k, c in cols.items()} for i in range(n)]
-
-
-def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Sequence[int],
+def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
              make_bar: Callable[[], Any]) -> None:
-    """Submit every chunk in ``todo``, write each chunk's table as it arrives."""
+    """Submit the chunks of ``todo``, at most MAX_IN_FLIGHT at a time; write each as it arrives."""
     data = spec.to_dict()
     suffix = tables.table_suffix()
-    futures: dict[cf.Future, int] = {}
-    written: set[int] = set()
+    pending: dict[cf.Future, int] = {}
+    written = 0
     bar = None
 
     def save(fut: cf.Future, chunk: int) -> None:
-        write_table(chunk_path(out, chunk, suffix), fut.result())
-        written.add(chunk)
+        nonlocal written
+        rows = fut.result()
+        check_rows(rows, spec, chunk)
+        write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk))
+        written += 1
         if bar is not None:
             bar.update(len(spec.chunk_runs(chunk)))
 
+    def fill() -> None:
+        while len(pending) < MAX_IN_FLIGHT:
+            c = next(todo, None)
+            if c is None:
+                return
+            pending[ex.submit(run_chunk, data, list(spec.chunk_runs(c)))] = c
+
     try:
-        for c in todo:
-            futures[ex.submit(run_chunk, data, list(spec.chunk_runs(c)))] = c
+        fill()
         bar = make_bar()
-        for fut in cf.as_completed(futures):
-            save(fut, futures[fut])
+        while pending:
+            finished, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for fut in sorted(finished, key=pending.__getitem__):
+                save(fut, pending.pop(fut))
+            fill()
     except BaseException as exc:
-        for fut in futures:
+        for fut in pending:
             fut.cancel()
-        for fut, chunk in futures.items():  # keep every chunk that did finish
-            if chunk not in written and fut.done() and not fut.cancelled() \
-                    and fut.exception() is None:
-                save(fut, chunk)
+        for fut, chunk in pending.items():  # keep every chunk that did finish
+            if fut.done() and not fut.cancelled() and fut.exception() is None:
+                try:
+                    save(fut, chunk)
+                except (CoopreachError, OSError) as later:
+                    log.warning("chunk %d is not saved: %s", chunk, later)
         if isinstance(exc, (KeyboardInterrupt, CoopreachError)):
             raise
         what = _one_line(f"{type(exc).__name__}: {exc}", 300)
         raise SweepError(f"a chunk of the sweep failed ({what}); the "
-                         f"{len(written)} finished chunks are kept: rerun to resume") from exc
+                         f"{written} finished chunks are kept: rerun to resume") from exc

@@ -7,6 +7,7 @@ point ``r // samples`` and sample ``r % samples``; runs are cut into chunks of
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -103,6 +104,17 @@ class SweepSpec:
     def chunk_runs(self, chunk: int) -> range:
         """Run ids of chunk ``chunk``."""
         return range(chunk * self.chunk_size, min((chunk + 1) * self.chunk_size, self.n_runs))
+
+    @property
+    def sha256(self) -> str:
+        """Hash of the normalised description, recorded in every table the sweep writes.
+
+        SHA-256 of :attr:`data` as JSON with its keys in their order (the order of the
+        ``[grid]`` keys decides which run is which), so two descriptions have the same hash
+        exactly when they give the same runs with the same ids.
+        """
+        text = json.dumps(self.data, ensure_ascii=True, separators=(",", ":"), allow_nan=True)
+        return hashlib.sha256(text.encode()).hexdigest()
 
     @property
     def text_columns(self) -> list[str]:
