@@ -63,35 +63,6 @@ class InterruptingExecutor(InlineExecutor):
         return fut  # later chunks stay pending, like queued work at Ctrl-C
 
 
-class _HookedFuture(cf.Future):
-    """A finished future that calls ``hook`` when its result is collected."""
-
-    def __init__(self, hook: Callable[[], None]) -> None:
-        super().__init__()
-        self.hook = hook
-
-    def result(self, timeout: float | None = None) -> Any:
-        self.hook()
-        return super().result(timeout)
-
-
-class MidRunExecutor(InlineExecutor):
-    """Runs chunks inline; while the last chunk is collected, ``action`` runs (another actor
-    tampering with the folder after its chunks were checked)."""
-
-    def __init__(self, last_first_id: int, action: Callable[[], None]) -> None:
-        super().__init__()
-        self.last_first_id, self.action = last_first_id, action
-
-    def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> cf.Future:
-        if args[1][0] != self.last_first_id:
-            return super().submit(fn, *args, **kwargs)
-        self.calls += 1
-        fut = _HookedFuture(self.action)
-        fut.set_result(fn(*args, **kwargs))
-        return fut
-
-
 def grid_spec(**run: Any) -> dict[str, Any]:
     """12 runs in 3 chunks of 4 (as in test_sweep.py)."""
     return {"sweep": {"scenario": "planar2-shoulders-heavy-left"},
@@ -291,23 +262,45 @@ def test_rows_of_another_chunk_from_the_executor_are_not_saved(tmp_path: Path) -
     assert not (tmp_path / "results.parquet").exists()
 
 
-def test_the_final_merge_refuses_a_chunk_overwritten_during_the_run(tmp_path: Path) -> None:
+def tamper_after_chunks(monkeypatch: pytest.MonkeyPatch, n: int, action: Callable[[], None]
+                        ) -> None:
+    """Run ``action`` once the sweep has written ``n`` chunk tables: another actor changing the
+    folder after its chunks were checked, before the final merge."""
+    from coopreach.sweep import run as run_module
+
+    write, count = run_module.write_table, [0]
+
+    def write_then_tamper(*args: Any, **kwargs: Any) -> Any:
+        path = write(*args, **kwargs)
+        count[0] += 1
+        if count[0] == n:
+            action()
+        return path
+
+    monkeypatch.setattr(run_module, "write_table", write_then_tamper)
+
+
+def test_the_final_merge_refuses_a_chunk_overwritten_during_the_run(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     chunks = tmp_path / "chunks"
-    ex = MidRunExecutor(8, lambda: shutil.copyfile(chunks / "chunk-00001.parquet",
-                                                   chunks / "chunk-00000.parquet"))
+    tamper_after_chunks(monkeypatch, 3, lambda: shutil.copyfile(chunks / "chunk-00001.parquet",
+                                                                chunks / "chunk-00000.parquet"))
     with pytest.raises(SweepError, match=r"chunk 0 \(chunks/chunk-00000.parquet in .*\) cannot "
                                          r"be used: it is chunk 1 \(run ids 4\.\.7\), not chunk "
                                          r"0 \(run ids 0\.\.3\)"):
-        run_sweep(grid_spec(), tmp_path, executor=ex, progress=False)
+        run_sweep(grid_spec(), tmp_path, executor=InlineExecutor(), progress=False)
     assert not (tmp_path / "results.parquet").exists()
 
 
-def test_the_final_merge_refuses_a_missing_run(tmp_path: Path) -> None:
-    ex = MidRunExecutor(8, lambda: (tmp_path / "chunks" / "chunk-00000.parquet").unlink())
+def test_the_final_merge_refuses_a_missing_run(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    tamper_after_chunks(monkeypatch, 3,
+                        lambda: (tmp_path / "chunks" / "chunk-00000.parquet").unlink())
     with pytest.raises(SweepError, match=r"has 8 rows for the sweep's 12 runs \(missing run ids "
                                          r"0\.\.3\); rerun `coopreach sweep`"):
-        run_sweep(grid_spec(), tmp_path, executor=ex, progress=False)
+        run_sweep(grid_spec(), tmp_path, executor=InlineExecutor(), progress=False)
     assert not (tmp_path / "results.parquet").exists()
+    monkeypatch.undo()
     assert run_sweep(grid_spec(), tmp_path, executor=InlineExecutor(), progress=False).complete
 
 

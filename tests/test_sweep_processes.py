@@ -151,19 +151,40 @@ def n_chunks(out: Path) -> int:
         else 0
 
 
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def workers_of(proc: subprocess.Popen) -> dict[int, int]:
+    """Every descendant of ``proc`` once its pool workers are up, else {}.
+
+    The workers are the descendants without children of their own, other than the resource
+    tracker (a fork server, under forkserver, has the workers as children).
+    """
     found = descendants(proc.pid)
-    return found if len(found) >= N_WORKERS else {}
+    parents = {s[1] for p in found if (s := _stat(p)) is not None}
+    workers = [p for p in found if p not in parents and b"resource_tracker" not in _cmdline(p)]
+    return found if len(workers) >= N_WORKERS else {}
 
 
 # --------------------------------------------------------------------------------------
 # No orphans
 # --------------------------------------------------------------------------------------
+FORKSERVER = ("import threading, time\n"  # a second thread: the pool starts a fork server
+              "threading.Thread(target=time.sleep, args=(600,), daemon=True).start()\n"
+              "assert engines._start_method() == 'forkserver'")
+
+
+@pytest.mark.slow  # ~4 s each: a fresh interpreter, imports, a few chunks
 @pytest.mark.parametrize("patch", [
     "",
-    "engines._start_watchdog = lambda parent: None",
+    "engines._start_watchdog = lambda *args: None",
     "engines._parent_death_signal = lambda: False",
-], ids=["prctl-and-watchdog", "prctl-only", "watchdog-only"])
+    FORKSERVER,
+], ids=["prctl-and-watchdog", "prctl-only", "watchdog-only", "forkserver"])
 def test_sigkill_of_the_sweep_leaves_no_worker(patch: str, slow_spec: Path,
                                                tmp_path: Path) -> None:
     out = tmp_path / "out"
@@ -174,9 +195,10 @@ def test_sigkill_of_the_sweep_leaves_no_worker(patch: str, slow_spec: Path,
         proc.wait(timeout=10)
         survivors, took = gone_within(workers, GONE_S)
         assert not survivors, f"workers {survivors} outlived their parent by {GONE_S} s"
-        print(f"{patch or 'both'}: every worker gone {took:.2f} s after the parent's SIGKILL")
+        print(f"{patch or 'both'}: every descendant gone {took:.2f} s after the parent's SIGKILL")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
 def test_sigterm_stops_the_sweep_cleanly_keeps_its_chunks_and_leaves_no_worker(
         sig: signal.Signals, slow_spec: Path, tmp_path: Path) -> None:
@@ -189,8 +211,8 @@ def test_sigterm_stops_the_sweep_cleanly_keeps_its_chunks_and_leaves_no_worker(
         status = proc.wait(timeout=30)  # the workers are ended, not waited for
         survivors, _ = gone_within(workers, GONE_S)
         text = log.read_text()
-    assert status == 128 + sig, text
-    assert not survivors, f"workers {survivors} outlived the parent's {sig.name}"
+    assert (status, survivors) == (128 + sig, []), (
+        f"exit status {status}; workers {survivors} outlived the parent's {sig.name}; {text}")
     assert "Traceback" not in text, text
     assert re.search(rf"stopped by {sig.name}: \d+ of 40 chunks are saved in .*out/chunks; rerun "
                      r"`coopreach sweep .*sweep.toml` to resume", text), text
@@ -206,6 +228,7 @@ def test_sigterm_stops_the_sweep_cleanly_keeps_its_chunks_and_leaves_no_worker(
 # --------------------------------------------------------------------------------------
 # One process per folder
 # --------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_two_processes_cannot_run_one_folder(slow_spec: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     lock = out / LOCK_NAME

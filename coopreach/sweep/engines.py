@@ -7,10 +7,12 @@ start with one BLAS thread each (:data:`BLAS_THREAD_VARIABLES`), forked where th
 The local pool leaves no orphan: each worker starts with ``_worker_init``, which on Linux asks
 the kernel to SIGKILL it when its parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``, however
 the parent dies, SIGKILL included), and everywhere starts a watchdog thread that kills it
-within :data:`WATCHDOG_PERIOD_S` once its parent is gone (``os.getppid()`` changed): the
-fallback where prctl is missing or fails. On an exception or interrupt in the parent
-(Ctrl-C, the SIGTERM that ``coopreach sweep`` turns into one) the pool's workers are
-terminated before it returns.
+once the sweep's process is gone: within :data:`WATCHDOG_PERIOD_S` (``os.getppid()``
+changed) for a forked or spawned worker, where it is the fallback if prctl is missing or
+fails; at once (a pidfd) for a worker of the fork server, whose parent is the fork server,
+which lives on while its children hold its pipe: there the watchdog is what fires. On an
+exception or interrupt in the parent (Ctrl-C, the SIGTERM that ``coopreach sweep`` turns
+into one) the pool's workers are terminated before it returns.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import contextlib
 import ctypes
 import multiprocessing
 import os
+import select
 import signal
 import sys
 import threading
@@ -72,16 +75,16 @@ def _local_pool(workers: int | None, n_chunks: int) -> cf.ProcessPoolExecutor:
         raise SweepError(f"workers must be an integer >= 1; received {workers!r}")
     method = _start_method()
     ctx = multiprocessing.get_context(method)
-    # Under forkserver the worker's parent is the fork server, which exits with this process.
-    parent = None if method == "forkserver" else os.getpid()
+    # Under forkserver the workers' parent is the fork server, not this process.
     return cf.ProcessPoolExecutor(max_workers=min(n, max(n_chunks, 1)), mp_context=ctx,
-                                  initializer=_worker_init, initargs=(parent,))
+                                  initializer=_worker_init,
+                                  initargs=(os.getpid(), method != "forkserver"))
 
 
 PR_SET_PDEATHSIG = 1
 """``prctl`` option of <linux/prctl.h>: the signal a process gets when its parent dies."""
 WATCHDOG_PERIOD_S = 0.5
-"""How often a worker's watchdog thread checks that its parent is alive [s]."""
+"""How often a worker's watchdog thread checks that the sweep's process is alive [s]."""
 
 
 def _parent_death_signal() -> bool:
@@ -95,49 +98,89 @@ def _parent_death_signal() -> bool:
         return False
 
 
-def _watch_parent(parent: int) -> None:
-    while True:
+def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return True  # no /proc (macOS): kill(pid, 0) is all there is
+
+
+def _watch(sweep: int, direct: bool) -> None:
+    """Return once the sweep's process ``sweep`` is gone.
+
+    A direct child polls ``os.getppid()``, which changes the moment its parent dies. A
+    child of the fork server waits on a pidfd of the sweep's process (Linux), else polls it.
+    """
+    if direct:
+        while os.getppid() == sweep:
+            time.sleep(WATCHDOG_PERIOD_S)
+        return
+    try:
+        fd = os.pidfd_open(sweep)
+    except (AttributeError, OSError):  # no pidfd (not Linux >= 5.3), or already gone
+        fd = None
+    if fd is not None:
+        select.select([fd], [], [])  # readable once the process has ended
+        return
+    while _pid_alive(sweep):
         time.sleep(WATCHDOG_PERIOD_S)
-        if os.getppid() != parent:
-            os.kill(os.getpid(), signal.SIGKILL)
 
 
-def _start_watchdog(parent: int) -> None:
-    """Kill this process once its parent ``parent`` is gone (a daemon thread polling)."""
-    threading.Thread(target=_watch_parent, args=(parent,), name="coopreach-parent-watchdog",
+def _watchdog(sweep: int, direct: bool) -> None:
+    _watch(sweep, direct)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _start_watchdog(sweep: int, direct: bool) -> None:
+    """Kill this process once the sweep's process ``sweep`` is gone (a daemon thread)."""
+    threading.Thread(target=_watchdog, args=(sweep, direct), name="coopreach-parent-watchdog",
                      daemon=True).start()
 
 
-def _worker_init(parent: int | None) -> None:
-    """Start of a local pool worker: die with the parent; default SIGTERM; drop the lock.
+def _worker_init(sweep: int, direct: bool) -> None:
+    """Start of a local pool worker: die with the sweep; default SIGTERM; drop the lock.
 
-    ``parent`` is the pid of the process that made the pool (None under forkserver, where
-    the worker's parent is the fork server).
+    ``sweep`` is the pid of the process that made the pool; ``direct`` whether it is this
+    worker's parent (fork, spawn) rather than the fork server's.
     """
     for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
         if sig is not None:  # not the handler `coopreach sweep` installed before forking
             signal.signal(sig, signal.SIG_DFL)
     close_inherited()
     _parent_death_signal()
-    ppid = os.getppid()
-    if parent is not None and ppid != parent:  # the parent died before prctl took effect
+    if direct and os.getppid() != sweep:  # the parent died before prctl took effect
         os.kill(os.getpid(), signal.SIGKILL)
-    _start_watchdog(ppid)
+    _start_watchdog(sweep, direct)
 
 
 def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
-    """Cancel what has not started and end the workers now (they may be mid-chunk)."""
+    """End the workers now (they may be mid-chunk), then let the pool wind down.
+
+    The workers are killed first and the pool's futures are left alone: its manager thread
+    then finds the pool broken and fails every pending future itself. (Cancelling futures
+    from outside first races with that in Python 3.11, whose manager then dies on an
+    InvalidStateError.)
+    """
     procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        with contextlib.suppress(OSError, ValueError):
+            p.kill()  # nothing to clean up in a worker: the parent writes every file
+    deadline = time.monotonic() + 5.0  # SIGKILL ends a process within milliseconds
+    for p in procs:
+        with contextlib.suppress(OSError, ValueError, AssertionError):
+            p.join(timeout=max(deadline - time.monotonic(), 0.0))
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        if p.is_alive():
-            p.terminate()
-    deadline = time.monotonic() + 5.0  # a worker ends within ms of SIGTERM (default action)
-    for p in procs:
-        p.join(timeout=max(deadline - time.monotonic(), 0.0))
-        if p.is_alive():
-            p.kill()
-            p.join(timeout=1.0)
+    if manager is not None:
+        manager.join(timeout=5.0)
 
 
 def _start_method() -> str:

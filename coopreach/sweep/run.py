@@ -218,7 +218,10 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
     try:
         if n_todo:
             with _executor(executor, workers, scheduler, n_todo) as (ex, note):
-                _execute(spec, out, ex, todo, lambda: make_bar(note))
+                # the local pool is stopped as a whole; another executor's futures are
+                # cancelled one by one
+                _execute(spec, out, ex, todo, lambda: make_bar(note),
+                         cancel=executor is not None or scheduler is not None)
     finally:
         for bar in bars:
             bar.close()
@@ -234,7 +237,7 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
 
 
 def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
-             make_bar: Callable[[], Any]) -> None:
+             make_bar: Callable[[], Any], cancel: bool = True) -> None:
     """Submit the chunks of ``todo``, at most MAX_IN_FLIGHT at a time; write each as it arrives."""
     data = spec.to_dict()
     suffix = tables.table_suffix()
@@ -267,8 +270,9 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
                 save(fut, pending.pop(fut))
             fill()
     except BaseException as exc:
-        for fut in pending:
-            fut.cancel()
+        if cancel:
+            for fut in pending:
+                fut.cancel()
         for fut, chunk in pending.items():  # keep every chunk that did finish
             if fut.done() and not fut.cancelled() and fut.exception() is None:
                 try:

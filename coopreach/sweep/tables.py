@@ -306,6 +306,9 @@ def chunk_files(out: Path) -> list[tuple[int, Path]]:
         entries = list(os.scandir(folder))
     except (FileNotFoundError, NotADirectoryError):
         return []
+    except OSError as exc:
+        raise SweepError(f"cannot list {str(folder)!r} ({exc.strerror}); pass --out with a "
+                         "folder you can read and write") from None
     found = []
     for e in entries:
         m = _CHUNK_NAME.fullmatch(e.name)
