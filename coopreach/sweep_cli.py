@@ -78,31 +78,30 @@ def _default_out(spec_path: Path) -> Path:
     return Path("results") / spec_path.stem
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised in the main thread so that the sweep stops as on Ctrl-C."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
 def _stop_signals() -> list[signal.Signals]:
-    return [s for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None]
+    return [s for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None), signal.SIGINT)
+            if s is not None]
 
 
-def _raise_terminated(signum: int, frame: Any) -> None:
+def _on_stop_signal(signum: int, frame: Any) -> None:
+    from .sweep.run import request_stop
+
     for s in _stop_signals():  # a second one must not break the clean-up
         signal.signal(s, signal.SIG_IGN)
-    raise _Terminated(signum)
+    request_stop(signum)
 
 
 @contextlib.contextmanager
 def _stop_signals_interrupt() -> Iterator[None]:
-    """While the sweep runs: SIGTERM and SIGHUP raise :class:`_Terminated` (main thread only)."""
+    """While the sweep runs: SIGTERM, SIGHUP and SIGINT stop it at a safe point.
+
+    Each raises :class:`~coopreach.sweep.run.StopRequested` (a KeyboardInterrupt) through
+    :func:`~coopreach.sweep.run.request_stop`; installed from the main thread only.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, _raise_terminated) for s in _stop_signals()}
+    old = {s: signal.signal(s, _on_stop_signal) for s in _stop_signals()}
     try:
         yield
     finally:
@@ -130,6 +129,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """Run or resume a sweep; print where its rows went."""
     from .exceptions import UsageError
     from .sweep import connect, dask_summary, finished_chunks, load_spec, run_sweep
+    from .sweep.run import StopRequested
 
     if args.scheduler is not None and args.workers is not None:
         raise UsageError("--workers sizes the local pool; a Dask cluster has its own workers "
@@ -152,11 +152,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                             progress=args.progress, max_runs=args.max_runs, on_start=started)
     except KeyboardInterrupt as exc:
         n = len(finished_chunks(out, spec))
-        what = f"stopped by {exc}" if isinstance(exc, _Terminated) else "interrupted"
+        by = exc.signum if isinstance(exc, StopRequested) else signal.SIGINT
+        what = "interrupted" if by == signal.SIGINT else f"stopped by {signal.Signals(by).name}"
         print(f"{what}: {n} of {spec.n_chunks} chunks are saved in {out}/chunks; rerun "
               f"`coopreach sweep {out / 'sweep.toml'}` to resume", file=sys.stderr)
-        if isinstance(exc, _Terminated):
-            return 128 + exc.signum
+        if by != signal.SIGINT:
+            return 128 + by
         raise
     finally:
         if client is not None:

@@ -148,12 +148,17 @@ def _start_watchdog(sweep: int, direct: bool) -> None:
 def _worker_init(sweep: int, direct: bool) -> None:
     """Start of a local pool worker: die with the sweep; default SIGTERM; drop the lock.
 
+    SIGINT is ignored: the parent ends the workers on Ctrl-C.
+
     ``sweep`` is the pid of the process that made the pool; ``direct`` whether it is this
     worker's parent (fork, spawn) rather than the fork server's.
     """
     for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
         if sig is not None:  # not the handler `coopreach sweep` installed before forking
             signal.signal(sig, signal.SIG_DFL)
+    # Ctrl-C reaches the whole process group: the parent stops the pool, the worker must not
+    # die with a traceback of its own
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     close_inherited()
     _parent_death_signal()
     if direct and os.getppid() != sweep:  # the parent died before prctl took effect

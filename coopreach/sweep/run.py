@@ -12,9 +12,11 @@ anything is enumerated or written. A progress bar shows runs/s.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import logging
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -54,7 +56,66 @@ MAX_IN_FLIGHT = 256
 """Chunks submitted to the executor and not yet finished, at most: enough to keep a cluster of
 a hundred workers busy, few enough that a huge sweep costs no memory before it runs."""
 
+STOP_POLL_S = 0.2
+"""While chunks run, a stop asked for by :func:`request_stop` is acted on within this [s]."""
+
 log = logging.getLogger("coopreach.sweep")
+
+
+class StopRequested(KeyboardInterrupt):
+    """A stop signal (SIGTERM, SIGHUP, SIGINT) turned into an interrupt by :func:`request_stop`.
+
+    A :class:`KeyboardInterrupt`, so a sweep stops on it as on Ctrl-C: every finished chunk
+    is kept and the local pool's workers are ended.
+
+    Attributes
+    ----------
+    signum : int
+        The signal.
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class _StopState:
+    deferring = False
+    signum: int | None = None
+
+
+_STOP = _StopState()
+
+
+def request_stop(signum: int) -> None:
+    """Stop the sweep running in this process as on Ctrl-C; the body of a signal handler.
+
+    While chunks run (threads and processes are about, and an exception raised at an
+    arbitrary point could leave a lock of theirs held) the stop is noted and raised as
+    :class:`StopRequested` at the next safe point, within :data:`STOP_POLL_S`; at any
+    other time it is raised at once.
+    """
+    if not _STOP.deferring:
+        raise StopRequested(signum)
+    if _STOP.signum is None:
+        _STOP.signum = signum
+
+
+def _check_stop() -> None:
+    if _STOP.signum is not None:
+        signum, _STOP.signum = _STOP.signum, None
+        raise StopRequested(signum)
+
+
+@contextlib.contextmanager
+def _deferring_stops() -> Iterator[None]:
+    """While the block runs, :func:`request_stop` only takes note; act on it at the end."""
+    old, _STOP.deferring, _STOP.signum = _STOP.deferring, True, None
+    try:
+        yield
+    finally:
+        _STOP.deferring = old
+    _check_stop()  # a stop that came as the last chunk finished
 
 
 def _progress(total: int, initial: int, desc: str, enabled: bool | None) -> Any:
@@ -217,7 +278,8 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
     t0 = time.perf_counter()
     try:
         if n_todo:
-            with _executor(executor, workers, scheduler, n_todo) as (ex, note):
+            with _deferring_stops(), \
+                    _executor(executor, workers, scheduler, n_todo) as (ex, note):
                 # the local pool is stopped as a whole; another executor's futures are
                 # cancelled one by one
                 _execute(spec, out, ex, todo, lambda: make_bar(note),
@@ -265,9 +327,10 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
         fill()
         bar = make_bar()
         while pending:
-            finished, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            finished, _ = cf.wait(pending, timeout=STOP_POLL_S, return_when=cf.FIRST_COMPLETED)
             for fut in sorted(finished, key=pending.__getitem__):
                 save(fut, pending.pop(fut))
+            _check_stop()
             fill()
     except BaseException as exc:
         if cancel:
