@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import OptionalDependencyError, SweepError
-from ..trajectory import atomic_write
+from .._io import atomic_write
 from .parameters import PARAMETERS
 from .results import Pivot, SweepResults, load_results
 

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import CoopreachError, SweepError
-from ..trajectory import atomic_write
+from .._io import atomic_write
 from . import tables
 from .chunk import _one_line, run_chunk
 from .engines import _executor

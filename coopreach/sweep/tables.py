@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import SweepError
-from ..trajectory import atomic_write
+from .._io import atomic_write
 from .spec import SweepSpec
 
 CHUNK_DIR = "chunks"

@@ -201,7 +201,12 @@ class Term:
         return 0.0
 
     def storage_samples(self, samples: Samples) -> Vector:
-        """:meth:`storage` along N samples (N,) [J]; override with a vectorised form."""
+        """:meth:`storage` along N samples (N,) [J]; override with a vectorised form.
+
+        A term that stores nothing (its :meth:`storage` is the default) gives zeros at once.
+        """
+        if type(self).storage is Term.storage:
+            return np.zeros(len(samples.t))
         return np.array([self.storage(samples.state(j)) for j in range(len(samples.t))])
 
     def reference_velocity(self, side: int, t: float) -> Vector | None:
