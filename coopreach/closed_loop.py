@@ -90,6 +90,10 @@ class ClosedLoop:
         self._k = system.task_dim
         self._vs = system.v_slices
         self._frames = system.ee_frame_ids
+        self._dissipative = [t for t in self.terms
+                             if type(t).dissipation is not Term.dissipation]
+        self._rate_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
+        self._hot_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
         self.n_evaluations = 0
 
     @classmethod
@@ -151,11 +155,19 @@ class ClosedLoop:
         return [t.describe() for t in self.terms if t.primitives(self.system) is None]
 
     # ---- the hot path --------------------------------------------------------------------
-    def state(self, t: float, q: Vector, v: Vector, everything: bool = False) -> LoopState:
-        """The state the terms read, with what they need (or everything) computed."""
+    def state(self, t: float, q: Vector, v: Vector, everything: bool = False,
+              into: LoopState | None = None) -> LoopState:
+        """The state the terms read, with what they need (or everything) computed.
+
+        ``into`` is a state to fill in place (the hot path reuses one).
+        """
         model, data, k = self._model, self._data, self._k
         need_J = self._need_J or everything
-        s = LoopState(t, q, v, self.system)
+        if into is None:
+            s = LoopState(t, q, v, self.system)
+        else:
+            s = into
+            s.t, s.q, s.v = t, q, v
         if need_J:
             pin.computeJointJacobians(model, data, q)
         elif self._need_x:
@@ -169,7 +181,9 @@ class ClosedLoop:
             s.x = (xs[0], xs[1])
             s.J = (Js[0], Js[1]) if need_J else None
         if self._need_g or everything:
-            s.g = pin.computeGeneralizedGravity(model, data, q).copy()
+            g = pin.computeGeneralizedGravity(model, data, q)
+            # the hot path reads g before the next Pinocchio call on this data: no copy
+            s.g = g if into is not None else g.copy()
         if self._need_dyn or everything:
             M = pin.crba(model, data, q)
             s.M = np.triu(M) + np.triu(M, 1).T
@@ -189,7 +203,7 @@ class ClosedLoop:
     def acceleration(self, t: float, q: Vector, v: Vector) -> Vector:
         """a (nv,) [rad/s²] of the closed loop (one ABA call for both arms)."""
         self.n_evaluations += 1
-        tau = self._torques(self.state(t, q, v))
+        tau = self._torques(self.state(t, q, v, into=self._hot_state))
         return pin.aba(self._model, self._data, q, v, tau)
 
     # ---- storage -------------------------------------------------------------------------
@@ -251,8 +265,9 @@ class ClosedLoop:
 
         Dissipation rates read t, q and v only (no kinematics), so this stays cheap.
         """
-        s = LoopState(t, q, v, self.system)
-        return float(sum(term.dissipation(s) for term in self.terms))
+        s = self._rate_state
+        s.t, s.q, s.v = t, q, v
+        return float(sum(term.dissipation(s) for term in self._dissipative))
 
     def end_points(self, q: Vector) -> tuple[Vector, Vector]:
         """(x_L, x_R), each (k,), world frame [m]."""
