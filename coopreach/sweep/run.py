@@ -23,8 +23,8 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import CoopreachError, SweepError
 from .._io import atomic_write
+from ..exceptions import CoopreachError, SweepError
 from . import tables
 from .chunk import _one_line, run_chunk
 from .engines import _executor

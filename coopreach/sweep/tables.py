@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import SweepError
 from .._io import atomic_write
+from ..exceptions import SweepError
 from .spec import SweepSpec
 
 CHUNK_DIR = "chunks"
