@@ -67,6 +67,11 @@ class SignMapCoupling(Term):
         vl, vr = s.v[sys_.v_slices[0]], s.v[sys_.v_slices[1]]
         return ql - self.sign_map * qr, vl - self.sign_map * vr
 
+    def position_error(self, s: LoopState) -> Vector:
+        """e = q_L − S q_R at the state (the hot path of springs)."""
+        sl = s.system.q_slices
+        return s.q[sl[0]] - self.sign_map * s.q[sl[1]]
+
     def apply(self, s: LoopState, w_left: Vector, w_right: Vector | None = None) -> Vector:
         """The stacked torque (−K_L w, +S K_R w) for the signal w (nv,) [N·m]."""
         w_right = w_left if w_right is None else w_right

@@ -33,7 +33,7 @@ class CouplingSpring(SignMapCoupling):
 
     def add_torque(self, s: LoopState, tau: Vector) -> None:
         """In place."""
-        self.add_pair(s, tau, self.errors(s)[0])
+        self.add_pair(s, tau, self.position_error(s))
 
     def storage(self, s: LoopState) -> float:
         """½ eᵀ K_c e [J]."""

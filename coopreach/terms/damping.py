@@ -48,12 +48,13 @@ class JointDamping(ArmTerm):
 
     def add_torque(self, s: LoopState, tau: Vector) -> None:
         """τ_side −= K_d v_side."""
-        tau[s.system.v_slices[self.side]] -= self.Kd @ s.v_of(self.side)
+        sl = s.system.v_slices[self.side]
+        tau[sl] -= self.Kd @ s.v[sl]
 
     def dissipation(self, s: LoopState) -> float:
         """v_sideᵀ K_d v_side [W]."""
-        v = s.v_of(self.side)
-        return float(v @ self.Kd @ v)
+        v = s.v[s.system.v_slices[self.side]]
+        return float(v @ (self.Kd @ v))
 
     def primitives(self, system: DualArm) -> tuple[LinearJointBlock]:
         """B = D = K_d on the arm's block."""
