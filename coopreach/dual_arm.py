@@ -104,8 +104,10 @@ class DualArm:
         self.nq = int(model.nq)
         self.nv = int(model.nv)
         self.planar = left.planar and right.planar
-        self._arm_joint_ids = tuple(tuple(joint_id(model, j) for j in js)
-                                    for js in self.joint_names)
+        ids = [[joint_id(model, j) for j in js] for js in self.joint_names]
+        # each arm's root joint: its subtree holds exactly that arm's moving bodies
+        self._arm_roots = tuple(next(j for j in arm if model.parents[j] not in arm)
+                                for arm in ids)
 
     def _slice(self, joints: Sequence[str], kind: str) -> slice:
         idx = []
@@ -261,22 +263,19 @@ class DualArm:
         .. math:: P_i(q) = -\sum_{b \in i} m_b \, g \cdot c_b(q)
 
         summed over the bodies moved by arm i's joints (c_b the centre of mass in world), so
-        ∂P_i/∂q = g_i(q). Planar arms move perpendicular to gravity: P is constant and
+        ∂P_i/∂q = g_i(q): the subtree mass and centre of mass of the arm's root joint
+        (``pin.centerOfMass``). Planar arms move perpendicular to gravity: P is constant and
         returned as 0. Bodies that no arm joint moves have constant potential and are left out.
         """
         if self.planar:
             return 0.0, 0.0
         q = self.check_q(q)
-        pin.forwardKinematics(self.model, self.data, q)
+        # subtree masses and centres of mass; com[r] is in joint r's frame (oMi[r] to world)
+        pin.centerOfMass(self.model, self.data, q, True)
         grav = np.asarray(self.model.gravity.linear)
-        out = []
-        for ids in self._arm_joint_ids:
-            P = 0.0
-            for j in ids:
-                inertia = self.model.inertias[j]
-                P -= inertia.mass * float(grav @ self.data.oMi[j].act(inertia.lever))
-            out.append(P)
-        return out[0], out[1]
+        data = self.data
+        return tuple(-data.mass[r] * float(grav @ data.oMi[r].act(data.com[r]))  # type: ignore
+                     for r in self._arm_roots)
 
     def forward_dynamics(self, q: Any, v: Any, tau: Any) -> Vector:
         """a = M⁻¹(τ − h) of both arms (one ABA call), shape (nv,) [rad/s²]."""

@@ -327,3 +327,33 @@ def test_split_rejects_wrong_length(planar_dual_arm, size):
 def test_integrate_rejects_wrong_shapes(planar_dual_arm):
     with pytest.raises(DimensionError, match=r"stacked q has shape \(3,\)"):
         planar_dual_arm.integrate(np.zeros(3), np.zeros(4))
+
+
+@pytest.mark.parametrize("name", ["panda-pair", "talos-arms", "baxter-arms"])
+def test_gravity_potentials_sum_the_arms_bodies(name):
+    """P_L + P_R equals Pinocchio's potential energy of the whole model up to a constant (the
+    bodies no arm joint moves), and each P_i is the direct sum −Σ m g·c over the arm's
+    bodies. 1e-12 relative: a sum of 7-14 products of O(10) kg, O(1) m, 9.81 m/s²."""
+    import pinocchio as pin
+
+    from coopreach import scenarios
+
+    system = scenarios.get(name).system
+    model, model_data = system.model, system.model.createData()
+    rng = np.random.default_rng(5)
+    offsets = []
+    for _ in range(8):
+        q = pin.randomConfiguration(model, -np.ones(system.nq), np.ones(system.nq))
+        q = q + 0.01 * rng.standard_normal(system.nq)
+        P = system.gravity_potentials(q)
+        pin.forwardKinematics(model, model_data, q)
+        g = np.asarray(model.gravity.linear)
+        for side, joints in enumerate(system.joint_names):
+            direct = 0.0
+            for jname in joints:
+                j = model.getJointId(jname)
+                inertia = model.inertias[j]
+                direct -= inertia.mass * float(g @ model_data.oMi[j].act(inertia.lever))
+            assert P[side] == pytest.approx(direct, rel=1e-12, abs=1e-12)
+        offsets.append(pin.computePotentialEnergy(model, model_data, q) - sum(P))
+    assert np.ptp(offsets) <= 1e-12 * max(1.0, np.abs(offsets).max())
