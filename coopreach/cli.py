@@ -19,45 +19,12 @@ from pathlib import Path
 from typing import Any
 
 from . import scenarios
+from ._argtypes import positive_factor, positive_float, positive_int
 from .exceptions import BudgetExceeded, CoopreachError, SimulationDiverged, UsageError
 from .sweep_cli import add_commands as add_sweep_commands
 
 VIEW_FPS = 30.0
 """Frames per second of ``coopreach view``'s replay and HTML animation."""
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected a number of seconds > 0, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    """argparse type: a whole number >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
-
-
-def positive_factor(text: str) -> float:
-    """argparse type: a finite number > 0 (a speed factor)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not (value > 0 and value != float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
 
 
 class _Parser(argparse.ArgumentParser):

@@ -21,16 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-
-def positive_int(text: str) -> int:
-    """Parse an integer >= 1 (an argparse type)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+from ._argtypes import positive_int
 
 
 def add_commands(sub: Any) -> None:

@@ -16,72 +16,20 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
+from sweep_helpers import (
+    T_SHORT,
+    InlineExecutor,
+    InterruptingExecutor,
+    assert_same_rows,
+    grid_spec,
+)
 
 from coopreach.cli import main
 from coopreach.sweep import SweepError, SweepSpec, load_results, load_spec, run_sweep, tables
 
-T_SHORT = 0.5
-"""Run length of the test sweeps [s], as in test_sweep.py."""
-RTOL = 1e-12
-"""A recomputed chunk against the first computation: same arithmetic, so equal to round-off."""
 HANG_S = 30
 """A call that should take well under a second is stopped after this long [s] (a hang)."""
-
-
-class InlineExecutor(cf.Executor):
-    """Runs each task at submit time, in this process (fast, deterministic)."""
-
-    def __init__(self) -> None:
-        self.calls = 0
-
-    def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> cf.Future:
-        self.calls += 1
-        fut: cf.Future = cf.Future()
-        try:
-            fut.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # noqa: BLE001 - handed to the caller via the future
-            fut.set_exception(exc)
-        return fut
-
-
-class InterruptingExecutor(InlineExecutor):
-    """Runs the first ``n_ok`` chunks, is "interrupted" at the next, never runs the rest."""
-
-    def __init__(self, n_ok: int) -> None:
-        super().__init__()
-        self.n_ok = n_ok
-
-    def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> cf.Future:
-        if self.calls < self.n_ok:
-            return super().submit(fn, *args, **kwargs)
-        self.calls += 1
-        fut: cf.Future = cf.Future()
-        if self.calls == self.n_ok + 1:
-            fut.set_exception(KeyboardInterrupt())
-        return fut  # later chunks stay pending, like queued work at Ctrl-C
-
-
-def grid_spec(**run: Any) -> dict[str, Any]:
-    """12 runs in 3 chunks of 4 (as in test_sweep.py)."""
-    return {"sweep": {"scenario": "planar2-shoulders-heavy-left"},
-            "grid": {"lam": [0.0, 0.5], "left_mass_scale": [1.0, 5.0],
-                     "coupling": ["none", "velocity", "output"]},
-            "run": {"t_final": T_SHORT, "chunk_size": 4, **run}}
-
-
-def assert_same_rows(a: list[dict], b: list[dict]) -> None:
-    assert [r["run_id"] for r in a] == [r["run_id"] for r in b]
-    for ra, rb in zip(a, b, strict=True):
-        assert set(ra) == set(rb)
-        for key in ra:
-            if key == "elapsed_s":  # wall time differs from run to run
-                continue
-            if isinstance(ra[key], float):
-                np.testing.assert_allclose(ra[key], rb[key], rtol=RTOL, atol=0, err_msg=key)
-            else:
-                assert ra[key] == rb[key], key
 
 
 @contextlib.contextmanager
