@@ -84,8 +84,8 @@ class Coupling:
     @property
     def Lambda(self) -> Matrix:
         """Λ of the output coupling [1/s]; zero for other kinds."""
-        return getattr(self.term, "Lambda", None) if isinstance(
-            self.term, T.OutputCoupling) else np.zeros((self.n, self.n))
+        term = self.term
+        return term.Lambda if isinstance(term, T.OutputCoupling) else np.zeros((self.n, self.n))
 
     def error(self, q_left: Vector, q_right: Vector) -> Vector:
         """e = q_L − S q_R [rad]."""
