@@ -213,6 +213,3 @@ class JointTracking:
 
 
 Law = TaskSpaceReaching | JointRegulation | JointTracking
-LAWS: dict[str, type[Law]] = {"reaching": TaskSpaceReaching, "regulation": JointRegulation,
-                              "tracking": JointTracking}
-"""The primary laws by name."""

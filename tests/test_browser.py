@@ -16,9 +16,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from chromium import CHROMEDRIVER, CHROMIUM, start_chromium
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMEDRIVER = Path("/usr/bin/chromedriver")
 SCREENSHOT_COPY = Path("/tmp/viewer_screenshot.png")
 WINDOW = (800, 600)
 COLOUR_CHANGE = 60
@@ -104,19 +103,9 @@ def decode_png_zlib(data: bytes, max_rows: int | None = None) -> np.ndarray:
 # ---- browser -------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory):
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = str(CHROMIUM)
-    profile = tmp_path_factory.mktemp("chromium-profile")
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", f"--user-data-dir={profile}",
-                 f"--window-size={WINDOW[0]},{WINDOW[1]}",
-                 # WebGL without a GPU: SwiftShader, which Chromium now wants opted into.
-                 "--enable-unsafe-swiftshader"):
-        options.add_argument(flag)
-    driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
+    # WebGL without a GPU: SwiftShader, which Chromium now wants opted into.
+    driver = start_chromium(webdriver, tmp_path_factory.mktemp("chromium-profile"), WINDOW,
+                            ["--enable-unsafe-swiftshader"])
     yield driver
     driver.quit()
 

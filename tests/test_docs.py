@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
+from chromium import CHROMEDRIVER, CHROMIUM, start_chromium
 
 for _name in ("sphinx", "numpydoc", "myst_nb", "sphinx-mathjax-offline"):
     pytest.importorskip(_name, reason=f"{_name} is not installed (pip install -e '.[docs]')")
@@ -29,8 +30,6 @@ import coopreach  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMEDRIVER = Path("/usr/bin/chromedriver")
 SCREENSHOTS = {"index": Path("/tmp/docs_index.png"),
                "adding_a_term": Path("/tmp/docs_adding_a_term.png")}
 WINDOW = (1280, 1000)
@@ -132,18 +131,8 @@ def browser(tmp_path_factory):
     if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
         pytest.skip(f"no Chromium at {CHROMIUM} or no chromedriver at {CHROMEDRIVER}")
     webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed")
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = str(CHROMIUM)
-    profile = tmp_path_factory.mktemp("chromium-profile")
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", f"--user-data-dir={profile}",
-                 f"--window-size={WINDOW[0]},{WINDOW[1]}"):
-        options.add_argument(flag)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
+    driver = start_chromium(webdriver, tmp_path_factory.mktemp("chromium-profile"), WINDOW,
+                            console_log=True)
     yield driver
     driver.quit()
 

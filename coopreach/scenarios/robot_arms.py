@@ -73,8 +73,6 @@ ROBOT_SCENARIOS = (
                   RobotGains(60.0, (5.0, 5.0, 3.0, 3.0, 0.6, 0.6, 0.3), 0.1)),
 )
 """The robot scenarios: a new robot is a record in :mod:`coopreach.robots` and a line here."""
-ROBOT_GAINS = {r.robot: r.gains for r in ROBOT_SCENARIOS}
-"""Gains by robot name."""
 
 
 def _builder(robot: str) -> Callable[[bool], DualArm]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -253,14 +253,16 @@ def enforce(conditions: Sequence[Condition], enforce_theorem: bool) -> list[str]
         returned as notes (the run records ``proof_applies = False`` and why).
     """
     bad = failed(conditions)
-    notes = [c.message or f"the theorem needs {c.name}" for c in bad]
     raising = [c for c in bad if c.gain]
     if raising and enforce_theorem:
-        notes = [c.message or f"the theorem needs {c.name}" for c in raising]
         fixes = "; ".join(dict.fromkeys(c.fix for c in raising if c.fix))
-        raise GainError("; ".join(notes) + (f"; {fixes}" if fixes else "")
+        raise GainError("; ".join(_note(c) for c in raising) + (f"; {fixes}" if fixes else "")
                         + "; or pass enforce_theorem=False to study the pair without the proof")
-    return notes
+    return [_note(c) for c in bad]
+
+
+def _note(c: Condition) -> str:
+    return c.message or f"the theorem needs {c.name}"
 
 
 def stacked(system: DualArm, side: int, value: Vector) -> Vector:
@@ -273,10 +275,3 @@ def stacked(system: DualArm, side: int, value: Vector) -> Vector:
 def quadratic_samples(E: Vector, K: Matrix) -> Vector:
     """½ eᵢᵀ K eᵢ for each row of E (N, m) [J]."""
     return 0.5 * np.einsum("ni,ij,nj->n", E, K, E)
-
-
-def as_pair(value: Any) -> tuple[Any, Any]:
-    """``value`` as a (left, right) pair (a single value is used for both)."""
-    if isinstance(value, tuple) and len(value) == 2:
-        return value
-    return value, value

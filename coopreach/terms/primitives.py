@@ -85,12 +85,6 @@ class CompiledForm:
     gravity: list[bool] = field(default_factory=lambda: [False, False])
 
 
-def zero_block(nv: int) -> LinearJointBlock:
-    """A linear block with every gain zero."""
-    return LinearJointBlock(np.zeros((nv, nv)), np.zeros((nv, nv)), np.zeros(nv),
-                            np.zeros((nv, nv)))
-
-
 def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
     """Sum the linear blocks and collect the springs and gravity blocks, in order."""
     form = CompiledForm(np.zeros((nv, nv)), np.zeros((nv, nv)), np.zeros(nv),
