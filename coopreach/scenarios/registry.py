@@ -120,6 +120,29 @@ class Scenario:
         The robot record of :mod:`coopreach.robots` behind a robot scenario, or ``""``.
     question : str
         What the scenario asks, for reports.
+    law : str
+        The primary law of both arms: ``"reaching"`` (Arimoto, ``Kp`` task stiffness [N/m]
+        to ``x_d``) or ``"joint"`` (joint regulation, ``Kp`` joint stiffness [N·m/rad] to
+        ``q_d``).
+    q_d : ndarray, shape (n,), optional
+        Desired configuration of the joint law [rad] (default zeros).
+    delay_left, delay_right : float
+        Nominal delay T₀ [s] of the coupling signal received by the left arm (T_RL) and by
+        the right arm (T_LR); 0 means no delay (SPEC §6.1).
+    delay_profile : str
+        ``"constant"``, ``"sine"`` (T₀ + a sin ωt) or ``"jitter"`` (seeded, |T − T₀| ≤ a,
+        |Ṫ| ≤ ``delay_rate_max``); see :mod:`coopreach.delays`.
+    delay_amplitude : float
+        a [s] of the sine and jitter profiles.
+    delay_omega : float
+        ω [rad/s] of the sine profile.
+    delay_rate_max : float
+        Bound on |Ṫ| of the jitter profile [-], < 1.
+    delay_seed : int
+        Seed of the jitter profile.
+    delay_modulation : bool
+        Scale the delayed velocity received by √(1 − Ṫ) (velocity coupling, time-varying
+        delays).
     """
 
     name: str
@@ -143,6 +166,16 @@ class Scenario:
     Kd_right: Gain | None = None
     robot: str = ""
     question: str = ""
+    law: str = "reaching"
+    q_d: Vector | None = None
+    delay_left: float = 0.0
+    delay_right: float = 0.0
+    delay_profile: str = "constant"
+    delay_amplitude: float = 0.0
+    delay_omega: float = 0.0
+    delay_rate_max: float = 0.0
+    delay_seed: int = 0
+    delay_modulation: bool = False
 
     @cached_property
     def system(self) -> DualArm:
