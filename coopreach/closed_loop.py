@@ -26,6 +26,7 @@ from .controllers import Law, TaskSpaceReaching
 from .couplings import Coupling, make_coupling, no_coupling
 from .dual_arm import DualArm
 from .exceptions import DimensionError
+from .history import History
 from .terms import LoopState, Samples, Term, enforce
 
 LWA = pin.LOCAL_WORLD_ALIGNED
@@ -95,6 +96,8 @@ class ClosedLoop:
         self._rate_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
         self._hot_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
         self.n_evaluations = 0
+        self.delays = tuple(p for term in self.terms for p in term.delays() if not p.is_zero)
+        self.history: History | None = None
 
     @classmethod
     def from_laws(cls, system: DualArm, law_left: Law, law_right: Law,
@@ -154,6 +157,78 @@ class ClosedLoop:
         """The terms that have no compiled form (they keep the run on the Python path)."""
         return [t.describe() for t in self.terms if t.primitives(self.system) is None]
 
+    # ---- the past of a run (delayed terms) ------------------------------------------------
+    @property
+    def has_delays(self) -> bool:
+        """True if a term reads the past through a delayed channel."""
+        return bool(self.delays)
+
+    @property
+    def smallest_delay(self) -> float:
+        """min T(t) over the loop's delays [s] (inf when none): the step bound of a run."""
+        return min((p.T_min for p in self.delays), default=np.inf)
+
+    def start_history(self, q0: Vector, v0: Vector, order: int = 3) -> History:
+        """A fresh past for a run from (q0, v0): interpolation ``order`` 1 or 3.
+
+        Terms with signals of their own (a wave channel's outgoing waves) get columns after
+        q and v, zero before t = 0.
+        """
+        keep = max(p.T_max for p in self.delays) if self.delays else 0.0
+        self._signal_terms = [t for t in self.terms if getattr(t, "signals_size", 0)]
+        extra = sum(t.signals_size for t in self._signal_terms)  # type: ignore[attr-defined]
+        self.history = History(np.concatenate([q0, v0, np.zeros(extra)]), order,
+                               keep=1.5 * keep + 1e-3)
+        off = self.system.nq + self.system.nv
+        for t in self._signal_terms:
+            self.history.offsets[id(t)] = off
+            off += t.signals_size  # type: ignore[attr-defined]
+        self._rate_state.history = self.history
+        self._live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.terms
+                      if getattr(t, "live_storage", False)}
+        return self.history
+
+    def record(self, t: float, q: Vector, v: Vector, a: Vector) -> None:
+        """Record an accepted step point (t, q, v) with its acceleration a, if the loop has
+        delays (a no-op otherwise)."""
+        h = self.history
+        if h is None:
+            return
+        y, dy = [q, v], [v, a]
+        for term in self._signal_terms:
+            o, do = term.signals(t, q, v, a, h, self.system)  # type: ignore[attr-defined]
+            y.append(o)
+            dy.append(do)
+        h.record(t, np.concatenate(y), np.concatenate(dy))
+
+    def sample_hook(self, tau: Vector, n_samples: int, fast: Any = None) -> Any:
+        """``on_sample(i, t, q, v)`` for a delayed run: fills ``tau[i]`` (N, nv) [N·m] and
+        the storage and supply of terms computed live (they need the run's past)."""
+        live = [t for t in self.terms if id(t) in self._live]
+        for t in live:
+            self._live[id(t)] = (np.zeros(n_samples), np.zeros(n_samples))
+
+        def on_sample(i: int, t: float, q: Vector, v: Vector) -> None:
+            if fast is not None:
+                tau[i] = fast.torques_at(t, q, v)
+            else:
+                s = self.state(t, q, v)
+                tau[i] = self._torques(s)
+                for term in live:
+                    V, W = self._live[id(term)]
+                    V[i], W[i] = term.storage(s), term.supply(s)
+        return on_sample
+
+    def supply_samples(self, t: Vector, Q: Vector, Vv: Vector, X: tuple[Vector, Vector]
+                       ) -> Vector:
+        """Σ over the terms' supply (N,) [W] along samples (the delays' cross terms)."""
+        samples = Samples(t, Q, Vv, X, self.system, lambda j: self.state(float(t[j]), Q[j],
+                                                                             Vv[j], True))
+        live = getattr(self, "_live", {})
+        return sum((live[id(term)][1][:len(t)] if id(term) in live
+                    else term.supply_samples(samples) for term in self.terms),
+                   np.zeros(len(t)))
+
     # ---- the hot path --------------------------------------------------------------------
     def state(self, t: float, q: Vector, v: Vector, everything: bool = False,
               into: LoopState | None = None) -> LoopState:
@@ -164,10 +239,10 @@ class ClosedLoop:
         model, data, k = self._model, self._data, self._k
         need_J = self._need_J or everything
         if into is None:
-            s = LoopState(t, q, v, self.system)
+            s = LoopState(t, q, v, self.system, history=self.history)
         else:
             s = into
-            s.t, s.q, s.v = t, q, v
+            s.t, s.q, s.v, s.history = t, q, v, self.history
         if need_J:
             pin.computeJointJacobians(model, data, q)
         elif self._need_x:
@@ -247,8 +322,12 @@ class ClosedLoop:
         parts = np.zeros((N, 3))
         parts[:, :2] = potential
         index = {"left": 0, "right": 1, "coupling": 2}
+        live = getattr(self, "_live", {})
         for term in self.terms:
-            parts[:, index[term.part]] += term.storage_samples(samples)
+            if id(term) in live:
+                parts[:, index[term.part]] += live[id(term)][0][:N]
+            else:
+                parts[:, index[term.part]] += term.storage_samples(samples)
         if kinetic is None or any(term.reference_velocity(i, 0.0) is not None
                                   for term in self.terms for i in (0, 1)):
             kinetic = np.empty((N, 2))

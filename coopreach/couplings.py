@@ -27,7 +27,8 @@ import numpy as np
 
 from . import terms as T
 from ._checks import Matrix, Vector, check_matrix, check_positive_definite
-from .exceptions import GainError, ScenarioError
+from .delays import DelayProfile
+from .exceptions import GainError, OptionError, ScenarioError
 from .mirror import as_sign_map
 from .terms.coupling_base import GAIN_CONDITION_RTOL  # noqa: F401  (re-exported)
 
@@ -131,6 +132,12 @@ def _pair_state(q_left: Vector, q_right: Vector, v_left: Vector, v_right: Vector
                        np.concatenate([v_left, v_right]), system), n  # type: ignore[arg-type]
 
 
+def _profile(value: Any) -> DelayProfile:
+    if isinstance(value, DelayProfile):
+        return value
+    return DelayProfile.constant(value)
+
+
 def no_coupling(n: int) -> Coupling:
     """The uncoupled pair ("no information sharing")."""
     return Coupling("none", np.ones(n))
@@ -157,16 +164,45 @@ def _output(law_left: Any, law_right: Any, lam_LR: Matrix, lam_RL: Matrix, S: Ve
                             ("K_dL λ_LR", "K_dR λ_RL", "D_c"), Lambda=Lambda)
 
 
+def _delayed_spring(law_left: Any, law_right: Any, lam_LR: Matrix, lam_RL: Matrix, S: Vector,
+                    Lambda: Matrix | None, delays: tuple[DelayProfile, DelayProfile],
+                    modulate: bool) -> T.Term:
+    return T.DelayedSpring(S, law_left.coupling_stiffness(lam_LR),
+                           law_right.coupling_stiffness(lam_RL),
+                           ("K_pL λ_LR", "K_pR λ_RL", "K_c"), *delays)
+
+
+def _delayed_velocity(law_left: Any, law_right: Any, lam_LR: Matrix, lam_RL: Matrix,
+                      S: Vector, Lambda: Matrix | None,
+                      delays: tuple[DelayProfile, DelayProfile], modulate: bool) -> T.Term:
+    return T.DelayedDamper(S, law_left.Kd @ lam_LR, law_right.Kd @ lam_RL,
+                           ("K_dL λ_LR", "K_dR λ_RL", "D_c"), *delays, modulate=modulate)
+
+
+def _wave(law_left: Any, law_right: Any, lam_LR: Matrix, lam_RL: Matrix, S: Vector,
+          Lambda: Matrix | None, delays: tuple[DelayProfile, DelayProfile],
+          modulate: bool) -> T.Term:
+    return T.WaveChannel(S, law_left.Kd @ lam_LR, law_right.Kd @ lam_RL,
+                         ("K_dL λ_LR", "K_dR λ_RL", "b (wave impedance)"), *delays)
+
+
+DELAYED_BUILDERS: dict[str, Callable[..., T.Term]] = {
+    "spring": _delayed_spring, "velocity": _delayed_velocity, "wave": _wave}
+"""The coupling kinds that can cross a delayed channel, and their delayed terms."""
+
+
 CouplingBuilder = Callable[[Any, Any, Matrix, Matrix, Vector, Any], T.Term]
 COUPLING_BUILDERS: dict[str, CouplingBuilder | None] = {
     "none": None, "spring": _spring, "velocity": _velocity, "output": _output}
 """How each coupling kind is built from the laws' gains (``None``: no term)."""
-COUPLING_KINDS = tuple(COUPLING_BUILDERS)
+COUPLING_KINDS = (*COUPLING_BUILDERS, "wave")
+"""Every coupling kind; ``"wave"`` exists across a delayed channel only."""
 
 
 def make_coupling(kind: str, law_left: Any, law_right: Any, lam_LR: Any = 0.5,
                   lam_RL: Any = None, sign_map: Any = -1.0, Lambda: Any = None,
-                  enforce_theorem: bool = True) -> Coupling:
+                  enforce_theorem: bool = True, delay_left: Any = 0.0, delay_right: Any = 0.0,
+                  modulate: bool = False) -> Coupling:
     """Build a coupling from the gains as the decks write them.
 
     Parameters
@@ -184,6 +220,11 @@ def make_coupling(kind: str, law_left: Any, law_right: Any, lam_LR: Any = 0.5,
     enforce_theorem : bool
         Raise :class:`GainError` when the theorem's condition fails (default). With False
         the coupling is built anyway and marks ``proof_applies = False``.
+    delay_left, delay_right : float or DelayProfile
+        T_RL (the right arm's signal as the left arm receives it) and T_LR [s]; a nonzero
+        delay builds the delayed term of :data:`DELAYED_BUILDERS` (SPEC §6.1).
+    modulate : bool
+        Scale delayed velocities by √(1 − Ṫ) (velocity coupling).
 
     Raises
     ------
@@ -192,12 +233,22 @@ def make_coupling(kind: str, law_left: Any, law_right: Any, lam_LR: Any = 0.5,
     GainError
         Gains not positive semi-definite, or the theorem's condition violated.
     """
-    if kind not in COUPLING_BUILDERS:
+    if kind not in COUPLING_KINDS:
         raise ScenarioError(f"no coupling kind {kind!r}; kinds: {list(COUPLING_KINDS)}")
     n = law_left.n
     if law_right.n != n:
         raise GainError(f"the arms have {n} and {law_right.n} joints; couplings need equal n")
-    builder = COUPLING_BUILDERS[kind]
+    delays = (_profile(delay_left), _profile(delay_right))
+    delayed = not all(p.is_zero for p in delays)
+    if kind == "wave" and any(p.is_zero for p in delays):
+        raise OptionError("the wave-variable channel needs a delay > 0 both ways (at zero "
+                          "delay it is a rigid link); set delay_left and delay_right")
+    if delayed and kind not in DELAYED_BUILDERS:
+        if kind == "none":
+            return no_coupling(n)
+        raise OptionError(f"the {kind!r} coupling has no delayed form; couplings across a "
+                          f"delay: {', '.join(DELAYED_BUILDERS)}")
+    builder = DELAYED_BUILDERS[kind] if delayed else COUPLING_BUILDERS[kind]
     if builder is None:
         return no_coupling(n)
     S = as_sign_map(sign_map, n)
@@ -206,6 +257,11 @@ def make_coupling(kind: str, law_left: Any, law_right: Any, lam_LR: Any = 0.5,
     check_positive_definite(lam_LR, "lambda_LR", semi=True)
     check_positive_definite(lam_RL, "lambda_RL", semi=True)
     Lam = None if Lambda is None else check_matrix(Lambda, (n, n), "Lambda")
-    term = builder(law_left, law_right, lam_LR, lam_RL, S, Lam)
-    notes = T.enforce(term.conditions(), enforce_theorem)
+    if delayed:
+        term = builder(law_left, law_right, lam_LR, lam_RL, S, Lam, delays, modulate)
+    else:
+        term = builder(law_left, law_right, lam_LR, lam_RL, S, Lam)
+    # the arms' damping, for conditions that involve it (the delayed spring's)
+    context = (T.JointDamping(0, law_left.Kd), T.JointDamping(1, law_right.Kd))
+    notes = T.enforce(term.conditions(context), enforce_theorem)
     return Coupling(kind, S, (term,), proof_applies=not notes, note="; ".join(notes))

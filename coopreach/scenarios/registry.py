@@ -130,14 +130,14 @@ class Scenario:
         Nominal delay T₀ [s] of the coupling signal received by the left arm (T_RL) and by
         the right arm (T_LR); 0 means no delay (SPEC §6.1).
     delay_profile : str
-        ``"constant"``, ``"sine"`` (T₀ + a sin ωt) or ``"jitter"`` (seeded, |T − T₀| ≤ a,
-        |Ṫ| ≤ ``delay_rate_max``); see :mod:`coopreach.delays`.
+        ``"constant"``, ``"sine"`` (T₀ + a sin ωt) or ``"jitter"`` (seeded, ``|T − T₀| ≤ a``,
+        ``|Ṫ| ≤ delay_rate_max``); see :mod:`coopreach.delays`.
     delay_amplitude : float
         a [s] of the sine and jitter profiles.
     delay_omega : float
         ω [rad/s] of the sine profile.
     delay_rate_max : float
-        Bound on |Ṫ| of the jitter profile [-], < 1.
+        Bound on the rate ``|Ṫ|`` of the jitter profile [-], < 1.
     delay_seed : int
         Seed of the jitter profile.
     delay_modulation : bool

@@ -9,19 +9,23 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.integrate import cumulative_simpson
 
 from .._checks import Vector
 from ..trajectory import Trajectory
 
 
 def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[str, Any],
-             fast: Any = None, sign_map: Vector | None = None) -> Trajectory:
+             fast: Any = None, sign_map: Vector | None = None, tau_run: Vector | None = None
+             ) -> Trajectory:
     """The trajectory of ``loop`` at samples (t, Q, V) with dissipation integral D.
 
     Parameters
     ----------
     sign_map : ndarray, shape (n,), optional
         S of the synchronisation error the trajectory reports (default: the loop's).
+    tau_run : ndarray, shape (N, nv), optional
+        Torques at the samples, computed during the run (a delayed loop's need the past).
     """
     system = loop.system
     N, k = len(t), system.task_dim
@@ -35,13 +39,26 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
         xl, xr = np.empty((N, k)), np.empty((N, k))
         for j in range(N):
             xl[j], xr[j] = loop.end_points(Q[j])
-            tau[j] = loop.torques(float(t[j]), Q[j], Vv[j])
+            if tau_run is None:
+                tau[j] = loop.torques(float(t[j]), Q[j], Vv[j])
+    if tau_run is not None:
+        tau = tau_run
+    supply_work = None
+    if N and getattr(loop, "has_delays", False):
+        supply_work = cumulative_work(t, loop.supply_samples(t, Q, Vv, (xl, xr)))
     parts = (loop.storage_samples(t, Q, Vv, (xl, xr), kinetic, potential) if N
              else np.empty((0, 3)))
     ql, qr = system.split(Q, "q")
     vl, vr = system.split(Vv, "v")
     taul, taur = system.split(tau, "v")
     S = loop.sign_map if sign_map is None else sign_map
+    if supply_work is not None:
+        # V(t) + ∫ dissipation − V(0) = ∫ supply: what the delays' cross terms put in
+        V = parts.sum(axis=1)
+        meta["supply_work_J"] = float(supply_work[-1])
+        meta["supply_work_max_abs_J"] = float(np.abs(supply_work).max())
+        meta["power_balance_with_supply_max_J"] = float(
+            np.abs(V + D - V[0] - supply_work).max())
     return Trajectory(
         t=t.copy(), q_left=ql.copy(), q_right=qr.copy(), v_left=vl.copy(), v_right=vr.copy(),
         tau_left=taul.copy(), tau_right=taur.copy(), x_left=xl, x_right=xr,
@@ -49,6 +66,13 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
         storage_right=parts[:, 1].copy(), storage_coupling=parts[:, 2].copy(),
         dissipation=D.copy(), sign_map=np.asarray(S, dtype=float).copy(), q=Q.copy(),
         info=meta)
+
+
+def cumulative_work(t: Vector, power: Vector) -> Vector:
+    """∫₀ᵗ power (N,) [J] by Simpson's rule on the samples."""
+    if len(t) < 3:
+        return np.zeros(len(t))
+    return cumulative_simpson(power, x=t, initial=0.0)
 
 
 def _target(loop: Any, k: int) -> Vector:

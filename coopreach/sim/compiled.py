@@ -42,6 +42,8 @@ def why_not_compiled(loop: Any) -> str | None:
     slow = loop.python_only_terms()
     if slow:
         return f"the terms {slow} have no compiled form"
+    if loop.has_delays and not hasattr(_fastloop.FastLoop, "start_history"):
+        return "this build of the engine has no delayed blocks (rebuild the extension)"
     model = loop.system.model
     bad = sorted({model.joints[j].shortname() for j in range(1, model.njoints)
                   if model.joints[j].shortname() not in AXES})
@@ -70,13 +72,19 @@ def compile_loop(loop: Any) -> Any:
     frames = [model.frames[f] for f in system.ee_frame_ids]
     starts = [sl.start for sl in system.v_slices]
     sizes = [sl.stop - sl.start for sl in system.v_slices]
-    return _fastloop.FastLoop(
+    fast = _fastloop.FastLoop(
         joints, np.array(model.gravity.linear), np.array(model.armature),
         [int(f.parentJoint) for f in frames], [f.placement.homogeneous for f in frames],
         starts, sizes, system.task_dim, [s.side for s in form.springs],
         [np.asarray(s.Kp, dtype=float) for s in form.springs],
         [np.asarray(s.x_d, dtype=float) for s in form.springs],
         form.A, form.B, form.c, form.D, [int(g) for g in form.gravity])
+    for b in form.delayed:
+        T0, a, w, phi = b.profile.arrays()
+        H = np.zeros((0, 0)) if b.H is None else np.asarray(b.H, dtype=float)
+        fast.add_delayed(b.receiver, b.source, {"q": 0, "v": 1}[b.signal],
+                         np.asarray(b.G, dtype=float), T0, a, w, phi, bool(b.modulate), H)
+    return fast
 
 
 def run_many(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: float,
@@ -89,11 +97,12 @@ def run_many(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: f
 
 def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: int,
                        dt: float, method: str, Q: Any, Vv: Any, D: Any, progress: Any,
-                       blowup: float) -> tuple[int, float | None, str | None]:
+                       blowup: float, tau: Any = None) -> tuple[int, float | None, str | None]:
     """The fixed-step run in C++, in chunks when progress is reported.
 
     Returns ``(filled, t_bad, None)`` as the drivers of :mod:`coopreach.sim.reference` do
-    (the evaluation budget of a fixed-step run is checked before it starts).
+    (the evaluation budget of a fixed-step run is checked before it starts). A delayed
+    loop's engine records its own past and fills ``tau`` (N, nv) at the samples.
     """
     last_steps, last_dt = last_interval(t_out, every, dt)
     n_out = len(t_out)
@@ -103,9 +112,13 @@ def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: 
     while i0 < n_out - 1:
         i1 = min(i0 + chunk, n_out - 1)
         final = i1 == n_out - 1
-        filled, Qc, Vc, Dc = fast.run_fixed(
-            q, v, dt, every, i1 - i0 + 1, last_dt if final else dt,
-            last_steps if final else every, method == "rk4", blowup)
+        args = (q, v, dt, every, i1 - i0 + 1, last_dt if final else dt,
+                last_steps if final else every, method == "rk4", blowup)
+        if tau is not None:
+            filled, Qc, Vc, Dc, Tc = fast.run_fixed_at(float(t_out[i0]), *args)
+            tau[i0: i0 + filled] = Tc[:filled]
+        else:
+            filled, Qc, Vc, Dc = fast.run_fixed(*args)
         loop.n_evaluations += (4 if method == "rk4" else 1) * every * (filled - 1)
         Q[i0 + 1: i0 + filled], Vv[i0 + 1: i0 + filled] = Qc[1:filled], Vc[1:filled]
         D[i0 + 1: i0 + filled] = d0 + Dc[1:filled]

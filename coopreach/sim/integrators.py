@@ -17,21 +17,30 @@ Rate = Callable[[float, Vector, Vector], float]
 """(t, q, v) -> dissipation rate [W]."""
 Integrate = Callable[[Vector, Vector], Vector]
 """(q, dq) -> q ⊕ dq."""
+Record = Callable[[float, Vector, Vector, Vector], None] | None
+"""(t, q, v, a) -> None: records the step point for delayed terms (before later stages read
+the past)."""
 
 
 def semi_implicit_euler_step(f: Acceleration, rate: Rate, integrate: Integrate, t: float,
-                             q: Vector, v: Vector, D: float, dt: float
+                             q: Vector, v: Vector, D: float, dt: float, record: Record = None
                              ) -> tuple[Vector, Vector, float]:
     """Symplectic (semi-implicit) Euler: v⁺ = v + dt a(q, v), q⁺ = q ⊕ dt v⁺. First order."""
-    v1 = v + dt * f(t, q, v)
+    a = f(t, q, v)
+    if record is not None:
+        record(t, q, v, a)
+    v1 = v + dt * a
     return integrate(q, dt * v1), v1, D + dt * rate(t, q, v1)
 
 
 def rk4_step(f: Acceleration, rate: Rate, integrate: Integrate, t: float, q: Vector,
-             v: Vector, D: float, dt: float) -> tuple[Vector, Vector, float]:
+             v: Vector, D: float, dt: float, record: Record = None
+             ) -> tuple[Vector, Vector, float]:
     """Classical fourth-order Runge-Kutta with stage positions q ⊕ c dt k_q. Fourth order."""
     h2 = 0.5 * dt
     a1 = f(t, q, v)
+    if record is not None:
+        record(t, q, v, a1)
     r1 = rate(t, q, v)
     q2 = integrate(q, h2 * v)
     v2 = v + h2 * a1

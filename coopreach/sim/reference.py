@@ -23,15 +23,24 @@ from .integrators import FIXED_STEP_METHODS
 Callback = Callable[[float, Vector, Vector], Any]
 Progress = Callable[[float], Any] | None
 Outcome = tuple[int, float | None, str | None]
+SampleHook = Callable[[int, float, Vector, Vector], Any] | None
+"""(i, t, q, v) -> None, called at each output sample."""
 
 
 def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: float,
               method: str, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
-              progress: Progress, budget: RunBudget) -> Outcome:
-    """Fixed-step RK4 or semi-implicit Euler with the Python loop, ``every`` steps a sample."""
+              progress: Progress, budget: RunBudget, on_sample: SampleHook = None) -> Outcome:
+    """Fixed-step RK4 or semi-implicit Euler with the Python loop, ``every`` steps a sample.
+
+    A loop with delays records every step point in its history; ``on_sample(i, t, q, v)``,
+    if given, is called at each sample while the past is at hand (torques, live storages).
+    """
     step = FIXED_STEP_METHODS[method]
     f, rate, integ = loop.acceleration, loop.dissipation_rate, loop.system.integrate
+    record = loop.record if loop.has_delays else None
     Q[0], Vv[0] = q, v
+    if on_sample is not None:
+        on_sample(0, 0.0, q, v)
     if callback is not None:
         callback(0.0, q, v)
     d, t = 0.0, 0.0
@@ -42,7 +51,7 @@ def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: fl
         try:
             with np.errstate(all="ignore"):
                 for _ in range(n_steps):
-                    q, v, d = step(f, rate, integ, t, q, v, d, h)
+                    q, v, d = step(f, rate, integ, t, q, v, d, h, record)
                     t += h
         except DimensionError:  # the state turned non-finite inside a step
             return i, t, None
@@ -50,6 +59,8 @@ def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: fl
         if not finite(q, v):
             return i, t, None
         Q[i], Vv[i], D[i] = q, v, d
+        if on_sample is not None:
+            on_sample(i, t, q, v)
         if callback is not None:
             callback(t, q, v)
         if progress is not None:
@@ -62,15 +73,22 @@ def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: fl
 
 def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, rtol: float,
                  atol: float, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
-                 progress: Progress, budget: RunBudget, fast: Any = None) -> Outcome:
+                 progress: Progress, budget: RunBudget, fast: Any = None,
+                 on_sample: SampleHook = None, breaks: Vector = (), max_step: float = np.inf
+                 ) -> Outcome:
     """A scipy method stepped one step at a time, sampled through its dense output.
 
     The state y = (q, v, D) is integrated in coordinates (joints that add: nq = nv). The
     right-hand side is the compiled engine's when ``fast`` is given, else the Python loop's.
+    A loop with delays restarts the method at the ``breaks`` (the delays' breakpoints),
+    takes steps of at most ``max_step`` (the smallest delay: the past then always comes
+    from accepted steps) and records every accepted step point; ``on_sample`` as in
+    :func:`run_fixed`.
     """
     nq, nv = loop.system.nq, loop.system.nv
     f, rate = loop.acceleration, loop.dissipation_rate
     dy = np.empty(nq + nv + 1)
+    delayed = loop.has_delays
 
     if fast is not None:
         fast_rhs = fast.rhs
@@ -78,6 +96,9 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
         def rhs(t: float, y: Vector) -> Vector:
             loop.n_evaluations += 1
             return fast_rhs(t, y)
+
+        def record(t: float, y: Vector, dydt: Vector) -> None:
+            fast.record(t, y[:nq], y[nq: nq + nv], dydt[nq: nq + nv])
     else:
         def rhs(t: float, y: Vector) -> Vector:
             q, v = y[:nq], y[nq: nq + nv]
@@ -86,39 +107,59 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
             dy[-1] = rate(t, q, v)
             return dy.copy()
 
+        def record(t: float, y: Vector, dydt: Vector) -> None:
+            loop.record(t, y[:nq], y[nq: nq + nv], dydt[nq: nq + nv])
+
+    t_final = float(t_out[-1])
+    ends = [float(b) for b in breaks if 0.0 < b < t_final] + [t_final]
     y0 = np.concatenate([q0, v0, [0.0]])
-    solver = getattr(sci, method)(rhs, 0.0, y0, t_out[-1], rtol=rtol, atol=atol)
     Q[0], Vv[0], D[0] = q0, v0, 0.0
+    if on_sample is not None:
+        on_sample(0, 0.0, q0, v0)
     if callback is not None:
         callback(0.0, q0, v0)
     evals0 = loop.n_evaluations
     i = 1
-    while i < len(t_out):
-        t_prev = solver.t
-        try:
-            with np.errstate(all="ignore"):
-                msg = solver.step()
-        except (FloatingPointError, ValueError, OverflowError):
-            msg = "failed"
-        y_now = solver.y
-        ok = msg is None and finite(y_now[:nq], y_now[nq: nq + nv])
-        if not ok:
-            return i, float(solver.t if np.isfinite(solver.t) else t_prev), None
-        interp = solver.dense_output()
-        while i < len(t_out) and t_out[i] <= solver.t + 1e-12:
-            y = interp(t_out[i]) if t_out[i] < solver.t else y_now
-            if not finite(y[:nq], y[nq: nq + nv]):
-                return i, float(t_out[i]), None
-            Q[i], Vv[i], D[i] = y[:nq], y[nq: nq + nv], y[-1]
-            if callback is not None:
-                callback(float(t_out[i]), Q[i], Vv[i])
-            i += 1
-        if progress is not None:
-            progress(float(solver.t))
-        if solver.status == "finished" and i < len(t_out):
-            Q[i:], Vv[i:], D[i:] = y_now[:nq], y_now[nq: nq + nv], y_now[-1]
-            i = len(t_out)
-        why = budget.check(loop.n_evaluations - evals0, float(solver.t))
-        if why is not None and i < len(t_out):
-            return i, None, why
+    t0 = 0.0
+    for t_end in ends:
+        kwargs = dict(max_step=max_step) if np.isfinite(max_step) else {}
+        solver = getattr(sci, method)(rhs, t0, y0, t_end, rtol=rtol, atol=atol, **kwargs)
+        if delayed:
+            record(t0, y0, solver.f)
+        while solver.status == "running":
+            t_prev = solver.t
+            try:
+                with np.errstate(all="ignore"):
+                    msg = solver.step()
+            except (FloatingPointError, ValueError, OverflowError):
+                msg = "failed"
+            y_now = solver.y
+            ok = msg is None and finite(y_now[:nq], y_now[nq: nq + nv])
+            if not ok:
+                return i, float(solver.t if np.isfinite(solver.t) else t_prev), None
+            if delayed:
+                record(solver.t, y_now, solver.f)
+            interp = solver.dense_output()
+            while i < len(t_out) and t_out[i] <= solver.t + 1e-12:
+                y = interp(t_out[i]) if t_out[i] < solver.t else y_now
+                if not finite(y[:nq], y[nq: nq + nv]):
+                    return i, float(t_out[i]), None
+                Q[i], Vv[i], D[i] = y[:nq], y[nq: nq + nv], y[-1]
+                if on_sample is not None:
+                    on_sample(i, float(t_out[i]), Q[i], Vv[i])
+                if callback is not None:
+                    callback(float(t_out[i]), Q[i], Vv[i])
+                i += 1
+            if progress is not None:
+                progress(float(solver.t))
+            why = budget.check(loop.n_evaluations - evals0, float(solver.t))
+            if why is not None and i < len(t_out):
+                return i, None, why
+        t0, y0 = float(solver.t), solver.y.copy()
+    if i < len(t_out):  # samples at the very end (round-off in t_out)
+        Q[i:], Vv[i:], D[i:] = y0[:nq], y0[nq: nq + nv], y0[-1]
+        if on_sample is not None:
+            for j in range(i, len(t_out)):
+                on_sample(j, t0, y0[:nq], y0[nq: nq + nv])
+        i = len(t_out)
     return i, None, None

@@ -40,6 +40,7 @@ from .common import (
     steps_per_sample,
 )
 from .compiled import compile_loop, run_fixed_compiled, why_not_compiled
+from ..delays import breakpoints, check_run
 from .integrators import FIXED_STEP_METHODS
 from .reference import Callback, run_adaptive, run_fixed
 
@@ -126,6 +127,9 @@ def simulate(
     check_backend(backend)
     budget = RunBudget.create(max_evaluations, max_wall_s)
     t_out = output_times(t_final, dt_out)
+    delayed = bool(getattr(loop, "has_delays", False))
+    if delayed:
+        check_run(loop.delays, t_final)
     fast = _compiled(loop, backend, callback)
     backend_used = "compiled" if fast is not None else "python"
     fixed = method in FIXED_STEP_METHODS
@@ -133,6 +137,11 @@ def simulate(
         dt = check_positive_float(dt, "dt [s]")
         every = steps_per_sample(dt_out, dt)
         settings: dict[str, Any] = dict(dt=dt)
+        if delayed and dt > loop.smallest_delay * (1 + 1e-12):
+            raise OptionError(
+                f"dt = {dt:g} s is longer than the smallest delay T_min = "
+                f"{loop.smallest_delay:g} s: a step would need the past it has not computed "
+                f"yet; use dt <= {loop.smallest_delay:g} s")
         evals = (4 if method == "rk4" else 1) * int(np.ceil(t_final / dt))
         if evals > budget.max_evaluations:
             raise BudgetExceeded(
@@ -146,29 +155,55 @@ def simulate(
                 "joints (nq = nv); use method='rk4', which moves q with pin.integrate")
         rtol, atol = check_tolerances(rtol, atol)
         settings = dict(rtol=rtol, atol=atol)
+        if delayed and method not in DELAY_METHODS:
+            raise OptionError(
+                f"method {method!r} cannot integrate a delayed coupling; use one of "
+                f"{', '.join(DELAY_METHODS)} (explicit Runge-Kutta with dense output), 'rk4' "
+                "or 'euler'")
     Q = np.full((len(t_out), system.nq), np.nan)
     Vv = np.full((len(t_out), system.nv), np.nan)
     D = np.zeros(len(t_out))
+    tau = np.full((len(t_out), system.nv), np.nan) if delayed else None
+    breaks: Any = ()
+    on_sample = None
+    if delayed:
+        loop.start_history(q0, v0, order=1 if method == "euler" else 3)
+        if fast is not None:
+            fast.start_history(q0, v0, 1 if method == "euler" else 3)
+        if not fixed:
+            breaks = breakpoints(loop.delays, t_final)
+            settings["breakpoints"] = len(breaks)
+        on_sample = loop.sample_hook(tau, len(t_out), fast)
     evals0 = loop.n_evaluations
     if fixed and fast is not None:
         filled, t_bad, why = run_fixed_compiled(fast, loop, q0, v0, t_out, every, dt, method,
-                                                Q, Vv, D, progress, BLOWUP_LIMIT)
+                                                Q, Vv, D, progress, BLOWUP_LIMIT, tau)
     elif fixed:
         filled, t_bad, why = run_fixed(loop, q0, v0, t_out, every, dt, method, Q, Vv, D,
-                                       callback, progress, budget)
+                                       callback, progress, budget, on_sample)
     else:
-        filled, t_bad, why = run_adaptive(loop, q0, v0, t_out, method, settings["rtol"],
-                                          settings["atol"], Q, Vv, D, callback, progress,
-                                          budget, fast)
-    meta = run_metadata(loop, method, backend_used, info, **settings)
+        filled, t_bad, why = run_adaptive(
+            loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,
+            callback, progress, budget, fast, on_sample, breaks,
+            loop.smallest_delay if delayed else np.inf)
+    meta = run_metadata(loop, method, backend_used, info,
+                        **{k: v for k, v in settings.items() if k != "breakpoints"})
+    if "breakpoints" in settings:
+        meta["delay_breakpoints"] = settings["breakpoints"]
     meta["n_evaluations"] = loop.n_evaluations - evals0
     S = None if sign_map is None else np.asarray(sign_map, dtype=float)
-    traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast, S)
+    traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast, S,
+                    None if tau is None else tau[:filled])
     if t_bad is not None:
         raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
     if why is not None:
         raise over_budget(why, traj)
     return traj
+
+
+DELAY_METHODS = ("DOP853", "RK45", "RK23")
+"""Adaptive methods that can integrate a delayed coupling (explicit, with the derivative at
+each accepted step, which the past's Hermite interpolation uses)."""
 
 
 def _compiled(loop: Any, backend: str, callback: Callback | None) -> Any:

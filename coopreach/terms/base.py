@@ -20,7 +20,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from functools import cached_property
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -28,16 +29,18 @@ from .._checks import Matrix, Vector
 from ..exceptions import GainError, OptionError
 
 if TYPE_CHECKING:
+    from ..delays import DelayProfile
     from ..dual_arm import DualArm
+    from ..history import History
     from .primitives import Primitive
 
 SIDES = ("left", "right")
 """The two arms, in the order of the stacked state."""
 PARTS = ("left", "right", "coupling")
 """The storage parts a term can add to: one arm's, or the coupling's."""
-NEEDS = frozenset({"x", "J", "M", "C", "g"})
+NEEDS = frozenset({"x", "J", "M", "C", "g", "history"})
 """What a term can ask the loop to compute at a state: end points x, Jacobians J,
-the inertia matrix M, the Coriolis matrix C, the generalised gravity g."""
+the inertia matrix M, the Coriolis matrix C, the generalised gravity g, the run's past."""
 
 
 def side_index(side: str) -> int:
@@ -68,6 +71,8 @@ class LoopState:
         Inertia [kg·m²] and Coriolis [N·m·s/rad] matrices of both arms (``None`` unless needed).
     g : ndarray, shape (nv,)
         Generalised gravity [N·m] (``None`` unless needed).
+    history : History, optional
+        The run's past (:class:`coopreach.history.History`), for delayed terms.
     """
 
     t: float
@@ -79,6 +84,7 @@ class LoopState:
     M: Matrix | None = None
     C: Matrix | None = None
     g: Vector | None = None
+    history: History | None = None
 
     def q_of(self, side: int) -> Vector:
         """q of arm ``side`` (0 left, 1 right) [rad]."""
@@ -118,6 +124,28 @@ class Samples:
     def q_of(self, side: int) -> Vector:
         """(N, n) configurations of arm ``side`` [rad]."""
         return self.q[:, self.system.q_slices[side]]
+
+    @cached_property
+    def _splines(self) -> tuple[Any, Any]:
+        from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
+        # the past before t = 0 is the state at 0 at rest: prepend one point a step earlier
+        h = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 1.0
+        t = np.concatenate([[self.t[0] - h], self.t])
+        q = np.vstack([self.q[:1], self.q])
+        v = np.vstack([self.v[:1], self.v])
+        dq = np.vstack([np.zeros_like(self.v[:1]), self.v])
+        return CubicHermiteSpline(t, q, dq, axis=0), CubicSpline(t, v, axis=0)
+
+    def past(self, times: Vector) -> tuple[Vector, Vector]:
+        """(q, v) at ``times`` (N,) interpolated from the samples [rad, rad/s]; the state
+        at t = 0 before it. Cubic: error O(Δt_out⁴)."""
+        times = np.asarray(times, dtype=float)
+        qs, vs = self._splines
+        before = times <= self.t[0]
+        q, v = qs(np.maximum(times, self.t[0])), vs(np.maximum(times, self.t[0]))
+        q[before], v[before] = self.q[0], self.v[0]
+        return q, v
 
     def v_of(self, side: int) -> Vector:
         """(N, n) velocities of arm ``side`` [rad/s]."""
@@ -183,9 +211,18 @@ class Term:
         """The part that cancels plant dynamics and enters no storage (nv,) [N·m]."""
         return np.zeros(s.system.nv)
 
+    def delayed(self, s: LoopState) -> Vector:
+        """The part that reads the past through a delayed channel (nv,) [N·m].
+
+        Its power, with the storage's explicit time rate, balances as
+        dissipation = −wᵀ(dissipative + delayed) − :meth:`storage_time_rate` + :meth:`supply`.
+        """
+        return np.zeros(s.system.nv)
+
     def torque(self, s: LoopState) -> Vector:
         """The whole torque of the term (nv,) [N·m]."""
-        return self.conservative(s) + self.dissipative(s) + self.feedforward(s)
+        return (self.conservative(s) + self.dissipative(s) + self.feedforward(s)
+                + self.delayed(s))
 
     def add_torque(self, s: LoopState, tau: Vector) -> None:
         """Add the torque to ``tau`` (nv,) in place: the hot path of the reference loop."""
@@ -200,6 +237,23 @@ class Term:
         """The power the term removes [W], ≥ 0."""
         return 0.0
 
+    def storage_time_rate(self, s: LoopState) -> float:
+        """dV/dt of the storage beyond ∇_q V · v [W]: the rate of a storage over the past
+        (a Krasovskii window integral); 0 for storages of the present state."""
+        return 0.0
+
+    def supply(self, s: LoopState) -> float:
+        """Power the term puts into the storage that no theorem balances [W] (the cross
+        terms of a delayed spring; time-varying delays without modulation); 0 by default.
+
+        The loop reports its integral: V(t) + ∫ dissipation − V(0) = ∫ supply.
+        """
+        return 0.0
+
+    def delays(self) -> tuple[DelayProfile, ...]:
+        """The delay profiles of the term's channels (empty for undelayed terms)."""
+        return ()
+
     def storage_samples(self, samples: Samples) -> Vector:
         """:meth:`storage` along N samples (N,) [J]; override with a vectorised form.
 
@@ -208,6 +262,15 @@ class Term:
         if type(self).storage is Term.storage:
             return np.zeros(len(samples.t))
         return np.array([self.storage(samples.state(j)) for j in range(len(samples.t))])
+
+    def supply_samples(self, samples: Samples) -> Vector:
+        """:meth:`supply` along N samples (N,) [W]; zeros for a term without supply.
+
+        A term with a supply must override this (after a run its past is the samples').
+        """
+        if type(self).supply is Term.supply:
+            return np.zeros(len(samples.t))
+        raise NotImplementedError(f"term {self.kind!r} has a supply but no supply_samples")
 
     def reference_velocity(self, side: int, t: float) -> Vector | None:
         """v_ref of arm ``side`` in its kinetic storage ½ (v − v_ref)ᵀ M (v − v_ref), or None."""

@@ -4,18 +4,20 @@ A term compiles when it can be written with these (``Term.primitives``):
 
 - :class:`LinearJointBlock`: τ = c − A q − B v across both arms, dissipating vᵀ D v;
 - :class:`TaskSpringBlock`: τ_i = −J_iᵀ K_p (x_i − x_d) on one arm's end frame;
-- :class:`GravityBlock`: τ_i = g_i(q) on one arm.
+- :class:`GravityBlock`: τ_i = g_i(q) on one arm;
+- :class:`DelayedJointBlock`: τ_i = G μ z_j(t − T(t)), the other arm's q or v as it arrives
+  over a delayed channel (μ = √(1 − Ṫ) if modulated, else 1).
 
 :func:`combine` sums the linear blocks (every spring, damper and coupling that is linear in
 q and v) and lists the task springs and gravity blocks per arm: that is all the engine in
-``coopreach/_native/fastloop.cpp`` runs. The delayed and sampled blocks of later issues are
-further primitives of the same kind.
+``coopreach/_native/fastloop.cpp`` runs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -70,7 +72,40 @@ class GravityBlock:
     side: int
 
 
-Primitive = LinearJointBlock | TaskSpringBlock | GravityBlock
+@dataclass(frozen=True, eq=False)
+class DelayedJointBlock:
+    r"""τ_receiver += G ẑ with ẑ = μ z_source(t − T(t)), z = q or v of the source arm.
+
+    If ``H`` is given the block also dissipates (a delayed damper's completed square):
+    the dissipation rate gains −v_receiverᵀ G ẑ + ½ ẑᵀ H ẑ (the undelayed ½ vᵀ D v part is
+    in the linear block's D).
+
+    Attributes
+    ----------
+    receiver, source : int
+        0 left, 1 right: the arm the torque acts on, the arm whose signal travels.
+    signal : str
+        ``"q"`` [rad] or ``"v"`` [rad/s].
+    G : ndarray, shape (n, n)
+        Gain [N·m/rad or N·m·s/rad].
+    profile : DelayProfile
+        T(t) of the channel.
+    modulate : bool
+        Scale the received signal by μ = √(1 − Ṫ).
+    H : ndarray, shape (n, n), optional
+        Dissipation quadratic form on ẑ, or ``None`` for a block that does not dissipate.
+    """
+
+    receiver: int
+    source: int
+    signal: str
+    G: Matrix
+    profile: Any
+    modulate: bool = False
+    H: Matrix | None = None
+
+
+Primitive = LinearJointBlock | TaskSpringBlock | GravityBlock | DelayedJointBlock
 
 
 @dataclass(eq=False)
@@ -83,6 +118,7 @@ class CompiledForm:
     D: Matrix
     springs: list[TaskSpringBlock] = field(default_factory=list)
     gravity: list[bool] = field(default_factory=lambda: [False, False])
+    delayed: list[DelayedJointBlock] = field(default_factory=list)
 
 
 def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
@@ -99,9 +135,12 @@ def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
             form.springs.append(p)
         elif isinstance(p, GravityBlock):
             form.gravity[p.side] = True
+        elif isinstance(p, DelayedJointBlock):
+            form.delayed.append(p)
         else:
             raise TypeError(f"not a compiled primitive: {p!r}; primitives are "
-                            "LinearJointBlock, TaskSpringBlock and GravityBlock")
+                            "LinearJointBlock, TaskSpringBlock, GravityBlock and "
+                            "DelayedJointBlock")
     return form
 
 
