@@ -2,14 +2,16 @@
 
 ``names()`` lists them and ``get(name)`` builds one (:mod:`.registry`); the scenario modules
 :mod:`.decks` (seed 000 and seed 001) and :mod:`.robot_arms` (Talos, Baxter, a Panda pair)
-are imported here, from above, and register themselves.
+are imported here, from above, and register themselves. :mod:`.settings` is the table of
+the parameters a user sets (sweep files, ``coopreach run --set``) and their translation into
+a scenario.
 
 >>> from coopreach import scenarios
 >>> sc = scenarios.get("planar2-shared-base")
 >>> traj = sc.simulate(t_final=1.0)
 """
 
-from . import decks, robot_arms  # noqa: F401  (they register their scenarios)
+from . import decks, robot_arms, settings  # noqa: F401  (decks, robot_arms register)
 from .registry import (
     COUPLING_OF_LABEL,
     COUPLINGS,
@@ -21,4 +23,4 @@ from .registry import (
 )
 
 __all__ = ["COUPLINGS", "COUPLING_OF_LABEL", "Scenario", "check_coupling_label", "get",
-           "names", "register"]
+           "names", "register", "settings"]

@@ -1,7 +1,9 @@
 r"""Sweeps: gain maps and Monte Carlo over a scenario, on a local pool or a Dask cluster.
 
 A sweep description (:class:`SweepSpec`, read from TOML or JSON) names a base scenario and
-the parameters to vary (:data:`PARAMETERS`), as a grid or as seeded random samples. It expands
+the parameters to vary (:data:`PARAMETERS`, the table of
+:mod:`coopreach.scenarios.settings` that ``coopreach run --set`` also reads), as a grid or as
+seeded random samples. It expands
 to a deterministic list of runs with stable ids: run ``r`` is grid point ``r // samples`` and
 sample ``r % samples`` (grid points in row-major order of the ``[grid]`` keys as written).
 Runs are cut into chunks of ``chunk_size``; a worker runs a chunk with the top-level function
@@ -54,7 +56,8 @@ unchanged.
 
 One concept per module, dependencies pointing down the list:
 
-- ``parameters``: :data:`PARAMETERS`, the checks of values and distributions, random streams
+- ``parameters``: the checks of distributions and the random draws (the parameters, their
+  checks and their translation into a scenario are :mod:`coopreach.scenarios.settings`)
 - ``normalise``: checking a raw description and filling in its defaults
 - ``spec``: :class:`SweepSpec`, :func:`load_spec`
 - ``chunk``: :func:`run_chunk`, which a worker runs

@@ -19,8 +19,9 @@ from .parameters import (
     _TABLES,
     PARAMETERS,
     _check_distribution,
+    _check_run_setting,
+    _check_together,
     _check_value,
-    _number,
     _unknown,
 )
 
@@ -83,12 +84,7 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
                 raise SweepError(f"parameter {name!r} is given in both [{seen[name]}] and "
                                  f"[{table}]; keep one")
             seen[name] = table
-    if "Kd" in seen and "Kd_scale" in seen:
-        raise SweepError("give Kd or Kd_scale, not both (Kd_scale multiplies the "
-                         "scenario's Kd)")
-    if "x_d_z" in seen and len(base.x_d) < 3:
-        raise SweepError(f"x_d_z needs a spatial target; scenario {base.name!r} has a "
-                         f"{len(base.x_d)}-D target (use x_d_x, x_d_y)")
+    _check_together(list(seen), base)
     if mode == "grid":
         if rand:
             raise SweepError("mode 'grid' takes no [random] table; set [sweep] mode = "
@@ -109,19 +105,13 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
             raise _unknown("key", key, _RUN_KEYS, "[run]")
         run[key] = value
     run["t_final"] = _check_value("t_final", run["t_final"], "[run] t_final")
-    for key in ("dt_out", "rtol", "atol"):
+    for key in ("dt_out", "rtol", "atol", "method", "enforce_theorem"):
         if key in run:
-            run[key] = _number(key, run[key], "[run]")
-            if run[key] <= 0:
-                raise SweepError(f"[run] {key} must be > 0; received {run[key]!r}")
+            run[key] = _check_run_setting(key, run[key])
     if isinstance(run["chunk_size"], bool) or not isinstance(run["chunk_size"], int) \
             or run["chunk_size"] < 1:
         raise SweepError(f"[run] chunk_size must be an integer >= 1; received "
                          f"{run['chunk_size']!r}")
-    if not isinstance(run["enforce_theorem"], bool):
-        raise SweepError("[run] enforce_theorem must be true or false")
-    if not isinstance(run["method"], str):
-        raise SweepError(f"[run] method must be a string; received {run['method']!r}")
     head_out = {"scenario": base.name, "mode": mode, "seed": seed, "samples": samples}
     if "description" in head:
         head_out["description"] = str(head["description"])

@@ -21,8 +21,9 @@ import tomllib
 
 from .. import scenarios
 from ..exceptions import SweepError
+from ..scenarios.settings import configure, random_stream
 from .normalise import normalise
-from .parameters import _MATRIX_PARAMS, _TABLES, _draw, _stream
+from .parameters import _MATRIX_PARAMS, _TABLES, _TEXT_PARAMS, _draw
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,8 +119,13 @@ class SweepSpec:
 
     @property
     def text_columns(self) -> list[str]:
-        """Parameter columns stored as text: ``coupling``, and Kp/Kd if a value is a list."""
-        out = ["coupling"]
+        """Parameter columns stored as text: the choices given, and gains given as lists.
+
+        ``coupling`` always, ``delay_profile`` if given, and Kp, Kd, Kp_right, Kd_right if
+        a value is a list.
+        """
+        given = {*self.data["grid"], *self.data["random"], *self.data["fixed"]}
+        out = ["coupling", *(n for n in _TEXT_PARAMS if n != "coupling" and n in given)]
         for name in _MATRIX_PARAMS:
             values = [*self.data["grid"].get(name, []),
                       *self.data["random"].get(name, {}).get("choices", [])]
@@ -148,42 +154,20 @@ class SweepSpec:
             out[name] = values[int(i)]
         seed = self.data["sweep"]["seed"]
         for name, dist in self.data["random"].items():
-            out[name] = _draw(dist, _stream(seed, sample, name))
+            out[name] = _draw(dist, random_stream(seed, sample, name))
         out.update(self.data["fixed"])
         out.setdefault("coupling", self.base.default_coupling)
         return out
 
     def setup(self, run_id: int) -> tuple[scenarios.Scenario, str, float]:
-        """``(scenario, coupling, t_final)`` of run ``run_id``, ready to simulate."""
-        p = self.parameters(run_id)
-        base = self.base
-        o: dict[str, Any] = {}
-        for name in ("lam", "Lambda", "left_mass_scale", "right_mass_scale"):
-            if name in p:
-                o[name] = p[name]
-        for name in _MATRIX_PARAMS:
-            if name in p:
-                o[name] = np.asarray(p[name], dtype=float)
-                if getattr(base, f"{name}_right") is not None:
-                    o[f"{name}_right"] = o[name]
-        if "Kd_scale" in p:
-            o["Kd"] = p["Kd_scale"] * np.asarray(base.Kd, dtype=float)
-            if base.Kd_right is not None:
-                o["Kd_right"] = p["Kd_scale"] * np.asarray(base.Kd_right, dtype=float)
-        if any(f"x_d_{c}" in p for c in "xyz"):
-            x_d = np.array(base.x_d, dtype=float)
-            for i, c in enumerate("xyz"):
-                if f"x_d_{c}" in p:
-                    x_d[i] = p[f"x_d_{c}"]
-            o["x_d"] = x_d
-        if p.get("q0_perturbation"):
-            sample = run_id % self.samples
-            n_l, n_r = len(base.q0_left), len(base.q0_right)
-            z = _stream(self.data["sweep"]["seed"], sample, "q0").standard_normal(n_l + n_r)
-            o["q0_left"] = np.asarray(base.q0_left, dtype=float) + p["q0_perturbation"] * z[:n_l]
-            o["q0_right"] = np.asarray(base.q0_right, dtype=float) + p["q0_perturbation"] * z[n_l:]
-        t_final = float(p.get("t_final", self.data["run"]["t_final"]))
-        return scenarios.get(self.scenario, **o), p["coupling"], t_final
+        """``(scenario, coupling, t_final)`` of run ``run_id``, ready to simulate.
+
+        :func:`coopreach.scenarios.settings.configure` of the run's parameters, as
+        ``coopreach run --set`` does; ``q0_perturbation`` draws from the stream of the
+        sweep's seed and the run's sample.
+        """
+        return configure(self.base, self.parameters(run_id), t_final=self.data["run"]["t_final"],
+                         seed=self.data["sweep"]["seed"], sample=run_id % self.samples)
 
     def simulate_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :meth:`Scenario.simulate` shared by every run."""

@@ -233,7 +233,7 @@ def _kinds_problem(cols: Mapping[str, np.ndarray], spec: SweepSpec) -> str | Non
             ok = (c.dtype == object and all(isinstance(v, str) for v in c.tolist())) or (
                 n in params and c.dtype.kind in "iuf")
         else:
-            ok = c.dtype.kind in "iuf" or len(c) == 0
+            ok = c.dtype.kind in "biuf" or len(c) == 0  # b: delay_modulation
         if not ok:
             kind = "integers" if n in _INT_COLUMNS else "text" if n in text else "numbers"
             return f"its column {n!r} does not hold {kind} (dtype {c.dtype})"

@@ -1,0 +1,383 @@
+r"""The settable parameters of a run: one table for sweep files and ``coopreach run --set``.
+
+:data:`PARAMETERS` names every scenario parameter with its meaning and unit (a sweep varies
+them; ``--set`` fixes them), :data:`RUN_SETTINGS` the options of :meth:`Scenario.simulate
+<coopreach.scenarios.Scenario.simulate>` (a sweep's ``[run]`` table). :func:`check_value`
+and :func:`check_run_setting` check and normalise one value, :func:`check_together` the
+combinations, and :func:`configure` turns checked values into the scenario to simulate.
+:func:`parse_assignments` reads ``NAME=VALUE`` texts as the command line gives them.
+
+>>> from coopreach import scenarios
+>>> from coopreach.scenarios import settings
+>>> sc, coupling, t_final = settings.configure(
+...     scenarios.get("planar2-shared-base"), {"lam": 0.3, "Kd": [2.0, 1.0]})
+>>> sc.lam, sc.Kd.tolist()
+(0.3, [2.0, 1.0])
+
+Every error is a :class:`~coopreach.exceptions.CoopreachError` whose message names what was
+received and what is expected; the sweep re-raises it as a
+:class:`~coopreach.exceptions.SweepError`, the command line exits with status 2.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import zlib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import tomllib
+
+from ..exceptions import OptionError, UnknownNameError
+from ..sim.common import METHODS
+from .registry import COUPLINGS, Scenario
+
+DELAY_PROFILES = ("constant", "sine", "jitter")
+"""Delay profiles of the coupling signal: T₀, T₀ + a sin ωt, or seeded jitter."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One settable parameter: its meaning and the plain range check of its values.
+
+    Attributes
+    ----------
+    name : str
+        The name in sweep files and on ``--set``.
+    meaning : str
+        What it sets, with its unit.
+    kind : str
+        ``"number"``, ``"gain"`` (a number or a list of diagonal entries), ``"choice"``,
+        ``"int"`` or ``"bool"``.
+    bound : str
+        ``""`` (any finite number), ``"> 0"``, ``">= 0"`` or ``"in [0, 1)"``.
+    why : str
+        Why the bound holds, for the message.
+    choices : tuple of str
+        The values of a ``"choice"``.
+    """
+
+    name: str
+    meaning: str
+    kind: str = "number"
+    bound: str = ""
+    why: str = ""
+    choices: tuple[str, ...] = ()
+
+
+_GAIN_NOTE = "a number k (k I) or a list of diagonal entries"
+_TABLE = (
+    Parameter("Kp", f"stiffness of both arms: task K_p [N/m] (reaching law) or joint K_p "
+                    f"[N·m/rad] (joint law), {_GAIN_NOTE}", "gain"),
+    Parameter("Kd", f"joint damping K_d of both arms [N·m·s/rad], {_GAIN_NOTE}", "gain"),
+    Parameter("Kd_scale", "factor on the scenario's joint damping Kd of both arms [-]"),
+    Parameter("lam", "coupling gain λ: λ_LR = λ_RL = λ I [-]"),
+    Parameter("Lambda", "Λ of the output coupling y = q̇ + Λ q: Λ I [1/s]"),
+    Parameter("coupling", f"coupling label, one of {', '.join(COUPLINGS)}", "choice",
+              choices=COUPLINGS),
+    Parameter("left_mass_scale", "factor > 0 on every left link's mass and inertia [-]",
+              bound="> 0", why="it multiplies every link's mass and inertia"),
+    Parameter("right_mass_scale", "factor > 0 on every right link's mass and inertia [-]",
+              bound="> 0", why="it multiplies every link's mass and inertia"),
+    Parameter("q0_perturbation", "standard deviation σ >= 0 of a seeded normal offset added "
+                                 "to every joint of both start postures [rad]",
+              bound=">= 0", why="a standard deviation"),
+    Parameter("x_d_x", "target x, world frame [m] (reaching law)"),
+    Parameter("x_d_y", "target y, world frame [m] (reaching law)"),
+    Parameter("x_d_z", "target z, world frame [m] (spatial scenarios, reaching law)"),
+    Parameter("t_final", "duration > 0 of each run [s]", bound="> 0",
+              why="a duration in seconds"),
+    Parameter("Kp_right", f"stiffness of the right arm only (default: Kp), {_GAIN_NOTE} "
+                          "[N/m or N·m/rad]", "gain"),
+    Parameter("Kd_right", f"joint damping of the right arm only (default: Kd), {_GAIN_NOTE} "
+                          "[N·m·s/rad]", "gain"),
+    Parameter("delay", "delay T₀ >= 0 of the coupling signal both ways: sets delay_left and "
+                       "delay_right [s]", bound=">= 0", why="a delay in seconds"),
+    Parameter("delay_left", "delay T₀ >= 0 of the coupling signal received by the left arm "
+                            "(T_RL) [s]", bound=">= 0", why="a delay in seconds"),
+    Parameter("delay_right", "delay T₀ >= 0 of the coupling signal received by the right arm "
+                             "(T_LR) [s]", bound=">= 0", why="a delay in seconds"),
+    Parameter("delay_profile", f"delay profile, one of {', '.join(DELAY_PROFILES)}",
+              "choice", choices=DELAY_PROFILES),
+    Parameter("delay_amplitude", "amplitude a >= 0 of the sine and jitter profiles [s]",
+              bound=">= 0", why="an amplitude in seconds"),
+    Parameter("delay_omega", "frequency ω >= 0 of the sine profile [rad/s]", bound=">= 0",
+              why="a frequency"),
+    Parameter("delay_rate_max", "bound on |Ṫ| of the jitter profile, in [0, 1) [-]",
+              bound="in [0, 1)", why="a delay grows slower than time"),
+    Parameter("delay_seed", "seed (integer >= 0) of the jitter profile", "int"),
+    Parameter("delay_modulation", "scale the delayed velocity received by √(1 − Ṫ), true or "
+                                  "false", "bool"),
+)
+SPECS: dict[str, Parameter] = {p.name: p for p in _TABLE}
+"""Every settable parameter by name, with its check (:class:`Parameter`)."""
+PARAMETERS: dict[str, str] = {p.name: p.meaning for p in _TABLE}
+"""The settable parameters, with their meaning and unit, in their documented order."""
+RUN_SETTINGS: dict[str, str] = {
+    "enforce_theorem": "true: a violated gain condition of the theorem is an error; false: "
+                       "run anyway and record proof_applies = false",
+    "method": f"integration method, one of {', '.join(METHODS)}",
+    "rtol": "relative tolerance > 0 of the adaptive methods [-]",
+    "atol": "absolute tolerance > 0 of the adaptive methods [-]",
+    "dt_out": "output sampling period > 0 [s]",
+}
+"""Options of :meth:`Scenario.simulate`: ``--set`` names, and a sweep's ``[run]`` keys."""
+EXCLUSIVE = (("Kd", "Kd_scale", "Kd_scale multiplies the scenario's Kd"),
+             ("Kd_right", "Kd_scale", "Kd_scale multiplies the scenario's Kd of both arms"),
+             ("delay", "delay_left", "delay sets delay_left and delay_right"),
+             ("delay", "delay_right", "delay sets delay_left and delay_right"))
+"""Pairs of parameters that cannot be given together, and why."""
+
+
+def did_you_mean(name: str, valid: Sequence[str]) -> str:
+    """``" (did you mean 'x'?)"`` for the closest valid name, or ``""``."""
+    close = difflib.get_close_matches(name, valid, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def random_stream(seed: int, sample: int, name: str) -> np.random.Generator:
+    """The random stream of ``name`` in sample ``sample``: ``default_rng([seed, sample, crc])``.
+
+    ``crc`` is the CRC-32 of ``name``, so every parameter draws from its own stream.
+    """
+    return np.random.default_rng([seed, sample, zlib.crc32(name.encode())])
+
+
+def check_number(name: str, value: Any, where: str) -> float:
+    """``value`` as a finite float; :class:`OptionError` naming ``name`` and ``where``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise OptionError(f"{name} in {where} must be a number; received {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise OptionError(f"{name} in {where} must be finite; received {value!r}")
+    return x
+
+
+def check_value(name: str, value: Any, where: str) -> Any:
+    """One value of parameter ``name``, checked and normalised.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`PARAMETERS`.
+    value :
+        The value as TOML reads it.
+    where : str
+        Where it was given, for the message (``"[grid] lam"``, ``"--set lam=0.3"``).
+
+    Returns
+    -------
+    float, list of float, str, int or bool
+        By the parameter's kind (:class:`Parameter`).
+
+    Raises
+    ------
+    UnknownNameError
+        ``name`` is not a parameter (the message lists them).
+    OptionError
+        The value has the wrong type or lies outside its range.
+    """
+    if name not in SPECS:
+        raise UnknownNameError(f"unknown parameter {name!r} in {where}"
+                               f"{did_you_mean(name, list(SPECS))}; valid: {', '.join(SPECS)}")
+    p = SPECS[name]
+    if p.kind == "choice":
+        if not isinstance(value, str) or value not in p.choices:
+            plural = "couplings" if name == "coupling" else "profiles"
+            raise OptionError(f"{name} {value!r} in {where} is unknown; {plural}: "
+                              f"{', '.join(p.choices)}")
+        return value
+    if p.kind == "bool":
+        if not isinstance(value, bool):
+            raise OptionError(f"{name} in {where} must be true or false; received {value!r}")
+        return value
+    if p.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise OptionError(f"{name} in {where} must be an integer >= 0; received {value!r}")
+        return value
+    if p.kind == "gain" and isinstance(value, (list, tuple)):
+        if not value:
+            raise OptionError(f"{name} in {where} is an empty list; give a number or the "
+                              "diagonal entries, e.g. [40, 40]")
+        return [check_number(name, v, where) for v in value]
+    x = check_number(name, value, where)
+    if not _in_bound(x, p.bound):
+        raise OptionError(f"{name} must be {p.bound} ({p.why}); received {value!r} in {where}")
+    return x
+
+
+def _in_bound(x: float, bound: str) -> bool:
+    return {"": True, "> 0": x > 0, ">= 0": x >= 0, "in [0, 1)": 0 <= x < 1}[bound]
+
+
+def check_run_setting(name: str, value: Any, where: str) -> Any:
+    """One value of the run setting ``name`` (a key of :data:`RUN_SETTINGS`), checked.
+
+    Raises
+    ------
+    UnknownNameError
+        ``name`` is not a run setting.
+    OptionError
+        ``enforce_theorem`` not a bool, an unknown method, a tolerance or period <= 0.
+    """
+    if name not in RUN_SETTINGS:
+        raise UnknownNameError(f"unknown run setting {name!r} in {where}"
+                               f"{did_you_mean(name, list(RUN_SETTINGS))}; valid: "
+                               f"{', '.join(RUN_SETTINGS)}")
+    if name == "enforce_theorem":
+        if not isinstance(value, bool):
+            raise OptionError(f"{where} enforce_theorem must be true or false; received "
+                              f"{value!r}")
+        return value
+    if name == "method":
+        if not isinstance(value, str) or value not in METHODS:
+            raise OptionError(f"{where} method must be one of {', '.join(METHODS)}; "
+                              f"received {value!r}")
+        return value
+    x = check_number(name, value, where)
+    if x <= 0:
+        raise OptionError(f"{where} {name} must be > 0; received {x!r}")
+    return x
+
+
+def check_together(names: Iterable[str], base: Scenario) -> None:
+    """Refuse parameters that exclude each other, or do not apply to ``base``.
+
+    Raises
+    ------
+    OptionError
+        Two of :data:`EXCLUSIVE` together; ``x_d_z`` on a planar target; ``x_d_*`` on a
+        scenario of the joint law (it has no task target).
+    """
+    given = set(names)
+    for a, b, why in EXCLUSIVE:
+        if a in given and b in given:
+            raise OptionError(f"give {a} or {b}, not both ({why})")
+    targets = sorted(n for n in given if n.startswith("x_d_"))
+    if targets and base.law != "reaching":
+        raise OptionError(f"{', '.join(targets)} set the task target x_d of the reaching "
+                          f"law; scenario {base.name!r} uses the {base.law!r} law, which "
+                          "has none (its target is q_d)")
+    if "x_d_z" in given and len(base.x_d) < 3:
+        raise OptionError(f"x_d_z needs a spatial target; scenario {base.name!r} has a "
+                          f"{len(base.x_d)}-D target (use x_d_x, x_d_y)")
+
+
+_FIELDS = ("lam", "Lambda", "left_mass_scale", "right_mass_scale", "delay_left",
+           "delay_right", "delay_profile", "delay_amplitude", "delay_omega", "delay_rate_max",
+           "delay_seed", "delay_modulation")
+
+
+def scenario_overrides(base: Scenario, values: Mapping[str, Any], *, seed: int = 0,
+                       sample: int = 0) -> dict[str, Any]:
+    """The :class:`Scenario` fields that checked parameter ``values`` replace in ``base``.
+
+    ``Kp``/``Kd`` set both arms (and ``Kp_right``/``Kd_right`` the right one), ``Kd_scale``
+    multiplies the scenario's damping, ``delay`` sets both delays, ``x_d_*`` one coordinate
+    of the target. ``q0_perturbation`` σ adds σ z to the start postures, z drawn from
+    ``random_stream(seed, sample, "q0")``; ``coupling`` and ``t_final`` are not fields
+    (see :func:`configure`).
+    """
+    p = values
+    o: dict[str, Any] = {name: p[name] for name in _FIELDS if name in p}
+    if "delay" in p:
+        o["delay_left"] = o["delay_right"] = p["delay"]
+    for name in ("Kp", "Kd"):
+        if name in p:
+            o[name] = np.asarray(p[name], dtype=float)
+            if getattr(base, f"{name}_right") is not None:
+                o[f"{name}_right"] = o[name]
+    if "Kd_scale" in p:
+        o["Kd"] = p["Kd_scale"] * np.asarray(base.Kd, dtype=float)
+        if base.Kd_right is not None:
+            o["Kd_right"] = p["Kd_scale"] * np.asarray(base.Kd_right, dtype=float)
+    for name in ("Kp_right", "Kd_right"):
+        if name in p:
+            o[name] = np.asarray(p[name], dtype=float)
+    if any(f"x_d_{c}" in p for c in "xyz"):
+        x_d = np.array(base.x_d, dtype=float)
+        for i, c in enumerate("xyz"):
+            if f"x_d_{c}" in p:
+                x_d[i] = p[f"x_d_{c}"]
+        o["x_d"] = x_d
+    if p.get("q0_perturbation"):
+        n_l, n_r = len(base.q0_left), len(base.q0_right)
+        z = random_stream(seed, sample, "q0").standard_normal(n_l + n_r)
+        o["q0_left"] = np.asarray(base.q0_left, dtype=float) + p["q0_perturbation"] * z[:n_l]
+        o["q0_right"] = np.asarray(base.q0_right, dtype=float) + p["q0_perturbation"] * z[n_l:]
+    return o
+
+
+def configure(base: Scenario, values: Mapping[str, Any], *, t_final: float | None = None,
+              seed: int = 0, sample: int = 0) -> tuple[Scenario, str, float]:
+    """``(scenario, coupling, t_final)`` of ``base`` with the checked parameter ``values``.
+
+    The one translation used by :meth:`SweepSpec.setup <coopreach.sweep.SweepSpec.setup>`
+    and ``coopreach run --set``: :func:`scenario_overrides` applied to ``base``, the
+    ``coupling`` label (default: the scenario's) and the duration [s] (``values`` first,
+    then ``t_final``, then the scenario's).
+    """
+    sc = replace(base, **scenario_overrides(base, values, seed=seed, sample=sample))
+    duration = values.get("t_final", base.t_final if t_final is None else t_final)
+    return sc, values.get("coupling", base.default_coupling), float(duration)
+
+
+_BARE_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.+-]*")
+_FORM = "NAME=VALUE, e.g. --set lam=0.3 or --set Kd=[2,1]"
+
+
+def parse_value(text: str, where: str) -> Any:
+    """A value as TOML reads ``v = TEXT``; an unparseable bare word is a string.
+
+    Raises
+    ------
+    OptionError
+        ``text`` is empty or neither a TOML value nor a bare word.
+    """
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        if _BARE_WORD.fullmatch(text.strip()):
+            return text.strip()
+    raise OptionError(f"cannot read the value {text!r} of {where}; expected a TOML value: a "
+                      "number, a list like [40, 40], true or false, or a string")
+
+
+def parse_assignments(texts: Sequence[str], option: str = "--set") -> dict[str, Any]:
+    """``NAME=VALUE`` texts as ``{name: value}`` in their order, each checked.
+
+    Names are those of :data:`PARAMETERS` and :data:`RUN_SETTINGS`; values are read by
+    :func:`parse_value` and checked by :func:`check_value` or :func:`check_run_setting`.
+
+    Raises
+    ------
+    OptionError
+        A text without ``=``, a name given twice, an unreadable or out-of-range value.
+    UnknownNameError
+        An unknown name (with the closest one, and the valid names).
+    """
+    out: dict[str, Any] = {}
+    texts_of: dict[str, str] = {}
+    valid = [*PARAMETERS, *RUN_SETTINGS]
+    for text in texts:
+        name, eq, raw = text.partition("=")
+        name = name.strip()
+        where = f"{option} {text}"
+        if not eq or not name:
+            raise OptionError(f"{option} {text!r} is not of the form {_FORM}")
+        if name not in valid:
+            raise UnknownNameError(f"unknown parameter {name!r} in {where}"
+                                   f"{did_you_mean(name, valid)}; settable: "
+                                   f"{', '.join(valid)}")
+        if name in out:
+            raise OptionError(f"{name} is set twice ({option} {texts_of[name]} and {option} "
+                              f"{text}); give it once")
+        value = parse_value(raw.strip(), where)
+        out[name] = (check_value(name, value, where) if name in PARAMETERS
+                     else check_run_setting(name, value, option))
+        texts_of[name] = text
+    return out
