@@ -1,5 +1,10 @@
 """The ``coopreach`` command line: list, run, reproduce, view.
 
+``run`` and ``view`` take ``--set NAME=VALUE`` (repeatable) for any parameter of
+:mod:`coopreach.scenarios.settings` (the names of sweep files) or run setting
+(``enforce_theorem``, ``method``, ``rtol``, ``atol``, ``dt_out``); ``list --parameters`` lists
+them. The settings used are recorded in ``Trajectory.info["settings"]`` and ``summary.json``.
+
 Bad input exits with status 2 and a one-line message: no traceback, and no files or folders
 left behind. Output paths, durations and sizes (:mod:`coopreach.budget`) are checked before
 any work starts; a command that fails later removes what it created, never what existed.
@@ -13,14 +18,23 @@ import os
 import shutil
 import signal
 import sys
+import textwrap
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from . import scenarios
 from ._argtypes import positive_factor, positive_float, positive_int
-from .exceptions import BudgetExceeded, CoopreachError, SimulationDiverged, UsageError
+from .exceptions import (
+    BudgetExceeded,
+    CoopreachError,
+    GainError,
+    SimulationDiverged,
+    UsageError,
+)
+from .scenarios import settings
 from .sweep_cli import add_commands as add_sweep_commands
 
 VIEW_FPS = 30.0
@@ -32,24 +46,53 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def _wrapped(label: str, names: Sequence[str]) -> str:
+    return textwrap.fill(", ".join(names), 92, initial_indent=f"  {label}: ",
+                         subsequent_indent="    ")
+
+
+_SET_EPILOG = "\n".join([
+    "--set NAME=VALUE (repeatable) sets a parameter as a sweep file does; VALUE is read as",
+    "in TOML (0.3, [2, 1], true, \"velocity\" or velocity). Names:",
+    _wrapped("parameters", list(settings.PARAMETERS)),
+    _wrapped("run settings", list(settings.RUN_SETTINGS)),
+    "Meanings and units: coopreach list --parameters. Example:",
+    "  coopreach run planar2-shared-base --set lam=0.3 --set Kd=[2,1] --set delay=0.05",
+])
+
+
+def _add_set(parser: argparse.ArgumentParser, when: str = "") -> None:
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        dest="settings",
+                        help=f"set a parameter or run setting{when}, e.g. --set lam=0.3, "
+                             "--set Kd=[2,1], --set enforce_theorem=false (repeatable; names "
+                             "below)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``coopreach``."""
     p = _Parser(prog="coopreach", description="Cooperative reaching control for dual arms.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    sub.add_parser("list", help="list the scenarios")
-    run = sub.add_parser("run", help="simulate one scenario and write its results")
+    lst = sub.add_parser("list", help="list the scenarios (or the settable parameters)")
+    lst.add_argument("--parameters", action="store_true",
+                     help="list the names --set and sweep files take, with meaning and unit")
+    run = sub.add_parser("run", help="simulate one scenario and write its results",
+                         epilog=_SET_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("name", help="scenario name (see `coopreach list`)")
     run.add_argument("--coupling", default=None, help=f"one of {', '.join(scenarios.COUPLINGS)}")
     run.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS")
-    run.add_argument("--dt-out", type=positive_float, default=0.01, metavar="SECONDS",
+    run.add_argument("--dt-out", type=positive_float, default=None, metavar="SECONDS",
                      help="output sampling period (default 0.01 s)")
+    _add_set(run)
     run.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     rep = sub.add_parser("reproduce", help="run every deck experiment and write a report")
     rep.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     rep.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS",
                      help="override every run's duration (quick check)")
-    view = sub.add_parser("view", help="show a scenario or a trajectory.npz in meshcat")
+    view = sub.add_parser("view", help="show a scenario or a trajectory.npz in meshcat",
+                          epilog=_SET_EPILOG,
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
     view.add_argument("target", help="scenario name or PATH/trajectory.npz")
     view.add_argument("--html", type=Path, default=None, metavar="FILE",
                       help="write a self-contained HTML animation instead of serving")
@@ -60,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--max-frames", type=positive_int, default=None, metavar="N",
                       help="most frames to replay, duration / speed x 30 fps + 1 (default "
                            "18000, or $COOPREACH_MAX_FRAMES)")
+    _add_set(view, " (when TARGET is a scenario)")
     add_sweep_commands(sub)
     return p
 
@@ -88,7 +132,16 @@ def _check_coupling(label: str | None) -> None:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    """Print the scenarios, one line each."""
+    """Print the scenarios, one line each (or, with ``--parameters``, the settable names)."""
+    if getattr(args, "parameters", False):
+        for title, table in (("parameters (--set NAME=VALUE; sweep [grid], [random], [fixed])",
+                              settings.PARAMETERS),
+                             ("run settings (--set NAME=VALUE; sweep [run])",
+                              settings.RUN_SETTINGS)):
+            print(f"{title}:")
+            for name, meaning in table.items():
+                print(f"  {name:18s} {meaning}")
+        return 0
     for name in scenarios.names():
         sc = scenarios.get(name)
         print(f"{name:30s} {sc.arms:28s} default coupling {sc.default_coupling:9s} "
@@ -149,18 +202,77 @@ def _undo_on_failure(out: Path, outputs: Sequence[Path] = ()) -> Iterator[None]:
         raise
 
 
+@dataclass(frozen=True, eq=False)
+class _Configured:
+    """A scenario with the command line's ``--set`` values applied, ready to simulate.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario with its parameters replaced.
+    coupling : str
+        The coupling label.
+    t_final, dt_out : float
+        Duration and output sampling period [s].
+    options : dict
+        The run settings given (keyword arguments of :meth:`Scenario.simulate`).
+    given : dict
+        Every ``--set`` name with its checked value, recorded in ``Trajectory.info``.
+    """
+
+    scenario: scenarios.Scenario
+    coupling: str
+    t_final: float
+    dt_out: float
+    options: dict[str, Any]
+    given: dict[str, Any]
+
+    def simulate(self, **kwargs: Any) -> Any:
+        """Run it; ``info["settings"]`` records the ``--set`` values.
+
+        A violated gain condition (:class:`GainError`) says how to waive it on the command
+        line: ``--set enforce_theorem=false``.
+        """
+        try:
+            return self.scenario.simulate(self.coupling, t_final=self.t_final,
+                                          dt_out=self.dt_out, info={"settings": self.given},
+                                          **self.options, **kwargs)
+        except GainError as exc:
+            raise UsageError(str(exc).replace("pass enforce_theorem=False",
+                                              "pass --set enforce_theorem=false")) from None
+
+
+_OPTION_OF = {"coupling": "--coupling", "t_final": "--t-final", "dt_out": "--dt-out"}
+
+
+def _configure(sc: scenarios.Scenario, args: argparse.Namespace) -> _Configured:
+    """Apply ``--set`` (and --coupling, --t-final, --dt-out) to ``sc``; UsageError if bad."""
+    given = _usage(settings.parse_assignments, list(args.settings))
+    for name, option in _OPTION_OF.items():
+        if name in given and getattr(args, name, None) is not None:
+            raise UsageError(f"{option} and --set {name} both set {name}; give one")
+    params = {k: v for k, v in given.items() if k in settings.PARAMETERS}
+    _usage(settings.check_together, list(params), sc)
+    if args.coupling is not None:
+        params["coupling"] = args.coupling
+    configured, label, t_final = settings.configure(sc, params, t_final=args.t_final)
+    options = {k: v for k, v in given.items() if k in settings.RUN_SETTINGS and k != "dt_out"}
+    dt_out = given.get("dt_out", getattr(args, "dt_out", None) or 0.01)
+    return _Configured(configured, label, t_final, dt_out, options, given)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario, print its summary, write its files."""
     from .results import check_run_folder, check_writable, run_folder_name, write_run
 
     sc = _scenario(args.name)
     _check_coupling(args.coupling)
-    label = args.coupling or sc.default_coupling
+    run = _configure(sc, args)
+    label, t_final = run.coupling, run.t_final
     folder = args.out / run_folder_name(sc.name, label, sc.default_coupling)
     _usage(check_writable, args.out)
     _usage(check_run_folder, folder)
-    t_final = args.t_final or sc.t_final
-    _check_run(sc, t_final, args.dt_out)
+    _check_run(run.scenario, t_final, run.dt_out)
     bar = _progress_bar(t_final, f"{sc.name} [{label}]")
     last = [0.0]
 
@@ -170,18 +282,20 @@ def cmd_run(args: argparse.Namespace) -> int:
             last[0] = t
 
     try:
-        traj = sc.simulate(label, t_final=t_final, dt_out=args.dt_out, progress=progress)
+        traj = run.simulate(progress=progress)
     finally:
         if bar is not None:
             bar.close()
     try:
         with _undo_on_failure(args.out):
-            write_run(folder, traj, sc.system, plots=not args.no_plots)
+            write_run(folder, traj, run.scenario.system, plots=not args.no_plots)
     except OSError as exc:
         raise UsageError(f"cannot write the run folder {str(folder)!r} ({exc.strerror}: "
                          f"{exc.filename!s}); pass --out with a folder you can write to"
                          ) from None
     print(f"{sc.name} with coupling {label!r} ({sc.source}), {t_final:g} s:")
+    if run.given:
+        print("  set: " + ", ".join(f"{k}={v}" for k, v in run.given.items()))
     for key, value in traj.metrics().items():
         print(f"  {key:40s} {value:.6g}")
     if not traj.info.get("proof_applies", True):
@@ -248,6 +362,9 @@ def cmd_view(args: argparse.Namespace) -> int:
         _check_html(args.html)
     target = Path(args.target)
     if target.suffix == ".npz" or os.path.lexists(target):
+        if args.settings:
+            raise UsageError(f"--set applies to a scenario run; {str(target)!r} is a "
+                             "trajectory file, replayed as it was computed")
         found = _usage(read_trajectory_file, target, ("t",))
         traj: Any = SimpleNamespace(**found.arrays)
         if not found.scenario:
@@ -258,10 +375,11 @@ def cmd_view(args: argparse.Namespace) -> int:
     else:
         sc = _scenario(args.target)
         _check_coupling(args.coupling)
-        t_final = args.t_final or sc.t_final
-        _check_run(sc, t_final, 0.01)
-        check_frame_count(t_final, VIEW_FPS, args.speed, args.max_frames)
-        traj = sc.simulate(args.coupling, t_final=t_final)
+        run = _configure(sc, args)
+        sc = run.scenario
+        _check_run(sc, run.t_final, run.dt_out)
+        check_frame_count(run.t_final, VIEW_FPS, args.speed, args.max_frames)
+        traj = run.simulate()
     system = sc.viewer_system()
     _, motion = _usage(viz.as_motion, system, traj)
     motion.frame_count(VIEW_FPS, args.speed, args.max_frames)  # before drawing anything

@@ -194,6 +194,7 @@ def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool
                    "source": traj.info.get("source"),
                    "proof_applies": traj.info.get("proof_applies"),
                    "method": traj.info.get("method"),
+                   "settings": traj.info.get("settings", {}),
                    **json_ready(traj.metrics())}
         if system is not None:
             from .limits import limit_report
