@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from coopreach.planar import PLANAR_ARMS, planar_urdf
+from coopreach.arm import load_arm
+from coopreach.planar import END_POINT_FRAME, ORACLE_ARMS, PLANAR_ARMS, planar_urdf
 
 URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
 """The repository's committed URDF folder."""
@@ -44,12 +46,12 @@ def test_parameters_equal_spec_table(name):
     assert params.reach == pytest.approx(sum(lengths), rel=1e-15)  # a sum of <= 4 floats
 
 
-@pytest.mark.parametrize("name", sorted(SPEC_TABLE))
+@pytest.mark.parametrize("name", sorted(SPEC_TABLE) + sorted(ORACLE_ARMS))
 def test_committed_urdf_matches_generator(name):
-    """urdf/<name>.urdf is byte-for-byte what planar_urdf(PLANAR_ARMS[name]) writes."""
+    """urdf/<name>.urdf is byte-for-byte what planar_urdf writes from its parameters."""
     path = URDF_DIR / f"{name}.urdf"
     assert path.is_file(), f"{path} missing; run `python -m coopreach.planar`"
-    assert path.read_text() == planar_urdf(PLANAR_ARMS[name]), (
+    assert path.read_text() == planar_urdf({**PLANAR_ARMS, **ORACLE_ARMS}[name]), (
         f"{path} is stale; run `python -m coopreach.planar`"
     )
 
@@ -69,3 +71,22 @@ def test_urdf_carries_the_parameters(name, yourdfpy_load):
         assert inertial.origin[0, 3] == pytest.approx(L / 2, rel=1e-15)
         next_joint = joints[f"joint{k + 1}"] if k < len(lengths) else joints["end_point_joint"]
         assert next_joint.origin[0, 3] == pytest.approx(L, rel=1e-15)
+
+
+ORACLE_INERTIA_RTOL = 1e-15
+"""0.75 + 1 · 0.5² is exact in binary; Pinocchio's CRBA adds at most one rounding [-]."""
+ORACLE_END_POINT_ATOL = 1e-15
+"""End point (cos q, sin q) of a 1 m link [m]: one rounding of cos and sin."""
+
+
+def test_linear_1dof_is_the_spec_oracle_arm():
+    """urdf/linear_1dof.urdf (SPEC §7): one revolute joint about z, M = [[1]] kg·m² and g = 0
+    at any q, and the end point 1 m along the link."""
+    arm = load_arm(URDF_DIR / "linear_1dof.urdf", END_POINT_FRAME)
+    assert (arm.nq, arm.nv) == (1, 1)
+    for q in np.linspace(-np.pi, np.pi, 9):
+        np.testing.assert_allclose(arm.mass_matrix([q]), [[1.0]], rtol=ORACLE_INERTIA_RTOL)
+        assert np.all(arm.gravity([q]) == 0.0)  # gravity along -z, motion in the xy plane
+        np.testing.assert_allclose(arm.end_point([q])[:2], [np.cos(q), np.sin(q)],
+                                   atol=ORACLE_END_POINT_ATOL)
+    assert "linear_1dof" not in PLANAR_ARMS  # the decks' built-in arms stay SPEC §2's three
