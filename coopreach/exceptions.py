@@ -18,6 +18,11 @@ class ModelError(CoopreachError, ValueError):
     """A robot model (URDF file, inertias, joints to lock) is missing or malformed."""
 
 
+class GraspError(ModelError):
+    """An object held by both hands is inconsistent: no mass, an inertia that is not positive
+    semi-definite, or grasp points the hands cannot meet at the start (coopreach.carry)."""
+
+
 class UnknownNameError(CoopreachError, LookupError):
     """A name (robot, scenario, coupling kind, term kind, parameter) is not in its registry.
 

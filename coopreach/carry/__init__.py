@@ -1,0 +1,56 @@
+"""Carrying together: both hands hold one object, a closed kinematic chain (SPEC §6.4).
+
+- :mod:`.object`: the object (mass, inertia, shape, grasp points) and its checks;
+- :mod:`.chain`: arms + object in one Pinocchio model, closed by two constraints, and its
+  constraint dynamics with Baumgarte correction;
+- :mod:`.control`: the cooperative task-space terms (absolute spring-damper, relative hold,
+  squeeze, object gravity compensation, hand orientation) and :func:`carry_loop`;
+- :mod:`.simulate`: the fixed-step run and what it measures;
+- :mod:`.scenarios`: the carrying scenarios and their registry.
+
+>>> from coopreach import carry
+>>> traj = carry.get("planar2-shoulders-carry").simulate(t_final=0.1)
+>>> bool(traj.metrics()["constraint_drift_max_m"] < 1e-6)
+True
+"""
+
+from .chain import BaumgarteGains, ClosedChain, constraint_api
+from .control import (
+    AbsoluteSpringDamper,
+    CarryGains,
+    HandOrientation,
+    ObjectGravityCompensation,
+    RelativeSpringDamper,
+    Squeeze,
+    carry_loop,
+)
+from .object import CarriedObject
+from .scenarios import CarryScenario, get, names, register
+from .simulate import (
+    CarryTrajectory,
+    internal_wrench,
+    simulate_carry,
+    static_hand_forces,
+)
+
+__all__ = [
+    "AbsoluteSpringDamper",
+    "BaumgarteGains",
+    "CarriedObject",
+    "CarryGains",
+    "CarryScenario",
+    "CarryTrajectory",
+    "ClosedChain",
+    "HandOrientation",
+    "ObjectGravityCompensation",
+    "RelativeSpringDamper",
+    "Squeeze",
+    "carry_loop",
+    "constraint_api",
+    "get",
+    "internal_wrench",
+    "names",
+    "register",
+    "simulate_carry",
+    "static_hand_forces",
+]

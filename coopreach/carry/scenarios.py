@@ -1,0 +1,215 @@
+r"""Named carrying scenarios, in their own registry: a bar between two planar arms, a box
+between two Pandas, a box between Talos's hands.
+
+Why not the reaching registry (:mod:`coopreach.scenarios`): a reaching :class:`Scenario` is
+two arms, one end-point target and a coupling label, and its contract tests run every
+registered name with every coupling through :func:`coopreach.simulate`. A carrying run has a
+third body, two constraints and a different state (nq ≠ nv), so it has its own record
+(:class:`CarryScenario`), registry (:func:`names`, :func:`get`) and run
+(:func:`~coopreach.carry.simulate.simulate_carry`).
+
+Every scenario **starts grasped**: the hands are closed on the object at rest, and the
+controller then lifts and moves it. Reaching first and grasping later would need an impact
+model at the instant of grasp (velocities jump to satisfy J_c v = 0) and a switched
+dynamics; reaching on its own is what the reaching scenarios already show.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .._checks import Vector
+from ..arm import load_arm
+from ..dual_arm import DualArm, MirrorPlane
+from ..exceptions import ScenarioError
+from ..terms import Term
+from .chain import BaumgarteGains, ClosedChain
+from .control import CarryGains, carry_loop
+from .object import CarriedObject
+from .simulate import CarryTrajectory, simulate_carry
+
+FRONTAL_PLANE = pin.SE3(pin.utils.rotate("y", -np.pi / 2), np.zeros(3))
+"""Placement of the planar arms' plane: their x axis (the reach) points up (world +z), their
+y axis stays world y. The plane is vertical, so the bar has a weight to carry (in the
+horizontal plane of SPEC §2 the object's planar joint would carry it)."""
+SHOULDER_OFFSET = 0.15
+"""Half the shoulder distance of seed 001's pair (SPEC §4) [m]."""
+
+_REGISTRY: dict[str, Callable[[], CarryScenario]] = {}
+
+
+@dataclass(frozen=True, eq=False)
+class CarryScenario:
+    """Two arms holding one object: arms, object, grasp posture, target, gains.
+
+    Attributes
+    ----------
+    name, description, source, arms : str
+    build_arms : callable
+        ``(with_visuals: bool) -> DualArm``.
+    obj : CarriedObject
+    q0_arms : callable
+        ``(DualArm) -> ndarray (nq_arms,)``: the grasp posture, hands on the grasp points.
+    x_d : ndarray, shape (k,)
+        Target of the object's centre of mass, world frame [m].
+    gains : CarryGains
+    baumgarte : BaumgarteGains
+    plane : pin.SE3 or None
+        The planar arms' plane (a pinned bar), or None (a welded box in space).
+    t_final : float
+        Default duration [s].
+    start : str
+        How the run starts, and why.
+    """
+
+    name: str
+    description: str
+    source: str
+    arms: str
+    build_arms: Callable[[bool], DualArm]
+    obj: CarriedObject
+    q0_arms: Callable[[DualArm], Vector]
+    x_d: Vector
+    gains: CarryGains
+    baumgarte: BaumgarteGains = field(default_factory=BaumgarteGains)
+    plane: pin.SE3 | None = None
+    t_final: float = 10.0
+    start: str = "grasped at rest (see coopreach.carry.scenarios)"
+
+    @cached_property
+    def system(self) -> DualArm:
+        """The two arms (no object)."""
+        return self.build_arms(False)
+
+    @cached_property
+    def chain_and_start(self) -> tuple[ClosedChain, Vector]:
+        """(chain, q0): the hands closed on the object at the grasp posture."""
+        return ClosedChain.grasp(self.system, self.obj, self.q0_arms(self.system),
+                                 plane=self.plane, gains=self.baumgarte)
+
+    @property
+    def chain(self) -> ClosedChain:
+        """The closed chain."""
+        return self.chain_and_start[0]
+
+    def closed_loop(self, extra: Sequence[Term] = ()) -> Any:
+        """The cooperative controller (:func:`~coopreach.carry.control.carry_loop`).
+
+        The relative position and the hands' orientations are held at the grasp.
+        """
+        chain, q0 = self.chain_and_start
+        qa = q0[: chain.nq_arms]
+        xl, xr = self.system.end_points(qa)
+        R_d = None
+        if not chain.planar:
+            m, d = self.system.model, self.system.data
+            pin.forwardKinematics(m, d, qa)
+            R_d = tuple(pin.updateFramePlacement(m, d, f).rotation.copy()
+                        for f in self.system.ee_frame_ids)
+        return carry_loop(self.system, self.gains, self.x_d, xr - xl, self.obj.mass,
+                          chain.gravity, R_d, extra)  # type: ignore[arg-type]
+
+    def simulate(self, t_final: float | None = None, extra: Sequence[Term] = (),
+                 **kwargs: Any) -> CarryTrajectory:
+        """Run it from rest; keyword arguments go to :func:`simulate_carry`."""
+        chain, q0 = self.chain_and_start
+        info = dict(kwargs.pop("info", {}))
+        return simulate_carry(chain, self.closed_loop(extra), q0, np.zeros(chain.nv),
+                              self.t_final if t_final is None else t_final, info=info,
+                              **kwargs)
+
+
+def register(name: str) -> Callable[[Callable[[], CarryScenario]], Callable[[], CarryScenario]]:
+    """Decorator registering a carrying scenario factory under ``name`` (once)."""
+
+    def deco(factory: Callable[[], CarryScenario]) -> Callable[[], CarryScenario]:
+        if name in _REGISTRY:
+            raise ScenarioError(f"carry scenario {name!r} is registered twice; pick another "
+                                "name")
+        _REGISTRY[name] = factory
+        return factory
+
+    return deco
+
+
+def names() -> list[str]:
+    """Registered carrying scenarios, in registration order."""
+    return list(_REGISTRY)
+
+
+def get(name: str, **overrides: Any) -> CarryScenario:
+    """Build the carrying scenario ``name``; keyword arguments replace its fields.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name (the message lists the registered ones).
+    """
+    if name not in _REGISTRY:
+        raise ScenarioError(f"no carry scenario {name!r}; registered: {list(_REGISTRY)}")
+    sc = _REGISTRY[name]()
+    return replace(sc, **overrides) if overrides else sc
+
+
+# ---- the planar bar --------------------------------------------------------------------
+def two_link_ik(x: float, y: float, l1: float, l2: float, elbow: float) -> Vector:
+    """Joint angles (q1, q2) [rad] of a 2-link arm placing its tip at (x, y) [m], arm frame.
+
+    ``elbow`` = +1 or −1 picks the sign of q2.
+    """
+    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    if abs(c2) > 1.0:
+        raise ScenarioError(f"({x}, {y}) m is out of reach of a ({l1}, {l2}) m arm")
+    q2 = elbow * float(np.arccos(c2))
+    q1 = float(np.arctan2(y, x) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2)))
+    return np.array([q1, q2])
+
+
+BAR_LENGTH = 0.30
+"""Seed 001's shoulder distance: the bar's ends are straight in front of the shoulders."""
+BAR_START_HEIGHT = 0.35
+"""Reach of the hands at the start, along the arms' x axis (world up) [m]."""
+
+
+def _planar_frontal_pair(with_visuals: bool = True) -> DualArm:
+    arms = []
+    for side, y in (("left", -SHOULDER_OFFSET), ("right", SHOULDER_OFFSET)):
+        base = pin.SE3(FRONTAL_PLANE.rotation, np.array([0.0, y, 0.0]))
+        arms.append(load_arm("planar_2link_b", "end_point", name=side, base_placement=base,
+                             with_visuals=True))
+    return DualArm.from_arms(arms[0], arms[1], MirrorPlane(normal=(0.0, 1.0, 0.0)))
+
+
+def _bar_grasp_posture(system: DualArm) -> Vector:
+    # hands straight in front of the shoulders, elbows out (seed 001's mirror posture)
+    q_left = two_link_ik(BAR_START_HEIGHT, 0.0, 0.28, 0.28, +1.0)
+    q_right = two_link_ik(BAR_START_HEIGHT, 0.0, 0.28, 0.28, -1.0)
+    return system.join(q_left, q_right, "q")
+
+
+@register("planar2-shoulders-carry")
+def planar2_shoulders_carry() -> CarryScenario:
+    """Seed 001's 2-link arms B lift a 0.30 m, 0.5 kg bar by 0.10 m and shift it 0.05 m."""
+    return CarryScenario(
+        name="planar2-shoulders-carry",
+        description=("2-link arms B at shoulders y = ∓0.15 m, in the vertical frontal plane, "
+                     "lift a 0.30 m, 0.5 kg bar pinned at its ends by 0.10 m and shift it "
+                     "0.05 m sideways; 5 N squeeze"),
+        source="beyond the decks (SPEC §6.4: holding one object with both hands)",
+        arms="2 x planar 2-link B",
+        build_arms=_planar_frontal_pair,
+        obj=CarriedObject.bar(BAR_LENGTH, 0.5, radius=0.015),
+        q0_arms=_bar_grasp_posture,
+        x_d=np.array([0.0, 0.05, BAR_START_HEIGHT + 0.10]),
+        gains=CarryGains(Ka=200.0, Da=30.0, Kr=200.0, Dr=20.0, squeeze=5.0,
+                         Kd=(0.5, 0.2)),
+        baumgarte=BaumgarteGains.critical(20.0),
+        plane=FRONTAL_PLANE,
+        t_final=10.0,
+    )

@@ -1,0 +1,276 @@
+r"""Running a held object: fixed-step RK4 of the closed chain, and what the run measures.
+
+:func:`simulate_carry` integrates the chain under the cooperative controller with classical
+RK4 (:func:`coopreach.sim.integrators.rk4_step`), q moving with ``pin.integrate``, and
+records at every output sample the constraint forces, the drift, the storage
+
+.. math:: V = \underbrace{T(q, v) + P(q)}_{\text{arms and object}} + \sum_\text{terms} V_\text{term}
+
+(the compensations' storages cancel P), the dissipated energy D = ∫ Σ dissipation dt and the
+constraint power λᵀ J_c v. :class:`CarryTrajectory` audits itself: the energy balance
+V(t) + D(t) − V(0) (zero when the constraint forces do no work), the internal force and the
+hand forces against the statics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .._checks import Matrix, Vector, check_positive_float
+from ..closed_loop import ClosedLoop
+from ..exceptions import SimulationDiverged
+from ..sim.common import steps_per_sample
+from ..sim.integrators import rk4_step
+from .chain import ClosedChain
+from .control import AbsoluteSpringDamper, Squeeze
+
+SETTLE_TOLERANCE = 1e-3
+"""Object position error [m] for the settling time in the summary."""
+
+
+@dataclass(frozen=True, eq=False)
+class CarryTrajectory:
+    """A run of two arms holding one object, sampled every ``dt_out``.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Times [s].
+    q, v : ndarray, shape (N, nq), (N, nv)
+        Chain configuration and velocity (arms, then object).
+    hand_forces : ndarray, shape (N, 2, 6)
+        Wrench of each hand (left, right) on the object, world axes at the hand point:
+        force [N], moment [N·m].
+    x_object : ndarray, shape (N, 3)
+        The object's centre of mass, world frame [m].
+    x_d : ndarray, shape (3,)
+        Its target, world frame [m] (padded with the plane's constant coordinate).
+    storage, dissipated : ndarray, shape (N,)
+        V [J] and D = ∫ dissipation [J].
+    drift_m, drift_rad : ndarray, shape (N,)
+        Largest hand-to-grasp-point distance [m] and weld rotation error [rad].
+    constraint_power : ndarray, shape (N,)
+        λᵀ J_c v [W].
+    squeeze : ndarray, shape (N,)
+        Measured internal force along the hands' line, ½ (f_L − f_R)·û [N] (> 0: compressed).
+    squeeze_command : float
+        The commanded squeeze [N].
+    info : dict
+        Run settings (step, gains, object) for the summary.
+    """
+
+    t: Vector
+    q: Matrix
+    v: Matrix
+    hand_forces: Vector
+    x_object: Matrix
+    x_d: Vector
+    storage: Vector
+    dissipated: Vector
+    drift_m: Vector
+    drift_rad: Vector
+    constraint_power: Vector
+    squeeze: Vector
+    squeeze_command: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def energy_balance_residual(self) -> Vector:
+        """V(t) + D(t) − V(0) [J]: zero when the constraint forces do no work."""
+        return self.storage + self.dissipated - self.storage[0]
+
+    def object_error(self) -> Vector:
+        """‖x_object − x_d‖ over time [m]."""
+        return np.linalg.norm(self.x_object - self.x_d, axis=1)
+
+    def settle_time(self, tol: float = SETTLE_TOLERANCE) -> float:
+        """First time after which the object error stays below ``tol`` [s] (nan if never)."""
+        err = self.object_error()
+        above = np.nonzero(err >= tol)[0]
+        if len(above) == 0:
+            return float(self.t[0])
+        return float(self.t[above[-1] + 1]) if above[-1] + 1 < len(self.t) else float("nan")
+
+    def metrics(self) -> dict[str, float]:
+        """The run's summary, units in the keys."""
+        rise = np.diff(self.storage)
+        scale = max(1.0, float(np.abs(self.storage).max()))
+        return dict(
+            constraint_drift_max_m=float(self.drift_m.max()),
+            constraint_drift_max_rad=float(self.drift_rad.max()),
+            object_final_error_m=float(self.object_error()[-1]),
+            object_settle_time_1mm_s=self.settle_time(),
+            energy_balance_residual_J=float(np.abs(self.energy_balance_residual()).max()),
+            energy_balance_residual_over_V=float(
+                np.abs(self.energy_balance_residual()).max() / scale),
+            constraint_power_max_W=float(np.abs(self.constraint_power).max()),
+            storage_initial_J=float(self.storage[0]),
+            storage_final_J=float(self.storage[-1]),
+            storage_max_increase_J=float(max(0.0, rise.max())) if len(rise) else 0.0,
+            internal_force_command_N=float(self.squeeze_command),
+            internal_force_final_N=float(self.squeeze[-1]),
+            internal_force_error_final_N=float(abs(self.squeeze[-1] - self.squeeze_command)),
+            hand_force_peak_N=float(np.linalg.norm(self.hand_forces[:, :, :3], axis=2).max()),
+            **{k: float(v) for k, v in self.info.items() if isinstance(v, (int, float))},
+        )
+
+
+def _grasp_matrix(r_left: Vector, r_right: Vector, weld: bool) -> Matrix:
+    """W mapping the hands' wrenches (at the hands) to the object's wrench at its centre."""
+    def skew(r: Vector) -> Matrix:
+        return np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+
+    blocks = []
+    for r in (r_left, r_right):
+        top = [np.eye(3)] + ([np.zeros((3, 3))] if weld else [])
+        bottom = [skew(r)] + ([np.eye(3)] if weld else [])
+        blocks.append(np.vstack([np.hstack(top), np.hstack(bottom)]))
+    return np.hstack(blocks)
+
+
+def internal_wrench(hands: tuple[Vector, Vector], x_hands: tuple[Vector, Vector],
+                    centre: Vector, weld: bool) -> Vector:
+    r"""h_int = (I − W⁺W) h: the part of the hands' wrenches that leaves the object at rest.
+
+    ``hands`` are the wrenches (6,) of each hand on the object (world axes, at the hand);
+    returns (12,) for welds, (6,) (forces only) for pins. W⁺W projects in the Euclidean
+    metric of the stacked N and N·m entries (Caccavale et al. 2008, SPEC §6.4).
+    """
+    W = _grasp_matrix(x_hands[0] - centre, x_hands[1] - centre, weld)
+    h = np.concatenate(hands) if weld else np.concatenate([hands[0][:3], hands[1][:3]])
+    return h - np.linalg.pinv(W) @ (W @ h)
+
+
+def squeeze_of(hands: tuple[Vector, Vector], x_hands: tuple[Vector, Vector],
+               centre: Vector, weld: bool) -> float:
+    """½ (f_L,int − f_R,int)·û [N]: the internal force along the hands' line (> 0 squeezes)."""
+    h_int = internal_wrench(hands, x_hands, centre, weld)
+    n = 6 if weld else 3
+    r = x_hands[1] - x_hands[0]
+    u = r / np.linalg.norm(r)
+    return 0.5 * float((h_int[:3] - h_int[n:n + 3]) @ u)
+
+
+def static_hand_forces(mass: float, gravity: Vector, u: Vector, squeeze: float
+                       ) -> tuple[Vector, Vector]:
+    """The statics of a symmetric hold: f_L = −½ m g + s û, f_R = −½ m g − s û [N].
+
+    With grasp points symmetric about the centre of mass, the weight splits equally and the
+    moments balance with no hand moment; the split along û is the commanded squeeze s.
+    """
+    half = -0.5 * mass * np.asarray(gravity, dtype=float)
+    return half + squeeze * u, half - squeeze * u
+
+
+class _Evaluator:
+    """(t, q, v) -> a and the dissipation rate, one controller state per evaluation."""
+
+    def __init__(self, chain: ClosedChain, loop: ClosedLoop) -> None:
+        self.chain, self.loop = chain, loop
+        self._dissipative = [t for t in loop.terms if hasattr(t, "dissipation")]
+        self._last: tuple[float, int] | None = None
+        self._rate = 0.0
+
+    def acceleration(self, t: float, q: Vector, v: Vector) -> Vector:
+        qa, va = q[: self.chain.nq_arms], v[: self.chain.nv_arms]
+        s = self.loop.state(t, qa, va)
+        tau = np.zeros(self.chain.nv_arms)
+        for term in self.loop.terms:
+            term.add_torque(s, tau)
+        self._rate = float(sum(term.dissipation(s) for term in self._dissipative))
+        self._last = (t, id(v))
+        return self.chain.acceleration(q, v, tau)
+
+    def rate(self, t: float, q: Vector, v: Vector) -> float:
+        if self._last != (t, id(v)):
+            self.acceleration(t, q, v)
+        return self._rate
+
+    def storage(self, t: float, q: Vector, v: Vector) -> float:
+        qa, va = q[: self.chain.nq_arms], v[: self.chain.nv_arms]
+        s = self.loop.state(t, qa, va, everything=True)
+        return self.chain.mechanical_energy(q, v) + sum(term.storage(s)
+                                                        for term in self.loop.terms)
+
+
+def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_final: float, *,
+                   dt: float = 1e-3, dt_out: float = 0.01,
+                   progress: Callable[[float], Any] | None = None,
+                   info: dict[str, Any] | None = None) -> CarryTrajectory:
+    """Simulate the held object for ``t_final`` seconds with fixed-step RK4.
+
+    Parameters
+    ----------
+    chain : ClosedChain
+        Arms, object and constraints.
+    loop : ClosedLoop
+        The controller on the arms (:func:`~coopreach.carry.control.carry_loop`).
+    q0, v0 : array_like, shape (nq,), (nv,)
+        Chain state (from :meth:`ClosedChain.grasp`); v0 must satisfy J_c v0 = 0.
+    t_final, dt, dt_out : float
+        Duration, RK4 step and output period [s]; ``dt_out`` a multiple of ``dt``.
+
+    Raises
+    ------
+    SimulationDiverged
+        A non-finite state.
+    """
+    q = chain.check_q(q0).copy()
+    v = chain.check_v(v0).copy()
+    t_final = check_positive_float(t_final, "t_final [s]")
+    dt = check_positive_float(dt, "dt [s]")
+    every = steps_per_sample(check_positive_float(dt_out, "dt_out [s]"), dt)
+    n_out = int(round(t_final / (every * dt))) + 1
+    ev = _Evaluator(chain, loop)
+    x_d3 = np.zeros(3)
+    target = next((t for t in loop.terms if isinstance(t, AbsoluteSpringDamper)), None)
+    squeeze_cmd = sum(t.force for t in loop.terms if isinstance(t, Squeeze))
+    if target is not None:
+        x_d3[: len(target.x_d)] = target.x_d
+    cols = {k: [] for k in ("t", "q", "v", "F", "x", "V", "D", "dm", "dr", "P", "s")}
+    weld = not chain.planar
+    D = 0.0
+    t = 0.0
+    for j in range(n_out):
+        if j:
+            for _ in range(every):
+                q, v, D = rk4_step(ev.acceleration, ev.rate, chain.integrate, t, q, v, D, dt)
+                t += dt
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                raise SimulationDiverged(f"the closed chain diverged at t = {t:.3f} s; "
+                                         "lower dt or the gains", t=t,
+                                         last_state=(cols["q"][-1], cols["v"][-1]))
+        if progress is not None:
+            progress(t)
+        ev.acceleration(t, q, v)  # λ at this sample
+        forces = chain.hand_forces_world(q)
+        pin_data = chain.data
+        x_hands = tuple(np.array((pin_data.oMi[cm.joint1_id] * cm.joint1_placement).translation)
+                        for cm in chain.constraint_models)
+        centre = chain.object_placement(q).translation.copy()
+        power = chain.constraint_power(v)
+        dm, dr = chain.drift(q)
+        if target is not None and target.x_d.shape[0] == 2:
+            x_d3[2] = centre[2]
+        cols["t"].append(t)
+        cols["q"].append(q.copy())
+        cols["v"].append(v.copy())
+        cols["F"].append(np.array(forces))
+        cols["x"].append(centre)
+        cols["V"].append(ev.storage(t, q, v))
+        cols["D"].append(D)
+        cols["dm"].append(dm)
+        cols["dr"].append(dr)
+        cols["P"].append(power)
+        cols["s"].append(squeeze_of(forces, x_hands, centre, weld))  # type: ignore[arg-type]
+    meta = dict(dt_s=dt, dt_out_s=every * dt, t_final_s=t, object_mass_kg=chain.object.mass,
+                baumgarte_Kp_per_s2=chain.gains.Kp, baumgarte_Kd_per_s=chain.gains.Kd,
+                n_evaluations=chain.n_evaluations)
+    meta.update(info or {})
+    arr = {k: np.array(val) for k, val in cols.items()}
+    return CarryTrajectory(arr["t"], arr["q"], arr["v"], arr["F"], arr["x"], x_d3.copy(),
+                           arr["V"], arr["D"], arr["dm"], arr["dr"], arr["P"], arr["s"],
+                           float(squeeze_cmd), meta)
