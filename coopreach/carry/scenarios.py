@@ -28,6 +28,7 @@ from .._checks import Vector
 from ..arm import load_arm
 from ..dual_arm import DualArm, MirrorPlane
 from ..exceptions import ScenarioError
+from ..robots import build_dual_arm, get_robot, sign_map
 from ..terms import Term
 from .chain import BaumgarteGains, ClosedChain
 from .control import CarryGains, carry_loop
@@ -213,3 +214,109 @@ def planar2_shoulders_carry() -> CarryScenario:
         plane=FRONTAL_PLANE,
         t_final=10.0,
     )
+
+
+# ---- a box between two 7-DOF arms -------------------------------------------------------
+IK_TOLERANCE = 1e-12
+"""Position error [m] at which the grasp-posture solve stops (far below GRASP_TOLERANCE)."""
+IK_DAMPING = 1e-6
+"""Damping of the least-squares steps [m²]: regularises near singular postures only."""
+
+
+def mirrored_grasp_posture(system: DualArm, sign_map: Vector, x_right: Vector,
+                           q_guess: Vector) -> Vector:
+    """Both arms' posture with the right hand at ``x_right`` and the left its mirror image.
+
+    Damped least squares on the right arm's position from ``q_guess``; the left arm is
+    S q_R, whose hand is the mirror image of the right's (the robot's checked mirror map),
+    so the hands sit symmetrically about the sagittal plane.
+    """
+    arm, q = system.right, np.array(q_guess, dtype=float)
+    for _ in range(200):
+        e = arm.end_point(q) - x_right
+        if np.linalg.norm(e) < IK_TOLERANCE:
+            break
+        J = arm.jacobian(q)
+        q = q - J.T @ np.linalg.solve(J @ J.T + IK_DAMPING * np.eye(3), e)
+    else:
+        raise ScenarioError(f"no posture puts the right hand at {x_right.tolist()} m "
+                            f"(residual {np.linalg.norm(e):.2e} m); move the box")
+    return system.join(sign_map * q, q, "q")
+
+
+@dataclass(frozen=True)
+class BoxCarry:
+    """One box-carrying scenario on a bimanual robot of :mod:`coopreach.robots`.
+
+    Attributes
+    ----------
+    name, robot, arms : str
+        Scenario name, robot record, the arms in words.
+    box_size : tuple of float
+        Edges (x, y, z) [m]; y is the hands' distance.
+    mass : float
+        [kg].
+    start : tuple of float
+        The box's centre at the grasp, world frame [m] (on the sagittal plane).
+    move : tuple of float
+        Displacement of its centre to the target [m].
+    Kd : tuple of float
+        Joint damping, shoulder to wrist [N·m·s/rad] (the reaching scenarios' values).
+    """
+
+    name: str
+    robot: str
+    arms: str
+    box_size: tuple[float, float, float]
+    mass: float
+    start: tuple[float, float, float]
+    move: tuple[float, float, float]
+    Kd: tuple[float, ...]
+
+
+BOX_CARRIES = (
+    BoxCarry("panda-pair-carry", "panda_pair", "two 7-DOF Panda arms side by side",
+             (0.15, 0.30, 0.15), 1.0, (0.45, 0.0, 0.30), (0.05, 0.0, 0.15),
+             (5.0, 5.0, 3.0, 3.0, 0.6, 0.6, 0.3)),
+    BoxCarry("talos-carry", "talos", "Talos, two 7-DOF arms",
+             (0.15, 0.25, 0.15), 1.0, (0.35, 0.0, 0.0), (0.0, 0.0, 0.15),
+             (4.0, 4.0, 2.0, 2.0, 0.4, 0.4, 0.4)),
+)
+"""The box scenarios. Gains (all scenarios): K_a = 300 N/m with D_a = 60 N·s/m (about
+critical for the ~3 kg the hands move), the relative position held by 300 N/m, 30 N·s/m,
+the hands' orientations by 20 N·m/rad, 2 N·m·s/rad, and a 10 N squeeze."""
+
+
+def _box_scenario(bc: BoxCarry) -> CarryScenario:
+    spec = get_robot(bc.robot)
+    start = np.array(bc.start, dtype=float)
+    half = 0.5 * bc.box_size[1]
+
+    def build(with_visuals: bool = False) -> DualArm:
+        return build_dual_arm(bc.robot, with_visuals=with_visuals)
+
+    def posture(system: DualArm) -> Vector:
+        return mirrored_grasp_posture(system, sign_map(bc.robot),
+                                      start + np.array([0.0, -half, 0.0]),
+                                      np.array(spec.q_start_right))
+
+    return CarryScenario(
+        name=bc.name,
+        description=(f"{bc.arms} lift a {bc.mass:g} kg box "
+                     f"{np.round(bc.box_size, 2).tolist()} m welded between the hands by "
+                     f"{np.round(bc.move, 2).tolist()} m in 3-D under gravity; 10 N squeeze"),
+        source="beyond the decks (SPEC §6.4: holding one object with both hands)",
+        arms=bc.arms,
+        build_arms=build,
+        obj=CarriedObject.box(bc.box_size, bc.mass, left_side=1.0),
+        q0_arms=posture,
+        x_d=start + np.array(bc.move, dtype=float),
+        gains=CarryGains(Ka=300.0, Da=60.0, Kr=300.0, Dr=30.0, squeeze=10.0, Kd=bc.Kd,
+                         Ko=20.0, Do=2.0),
+        baumgarte=BaumgarteGains.critical(20.0),
+        t_final=10.0,
+    )
+
+
+for _bc in BOX_CARRIES:
+    register(_bc.name)(lambda bc=_bc: _box_scenario(bc))
