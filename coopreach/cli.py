@@ -88,12 +88,25 @@ def _check_coupling(label: str | None) -> None:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    """Print the scenarios, one line each."""
+    """Print the scenarios, one line each (the carrying scenarios last)."""
     for name in scenarios.names():
         sc = scenarios.get(name)
         print(f"{name:30s} {sc.arms:28s} default coupling {sc.default_coupling:9s} "
               f"[{sc.source.split(' (')[0]}] {sc.description}")
+    from .carry import get as get_carry
+
+    for name in carry_names():
+        cs = get_carry(name)
+        print(f"{name:30s} {cs.arms:28s} carrying (closed chain)    "
+              f"[{cs.source.split(' (')[0]}] {cs.description}")
     return 0
+
+
+def carry_names() -> list[str]:
+    """The carrying scenarios (:mod:`coopreach.carry`), run by ``coopreach run`` too."""
+    from .carry import names
+
+    return names()
 
 
 def _usage(call: Callable[..., Any], *args: Any) -> Any:
@@ -153,6 +166,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario, print its summary, write its files."""
     from .results import check_run_folder, check_writable, run_folder_name, write_run
 
+    if args.name in carry_names():
+        return cmd_run_carry(args)
     sc = _scenario(args.name)
     _check_coupling(args.coupling)
     label = args.coupling or sc.default_coupling
@@ -186,6 +201,36 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"  {key:40s} {value:.6g}")
     if not traj.info.get("proof_applies", True):
         print(f"  note: the stability proof does not apply: {traj.info.get('proof_note')}")
+    print(f"wrote {folder}/")
+    return 0
+
+
+def cmd_run_carry(args: argparse.Namespace) -> int:
+    """Simulate one carrying scenario (:mod:`coopreach.carry`), print and write its summary."""
+    from .carry import get as get_carry
+    from .carry.results import write_carry_run
+    from .results import check_run_folder, check_writable
+
+    if args.coupling is not None:
+        raise UsageError(f"{args.name!r} is a carrying scenario: it takes no --coupling")
+    sc = get_carry(args.name)
+    folder = args.out / sc.name
+    _usage(check_writable, args.out)
+    _usage(check_run_folder, folder)
+    t_final = args.t_final or sc.t_final
+    _check_duration(t_final, args.dt_out)
+    traj = _usage(lambda: sc.simulate(t_final=t_final, dt_out=args.dt_out,
+                                      info=dict(start=sc.start)))
+    try:
+        with _undo_on_failure(args.out, [folder]):
+            write_carry_run(folder, traj, sc.name, plots=not args.no_plots)
+    except OSError as exc:
+        raise UsageError(f"cannot write the run folder {str(folder)!r} ({exc.strerror}: "
+                         f"{exc.filename!s}); pass --out with a folder you can write to"
+                         ) from None
+    print(f"{sc.name} ({sc.source}), {t_final:g} s:")
+    for key, value in traj.metrics().items():
+        print(f"  {key:40s} {value:.6g}")
     print(f"wrote {folder}/")
     return 0
 

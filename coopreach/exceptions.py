@@ -19,8 +19,11 @@ class ModelError(CoopreachError, ValueError):
 
 
 class GraspError(ModelError):
-    """An object held by both hands is inconsistent: no mass, an inertia that is not positive
-    semi-definite, or grasp points the hands cannot meet at the start (coopreach.carry)."""
+    """An object held by both hands is inconsistent (:mod:`coopreach.carry`).
+
+    No mass, an inertia that is not positive semi-definite, or grasp points the hands cannot
+    meet at the start.
+    """
 
 
 class UnknownNameError(CoopreachError, LookupError):

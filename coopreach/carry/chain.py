@@ -333,8 +333,11 @@ class ClosedChain:
         return float(self.lam @ (self.constraint_jacobian() @ v))
 
     def drift(self, q: Vector) -> tuple[float, float]:
-        """Constraint violation at q: (largest hand-to-grasp-point distance [m],
-        largest weld rotation error [rad], 0 for pins)."""
+        """Constraint violation at q: the largest distance and rotation error.
+
+        Returns (largest hand-to-grasp-point distance [m], largest weld rotation error
+        [rad], 0 for pins).
+        """
         pin.forwardKinematics(self.model, self.data, q)
         pos, rot = 0.0, 0.0
         for cm in self.constraint_models:

@@ -2,26 +2,26 @@ r"""Cooperative task-space control of a held object, as terms on the two arms (S
 
 The cooperative task space of Uchiyama & Dauchez (Caccavale et al. 2008): the absolute
 position x_a = ½ (x_L + x_R) and the relative position x_r = x_R − x_L of the hands. With
-grasp points symmetric about the object's centre of mass (:mod:`.object`), x_a is the
+grasp points symmetric about the object's centre of mass (:mod:`coopreach.carry.object`), x_a is the
 centre of mass whenever the grasp holds. Each term acts on the arms only (the object has no
 actuator) and keeps the :class:`~coopreach.terms.Term` contract: torque split into a
 conservative part (−∂V/∂q) and a dissipative part, with its storage and dissipation.
 
-=================================  ====================================================
-term                               hand forces f_i on the object, torque τ_i = J_iᵀ f_i
-=================================  ====================================================
-:class:`AbsoluteSpringDamper`      f_L = f_R = −½ (K_a Δx_a + D_a ẋ_a)
-:class:`RelativeSpringDamper`      f_L = +(K_r Δx_r + D_r ẋ_r), f_R = −(same)
-:class:`Squeeze`                   f_L = +s û, f_R = −s û,  û = x_r / ‖x_r‖
-:class:`ObjectGravityCompensation` f_L = f_R = −½ m g  (g the gravity vector)
-:class:`HandOrientation`           moment −K_o φ − D_o ω on one hand, φ = log(R R_dᵀ)
-=================================  ====================================================
+==================================  ====================================================
+term                                hand forces f_i on the object, torque τ_i = J_iᵀ f_i
+==================================  ====================================================
+:class:`AbsoluteSpringDamper`       f_L = f_R = −½ (K_a Δx_a + D_a ẋ_a)
+:class:`RelativeSpringDamper`       f_L = +(K_r Δx_r + D_r ẋ_r), f_R = −(same)
+:class:`Squeeze`                    f_L = +s û, f_R = −s û,  û = x_r / ‖x_r‖
+:class:`ObjectGravityCompensation`  f_L = f_R = −½ m g  (g the gravity vector)
+:class:`HandOrientation`            moment −K_o φ − D_o ω on one hand, φ = log(R R_dᵀ)
+==================================  ====================================================
 
 Storages: ½ Δx_aᵀ K_a Δx_a, ½ Δx_rᵀ K_r Δx_r, s ‖x_r‖, m gᵀ x_a (= −P_object),
 ½ K_o ‖φ‖². While the grasp holds ‖x_r‖ is the grasp distance, so the squeeze stores nothing
 that can change: an internal force does no work. The sum with the arms' joint damping and
 gravity compensation (:func:`carry_loop`) is a :class:`~coopreach.ClosedLoop` on the arms;
-the chain's storage adds the kinetic energy of arms and object (:mod:`.simulate`).
+the chain's storage adds the kinetic energy of arms and object (:mod:`coopreach.carry.simulate`).
 """
 
 from __future__ import annotations
@@ -52,8 +52,13 @@ def _pair(s: LoopState, f_left: Vector, f_right: Vector) -> Vector:
 
 
 def _rates(s: LoopState) -> tuple[Vector, Vector]:
-    """(ẋ_L, ẋ_R) [m/s]."""
-    return s.J[0] @ s.v_of(0), s.J[1] @ s.v_of(1)
+    """(ẋ_L, ẋ_R) [m/s].
+
+    The Jacobians are computed here when the state has none (the loop's dissipation rate
+    reads t, q, v only).
+    """
+    J = s.J if s.J is not None else s.system.jacobians(s.q)
+    return J[0] @ s.v_of(0), J[1] @ s.v_of(1)
 
 
 def _psd(K: Matrix, name: str) -> Condition:
@@ -108,7 +113,7 @@ class AbsoluteSpringDamper(Term):
         return 0.5 * float(dx @ self.Ka @ dx)
 
     def dissipation(self, s: LoopState) -> float:
-        """ẋ_aᵀ D_a ẋ_a [W] (needs J: the loop passes the state with it)."""
+        """ẋ_aᵀ D_a ẋ_a [W]."""
         dl, dr = _rates(s)
         xa_dot = 0.5 * (dl + dr)
         return float(xa_dot @ self.Da @ xa_dot)

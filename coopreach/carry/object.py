@@ -26,7 +26,7 @@ from .._checks import Matrix, Vector
 from ..exceptions import GraspError
 
 SYMMETRY_TOLERANCE = 1e-12
-"""Largest |g_L + g_R| [m] accepted as symmetric grasp points: round-off of typed-in
+"""Largest ‖g_L + g_R‖ [m] accepted as symmetric grasp points: round-off of typed-in
 coordinates of O(1) m is ~1e-16, so 1e-12 only admits intended symmetry."""
 INERTIA_PSD_RTOL = 1e-12
 """Smallest eigenvalue of the inertia accepted as ≥ 0, relative to its largest (round-off of

@@ -1,5 +1,6 @@
-r"""Named carrying scenarios, in their own registry: a bar between two planar arms, a box
-between two Pandas, a box between Talos's hands.
+r"""Named carrying scenarios, in their own registry.
+
+A bar between two planar arms, a box between two Pandas, a box between Talos's hands.
 
 Why not the reaching registry (:mod:`coopreach.scenarios`): a reaching :class:`Scenario` is
 two arms, one end-point target and a coupling label, and its contract tests run every
