@@ -230,3 +230,22 @@ def test_cooperative_terms_keep_the_term_contract(cls):
 def test_cooperative_terms_power_balance(cls):
     system = carry.get("panda-pair-carry").system
     check_power_balance(system, cls.example(system), np.random.default_rng(11))
+
+
+# ---- the command line ---------------------------------------------------------------------
+def test_cli_runs_a_carrying_scenario(tmp_path, capsys):
+    import json
+
+    from coopreach.cli import main
+
+    assert main(["run", "planar2-shoulders-carry", "--t-final", "0.2", "--out", str(tmp_path),
+                 "--no-plots"]) == 0
+    summary = json.loads((tmp_path / "planar2-shoulders-carry" / "summary.json").read_text())
+    for key in ("constraint_drift_max_m", "object_final_error_m", "energy_balance_residual_J",
+                "internal_force_error_final_N"):
+        assert np.isfinite(summary[key]), key
+    assert main(["run", "planar2-shoulders-carry", "--coupling", "mirror", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "takes no --coupling" in capsys.readouterr().err
+    main(["list"])
+    assert "talos-carry" in capsys.readouterr().out

@@ -1,12 +1,13 @@
 """Carrying together: both hands hold one object, a closed kinematic chain (SPEC §6.4).
 
-- :mod:`coopreach.carry.object`: the object (mass, inertia, shape, grasp points) and its checks;
-- :mod:`coopreach.carry.chain`: arms + object in one Pinocchio model, closed by two constraints, and its
-  constraint dynamics with Baumgarte correction;
-- :mod:`coopreach.carry.control`: the cooperative task-space terms (absolute spring-damper, relative hold,
-  squeeze, object gravity compensation, hand orientation) and :func:`carry_loop`;
+- :mod:`coopreach.carry.object`: the object (mass, inertia, shape, grasp points), checked;
+- :mod:`coopreach.carry.chain`: arms + object in one Pinocchio model, closed by two
+  constraints, and its constraint dynamics with Baumgarte correction;
+- :mod:`coopreach.carry.control`: the cooperative task-space terms (absolute spring-damper,
+  relative hold, squeeze, object gravity compensation, hand orientation) and the loop;
 - :mod:`coopreach.carry.simulate`: the fixed-step run and what it measures;
-- :mod:`coopreach.carry.scenarios`: the carrying scenarios and their registry.
+- :mod:`coopreach.carry.scenarios`: the carrying scenarios and their registry;
+- :mod:`coopreach.carry.results`: the run folder (summary.json, trajectory.npz, plots).
 
 >>> from coopreach import carry
 >>> traj = carry.get("planar2-shoulders-carry").simulate(t_final=0.1)
