@@ -1,0 +1,57 @@
+"""Carrying together: both hands hold one object, a closed kinematic chain (SPEC §6.4).
+
+- :mod:`coopreach.carry.object`: the object (mass, inertia, shape, grasp points), checked;
+- :mod:`coopreach.carry.chain`: arms + object in one Pinocchio model, closed by two
+  constraints, and its constraint dynamics with Baumgarte correction;
+- :mod:`coopreach.carry.control`: the cooperative task-space terms (absolute spring-damper,
+  relative hold, squeeze, object gravity compensation, hand orientation) and the loop;
+- :mod:`coopreach.carry.simulate`: the fixed-step run and what it measures;
+- :mod:`coopreach.carry.scenarios`: the carrying scenarios and their registry;
+- :mod:`coopreach.carry.results`: the run folder (summary.json, trajectory.npz, plots).
+
+>>> from coopreach import carry
+>>> traj = carry.get("planar2-shoulders-carry").simulate(t_final=0.1)
+>>> bool(traj.metrics()["constraint_drift_max_m"] < 1e-6)
+True
+"""
+
+from .chain import BaumgarteGains, ClosedChain, constraint_api
+from .control import (
+    AbsoluteSpringDamper,
+    CarryGains,
+    HandOrientation,
+    ObjectGravityCompensation,
+    RelativeSpringDamper,
+    Squeeze,
+    carry_loop,
+)
+from .object import CarriedObject
+from .scenarios import CarryScenario, get, names, register
+from .simulate import (
+    CarryTrajectory,
+    internal_wrench,
+    simulate_carry,
+    static_hand_forces,
+)
+
+__all__ = [
+    "AbsoluteSpringDamper",
+    "BaumgarteGains",
+    "CarriedObject",
+    "CarryGains",
+    "CarryScenario",
+    "CarryTrajectory",
+    "ClosedChain",
+    "HandOrientation",
+    "ObjectGravityCompensation",
+    "RelativeSpringDamper",
+    "Squeeze",
+    "carry_loop",
+    "constraint_api",
+    "get",
+    "internal_wrench",
+    "names",
+    "register",
+    "simulate_carry",
+    "static_hand_forces",
+]
