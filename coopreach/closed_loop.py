@@ -169,20 +169,9 @@ class ClosedLoop:
         return min((p.T_min for p in self.delays), default=np.inf)
 
     def start_history(self, q0: Vector, v0: Vector, order: int = 3) -> History:
-        """A fresh past for a run from (q0, v0): interpolation ``order`` 1 or 3.
-
-        Terms with signals of their own (a wave channel's outgoing waves) get columns after
-        q and v, zero before t = 0.
-        """
+        """A fresh past for a run from (q0, v0): interpolation ``order`` 1 or 3."""
         keep = max(p.T_max for p in self.delays) if self.delays else 0.0
-        self._signal_terms = [t for t in self.terms if getattr(t, "signals_size", 0)]
-        extra = sum(t.signals_size for t in self._signal_terms)  # type: ignore[attr-defined]
-        self.history = History(np.concatenate([q0, v0, np.zeros(extra)]), order,
-                               keep=1.5 * keep + 1e-3)
-        off = self.system.nq + self.system.nv
-        for t in self._signal_terms:
-            self.history.offsets[id(t)] = off
-            off += t.signals_size  # type: ignore[attr-defined]
+        self.history = History(np.concatenate([q0, v0]), order, keep=1.5 * keep + 1e-3)
         self._rate_state.history = self.history
         self._live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.terms
                       if getattr(t, "live_storage", False)}
@@ -191,19 +180,15 @@ class ClosedLoop:
     def record(self, t: float, q: Vector, v: Vector, a: Vector) -> None:
         """Record an accepted step point (t, q, v) with its acceleration a, if the loop has
         delays (a no-op otherwise)."""
-        h = self.history
-        if h is None:
-            return
-        y, dy = [q, v], [v, a]
-        for term in self._signal_terms:
-            o, do = term.signals(t, q, v, a, h, self.system)  # type: ignore[attr-defined]
-            y.append(o)
-            dy.append(do)
-        h.record(t, np.concatenate(y), np.concatenate(dy))
+        if self.history is not None:
+            self.history.record(t, np.concatenate([q, v]), np.concatenate([v, a]))
 
     def sample_hook(self, tau: Vector, n_samples: int, fast: Any = None) -> Any:
         """``on_sample(i, t, q, v)`` for a delayed run: fills ``tau[i]`` (N, nv) [N·m] and
-        the storage and supply of terms computed live (they need the run's past)."""
+        the storage and supply of terms computed live (``live_storage``: on the Python path
+        they read the run's past; on the compiled path they come from the samples)."""
+        if fast is not None:
+            self._live = {}
         live = [t for t in self.terms if id(t) in self._live]
         for t in live:
             self._live[id(t)] = (np.zeros(n_samples), np.zeros(n_samples))
@@ -355,7 +340,8 @@ class ClosedLoop:
 
 def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str = "spring",
                   lam: Any = 0.5, lam_RL: Any = None, sign_map: Any = -1.0, Lambda: Any = None,
-                  Kp_right: Any = None, Kd_right: Any = None, enforce_theorem: bool = True
+                  Kp_right: Any = None, Kd_right: Any = None, enforce_theorem: bool = True,
+                  delay_left: Any = 0.0, delay_right: Any = 0.0, modulate: bool = False
                   ) -> ClosedLoop:
     """Cooperative reaching: Arimoto's law on both arms plus a coupling.
 
@@ -379,11 +365,17 @@ def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str 
         Λ of the output coupling [1/s].
     enforce_theorem : bool
         See :func:`coopreach.couplings.make_coupling`.
+    delay_left, delay_right : float or DelayProfile
+        Delays T_RL and T_LR of the coupling's channel [s] (SPEC §6.1); see
+        :func:`coopreach.couplings.make_coupling`.
+    modulate : bool
+        √(1 − Ṫ) on delayed velocities.
     """
     k = system.task_dim
     law_l = TaskSpaceReaching.create(Kp, Kd, x_d, system.left.nv, k)
     law_r = TaskSpaceReaching.create(Kp if Kp_right is None else Kp_right,
                                      Kd if Kd_right is None else Kd_right, x_d,
                                      system.right.nv, k)
-    cpl = make_coupling(coupling, law_l, law_r, lam, lam_RL, sign_map, Lambda, enforce_theorem)
+    cpl = make_coupling(coupling, law_l, law_r, lam, lam_RL, sign_map, Lambda, enforce_theorem,
+                        delay_left, delay_right, modulate)
     return ClosedLoop.from_laws(system, law_l, law_r, cpl)

@@ -246,4 +246,4 @@ def _arrival(p: DelayProfile, b: float) -> float:
         return lo
     if f(hi) <= 0:
         return hi
-    return float(brentq(f, lo, hi, xtol=1e-14, rtol=4e-16))
+    return float(brentq(f, lo, hi, xtol=1e-14, rtol=1e-15))

@@ -1,7 +1,7 @@
 r"""The past of a run, for delayed terms: a buffer of accepted steps with interpolation.
 
 A delayed coupling reads the other arm's state at t − T(t). The integrator records each
-accepted step point (t_k, y_k, ẏ_k), y = (q, v, extra signals), ẏ = (v, a, their rates);
+accepted step point (t_k, y_k, ẏ_k), y = (q, v), ẏ = (v, a);
 :meth:`History.at` interpolates between step points:
 
 - order 1 (semi-implicit Euler, first order): linear;
@@ -30,7 +30,7 @@ class History:
     Parameters
     ----------
     y0 : ndarray, shape (m,)
-        The signals at t = 0 (q, v, extras), also their value before 0.
+        The signals at t = 0 (q, v), also their value before 0.
     order : int
         1 (linear) or 3 (cubic Hermite).
     keep : float
@@ -47,8 +47,6 @@ class History:
         self._start = 0
         self._n = 0
         self.y0 = np.array(y0, dtype=float)
-        self.offsets: dict[int, int] = {}
-        """Column of each signal-owning term's signals (by ``id(term)``)."""
 
     @property
     def t_last(self) -> float:

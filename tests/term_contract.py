@@ -3,10 +3,14 @@
 Used over every registered term kind (tests/test_terms.py) and over the user's own terms of
 examples/custom_coupling.py (tests/test_examples.py).
 
-1. torque = conservative + dissipative + feedforward, and add_torque adds exactly that;
+1. torque = conservative + dissipative + feedforward + delayed, and add_torque adds exactly
+   that;
 2. conservative = −∂(storage)/∂q, by central differences through pin.integrate;
-3. dissipation ≥ 0 and = −wᵀ dissipative, w = v − v_ref (the storage's velocity);
-4. storage_samples equals storage at each sample;
+3. dissipation ≥ 0 and = −wᵀ (dissipative + delayed) − storage_time_rate + supply,
+   w = v − v_ref (the storage's velocity);
+4. storage_samples equals storage at each sample (terms without delays: a delayed term's
+   storage reads the run's past, which samples do not hold; tests/test_delays.py checks
+   it along runs);
 5. a term with primitives: the compiled engine's torque and dissipation rate equal the
    Python term's;
 6. along a short run of the plant with this term (plus light joint damping), the storage
@@ -46,8 +50,35 @@ def random_state(system, rng, t=0.7):
     return t, q, v
 
 
-def loop_of(system, term):
-    return ClosedLoop(system, [term], enforce_theorem=False)
+PAST_STEP = 1e-3
+"""Step of the synthetic past a delayed term reads [s]."""
+
+
+def synthetic_past(system, t_end=0.7, seed=7):
+    """A smooth past q(t) = q_c + A sin(ω t + φ) (q, v, a exact) up to t_end [s]."""
+    rng = np.random.default_rng(seed)
+    qc = rng.uniform(-0.5, 0.5, system.nq)
+    A = rng.uniform(0.05, 0.3, system.nq)
+    w = rng.uniform(1.0, 4.0, system.nq)
+    ph = rng.uniform(0, 2 * np.pi, system.nq)
+    ts = np.arange(0.0, t_end + PAST_STEP / 2, PAST_STEP)
+    return [(t, qc + A * np.sin(w * t + ph), A * w * np.cos(w * t + ph),
+             -A * w * w * np.sin(w * t + ph)) for t in ts]
+
+
+def loop_of(system, term, fast=None):
+    """A loop of ``term`` alone; a delayed term gets the synthetic past (also in ``fast``)."""
+    loop = ClosedLoop(system, [term], enforce_theorem=False)
+    if loop.has_delays:
+        past = synthetic_past(system)
+        loop.start_history(past[0][1], past[0][2])
+        if fast is not None:
+            fast.start_history(past[0][1], past[0][2], 3)
+        for t, q, v, a in past:
+            loop.record(t, q, v, a)
+            if fast is not None:
+                fast.record(t, q, v, a)
+    return loop
 
 
 def check_split(system, term, rng):
@@ -55,7 +86,8 @@ def check_split(system, term, rng):
     for _ in range(5):
         t, q, v = random_state(system, rng)
         s = loop.state(t, q, v, everything=True)
-        parts = term.conservative(s) + term.dissipative(s) + term.feedforward(s)
+        parts = (term.conservative(s) + term.dissipative(s) + term.feedforward(s)
+                 + term.delayed(s))
         np.testing.assert_allclose(term.torque(s), parts, rtol=0, atol=ROUNDOFF)
         tau = np.zeros(system.nv)
         term.add_torque(s, tau)
@@ -91,10 +123,14 @@ def check_dissipation(system, term, rng):
                 w[system.v_slices[side]] -= v_ref
         d = term.dissipation(s)
         assert d >= 0.0
-        assert abs(d + float(w @ term.dissipative(s))) <= ROUNDOFF * max(1.0, abs(d))
+        balance = (-float(w @ (term.dissipative(s) + term.delayed(s)))
+                   - term.storage_time_rate(s) + term.supply(s))
+        assert abs(d - balance) <= ROUNDOFF * max(1.0, abs(d))
 
 
 def check_samples(system, term, rng):
+    if term.delays():
+        return
     loop = loop_of(system, term)
     states = [random_state(system, rng) for _ in range(4)]
     t = np.array([s[0] for s in states])
@@ -112,12 +148,12 @@ def check_compiled(system, term, rng):
     """True if the term compiled (and agreed), False if it has no compiled form."""
     if term.primitives(system) is None or not available():
         return False
-    loop = loop_of(system, term)
-    fast = compile_loop(loop)
+    fast = compile_loop(ClosedLoop(system, [term], enforce_theorem=False))
     assert fast is not None
+    loop = loop_of(system, term, fast)
     for _ in range(5):
         t, q, v = random_state(system, rng)
-        np.testing.assert_allclose(fast.torques(q, v), loop.torques(t, q, v), rtol=0,
+        np.testing.assert_allclose(fast.torques_at(t, q, v), loop.torques(t, q, v), rtol=0,
                                    atol=COMPILED_ATOL * max(1.0, float(np.abs(q).max())) * 1e2)
         rate = loop.dissipation_rate(t, q, v)
         assert abs(fast.rate(v) - rate) <= COMPILED_ATOL * max(1.0, abs(rate)) * 1e2
@@ -140,6 +176,9 @@ def check_power_balance(system, term, rng):
     backends = ["python"] + (["compiled"] if check_compiled(system, term, rng) else [])
     out = {}
     for backend in backends:
+        if term.delays():
+            out[backend] = check_delayed_balance(loop, q0, 0.3 * v0, backend)
+            continue
         traj = simulate(loop, q0, 0.3 * v0, RUN_T, backend=backend, dt_out=0.05)
         scale = max(1.0, float(np.abs(traj.storage).max()))
         residual = float(np.abs(traj.power_balance_residual()).max())
@@ -147,6 +186,24 @@ def check_power_balance(system, term, rng):
         assert float(np.diff(traj.storage).max()) <= ENERGY_RTOL * scale
         out[backend] = residual / scale
     return out
+
+
+DELAYED_RTOL = 1e-4
+"""A delayed term's balance V + ∫dissipation − V(0) = ∫supply, relative to V. The past is
+interpolated to fourth order (cubic Hermite) over steps up to the smallest delay (30 ms
+here): error h⁴/384 · v⁽⁴⁾ ≈ 2e-9 · 1e4 for the redundant arm's light last links; the
+supply and the compiled path's window storage are integrated from the 5 ms samples by
+Simpson's rule (≈ 6e-10 · f⁽⁴⁾). Measured ≤ 2.3e-5 (planar 4-link, delayed damper)."""
+
+
+def check_delayed_balance(loop, q0, v0, backend):
+    """V(t) + ∫dissipation − V(0) − ∫supply ≈ 0 along a run at 5 ms output (DOP853: the
+    redundant arm's last links are too light for a fixed 1 ms step under a delayed damper)."""
+    traj = simulate(loop, q0, v0, RUN_T, backend=backend, dt_out=5e-3)
+    scale = max(1.0, float(np.abs(traj.storage).max()))
+    residual = traj.info["power_balance_with_supply_max_J"]
+    assert residual <= DELAYED_RTOL * scale, (backend, residual, scale)
+    return residual / scale
 
 
 def check_term(system, term, seed=0):

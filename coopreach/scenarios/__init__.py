@@ -11,7 +11,7 @@ a scenario.
 >>> traj = sc.simulate(t_final=1.0)
 """
 
-from . import decks, robot_arms, settings  # noqa: F401  (decks, robot_arms register)
+from . import decks, oracle, robot_arms, settings  # noqa: F401  (scenario modules register)
 from .registry import (
     COUPLING_OF_LABEL,
     COUPLINGS,

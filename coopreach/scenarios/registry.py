@@ -19,6 +19,9 @@ import numpy.typing as npt
 
 from .._checks import Vector, check_vector
 from ..closed_loop import ClosedLoop, reaching_loop
+from ..controllers import JointRegulation
+from ..couplings import make_coupling
+from ..delays import DelayProfile
 from ..dual_arm import DualArm
 from ..exceptions import ScenarioError
 from ..mirror import check_mirror_map
@@ -31,6 +34,8 @@ velocity and output couplings with the mirror map (the decks' symmetric synchron
 COUPLING_OF_LABEL = {"none": "none", "joint": "spring", "mirror": "spring",
                      "velocity": "velocity", "output": "output"}
 """The coupling kind (:func:`coopreach.make_coupling`) behind each label."""
+LAWS = ("reaching", "joint")
+"""The primary laws a scenario can run."""
 
 Gain = npt.ArrayLike
 """A gain as the laws accept it: a scalar (× I), a diagonal, or a matrix."""
@@ -76,6 +81,14 @@ def get(name: str, **overrides: Any) -> Scenario:
         raise ScenarioError(f"no scenario {name!r}; registered: {list(_REGISTRY)}")
     sc = _REGISTRY[name]()
     return replace(sc, **overrides) if overrides else sc
+
+
+def _joint_gain(K: Any, n: int) -> Any:
+    """A joint gain as given (scalar × I, diagonal, matrix) as an (n, n) matrix."""
+    K = np.asarray(K, dtype=float)
+    if K.ndim == 0:
+        return float(K) * np.eye(n)
+    return np.diag(K) if K.ndim == 1 else K
 
 
 def check_coupling_label(label: str) -> str:
@@ -219,10 +232,33 @@ class Scenario:
         """
         label = check_coupling_label(coupling or self.default_coupling)
         S: Any = 1.0 if label in ("joint", "none") else self.checked_sign_map
+        delays = self.delay_profiles()
+        if self.law == "joint":
+            n = self.system.left.nv
+            q_d = np.zeros(n) if self.q_d is None else self.q_d
+            laws = [JointRegulation.create(
+                _joint_gain(self.Kp if Kp is None else Kp, n), _joint_gain(
+                    self.Kd if Kd is None else Kd, n), q_d, n) for Kp, Kd in
+                ((None, None), (self.Kp_right, self.Kd_right))]
+            cpl = make_coupling(COUPLING_OF_LABEL[label], laws[0], laws[1], self.lam, None, S,
+                                self.Lambda, enforce_theorem, *delays, self.delay_modulation)
+            return ClosedLoop.from_laws(self.system, laws[0], laws[1], cpl)
+        if self.law != "reaching":
+            raise ScenarioError(f"scenario {self.name!r} has law {self.law!r}; laws: "
+                                f"{list(LAWS)}")
         return reaching_loop(self.system, self.x_d, self.Kp, self.Kd,
                              coupling=COUPLING_OF_LABEL[label], lam=self.lam, sign_map=S,
                              Lambda=self.Lambda, Kp_right=self.Kp_right,
-                             Kd_right=self.Kd_right, enforce_theorem=enforce_theorem)
+                             Kd_right=self.Kd_right, enforce_theorem=enforce_theorem,
+                             delay_left=delays[0], delay_right=delays[1],
+                             modulate=self.delay_modulation)
+
+    def delay_profiles(self) -> tuple[DelayProfile, DelayProfile]:
+        """(T_RL, T_LR): the delays of the signals the left and the right arm receive."""
+        return tuple(DelayProfile.create(self.delay_profile, T0, self.delay_amplitude,
+                                         self.delay_omega, self.delay_rate_max,
+                                         self.delay_seed + i)
+                     for i, T0 in enumerate((self.delay_left, self.delay_right)))  # type: ignore[return-value]
 
     def run_info(self, coupling: str | None = None) -> dict[str, Any]:
         """Metadata of a run with ``coupling``, stored in ``Trajectory.info``."""
@@ -241,6 +277,9 @@ class Scenario:
         loop = self.closed_loop(label, enforce_theorem)
         info = self.run_info(label)
         info.update(kwargs.pop("info", {}))
+        if loop.has_delays:
+            info.update(delay_left=self.delay_profiles()[0].describe(),
+                        delay_right=self.delay_profiles()[1].describe())
         return simulate(loop, self.q0(), np.zeros(self.system.nv),
                         self.t_final if t_final is None else t_final, info=info,
                         sign_map=self.checked_sign_map, **kwargs)

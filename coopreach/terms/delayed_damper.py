@@ -56,6 +56,8 @@ class DelayedDamper(DelayedCoupling):
 
     modulate: bool = False
     kind: ClassVar[str] = "delayed_damper"
+    live_storage: ClassVar[bool] = True
+    """On the Python path the window storage is evaluated during the run, from the past."""
 
     def _received(self, s: LoopState) -> tuple[Vector, Vector, float, float]:
         vr_d, vl_d = self.received(s, "v")
