@@ -313,6 +313,25 @@ def main(argv: list[str] | None = None) -> int:
           f"({peak / n_mem * 1024:.0f} KiB per run; every internal step would be "
           f"{steps / (samples - 1):.0f}x more)")
 
+    # ---- delayed couplings (issue 13): 20 ms each way against the undelayed coupling -------
+    # goal: at most 1.3x the undelayed run per simulated second, fixed-step and adaptive
+    from dataclasses import replace
+
+    sc = scenarios.get("planar2-shared-base")
+    sc_d = replace(sc, delay_left=0.02, delay_right=0.02)
+    for integ, kw in (("rk4", dict(method="rk4", dt=DT)), ("DOP853", {})):
+        for label in ("mirror", "velocity"):
+            opts = {
+                f"{label} undelayed (baseline)": lambda kw=kw, label=label: sc.simulate(
+                    label, t_final=t_sim, backend="compiled", **kw),
+                f"{label} delayed 20 ms, compiled": lambda kw=kw, label=label: sc_d.simulate(
+                    label, t_final=t_sim, backend="compiled", **kw),
+            }
+            res = interleaved(opts, repeats)
+            b = res[f"{label} undelayed (baseline)"][0] / steps * 1e6
+            for opt, (el, peak) in res.items():
+                record("W1-delay", opt, integ, el, steps, peak, b)
+
     # ---- sweeps (issue 8) -------------------------------------------------------------------
     if not args.skip_sweep:
         try:

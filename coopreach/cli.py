@@ -333,8 +333,9 @@ def cmd_run_carry(args: argparse.Namespace) -> int:
     _usage(check_writable, args.out)
     _usage(check_run_folder, folder)
     t_final = args.t_final or sc.t_final
-    _check_duration(t_final, args.dt_out)
-    traj = _usage(lambda: sc.simulate(t_final=t_final, dt_out=args.dt_out,
+    dt_out = args.dt_out or 0.01
+    _check_duration(t_final, dt_out)
+    traj = _usage(lambda: sc.simulate(t_final=t_final, dt_out=dt_out,
                                       info=dict(start=sc.start)))
     try:
         with _undo_on_failure(args.out, [folder]):

@@ -115,9 +115,9 @@ class ClosedLoop:
             raise DimensionError(f"the coupling is sized for {coupling.n} joints per arm, "
                                  f"the arms have {system.left.nv}")
         terms = [*law_left.terms(system, 0), *law_right.terms(system, 1), *coupling.terms]
-        notes = [coupling.note] if coupling.note else []
+        # the coupling's conditions are evaluated again here, with the whole controller
         return cls(system, terms, enforce_theorem=False, laws=(law_left, law_right),
-                   coupling=coupling, notes=notes)
+                   coupling=coupling)
 
     def with_terms(self, *terms: Term, enforce_theorem: bool = True) -> ClosedLoop:
         """A new loop with ``terms`` added after this loop's terms."""

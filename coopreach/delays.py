@@ -4,12 +4,13 @@ Every profile is a sum of sines about a nominal delay,
 
 .. math:: T(t) = T_0 + \sum_k a_k \sin(\omega_k t + \varphi_k),
 
-so its bounds are exact and stated: T₀ − Σ|a_k| ≤ T(t) ≤ T₀ + Σ|a_k| and |Ṫ| ≤ Σ|a_k ω_k|.
+so its bounds are exact and stated: ``T₀ − Σ|a_k| ≤ T(t) ≤ T₀ + Σ|a_k|`` and
+``|Ṫ| ≤ Σ|a_k ω_k|``.
 
 - ``constant``: no sines;
 - ``sine``: one sine, T₀ + a sin ωt (needs a ω < 1);
 - ``jitter``: eight sines with seeded frequencies and phases (network jitter), scaled so that
-  |T − T₀| ≤ a and |Ṫ| ≤ the stated rate bound.
+  ``|T − T₀| ≤ a`` and ``|Ṫ|`` ≤ the stated rate bound.
 
 The same formula runs in the compiled engine, so both paths see the same delay.
 
@@ -82,11 +83,11 @@ class DelayProfile:
     @classmethod
     def jitter(cls, T0: float, amplitude: float, rate_max: float, seed: int = 0
                ) -> DelayProfile:
-        """Seeded network jitter: |T − T₀| ≤ ``amplitude`` [s], |Ṫ| ≤ ``rate_max`` (< 1).
+        """Seeded network jitter: ``|T − T₀| ≤ amplitude`` [s], ``|Ṫ| ≤ rate_max`` (< 1).
 
         Frequencies are drawn around ω_c = rate_max / amplitude, weights and phases uniformly,
         from ``numpy.random.default_rng(seed)``; then the amplitudes are scaled so that
-        Σ|a_k| = amplitude and Σ|a_k ω_k| ≤ rate_max.
+        ``Σ|a_k| = amplitude`` and ``Σ|a_k ω_k| ≤ rate_max``.
         """
         a = _delay(amplitude, "delay_amplitude")
         r = _nonneg(rate_max, "delay_rate_max")
@@ -143,17 +144,17 @@ class DelayProfile:
 
     @property
     def T_max(self) -> float:
-        """T̄ = T₀ + Σ|a_k| [s], the bound of the sufficient condition."""
+        """T̄ = ``T₀ + Σ|a_k|`` [s], the bound of the sufficient condition."""
         return self.T0 + float(np.sum(np.abs(self.amplitudes)))
 
     @property
     def T_min(self) -> float:
-        """T₀ − Σ|a_k| [s]."""
+        """``T₀ − Σ|a_k|`` [s]."""
         return self.T0 - float(np.sum(np.abs(self.amplitudes)))
 
     @property
     def rate_max(self) -> float:
-        """Bound Σ|a_k ω_k| on |Ṫ| [-]."""
+        """Bound ``Σ|a_k ω_k|`` on ``|Ṫ|`` [-]."""
         return float(np.sum(np.abs(self.amplitudes * self.omegas)))
 
     def T(self, t: float | Vector) -> float | Vector:

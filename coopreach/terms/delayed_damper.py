@@ -17,8 +17,8 @@ so that with the arms' storages V_L + V_R (half of V_K = 2(V_L + V_R) + ∫…) 
     \dot V = -\sum v_i^T K_{d,i} v_i - \tfrac12 |v_L - \mu S v_R(t - T_{RL})|^2_{D_c}
              - \tfrac12 |v_R - \mu S v_L(t - T_{LR})|^2_{D_c}
 
-exactly for constant delays, and for time-varying delays with the modulation. Without it the
-balance misses −½ Ṫ |v(t − T)|²_{D_c} per direction: the term's :meth:`supply`.
+exactly for constant delays, and for time-varying delays with the modulation. Without it
+dV/dt gains +½ Ṫ ``|v(t − T)|²`` (in D_c) per direction: the term's :meth:`supply`.
 (The completed squares need S D_c S = D_c: true for diagonal D_c or S = ±I; checked.)
 """
 
@@ -78,7 +78,7 @@ class DelayedDamper(DelayedCoupling):
         tau[vs[1]] -= D @ (s.v[vs[1]] - mu_r * S * vl_d)
 
     def dissipation(self, s: LoopState) -> float:
-        """½ |v_L − μ S v_R^d|²_{D_c} + ½ |v_R − μ S v_L^d|²_{D_c} [W]."""
+        """½ aᵀ D_c a + ½ bᵀ D_c b, a = v_L − μ S v_R^d, b = v_R − μ S v_L^d [W]."""
         vr_d, vl_d, mu_l, mu_r = self._received(s)
         vs, S, D = s.system.v_slices, self.sign_map, self.K_c
         a = s.v[vs[0]] - mu_l * S * vr_d
@@ -126,12 +126,13 @@ class DelayedDamper(DelayedCoupling):
                            + vr @ D @ vr - (1.0 - Td_l) * (vr_d @ D @ vr_d))
 
     def supply(self, s: LoopState) -> float:
-        """−½ Ṫ_RL |v_R^d|² − ½ Ṫ_LR |v_L^d|² without modulation; 0 with it [W]."""
+        """½ Ṫ_RL v_R^dᵀ D_c v_R^d + ½ Ṫ_LR v_L^dᵀ D_c v_L^d without modulation; 0 with it
+        [W]."""
         if self.modulate:
             return 0.0
         vr_d, vl_d = self.received(s, "v")
         D = self.K_c
-        return -0.5 * float(self.delay_left.T_dot(s.t) * (vr_d @ D @ vr_d)
+        return 0.5 * float(self.delay_left.T_dot(s.t) * (vr_d @ D @ vr_d)
                             + self.delay_right.T_dot(s.t) * (vl_d @ D @ vl_d))
 
     def supply_samples(self, samples: Samples) -> Vector:
@@ -140,7 +141,7 @@ class DelayedDamper(DelayedCoupling):
             return np.zeros(len(samples.t))
         vr_d, vl_d = self.received_samples(samples, "v")
         D, t = self.K_c, samples.t
-        return -0.5 * (self.delay_left.T_dot(t) * np.einsum("ni,ij,nj->n", vr_d, D, vr_d)
+        return 0.5 * (self.delay_left.T_dot(t) * np.einsum("ni,ij,nj->n", vr_d, D, vr_d)
                        + self.delay_right.T_dot(t) * np.einsum("ni,ij,nj->n", vl_d, D, vl_d))
 
     def storage_samples(self, samples: Samples) -> Vector:
@@ -173,7 +174,7 @@ class DelayedDamper(DelayedCoupling):
         ok = self.modulate or not varying
         out.append(Condition("constant delays, or the √(1 − Ṫ) modulation", ok, "" if ok else (
             "the delays vary in time and the received velocities are not scaled by "
-            "√(1 − Ṫ): the Krasovskii storage may rise by ½ Ṫ |v(t − T)|²"),
+            "√(1 − Ṫ): the Krasovskii storage may rise by ½ Ṫ v(t − T)ᵀ D_c v(t − T)"),
             "set modulate=True (delay_modulation = true)", gain=False))
         return tuple(out)
 
