@@ -79,7 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="simulate one scenario and write its results",
                          epilog=_SET_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("name", help="scenario name (see `coopreach list`)")
-    run.add_argument("--coupling", default=None, help=f"one of {', '.join(scenarios.COUPLINGS)}")
+    run.add_argument("--coupling", default=None,
+                     help=f"one of {', '.join(scenarios.COUPLINGS + scenarios.DELAYED_COUPLINGS)}"
+                     " (wave: across a delay only)")
     run.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS")
     run.add_argument("--dt-out", type=positive_float, default=None, metavar="SECONDS",
                      help="output sampling period (default 0.01 s)")
@@ -127,13 +129,16 @@ def _scenario(name: str) -> scenarios.Scenario:
 
 
 def _check_coupling(label: str | None) -> None:
-    if label is not None and label not in scenarios.COUPLINGS:
-        raise UsageError(f"no coupling {label!r}; couplings: {', '.join(scenarios.COUPLINGS)}")
+    known = scenarios.COUPLINGS + scenarios.DELAYED_COUPLINGS
+    if label is not None and label not in known:
+        raise UsageError(f"no coupling {label!r}; couplings: {', '.join(known)}")
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    """Print the scenarios, one line each (the carrying scenarios last), or with
-    ``--parameters`` the settable names."""
+    """Print the scenarios, one line each, or with ``--parameters`` the settable names.
+
+    The carrying scenarios come last.
+    """
     if getattr(args, "parameters", False):
         for title, table in (("parameters (--set NAME=VALUE; sweep [grid], [random], [fixed])",
                               settings.PARAMETERS),

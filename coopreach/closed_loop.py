@@ -169,24 +169,47 @@ class ClosedLoop:
         return min((p.T_min for p in self.delays), default=np.inf)
 
     def start_history(self, q0: Vector, v0: Vector, order: int = 3) -> History:
-        """A fresh past for a run from (q0, v0): interpolation ``order`` 1 or 3."""
+        """A fresh past for a run from (q0, v0): interpolation ``order`` 1 or 3.
+
+        Terms with signals of their own (a wave channel's outgoing waves, ``signals_size``)
+        get columns after q and v, zero before t = 0.
+        """
         keep = max(p.T_max for p in self.delays) if self.delays else 0.0
-        self.history = History(np.concatenate([q0, v0]), order, keep=1.5 * keep + 1e-3)
+        self._signal_terms = [t for t in self.terms if getattr(t, "signals_size", 0)]
+        extra = sum(t.signals_size for t in self._signal_terms)  # type: ignore[attr-defined]
+        self.history = History(np.concatenate([q0, v0, np.zeros(extra)]), order,
+                               keep=1.5 * keep + 1e-3)
+        off = self.system.nq + self.system.nv
+        for t in self._signal_terms:
+            self.history.offsets[id(t)] = off
+            off += t.signals_size  # type: ignore[attr-defined]
         self._rate_state.history = self.history
         self._live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.terms
                       if getattr(t, "live_storage", False)}
         return self.history
 
     def record(self, t: float, q: Vector, v: Vector, a: Vector) -> None:
-        """Record an accepted step point (t, q, v) with its acceleration a, if the loop has
-        delays (a no-op otherwise)."""
-        if self.history is not None:
-            self.history.record(t, np.concatenate([q, v]), np.concatenate([v, a]))
+        """Record an accepted step point (t, q, v) with its acceleration a.
+
+        A no-op for a loop without delays.
+        """
+        h = self.history
+        if h is None:
+            return
+        y, dy = [q, v], [v, a]
+        for term in self._signal_terms:
+            o, do = term.signals(t, q, v, a, h, self.system)  # type: ignore[attr-defined]
+            y.append(o)
+            dy.append(do)
+        h.record(t, np.concatenate(y), np.concatenate(dy))
 
     def sample_hook(self, tau: Vector, n_samples: int, fast: Any = None) -> Any:
-        """``on_sample(i, t, q, v)`` for a delayed run: fills ``tau[i]`` (N, nv) [N·m] and
-        the storage and supply of terms computed live (``live_storage``: on the Python path
-        they read the run's past; on the compiled path they come from the samples)."""
+        """The ``on_sample(i, t, q, v)`` hook of a delayed run.
+
+        It fills ``tau[i]`` (N, nv) [N·m] and the storage and supply of terms computed live
+        (``live_storage``: on the Python path they read the run's past; on the compiled path
+        they come from the samples).
+        """
         if fast is not None:
             self._live = {}
         live = [t for t in self.terms if id(t) in self._live]

@@ -179,8 +179,15 @@ def _delayed_velocity(law_left: Any, law_right: Any, lam_LR: Matrix, lam_RL: Mat
                            ("K_dL λ_LR", "K_dR λ_RL", "D_c"), *delays, modulate=modulate)
 
 
+def _wave(law_left: Any, law_right: Any, lam_LR: Matrix, lam_RL: Matrix, S: Vector,
+          Lambda: Matrix | None, delays: tuple[DelayProfile, DelayProfile],
+          modulate: bool) -> T.Term:
+    return T.WaveChannel(S, law_left.Kd @ lam_LR, law_right.Kd @ lam_RL,
+                         ("K_dL λ_LR", "K_dR λ_RL", "b (wave impedance)"), *delays)
+
+
 DELAYED_BUILDERS: dict[str, Callable[..., T.Term]] = {
-    "spring": _delayed_spring, "velocity": _delayed_velocity}
+    "spring": _delayed_spring, "velocity": _delayed_velocity, "wave": _wave}
 """The coupling kinds that can cross a delayed channel, and their delayed terms."""
 
 
@@ -188,7 +195,8 @@ CouplingBuilder = Callable[[Any, Any, Matrix, Matrix, Vector, Any], T.Term]
 COUPLING_BUILDERS: dict[str, CouplingBuilder | None] = {
     "none": None, "spring": _spring, "velocity": _velocity, "output": _output}
 """How each coupling kind is built from the laws' gains (``None``: no term)."""
-COUPLING_KINDS = tuple(COUPLING_BUILDERS)
+COUPLING_KINDS = (*COUPLING_BUILDERS, "wave")
+"""Every coupling kind; ``"wave"`` (wave variables) exists across a delayed channel only."""
 
 
 def make_coupling(kind: str, law_left: Any, law_right: Any, lam_LR: Any = 0.5,
@@ -232,6 +240,9 @@ def make_coupling(kind: str, law_left: Any, law_right: Any, lam_LR: Any = 0.5,
         raise GainError(f"the arms have {n} and {law_right.n} joints; couplings need equal n")
     delays = (_profile(delay_left), _profile(delay_right))
     delayed = not all(p.is_zero for p in delays)
+    if kind == "wave" and any(p.is_zero for p in delays):
+        raise OptionError("the wave-variable channel needs a delay > 0 both ways (at zero "
+                          "delay it is a rigid link); set delay_left and delay_right")
     if delayed and kind not in DELAYED_BUILDERS:
         if kind == "none":
             return no_coupling(n)

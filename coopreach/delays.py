@@ -41,8 +41,11 @@ MIN_DELAY = 1e-4
 BREAKPOINT_DEPTH = 8
 """Generations of breakpoints an adaptive run restarts at: a jump in the k-th derivative
 at t = 0 reaches the state smoothed k times; after 8 generations it is below DOP853's order."""
-MAX_BREAKPOINTS = 2000
+MAX_BREAKPOINTS = 20000
 """Cap on the breakpoints of one run (with unequal delays they grow combinatorially)."""
+UNSMOOTHED_DEPTH = 100000
+"""Generations for channels whose jumps never smooth out (a wave channel re-sends the
+derivative jumps it receives): every arrival up to the end of the run."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -216,25 +219,27 @@ def breakpoints(profiles: Sequence[DelayProfile], t_final: float,
     """Times in (0, t_final) where the delayed solution's derivatives may jump (sorted).
 
     Generation 0 is t = 0 (the constant history meets the motion); a breakpoint b of one
-    generation gives, for each profile, the t solving t − T(t) = b (unique: Ṫ < 1).
+    generation gives, for each profile, the t solving t − T(t) = b (unique: Ṫ < 1). At most
+    ``depth`` generations and :data:`MAX_BREAKPOINTS` times.
     """
     live = [p for p in profiles if not p.is_zero]
-    found: set[float] = set()
+    found: dict[int, float] = {}
     current = [0.0]
     for _ in range(depth):
         nxt: list[float] = []
         for b in current:
             for p in live:
                 t = _arrival(p, b)
-                if t < t_final and all(abs(t - f) > 1e-12 for f in found):
-                    found.add(t)
+                key = round(t * 1e11)  # times closer than 10 ps are one breakpoint
+                if t < t_final and key not in found:
+                    found[key] = t
                     nxt.append(t)
                     if len(found) >= MAX_BREAKPOINTS:
-                        return np.array(sorted(found))
+                        return np.array(sorted(found.values()))
         current = nxt
         if not current:
             break
-    return np.array(sorted(found))
+    return np.array(sorted(found.values()))
 
 
 def _arrival(p: DelayProfile, b: float) -> float:

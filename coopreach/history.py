@@ -1,7 +1,7 @@
 r"""The past of a run, for delayed terms: a buffer of accepted steps with interpolation.
 
 A delayed coupling reads the other arm's state at t − T(t). The integrator records each
-accepted step point (t_k, y_k, ẏ_k), y = (q, v), ẏ = (v, a);
+accepted step point (t_k, y_k, ẏ_k), y = (q, v, signals of terms), ẏ = (v, a, their rates);
 :meth:`History.at` interpolates between step points:
 
 - order 1 (semi-implicit Euler, first order): linear;
@@ -47,6 +47,8 @@ class History:
         self._start = 0
         self._n = 0
         self.y0 = np.array(y0, dtype=float)
+        self.offsets: dict[int, int] = {}
+        """First column of each signal-owning term's own signals, by ``id(term)``."""
 
     @property
     def t_last(self) -> float:
@@ -57,8 +59,10 @@ class History:
         return self._n - self._start
 
     def record(self, t: float, y: Vector, dy: Vector) -> None:
-        """Append the step point (t, y, ẏ); a point at or before the last one replaces the
-        points after it (a restarted or repeated step)."""
+        """Append the step point (t, y, ẏ).
+
+        A point at or before the last one replaces the points after it (a restarted step).
+        """
         if self._n and t <= self._t[self._n - 1]:
             self._n = self._start + int(np.searchsorted(self._t[self._start:self._n], t))
         if self._n == len(self._t):
@@ -106,7 +110,11 @@ class History:
                 + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * h * self._dy[j + 1])
 
     def rate_at(self, t: float) -> Vector:
-        """ẏ(t) (m,), linear between step points; 0 for t ≤ 0."""
+        """dy/dt (m,) of the interpolant :meth:`at` at t; 0 for t ≤ 0.
+
+        The derivative of the interpolant itself (not of the recorded rates), so a signal
+        recorded from it stays consistent with what the interpolation returns.
+        """
         if t <= 0.0 or self._n == 0:
             return np.zeros_like(self.y0)
         ts, n = self._t, self._n
@@ -115,5 +123,11 @@ class History:
         j = self._start + int(np.searchsorted(ts[self._start:n], t, side="right")) - 1
         if j < self._start:
             return self._dy[self._start].copy()
-        s = (t - ts[j]) / (ts[j + 1] - ts[j])
-        return self._dy[j] + s * (self._dy[j + 1] - self._dy[j])
+        h = ts[j + 1] - ts[j]
+        s = (t - ts[j]) / h
+        y0, y1 = self._y[j], self._y[j + 1]
+        if self.order == 1:
+            return (y1 - y0) / h
+        s2 = s * s
+        return ((6 * s2 - 6 * s) * y0 / h + (3 * s2 - 4 * s + 1) * self._dy[j]
+                + (6 * s - 6 * s2) * y1 / h + (3 * s2 - 2 * s) * self._dy[j + 1])

@@ -199,7 +199,11 @@ Simpson's rule (≈ 6e-10 · f⁽⁴⁾). Measured ≤ 2.3e-5 (planar 4-link, de
 def check_delayed_balance(loop, q0, v0, backend):
     """V(t) + ∫dissipation − V(0) − ∫supply ≈ 0 along a run at 5 ms output (DOP853: the
     redundant arm's last links are too light for a fixed 1 ms step under a delayed damper)."""
-    traj = simulate(loop, q0, v0, RUN_T, backend=backend, dt_out=5e-3)
+    # from rest, as SPEC §6.1 assumes (a wave channel would otherwise start with a step);
+    # a wave channel runs fixed-step, 0.25 ms for the redundant arm's light last links
+    waves = any(getattr(t, "signals_size", 0) for t in loop.terms)
+    kw = dict(method="rk4", dt=2.5e-4) if waves else {}
+    traj = simulate(loop, q0, 0.0 * v0, RUN_T, backend=backend, dt_out=5e-3, **kw)
     scale = max(1.0, float(np.abs(traj.storage).max()))
     residual = traj.info["power_balance_with_supply_max_J"]
     assert residual <= DELAYED_RTOL * scale, (backend, residual, scale)

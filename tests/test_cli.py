@@ -17,8 +17,10 @@ from coopreach.cli import main
 def test_list_names_every_scenario_with_its_source(capsys: pytest.CaptureFixture) -> None:
     assert main(["list"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert len(out) == len(scenarios.names())
-    for name, line in zip(scenarios.names(), out, strict=True):
+    from coopreach.carry import names as carry_names
+
+    assert len(out) == len(scenarios.names()) + len(carry_names())  # carrying ones last
+    for name, line in zip(scenarios.names(), out, strict=False):
         source = scenarios.get(name).source.split(" (")[0]
         assert line.startswith(name) and f"[{source}]" in line
 

@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from coopreach import scenarios, simulate
+from coopreach import scenarios
 from coopreach.delay_boundary import exact_damping_boundary_1dof
 from coopreach.delays import MIN_DELAY, DelayProfile, breakpoints
 from coopreach.exceptions import GainError, OptionError, SimulationDiverged
@@ -236,3 +236,29 @@ def test_cli_sets_the_delay(tmp_path):
 
 def test_min_delay_is_stated():
     assert MIN_DELAY == 1e-4
+
+
+# ---- the wave-variable channel ------------------------------------------------------------
+WAVE_RTOL = 1e-5
+"""Energy balance of the wave channel (lossless) with the arms' damping, relative to V(0),
+RK4 at 1 ms: measured 3e-6 over 2 s (and 7e-7 at 0.5 ms: the recorded waves' Hermite past
+converges at second order where it meets the round-trip kinks)."""
+
+
+def test_the_wave_channel_is_passive_for_constant_delays():
+    sc = seed000(delay_left=0.02, delay_right=0.03)
+    tr = sc.simulate("wave", t_final=2.0)
+    assert tr.info["method"] == "rk4" and tr.info["proof_applies"]
+    scale = tr.storage[0]
+    assert float(np.abs(tr.power_balance_residual()).max()) < WAVE_RTOL * scale
+    assert float(np.diff(tr.storage).max()) < WAVE_RTOL * scale
+    assert tr.storage_coupling.max() > 1e-3  # energy in transit is part of the storage
+    assert np.all(tr.storage_coupling >= -1e-12)  # ½∫|o|² ≥ 0
+
+
+def test_the_wave_channel_needs_a_delay_and_a_fixed_step():
+    with pytest.raises(OptionError, match="needs a delay > 0 both ways"):
+        seed000().closed_loop("wave")
+    with pytest.raises(OptionError, match="fixed-step methods"):
+        seed000(delay_left=0.02, delay_right=0.02).simulate("wave", t_final=0.1,
+                                                            method="DOP853")

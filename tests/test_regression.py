@@ -1,5 +1,6 @@
 """Refactors keep the physics: every scenario under every coupling reproduces the end points
-recorded on the commit named in tests/data/regression.npz (made by make_regression.py).
+recorded on the commit named in tests/data/regression.npz (made by make_regression.py); a
+scenario registered later was appended with the commit that added it (``added/NAME``).
 
 - Fixed-step RK4 at 1 ms performs the same floating-point operations whatever the code's
   shape, up to reordered sums: end points within 1e-12 m (FIXED_ATOL_M).

@@ -15,6 +15,7 @@ from . import decks, oracle, robot_arms, settings  # noqa: F401  (scenario modul
 from .registry import (
     COUPLING_OF_LABEL,
     COUPLINGS,
+    DELAYED_COUPLINGS,
     Scenario,
     check_coupling_label,
     get,
@@ -22,5 +23,5 @@ from .registry import (
     register,
 )
 
-__all__ = ["COUPLINGS", "COUPLING_OF_LABEL", "Scenario", "check_coupling_label", "get",
+__all__ = ["COUPLINGS", "DELAYED_COUPLINGS", "COUPLING_OF_LABEL", "Scenario", "check_coupling_label", "get",
            "names", "register", "settings"]

@@ -13,7 +13,6 @@ import numpy as np
 
 from ..arm import load_arm
 from ..dual_arm import DualArm, MirrorPlane
-
 from ..planar import URDF_DIR
 from .registry import Scenario, register
 
@@ -38,7 +37,7 @@ def linear_1dof_pair() -> Scenario:
         name="linear-1dof-pair",
         description="two 1-DOF unit inertias, joint regulation, plain spring coupling "
                     "(the exact oracle of delays)",
-        source="SPEC §7 (linear oracle)",
+        source="seed 000 (joint regulation, 000-eq2) on the linear oracle of SPEC §7",
         arms="2 x 1-DOF unit inertia",
         build_system=_one_dof_pair,
         x_d=np.array([1.0, 0.0]),

@@ -32,8 +32,11 @@ COUPLINGS = ("none", "joint", "mirror", "velocity", "output")
 """Coupling labels: none; joint spring (S = +I); mirror spring (the scenario's mirror map S);
 velocity and output couplings with the mirror map (the decks' symmetric synchronisation)."""
 COUPLING_OF_LABEL = {"none": "none", "joint": "spring", "mirror": "spring",
-                     "velocity": "velocity", "output": "output"}
+                     "velocity": "velocity", "output": "output", "wave": "wave"}
 """The coupling kind (:func:`coopreach.make_coupling`) behind each label."""
+DELAYED_COUPLINGS = ("wave",)
+"""Labels that exist across a delayed channel only (set a delay > 0): the wave-variable
+channel with the mirror map and impedance K_d λ; it runs fixed-step RK4."""
 LAWS = ("reaching", "joint")
 """The primary laws a scenario can run."""
 
@@ -93,8 +96,9 @@ def _joint_gain(K: Any, n: int) -> Any:
 
 def check_coupling_label(label: str) -> str:
     """``label`` if it is one of :data:`COUPLINGS`; :class:`ScenarioError` otherwise."""
-    if label not in COUPLINGS:
-        raise ScenarioError(f"no coupling {label!r}; couplings: {list(COUPLINGS)}")
+    if label not in COUPLINGS and label not in DELAYED_COUPLINGS:
+        raise ScenarioError(f"no coupling {label!r}; couplings: "
+                            f"{list(COUPLINGS + DELAYED_COUPLINGS)}")
     return label
 
 
@@ -280,6 +284,8 @@ class Scenario:
         if loop.has_delays:
             info.update(delay_left=self.delay_profiles()[0].describe(),
                         delay_right=self.delay_profiles()[1].describe())
+        if label == "wave" and "method" not in kwargs:
+            kwargs.update(method="rk4", dt=min(1e-3, loop.smallest_delay))
         return simulate(loop, self.q0(), np.zeros(self.system.nv),
                         self.t_final if t_final is None else t_final, info=info,
                         sign_map=self.checked_sign_map, **kwargs)

@@ -34,7 +34,7 @@ import tomllib
 
 from ..exceptions import OptionError, UnknownNameError
 from ..sim.common import METHODS
-from .registry import COUPLINGS, Scenario
+from .registry import COUPLINGS, DELAYED_COUPLINGS, Scenario
 
 DELAY_PROFILES = ("constant", "sine", "jitter")
 """Delay profiles of the coupling signal: T₀, T₀ + a sin ωt, or seeded jitter."""
@@ -77,8 +77,9 @@ _TABLE = (
     Parameter("Kd_scale", "factor on the scenario's joint damping Kd of both arms [-]"),
     Parameter("lam", "coupling gain λ: λ_LR = λ_RL = λ I [-]"),
     Parameter("Lambda", "Λ of the output coupling y = q̇ + Λ q: Λ I [1/s]"),
-    Parameter("coupling", f"coupling label, one of {', '.join(COUPLINGS)}", "choice",
-              choices=COUPLINGS),
+    Parameter("coupling", f"coupling label, one of {', '.join(COUPLINGS)}, or across a "
+              f"delay {', '.join(DELAYED_COUPLINGS)}", "choice",
+              choices=COUPLINGS + DELAYED_COUPLINGS),
     Parameter("left_mass_scale", "factor > 0 on every left link's mass and inertia [-]",
               bound="> 0", why="it multiplies every link's mass and inertia"),
     Parameter("right_mass_scale", "factor > 0 on every right link's mass and inertia [-]",

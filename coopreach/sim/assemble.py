@@ -76,9 +76,17 @@ def cumulative_work(t: Vector, power: Vector) -> Vector:
 
 
 def _target(loop: Any, k: int) -> Vector:
-    """The left arm's task-spring target x_d (k,) [m], NaN when it has none."""
+    """The left arm's target x_d (k,) [m]: its task spring's, else the end point of its
+    joint spring's q_d (a joint law's target in the world), else NaN."""
     for term in loop.terms:
         x_d = getattr(term, "x_d", None)
         if x_d is not None and getattr(term, "side", None) == 0:
             return np.asarray(x_d, dtype=float).copy()
+    system = loop.system
+    for term in loop.terms:
+        q_d = getattr(term, "q_d", None)
+        if q_d is not None and getattr(term, "side", None) == 0 and system.euclidean:
+            q = np.zeros(system.nq)
+            q[system.q_slices[0]] = q_d
+            return np.asarray(system.end_points(q)[0], dtype=float).copy()
     return np.full(k, np.nan)

@@ -23,6 +23,7 @@ import numpy as np
 
 from .._checks import check_positive_float
 from ..budget import RunBudget, check_run_size, check_tolerances
+from ..delays import BREAKPOINT_DEPTH, UNSMOOTHED_DEPTH, breakpoints, check_run
 from ..exceptions import BudgetExceeded, DimensionError, OptionError
 from ..trajectory import Trajectory
 from .assemble import assemble
@@ -40,7 +41,6 @@ from .common import (
     steps_per_sample,
 )
 from .compiled import compile_loop, run_fixed_compiled, why_not_compiled
-from ..delays import breakpoints, check_run
 from .integrators import FIXED_STEP_METHODS
 from .reference import Callback, run_adaptive, run_fixed
 
@@ -155,6 +155,12 @@ def simulate(
                 "joints (nq = nv); use method='rk4', which moves q with pin.integrate")
         rtol, atol = check_tolerances(rtol, atol)
         settings = dict(rtol=rtol, atol=atol)
+        if delayed and any(getattr(t, "signals_size", 0) for t in loop.terms):
+            raise OptionError(
+                f"method {method!r}: a wave-variable channel runs with the fixed-step methods "
+                "'rk4' or 'euler' (its waves are recorded signals whose interpolation is only "
+                "C¹, which stalls an eighth-order error control); use method='rk4', dt <= "
+                f"{loop.smallest_delay:g} s")
         if delayed and method not in DELAY_METHODS:
             raise OptionError(
                 f"method {method!r} cannot integrate a delayed coupling; use one of "
@@ -171,7 +177,9 @@ def simulate(
         if fast is not None:
             fast.start_history(q0, v0, 1 if method == "euler" else 3)
         if not fixed:
-            breaks = breakpoints(loop.delays, t_final)
+            unsmoothed = any(getattr(t, "signals_size", 0) for t in loop.terms)
+            breaks = breakpoints(loop.delays, t_final,
+                                 UNSMOOTHED_DEPTH if unsmoothed else BREAKPOINT_DEPTH)
             settings["breakpoints"] = len(breaks)
         on_sample = loop.sample_hook(tau, len(t_out), fast)
     evals0 = loop.n_evaluations

@@ -15,6 +15,7 @@ kind                       torque                                      compiled
 ``output_coupling``        (−D_L (ė + Λe), +S D_R (ė + Λe))            linear block
 ``delayed_spring``         (−K_c (q_L − S q_R(t−T)), +S K_c (…))       linear + delayed
 ``delayed_damper``         (−D_c (v_L − μ S v_R(t−T)), −D_c (…))       linear + delayed
+``wave_channel``           −b v_i + √(2b) S_i r_i  (wave variables)     Python only
 =========================  ==========================================  ================
 
 A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
@@ -24,10 +25,10 @@ from .base import Condition, LoopState, Samples, Term, enforce
 from .coupling_base import SignMapCoupling
 from .coupling_damper import CouplingDamper
 from .coupling_spring import CouplingSpring
+from .damping import JointDamping
 from .delayed_base import DelayedCoupling
 from .delayed_damper import DelayedDamper
 from .delayed_spring import DelayedSpring
-from .damping import JointDamping
 from .gravity import GravityCompensation
 from .joint_spring import JointSpring
 from .output_coupling import OutputCoupling
@@ -44,6 +45,7 @@ from .primitives import (
 from .registry import register_term, term_class, term_kinds
 from .task_spring import TaskSpring
 from .tracking import JointTracking
+from .wave_channel import WaveChannel
 
 __all__ = [
     "CompiledForm",
@@ -68,6 +70,7 @@ __all__ = [
     "TaskSpring",
     "TaskSpringBlock",
     "Term",
+    "WaveChannel",
     "combine",
     "coupling_pattern",
     "enforce",

@@ -138,8 +138,10 @@ class Samples:
         return CubicHermiteSpline(t, q, dq, axis=0), CubicSpline(t, v, axis=0)
 
     def past(self, times: Vector) -> tuple[Vector, Vector]:
-        """(q, v) at ``times`` (N,) interpolated from the samples [rad, rad/s]; the state
-        at t = 0 before it. Cubic: error O(Δt_out⁴)."""
+        """(q, v) at ``times`` (N,) interpolated from the samples [rad, rad/s].
+
+        The state at t = 0 before it. Cubic: error O(Δt_out⁴).
+        """
         times = np.asarray(times, dtype=float)
         qs, vs = self._splines
         before = times <= self.t[0]
@@ -238,13 +240,16 @@ class Term:
         return 0.0
 
     def storage_time_rate(self, s: LoopState) -> float:
-        """dV/dt of the storage beyond ∇_q V · v [W]: the rate of a storage over the past
-        (a Krasovskii window integral); 0 for storages of the present state."""
+        """dV/dt of the storage beyond ∇_q V · v [W] (0 for storages of the present state).
+
+        The rate of a storage over the past, such as a Krasovskii window integral.
+        """
         return 0.0
 
     def supply(self, s: LoopState) -> float:
-        """Power the term puts into the storage that no theorem balances [W] (the cross
-        terms of a delayed spring; time-varying delays without modulation); 0 by default.
+        """Power the term puts into the storage that no theorem balances [W]; 0 by default.
+
+        The cross terms of a delayed spring; time-varying delays without modulation.
 
         The loop reports its integral: V(t) + ∫ dissipation − V(0) = ∫ supply.
         """

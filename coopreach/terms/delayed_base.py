@@ -111,8 +111,10 @@ class DelayedCoupling(SignMapCoupling):
 
 
 def smallest_damping(terms: Sequence[Term], side: int) -> float:
-    """b_i: the smallest eigenvalue of the joint damping on arm ``side`` among ``terms``
-    [N·m·s/rad] (0 if the arm has none)."""
+    """b_i: the smallest eigenvalue of arm ``side``'s joint damping [N·m·s/rad].
+
+    Summed over the joint-damping terms among ``terms``; 0 if the arm has none.
+    """
     total: Matrix | None = None
     for t in terms:
         if getattr(t, "kind", "") == "joint_damping" and getattr(t, "side", None) == side:

@@ -8,7 +8,10 @@ r"""The delayed velocity coupling (Chopra & Spong; SPEC §6.1).
 one D_c both ways, μ = √(1 − Ṫ) with ``modulate`` (else 1). Its storage is half the
 Krasovskii functional's window part,
 
-.. math:: V = \tfrac12 \int_{t-T_{LR}}^{t} v_L^T D_c v_L + \tfrac12 \int_{t-T_{RL}}^{t} v_R^T D_c v_R,
+.. math::
+
+    V = \tfrac12 \int_{t-T_{LR}}^{t} v_L^T D_c v_L
+      + \tfrac12 \int_{t-T_{RL}}^{t} v_R^T D_c v_R,
 
 so that with the arms' storages V_L + V_R (half of V_K = 2(V_L + V_R) + ∫…) the loop obeys
 
@@ -126,8 +129,7 @@ class DelayedDamper(DelayedCoupling):
                            + vr @ D @ vr - (1.0 - Td_l) * (vr_d @ D @ vr_d))
 
     def supply(self, s: LoopState) -> float:
-        """½ Ṫ_RL v_R^dᵀ D_c v_R^d + ½ Ṫ_LR v_L^dᵀ D_c v_L^d without modulation; 0 with it
-        [W]."""
+        """½ Ṫ_RL v_R^dᵀ D_c v_R^d + ½ Ṫ_LR v_L^dᵀ D_c v_L^d [W]; 0 with the modulation."""
         if self.modulate:
             return 0.0
         vr_d, vl_d = self.received(s, "v")

@@ -106,8 +106,10 @@ class DelayedSpring(DelayedCoupling):
 
     @classmethod
     def example(cls, system: DualArm) -> DelayedSpring:
-        """A mixed sign map, a non-diagonal stiffness, a sine delay one way and a constant
-        delay the other (soft enough for light damping: k_c (T̄_LR + T̄_RL)/2 ≈ 0.1)."""
+        """A mixed sign map, a non-diagonal stiffness, a sine and a constant delay.
+
+        Soft enough for light damping: k_c (T̄_LR + T̄_RL)/2 ≈ 0.1.
+        """
         n = system.left.nv
         K = np.diag(np.linspace(2.0, 0.5, n)) + 0.05 * (np.ones((n, n)) - np.eye(n))
         S = np.where(np.arange(n) % 2 == 0, -1.0, 1.0)
