@@ -23,5 +23,14 @@ from .registry import (
     register,
 )
 
-__all__ = ["COUPLINGS", "DELAYED_COUPLINGS", "COUPLING_OF_LABEL", "Scenario", "check_coupling_label", "get",
-           "names", "register", "settings"]
+__all__ = [
+    "COUPLINGS",
+    "DELAYED_COUPLINGS",
+    "COUPLING_OF_LABEL",
+    "Scenario",
+    "check_coupling_label",
+    "get",
+    "names",
+    "register",
+    "settings",
+]

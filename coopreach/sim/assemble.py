@@ -77,7 +77,8 @@ def cumulative_work(t: Vector, power: Vector) -> Vector:
 
 def _target(loop: Any, k: int) -> Vector:
     """The left arm's target x_d (k,) [m]: its task spring's, else the end point of its
-    joint spring's q_d (a joint law's target in the world), else NaN."""
+    joint spring's q_d (a joint law's target in the world), else NaN.
+    """
     for term in loop.terms:
         x_d = getattr(term, "x_d", None)
         if x_d is not None and getattr(term, "side", None) == 0:
