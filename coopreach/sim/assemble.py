@@ -76,8 +76,9 @@ def cumulative_work(t: Vector, power: Vector) -> Vector:
 
 
 def _target(loop: Any, k: int) -> Vector:
-    """The left arm's target x_d (k,) [m]: its task spring's, else the end point of its
-    joint spring's q_d (a joint law's target in the world), else NaN.
+    """The left arm's target x_d (k,) [m], NaN when it has none.
+
+    Its task spring's, else the end point of its joint spring's q_d (a joint law's target).
     """
     for term in loop.terms:
         x_d = getattr(term, "x_d", None)
