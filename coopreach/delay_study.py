@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -390,5 +390,63 @@ def velocity_delay_table(delays: Sequence[float] = (0.0, 0.05, 0.2, 1.0),
     return rows
 
 
-__all__ = ["StabilityMap", "classify", "plot_stability_map", "run_delayed", "seed000_pair",
-           "stability_map", "tolerated_delay_table", "velocity_delay_table"]
+REPORT_DELAYS = (0.02, 0.05, 0.1, 0.2)
+"""Delays each way of the report's stability map [s]."""
+REPORT_SCALES = (0.2, 0.3, 0.4, 0.6, 0.75, 0.9, 1.2)
+"""Damping scales of the report's map [-]: both sides of s*(T) at every delay."""
+
+
+def report_section(out: str | os.PathLike[str],
+                   progress: Callable[[str], Any] | None = None) -> list[str]:
+    """The report's "Coupling across a delay" section (Markdown lines); writes its figure.
+
+    Runs the stability map on :data:`REPORT_DELAYS` × :data:`REPORT_SCALES` (20 s runs), the
+    tolerated-delay table and the velocity table; about 2 minutes on one core.
+    """
+    out = Path(out)
+    if progress:
+        progress("delays: stability map")
+    record = stability_map(REPORT_DELAYS, REPORT_SCALES)
+    png = plot_stability_map(record, out / "figures" / "delays" / "stability_map.png")
+    if progress:
+        progress("delays: tolerated delay, velocity coupling")
+    tol = tolerated_delay_table()
+    vel = velocity_delay_table()
+    agree = record.agrees_with_exact()
+    lines = ["## Coupling across a delay (SPEC §6.1)", "",
+             "Seed 000's mirror spring as P+d across a constant delay T each way, K_d = "
+             "s·diag(4, 1) N·m·s/rad: each cell is a 20 s run; the exact boundary s*(T) comes "
+             "from the linearised pair's characteristic equation (imaginary-axis crossings, "
+             "no simulation, `coopreach.delay_boundary`), the sufficient bound from "
+             "4 b_L b_R > k_c² (T_LR + T_RL)², i.e. s > 20 T.", "",
+             f"Simulated verdicts agree with the exact boundary in {int(agree.sum())} of "
+             f"{agree.size} cells.", "",
+             "| T [s] | exact s* | sufficient s | converged at s | diverged or growing at s |",
+             "|---|---|---|---|---|"]
+    for i, T in enumerate(record.delays):
+        conv = [f"{s:g}" for j, s in enumerate(record.scales)
+                if record.verdicts[i, j] == "converged"]
+        bad = [f"{s:g}" for j, s in enumerate(record.scales)
+               if record.verdicts[i, j] in ("diverged", "growing")]
+        lines.append(f"| {T:g} | {record.exact[i]:.4f} | {record.sufficient[i]:.2f} | "
+                     f"{', '.join(conv) or '-'} | {', '.join(bad) or '-'} |")
+    exact = tol["exact_s"]
+    lines += ["", f"![stability map]({png.relative_to(out).as_posix()})", "",
+              f"**The deck's own gains (s = 1)** tolerate a delay of {tol['sufficient_s']:g} s "
+              f"by the sufficient condition, and "
+              f"{'any constant delay' if not np.isfinite(exact) else f'{exact:.4g} s'} "
+              f"exactly (the largest s*(T) over all T is {tol['max_exact_scale']:.4f} < 1); "
+              "simulated at s = 1: " + ", ".join(f"T = {T:g} s {v}" for T, v in
+                                               tol["simulated"]) + ".", "",
+              "**Velocity coupling across a delay** (seed 001, left arm x5):", "",
+              "| T [s] | verdict | max sync error [rad] | ∫ sync error [rad·s] | "
+              "settle 1 mm L / R [s] |", "|---|---|---|---|---|"]
+    for r in vel:
+        lines.append(f"| {r['delay_s']:g} | {r['verdict']} | {r['sync_error_max_rad']:.4f} | "
+                     f"{r['sync_error_integral_rad_s']:.4f} | "
+                     f"{r['settle_time_1mm_left_s']:.2f} / {r['settle_time_1mm_right_s']:.2f} |")
+    return lines + [""]
+
+
+__all__ = ["StabilityMap", "classify", "plot_stability_map", "report_section", "run_delayed",
+           "seed000_pair", "stability_map", "tolerated_delay_table", "velocity_delay_table"]

@@ -216,6 +216,10 @@ def reproduce(out: Path, t_final: float | None = None,
         lines += redundancy_lines(sc, trajs)
         lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in pngs] + [""]
         summary[exp.scenario] = rows
+    if t_final is None and experiments is None:  # the full report (not a quick check)
+        from .delay_study import report_section
+
+        lines += report_section(out, progress)
     lines += ["## Notes", "",
               "- `joint` is plain synchronisation q_L → q_R (S = +I). On mirrored pairs it "
               "pulls the arms towards the same joint angles, which cannot both reach a target "
