@@ -407,6 +407,8 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     if args.html is not None:
         _check_html(args.html)
+    if args.target in carry_names():
+        return cmd_view_carry(args)
     target = Path(args.target)
     if target.suffix == ".npz" or os.path.lexists(target):
         if args.settings:
@@ -451,6 +453,48 @@ def cmd_view(args: argparse.Namespace) -> int:
     except Terminated:
         raise
     except KeyboardInterrupt:  # Ctrl-C is how the viewer is meant to end
+        return 0
+    finally:
+        viewer.close()
+
+
+def cmd_view_carry(args: argparse.Namespace) -> int:
+    """Run a carrying scenario and show it (arms and the object held) or write it as HTML."""
+    from . import visualization as viz
+    from .budget import check_frame_count
+    from .carry import get as get_carry
+
+    if args.coupling is not None or args.settings:
+        raise UsageError(f"{args.target!r} is a carrying scenario: it takes no --coupling and "
+                         "no --set")
+    sc = get_carry(args.target)
+    t_final = args.t_final or sc.t_final
+    _check_duration(t_final, 0.01)
+    check_frame_count(t_final, VIEW_FPS, args.speed, args.max_frames)
+    traj = _usage(lambda: sc.simulate(t_final=t_final))
+    run = viz.carried_run(sc.chain, traj)
+    system = sc.viewer_system()
+    if args.html is not None:
+        try:
+            path = viz.export_html(system, run, args.html, VIEW_FPS, speed=args.speed,
+                                   max_frames=args.max_frames)
+        except OSError as exc:
+            raise UsageError(f"cannot write --html {str(args.html)!r} ({exc.strerror})"
+                             ) from None
+        print(f"wrote {path}")
+        return 0
+    viewer = viz.Viewer(system)
+    try:
+        print(f"meshcat serves {viewer.url}", flush=True)
+        viewer.replay(run, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames)
+        print("replayed in meshcat; press Ctrl-C to stop the server", flush=True)
+        import time
+
+        while True:
+            time.sleep(1.0)
+    except Terminated:
+        raise
+    except KeyboardInterrupt:
         return 0
     finally:
         viewer.close()

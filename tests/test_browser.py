@@ -218,3 +218,49 @@ def test_png_decoder_without_imaging_library(static_screens):
     pixels, png = static_screens["arms"]
     rows = pixels.shape[0] // 2 - 20  # down to the right arm's links; keeps the test short
     np.testing.assert_array_equal(decode_png_zlib(png, rows), pixels[:rows])
+
+
+# ---- a carrying run: the object between the hands ----------------------------------------
+def project(cam, point: np.ndarray, shape: tuple[int, int]) -> tuple[int, int]:
+    """(row, col) of a world point on screen: meshcat's perspective camera at
+    ``cam.world_position`` looking at ``cam.centre``, world z up, vertical field of view
+    :data:`~coopreach.visualization.FIELD_OF_VIEW_DEG`."""
+    height, width = shape
+    forward = cam.centre - cam.world_position
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    d = np.asarray(point, dtype=float) - cam.world_position
+    focal = (height / 2) / np.tan(np.radians(viz.FIELD_OF_VIEW_DEG) / 2)
+    depth = d @ forward
+    return (int(round(height / 2 - focal * (d @ up) / depth)),
+            int(round(width / 2 + focal * (d @ right) / depth)))
+
+
+def test_exported_carrying_page_draws_the_bar_between_the_hands(browser, tmp_path):
+    from coopreach import carry
+
+    sc = carry.get("planar2-shoulders-carry")
+    chain, q0 = sc.chain_and_start
+    run = viz.carried_run(chain, SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([q0, q0]),
+                                                 x_d=sc.x_d))
+    system = sc.viewer_system()
+    with_bar = viz.export_html(system, run, tmp_path / "bar.html", show=("robot", "object"))
+    without = viz.export_html(system, run, tmp_path / "nobar.html", show=("robot",))
+    shown, png = screenshot(browser, with_bar.as_uri(), STATIC_READY)
+    (tmp_path / "bar.png").write_bytes(png)
+    blank, _ = screenshot(browser, without.as_uri(), STATIC_READY)
+    diff = changed(shown, blank)
+    assert diff.any(), "the bar changed nothing on screen"
+    _, motion = viz.as_motion(system, run)
+    points = np.concatenate([motion.x_left, motion.x_right, motion.x_d[None],
+                             run.carried.centres])
+    cam = viz.camera_placement(system, points)
+    M = run.carried.placements[0]
+    for along in (-0.25, 0.0, 0.25):  # the bar's centre and halfway to each hand [fraction]
+        point = M[:3, 3] + along * chain.object.grasp_distance * M[:3, 1]
+        row, col = project(cam, point, diff.shape)
+        assert diff[row - 1: row + 2, col - 1: col + 2].any(), (along, row, col)
+    r, g, b = shown[diff].astype(int).mean(axis=0)
+    assert r > b + 20, f"the bar's pixels are not brown: {(r, g, b)}"

@@ -235,6 +235,126 @@ def test_export_html_reads_trajectory_npz(planar_pair, tmp_path):
         viz.export_html(None, npz, tmp_path / "other.html")
 
 
+# ---- a carrying run: the object both hands hold -------------------------------------------
+CARRY_T = 0.3
+"""Duration of the carried bar's run [s]: long enough for the bar to move (~1 cm up)."""
+SCREW_VS_CHORD = 1e-4
+"""Midpoint of the SE(3) interpolation against the chord's midpoint [m]: the screw motion
+leaves the chord by about the turn between samples times the step, ~1e-5 m measured."""
+
+
+@pytest.fixture(scope="module")
+def bar_carry():
+    """(scenario, its 0.3 s run, the viewer's view of it)."""
+    from coopreach import carry
+
+    sc = carry.get("planar2-shoulders-carry")
+    traj = sc.simulate(t_final=CARRY_T, dt_out=0.05)
+    return sc, traj, viz.carried_run(sc.chain, traj)
+
+
+def test_carried_run_holds_the_arms_q_and_the_object_placements(bar_carry):
+    sc, traj, run = bar_carry
+    chain = sc.chain
+    assert run.q.shape == (len(traj.t), chain.nq_arms)
+    np.testing.assert_array_equal(run.q, traj.q[:, : chain.nq_arms])
+    body = run.carried
+    assert (body.shape, body.name) == ("bar", "bar")
+    np.testing.assert_allclose(body.size, [0.03, 0.30, 0.03])
+    for i in (0, len(traj.t) - 1):
+        np.testing.assert_allclose(body.placements[i], chain.object_placement(traj.q[i])
+                                   .homogeneous, atol=FK_ATOL)
+        np.testing.assert_allclose(body.at(float(traj.t[i])), body.placements[i], atol=FK_ATOL)
+    np.testing.assert_allclose(body.centres, traj.x_object, atol=FK_ATOL)
+    # between samples: on SE(3), so the rotation stays a rotation; clamped past the ends
+    mid = body.at(0.5 * float(traj.t[0] + traj.t[1]))
+    np.testing.assert_allclose(mid[:3, :3] @ mid[:3, :3].T, np.eye(3), atol=FK_ATOL)
+    np.testing.assert_allclose(mid[:3, 3], 0.5 * (traj.x_object[0] + traj.x_object[1]),
+                               atol=SCREW_VS_CHORD)
+    np.testing.assert_array_equal(body.at(99.0), body.placements[-1])
+
+
+def test_exported_carrying_page_draws_the_object_moving_with_the_run(bar_carry, tmp_path):
+    sc, traj, run = bar_carry
+    page = viz.export_html(sc.viewer_system(), run, tmp_path / "carry.html", fps=20
+                           ).read_text(encoding="utf-8")
+    commands = page_commands(page)
+    (shape,) = [c for c in commands if c["type"] == "set_object"
+                and c["path"] == f"/meshcat/{viz.OBJECT_PATH}/shape"]
+    (geometry,) = shape["object"]["geometries"]
+    assert geometry["type"] == "CylinderGeometry"
+    assert (geometry["height"], geometry["radiusTop"]) == pytest.approx((0.30, 0.015))
+    (placed,) = [c for c in commands if c["type"] == "set_transform"
+                 and c["path"] == f"/meshcat/{viz.OBJECT_PATH}"]
+    np.testing.assert_allclose(matrix(placed), run.carried.placements[0], atol=FK_ATOL)
+    (animation,) = [c for c in commands if c["type"] == "set_animation"]
+    (clip,) = [a["clip"] for a in animation["animations"]
+               if a["path"] == f"/meshcat/{viz.OBJECT_PATH}"]
+    position = next(t for t in clip["tracks"] if t["name"] == ".position")
+    assert len(position["keys"]) == round(CARRY_T * 20) + 1
+    np.testing.assert_allclose(position["keys"][0]["value"], traj.x_object[0], atol=1e-12)
+    np.testing.assert_allclose(position["keys"][-1]["value"], traj.x_object[-1], atol=1e-12)
+    assert traj.x_object[-1][2] - traj.x_object[0][2] > 1e-3  # it was lifted
+    # without the "object" part nothing of it is drawn
+    bare = page_commands(viz.scene_html(sc.viewer_system(), run, fps=20,
+                                        show=("robot", "target")))
+    assert not [c for c in bare if viz.OBJECT_PATH in c.get("path", "").split("/")]
+
+
+def test_a_box_is_drawn_as_a_box():
+    from coopreach import carry
+
+    sc = carry.get("panda-pair-carry")
+    chain, q0 = sc.chain_and_start
+    still = SimpleNamespace(t=np.array([0.0, 0.1]), q=np.array([q0, q0]), x_d=sc.x_d)
+    page = viz.scene_html(sc.viewer_system(), viz.carried_run(chain, still), fps=10)
+    (shape,) = [c for c in page_commands(page) if c["type"] == "set_object"
+                and c["path"] == f"/meshcat/{viz.OBJECT_PATH}/shape"]
+    (geometry,) = shape["object"]["geometries"]
+    assert geometry["type"] == "BoxGeometry"
+    assert [geometry[k] for k in ("width", "height", "depth")] == pytest.approx(
+        [0.15, 0.30, 0.15])
+
+
+def test_carried_object_input_is_checked(bar_carry):
+    from coopreach.exceptions import DimensionError
+
+    _, traj, run = bar_carry
+    ball = SimpleNamespace(name="ball", shape="sphere", size=[0.1, 0.1, 0.1])
+    with pytest.raises(viz.ViewerInputError, match=r"cannot draw an object of shape 'sphere'"):
+        viz.carried_body(ball, [0.0], np.eye(4)[None])
+    bar = SimpleNamespace(name="bar", shape="bar", size=[0.03, 0.3, 0.03])
+    with pytest.raises(DimensionError, match=r"placements of shape \(2, 3, 3\)"):
+        viz.carried_body(bar, [0.0, 1.0], np.zeros((2, 3, 3)))
+    with pytest.raises(DimensionError, match="3 finite edges > 0 m"):
+        viz.carried_body(SimpleNamespace(name="bar", shape="bar", size=[0, 0.3, 0.03]),
+                         [0.0], np.eye(4)[None])
+    from coopreach import carry
+
+    with pytest.raises(DimensionError, match=r"expected \(\d+, 8\) = \(N, nq of the chain"):
+        viz.carried_run(carry.get("planar2-shoulders-carry").chain,
+                        SimpleNamespace(t=traj.t, q=traj.q[:, :4], x_d=traj.x_d))
+    with pytest.raises(viz.ViewerInputError, match="expected a CarriedBody"):
+        viz.as_motion(carry.get("planar2-shoulders-carry").viewer_system(),
+                      SimpleNamespace(t=run.t, q=run.q, carried="bar"))
+
+
+def test_cli_view_writes_the_carrying_html(tmp_path, capsys):
+    from coopreach.cli import main
+
+    out = tmp_path / "carry.html"
+    assert main(["view", "planar2-shoulders-carry", "--t-final", "0.2", "--html",
+                 str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    assert any(c["path"] == f"/meshcat/{viz.OBJECT_PATH}/shape"
+               for c in page_commands(out.read_text(encoding="utf-8"))
+               if c["type"] == "set_object")
+    assert main(["view", "planar2-shoulders-carry", "--set", "lam=0.3", "--html",
+                 str(tmp_path / "x.html")]) == 2
+    assert "takes no --coupling and no --set" in capsys.readouterr().err
+    assert not (tmp_path / "x.html").exists()
+
+
 def test_notebook_html_is_an_iframe(planar_pair):
     snippet = viz.notebook_html(planar_pair, short_trajectory(planar_pair, [0.35, 0.0]),
                                 height=300)

@@ -89,6 +89,11 @@ class CarryScenario:
         """The two arms (no object)."""
         return self.build_arms(False)
 
+    def viewer_system(self) -> DualArm:
+        """The two arms with their visual geometry (for the meshcat viewer); same q as
+        :attr:`system`."""
+        return self.build_arms(True)
+
     @cached_property
     def chain_and_start(self) -> tuple[ClosedChain, Vector]:
         """(chain, q0): the hands closed on the object at the grasp posture."""

@@ -15,6 +15,7 @@ One concept per module, dependencies pointing down the list:
 
 - ``_common``: the meshcat import guard, :data:`SIDES`, :data:`PARTS`, :class:`ViewerInputError`
 - ``frames``: :func:`frame_transforms`, :func:`reference_configuration`
+- ``carried``: the object of a carrying run, :class:`CarriedBody`, :func:`carried_run`
 - ``motion``: :class:`Motion`, :func:`as_motion`, :func:`resolve_system`
 - ``camera``: :func:`arm_reach`, :func:`scene_box`, :class:`CameraPlacement`,
   :func:`camera_placement`
@@ -34,6 +35,8 @@ from .camera import CAMERA_MARGIN as CAMERA_MARGIN
 from .camera import FIELD_OF_VIEW_DEG as FIELD_OF_VIEW_DEG
 from .camera import VIEW_DIRECTION_3D as VIEW_DIRECTION_3D
 from .camera import CameraPlacement, arm_reach, camera_placement, scene_box
+from .carried import OBJECT_PATH as OBJECT_PATH
+from .carried import CarriedBody, CarriedRun, carried_body, carried_run
 from .drawing import PATH_COLORS as PATH_COLORS
 from .drawing import TARGET_COLOR as TARGET_COLOR
 from .frames import _kinematics as _kinematics
@@ -47,6 +50,8 @@ from .server import LocalServer
 __all__ = [
     "PARTS",
     "CameraPlacement",
+    "CarriedBody",
+    "CarriedRun",
     "LiveView",
     "LocalServer",
     "Motion",
@@ -55,6 +60,8 @@ __all__ = [
     "arm_reach",
     "as_motion",
     "camera_placement",
+    "carried_body",
+    "carried_run",
     "export_html",
     "frame_transforms",
     "notebook_html",

@@ -14,8 +14,9 @@ from ..exceptions import CoopreachError, OptionalDependencyError
 
 VIZ_INSTALL = 'pip install "coopreach[viz]"'
 SIDES = ("left", "right")
-PARTS = ("robot", "target", "paths", "frames")
-"""What a scene can show: arm geometry, target sphere, end-point paths, base/end triads."""
+PARTS = ("robot", "target", "paths", "frames", "object")
+"""What a scene can show: arm geometry, target sphere, end-point paths, base/end triads, and
+the object both hands hold (a carrying run only, :mod:`coopreach.visualization.carried`)."""
 _Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
 """Rotation about x by +90°: three.js cylinders lie along y, URDF cylinders along z."""
 

@@ -17,6 +17,7 @@ from .._checks import Matrix, Vector
 from ..dual_arm import DualArm
 from ._common import _Y_TO_Z, PARTS, SIDES, ViewerInputError, _meshcat
 from .camera import camera_placement, scene_box
+from .carried import OBJECT_COLOR, OBJECT_PATH, CarriedBody
 from .frames import _kinematics, frame_transforms
 from .motion import path_indices
 
@@ -65,8 +66,13 @@ def _color(rgba: Any) -> int:
 
 def _draw_scene(vis: Any, system: DualArm, q: Vector, *, show: Collection[str] = PARTS,
                 x_d: Any = None, paths: tuple[Any, Any] | None = None,
-                colors: Mapping[str, Any] | None = None, points: Any = None) -> None:
-    """Send the objects, their placement at ``q`` and the camera to ``vis``."""
+                colors: Mapping[str, Any] | None = None, points: Any = None,
+                carried: CarriedBody | None = None, carried_at: Matrix | None = None) -> None:
+    """Send the objects, their placement at ``q`` and the camera to ``vis``.
+
+    ``carried`` (a carrying run's object) is drawn at ``carried_at`` (4, 4), by default its
+    first placement.
+    """
     mg = _meshcat().geometry
     unknown = set(show) - set(PARTS)
     if unknown:
@@ -100,6 +106,8 @@ def _draw_scene(vis: Any, system: DualArm, q: Vector, *, show: Collection[str] =
         _draw_target(vis, x_d, 0.012 * scale)
     if "paths" in show and paths is not None:
         _draw_paths(vis, *paths)
+    if "object" in show and carried is not None:
+        _draw_carried(vis, carried, carried.placements[0] if carried_at is None else carried_at)
     camera = camera_placement(system, points)
     for root in ("/meshcat", "/Grid", "/Axes"):
         vis[root].set_transform(camera.scene_transform)
@@ -113,6 +121,13 @@ def _draw_target(vis: Any, x_d: Any, radius: float) -> None:
     T = np.eye(4)
     T[:3, 3] = x_d
     vis["target"].set_transform(T)
+
+
+def _draw_carried(vis: Any, carried: CarriedBody, placement: Matrix) -> None:
+    mg = _meshcat().geometry
+    vis[OBJECT_PATH]["shape"].set_object(carried.geometry(mg),
+                                         mg.MeshPhongMaterial(color=OBJECT_COLOR))
+    vis[OBJECT_PATH].set_transform(np.asarray(placement, dtype=float))
 
 
 def _draw_paths(vis: Any, x_left: Any, x_right: Any) -> None:

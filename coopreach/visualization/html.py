@@ -18,6 +18,7 @@ from .._checks import check_positive_float
 from .._io import atomic_write
 from ..dual_arm import DualArm
 from ._common import PARTS, _meshcat
+from .carried import OBJECT_PATH
 from .drawing import _draw_scene
 from .frames import _kinematics, frame_transforms
 from .motion import as_motion
@@ -109,21 +110,28 @@ def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
     motion.frame_count(fps, speed, max_frames)  # refuse before drawing anything
     recorder = _SceneRecorder()
     vis = meshcat.Visualizer(window=recorder)
+    carried = motion.carried if "object" in show else None
     points = [motion.x_left, motion.x_right] + ([motion.x_d[None]] if motion.x_d is not None
                                                 else [])
+    if carried is not None:
+        points.append(carried.centres)
     _draw_scene(vis, system, motion.q[0], show=show, x_d=motion.x_d,
                 paths=(motion.x_left, motion.x_right), colors=colors,
-                points=np.concatenate(points))
-    if {"robot", "frames"} & set(show):
+                points=np.concatenate(points), carried=carried,
+                carried_at=None if carried is None else carried.at(float(motion.t[0])))
+    if {"robot", "frames"} & set(show) or carried is not None:
         kin = _kinematics(system)
         animation = meshcat.animation.Animation(default_framerate=fps)
-        for i, (_, q) in enumerate(motion.frames(system.model, fps, speed, max_frames)):
+        t0 = float(motion.t[0])
+        for i, (tau, q) in enumerate(motion.frames(system.model, fps, speed, max_frames)):
             with animation.at_frame(vis, i) as frame:
                 for path, T in frame_transforms(system, q).items():
                     drawn = path.startswith("robot/") if "robot" in show else False
                     drawn |= path.endswith("/ee") and "frames" in show
                     if path in kin.dynamic and drawn:
                         frame[path].set_transform(T)
+                if carried is not None:
+                    frame[OBJECT_PATH].set_transform(carried.at(t0 + speed * tau))
         vis.set_animation(animation, play=True, repetitions=1)
     return recorder.get_scene()
 
@@ -148,7 +156,8 @@ def export_html(system: DualArm | None, trajectory: Any, path: str | os.PathLike
         Playback speed; 1 is real time, 2 twice as fast.
     show : collection of str
         Parts of :data:`~coopreach.visualization.PARTS` to draw; ``()`` gives an empty
-        scene with the same camera.
+        scene with the same camera. ``"object"`` draws a carrying run's object (a
+        trajectory from :func:`~coopreach.visualization.carried_run`), moving with it.
     colors : mapping of str to rgba, optional
         Colour per side (``"left"``, ``"right"``, ``"body"``); ``None`` keeps the URDF's.
     max_frames : int, optional

@@ -15,6 +15,7 @@ import numpy as np
 from .._checks import Matrix, Vector, check_positive_float
 from ..dual_arm import DualArm
 from ._common import SIDES, _meshcat
+from .carried import OBJECT_PATH, CarriedBody
 from .drawing import _draw_paths, _draw_scene
 from .frames import _kinematics, frame_transforms, reference_configuration
 from .motion import _pad_z, as_motion
@@ -61,26 +62,34 @@ class Viewer:
     def __exit__(self, *exc: Any) -> None:
         self.close()
 
-    def reset(self, q: Any, *, x_d: Any = None, paths: tuple[Any, Any] | None = None) -> None:
-        """Redraw the whole scene at ``q`` with a target and end-point paths (N, 3) [m]."""
+    def reset(self, q: Any, *, x_d: Any = None, paths: tuple[Any, Any] | None = None,
+              carried: CarriedBody | None = None) -> None:
+        """Redraw the whole scene at ``q`` with a target, end-point paths (N, 3) [m] and,
+        for a carrying run, the object held (drawn at its first placement)."""
         self.vis["robot"].delete()
         for side in SIDES:
             self.vis[side].delete()
         self.vis["target"].delete()
+        self.vis[OBJECT_PATH].delete()
         if x_d is not None:
             x_d = _pad_z(np.asarray(x_d, dtype=float), float(
                 frame_transforms(self.system, q)["left/ee"][2, 3]))
         self._x_d = x_d
-        points = [p for p in (*(paths or ()), None if x_d is None else x_d[None])
+        points = [p for p in (*(paths or ()), None if x_d is None else x_d[None],
+                              None if carried is None else carried.centres)
                   if p is not None]
         _draw_scene(self.vis, self.system, np.asarray(q, dtype=float), x_d=x_d, paths=paths,
-                    colors=self._colors, points=np.concatenate(points) if points else None)
+                    colors=self._colors, points=np.concatenate(points) if points else None,
+                    carried=carried)
 
-    def display(self, q: Any) -> dict[str, Matrix]:
-        """Move the arms to the stacked configuration ``q`` [rad]; return the frames sent."""
+    def display(self, q: Any, carried_at: Any = None) -> dict[str, Matrix]:
+        """Move the arms to the stacked configuration ``q`` [rad] and, if given, the held
+        object to the placement ``carried_at`` (4, 4); return the arms' frames sent."""
         frames = frame_transforms(self.system, q)
         for path in self._kin.dynamic:
             self.vis[path].set_transform(frames[path])
+        if carried_at is not None:
+            self.vis[OBJECT_PATH].set_transform(np.asarray(carried_at, dtype=float))
         return frames
 
     def show_paths(self, x_left: Any, x_right: Any) -> None:
@@ -98,13 +107,16 @@ class Viewer:
         speed, fps = check_positive_float(speed, "speed"), check_positive_float(fps, "fps")
         _, motion = as_motion(self.system, trajectory)
         motion.frame_count(fps, speed, max_frames)
-        self.reset(motion.q[0], x_d=motion.x_d, paths=(motion.x_left, motion.x_right))
+        carried = motion.carried
+        self.reset(motion.q[0], x_d=motion.x_d, paths=(motion.x_left, motion.x_right),
+                   carried=carried)
         start = time.perf_counter()
         for tau, q in motion.frames(self.system.model, fps, speed, max_frames):
             delay = start + tau - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            self.display(q)
+            self.display(q, None if carried is None else carried.at(
+                float(motion.t[0]) + speed * tau))
 
     def close(self) -> None:
         """Stop the server this viewer started (if any)."""

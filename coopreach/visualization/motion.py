@@ -17,6 +17,7 @@ from ..dual_arm import DualArm
 from ..exceptions import DataFileError, DimensionError, ScenarioError
 from ..trajectory import check_finite, check_sample_times, read_trajectory_file
 from ._common import SIDES, ViewerInputError
+from .carried import CarriedBody
 from .frames import frame_transforms
 
 MAX_PATH_POINTS = 20_000
@@ -39,6 +40,9 @@ class Motion:
         M = N, or at most :data:`MAX_PATH_POINTS` when computed from q.
     x_d : ndarray, shape (3,) or None
         Target, world frame [m]; ``None`` when the trajectory has none (NaN).
+    carried : CarriedBody or None
+        The object both hands hold, for a carrying run
+        (:func:`~coopreach.visualization.carried_run`); ``None`` otherwise.
     """
 
     t: Vector
@@ -46,6 +50,7 @@ class Motion:
     x_left: Matrix
     x_right: Matrix
     x_d: Vector | None
+    carried: CarriedBody | None = None
 
     def sample(self, model: pin.Model, t: float) -> Vector:
         """q(t) interpolated on the configuration manifold (``pin.interpolate``)."""
@@ -86,7 +91,9 @@ def as_motion(system: DualArm | None, trajectory: Any) -> tuple[DualArm, Motion]
     """Return the system and the :class:`Motion` of a trajectory or a ``.npz`` path.
 
     A trajectory object has ``t`` (N,), ``q`` (N, nq) (or ``q_left``/``q_right``), and
-    optionally ``x_left``, ``x_right`` (N, k) and ``x_d`` (k,). A ``.npz`` file holds ``t``,
+    optionally ``x_left``, ``x_right`` (N, k), ``x_d`` (k,) and ``carried`` (a
+    :class:`~coopreach.visualization.carried.CarriedBody`, as
+    :func:`~coopreach.visualization.carried_run` gives). A ``.npz`` file holds ``t``,
     ``q_left``, ``q_right``, ``x_left``, ``x_right``, ``x_d`` and ``scenario``; when
     ``system`` is ``None`` the scenario's system is used (:func:`resolve_system`).
 
@@ -162,7 +169,11 @@ def as_motion(system: DualArm | None, trajectory: Any) -> tuple[DualArm, Motion]
     x_d = get("x_d")
     x_d = None if x_d is None or not np.all(np.isfinite(x_d)) else _pad_z(
         np.asarray(x_d, dtype=float), 0.5 * (ends[0][2] + ends[1][2]))
-    return system, Motion(t, q, x[0], x[1], x_d)
+    carried = get("carried")
+    if carried is not None and not isinstance(carried, CarriedBody):
+        raise ViewerInputError(f"{label} has 'carried' of type {type(carried).__name__}; "
+                               "expected a CarriedBody (coopreach.visualization.carried_run)")
+    return system, Motion(t, q, x[0], x[1], x_d, carried)
 
 
 def path_indices(n: int) -> Any:
