@@ -90,8 +90,7 @@ class CarryScenario:
         return self.build_arms(False)
 
     def viewer_system(self) -> DualArm:
-        """The two arms with their visual geometry (for the meshcat viewer); same q as
-        :attr:`system`."""
+        """The two arms with their visual geometry, for the meshcat viewer (q as :attr:`system`)."""
         return self.build_arms(True)
 
     @cached_property

@@ -64,8 +64,11 @@ class Viewer:
 
     def reset(self, q: Any, *, x_d: Any = None, paths: tuple[Any, Any] | None = None,
               carried: CarriedBody | None = None) -> None:
-        """Redraw the whole scene at ``q`` with a target, end-point paths (N, 3) [m] and,
-        for a carrying run, the object held (drawn at its first placement)."""
+        """Redraw the whole scene at ``q`` with a target, end-point paths and a held object.
+
+        ``paths`` are (N, 3) world frame [m]; ``carried`` (a carrying run's object) is drawn
+        at its first placement.
+        """
         self.vis["robot"].delete()
         for side in SIDES:
             self.vis[side].delete()
@@ -83,8 +86,11 @@ class Viewer:
                     carried=carried)
 
     def display(self, q: Any, carried_at: Any = None) -> dict[str, Matrix]:
-        """Move the arms to the stacked configuration ``q`` [rad] and, if given, the held
-        object to the placement ``carried_at`` (4, 4); return the arms' frames sent."""
+        """Move the arms to ``q`` [rad] (and the held object to ``carried_at``); return frames.
+
+        ``q`` is the stacked configuration; ``carried_at`` a (4, 4) world placement of the
+        object of a carrying run. Returns the arms' frames sent.
+        """
         frames = frame_transforms(self.system, q)
         for path in self._kin.dynamic:
             self.vis[path].set_transform(frames[path])
