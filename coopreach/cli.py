@@ -353,7 +353,7 @@ def cmd_run_carry(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run every experiment and write the report."""
-    from .report import planned_experiments, reproduce
+    from .report import planned_carries, planned_experiments, reproduce
     from .results import check_writable, run_folder_name
 
     _usage(check_writable, args.out)
@@ -373,6 +373,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         outputs += [args.out / run_folder_name(exp.scenario, label, sc.default_coupling)
                     for label in exp.couplings]
         outputs.append(args.out / "figures" / exp.scenario)
+    outputs += [args.out / name for name in planned_carries()]
     outputs.append(args.out / "figures")  # last: removed once its new entries are gone
     try:
         with _undo_on_failure(args.out, outputs):

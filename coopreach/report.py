@@ -3,6 +3,8 @@
 Each experiment runs one scenario with several couplings, writes every run's results, a
 comparison figure set, and a table; the report answers the decks' claims in numbers: does
 coupling help when the arms differ, and does the redundant pair end mirror-symmetric?
+A last section, "Carrying together", runs every carrying scenario (:mod:`coopreach.carry`)
+and tabulates its constraint drift, energy balance, statics, tracking and internal force.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -165,9 +167,96 @@ def redundancy_lines(sc: Any, trajs: dict[str, Trajectory]) -> list[str]:
     return lines + [""]
 
 
+CARRY_COLUMNS = (
+    ("drift max [m]", "constraint_drift_max_m", "{:.1e}"),
+    ("energy residual [J]", "energy_balance_residual_J", "{:.1e}"),
+    ("statics at the hold [N]", "statics_error_hold_N", "{:.1e}"),
+    ("statics at the end [N]", "statics_error_final_N", "{:.1e}"),
+    ("object final error [m]", "object_final_error_m", "{:.1e}"),
+    ("settle 1 mm [s]", "object_settle_time_1mm_s", "{:.2f}"),
+    ("internal-force error [N]", "internal_force_error_final_N", "{:.1e}"),
+)
+"""The carrying table: one row per scenario (keys of its summary.json)."""
+
+
+def planned_carries(experiments: tuple[Experiment, ...] | None = None,
+                    carrying: tuple[str, ...] | None = None) -> list[str]:
+    """The carrying scenarios :func:`reproduce` runs: ``carrying``, or every registered one
+    when neither ``experiments`` nor ``carrying`` is given (none when only experiments are)."""
+    from . import carry
+
+    if carrying is not None:
+        return list(carrying)
+    return carry.names() if experiments is None else []
+
+
+def carry_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    """A Markdown table of the carrying runs, one row per scenario."""
+    lines = ["| scenario | " + " | ".join(c[0] for c in CARRY_COLUMNS) + " |",
+             "|" + "---|" * (len(CARRY_COLUMNS) + 1)]
+    for name, m in rows:
+        cells = []
+        for _, key, fmt in CARRY_COLUMNS:
+            value = m[key]
+            cells.append("not within the run" if isinstance(value, float) and math.isnan(value)
+                         else _fmt(fmt, value))
+        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def carry_section(out: Path, names: list[str], t_final: float | None = None,
+                  progress: Callable[[str], Any] | None = None
+                  ) -> tuple[list[str], dict[str, Any]]:
+    """Run the carrying scenarios, write their run folders; the report's lines and summaries.
+
+    Each run folder is ``out/NAME`` (as ``coopreach run NAME`` writes it), with its three
+    plots, which the section links.
+    """
+    from . import carry
+    from .carry.results import PLOTS, summary, write_carry_run
+
+    if not names:
+        return [], {}
+    rows, summaries, plots = [], {}, []
+    durations = set()
+    for name in names:
+        sc = carry.get(name)
+        if progress:
+            progress(f"{name} [carrying]")
+        traj = sc.simulate(t_final=t_final, dt_out=DT_OUT, info=dict(start=sc.start))
+        write_carry_run(out / name, traj, name)
+        m = dict(summary(traj, name), statics_error_hold_N=sc.hold_statics_error(),
+                 statics_error_final_N=sc.final_statics_error(traj))
+        rows.append((name, m))
+        summaries[name] = m
+        durations.add(round(float(traj.t[-1]), 6))
+        plots += [f"![{name} {Path(p).stem}]({name}/{p})" for p in PLOTS]
+    duration = ", ".join(f"{d:g}" for d in sorted(durations))
+    lines = [
+        "## Carrying together", "",
+        "Both hands hold one object: the arms and the object form a closed kinematic chain, "
+        "integrated with RK4 at 1 ms (constraint dynamics with Baumgarte correction, "
+        f"`coopreach.carry`), {duration} s, sampled every 10 ms. Every run starts grasped at "
+        "rest; the cooperative controller lifts and moves the object and squeezes it.", "",
+        carry_table(rows), "",
+        "- drift: the largest distance between a hand and its grasp point over the run; "
+        "energy residual: max abs(V(t) + D(t) − V(0)), zero when the constraint forces do no "
+        "work (both are integration error).",
+        "- statics: the largest difference between the hands' forces on the object and the "
+        "statics of a symmetric hold (half the weight on each hand, ± the squeeze along the "
+        "grasp axis, no moment), at the grasp with the target where the object is, and at "
+        "the run's last sample.",
+        "- object final error: distance of the object's centre of mass to its target at the "
+        "end; settle: the time after which it stays within 1 mm; internal-force error: the "
+        "measured squeeze against its command at the end.", "",
+        *plots, ""]
+    return lines, summaries
+
+
 def reproduce(out: Path, t_final: float | None = None,
               progress: Callable[[str], Any] | None = None,
-              experiments: tuple[Experiment, ...] | None = None) -> Path:
+              experiments: tuple[Experiment, ...] | None = None,
+              carrying: tuple[str, ...] | None = None) -> Path:
     """Run every experiment, write its results and ``report.md``; return the report's path.
 
     Parameters
@@ -176,6 +265,11 @@ def reproduce(out: Path, t_final: float | None = None,
         Output folder (created).
     t_final : float, optional
         Override every run's duration [s] (for quick checks); ``None`` uses each scenario's.
+    experiments : tuple of Experiment, optional
+        The reaching experiments; ``None`` runs the decks' and the robots'.
+    carrying : tuple of str, optional
+        The carrying scenarios of the "Carrying together" section
+        (:func:`planned_carries`); ``None`` runs all of them unless ``experiments`` is given.
 
     Raises
     ------
@@ -184,13 +278,19 @@ def reproduce(out: Path, t_final: float | None = None,
         overwrite (:func:`check_outputs`), a duration is invalid, or a run is above its
         budget (:func:`coopreach.budget.check_run_size`).
     """
+    from . import carry
+
     exps = planned_experiments(experiments)
-    check_outputs(out, exps)
+    carries = planned_carries(experiments, carrying)
+    check_outputs(out, exps, carries)
     for exp in exps:  # every run's size, before the first starts
         sc = scenarios.get(exp.scenario)
         duration = sc.t_final if t_final is None else t_final
         check_duration(duration, DT_OUT)
         check_run_size(duration, DT_OUT, sc.system.nq, sc.system.nv)
+    for name in carries:
+        cs = carry.get(name)
+        check_duration(cs.t_final if t_final is None else t_final, DT_OUT)
     lines = ["# coopreach: the decks' experiments reproduced", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M')} by `coopreach reproduce`. Each run "
              "integrates with DOP853 (rtol 1e-10, atol 1e-12) and samples every 10 ms.", ""]
@@ -216,6 +316,10 @@ def reproduce(out: Path, t_final: float | None = None,
         lines += redundancy_lines(sc, trajs)
         lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in pngs] + [""]
         summary[exp.scenario] = rows
+    carry_lines, carry_summaries = carry_section(out, carries, t_final, progress)
+    lines += carry_lines
+    if carry_summaries:
+        summary["carrying"] = carry_summaries
     lines += ["## Notes", "",
               "- `joint` is plain synchronisation q_L → q_R (S = +I). On mirrored pairs it "
               "pulls the arms towards the same joint angles, which cannot both reach a target "
@@ -239,10 +343,12 @@ def planned_experiments(experiments: tuple[Experiment, ...] | None = None
     return exps + [e for e in _robot_experiments() if experiments is None]
 
 
-def check_outputs(out: Path, experiments: list[Experiment]) -> None:
+def check_outputs(out: Path, experiments: list[Experiment], carrying: Sequence[str] = ()
+                  ) -> None:
     """Raise :class:`CoopreachError` if a path :func:`reproduce` writes is taken.
 
-    Each run folder must be absent or a run folder (:func:`check_run_folder`);
+    Each run folder (the carrying runs' ``out/NAME`` too) must be absent or a run folder
+    (:func:`check_run_folder`);
     ``figures`` and ``figures/SCENARIO`` absent or folders; ``report.md`` and
     ``report.json`` absent or files. Nothing is created.
     """
@@ -250,6 +356,8 @@ def check_outputs(out: Path, experiments: list[Experiment]) -> None:
         sc = scenarios.get(exp.scenario)
         for label in exp.couplings:
             check_run_folder(out / run_folder_name(exp.scenario, label, sc.default_coupling))
+    for name in carrying:
+        check_run_folder(out / name)
     for folder in [out / "figures", *(out / "figures" / e.scenario for e in experiments)]:
         if os.path.lexists(folder) and not folder.is_dir():
             raise CoopreachError(f"{str(folder)!r} is a file, where coopreach reproduce writes "

@@ -3,6 +3,8 @@ terms' contract, the statics of a hold, tracking, and the bad-input errors."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -249,3 +251,36 @@ def test_cli_runs_a_carrying_scenario(tmp_path, capsys):
     assert "takes no --coupling" in capsys.readouterr().err
     main(["list"])
     assert "talos-carry" in capsys.readouterr().out
+
+
+# ---- the report's "Carrying together" section -----------------------------------------------
+def test_statics_error_of_every_hold_is_round_off():
+    for name in carry.names():
+        assert carry.get(name).hold_statics_error() <= STATICS_ATOL, name
+
+
+def test_reproduce_writes_the_carrying_section(tmp_path):
+    """A short carrying section alone (no reaching experiment): table, plots linked, json."""
+    import json
+
+    from coopreach import report
+
+    pytest.importorskip("matplotlib")
+    assert report.planned_carries() == carry.names()  # `coopreach reproduce` runs them all
+    assert report.planned_carries(experiments=()) == []
+    name = "planar2-shoulders-carry"
+    path = report.reproduce(tmp_path, t_final=0.2, experiments=(), carrying=(name,))
+    text = path.read_text()
+    section = text.split("## Carrying together", 1)[1].split("## Notes", 1)[0]
+    (header,) = [line for line in section.splitlines() if line.startswith("| scenario |")]
+    assert header == "| scenario | " + " | ".join(c[0] for c in report.CARRY_COLUMNS) + " |"
+    (row,) = [line for line in section.splitlines() if line.startswith(f"| `{name}` |")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    summary = json.loads((tmp_path / "report.json").read_text())["carrying"][name]
+    assert float(cells[1]) == pytest.approx(summary["constraint_drift_max_m"], rel=0.06)
+    assert summary["constraint_drift_max_m"] <= DRIFT_MAX
+    assert summary["statics_error_hold_N"] <= STATICS_ATOL
+    assert cells[6] == "not within the run"  # 0.2 s: the bar has not settled to 1 mm yet
+    links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", section)
+    assert len(links) == 3 and all((tmp_path / link).is_file() for link in links)
+    assert json.loads((tmp_path / name / "summary.json").read_text())["scenario"] == name

@@ -90,6 +90,7 @@ def test_reproduce_writes_a_report_with_tables(tmp_path: Path) -> None:
     report = (tmp_path / "report.md").read_text()
     assert report.count("| coupling |") >= 5
     assert "synchronisation-error integral" in report and "mirror-symmetric" in report
+    assert "## Carrying together" in report and "| `talos-carry` |" in report
 
 
 def test_out_may_be_a_link_to_a_folder_and_a_rerun_replaces_the_run(tmp_path: Path) -> None:

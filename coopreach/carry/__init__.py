@@ -32,6 +32,7 @@ from .simulate import (
     internal_wrench,
     simulate_carry,
     static_hand_forces,
+    statics_error,
 )
 
 __all__ = [
@@ -54,4 +55,5 @@ __all__ = [
     "register",
     "simulate_carry",
     "static_hand_forces",
+    "statics_error",
 ]

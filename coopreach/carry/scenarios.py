@@ -34,7 +34,7 @@ from ..terms import Term
 from .chain import BaumgarteGains, ClosedChain
 from .control import CarryGains, carry_loop
 from .object import CarriedObject
-from .simulate import CarryTrajectory, simulate_carry
+from .simulate import CarryTrajectory, simulate_carry, statics_error
 
 FRONTAL_PLANE = pin.SE3(pin.utils.rotate("y", -np.pi / 2), np.zeros(3))
 """Placement of the planar arms' plane: their x axis (the reach) points up (world +z), their
@@ -120,6 +120,26 @@ class CarryScenario:
                         for f in self.system.ee_frame_ids)
         return carry_loop(self.system, self.gains, self.x_d, xr - xl, self.obj.mass,
                           chain.gravity, R_d, extra)  # type: ignore[arg-type]
+
+    def hold_statics_error(self) -> float:
+        """The statics check at the grasp: hold the object where it is, compare the hands.
+
+        With the target at the object's centre the chain is at rest (a = 0); each hand must
+        carry half the weight plus ± the squeeze along the grasp axis, with no moment.
+        Returns the largest deviation [N, N·m] (:func:`~coopreach.carry.simulate.statics_error`).
+        """
+        chain, q0 = self.chain_and_start
+        k = self.system.task_dim
+        hold = replace(self, x_d=chain.object_placement(q0).translation[:k].copy())
+        qa = q0[: chain.nq_arms]
+        tau = hold.closed_loop().torques(0.0, qa, np.zeros(chain.nv_arms))
+        chain.acceleration(q0, np.zeros(chain.nv), tau)
+        return statics_error(chain, q0, chain.hand_forces_world(q0), self.gains.squeeze)
+
+    def final_statics_error(self, traj: CarryTrajectory) -> float:
+        """The statics check at the run's last sample [N, N·m] (near rest at the target)."""
+        forces = (traj.hand_forces[-1, 0], traj.hand_forces[-1, 1])
+        return statics_error(self.chain, traj.q[-1], forces, self.gains.squeeze)
 
     def simulate(self, t_final: float | None = None, extra: Sequence[Term] = (),
                  **kwargs: Any) -> CarryTrajectory:

@@ -165,6 +165,24 @@ def static_hand_forces(mass: float, gravity: Vector, u: Vector, squeeze: float
     return half + squeeze * u, half - squeeze * u
 
 
+def statics_error(chain: ClosedChain, q: Vector, hand_forces: tuple[Vector, Vector],
+                  squeeze: float) -> float:
+    """Largest deviation of the hands' wrenches from the statics of a symmetric hold.
+
+    The expected forces are :func:`static_hand_forces` with û the object's grasp axis at q
+    (world frame), the expected moments zero; ``hand_forces`` are the (6,) wrenches of each
+    hand on the object (:meth:`ClosedChain.hand_forces_world`). Returns the largest entry of
+    the difference [N for forces, N·m for moments].
+    """
+    obj = chain.object
+    axis = chain.object_placement(q).rotation @ (obj.grasp_right - obj.grasp_left)
+    expected = static_hand_forces(obj.mass, chain.gravity, axis / np.linalg.norm(axis),
+                                  squeeze)
+    return max(max(float(np.abs(np.asarray(f[:3]) - e).max()),
+                   float(np.abs(np.asarray(f[3:])).max()))
+               for f, e in zip(hand_forces, expected, strict=True))
+
+
 class _Evaluator:
     """(t, q, v) -> a and the dissipation rate, one controller state per evaluation."""
 
