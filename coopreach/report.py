@@ -181,8 +181,11 @@ CARRY_COLUMNS = (
 
 def planned_carries(experiments: tuple[Experiment, ...] | None = None,
                     carrying: tuple[str, ...] | None = None) -> list[str]:
-    """The carrying scenarios :func:`reproduce` runs: ``carrying``, or every registered one
-    when neither ``experiments`` nor ``carrying`` is given (none when only experiments are)."""
+    """The carrying scenarios :func:`reproduce` runs.
+
+    ``carrying`` if given; else every registered one when ``experiments`` is ``None`` too,
+    and none when only ``experiments`` is given.
+    """
     from . import carry
 
     if carrying is not None:
