@@ -3,6 +3,9 @@
 Workloads (10 s simulated at 1 ms steps):
   W1  the two planar 2-link arms of seed 000 (SPEC §4), mirror spring coupling;
   W2  two 7-DOF Panda arms under gravity with gravity compensation (scenario panda-pair).
+  W-carry, W-carry-3D  both hands holding one object (scenarios planar2-shoulders-carry,
+      panda-pair-carry): the closed chain's RK4 step against the free pair's, same arms,
+      same controller, same dt (1 s simulated: the cooperative terms run in Python).
 
 Baseline ("straightforward"): a plain Python loop over Pinocchio, per arm and step
 forwardKinematics, updateFramePlacement, computeFrameJacobian, (computeGeneralizedGravity,)
@@ -191,6 +194,82 @@ def interleaved(options: dict[str, Callable[[], Any]], repeats: int,
             for k, fn in options.items()}
 
 
+CARRY_T_SIM = 1.0
+"""Simulated time of the carrying workloads [s]: their controller is Python terms (~0.4-0.9
+ms per RK4 step), so 1 s (1000 steps) already times the step to a few percent."""
+
+
+class CarrySteps:
+    """RK4 steps of two arms under a carrying scenario's controller, free or holding the object.
+
+    Both paths evaluate the same cooperative controller (every term's torque and dissipation
+    rate, as :func:`coopreach.carry.simulate_carry` does) and step with the same
+    :func:`~coopreach.sim.integrators.rk4_step` at the same dt; they differ only in the
+    dynamics: Pinocchio's ABA on the arms alone, or its constraint dynamics on arms + object.
+    """
+
+    def __init__(self, name: str) -> None:
+        from coopreach import carry
+
+        self.sc = carry.get(name)
+        self.chain, self.q0 = self.sc.chain_and_start
+        self.loop = self.sc.closed_loop()
+        self.model = self.sc.system.model
+        self.data = self.model.createData()
+        self.dissipative = [t for t in self.loop.terms if hasattr(t, "dissipation")]
+        self._rate = 0.0
+
+    def _torque(self, t: float, q: Any, v: Any) -> Any:
+        na, nv = self.chain.nq_arms, self.chain.nv_arms
+        s = self.loop.state(t, q[:na], v[:nv])
+        tau = np.zeros(nv)
+        for term in self.loop.terms:
+            term.add_torque(s, tau)
+        self._rate = float(sum(term.dissipation(s) for term in self.dissipative))
+        return tau
+
+    def run(self, steps: int, closed: bool) -> Any:
+        from coopreach.sim.integrators import rk4_step
+
+        if closed:
+            q, v = self.q0.copy(), np.zeros(self.chain.nv)
+            def f(t: float, q: Any, v: Any) -> Any:  # noqa: E306
+                return self.chain.acceleration(q, v, self._torque(t, q, v))
+            integrate = self.chain.integrate
+        else:
+            q, v = self.q0[: self.chain.nq_arms].copy(), np.zeros(self.chain.nv_arms)
+            def f(t: float, q: Any, v: Any) -> Any:  # noqa: E306
+                return pin.aba(self.model, self.data, q, v, self._torque(t, q, v))
+            def integrate(q: Any, dq: Any) -> Any:  # noqa: E306
+                return pin.integrate(self.model, q, dq)
+        D = 0.0
+        for i in range(steps):
+            q, v, D = rk4_step(f, lambda *_: self._rate, integrate, i * DT, q, v, D, DT)
+        return q
+
+
+def bench_carry(t_sim: float, repeats: int) -> list[tuple[str, str, str, float, int, float,
+                                                          float]]:
+    """The carrying workloads: (workload, option, integrator, run [s], steps, peak MiB,
+    baseline us/step) per option; the baseline is the free pair."""
+    steps = int(round(t_sim / DT))
+    out = []
+    for workload, name in (("W-carry", "planar2-shoulders-carry"),
+                           ("W-carry-3D", "panda-pair-carry")):
+        cs = CarrySteps(name)
+        res = interleaved({
+            "free pair, same controller (baseline)": lambda cs=cs: cs.run(steps, False),
+            "closed chain (constraint dynamics)": lambda cs=cs: cs.run(steps, True),
+            "closed chain, simulate_carry (10 ms out)": lambda cs=cs: cs.sc.simulate(
+                t_final=t_sim),
+        }, repeats, memory={
+            "free pair, same controller (baseline)": lambda cs=cs: cs.run(steps // 10, False),
+            "closed chain (constraint dynamics)": lambda cs=cs: cs.run(steps // 10, True)})
+        b = res["free pair, same controller (baseline)"][0] / steps * 1e6
+        out += [(workload, opt, "rk4", el, steps, peak, b) for opt, (el, peak) in res.items()]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
@@ -331,6 +410,10 @@ def main(argv: list[str] | None = None) -> int:
             b = res[f"{label} undelayed (baseline)"][0] / steps * 1e6
             for opt, (el, peak) in res.items():
                 record("W1-delay", opt, integ, el, steps, peak, b)
+
+    # ---- carrying together (issue 16): closed chain against the free pair -----------------
+    for rec in bench_carry(0.2 if args.quick else CARRY_T_SIM, repeats):
+        record(*rec)
 
     # ---- sweeps (issue 8) -------------------------------------------------------------------
     if not args.skip_sweep:
