@@ -50,3 +50,17 @@ def test_readme_shows_the_whole_custom_term_file_and_its_output() -> None:
     proc = subprocess.run([sys.executable, str(example)], capture_output=True, text=True,
                           timeout=120)
     assert out and proc.stdout.strip() == out.group(1).strip()
+
+
+def test_readme_carrying_example_prints_what_it_claims() -> None:
+    """The "Carrying together" section's example (a 10 s closed-chain run, ~5 s)."""
+    text = README.read_text()
+    section = re.search(r"## Carrying together\n(.*?)\n## ", text, re.S)
+    assert section, "README must have a 'Carrying together' section"
+    code = re.search(r"```python\n(.*?)```", section.group(1), re.S)
+    out = re.search(r"prints\s+```\n(.*?)```", section.group(1), re.S)
+    assert code and out
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        exec(compile(code.group(1), "README-carrying", "exec"), {})
+    assert buf.getvalue().strip() == out.group(1).strip()
