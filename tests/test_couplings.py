@@ -233,7 +233,7 @@ def test_unknown_coupling_kind():
     """An unknown kind raises ScenarioError listing the kinds."""
     law_l, law_r = _task_pair()
     with pytest.raises(ScenarioError, match=r"no coupling kind 'magnet'; kinds: "
-                                            r"\['none', 'spring', 'velocity', 'output'\]"):
+                                            r"\['none', 'spring', 'velocity', 'output', 'wave'\]"):
         make_coupling("magnet", law_l, law_r)
     assert COUPLING_KINDS == ("none", "spring", "velocity", "output")
 

@@ -110,7 +110,7 @@ def test_registry_errors():
         assert repr(name) in str(info.value)
     sc = scenarios.get("planar2-shared-base")
     with pytest.raises(ScenarioError, match=r"no coupling 'magnet'; couplings: \['none', "
-                                            r"'joint', 'mirror', 'velocity', 'output'\]"):
+                                            r"'joint', 'mirror', 'velocity', 'output', 'wave'\]"):
         sc.closed_loop("magnet")
     with pytest.raises(ScenarioError, match=r"no coupling 'magnet'"):
         sc.simulate("magnet", t_final=0.1)

@@ -7,10 +7,14 @@ F_i = b ẋ_i − √(2b) r_i, so the arms feel
 
 .. math:: \tau_L = -b\,v_L + \sqrt{2b}\,r_L, \qquad \tau_R = -b\,v_R + \sqrt{2b}\,S\,r_R,
 
-and the power into the channel is ẋᵀF = ½|o|² − ½|r|². The channel stores the energy in
-transit, V = ½ ∫_{t−T_LR}^{t} |o_L|² + ½ ∫_{t−T_RL}^{t} |o_R|² ≥ 0, and dissipates nothing:
-for constant delays its storage balances the arms' power exactly (passive for any delay).
-For time-varying delays it gains ½ (Ṫ_LR |r_R|² + Ṫ_RL |r_L|²): the :meth:`supply`.
+and the power into the channel is ẋᵀF = ½ oᵀo − ½ rᵀr. The channel stores the energy in
+transit,
+
+.. math:: V = \tfrac12 \int_{t-T_{LR}}^{t} o_L^T o_L + \tfrac12 \int_{t-T_{RL}}^{t} o_R^T o_R \ge 0,
+
+and dissipates nothing: for constant delays its storage balances the arms' power exactly
+(passive for any delay). For time-varying delays it gains ½ (Ṫ_LR r_Rᵀr_R + Ṫ_RL r_Lᵀr_L):
+the :meth:`supply`.
 Only velocities travel, so the pair may drift apart in position; reports give e(t).
 
 The outgoing waves are signals of the run: they are recorded in the history beside q and v.
@@ -105,7 +109,7 @@ class WaveChannel(DelayedCoupling):
         return o, do
 
     def storage(self, s: LoopState) -> float:
-        """½ ∫ |o_L|² over (t − T_LR, t) + ½ ∫ |o_R|² over (t − T_RL, t) [J]."""
+        """½ ∫ o_Lᵀo_L over (t − T_LR, t) + ½ ∫ o_Rᵀo_R over (t − T_RL, t) [J]."""
         h = s.history
         if h is None:
             return 0.0
@@ -132,7 +136,7 @@ class WaveChannel(DelayedCoupling):
         return c * s.v[vs[0]] - r_l, c * self.sign_map * s.v[vs[1]] - r_r
 
     def storage_time_rate(self, s: LoopState) -> float:
-        """½|o_L|² − ½(1 − Ṫ_LR)|r_R|² + ½|o_R|² − ½(1 − Ṫ_RL)|r_L|² [W]."""
+        """½ o_Lᵀo_L − ½ (1 − Ṫ_LR) r_Rᵀr_R + ½ o_Rᵀo_R − ½ (1 − Ṫ_RL) r_Lᵀr_L [W]."""
         r_l, r_r = self._waves_in(s)
         o_l, o_r = self._outgoing_now(s)
         return 0.5 * float(o_l @ o_l + o_r @ o_r
@@ -140,7 +144,7 @@ class WaveChannel(DelayedCoupling):
                            - (1.0 - float(self.delay_left.T_dot(s.t))) * (r_l @ r_l))
 
     def supply(self, s: LoopState) -> float:
-        """½ (Ṫ_LR |r_R|² + Ṫ_RL |r_L|²) [W]: zero for constant delays."""
+        """½ (Ṫ_LR r_Rᵀr_R + Ṫ_RL r_Lᵀr_L) [W]: zero for constant delays."""
         r_l, r_r = self._waves_in(s)
         return 0.5 * float(float(self.delay_right.T_dot(s.t)) * (r_r @ r_r)
                            + float(self.delay_left.T_dot(s.t)) * (r_l @ r_l))
@@ -162,7 +166,7 @@ class WaveChannel(DelayedCoupling):
         const = self.delay_left.is_constant and self.delay_right.is_constant
         out.append(Condition("constant delays (wave channel passive)", const, "" if const else
                              "the delays vary in time: the wave channel may gain "
-                             "½ Ṫ |r|² (reported as supply)", "use constant delays",
+                             "½ Ṫ rᵀr (reported as supply)", "use constant delays",
                              gain=False))
         return tuple(out)
 
