@@ -284,3 +284,28 @@ def test_reproduce_writes_the_carrying_section(tmp_path):
     links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", section)
     assert len(links) == 3 and all((tmp_path / link).is_file() for link in links)
     assert json.loads((tmp_path / name / "summary.json").read_text())["scenario"] == name
+
+
+COUPLED_RTOL = 1e-7
+"""Energy balance with a synchronisation coupling on top, relative to the storage: the same
+integration error as the bare carry (RK4 at 1 ms), the coupling's storage and dissipation
+being two more terms of the balance."""
+
+
+@pytest.mark.parametrize("coupling", ["spring", "damper"])
+def test_a_synchronisation_coupling_on_top_keeps_the_balance(bar, coupling):
+    """SPEC §3.2's couplings on the carrying arms (the mirror map S = −I of seed 001's
+    shoulders): a spring on e = q_L − S q_R or a damper on ė, with the chain's storage."""
+    from coopreach.terms import CouplingDamper, CouplingSpring
+
+    n = bar.system.left.nv
+    S = -np.ones(n)
+    K = 2.0 * np.eye(n)
+    term = (CouplingSpring(S, K, K.copy()) if coupling == "spring"
+            else CouplingDamper(S, 0.3 * K, 0.3 * K))
+    run = bar.simulate(t_final=2.0, extra=[term])
+    m = run.metrics()
+    scale = max(1.0, float(np.abs(run.storage).max()))
+    assert m["energy_balance_residual_J"] <= COUPLED_RTOL * scale
+    assert float(np.diff(run.storage).max()) <= STORAGE_RISE
+    assert m["constraint_drift_max_m"] <= DRIFT_MAX
