@@ -235,7 +235,7 @@ def test_unknown_coupling_kind():
     with pytest.raises(ScenarioError, match=r"no coupling kind 'magnet'; kinds: "
                                             r"\['none', 'spring', 'velocity', 'output', 'wave'\]"):
         make_coupling("magnet", law_l, law_r)
-    assert COUPLING_KINDS == ("none", "spring", "velocity", "output")
+    assert COUPLING_KINDS == ("none", "spring", "velocity", "output", "wave")  # wave: delayed only
 
 
 # ---- sign maps --------------------------------------------------------------------------------
