@@ -185,6 +185,20 @@ class Arm:
         """Joint effort limits from the URDF, shape (nv,) [N·m]."""
         return np.array(self.model.effortLimit, dtype=float)
 
+    @property
+    def urdf_damping(self) -> Vector:
+        """Viscous joint friction b from the URDF ``<dynamics damping>``, shape (nv,) [N·m·s/rad].
+
+        0 where the URDF gives none; Pinocchio's dynamics ignore it (see
+        :mod:`coopreach.terms.friction`).
+        """
+        return np.array(self.model.damping, dtype=float)
+
+    @property
+    def urdf_friction(self) -> Vector:
+        """Coulomb joint friction f from the URDF ``<dynamics friction>``, shape (nv,) [N·m]."""
+        return np.array(self.model.friction, dtype=float)
+
 
 def load_arm(
     source: str | os.PathLike[str],

@@ -280,6 +280,11 @@ def _configure(sc: scenarios.Scenario, args: argparse.Namespace) -> _Configured:
     return _Configured(configured, label, t_final, dt_out, options, given)
 
 
+SAMPLED_AUDIT = ("sampled_injected_work_J", "sampled_injected_work_max_J",
+                 "storage_largest_rise_J", "power_balance_with_injection_max_J")
+"""The energy audit of a sampled run (:mod:`coopreach.sampled.driver`), printed by ``run``."""
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario, print its summary, write its files."""
     from .results import check_run_folder, check_writable, run_folder_name, write_run
@@ -319,6 +324,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("  set: " + ", ".join(f"{k}={v}" for k, v in run.given.items()))
     for key, value in traj.metrics().items():
         print(f"  {key:40s} {value:.6g}")
+    if traj.info.get("sampled"):  # the energy audit of a digital controller (SPEC §6.2)
+        print(f"  sampled at {traj.info['rate_hz']:g} Hz: the storage balance is "
+              "V + dissipation - V(0) = injected work")
+        for key in SAMPLED_AUDIT:
+            print(f"  {key:40s} {traj.info[key]:.6g}")
     if not traj.info.get("proof_applies", True):
         print(f"  note: the stability proof does not apply: {traj.info.get('proof_note')}")
     print(f"wrote {folder}/")

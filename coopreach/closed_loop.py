@@ -364,8 +364,8 @@ class ClosedLoop:
 def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str = "spring",
                   lam: Any = 0.5, lam_RL: Any = None, sign_map: Any = -1.0, Lambda: Any = None,
                   Kp_right: Any = None, Kd_right: Any = None, enforce_theorem: bool = True,
-                  delay_left: Any = 0.0, delay_right: Any = 0.0, modulate: bool = False
-                  ) -> ClosedLoop:
+                  delay_left: Any = 0.0, delay_right: Any = 0.0, modulate: bool = False,
+                  Kd_semidefinite: bool = False) -> ClosedLoop:
     """Cooperative reaching: Arimoto's law on both arms plus a coupling.
 
     Parameters
@@ -393,12 +393,15 @@ def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str 
         :func:`coopreach.couplings.make_coupling`.
     modulate : bool
         √(1 − Ṫ) on delayed velocities.
+    Kd_semidefinite : bool
+        Accept K_d ⪰ 0 (e.g. 0): for a plant with physical joint damping (SPEC §6.2).
     """
     k = system.task_dim
-    law_l = TaskSpaceReaching.create(Kp, Kd, x_d, system.left.nv, k)
+    law_l = TaskSpaceReaching.create(Kp, Kd, x_d, system.left.nv, k,
+                                     Kd_semidefinite=Kd_semidefinite)
     law_r = TaskSpaceReaching.create(Kp if Kp_right is None else Kp_right,
                                      Kd if Kd_right is None else Kd_right, x_d,
-                                     system.right.nv, k)
+                                     system.right.nv, k, Kd_semidefinite=Kd_semidefinite)
     cpl = make_coupling(coupling, law_l, law_r, lam, lam_RL, sign_map, Lambda, enforce_theorem,
                         delay_left, delay_right, modulate)
     return ClosedLoop.from_laws(system, law_l, law_r, cpl)

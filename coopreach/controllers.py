@@ -63,12 +63,16 @@ class TaskSpaceReaching:
 
     @classmethod
     def create(cls, Kp: Any, Kd: Any, x_d: Any, n: int, k: int,
-               gravity_compensation: bool = True) -> TaskSpaceReaching:
-        """Check shapes and definiteness, then build the law for an arm with n joints."""
+               gravity_compensation: bool = True, Kd_semidefinite: bool = False
+               ) -> TaskSpaceReaching:
+        """Check shapes and definiteness, then build the law for an arm with n joints.
+
+        ``Kd_semidefinite``: K_d ⪰ 0 suffices (the plant has physical damping, SPEC §6.2).
+        """
         Kp = check_matrix(Kp, (k, k), "Kp (task stiffness)")
         Kd = check_matrix(Kd, (n, n), "Kd (joint damping)")
         check_positive_definite(Kp, "Kp (task stiffness)")
-        check_positive_definite(Kd, "Kd (joint damping)")
+        check_positive_definite(Kd, "Kd (joint damping)", semi=Kd_semidefinite)
         x_d = check_vector(x_d, k, "x_d (target)", "task dimension k")
         for a in (Kp, Kd, x_d):
             a.setflags(write=False)
@@ -133,13 +137,16 @@ class JointRegulation:
     gravity_compensation: bool = True
 
     @classmethod
-    def create(cls, Kp: Any, Kd: Any, q_d: Any, n: int, gravity_compensation: bool = True
-               ) -> JointRegulation:
-        """Check shapes and definiteness, then build the law."""
+    def create(cls, Kp: Any, Kd: Any, q_d: Any, n: int, gravity_compensation: bool = True,
+               Kd_semidefinite: bool = False) -> JointRegulation:
+        """Check shapes and definiteness, then build the law.
+
+        ``Kd_semidefinite``: K_d ⪰ 0 suffices (the plant has physical damping, SPEC §6.2).
+        """
         Kp = check_matrix(Kp, (n, n), "Kp (joint stiffness)")
         Kd = check_matrix(Kd, (n, n), "Kd (joint damping)")
         check_positive_definite(Kp, "Kp (joint stiffness)")
-        check_positive_definite(Kd, "Kd (joint damping)")
+        check_positive_definite(Kd, "Kd (joint damping)", semi=Kd_semidefinite)
         q_d = check_vector(q_d, n, "q_d (desired configuration)", "n joints")
         return cls(Kp, Kd, q_d, gravity_compensation)
 

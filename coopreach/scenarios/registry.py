@@ -23,9 +23,11 @@ from ..controllers import JointRegulation
 from ..couplings import make_coupling
 from ..delays import DelayProfile
 from ..dual_arm import DualArm
-from ..exceptions import ScenarioError
+from ..exceptions import OptionError, ScenarioError
 from ..mirror import check_mirror_map
+from ..sampled import Encoders, SampledController, simulate_sampled
 from ..sim import simulate
+from ..terms import JointViscousFriction, plant_friction_terms
 from ..trajectory import Trajectory
 
 COUPLINGS = ("none", "joint", "mirror", "velocity", "output")
@@ -160,6 +162,24 @@ class Scenario:
     delay_modulation : bool
         Scale the delayed velocity received by √(1 − Ṫ) (velocity coupling, time-varying
         delays).
+    joint_damping, joint_friction : None, "urdf", float or list of float
+        The plant's viscous b [N·m·s/rad] and Coulomb f [N·m] joint friction (SPEC §6.2):
+        ``None`` none (the default), ``"urdf"`` the URDF's ``<dynamics>``, a number for
+        every joint, n numbers per joint of both arms, or 2n (left, then right); see
+        :func:`coopreach.terms.friction_coefficients`. With viscous damping on every
+        joint the controller's K_d may be 0 (positive semi-definite).
+    rate_hz : float
+        Rate 1/T_s of a digital controller [Hz] (:mod:`coopreach.sampled`); 0 means
+        continuous control (the default).
+    computation_delay : bool
+        The sampled controller applies each torque one sample late.
+    encoder_resolution_rad, encoder_noise_rad : float
+        Encoder resolution δ and noise σ [rad] of the sampled controller (0: exact).
+    encoder_seed : int
+        Seed of the encoder noise.
+    velocity_filter_hz : float
+        Cut-off f_c [Hz] of the filtered backward difference the sampled controller
+        estimates v with; 0 means it reads the measured velocity.
     """
 
     name: str
@@ -193,6 +213,14 @@ class Scenario:
     delay_rate_max: float = 0.0
     delay_seed: int = 0
     delay_modulation: bool = False
+    joint_damping: Any = None
+    joint_friction: Any = None
+    rate_hz: float = 0.0
+    computation_delay: bool = False
+    encoder_resolution_rad: float = 0.0
+    encoder_noise_rad: float = 0.0
+    encoder_seed: int = 0
+    velocity_filter_hz: float = 0.0
 
     @cached_property
     def system(self) -> DualArm:
@@ -237,25 +265,69 @@ class Scenario:
         label = check_coupling_label(coupling or self.default_coupling)
         S: Any = 1.0 if label in ("joint", "none") else self.checked_sign_map
         delays = self.delay_profiles()
+        friction = plant_friction_terms(self.system, self.joint_damping, self.joint_friction)
+        # physical damping on every joint lets the controller's K_d be 0 (SPEC §6.2)
+        damped = [np.zeros(arm.nv) for arm in (self.system.left, self.system.right)]
+        for t in friction:
+            if isinstance(t, JointViscousFriction):
+                damped[t.side] = t.b
+        semi = bool(all(np.all(b > 0) for b in damped))
         if self.law == "joint":
             n = self.system.left.nv
             q_d = np.zeros(n) if self.q_d is None else self.q_d
             laws = [JointRegulation.create(
                 _joint_gain(self.Kp if Kp is None else Kp, n), _joint_gain(
-                    self.Kd if Kd is None else Kd, n), q_d, n) for Kp, Kd in
-                ((None, None), (self.Kp_right, self.Kd_right))]
+                    self.Kd if Kd is None else Kd, n), q_d, n, Kd_semidefinite=semi)
+                for Kp, Kd in ((None, None), (self.Kp_right, self.Kd_right))]
             cpl = make_coupling(COUPLING_OF_LABEL[label], laws[0], laws[1], self.lam, None, S,
                                 self.Lambda, enforce_theorem, *delays, self.delay_modulation)
-            return ClosedLoop.from_laws(self.system, laws[0], laws[1], cpl)
-        if self.law != "reaching":
+            loop = ClosedLoop.from_laws(self.system, laws[0], laws[1], cpl)
+        elif self.law == "reaching":
+            loop = reaching_loop(self.system, self.x_d, self.Kp, self.Kd,
+                                 coupling=COUPLING_OF_LABEL[label], lam=self.lam, sign_map=S,
+                                 Lambda=self.Lambda, Kp_right=self.Kp_right,
+                                 Kd_right=self.Kd_right, enforce_theorem=enforce_theorem,
+                                 delay_left=delays[0], delay_right=delays[1],
+                                 modulate=self.delay_modulation, Kd_semidefinite=semi)
+        else:
             raise ScenarioError(f"scenario {self.name!r} has law {self.law!r}; laws: "
                                 f"{list(LAWS)}")
-        return reaching_loop(self.system, self.x_d, self.Kp, self.Kd,
-                             coupling=COUPLING_OF_LABEL[label], lam=self.lam, sign_map=S,
-                             Lambda=self.Lambda, Kp_right=self.Kp_right,
-                             Kd_right=self.Kd_right, enforce_theorem=enforce_theorem,
-                             delay_left=delays[0], delay_right=delays[1],
-                             modulate=self.delay_modulation)
+        return loop.with_terms(*friction) if friction else loop
+
+    def sampled_controller(self, loop: ClosedLoop) -> SampledController:
+        """The digital controller of ``loop`` at :attr:`rate_hz` (SPEC §6.2)."""
+        return SampledController(loop, 1.0 / self.rate_hz,
+                                 computation_delay=self.computation_delay,
+                                 velocity_filter_hz=self.velocity_filter_hz or None)
+
+    def _simulate_sampled(self, loop: ClosedLoop, info: dict[str, Any], t_final: float | None,
+                          kwargs: dict[str, Any]) -> Trajectory:
+        """A run of :func:`coopreach.sampled.simulate_sampled` (RK4 between samples).
+
+        The plant is integrated with fixed-step RK4 between samples whatever the settings of
+        a continuous run: ``method`` (an adaptive method, e.g. a sweep's default), ``rtol``
+        and ``atol`` do not apply and are recorded as ``info["sampled_ignored"]``; the
+        semi-implicit ``"euler"`` is refused (it would change the plant's integrator).
+        """
+        ignored = {k: kwargs.pop(k) for k in ("method", "rtol", "atol") if k in kwargs}
+        if ignored.get("method") == "euler":
+            raise OptionError(
+                f"a sampled run (rate_hz = {self.rate_hz:g} Hz) integrates the plant with "
+                "fixed-step RK4 between samples; received method='euler'; leave out method "
+                "or set rate_hz = 0 for continuous control")
+        if ignored:
+            info["sampled_ignored"] = ignored
+        encoders = Encoders(self.encoder_resolution_rad, self.encoder_noise_rad,
+                            self.encoder_seed)
+        keep = ("dt_out", "dt", "progress", "callback")
+        extra = sorted(set(kwargs) - set(keep))
+        if extra:
+            raise OptionError(f"a sampled run does not take {', '.join(extra)}; it takes "
+                              f"{', '.join(keep)}")
+        return simulate_sampled(loop, self.q0(), np.zeros(self.system.nv),
+                                self.t_final if t_final is None else t_final,
+                                controller=self.sampled_controller(loop), encoders=encoders,
+                                info=info, sign_map=self.checked_sign_map, **kwargs)
 
     def delay_profiles(self) -> tuple[DelayProfile, DelayProfile]:
         """(T_RL, T_LR): the delays of the signals the left and the right arm receive."""
@@ -281,6 +353,8 @@ class Scenario:
         loop = self.closed_loop(label, enforce_theorem)
         info = self.run_info(label)
         info.update(kwargs.pop("info", {}))
+        if self.rate_hz > 0:
+            return self._simulate_sampled(loop, info, t_final, kwargs)
         if loop.has_delays:
             info.update(delay_left=self.delay_profiles()[0].describe(),
                         delay_right=self.delay_profiles()[1].describe())

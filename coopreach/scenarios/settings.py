@@ -52,7 +52,7 @@ class Parameter:
         What it sets, with its unit.
     kind : str
         ``"number"``, ``"gain"`` (a number or a list of diagonal entries), ``"choice"``,
-        ``"int"`` or ``"bool"``.
+        ``"int"``, ``"bool"`` or ``"friction"`` (``"urdf"``, a number or a list, each >= 0).
     bound : str
         ``""`` (any finite number), ``"> 0"``, ``">= 0"`` or ``"in [0, 1)"``.
     why : str
@@ -113,6 +113,26 @@ _TABLE = (
     Parameter("delay_seed", "seed (integer >= 0) of the jitter profile", "int"),
     Parameter("delay_modulation", "scale the delayed velocity received by √(1 − Ṫ), true or "
                                   "false", "bool"),
+    Parameter("joint_damping", "viscous joint friction b of the plant [N·m·s/rad]: \"urdf\" "
+                               "(its <dynamics damping>), a number, or a list of n (each joint) "
+                               "or 2n (left, right) numbers >= 0", "friction"),
+    Parameter("joint_friction", "Coulomb joint friction f of the plant [N·m], f tanh(v/ε): "
+                                "\"urdf\" (its <dynamics friction>), a number, or a list of n "
+                                "or 2n numbers >= 0", "friction"),
+    Parameter("rate_hz", "rate 1/T_s of a digital controller with zero-order hold [Hz]; 0: "
+                         "continuous control; T_s must divide dt_out", bound=">= 0",
+              why="a rate"),
+    Parameter("computation_delay", "the digital controller applies each torque one sample "
+                                   "late, true or false", "bool"),
+    Parameter("encoder_resolution_rad", "encoder resolution δ >= 0 of the digital controller "
+                                        "[rad]; 0: exact", bound=">= 0",
+              why="a resolution is a step size"),
+    Parameter("encoder_noise_rad", "standard deviation σ >= 0 of seeded encoder noise [rad]",
+              bound=">= 0", why="a standard deviation"),
+    Parameter("encoder_seed", "seed (integer >= 0) of the encoder noise", "int"),
+    Parameter("velocity_filter_hz", "cut-off f_c >= 0 of the filtered backward difference "
+                                    "that estimates v from the encoders [Hz]; 0: measured v",
+              bound=">= 0", why="a frequency"),
 )
 SPECS: dict[str, Parameter] = {p.name: p for p in _TABLE}
 """Every settable parameter by name, with its check (:class:`Parameter`)."""
@@ -196,6 +216,8 @@ def check_value(name: str, value: Any, where: str) -> Any:
         if not isinstance(value, bool):
             raise OptionError(f"{name} in {where} must be true or false; received {value!r}")
         return value
+    if p.kind == "friction":
+        return _friction_value(name, value, where)
     if p.kind == "int":
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise OptionError(f"{name} in {where} must be an integer >= 0; received {value!r}")
@@ -209,6 +231,29 @@ def check_value(name: str, value: Any, where: str) -> Any:
     if not _in_bound(x, p.bound):
         raise OptionError(f"{name} must be {p.bound} ({p.why}); received {value!r} in {where}")
     return x
+
+
+def _friction_value(name: str, value: Any, where: str) -> Any:
+    """``"urdf"``, a number >= 0 or a non-empty list of numbers >= 0."""
+    if isinstance(value, str):
+        if value != "urdf":
+            raise OptionError(f"{name} {value!r} in {where} is unknown; give \"urdf\", a number "
+                              "or a list of numbers >= 0")
+        return value
+    values = value if isinstance(value, (list, tuple)) else [value]
+    if not values:
+        raise OptionError(f"{name} in {where} is an empty list; give \"urdf\", a number or one "
+                          "number per joint")
+    out = [check_number(name, v, where) for v in values]
+    if min(out) < 0:
+        raise OptionError(f"{name} must be >= 0 (a friction removes energy); received "
+                          f"{value!r} in {where}")
+    return out if isinstance(value, (list, tuple)) else out[0]
+
+
+SAMPLED = ("computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
+           "velocity_filter_hz")
+"""Parameters of the digital controller: they need ``rate_hz`` > 0."""
 
 
 def _in_bound(x: float, bound: str) -> bool:
@@ -252,12 +297,18 @@ def check_together(names: Iterable[str], base: Scenario) -> None:
     ------
     OptionError
         Two of :data:`EXCLUSIVE` together; ``x_d_z`` on a planar target; ``x_d_*`` on a
-        scenario of the joint law (it has no task target).
+        scenario of the joint law (it has no task target); a parameter of the digital
+        controller (:data:`SAMPLED`) without ``rate_hz``.
     """
     given = set(names)
     for a, b, why in EXCLUSIVE:
         if a in given and b in given:
             raise OptionError(f"give {a} or {b}, not both ({why})")
+    sampled = sorted(n for n in given if n in SAMPLED)
+    if sampled and "rate_hz" not in given and not base.rate_hz:
+        raise OptionError(f"{', '.join(sampled)} set the digital controller, which runs only "
+                          f"with rate_hz > 0; scenario {base.name!r} is continuous: add "
+                          "rate_hz (e.g. rate_hz=1000)")
     targets = sorted(n for n in given if n.startswith("x_d_"))
     if targets and base.law != "reaching":
         raise OptionError(f"{', '.join(targets)} set the task target x_d of the reaching "
@@ -270,7 +321,9 @@ def check_together(names: Iterable[str], base: Scenario) -> None:
 
 _FIELDS = ("lam", "Lambda", "left_mass_scale", "right_mass_scale", "delay_left",
            "delay_right", "delay_profile", "delay_amplitude", "delay_omega", "delay_rate_max",
-           "delay_seed", "delay_modulation")
+           "delay_seed", "delay_modulation", "joint_damping", "joint_friction", "rate_hz",
+           "computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
+           "velocity_filter_hz")
 
 
 def scenario_overrides(base: Scenario, values: Mapping[str, Any], *, seed: int = 0,

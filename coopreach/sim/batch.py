@@ -129,6 +129,12 @@ def run_batch(scenarios: Sequence[Any], couplings: Sequence[str | None], t_final
     loops, q0s, v0s, infos, signs, results = [], [], [], [], [], {}
     slots = []
     for idx, (sc, label) in enumerate(zip(scenarios, couplings, strict=True)):
+        if getattr(sc, "rate_hz", 0):  # a digital controller: the sampled driver, one by one
+            try:
+                results[idx] = sc.simulate(label, t_final, dt_out=dt_out)
+            except CoopreachError as exc:
+                results[idx] = exc
+            continue
         try:
             loop = sc.closed_loop(label)
             signs.append(sc.checked_sign_map)

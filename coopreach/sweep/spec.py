@@ -122,7 +122,7 @@ class SweepSpec:
         """Parameter columns stored as text: the choices given, and gains given as lists.
 
         ``coupling`` always, ``delay_profile`` if given, and Kp, Kd, Kp_right, Kd_right if
-        a value is a list.
+        a value is a list (joint_damping, joint_friction also if one is "urdf").
         """
         given = {*self.data["grid"], *self.data["random"], *self.data["fixed"]}
         out = ["coupling", *(n for n in _TEXT_PARAMS if n != "coupling" and n in given)]
@@ -131,7 +131,7 @@ class SweepSpec:
                       *self.data["random"].get(name, {}).get("choices", [])]
             if name in self.data["fixed"]:
                 values.append(self.data["fixed"][name])
-            if any(isinstance(v, list) for v in values):
+            if any(isinstance(v, (list, str)) for v in values):
                 out.append(name)
         return out
 

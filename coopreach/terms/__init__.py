@@ -2,21 +2,23 @@
 
 Built-in terms, each in its own module and registered under its kind:
 
-=========================  ==========================================  ================
-kind                       torque                                      compiled
-=========================  ==========================================  ================
-``gravity_compensation``   g_i(q)                                      gravity block
-``joint_damping``          −K_d v_i                                    linear block
-``task_spring``            −J_iᵀ K_p (x_i − x_d)  (Arimoto)             task spring
-``joint_spring``           −K_p (q_i − q_d)                            linear block
-``joint_tracking``         M q̈_d + C q̇_d − K_d ė − K_p e                Python only
-``coupling_spring``        (−K_L e, +S K_R e)                          linear block
-``coupling_damper``        (−D_L ė, +S D_R ė)                          linear block
-``output_coupling``        (−D_L (ė + Λe), +S D_R (ė + Λe))            linear block
-``delayed_spring``         (−K_c (q_L − S q_R(t−T)), +S K_c (…))       linear + delayed
-``delayed_damper``         (−D_c (v_L − μ S v_R(t−T)), −D_c (…))       linear + delayed
-``wave_channel``           −b v_i + √(2b) S_i r_i  (wave variables)     Python only
-=========================  ==========================================  ================
+=============================  ==========================================  ================
+kind                           torque                                      compiled
+=============================  ==========================================  ================
+``gravity_compensation``       g_i(q)                                      gravity block
+``joint_damping``              −K_d v_i                                    linear block
+``task_spring``                −J_iᵀ K_p (x_i − x_d)  (Arimoto)             task spring
+``joint_spring``               −K_p (q_i − q_d)                            linear block
+``joint_tracking``             M q̈_d + C q̇_d − K_d ė − K_p e                Python only
+``coupling_spring``            (−K_L e, +S K_R e)                          linear block
+``coupling_damper``            (−D_L ė, +S D_R ė)                          linear block
+``output_coupling``            (−D_L (ė + Λe), +S D_R (ė + Λe))            linear block
+``delayed_spring``             (−K_c (q_L − S q_R(t−T)), +S K_c (…))       linear + delayed
+``delayed_damper``             (−D_c (v_L − μ S v_R(t−T)), −D_c (…))       linear + delayed
+``wave_channel``               −b v_i + √(2b) S_i r_i  (wave variables)     Python only
+``joint_viscous_friction``     −b ⊙ v_i  (plant: URDF damping)            linear block
+``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)   Python only
+=============================  ==========================================  ================
 
 A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
 """
@@ -29,6 +31,13 @@ from .damping import JointDamping
 from .delayed_base import DelayedCoupling
 from .delayed_damper import DelayedDamper
 from .delayed_spring import DelayedSpring
+from .friction import (
+    COULOMB_SMOOTHING,
+    JointCoulombFriction,
+    JointViscousFriction,
+    friction_coefficients,
+    plant_friction_terms,
+)
 from .gravity import GravityCompensation
 from .joint_spring import JointSpring
 from .output_coupling import OutputCoupling
@@ -48,6 +57,7 @@ from .tracking import JointTracking
 from .wave_channel import WaveChannel
 
 __all__ = [
+    "COULOMB_SMOOTHING",
     "CompiledForm",
     "Condition",
     "CouplingDamper",
@@ -58,9 +68,11 @@ __all__ = [
     "DelayedSpring",
     "GravityBlock",
     "GravityCompensation",
+    "JointCoulombFriction",
     "JointDamping",
     "JointSpring",
     "JointTracking",
+    "JointViscousFriction",
     "LinearJointBlock",
     "LoopState",
     "OutputCoupling",
@@ -74,6 +86,8 @@ __all__ = [
     "combine",
     "coupling_pattern",
     "enforce",
+    "friction_coefficients",
+    "plant_friction_terms",
     "register_term",
     "term_class",
     "term_kinds",

@@ -194,10 +194,15 @@ class Term:
         The storage part it adds to: ``"left"``, ``"right"`` or ``"coupling"``.
     needs : frozenset of str
         What it reads from the :class:`LoopState` besides t, q, v (subset of :data:`NEEDS`).
+    plant : bool
+        True for a force of the plant itself (joint friction, :mod:`~.friction`), False for
+        a controller's term. A sampled controller (:mod:`coopreach.sampled`) computes only
+        the controller's terms; plant terms act continuously.
     """
 
     kind: ClassVar[str] = ""
     needs: ClassVar[frozenset[str]] = frozenset()
+    plant: ClassVar[bool] = False
     part: str = "coupling"
 
     # ---- torque ----------------------------------------------------------------------

@@ -1,0 +1,170 @@
+r"""A digital controller at a fixed rate (SPEC §6.2): encoders, velocity estimate, held torque.
+
+:class:`SampledController` is the object a robot's control thread calls once a period T_s:
+``tau = controller.step(t, q_measured, v_measured)``. It evaluates the controller terms of a
+:class:`~coopreach.ClosedLoop` (every term with ``plant = False``) at the measured state and
+returns the torque to hold until the next call (zero-order hold); with a computation delay
+it returns the torque computed one sample earlier (zero at the first sample: nothing was
+computed yet). Velocity is either the measured one or estimated from encoder readings by a
+backward difference through a first-order low-pass filter at f_c (exact discretisation):
+
+.. math::
+
+    d_k = (q_k - q_{k-1}) / T_s, \qquad
+    \hat v_k = \alpha \hat v_{k-1} + (1 - \alpha) d_k, \qquad \alpha = e^{-2\pi f_c T_s}
+
+with q_{−1} = q_0 and v̂_{−1} = 0 (the arms start at rest). :class:`Encoders` models the
+sensors of a simulation: q_m = δ round((q + n)/δ), n ~ N(0, σ²) seeded.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._checks import Vector, check_positive_float
+from ..closed_loop import ClosedLoop
+from ..exceptions import OptionError
+
+
+class Encoders:
+    """Joint encoders with resolution δ [rad] and seeded Gaussian noise σ [rad].
+
+    Parameters
+    ----------
+    resolution : float
+        δ >= 0 [rad]; 0 reads q exactly (no quantisation).
+    noise : float
+        σ >= 0 [rad] of the noise added before quantisation (0: none).
+    seed : int
+        Seed of the noise (``numpy.random.default_rng(seed)``).
+
+    Notes
+    -----
+    The velocity a drive reports (``read`` returns it as ``v_m``) is taken exact: a sampled
+    controller with ``velocity_filter_hz`` set ignores it and differentiates q_m.
+    """
+
+    def __init__(self, resolution: float = 0.0, noise: float = 0.0, seed: int = 0) -> None:
+        for name, value in (("encoder resolution δ [rad]", resolution),
+                            ("encoder noise σ [rad]", noise)):
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
+                raise OptionError(f"{name} must be a finite number >= 0; received {value!r}; "
+                                  "use 0 for an exact reading")
+        self.resolution = float(resolution)
+        self.noise = float(noise)
+        self.seed = int(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the noise stream from the seed."""
+        self._rng = np.random.default_rng(self.seed)
+
+    def read(self, q: Vector, v: Vector) -> tuple[Vector, Vector]:
+        """(q_m, v_m): quantised noisy positions [rad] and the exact velocity [rad/s]."""
+        q_m = np.array(q, dtype=float)
+        if self.noise > 0:
+            q_m = q_m + self.noise * self._rng.standard_normal(q_m.shape)
+        if self.resolution > 0:
+            q_m = self.resolution * np.round(q_m / self.resolution)
+        return q_m, np.array(v, dtype=float)
+
+
+class SampledController:
+    """The controller terms of a loop, run at a fixed rate with a zero-order hold.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        Its terms with ``plant = False`` are the controller (plant terms such as joint
+        friction are the plant's and act continuously).
+    period : float
+        T_s > 0 [s], the sampling period (1 / rate).
+    computation_delay : bool
+        Apply each torque one sample late (the torque computed at t_k acts on
+        [t_{k+1}, t_{k+2})).
+    velocity_filter_hz : float, optional
+        f_c > 0 [Hz]: estimate v by a filtered backward difference of q_measured. ``None``:
+        use ``v_measured``.
+
+    Raises
+    ------
+    OptionError
+        A period or cut-off <= 0, or a loop whose controller reads a delayed channel (its
+        past is the continuous run's, which a sampled controller does not keep).
+    """
+
+    def __init__(self, loop: Any, period: float, *, computation_delay: bool = False,
+                 velocity_filter_hz: float | None = None) -> None:
+        self.period = check_positive_float(period, "sampling period T_s [s]")
+        self.computation_delay = bool(computation_delay)
+        if velocity_filter_hz is not None:
+            velocity_filter_hz = check_positive_float(velocity_filter_hz,
+                                                      "velocity_filter_hz [Hz]")
+        self.velocity_filter_hz = velocity_filter_hz
+        self.system = loop.system
+        self.terms = tuple(t for t in loop.terms if not t.plant)
+        delayed = [t.describe() for t in self.terms if t.delays()]
+        if delayed:
+            raise OptionError(f"a sampled controller cannot run delayed terms {delayed} (they "
+                              "read the continuous run's past); use an undelayed coupling "
+                              "or rate_hz = 0 (continuous control)")
+        self.law = ClosedLoop(self.system, self.terms, enforce_theorem=False)
+        self.alpha = (0.0 if velocity_filter_hz is None
+                      else float(np.exp(-2 * np.pi * velocity_filter_hz * self.period)))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the past: no torque computed, no previous reading, filter at rest."""
+        nv = self.system.nv
+        self.tau_held = np.zeros(nv)
+        self._pending = np.zeros(nv)
+        self._q_prev: Vector | None = None
+        self.v_estimate = np.zeros(nv)
+        self.n_steps = 0
+
+    def velocity(self, q_measured: Vector, v_measured: Vector | None) -> Vector:
+        """The velocity the law reads [rad/s] (and the filter's update when it estimates)."""
+        if self.velocity_filter_hz is None:
+            if v_measured is None:
+                raise OptionError("this sampled controller reads the measured velocity; pass "
+                                  "v_measured, or build it with velocity_filter_hz")
+            return np.asarray(v_measured, dtype=float)
+        q_prev = q_measured if self._q_prev is None else self._q_prev
+        d = (q_measured - q_prev) / self.period
+        self.v_estimate = self.alpha * self.v_estimate + (1.0 - self.alpha) * d
+        return self.v_estimate
+
+    def step(self, t: float, q_measured: Any, v_measured: Any = None) -> Vector:
+        """The torque to hold on [t, t + T_s) (nv,) [N·m].
+
+        Parameters
+        ----------
+        t : float
+            Sample time [s].
+        q_measured : array_like, shape (nq,)
+            Encoder readings [rad] (stacked, left then right).
+        v_measured : array_like, shape (nv,), optional
+            Measured velocity [rad/s]; unused with ``velocity_filter_hz``.
+        """
+        q_m = np.array(q_measured, dtype=float)
+        v_m = self.velocity(q_m, v_measured)
+        self._q_prev = q_m
+        tau = self.law.torques(float(t), q_m, v_m)
+        self.n_steps += 1
+        if self.computation_delay:
+            self.tau_held, self._pending = self._pending, tau
+        else:
+            self.tau_held = tau
+        return self.tau_held.copy()
+
+    def continuous_torque(self, t: float, q: Vector, v: Vector) -> Vector:
+        """The continuous law's torque at the true state (nv,) [N·m] (for the energy audit)."""
+        return self.law.torques(t, q, v)
+
+    def describe(self) -> dict[str, Any]:
+        """Run metadata: rate, delay, velocity source."""
+        return dict(rate_hz=1.0 / self.period, computation_delay=self.computation_delay,
+                    velocity=("measured" if self.velocity_filter_hz is None else
+                              f"filtered difference at {self.velocity_filter_hz:g} Hz"))
