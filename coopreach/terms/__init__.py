@@ -16,8 +16,8 @@ kind                           torque                                      compi
 ``delayed_spring``             (−K_c (q_L − S q_R(t−T)), +S K_c (…))       linear + delayed
 ``delayed_damper``             (−D_c (v_L − μ S v_R(t−T)), −D_c (…))       linear + delayed
 ``wave_channel``               −b v_i + √(2b) S_i r_i  (wave variables)     Python only
-``joint_viscous_friction``     −b ⊙ v_i  (plant: URDF damping)            linear block
-``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)   Python only
+``joint_viscous_friction``     −b ⊙ v_i  (plant: URDF damping)             linear block
+``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)    Python only
 =============================  ==========================================  ================
 
 A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
