@@ -390,6 +390,70 @@ def velocity_delay_table(delays: Sequence[float] = (0.0, 0.05, 0.2, 1.0),
     return rows
 
 
+SWEEP_METRIC = "sync_error_final_rad"
+"""What the sweep's heat map shows: the final ‖q_L + q_R‖ [rad] (small where the pair
+converged; diverged runs are blank cells labelled with their error)."""
+
+
+def sweep_spec(delays: Sequence[float], scales: Sequence[float], t_final: float = 20.0
+               ) -> dict[str, Any]:
+    """The sweep description of the stability map: seed 000's mirror spring over
+    ``delay`` (each way) × ``Kd_scale``, with the theorem's condition waived."""
+    return {"sweep": {"scenario": SEED000, "mode": "grid",
+                      "description": "seed 000 mirror spring: delay each way x damping scale"},
+            "grid": {"delay": [float(T) for T in delays],
+                     "Kd_scale": [float(s) for s in scales]},
+            "fixed": {"coupling": "mirror"},
+            "run": {"t_final": float(t_final), "enforce_theorem": False, "chunk_size": 4}}
+
+
+def sweep_stability_map(out: str | os.PathLike[str], delays: Sequence[float],
+                        scales: Sequence[float], t_final: float = 20.0,
+                        workers: int | None = None, pair: Any = None) -> Path:
+    """Run the stability map as a sweep (:func:`coopreach.sweep.run_sweep`) into ``out``
+    and save its heat map of :data:`SWEEP_METRIC` with the exact boundary s*(T) and the
+    sufficient bound s = 20 T drawn on it; return the PNG's path.
+
+    Resuming reuses finished chunks, as every sweep does.
+    """
+    import matplotlib
+
+    if "matplotlib.pyplot" not in __import__("sys").modules:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ._io import atomic_write
+    from .sweep import run_sweep
+    from .sweep.heatmap import plot_heatmap
+
+    out = Path(out)
+    results = run_sweep(sweep_spec(delays, scales, t_final), out, workers=workers,
+                        progress=False)
+    if pair is None:
+        _, pair = seed000_pair()
+    fig = plot_heatmap(results, SWEEP_METRIC, "delay", "Kd_scale")
+    ax = fig.axes[0]
+    xs, ys = np.asarray(sorted(delays), float), np.asarray(sorted(scales), float)
+    T_fine = np.linspace(xs[0], xs[-1], 60)
+    s_exact = np.array([delay_boundary.exact_damping_boundary(*pair.matrices, T, T).critical
+                        for T in T_fine])
+    # the heat map's axes are grid indices: map values onto them
+    ix = np.interp(T_fine, xs, np.arange(len(xs)))
+    ax.plot(ix, np.interp(s_exact, ys, np.arange(len(ys))), "w-", lw=2.5,
+            label="exact boundary s*(T)")
+    ax.plot(ix, np.interp(20.0 * T_fine, ys, np.arange(len(ys)), right=np.nan), "w--",
+            lw=2, label="sufficient s = 20 T")
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.6)
+    path = out / f"stability-map-{SWEEP_METRIC}.png"
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=130)
+    plt.close(fig)
+    atomic_write(path, lambda fh: fh.write(buf.getvalue()))
+    return path
+
+
 REPORT_DELAYS = (0.02, 0.05, 0.1, 0.2)
 """Delays each way of the report's stability map [s]."""
 REPORT_SCALES = (0.2, 0.3, 0.4, 0.6, 0.75, 0.9, 1.2)
@@ -449,4 +513,5 @@ def report_section(out: str | os.PathLike[str],
 
 
 __all__ = ["StabilityMap", "classify", "plot_stability_map", "report_section", "run_delayed",
-           "seed000_pair", "stability_map", "tolerated_delay_table", "velocity_delay_table"]
+           "seed000_pair", "stability_map", "sweep_spec", "sweep_stability_map",
+           "tolerated_delay_table", "velocity_delay_table"]

@@ -49,3 +49,37 @@ def test_plot_writes_a_png(record, tmp_path):
     out = delay_study.plot_stability_map(record[0], tmp_path / "map.png")
     data = out.read_bytes()
     assert len(data) > 1000 and data[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+SWEEP_CONVERGED_RAD = 1e-3
+"""Final ‖q_L + q_R‖ of a converged 10 s cell [rad] (measured ≤ 1e-5 above s*)."""
+
+
+def test_the_stability_map_runs_as_a_sweep_with_the_boundaries_drawn(tmp_path):
+    from coopreach.sweep import load_results
+
+    png = delay_study.sweep_stability_map(tmp_path / "map", (0.05, 0.1), (0.3, 1.2),
+                                          t_final=10.0, workers=1)
+    assert png.is_file() and png.stat().st_size > 10_000
+    rows = load_results(tmp_path / "map").rows()
+    assert len(rows) == 4
+    above = [r for r in rows if r["Kd_scale"] == 1.2]
+    assert all(r["sync_error_final_rad"] < SWEEP_CONVERGED_RAD for r in above)
+    # below s*(T) (0.67 and 0.87) the cells diverge, or end far from synchronised
+    below = [r for r in rows if r["Kd_scale"] == 0.3]
+    assert all(r.get("error") or r["sync_error_final_rad"] > SWEEP_CONVERGED_RAD
+               for r in below)
+
+
+def test_the_example_sweep_file_is_the_study_s_sweep():
+    from pathlib import Path
+
+    from coopreach.sweep import load_spec
+    from coopreach.sweep.spec import SweepSpec
+
+    example = load_spec(Path(__file__).parents[1] / "examples" / "delay_map.toml").to_dict()
+    study = SweepSpec.from_dict(delay_study.sweep_spec(
+        (0.02, 0.05, 0.1, 0.2), (0.2, 0.4, 0.6, 0.75, 0.9, 1.2))).to_dict()
+    for table in ("sweep", "grid", "fixed"):
+        assert example[table] == study[table]
+    assert example["run"]["enforce_theorem"] is False
