@@ -411,9 +411,10 @@ def sweep_spec(delays: Sequence[float], scales: Sequence[float], t_final: float 
 def sweep_stability_map(out: str | os.PathLike[str], delays: Sequence[float],
                         scales: Sequence[float], t_final: float = 20.0,
                         workers: int | None = None, pair: Any = None) -> Path:
-    """Run the stability map as a sweep (:func:`coopreach.sweep.run_sweep`) into ``out``
-    and save its heat map of :data:`SWEEP_METRIC` with the exact boundary s*(T) and the
-    sufficient bound s = 20 T drawn on it; return the PNG's path.
+    """Run the stability map as a sweep into ``out``; return its heat map's PNG path.
+
+    The sweep is :func:`coopreach.sweep.run_sweep`'s; the heat map of :data:`SWEEP_METRIC`
+    has the exact boundary s*(T) and the sufficient bound s = 20 T drawn on it.
 
     Resuming reuses finished chunks, as every sweep does.
     """
