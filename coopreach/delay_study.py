@@ -397,8 +397,10 @@ converged; diverged runs are blank cells labelled with their error)."""
 
 def sweep_spec(delays: Sequence[float], scales: Sequence[float], t_final: float = 20.0
                ) -> dict[str, Any]:
-    """The sweep description of the stability map: seed 000's mirror spring over
-    ``delay`` (each way) × ``Kd_scale``, with the theorem's condition waived.
+    """The sweep description of the stability map.
+
+    Seed 000's mirror spring over ``delay`` (each way) × ``Kd_scale``, with the theorem's
+    condition waived.
     """
     return {"sweep": {"scenario": SEED000, "mode": "grid",
                       "description": "seed 000 mirror spring: delay each way x damping scale"},
