@@ -1,17 +1,31 @@
 """Build the optional compiled closed loop (coopreach._fastloop) against Pinocchio's headers.
 
 Everything else is in pyproject.toml. The extension is header-only Pinocchio + pybind11: it
-links to nothing but Python. If it cannot be built (no C++ compiler), coopreach installs
-without it and falls back to the pure-Python loop; set COOPREACH_REQUIRE_NATIVE=1 to make a
-failed build an error (CI does).
+links to nothing but Python. Its C++ is split into translation units (``UNITS``) that compile
+in parallel, one job per CPU (``COOPREACH_BUILD_JOBS`` overrides), each logged with its time
+as it finishes (``pip install -v`` shows the lines). If it cannot be built (no C++ compiler),
+coopreach installs without it and falls back to the pure-Python loop; set
+COOPREACH_REQUIRE_NATIVE=1 to make a failed build an error (CI does).
 """
 
 import os
 import sys
+import time
 from pathlib import Path
 
 from setuptools import setup
 from setuptools.command.build_ext import build_ext
+
+
+NATIVE = Path("coopreach") / "_native"
+UNITS = ["dynamics.cpp", "model.cpp", "bindings.cpp", "diagnostics.cpp", "integrators.cpp",
+         "adaptive.cpp"]
+"""The translation units, slowest first (the parallel build starts them in this order): the
+Pinocchio algorithms (ABA, Jacobians, gravity), the model builder, the pybind11 bindings,
+the diagnostics (kinematics, CRBA), then the integrators, which see Eigen only."""
+HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp"]
+OPT = os.environ.get("COOPREACH_OPT", "-O3")
+"""-O2: measured no slower than -O3 per step and quicker to build (README, Performance)."""
 
 
 def _extensions():
@@ -26,7 +40,8 @@ def _extensions():
     return [
         Pybind11Extension(
             "coopreach._fastloop",
-            ["coopreach/_native/fastloop.cpp"],
+            [str(NATIVE / u) for u in UNITS],
+            depends=[str(NATIVE / h) for h in HEADERS],
             include_dirs=[str(include), str(include / "eigen3"),
                           str(include / "pinocchio" / "deprecated")],
             define_macros=[("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
@@ -34,7 +49,7 @@ def _extensions():
                            ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
                            ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
                            ("NDEBUG", None)],
-            extra_compile_args=["-O3", "-fvisibility=hidden"],
+            extra_compile_args=[OPT, "-fvisibility=hidden"],
             cxx_std=17,
         )
     ]
@@ -50,10 +65,31 @@ class OptionalBuildExt(build_ext):
             self._skip(exc)
 
     def build_extension(self, ext):
+        compile_one, compile_all = self.compiler._compile, self.compiler.compile
+        rank = {str(NATIVE / u): k for k, u in enumerate(UNITS)}
+
+        def slowest_first(sources, *args, **kwargs):  # distutils sorts them by name
+            return compile_all(sorted(sources, key=lambda s: rank.get(s, len(rank))),
+                               *args, **kwargs)
+
+        jobs = int(os.environ.get(JOBS_ENV, 0)) or os.cpu_count() or 1
+        _log(f"coopreach: compiling {len(ext.sources)} C++ units of {ext.name} "
+             f"({min(jobs, len(ext.sources))} at a time)")
+        started = time.perf_counter()
+
+        def logged(obj, src, *args, **kwargs):
+            t0 = time.perf_counter()
+            compile_one(obj, src, *args, **kwargs)
+            _log(f"coopreach:   {Path(src).name:16s} {time.perf_counter() - t0:6.1f} s")
+
+        self.compiler._compile, self.compiler.compile = logged, slowest_first
         try:
             super().build_extension(ext)
+            _log(f"coopreach: built {ext.name} in {time.perf_counter() - started:.1f} s")
         except Exception as exc:  # noqa: BLE001
             self._skip(exc)
+        finally:
+            self.compiler._compile, self.compiler.compile = compile_one, compile_all
 
     @staticmethod
     def _skip(exc):
@@ -62,5 +98,22 @@ class OptionalBuildExt(build_ext):
         print(f"coopreach: compiled loop not built ({exc}); using the Python loop",
               file=sys.stderr)
 
+
+def _log(line):
+    print(line, file=sys.stderr, flush=True)
+
+
+JOBS_ENV = "COOPREACH_BUILD_JOBS"
+try:
+    from pybind11.setup_helpers import ParallelCompile
+except ImportError:  # pragma: no cover - the build requirements are missing
+    pass
+else:
+    def _stale(obj, src):
+        """Recompile when the source or a shared header is newer than the object."""
+        built = os.path.getmtime(obj)
+        return any(os.path.getmtime(p) > built for p in [src, *(NATIVE / h for h in HEADERS)])
+
+    ParallelCompile(JOBS_ENV, default=0, needs_recompile=_stale).install()  # 0: one per CPU
 
 setup(ext_modules=_extensions(), cmdclass={"build_ext": OptionalBuildExt})

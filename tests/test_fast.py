@@ -126,3 +126,69 @@ def test_backend_choice_is_checked() -> None:
     sc = scenarios.get("planar2-shared-base")
     with pytest.raises(OptionError, match="backend must be"):
         sc.simulate(t_final=0.1, backend="gpu")
+
+
+# ---- DOP853 in C++ against scipy's DOP853 on the Python path -----------------------------
+SCIPY_AGREE_M = 1e-8
+"""The engine's DOP853 steps as scipy's does (same initial step, error norm, step control and
+dense output); only summation order differs, which can move a step by round-off, so end
+points agree to the tolerances' scale (rtol 1e-10), not bitwise (measured below 1e-10 m)."""
+
+
+def _end_point_gap(a, b) -> float:
+    return max(float(np.abs(a.x_left - b.x_left).max()),
+               float(np.abs(a.x_right - b.x_right).max()))
+
+
+def test_compiled_dop853_matches_scipy_on_the_python_path() -> None:
+    sc = scenarios.get("planar2-shared-base")
+    a = sc.simulate(t_final=20.0, backend="python")
+    b = sc.simulate(t_final=20.0, backend="compiled")
+    assert b.info["backend"] == "compiled" and b.info["method"] == "DOP853"
+    assert _end_point_gap(a, b) < SCIPY_AGREE_M
+
+
+def test_compiled_dop853_with_delays_matches_the_python_path() -> None:
+    from dataclasses import replace
+
+    sc = replace(scenarios.get("planar2-shared-base"), delay_left=0.02, delay_right=0.02)
+    a = sc.simulate(t_final=5.0, backend="python")
+    b = sc.simulate(t_final=5.0, backend="compiled")
+    assert b.info["delay_breakpoints"] == a.info["delay_breakpoints"] > 0
+    for side in ("x_left", "x_right"):
+        end_a, end_b = getattr(a, side)[-1], getattr(b, side)[-1]
+        assert np.abs(end_a - end_b).max() < SCIPY_AGREE_M  # measured 5e-12 m
+        assert np.abs(getattr(a, side) - getattr(b, side)).max() < DELAYED_SAMPLE_M
+    np.testing.assert_allclose(a.tau_left, b.tau_left, rtol=0, atol=DELAYED_TAU_TOL)
+
+
+DELAYED_SAMPLE_M = 1e-4
+"""Samples of a delayed run [m]. The dense output of a step reads the past through the
+history's cubic Hermite pieces (knots at the accepted steps, up to T_min = 20 ms apart), so
+within a step the right-hand side is only piecewise smooth and DOP853's interpolant is off
+by up to ~1e-5 m at a few isolated samples, on either path, at different samples when the
+step sequences differ by round-off (measured: 1.5e-5 m between the paths, 1.2e-5 m between
+the Python path and an rtol 1e-13 run; the step points themselves agree to ~1e-10 m)."""
+DELAYED_TAU_TOL = 0.5
+"""Torques at those samples [N·m]: the spring gains times DELAYED_SAMPLE_M (measured 0.076)."""
+
+
+def test_compiled_dop853_reports_divergence_with_the_partial_run() -> None:
+    from dataclasses import replace
+
+    sc = scenarios.get("planar2-shared-base")
+    loop = sc.closed_loop("mirror")
+    law = replace(loop.laws[0], Kd=-50.0 * np.eye(2))  # negative damping: energy grows
+    loop = ClosedLoop.from_laws(loop.system, law, loop.laws[1], loop.coupling)
+    from coopreach.sim import simulate
+
+    runs = {}
+    for backend in ("python", "compiled"):
+        with pytest.raises(SimulationDiverged) as info:
+            simulate(loop, sc.q0(), np.zeros(4), 30.0, backend=backend)
+        runs[backend] = info.value
+    assert runs["compiled"].partial.info["backend"] == "compiled"
+    for err in runs.values():
+        assert err.partial.t[-1] < err.t <= 30.0 and np.all(np.isfinite(err.partial.q))
+    # the same step sequence up to round-off: the same last sample
+    assert len(runs["compiled"].partial.t) == len(runs["python"].partial.t)

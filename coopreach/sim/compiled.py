@@ -14,6 +14,7 @@ info names the terms that kept it there). Tests check both paths agree to 1e-12.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -28,6 +29,9 @@ except ImportError:  # pragma: no cover - exercised only without a compiler
     _fastloop = None  # type: ignore[assignment]
 
 AXES = {"JointModelRX": "x", "JointModelRY": "y", "JointModelRZ": "z"}
+COMPILED_ADAPTIVE_METHODS = ("DOP853",)
+"""Adaptive methods the engine runs itself (:func:`run_adaptive_compiled`); scipy steps the
+others with the engine's right-hand side."""
 
 
 def available() -> bool:
@@ -129,3 +133,42 @@ def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: 
         if progress is not None:
             progress(float(t_out[i0]))
     return n_out, None, None
+
+
+def runs_adaptive(fast: Any, method: str) -> bool:
+    """True when the engine ``fast`` runs the adaptive ``method`` itself."""
+    return method in COMPILED_ADAPTIVE_METHODS and hasattr(fast, "run_adaptive")
+
+
+def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, rtol: float,
+                          atol: float, Q: Any, Vv: Any, D: Any, progress: Any, budget: Any,
+                          blowup: float, breaks: Any = (), max_step: float = np.inf,
+                          tau: Any = None) -> tuple[int, float | None, str | None]:
+    """DOP853 over the whole run in C++, sampled through its dense output at ``t_out``.
+
+    It steps as :class:`scipy.integrate.DOP853` does (initial step, error norm, step-size
+    control, dense output), so it agrees with :func:`coopreach.sim.reference.run_adaptive`
+    closely, not bitwise. A delayed loop's engine records its own past, restarts at the
+    ``breaks``, takes steps of at most ``max_step`` and fills ``tau`` (N, nv) at the
+    samples. Returns ``(filled, t_bad, why)`` as the drivers of
+    :mod:`coopreach.sim.reference` do; the budget (a :class:`~coopreach.budget.RunBudget`)
+    is checked after every step, as there.
+    """
+    wall_left = budget.max_wall_s - (time.monotonic() - budget.start)
+    run = fast.run_adaptive(np.asarray(q, dtype=float), np.asarray(v, dtype=float),
+                            np.asarray(t_out, dtype=float), rtol, atol, float(max_step),
+                            np.asarray(breaks, dtype=float), blowup,
+                            int(budget.max_evaluations), float(wall_left), progress)
+    loop.n_evaluations += run["evaluations"]
+    filled = run["filled"]
+    Q[:filled], Vv[:filled], D[:filled] = run["Q"][:filled], run["V"][:filled], run["D"][:filled]
+    if tau is not None:
+        tau[:filled] = run["tau"][:filled]
+    if run["status"] == 1:
+        return filled, float(run["t_bad"]), None
+    if run["status"] in (2, 3):
+        evaluations = run["evaluations"] if run["status"] == 2 else 0
+        why = budget.check(evaluations, float(run["t_reached"]))
+        return filled, None, why or (f"the run went over its wall-time budget of "
+                                     f"{budget.max_wall_s:g} s by t = {run['t_reached']:.6g} s")
+    return filled, None, None

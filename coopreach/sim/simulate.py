@@ -4,7 +4,9 @@ Two families of integrators:
 
 - adaptive (default ``"DOP853"``, any explicit method of :mod:`scipy.integrate`): the state
   (q, v, D) is integrated in coordinates; needs joints that integrate by addition
-  (revolute, prismatic). Output samples come from the method's dense output.
+  (revolute, prismatic). Output samples come from the method's dense output. On the
+  compiled engine, DOP853 runs in C++ in one call (stepped as scipy steps it); other methods
+  are stepped by scipy with the engine's right-hand side.
 - fixed-step ``"rk4"`` and ``"euler"`` (semi-implicit), moving q with ``pin.integrate``.
 
 Either way the trajectory is stored at the output rate ``dt_out`` only, never at every
@@ -40,7 +42,13 @@ from .common import (
     run_metadata,
     steps_per_sample,
 )
-from .compiled import compile_loop, run_fixed_compiled, why_not_compiled
+from .compiled import (
+    compile_loop,
+    run_adaptive_compiled,
+    run_fixed_compiled,
+    runs_adaptive,
+    why_not_compiled,
+)
 from .integrators import FIXED_STEP_METHODS
 from .reference import Callback, run_adaptive, run_fixed
 
@@ -189,6 +197,10 @@ def simulate(
     elif fixed:
         filled, t_bad, why = run_fixed(loop, q0, v0, t_out, every, dt, method, Q, Vv, D,
                                        callback, progress, budget, on_sample)
+    elif fast is not None and callback is None and runs_adaptive(fast, method):
+        filled, t_bad, why = run_adaptive_compiled(
+            fast, loop, q0, v0, t_out, settings["rtol"], settings["atol"], Q, Vv, D, progress,
+            budget, BLOWUP_LIMIT, breaks, loop.smallest_delay if delayed else np.inf, tau)
     else:
         filled, t_bad, why = run_adaptive(
             loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,

@@ -1,0 +1,221 @@
+// Adaptive integration of the loop in one call: DOP853 (Hairer's explicit Runge-Kutta 8(5,3)
+// with its 7th-order dense output), stepped as scipy.integrate.DOP853 steps it (the same
+// initial step, error norm, step-size control and dense output), so that a run matches
+// scipy's closely (not bitwise: sums are taken in another order). Eigen only.
+//
+// The state is y = (q, v, D), D the dissipation integral, integrated in coordinates (joints
+// that add). Samples come from the dense output at t_out. A delayed loop records every
+// accepted step point (t, q, v, a), takes steps of at most max_step and restarts the method
+// (a new initial step) at each breakpoint, as coopreach/sim/reference.py's run_adaptive does.
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "dop853.hpp"
+#include "loop.hpp"
+
+namespace {
+
+constexpr double SAFETY = 0.9;      // scipy.integrate._ivp.rk
+constexpr double MIN_FACTOR = 0.2;
+constexpr double MAX_FACTOR = 10.0;
+constexpr double ERROR_EXPONENT = -1.0 / (7 + 1);  // error estimator order 7
+constexpr double SAMPLE_SLACK = 1e-12;  // a sample this close past the step end is the end [s]
+
+double rms(const VectorXd& x) { return x.norm() / std::sqrt(static_cast<double>(x.size())); }
+
+}  // namespace
+
+AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const VectorXd& t_out,
+                                   double rtol, double atol, double max_step,
+                                   const VectorXd& breaks, double blowup, long max_evaluations,
+                                   double max_wall_s,
+                                   const std::function<void(double)>& progress) {
+  const auto started = std::chrono::steady_clock::now();
+  using namespace dop853;
+  const int nv = nv_, n = 2 * nv + 1, N = static_cast<int>(t_out.size());
+  const bool rec = delayed();
+  AdaptiveRun out;
+  out.Q = RowMatrixXd::Constant(N, nv, NAN);
+  out.V = out.Q;
+  out.D = VectorXd::Zero(N);
+  if (rec) out.Tau = out.Q;
+  VectorXd qb(nv), vb(nv);
+  // f(t, y) into `dy`, counted.
+  auto fun = [&](double t, const VectorXd& y, auto&& dy) {
+    qb = y.head(nv);
+    vb = y.segment(nv, nv);
+    dy.head(nv) = vb;
+    dy.segment(nv, nv) = acceleration_at(t, qb, vb);
+    dy(2 * nv) = rate(vb);
+    ++out.evaluations;
+  };
+  auto record_point = [&](double t, const VectorXd& y, const VectorXd& f) {
+    record(t, y.head(nv), y.segment(nv, nv), f.segment(nv, nv));
+  };
+  auto finite = [&](const VectorXd& y) {
+    const auto qv = y.head(2 * nv);
+    return qv.allFinite() && qv.cwiseAbs().maxCoeff() < blowup;
+  };
+  auto sample = [&](int i, double ti, const VectorXd& y) {
+    out.Q.row(i) = y.head(nv).transpose();
+    out.V.row(i) = y.segment(nv, nv).transpose();
+    out.D(i) = y(2 * nv);
+    if (rec) out.Tau.row(i) = torques_at(ti, out.Q.row(i).transpose(),
+                                         out.V.row(i).transpose()).transpose();
+  };
+
+  const double t_final = t_out(N - 1);
+  std::vector<double> ends;
+  for (int b = 0; b < breaks.size(); ++b)
+    if (breaks(b) > 0.0 && breaks(b) < t_final) ends.push_back(breaks(b));
+  ends.push_back(t_final);
+
+  VectorXd y(n), y_new(n), f(n), y_old(n), ys(n), scale(n), err5(n), err3(n), tmp(n), dy(n);
+  MatrixXd K(n, N_STAGES_EXTENDED), F(n, INTERPOLATOR_POWER);
+  // out = sum_j w_j K_j over the first m stages (numpy's K[:m].T @ w)
+  auto combine = [&K](const double* w, int m, VectorXd& out) {
+    out.setZero();
+    for (int j = 0; j < m; ++j)
+      if (w[j] != 0.0) out.noalias() += w[j] * K.col(j);
+  };
+  y << q0, v0, 0.0;
+  sample(0, 0.0, y);
+  int i = 1;
+  double t = 0.0;
+  for (const double t_bound : ends) {
+    // the solver's start (scipy's RungeKutta.__init__ and select_initial_step)
+    fun(t, y, f);
+    double h_abs;
+    {
+      const double interval = std::abs(t_bound - t);
+      scale = (atol + y.array().abs() * rtol).matrix();
+      const double d0 = rms(y.cwiseQuotient(scale)), d1 = rms(f.cwiseQuotient(scale));
+      double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+      h0 = std::min(h0, interval);
+      tmp = y + h0 * f;
+      fun(t + h0, tmp, K.col(1));
+      const double d2 = rms((K.col(1) - f).cwiseQuotient(scale)) / h0;
+      const double h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? std::max(1e-6, h0 * 1e-3)
+                                                      : std::pow(0.01 / std::max(d1, d2), 1.0 / 8);
+      h_abs = std::min({100 * h0, h1, interval, max_step});
+    }
+    if (rec) record_point(t, y, f);
+    while (t != t_bound) {
+      // one step (scipy's RungeKutta._step_impl)
+      const double min_step =
+          10 * std::abs(std::nextafter(t, std::numeric_limits<double>::infinity()) - t);
+      if (h_abs > max_step) h_abs = max_step;
+      else if (h_abs < min_step) h_abs = min_step;
+      bool rejected = false;
+      double h, t_new;
+      while (true) {
+        if (h_abs < min_step) {  // the step size collapsed: the state is diverging
+          out.status = 1;
+          out.t_bad = t;
+          out.filled = i;
+          out.t_reached = t;
+          return out;
+        }
+        t_new = t + h_abs;
+        if (t_new - t_bound > 0) t_new = t_bound;
+        h = t_new - t;
+        h_abs = std::abs(h);
+        K.col(0) = f;
+        // as scipy's rk_step: the increment summed first, then added to y (adding each
+        // stage's share to y would round at |y| every time, noise the error estimate sees)
+        for (int s = 1; s < N_STAGES; ++s) {
+          combine(A[s], s, dy);
+          tmp = y + dy * h;
+          fun(t + C[s] * h, tmp, K.col(s));
+        }
+        combine(B, N_STAGES, dy);
+        y_new = y + h * dy;
+        fun(t + h, y_new, K.col(N_STAGES));
+        scale = (atol + y.array().abs().max(y_new.array().abs()) * rtol).matrix();
+        combine(E5, N_STAGES + 1, err5);
+        combine(E3, N_STAGES + 1, err3);
+        const double e5 = err5.cwiseQuotient(scale).squaredNorm(),
+                     e3 = err3.cwiseQuotient(scale).squaredNorm();
+        double error_norm = 0.0;
+        if (!(e5 == 0.0 && e3 == 0.0))
+          error_norm = h_abs * e5 / std::sqrt((e5 + 0.01 * e3) * n);
+        if (error_norm < 1) {
+          double factor = error_norm == 0 ? MAX_FACTOR
+                                          : std::min(MAX_FACTOR,
+                                                     SAFETY * std::pow(error_norm, ERROR_EXPONENT));
+          if (rejected) factor = std::min(1.0, factor);
+          h_abs *= factor;
+          break;
+        }
+        // max(MIN_FACTOR, nan) is MIN_FACTOR, as in Python
+        h_abs *= std::max(MIN_FACTOR, SAFETY * std::pow(error_norm, ERROR_EXPONENT));
+        rejected = true;
+        ++out.rejected;
+      }
+      const double t_old = t;
+      y_old = y;
+      t = t_new;
+      y = y_new;
+      f = K.col(N_STAGES);
+      ++out.steps;
+      out.t_reached = t;
+      if (!finite(y)) {
+        out.status = 1;
+        out.t_bad = t;
+        out.filled = i;
+        return out;
+      }
+      if (rec) record_point(t, y, f);
+      if (i < N && t_out(i) <= t + SAMPLE_SLACK) {
+        // the dense output (scipy's DOP853._dense_output_impl), only for steps with samples
+        for (int s = N_STAGES + 1; s < N_STAGES_EXTENDED; ++s) {
+          combine(A[s], s, dy);
+          tmp = y_old + dy * h;
+          fun(t_old + C[s] * h, tmp, K.col(s));
+        }
+        F.col(0) = y - y_old;
+        F.col(1) = h * K.col(0) - F.col(0);
+        F.col(2) = 2 * F.col(0) - h * (f + K.col(0));
+        for (int r = 0; r < INTERPOLATOR_POWER - 3; ++r) {
+          combine(D[r], N_STAGES_EXTENDED, dy);
+          F.col(3 + r) = h * dy;
+        }
+        const double span = t - t_old;
+        while (i < N && t_out(i) <= t + SAMPLE_SLACK) {
+          if (t_out(i) < t) {
+            const double x = (t_out(i) - t_old) / span;
+            ys.setZero();
+            for (int r = INTERPOLATOR_POWER - 1, k = 0; r >= 0; --r, ++k) {
+              ys += F.col(r);
+              ys *= (k % 2 == 0) ? x : 1 - x;
+            }
+            ys += y_old;
+          } else {
+            ys = y;
+          }
+          if (!finite(ys)) {
+            out.status = 1;
+            out.t_bad = t_out(i);
+            out.filled = i;
+            return out;
+          }
+          sample(i, t_out(i), ys);
+          ++i;
+        }
+      }
+      if (progress) progress(t);
+      if (i < N) {  // the budget, as coopreach.budget.RunBudget.check
+        const std::chrono::duration<double> wall = std::chrono::steady_clock::now() - started;
+        out.status = out.evaluations > max_evaluations ? 2 : wall.count() > max_wall_s ? 3 : 0;
+        if (out.status) {
+          out.filled = i;
+          return out;
+        }
+      }
+    }
+  }
+  for (; i < N; ++i) sample(i, t, y);  // samples at the very end (round-off in t_out)
+  out.filled = N;
+  return out;
+}

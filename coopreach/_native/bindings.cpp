@@ -1,0 +1,117 @@
+// coopreach._fastloop: the Python bindings of the compiled closed loop (pybind11, Eigen).
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "loop.hpp"
+
+namespace py = pybind11;
+
+namespace {
+
+py::list run_many(std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s,
+                   const std::vector<VectorXd>& v0s, double dt, int every, int n_out,
+                   double last_dt, int last_steps, bool rk4, double blowup, int threads) {
+  std::vector<FixedRun> runs;
+  {
+    py::gil_scoped_release release;
+    runs = run_many_fixed(loops, q0s, v0s, dt, every, n_out, last_dt, last_steps, rk4, blowup,
+                          threads);
+  }
+  py::list out;
+  for (auto& r : runs) out.append(py::make_tuple(r.filled, r.Q, r.V, r.D));
+  return out;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_fastloop, m) {
+  m.doc() = "coopreach's compiled closed loop (Pinocchio, header-only).";
+  py::class_<JointSpec>(m, "JointSpec")
+      .def(py::init([](int parent, const std::string& axis, const Eigen::Matrix4d& placement,
+                       double mass, const Eigen::Vector3d& lever, const Eigen::Matrix3d& inertia,
+                       const std::string& name) {
+        return JointSpec{parent, axis.at(0), placement, mass, lever, inertia, name};
+      }));
+  py::class_<FastLoop>(m, "FastLoop")
+      .def(py::init<const std::vector<JointSpec>&, const Eigen::Vector3d&, const VectorXd&,
+                    const std::vector<int>&, const std::vector<Eigen::Matrix4d>&,
+                    const std::vector<int>&, const std::vector<int>&, int,
+                    const std::vector<int>&, const std::vector<MatrixXd>&,
+                    const std::vector<VectorXd>&, const MatrixXd&, const MatrixXd&,
+                    const VectorXd&, const MatrixXd&, const std::vector<int>&>())
+      .def("acceleration", [](FastLoop& s, const VectorXd& q, const VectorXd& v) {
+        return VectorXd(s.acceleration(q, v));
+      })
+      .def("torques", [](FastLoop& s, const VectorXd& q, const VectorXd& v) {
+        return VectorXd(s.torques(q, v));
+      })
+      .def("rate", &FastLoop::rate)
+      .def("rhs", [](FastLoop& s, double t, const VectorXd& y) { return s.rhs(t, y); })
+      .def("add_delayed", &FastLoop::add_delayed)
+      .def("start_history", &FastLoop::start_history)
+      .def("record", &FastLoop::record)
+      .def("torques_at", [](FastLoop& s, double t, const VectorXd& q, const VectorXd& v) {
+        return VectorXd(s.torques_at(t, q, v));
+      })
+      .def("run_fixed_at", [](FastLoop& s, double t0, const VectorXd& q0, const VectorXd& v0,
+                              double dt, int every, int n_out, double last_dt, int last_steps,
+                              bool rk4, double blowup) {
+        RowMatrixXd Q = RowMatrixXd::Constant(n_out, s.nv(), NAN), V = Q, T = Q;
+        VectorXd D = VectorXd::Zero(n_out);
+        int filled;
+        {
+          py::gil_scoped_release release;
+          filled = s.run_fixed(q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup, Q, V,
+                               D, t0, &T);
+        }
+        return py::make_tuple(filled, Q, V, D, T);
+      })
+      .def("diagnostics", [](FastLoop& s, const RowMatrixXd& Q, const RowMatrixXd& V) {
+        Diagnostics d = s.diagnostics(Q, V);
+        return py::make_tuple(d.X, d.T, d.K, d.P);
+      })
+      .def("run_adaptive", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0,
+                              const VectorXd& t_out, double rtol, double atol, double max_step,
+                              const VectorXd& breaks, double blowup, long max_evaluations,
+                              double max_wall_s, py::object progress) {
+        std::function<void(double)> report;
+        if (!progress.is_none())
+          report = [&progress](double t) {
+            py::gil_scoped_acquire acquire;
+            progress(t);
+          };
+        AdaptiveRun r;
+        {
+          py::gil_scoped_release release;
+          r = s.run_adaptive(q0, v0, t_out, rtol, atol, max_step, breaks, blowup,
+                             max_evaluations, max_wall_s, report);
+        }
+        py::dict out;
+        out["filled"] = r.filled;
+        out["status"] = r.status;
+        out["t_bad"] = r.t_bad;
+        out["t_reached"] = r.t_reached;
+        out["evaluations"] = r.evaluations;
+        out["steps"] = r.steps;
+        out["rejected"] = r.rejected;
+        out["Q"] = r.Q;
+        out["V"] = r.V;
+        out["D"] = r.D;
+        out["tau"] = r.Tau;
+        return out;
+      })
+      .def("run_fixed", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0, double dt,
+                           int every, int n_out, double last_dt, int last_steps, bool rk4,
+                           double blowup) {
+        RowMatrixXd Q = RowMatrixXd::Constant(n_out, s.nv(), NAN), V = Q;
+        VectorXd D = VectorXd::Zero(n_out);
+        int filled;
+        {
+          py::gil_scoped_release release;
+          filled = s.run_fixed(q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup, Q, V, D);
+        }
+        return py::make_tuple(filled, Q, V, D);
+      });
+  m.def("run_many", &run_many);
+}

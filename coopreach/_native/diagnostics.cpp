@@ -1,0 +1,44 @@
+// Per sample: end points (N, 2k), torques (N, nv), each arm's kinetic energy (N, 2) (its
+// block of M, not M itself) and gravity potential (N, 2).
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+
+#include "pin_model.hpp"
+
+Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
+  const Model& model = pin_->model;
+  Data& data = pin_->data;
+  const int N = static_cast<int>(Q.rows());
+  Diagnostics out;
+  out.X.resize(N, 2 * k_);
+  out.T.resize(N, nv_);
+  out.K.resize(N, 2);
+  out.P = RowMatrixXd::Zero(N, 2);
+  for (int j = 0; j < N; ++j) {
+    const VectorXd q = Q.row(j).transpose(), v = V.row(j).transpose();
+    out.T.row(j) = torques(q, v).transpose();
+    pin::forwardKinematics(model, data, q);
+    for (size_t i = 0; i < pin_->frames.size(); ++i)
+      out.X.row(j).segment(i * k_, k_) =
+          pin::updateFramePlacement(model, data, pin_->frames[i]).translation().head(k_).transpose();
+    // gravity potential of each arm's bodies: P_i = -sum m g . c (DualArm.gravity_potentials)
+    for (int jj = 1; jj < model.njoints; ++jj) {
+      const int idx = model.joints[jj].idx_v();
+      for (size_t i = 0; i < v_starts_.size(); ++i)
+        if (idx >= v_starts_[i] && idx < v_starts_[i] + v_sizes_[i]) {
+          const pin::Inertia& I = model.inertias[jj];
+          out.P(j, i) -= I.mass() * model.gravity.linear().dot(data.oMi[jj].act(I.lever()));
+        }
+    }
+    pin::crba(model, data, q);
+    data.M.triangularView<Eigen::StrictlyLower>() =
+        data.M.transpose().triangularView<Eigen::StrictlyLower>();
+    for (size_t i = 0; i < pin_->frames.size(); ++i) {
+      const auto vi = v.segment(v_starts_[i], v_sizes_[i]);
+      out.K(j, i) = 0.5 * vi.dot(data.M.block(v_starts_[i], v_starts_[i], v_sizes_[i],
+                                              v_sizes_[i]) * vi);
+    }
+  }
+  return out;
+}

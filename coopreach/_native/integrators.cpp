@@ -1,0 +1,153 @@
+// Fixed-step integration of the loop: RK4 or semi-implicit Euler on the manifold
+// (FastLoop::integrate), exactly like coopreach/integrators.py; the delayed blocks' history;
+// the dissipation rate; the scipy right-hand side; many loops in threads. Eigen only.
+#include <algorithm>
+#include <stdexcept>
+#include <thread>
+
+#include "loop.hpp"
+
+void FastLoop::add_delayed(int receiver, int source, int signal, const MatrixXd& G, double T0,
+                           const VectorXd& a, const VectorXd& w, const VectorXd& phi,
+                           bool modulate, const MatrixXd& H) {
+  DelayedBlock b;
+  b.receiver = receiver; b.source = source; b.signal = signal; b.G = G; b.H = H;
+  b.profile.T0 = T0; b.profile.a = a; b.profile.w = w; b.profile.phi = phi;
+  b.modulate = modulate; b.dissipates = H.size() > 0;
+  b.zhat = VectorXd::Zero(G.cols());
+  if (G.rows() != v_sizes_[receiver] || G.cols() != v_sizes_[source])
+    throw std::invalid_argument("delayed block gain shape");
+  blocks_.push_back(b);
+}
+
+void FastLoop::start_history(const VectorXd& q0, const VectorXd& v0, int order) {
+  VectorXd y(2 * nv_);
+  y << q0, v0;
+  double keep = 0.0;
+  for (const auto& b : blocks_)
+    keep = std::max(keep, b.profile.T0 + b.profile.a.cwiseAbs().sum());
+  history_.reset(y, order, 1.5 * keep + 1e-3);
+  past_ = VectorXd::Zero(2 * nv_);
+}
+
+void FastLoop::record(double t, const VectorXd& q, const VectorXd& v, const VectorXd& a) {
+  VectorXd y(2 * nv_), dy(2 * nv_);
+  y << q, v;
+  dy << v, a;
+  history_.record(t, y, dy);
+}
+
+// The dissipation rate at v, with the delayed blocks' received signals of the last
+// torque evaluation (the integrators call it right after acceleration at the same state).
+double FastLoop::rate(const VectorXd& v) {
+  Dv_.noalias() = D_ * v;
+  double r = v.dot(Dv_);
+  for (const auto& b : blocks_)
+    if (b.dissipates)
+      r += -v.segment(v_starts_[b.receiver], v_sizes_[b.receiver]).dot(b.G * b.zhat) +
+           0.5 * b.zhat.dot(b.H * b.zhat);
+  return r;
+}
+
+// Fixed-step run: returns the number of samples filled (stops at a non-finite state).
+int FastLoop::run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int every,
+                        int n_out, double last_dt, int last_steps, bool rk4, double blowup,
+                        RowMatrixXd& Q, RowMatrixXd& V, VectorXd& Dint, double t0,
+                        RowMatrixXd* Tau) {
+  VectorXd q = q0, v = v0, q2(nv_), q3(nv_), q4(nv_), v2(nv_), v3(nv_), v4(nv_), a1(nv_),
+      a2(nv_), a3(nv_), a4(nv_), tmp(nv_), dq(nv_);
+  double d = 0.0, t = t0;
+  const bool rec = delayed();
+  Q.row(0) = q;
+  V.row(0) = v;
+  Dint(0) = 0.0;
+  if (Tau) Tau->row(0) = torques_at(t, q, v).transpose();
+  for (int i = 1; i < n_out; ++i) {
+    const int steps = (i < n_out - 1) ? every : last_steps;
+    const double h = (i < n_out - 1) ? dt : last_dt;
+    for (int s = 0; s < steps; ++s) {
+      if (rk4) {
+        const double h2 = 0.5 * h;
+        a1 = acceleration_at(t, q, v);
+        const double r1 = rate(v);
+        if (rec) record(t, q, v, a1);
+        dq = h2 * v;
+        integrate(q, dq, q2);
+        v2 = v + h2 * a1;
+        a2 = acceleration_at(t + h2, q2, v2);
+        const double r2 = rate(v2);
+        dq = h2 * v2;
+        integrate(q, dq, q3);
+        v3 = v + h2 * a2;
+        a3 = acceleration_at(t + h2, q3, v3);
+        const double r3 = rate(v3);
+        dq = h * v3;
+        integrate(q, dq, q4);
+        v4 = v + h * a3;
+        a4 = acceleration_at(t + h, q4, v4);
+        const double r4 = rate(v4);
+        const double w = h / 6.0;
+        dq = w * (v + 2.0 * v2 + 2.0 * v3 + v4);
+        integrate(q, dq, tmp);
+        v = v + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+        q = tmp;
+        d = d + w * (r1 + 2.0 * r2 + 2.0 * r3 + r4);
+      } else {
+        a1 = acceleration_at(t, q, v);
+        if (rec) record(t, q, v, a1);
+        v += h * a1;
+        dq = h * v;
+        integrate(q, dq, tmp);
+        q = tmp;
+        torques_at(t, q, v);  // the rate reads the received signals at (t, q, v+)
+        d = d + h * rate(v);
+      }
+      t += h;
+    }
+    if (!q.allFinite() || !v.allFinite() || q.cwiseAbs().maxCoeff() >= blowup ||
+        v.cwiseAbs().maxCoeff() >= blowup)
+      return i;
+    Q.row(i) = q;
+    V.row(i) = v;
+    Dint(i) = d;
+    if (Tau) Tau->row(i) = torques_at(t, q, v).transpose();
+  }
+  return n_out;
+}
+
+// scipy right-hand side of y = [q, v, D].
+VectorXd FastLoop::rhs(double t, const VectorXd& y) {
+  VectorXd dy(2 * nv_ + 1);
+  const VectorXd q = y.head(nv_), v = y.segment(nv_, nv_);
+  dy.head(nv_) = v;
+  dy.segment(nv_, nv_) = acceleration_at(t, q, v);
+  dy(2 * nv_) = rate(v);
+  return dy;
+}
+
+std::vector<FixedRun> run_many_fixed(const std::vector<FastLoop*>& loops,
+                                     const std::vector<VectorXd>& q0s,
+                                     const std::vector<VectorXd>& v0s, double dt, int every,
+                                     int n_out, double last_dt, int last_steps, bool rk4,
+                                     double blowup, int threads) {
+  const size_t n = loops.size();
+  std::vector<FixedRun> out(n);
+  for (size_t i = 0; i < n; ++i) {
+    out[i].filled = 0;
+    out[i].Q = RowMatrixXd::Constant(n_out, loops[i]->nv(), NAN);
+    out[i].V = RowMatrixXd::Constant(n_out, loops[i]->nv(), NAN);
+    out[i].D = VectorXd::Zero(n_out);
+  }
+  auto work = [&](size_t start, size_t stride) {
+    for (size_t i = start; i < n; i += stride)
+      out[i].filled = loops[i]->run_fixed(q0s[i], v0s[i], dt, every, n_out, last_dt,
+                                          last_steps, rk4, blowup, out[i].Q, out[i].V,
+                                          out[i].D);
+  };
+  const size_t T = std::max(1, threads);
+  std::vector<std::thread> pool;
+  for (size_t t = 1; t < T; ++t) pool.emplace_back(work, t, T);
+  work(0, T);
+  for (auto& th : pool) th.join();
+  return out;
+}

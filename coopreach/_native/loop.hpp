@@ -1,0 +1,203 @@
+// coopreach's compiled closed loop: the declarations every translation unit shares.
+//
+// The loop's Pinocchio model and data live behind `PinModel` (pin_model.hpp), which only the
+// translation units that call Pinocchio include: the integrators and the bindings compile
+// against Eigen alone, so the template-heavy Pinocchio instantiations are split over
+// model.cpp, dynamics.cpp and diagnostics.cpp, which build in parallel (setup.py).
+#pragma once
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+struct JointSpec {
+  int parent;
+  char axis;  // 'x', 'y' or 'z'
+  Eigen::Matrix4d placement;
+  double mass;
+  Eigen::Vector3d lever;
+  Eigen::Matrix3d inertia;
+  std::string name;
+};
+
+// T(t) = T0 + sum_k a_k sin(w_k t + phi_k): coopreach/delays.py's DelayProfile.
+struct Profile {
+  double T0 = 0.0;
+  VectorXd a, w, phi;
+  double T(double t) const {
+    double out = T0;
+    for (int k = 0; k < a.size(); ++k) out += a(k) * std::sin(w(k) * t + phi(k));
+    return out;
+  }
+  double Tdot(double t) const {
+    double out = 0.0;
+    for (int k = 0; k < a.size(); ++k) out += a(k) * w(k) * std::cos(w(k) * t + phi(k));
+    return out;
+  }
+};
+
+// tau_receiver += G zhat, zhat = mu z_source(t - T(t)) (coopreach/terms/primitives.py
+// DelayedJointBlock); with H, the rate gains -v_r^T G zhat + 1/2 zhat^T H zhat.
+struct DelayedBlock {
+  int receiver, source, signal;  // signal 0: q, 1: v
+  MatrixXd G, H;
+  Profile profile;
+  bool modulate, dissipates;
+  VectorXd zhat;
+};
+
+// Step points (t, y = [q, v], dy = [v, a]) with linear or cubic Hermite interpolation
+// (coopreach/history.py).
+struct History {
+  std::vector<double> t;
+  std::vector<VectorXd> y, dy;
+  VectorXd y0;
+  size_t start = 0;
+  int order = 3;
+  double keep = 0.0;
+  void reset(const VectorXd& y_init, int ord, double keep_s) {
+    t.clear(); y.clear(); dy.clear(); start = 0; y0 = y_init; order = ord; keep = keep_s;
+  }
+  void record(double tk, const VectorXd& yk, const VectorXd& dyk) {
+    if (!t.empty() && tk <= t.back()) {
+      size_t n = std::lower_bound(t.begin() + start, t.end(), tk) - t.begin();
+      t.resize(n); y.resize(n); dy.resize(n);
+    }
+    t.push_back(tk); y.push_back(yk); dy.push_back(dyk);
+    const double cutoff = tk - keep;
+    if (t.size() - start > 4 && t[start + 1] < cutoff) {
+      size_t j = std::lower_bound(t.begin() + start, t.end(), cutoff) - t.begin();
+      start = j > 0 ? j - 1 : 0;
+      if (start > 4096 && start > t.size() / 2) {  // compact
+        t.erase(t.begin(), t.begin() + start);
+        y.erase(y.begin(), y.begin() + start);
+        dy.erase(dy.begin(), dy.begin() + start);
+        start = 0;
+      }
+    }
+  }
+  void at(double tq, VectorXd& out) const {
+    if (tq <= 0.0 || t.empty()) { out = y0; return; }
+    if (tq >= t.back()) { out = y.back(); return; }
+    size_t j = std::upper_bound(t.begin() + start, t.end(), tq) - t.begin();
+    if (j <= start) { out = y[start]; return; }
+    j -= 1;
+    const double h = t[j + 1] - t[j], s = (tq - t[j]) / h;
+    if (order == 1) { out = y[j] + s * (y[j + 1] - y[j]); return; }
+    const double s2 = s * s, s3 = s2 * s;
+    out = (2 * s3 - 3 * s2 + 1) * y[j] + (s3 - 2 * s2 + s) * h * dy[j] +
+          (3 * s2 - 2 * s3) * y[j + 1] + (s3 - s2) * h * dy[j + 1];
+  }
+};
+
+// Per sample: end points (N, 2k), torques (N, nv), each arm's kinetic energy (N, 2) and
+// gravity potential (N, 2).
+struct Diagnostics {
+  RowMatrixXd X, T, K, P;
+};
+
+// What an adaptive run returns (FastLoop::run_adaptive).
+struct AdaptiveRun {
+  int filled = 0;          // samples filled
+  int status = 0;          // 0 done, 1 diverged (at t_bad), 2 over the evaluation budget,
+                           // 3 over the wall-time budget
+  double t_bad = NAN;      // time of the divergence [s]
+  double t_reached = 0.0;  // last accepted step [s]
+  long evaluations = 0;    // right-hand-side evaluations
+  long steps = 0, rejected = 0;
+  RowMatrixXd Q, V, Tau;   // samples (N, nv); Tau only for delayed loops
+  VectorXd D;              // the dissipation integral at the samples [J]
+};
+
+struct PinModel;  // Pinocchio's model, data and work arrays (pin_model.hpp)
+
+class FastLoop {
+ public:
+  FastLoop(const std::vector<JointSpec>& joints, const Eigen::Vector3d& gravity,
+           const VectorXd& armature, const std::vector<int>& ee_parents,
+           const std::vector<Eigen::Matrix4d>& ee_placements, const std::vector<int>& v_starts,
+           const std::vector<int>& v_sizes, int k, const std::vector<int>& spring_arms,
+           const std::vector<MatrixXd>& spring_Kp, const std::vector<VectorXd>& spring_xd,
+           const MatrixXd& A, const MatrixXd& B, const VectorXd& c, const MatrixXd& D,
+           const std::vector<int>& gravity_arms);  // model.cpp
+  ~FastLoop();
+  FastLoop(const FastLoop&) = delete;
+  FastLoop& operator=(const FastLoop&) = delete;
+
+  int nv() const { return nv_; }
+  bool delayed() const { return !blocks_.empty(); }
+
+  // integrators.cpp
+  void add_delayed(int receiver, int source, int signal, const MatrixXd& G, double T0,
+                   const VectorXd& a, const VectorXd& w, const VectorXd& phi, bool modulate,
+                   const MatrixXd& H);
+  void start_history(const VectorXd& q0, const VectorXd& v0, int order);
+  void record(double t, const VectorXd& q, const VectorXd& v, const VectorXd& a);
+  double rate(const VectorXd& v);
+  int run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int every, int n_out,
+                double last_dt, int last_steps, bool rk4, double blowup, RowMatrixXd& Q,
+                RowMatrixXd& V, VectorXd& Dint, double t0 = 0.0, RowMatrixXd* Tau = nullptr);
+  VectorXd rhs(double t, const VectorXd& y);
+
+  // adaptive.cpp: DOP853 with its dense output over the sample times t_out.
+  AdaptiveRun run_adaptive(const VectorXd& q0, const VectorXd& v0, const VectorXd& t_out,
+                           double rtol, double atol, double max_step, const VectorXd& breaks,
+                           double blowup, long max_evaluations, double max_wall_s,
+                           const std::function<void(double)>& progress);
+
+  // dynamics.cpp: a = ABA(q, v, tau(t, q, v)); also leaves tau_ set.
+  const VectorXd& acceleration(const VectorXd& q, const VectorXd& v);
+  const VectorXd& torques(const VectorXd& q, const VectorXd& v);
+  const VectorXd& acceleration_at(double t, const VectorXd& q, const VectorXd& v) {
+    t_ = t;
+    return acceleration(q, v);
+  }
+  const VectorXd& torques_at(double t, const VectorXd& q, const VectorXd& v) {
+    t_ = t;
+    return torques(q, v);
+  }
+
+  // model.cpp: q_out = q (+) dq on the configuration manifold (pinocchio::integrate).
+  void integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const;
+
+  // diagnostics.cpp
+  Diagnostics diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V);
+
+ private:
+  std::unique_ptr<PinModel> pin_;
+  int k_, nv_ = 0;
+  std::vector<int> spring_arms_;
+  std::vector<MatrixXd> spring_Kp_;
+  std::vector<VectorXd> spring_xd_;
+  std::vector<int> gravity_arms_;
+  std::vector<int> v_starts_, v_sizes_;
+  MatrixXd A_, B_;
+  VectorXd c_;
+  MatrixXd D_;
+  VectorXd tau_, dx_, f_, Dv_;
+  double t_ = 0.0;
+  std::vector<DelayedBlock> blocks_;
+  History history_;
+  VectorXd past_;
+};
+
+// integrators.cpp: many loops' fixed-step runs in parallel threads (each owns its model).
+struct FixedRun {
+  int filled;
+  RowMatrixXd Q, V;
+  VectorXd D;
+};
+std::vector<FixedRun> run_many_fixed(const std::vector<FastLoop*>& loops,
+                                     const std::vector<VectorXd>& q0s,
+                                     const std::vector<VectorXd>& v0s, double dt, int every,
+                                     int n_out, double last_dt, int last_steps, bool rk4,
+                                     double blowup, int threads);
