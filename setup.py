@@ -18,14 +18,16 @@ from setuptools.command.build_ext import build_ext
 
 
 NATIVE = Path("coopreach") / "_native"
-UNITS = ["dynamics.cpp", "model.cpp", "bindings.cpp", "diagnostics.cpp", "integrators.cpp",
-         "adaptive.cpp"]
+UNITS = ["dynamics.cpp", "diagnostics.cpp", "model.cpp", "bindings.cpp", "adaptive.cpp",
+         "integrators.cpp"]
 """The translation units, slowest first (the parallel build starts them in this order): the
-Pinocchio algorithms (ABA, Jacobians, gravity), the model builder, the pybind11 bindings,
-the diagnostics (kinematics, CRBA), then the integrators, which see Eigen only."""
+Pinocchio algorithms (ABA, Jacobians, gravity; ~20 s alone), the diagnostics (kinematics,
+CRBA), the model builder, the pybind11 bindings (~12 s each), then the integrators, which
+see Eigen only (~4 s each)."""
 HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp"]
 OPT = os.environ.get("COOPREACH_OPT", "-O3")
-"""-O2: measured no slower than -O3 per step and quicker to build (README, Performance)."""
+"""-O3: -O2 built no quicker here (the split units took the same ±10 %, the old single unit
+8 % less CPU) and ran 10-12 % slower per step (README, Performance)."""
 
 
 def _extensions():

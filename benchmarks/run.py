@@ -330,6 +330,9 @@ def main(argv: list[str] | None = None) -> int:
     base = Straightforward(sc)
     res = interleaved({"straightforward rk4 1 ms (baseline)": lambda: base.run(n60, "rk4"),
                        "coopreach default (DOP853 compiled)": lambda: sc.simulate(t_final=t60),
+                       # a callback keeps scipy stepping (the C++ driver has no Python hook)
+                       "DOP853 by scipy, compiled rhs": lambda: sc.simulate(
+                           t_final=t60, backend="compiled", callback=lambda t, q, v: None),
                        "coopreach default, python backend": lambda: sc.simulate(
                            t_final=t60, backend="python")}, repeats,
                       memory={"straightforward rk4 1 ms (baseline)": lambda: base.run(1000, "rk4")})
