@@ -192,3 +192,27 @@ def test_compiled_dop853_reports_divergence_with_the_partial_run() -> None:
         assert err.partial.t[-1] < err.t <= 30.0 and np.all(np.isfinite(err.partial.q))
     # the same step sequence up to round-off: the same last sample
     assert len(runs["compiled"].partial.t) == len(runs["python"].partial.t)
+
+
+def test_compiled_dop853_reports_progress_and_passes_errors_back() -> None:
+    from coopreach.sim import simulate
+
+    sc = scenarios.get("planar2-shared-base")
+    loop = sc.closed_loop()
+    times: list[float] = []
+    simulate(loop, sc.q0(), np.zeros(4), 1.0, backend="compiled", progress=times.append)
+    assert times == sorted(times) and times[-1] == pytest.approx(1.0)
+
+    class Stop(Exception):
+        pass
+
+    def stop(t: float) -> None:
+        raise Stop(t)
+
+    with pytest.raises(Stop):  # raised inside the C++ run, which hands it back
+        simulate(loop, sc.q0(), np.zeros(4), 1.0, backend="compiled", progress=stop)
+    # a callback needs each sample in Python: scipy steps those runs, with the compiled rhs
+    seen: list[float] = []
+    tr = simulate(loop, sc.q0(), np.zeros(4), 1.0, backend="compiled",
+                  callback=lambda t, q, v: seen.append(t))
+    np.testing.assert_array_equal(seen, tr.t)
