@@ -128,9 +128,9 @@ def test_backend_choice_is_checked() -> None:
         sc.simulate(t_final=0.1, backend="gpu")
 
 
-# ---- DOP853 in C++ against scipy's DOP853 on the Python path -----------------------------
+# ---- DOP853 and RK45 in C++ against scipy's on the Python path ---------------------------
 SCIPY_AGREE_M = 1e-8
-"""The engine's DOP853 steps as scipy's does (same initial step, error norm, step control and
+"""The engine's DOP853 and RK45 step as scipy's do (same initial step, error norm, step control and
 dense output); only summation order differs, which can move a step by round-off, so end
 points agree to the tolerances' scale (rtol 1e-10), not bitwise (measured below 1e-10 m)."""
 
@@ -140,12 +140,13 @@ def _end_point_gap(a, b) -> float:
                float(np.abs(a.x_right - b.x_right).max()))
 
 
-def test_compiled_dop853_matches_scipy_on_the_python_path() -> None:
+@pytest.mark.parametrize("method", ["DOP853", "RK45"])
+def test_compiled_adaptive_run_matches_scipy_on_the_python_path(method: str) -> None:
     sc = scenarios.get("planar2-shared-base")
-    a = sc.simulate(t_final=20.0, backend="python")
-    b = sc.simulate(t_final=20.0, backend="compiled")
-    assert b.info["backend"] == "compiled" and b.info["method"] == "DOP853"
-    assert _end_point_gap(a, b) < SCIPY_AGREE_M
+    a = sc.simulate(t_final=20.0, method=method, backend="python")
+    b = sc.simulate(t_final=20.0, method=method, backend="compiled")
+    assert b.info["backend"] == "compiled" and b.info["method"] == method
+    assert _end_point_gap(a, b) < SCIPY_AGREE_M  # measured 4e-13 m (DOP853), 5e-16 m (RK45)
 
 
 def test_compiled_dop853_with_delays_matches_the_python_path() -> None:

@@ -1,7 +1,8 @@
 // Adaptive integration of the loop in one call: DOP853 (Hairer's explicit Runge-Kutta 8(5,3)
-// with its 7th-order dense output), stepped as scipy.integrate.DOP853 steps it (the same
-// initial step, error norm, step-size control and dense output), so that a run matches
-// scipy's closely (not bitwise: sums are taken in another order). Eigen only.
+// with its 7th-order dense output) or RK45 (Dormand-Prince 5(4) with its 4th-order dense
+// output), stepped as scipy.integrate's classes step them (the same initial step, error norm,
+// step-size control and dense output), so that a run matches scipy's closely (not bitwise:
+// sums are taken in another order). Eigen only.
 //
 // The state is y = (q, v, D), D the dissipation integral, integrated in coordinates (joints
 // that add). Samples come from the dense output at t_out. A delayed loop records every
@@ -10,16 +11,17 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #include "dop853.hpp"
 #include "loop.hpp"
+#include "rk45.hpp"
 
 namespace {
 
 constexpr double SAFETY = 0.9;      // scipy.integrate._ivp.rk
 constexpr double MIN_FACTOR = 0.2;
 constexpr double MAX_FACTOR = 10.0;
-constexpr double ERROR_EXPONENT = -1.0 / (7 + 1);  // error estimator order 7
 constexpr double SAMPLE_SLACK = 1e-12;  // a sample this close past the step end is the end [s]
 
 double rms(const VectorXd& x) { return x.norm() / std::sqrt(static_cast<double>(x.size())); }
@@ -27,12 +29,22 @@ double rms(const VectorXd& x) { return x.norm() / std::sqrt(static_cast<double>(
 }  // namespace
 
 AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const VectorXd& t_out,
-                                   double rtol, double atol, double max_step,
+                                   const std::string& method, double rtol, double atol,
+                                   double max_step,
                                    const VectorXd& breaks, double blowup, long max_evaluations,
                                    double max_wall_s,
                                    const std::function<void(double)>& progress) {
   const auto started = std::chrono::steady_clock::now();
-  using namespace dop853;
+  if (method != "DOP853" && method != "RK45")
+    throw std::invalid_argument("adaptive method '" + method + "': the engine runs DOP853, RK45");
+  const bool dp5 = method == "RK45";
+  // the method's tableau: stages, error estimator order, a_s (row s), b, c
+  const int n_stages = dp5 ? rk45::N_STAGES : dop853::N_STAGES;
+  const int error_order = dp5 ? 4 : 7;
+  const double error_exponent = -1.0 / (error_order + 1);
+  auto a_row = [dp5](int s) { return dp5 ? rk45::A[s] : dop853::A[s]; };
+  const double* b = dp5 ? rk45::B : dop853::B;
+  const double* c = dp5 ? rk45::C : dop853::C;
   const int nv = nv_, n = 2 * nv + 1, N = static_cast<int>(t_out.size());
   const bool rec = delayed();
   AdaptiveRun out;
@@ -72,7 +84,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
   ends.push_back(t_final);
 
   VectorXd y(n), y_new(n), f(n), y_old(n), ys(n), scale(n), err5(n), err3(n), tmp(n), dy(n);
-  MatrixXd K(n, N_STAGES_EXTENDED), F(n, INTERPOLATOR_POWER);
+  MatrixXd K(n, dop853::N_STAGES_EXTENDED), F(n, dop853::INTERPOLATOR_POWER);
   // out = sum_j w_j K_j over the first m stages (numpy's K[:m].T @ w)
   auto combine = [&K](const double* w, int m, VectorXd& out) {
     out.setZero();
@@ -96,8 +108,9 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       tmp = y + h0 * f;
       fun(t + h0, tmp, K.col(1));
       const double d2 = rms((K.col(1) - f).cwiseQuotient(scale)) / h0;
-      const double h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? std::max(1e-6, h0 * 1e-3)
-                                                      : std::pow(0.01 / std::max(d1, d2), 1.0 / 8);
+      const double h1 = (d1 <= 1e-15 && d2 <= 1e-15)
+                            ? std::max(1e-6, h0 * 1e-3)
+                            : std::pow(0.01 / std::max(d1, d2), 1.0 / (error_order + 1));
       h_abs = std::min({100 * h0, h1, interval, max_step});
     }
     if (rec) record_point(t, y, f);
@@ -124,32 +137,37 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
         K.col(0) = f;
         // as scipy's rk_step: the increment summed first, then added to y (adding each
         // stage's share to y would round at |y| every time, noise the error estimate sees)
-        for (int s = 1; s < N_STAGES; ++s) {
-          combine(A[s], s, dy);
+        for (int s = 1; s < n_stages; ++s) {
+          combine(a_row(s), s, dy);
           tmp = y + dy * h;
-          fun(t + C[s] * h, tmp, K.col(s));
+          fun(t + c[s] * h, tmp, K.col(s));
         }
-        combine(B, N_STAGES, dy);
+        combine(b, n_stages, dy);
         y_new = y + h * dy;
-        fun(t + h, y_new, K.col(N_STAGES));
+        fun(t + h, y_new, K.col(n_stages));
         scale = (atol + y.array().abs().max(y_new.array().abs()) * rtol).matrix();
-        combine(E5, N_STAGES + 1, err5);
-        combine(E3, N_STAGES + 1, err3);
-        const double e5 = err5.cwiseQuotient(scale).squaredNorm(),
-                     e3 = err3.cwiseQuotient(scale).squaredNorm();
         double error_norm = 0.0;
-        if (!(e5 == 0.0 && e3 == 0.0))
-          error_norm = h_abs * e5 / std::sqrt((e5 + 0.01 * e3) * n);
+        if (dp5) {  // RK45._estimate_error_norm: rms(h K^T E / scale)
+          combine(rk45::E, n_stages + 1, err5);
+          error_norm = rms((err5 * h).cwiseQuotient(scale));
+        } else {  // DOP853._estimate_error_norm: the 5th- and 3rd-order estimates blended
+          combine(dop853::E5, n_stages + 1, err5);
+          combine(dop853::E3, n_stages + 1, err3);
+          const double e5 = err5.cwiseQuotient(scale).squaredNorm(),
+                       e3 = err3.cwiseQuotient(scale).squaredNorm();
+          if (!(e5 == 0.0 && e3 == 0.0))
+            error_norm = h_abs * e5 / std::sqrt((e5 + 0.01 * e3) * n);
+        }
         if (error_norm < 1) {
           double factor = error_norm == 0 ? MAX_FACTOR
                                           : std::min(MAX_FACTOR,
-                                                     SAFETY * std::pow(error_norm, ERROR_EXPONENT));
+                                                     SAFETY * std::pow(error_norm, error_exponent));
           if (rejected) factor = std::min(1.0, factor);
           h_abs *= factor;
           break;
         }
         // max(MIN_FACTOR, nan) is MIN_FACTOR, as in Python
-        h_abs *= std::max(MIN_FACTOR, SAFETY * std::pow(error_norm, ERROR_EXPONENT));
+        h_abs *= std::max(MIN_FACTOR, SAFETY * std::pow(error_norm, error_exponent));
         rejected = true;
         ++out.rejected;
       }
@@ -157,7 +175,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       y_old = y;
       t = t_new;
       y = y_new;
-      f = K.col(N_STAGES);
+      f = K.col(n_stages);
       ++out.steps;
       out.t_reached = t;
       if (!finite(y)) {
@@ -168,29 +186,48 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       }
       if (rec) record_point(t, y, f);
       if (i < N && t_out(i) <= t + SAMPLE_SLACK) {
-        // the dense output (scipy's DOP853._dense_output_impl), only for steps with samples
-        for (int s = N_STAGES + 1; s < N_STAGES_EXTENDED; ++s) {
-          combine(A[s], s, dy);
-          tmp = y_old + dy * h;
-          fun(t_old + C[s] * h, tmp, K.col(s));
-        }
-        F.col(0) = y - y_old;
-        F.col(1) = h * K.col(0) - F.col(0);
-        F.col(2) = 2 * F.col(0) - h * (f + K.col(0));
-        for (int r = 0; r < INTERPOLATOR_POWER - 3; ++r) {
-          combine(D[r], N_STAGES_EXTENDED, dy);
-          F.col(3 + r) = h * dy;
+        if (dp5) {  // RK45's dense output: F.col(k) = K P[:, k] (RkDenseOutput's Q)
+          double w[rk45::N_STAGES + 1];
+          for (int k = 0; k < 4; ++k) {
+            for (int j = 0; j <= n_stages; ++j) w[j] = rk45::P[j][k];
+            combine(w, n_stages + 1, dy);
+            F.col(k) = dy;
+          }
+        } else {  // DOP853._dense_output_impl: three more stages, only for steps with samples
+          using namespace dop853;
+          for (int s = N_STAGES + 1; s < N_STAGES_EXTENDED; ++s) {
+            combine(A[s], s, dy);
+            tmp = y_old + dy * h;
+            fun(t_old + C[s] * h, tmp, K.col(s));
+          }
+          F.col(0) = y - y_old;
+          F.col(1) = h * K.col(0) - F.col(0);
+          F.col(2) = 2 * F.col(0) - h * (f + K.col(0));
+          for (int r = 0; r < INTERPOLATOR_POWER - 3; ++r) {
+            combine(D[r], N_STAGES_EXTENDED, dy);
+            F.col(3 + r) = h * dy;
+          }
         }
         const double span = t - t_old;
         while (i < N && t_out(i) <= t + SAMPLE_SLACK) {
           if (t_out(i) < t) {
             const double x = (t_out(i) - t_old) / span;
-            ys.setZero();
-            for (int r = INTERPOLATOR_POWER - 1, k = 0; r >= 0; --r, ++k) {
-              ys += F.col(r);
-              ys *= (k % 2 == 0) ? x : 1 - x;
+            if (dp5) {  // y_old + span Q (x, x^2, x^3, x^4)
+              ys = x * F.col(0);
+              double p = x;
+              for (int k = 1; k < 4; ++k) {
+                p *= x;
+                ys += p * F.col(k);
+              }
+              ys = span * ys + y_old;
+            } else {  // Dop853DenseOutput: Horner in x and 1 - x
+              ys.setZero();
+              for (int r = dop853::INTERPOLATOR_POWER - 1, k = 0; r >= 0; --r, ++k) {
+                ys += F.col(r);
+                ys *= (k % 2 == 0) ? x : 1 - x;
+              }
+              ys += y_old;
             }
-            ys += y_old;
           } else {
             ys = y;
           }

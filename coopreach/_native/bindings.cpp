@@ -72,7 +72,7 @@ PYBIND11_MODULE(_fastloop, m) {
         return py::make_tuple(d.X, d.T, d.K, d.P);
       })
       .def("run_adaptive", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0,
-                              const VectorXd& t_out, double rtol, double atol, double max_step,
+                              const VectorXd& t_out, const std::string& method, double rtol, double atol, double max_step,
                               const VectorXd& breaks, double blowup, long max_evaluations,
                               double max_wall_s, py::object progress) {
         std::function<void(double)> report;
@@ -84,7 +84,7 @@ PYBIND11_MODULE(_fastloop, m) {
         AdaptiveRun r;
         {
           py::gil_scoped_release release;
-          r = s.run_adaptive(q0, v0, t_out, rtol, atol, max_step, breaks, blowup,
+          r = s.run_adaptive(q0, v0, t_out, method, rtol, atol, max_step, breaks, blowup,
                              max_evaluations, max_wall_s, report);
         }
         py::dict out;

@@ -148,9 +148,9 @@ class FastLoop {
                 RowMatrixXd& V, VectorXd& Dint, double t0 = 0.0, RowMatrixXd* Tau = nullptr);
   VectorXd rhs(double t, const VectorXd& y);
 
-  // adaptive.cpp: DOP853 with its dense output over the sample times t_out.
+  // adaptive.cpp: "DOP853" or "RK45" with its dense output over the sample times t_out.
   AdaptiveRun run_adaptive(const VectorXd& q0, const VectorXd& v0, const VectorXd& t_out,
-                           double rtol, double atol, double max_step, const VectorXd& breaks,
+                           const std::string& method, double rtol, double atol, double max_step, const VectorXd& breaks,
                            double blowup, long max_evaluations, double max_wall_s,
                            const std::function<void(double)>& progress);
 

@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - exercised only without a compiler
     _fastloop = None  # type: ignore[assignment]
 
 AXES = {"JointModelRX": "x", "JointModelRY": "y", "JointModelRZ": "z"}
-COMPILED_ADAPTIVE_METHODS = ("DOP853",)
+COMPILED_ADAPTIVE_METHODS = ("DOP853", "RK45")
 """Adaptive methods the engine runs itself (:func:`run_adaptive_compiled`); scipy steps the
 others with the engine's right-hand side."""
 
@@ -140,14 +140,17 @@ def runs_adaptive(fast: Any, method: str) -> bool:
     return method in COMPILED_ADAPTIVE_METHODS and hasattr(fast, "run_adaptive")
 
 
-def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, rtol: float,
-                          atol: float, Q: Any, Vv: Any, D: Any, progress: Any, budget: Any,
-                          blowup: float, breaks: Any = (), max_step: float = np.inf,
-                          tau: Any = None) -> tuple[int, float | None, str | None]:
-    """DOP853 over the whole run in C++, sampled through its dense output at ``t_out``.
+def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, method: str,
+                          rtol: float, atol: float, Q: Any, Vv: Any, D: Any, progress: Any,
+                          budget: Any, blowup: float, breaks: Any = (),
+                          max_step: float = np.inf, tau: Any = None
+                          ) -> tuple[int, float | None, str | None]:
+    """An adaptive run (``method`` in :data:`COMPILED_ADAPTIVE_METHODS`) in one C++ call.
 
-    It steps as :class:`scipy.integrate.DOP853` does (initial step, error norm, step-size
-    control, dense output), so it agrees with :func:`coopreach.sim.reference.run_adaptive`
+    Sampled through the method's dense output at ``t_out``. It steps as
+    :class:`scipy.integrate.DOP853` or :class:`scipy.integrate.RK45` does (initial step,
+    error norm, step-size control, dense output), so it agrees with
+    :func:`coopreach.sim.reference.run_adaptive`
     closely, not bitwise. A delayed loop's engine records its own past, restarts at the
     ``breaks``, takes steps of at most ``max_step`` and fills ``tau`` (N, nv) at the
     samples. Returns ``(filled, t_bad, why)`` as the drivers of
@@ -156,7 +159,8 @@ def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, rtol
     """
     wall_left = budget.max_wall_s - (time.monotonic() - budget.start)
     run = fast.run_adaptive(np.asarray(q, dtype=float), np.asarray(v, dtype=float),
-                            np.asarray(t_out, dtype=float), rtol, atol, float(max_step),
+                            np.asarray(t_out, dtype=float), method, rtol, atol,
+                            float(max_step),
                             np.asarray(breaks, dtype=float), blowup,
                             int(budget.max_evaluations), float(wall_left), progress)
     loop.n_evaluations += run["evaluations"]

@@ -5,8 +5,8 @@ Two families of integrators:
 - adaptive (default ``"DOP853"``, any explicit method of :mod:`scipy.integrate`): the state
   (q, v, D) is integrated in coordinates; needs joints that integrate by addition
   (revolute, prismatic). Output samples come from the method's dense output. On the
-  compiled engine, DOP853 runs in C++ in one call (stepped as scipy steps it); other methods
-  are stepped by scipy with the engine's right-hand side.
+  compiled engine, DOP853 and RK45 run in C++ in one call (stepped as scipy steps them);
+  other methods are stepped by scipy with the engine's right-hand side.
 - fixed-step ``"rk4"`` and ``"euler"`` (semi-implicit), moving q with ``pin.integrate``.
 
 Either way the trajectory is stored at the output rate ``dt_out`` only, never at every
@@ -199,8 +199,9 @@ def simulate(
                                        callback, progress, budget, on_sample)
     elif fast is not None and callback is None and runs_adaptive(fast, method):
         filled, t_bad, why = run_adaptive_compiled(
-            fast, loop, q0, v0, t_out, settings["rtol"], settings["atol"], Q, Vv, D, progress,
-            budget, BLOWUP_LIMIT, breaks, loop.smallest_delay if delayed else np.inf, tau)
+            fast, loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,
+            progress, budget, BLOWUP_LIMIT, breaks, loop.smallest_delay if delayed else np.inf,
+            tau)
     else:
         filled, t_bad, why = run_adaptive(
             loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,
