@@ -188,10 +188,11 @@ class ClosedLoop:
                       if getattr(t, "live_storage", False)}
         return self.history
 
-    def record(self, t: float, q: Vector, v: Vector, a: Vector) -> None:
+    def record(self, t: float, q: Vector, v: Vector, a: Vector, dense: Any = None) -> None:
         """Record an accepted step point (t, q, v) with its acceleration a.
 
-        A no-op for a loop without delays.
+        ``dense`` is the step's own interpolant (DOP853's dense output), if kept. A no-op for
+        a loop without delays.
         """
         h = self.history
         if h is None:
@@ -201,7 +202,7 @@ class ClosedLoop:
             o, do = term.signals(t, q, v, a, h, self.system)  # type: ignore[attr-defined]
             y.append(o)
             dy.append(do)
-        h.record(t, np.concatenate(y), np.concatenate(dy))
+        h.record(t, np.concatenate(y), np.concatenate(dy), dense)
 
     def sample_hook(self, tau: Vector, n_samples: int, fast: Any = None) -> Any:
         """The ``on_sample(i, t, q, v)`` hook of a delayed run.

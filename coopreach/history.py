@@ -5,9 +5,10 @@ accepted step point (t_k, y_k, ẏ_k), y = (q, v, signals of terms), ẏ = (v, a
 :meth:`History.at` interpolates between step points:
 
 - order 1 (semi-implicit Euler, first order): linear;
-- order 3 (RK4 and the adaptive methods): cubic Hermite from values and rates at both
-  ends, error O(h⁴) per step, the order of RK4. (DOP853 keeps order 8 between breakpoints
-  only on the undelayed part; the delayed signal is interpolated to fourth order.)
+- order 3 (RK4, RK45): cubic Hermite from values and rates at both ends, error O(h⁴) per
+  step, the order of RK4 and of RK45's own dense output;
+- DOP853 records each step's own 7th-order interpolant (its dense output), so the past
+  keeps the method's order.
 
 Before t = 0 the signal is its value at t = 0 with zero rate (the arms at rest there,
 SPEC §6.1). Steps are bounded by the smallest delay, so every query falls in the recorded
@@ -15,6 +16,8 @@ past; points older than the largest delay are dropped, so memory stays bounded.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -46,6 +49,7 @@ class History:
         self._dy = np.empty((GROW, m))
         self._start = 0
         self._n = 0
+        self._dense: list = [None] * GROW
         self.y0 = np.array(y0, dtype=float)
         self.offsets: dict[int, int] = {}
         """First column of each signal-owning term's own signals, by ``id(term)``."""
@@ -58,10 +62,12 @@ class History:
     def __len__(self) -> int:
         return self._n - self._start
 
-    def record(self, t: float, y: Vector, dy: Vector) -> None:
+    def record(self, t: float, y: Vector, dy: Vector, dense: Any = None) -> None:
         """Append the step point (t, y, ẏ).
 
-        A point at or before the last one replaces the points after it (a restarted step).
+        ``dense`` is the step's own interpolant from the previous point to this one
+        (``dense(t)[:m]`` gives y), or ``None`` for Hermite. A point at or before the last
+        one replaces the points after it (a restarted step).
         """
         if self._n and t <= self._t[self._n - 1]:
             self._n = self._start + int(np.searchsorted(self._t[self._start:self._n], t))
@@ -70,6 +76,7 @@ class History:
         self._t[self._n] = t
         self._y[self._n] = y
         self._dy[self._n] = dy
+        self._dense[self._n] = dense
         self._n += 1
         # drop points no query can reach
         cutoff = t - self.keep
@@ -84,6 +91,7 @@ class History:
         t, y, dy = np.empty(size), np.empty((size, self._y.shape[1])), np.empty(
             (size, self._y.shape[1]))
         t[:n], y[:n], dy[:n] = self._t[live], self._y[live], self._dy[live]
+        self._dense = self._dense[live] + [None] * (size - n)
         self._t, self._y, self._dy = t, y, dy
         self._start, self._n = 0, n
 
@@ -105,6 +113,9 @@ class History:
         y0, y1 = self._y[j], self._y[j + 1]
         if self.order == 1:
             return y0 + s * (y1 - y0)
+        dense = self._dense[j + 1]
+        if dense is not None:
+            return dense(t)[: len(y0)]
         s2, s3 = s * s, s * s * s
         return ((2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * h * self._dy[j]
                 + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * h * self._dy[j + 1])

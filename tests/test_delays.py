@@ -183,6 +183,23 @@ def test_seed000_with_20ms_delays_converges_to_a_tighter_run():
     assert np.abs(x["rk4"] - x["tight"]).max() < CONVERGED_M
 
 
+PAST_ORDER_M = 1e-8
+"""A delayed DOP853 run against an rtol 1e-13 run, at every sample [m]: its past is the
+method's own 7th-order interpolant (measured 6.4e-10 m over 20 s; with a cubic Hermite past
+it was 1.5e-5 m at isolated samples, the past's fourth order over 20 ms steps)."""
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_delayed_adaptive_run_is_accurate_at_every_sample(backend):
+    if backend == "compiled" and not available():
+        pytest.skip("compiled engine not built")
+    sc = seed000(delay_left=0.02, delay_right=0.02)
+    ref = sc.simulate(t_final=20.0, rtol=1e-13, atol=1e-15, backend="python")
+    tr = sc.simulate(t_final=20.0, backend=backend)
+    for side in ("x_left", "x_right"):
+        assert np.abs(getattr(tr, side) - getattr(ref, side)).max() < PAST_ORDER_M
+
+
 AGREE_M = 1e-9
 """Compiled and Python paths: the same algorithm, summation order differs (≈ 1e-14 per
 step), amplified by adaptive step selection to ≈ 1e-11."""

@@ -163,15 +163,16 @@ def test_compiled_dop853_with_delays_matches_the_python_path() -> None:
     np.testing.assert_allclose(a.tau_left, b.tau_left, rtol=0, atol=DELAYED_TAU_TOL)
 
 
-DELAYED_SAMPLE_M = 1e-4
-"""Samples of a delayed run [m]. The dense output of a step reads the past through the
-history's cubic Hermite pieces (knots at the accepted steps, up to T_min = 20 ms apart), so
-within a step the right-hand side is only piecewise smooth and DOP853's interpolant is off
-by up to ~1e-5 m at a few isolated samples, on either path, at different samples when the
-step sequences differ by round-off (measured: 1.5e-5 m between the paths, 1.2e-5 m between
-the Python path and an rtol 1e-13 run; the step points themselves agree to ~1e-10 m)."""
-DELAYED_TAU_TOL = 0.5
-"""Torques at those samples [N·m]: the spring gains times DELAYED_SAMPLE_M (measured 0.076)."""
+DELAYED_SAMPLE_M = 1e-8
+"""Samples of a delayed run [m]. A delayed DOP853 run keeps each step's own 7th-order
+interpolant as its past, so both paths take the same steps up to round-off (the same
+evaluation count, measured) and agree at every sample to round-off amplified by the run;
+1e-8 m is the adaptive tolerance's scale. (With a cubic Hermite past they differed by
+1.5e-5 m at isolated samples.)"""
+DELAYED_TAU_TOL = 1e-4
+"""Torques at those samples [N·m]: where a sample's delayed query lands on a recorded step
+point, one path reads it from the step's interpolant and the other from the next step's;
+the two agree to the interpolants' error (measured 2.1e-5 N·m at one sample of 1002)."""
 
 
 def test_compiled_dop853_reports_divergence_with_the_partial_run() -> None:

@@ -184,8 +184,11 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
         out.filled = i;
         return out;
       }
-      if (rec) record_point(t, y, f);
-      if (i < N && t_out(i) <= t + SAMPLE_SLACK) {
+      // a delayed DOP853 run keeps every step's 7th-order interpolant as its past (the
+      // method's own order); the three extra stages read only the past before t_old
+      const bool dense_past = rec && !dp5;
+      const bool dense_now = dense_past || (i < N && t_out(i) <= t + SAMPLE_SLACK);
+      if (dense_now) {
         if (dp5) {  // RK45's dense output: F.col(k) = K P[:, k] (RkDenseOutput's Q)
           double w[rk45::N_STAGES + 1];
           for (int k = 0; k < 4; ++k) {
@@ -208,6 +211,16 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
             F.col(3 + r) = h * dy;
           }
         }
+      }
+      if (rec) {
+        if (dense_past) {
+          record(t, y.head(nv), y.segment(nv, nv), f.segment(nv, nv),
+                 F.topRows(2 * nv));
+        } else {
+          record_point(t, y, f);
+        }
+      }
+      if (i < N && t_out(i) <= t + SAMPLE_SLACK) {
         const double span = t - t_old;
         while (i < N && t_out(i) <= t + SAMPLE_SLACK) {
           if (t_out(i) < t) {

@@ -50,7 +50,8 @@ PYBIND11_MODULE(_fastloop, m) {
       .def("rhs", [](FastLoop& s, double t, const VectorXd& y) { return s.rhs(t, y); })
       .def("add_delayed", &FastLoop::add_delayed)
       .def("start_history", &FastLoop::start_history)
-      .def("record", &FastLoop::record)
+      .def("record", [](FastLoop& s, double t, const VectorXd& q, const VectorXd& v,
+                        const VectorXd& a) { s.record(t, q, v, a); })
       .def("torques_at", [](FastLoop& s, double t, const VectorXd& q, const VectorXd& v) {
         return VectorXd(s.torques_at(t, q, v));
       })

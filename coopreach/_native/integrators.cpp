@@ -30,11 +30,12 @@ void FastLoop::start_history(const VectorXd& q0, const VectorXd& v0, int order) 
   past_ = VectorXd::Zero(2 * nv_);
 }
 
-void FastLoop::record(double t, const VectorXd& q, const VectorXd& v, const VectorXd& a) {
+void FastLoop::record(double t, const VectorXd& q, const VectorXd& v, const VectorXd& a,
+                      const MatrixXd& F) {
   VectorXd y(2 * nv_), dy(2 * nv_);
   y << q, v;
   dy << v, a;
-  history_.record(t, y, dy);
+  history_.record(t, y, dy, F);
 }
 
 // The dissipation rate at v, with the delayed blocks' received signals of the last

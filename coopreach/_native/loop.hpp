@@ -60,19 +60,24 @@ struct DelayedBlock {
 struct History {
   std::vector<double> t;
   std::vector<VectorXd> y, dy;
+  // dense[j]: DOP853's 7th-order interpolant of the step ending at point j (rows y's), or
+  // empty for Hermite (coopreach/history.py: the past at the integrator's own order)
+  std::vector<MatrixXd> dense;
   VectorXd y0;
   size_t start = 0;
   int order = 3;
   double keep = 0.0;
   void reset(const VectorXd& y_init, int ord, double keep_s) {
-    t.clear(); y.clear(); dy.clear(); start = 0; y0 = y_init; order = ord; keep = keep_s;
+    t.clear(); y.clear(); dy.clear(); dense.clear(); start = 0; y0 = y_init; order = ord;
+    keep = keep_s;
   }
-  void record(double tk, const VectorXd& yk, const VectorXd& dyk) {
+  void record(double tk, const VectorXd& yk, const VectorXd& dyk,
+              const MatrixXd& F = MatrixXd()) {
     if (!t.empty() && tk <= t.back()) {
       size_t n = std::lower_bound(t.begin() + start, t.end(), tk) - t.begin();
-      t.resize(n); y.resize(n); dy.resize(n);
+      t.resize(n); y.resize(n); dy.resize(n); dense.resize(n);
     }
-    t.push_back(tk); y.push_back(yk); dy.push_back(dyk);
+    t.push_back(tk); y.push_back(yk); dy.push_back(dyk); dense.push_back(F);
     const double cutoff = tk - keep;
     if (t.size() - start > 4 && t[start + 1] < cutoff) {
       size_t j = std::lower_bound(t.begin() + start, t.end(), cutoff) - t.begin();
@@ -81,6 +86,7 @@ struct History {
         t.erase(t.begin(), t.begin() + start);
         y.erase(y.begin(), y.begin() + start);
         dy.erase(dy.begin(), dy.begin() + start);
+        dense.erase(dense.begin(), dense.begin() + start);
         start = 0;
       }
     }
@@ -93,6 +99,16 @@ struct History {
     j -= 1;
     const double h = t[j + 1] - t[j], s = (tq - t[j]) / h;
     if (order == 1) { out = y[j] + s * (y[j + 1] - y[j]); return; }
+    const MatrixXd& F = dense[j + 1];
+    if (F.size()) {  // Dop853DenseOutput: Horner in s and 1 - s, from y[j]
+      out.setZero(y[j].size());
+      for (int r = static_cast<int>(F.cols()) - 1, k = 0; r >= 0; --r, ++k) {
+        out += F.col(r);
+        out *= (k % 2 == 0) ? s : 1 - s;
+      }
+      out += y[j];
+      return;
+    }
     const double s2 = s * s, s3 = s2 * s;
     out = (2 * s3 - 3 * s2 + 1) * y[j] + (s3 - 2 * s2 + s) * h * dy[j] +
           (3 * s2 - 2 * s3) * y[j + 1] + (s3 - s2) * h * dy[j + 1];
@@ -141,7 +157,8 @@ class FastLoop {
                    const VectorXd& a, const VectorXd& w, const VectorXd& phi, bool modulate,
                    const MatrixXd& H);
   void start_history(const VectorXd& q0, const VectorXd& v0, int order);
-  void record(double t, const VectorXd& q, const VectorXd& v, const VectorXd& a);
+  void record(double t, const VectorXd& q, const VectorXd& v, const VectorXd& a,
+              const MatrixXd& F = MatrixXd());
   double rate(const VectorXd& v);
   int run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int every, int n_out,
                 double last_dt, int last_steps, bool rk4, double blowup, RowMatrixXd& Q,

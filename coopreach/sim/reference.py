@@ -97,7 +97,7 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
             loop.n_evaluations += 1
             return fast_rhs(t, y)
 
-        def record(t: float, y: Vector, dydt: Vector) -> None:
+        def record(t: float, y: Vector, dydt: Vector, dense: Any = None) -> None:
             fast.record(t, y[:nq], y[nq: nq + nv], dydt[nq: nq + nv])
     else:
         def rhs(t: float, y: Vector) -> Vector:
@@ -107,8 +107,8 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
             dy[-1] = rate(t, q, v)
             return dy.copy()
 
-        def record(t: float, y: Vector, dydt: Vector) -> None:
-            loop.record(t, y[:nq], y[nq: nq + nv], dydt[nq: nq + nv])
+        def record(t: float, y: Vector, dydt: Vector, dense: Any = None) -> None:
+            loop.record(t, y[:nq], y[nq: nq + nv], dydt[nq: nq + nv], dense)
 
     t_final = float(t_out[-1])
     ends = [float(b) for b in breaks if 0.0 < b < t_final] + [t_final]
@@ -137,9 +137,11 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
             ok = msg is None and finite(y_now[:nq], y_now[nq: nq + nv])
             if not ok:
                 return i, float(solver.t if np.isfinite(solver.t) else t_prev), None
-            if delayed:
-                record(solver.t, y_now, solver.f)
+            # DOP853's interpolant is the past at its own order (its extra stages read only
+            # the past before this step)
             interp = solver.dense_output()
+            if delayed:
+                record(solver.t, y_now, solver.f, interp if method == "DOP853" else None)
             while i < len(t_out) and t_out[i] <= solver.t + 1e-12:
                 y = interp(t_out[i]) if t_out[i] < solver.t else y_now
                 if not finite(y[:nq], y[nq: nq + nv]):
