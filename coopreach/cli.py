@@ -448,9 +448,19 @@ def cmd_view(args: argparse.Namespace) -> int:
     system = sc.viewer_system()
     _, motion = _usage(viz.as_motion, system, traj)
     motion.frame_count(VIEW_FPS, args.speed, args.max_frames)  # before drawing anything
+    return _show(system, traj, args)
+
+
+def _show(system: Any, run: Any, args: argparse.Namespace) -> int:
+    """Write ``run`` as an offline HTML page (``--html``) or replay it in meshcat.
+
+    The replay serves until Ctrl-C; the viewer's server is closed on every way out.
+    """
+    from . import visualization as viz
+
     if args.html is not None:
         try:
-            path = viz.export_html(system, traj, args.html, VIEW_FPS, speed=args.speed,
+            path = viz.export_html(system, run, args.html, VIEW_FPS, speed=args.speed,
                                    max_frames=args.max_frames)
         except OSError as exc:
             raise UsageError(f"cannot write --html {str(args.html)!r} ({exc.strerror})"
@@ -460,7 +470,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     viewer = viz.Viewer(system)
     try:
         print(f"meshcat serves {viewer.url}", flush=True)
-        viewer.replay(traj, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames)
+        viewer.replay(run, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames)
         print("replayed in meshcat; press Ctrl-C to stop the server", flush=True)
         import time
 
@@ -490,30 +500,7 @@ def cmd_view_carry(args: argparse.Namespace) -> int:
     traj = _usage(lambda: sc.simulate(t_final=t_final))
     run = viz.carried_run(sc.chain, traj)
     system = sc.viewer_system()
-    if args.html is not None:
-        try:
-            path = viz.export_html(system, run, args.html, VIEW_FPS, speed=args.speed,
-                                   max_frames=args.max_frames)
-        except OSError as exc:
-            raise UsageError(f"cannot write --html {str(args.html)!r} ({exc.strerror})"
-                             ) from None
-        print(f"wrote {path}")
-        return 0
-    viewer = viz.Viewer(system)
-    try:
-        print(f"meshcat serves {viewer.url}", flush=True)
-        viewer.replay(run, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames)
-        print("replayed in meshcat; press Ctrl-C to stop the server", flush=True)
-        import time
-
-        while True:
-            time.sleep(1.0)
-    except Terminated:
-        raise
-    except KeyboardInterrupt:
-        return 0
-    finally:
-        viewer.close()
+    return _show(system, run, args)
 
 
 class Terminated(KeyboardInterrupt):
