@@ -110,7 +110,10 @@ def test_signalled_view_leaves_no_server(sig):
         os.kill(proc.pid, sig)
         proc.wait(timeout=GONE_WITHIN_S)
         end = time.monotonic() + GONE_WITHIN_S
-        while any(running(pid) for pid in server) and time.monotonic() < end:
+        # the processes and their listening sockets: the kernel tears a socket down as its
+        # last holder exits, which under load can trail the process table by a few ms
+        while ((any(running(pid) for pid in server) or set(ours) & set(listeners()))
+               and time.monotonic() < end):
             time.sleep(0.05)
         assert not [pid for pid in server if running(pid)], "the meshcat server survived"
         assert not set(ours) & set(listeners()), "a server socket still listens"
