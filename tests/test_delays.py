@@ -66,6 +66,9 @@ def test_a_delay_longer_than_the_run_is_refused():
     with pytest.raises(OptionError, match="not shorter than the run"):
         seed000(delay_left=2.0, delay_right=2.0, Kd=np.diag([80.0, 80.0])).simulate(
             t_final=1.0)
+    # a huge delay: the condition's message, not an OverflowError
+    with pytest.raises(GainError, match=r"T̄_LR \+ T̄_RL = 2e\+300 s"):
+        seed000(delay_left=1e300, delay_right=1e300).closed_loop()
 
 
 def test_steps_longer_than_the_delay_and_implicit_methods_are_refused():

@@ -123,13 +123,15 @@ def delay_condition(K_c: np.ndarray, delay_left: DelayProfile, delay_right: Dela
     k_c = float(np.linalg.eigvalsh(0.5 * (K_c + K_c.T)).max())
     T_sum = delay_left.T_max + delay_right.T_max
     name = "4 b_L b_R > k_c² (T̄_LR + T̄_RL)²"
-    holds = T_sum == 0.0 or 4.0 * b_left * b_right > (k_c * T_sum) ** 2
+    # compared as 2 √(b_L b_R) > k_c T: squaring a huge delay would overflow
+    holds = T_sum == 0.0 or 2.0 * np.sqrt(max(b_left * b_right, 0.0)) > k_c * T_sum
     b_need = 0.5 * k_c * T_sum
+    with np.errstate(over="ignore"):
+        need = np.square(np.float64(k_c * T_sum))
     msg = "" if holds else (
         f"the delayed spring needs {name}: received b_L = {b_left:.6g}, b_R = {b_right:.6g} "
         f"N·m·s/rad (smallest eigenvalues of K_d), k_c = {k_c:.6g} N·m/rad, T̄_LR + T̄_RL = "
-        f"{T_sum:.6g} s, so 4 b_L b_R = {4 * b_left * b_right:.6g} <= "
-        f"{(k_c * T_sum) ** 2:.6g}")
+        f"{T_sum:.6g} s, so 4 b_L b_R = {4 * b_left * b_right:.6g} <= {need:.6g}")
     fix = (f"raise the arms' damping to b > k_c (T̄_LR + T̄_RL)/2 = {b_need:.6g} N·m·s/rad "
            f"(equal arms), lower the coupling stiffness below "
            f"{2 * np.sqrt(max(b_left * b_right, 0.0)) / T_sum if T_sum else np.inf:.6g} "
