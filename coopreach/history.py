@@ -62,6 +62,11 @@ class History:
     def __len__(self) -> int:
         return self._n - self._start
 
+    def times_between(self, a: float, b: float) -> Vector:
+        """Recorded step times strictly inside (a, b) [s]."""
+        ts = self._t[self._start: self._n]
+        return ts[(ts > a) & (ts < b)].copy()
+
     def record(self, t: float, y: Vector, dy: Vector, dense: Any = None) -> None:
         """Append the step point (t, y, ẏ).
 

@@ -9,7 +9,7 @@ t − T_RL(t) (``delay_left``), the right arm sees the left arm's at t − T_LR(
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
 
@@ -18,11 +18,11 @@ import numpy as np
 from .._checks import Matrix, Vector
 from ..delays import DelayProfile
 from ..exceptions import OptionError
-from .base import Condition, LoopState, Samples, Term
+from .base import LoopState, Samples, Term
 from .coupling_base import SignMapCoupling
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    pass
 
 
 def _no_delay() -> DelayProfile:
@@ -103,11 +103,30 @@ class DelayedCoupling(SignMapCoupling):
         return (np.sqrt(1.0 - self.delay_left.T_dot(t)),
                 np.sqrt(1.0 - self.delay_right.T_dot(t)))
 
-    # ---- theory --------------------------------------------------------------------------
-    def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
-                   ) -> tuple[Condition, ...]:
-        """The coupling's own conditions (K_L = K_R, K_c ⪰ 0)."""
-        return super().conditions(terms, system)
+
+
+WINDOW_NODES = 8
+"""Gauss–Legendre nodes per recorded step of a window integral (exact for the cubic past's
+square, degree 6 < 2·8 − 1)."""
+
+
+def window_integral(s: LoopState, a: float, f: Callable[[float], float]) -> float:
+    """∫_a^t f over the past [J]: Gauss–Legendre on each recorded step inside (a, t).
+
+    The pieces break at every recorded step time (and at 0, where the constant past meets
+    the motion), so each is smooth; ``f(τ)`` reads the past at τ.
+    """
+    b = s.t
+    if not b > a:
+        return 0.0
+    inner = s.history.times_between(a, b) if s.history is not None else np.zeros(0)
+    cuts = np.unique(np.concatenate([[a, b], inner, [0.0] if a < 0.0 < b else []]))
+    nodes, weights = np.polynomial.legendre.leggauss(WINDOW_NODES)
+    total = 0.0
+    for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        total += half * sum(w * f(mid + half * x) for x, w in zip(nodes, weights, strict=True))
+    return total
 
 
 def smallest_damping(terms: Sequence[Term], side: int) -> float:

@@ -37,17 +37,12 @@ from scipy.interpolate import CubicSpline
 from .._checks import Vector
 from ..delays import DelayProfile
 from .base import Condition, LoopState, Samples, Term
-from .delayed_base import DelayedCoupling
+from .delayed_base import DelayedCoupling, window_integral
 from .primitives import DelayedJointBlock, LinearJointBlock, arm_block
 from .registry import register_term
 
 if TYPE_CHECKING:
     from ..dual_arm import DualArm
-
-WINDOW_NODES = 8
-"""Gauss–Legendre nodes per recorded step of the window integral (exact for the cubic
-interpolant's square, degree 6 < 2·8 − 1)."""
-
 
 @register_term
 @dataclass(frozen=True, eq=False)
@@ -94,29 +89,18 @@ class DelayedDamper(DelayedCoupling):
 
     def storage(self, s: LoopState) -> float:
         """½ ∫_{t−T_LR}^{t} v_Lᵀ D_c v_L + ½ ∫_{t−T_RL}^{t} v_Rᵀ D_c v_R [J], from the history."""
-        total = 0.0
         sys_ = s.system
-        nodes, weights = np.polynomial.legendre.leggauss(WINDOW_NODES)
+        total = 0.0
         for profile, side in self._windows():
-            T = float(profile.T(s.t))
-            if T == 0.0:
-                continue
-            a, b = s.t - T, s.t
-            # nodes on each recorded step inside the window, plus the window's ends
-            ts = np.asarray(s.history._t[s.history._start: s.history._n]) \
-                if s.history is not None else np.zeros(0)
-            cuts = np.unique(np.concatenate([[a, b], ts[(ts > a) & (ts < b)],
-                                             [0.0] if a < 0.0 < b else []]))
             sl = slice(sys_.nq + sys_.v_slices[side].start, sys_.nq + sys_.v_slices[side].stop)
-            for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
-                mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-                for x, w in zip(nodes, weights, strict=True):
-                    tt = mid + half * x
-                    if s.history is not None and tt <= s.history.t_last:
-                        v = s.history.at(tt)[sl]
-                    else:
-                        v = s.v[sys_.v_slices[side]]
-                    total += 0.5 * w * half * float(v @ self.K_c @ v)
+            v_now = s.v[sys_.v_slices[side]]
+
+            def f(tt: float, sl: slice = sl, v_now: Vector = v_now) -> float:
+                h = s.history
+                v = h.at(tt)[sl] if h is not None and tt <= h.t_last else v_now
+                return 0.5 * float(v @ self.K_c @ v)
+
+            total += window_integral(s, s.t - float(profile.T(s.t)), f)
         return total
 
     def storage_time_rate(self, s: LoopState) -> float:

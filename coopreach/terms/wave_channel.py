@@ -32,8 +32,7 @@ from .._checks import Vector
 from ..delays import DelayProfile
 from ..exceptions import GainError
 from .base import Condition, LoopState, Samples, Term
-from .delayed_base import DelayedCoupling
-from .delayed_damper import WINDOW_NODES
+from .delayed_base import DelayedCoupling, window_integral
 from .registry import register_term
 
 if TYPE_CHECKING:
@@ -114,19 +113,16 @@ class WaveChannel(DelayedCoupling):
         if h is None:
             return 0.0
         off, n = h.offsets[id(self)], self.n
-        nodes, weights = np.polynomial.legendre.leggauss(WINDOW_NODES)
-        ts = np.asarray(h._t[h._start: h._n])
+        now = self._outgoing_now(s)
         total = 0.0
-        for profile, lo_col in ((self.delay_right, off), (self.delay_left, off + n)):
-            a, b_ = s.t - float(profile.T(s.t)), s.t
-            cuts = np.unique(np.concatenate([[a, b_], ts[(ts > a) & (ts < b_)]]))
-            for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
-                mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-                for x, w in zip(nodes, weights, strict=True):
-                    tt = mid + half * x
-                    o = (h.at(tt)[lo_col: lo_col + n] if tt <= h.t_last
-                         else self._outgoing_now(s)[0 if lo_col == off else 1])
-                    total += 0.5 * w * half * float(o @ o)
+        for profile, col, o_now in ((self.delay_right, off, now[0]),
+                                    (self.delay_left, off + n, now[1])):
+
+            def f(tt: float, col: int = col, o_now: Vector = o_now) -> float:
+                o = h.at(tt)[col: col + n] if tt <= h.t_last else o_now
+                return 0.5 * float(o @ o)
+
+            total += window_integral(s, s.t - float(profile.T(s.t)), f)
         return total
 
     def _outgoing_now(self, s: LoopState) -> tuple[Vector, Vector]:
