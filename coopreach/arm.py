@@ -180,6 +180,19 @@ class Arm:
         robot = replace(self.robot, model=scaled_inertias(self.model, factor))
         return Arm(robot, self.ee_frame, name=self.name, task_dim=self.task_dim)
 
+    def with_armature(self, armature: Any) -> Arm:
+        """A copy of this arm whose motors add armature I_a (nv,) [kg·m²] to M's diagonal.
+
+        The rotor inertia reflected through the gear, ½ I_a,j v_j² of kinetic energy per joint:
+        Pinocchio's CRBA and ABA read ``model.armature``.
+        """
+        from dataclasses import replace
+
+        model = self.model.copy()
+        model.armature = check_vector(armature, self.nv, f"armature of {self.name!r} [kg·m²]")
+        robot = replace(self.robot, model=model)
+        return Arm(robot, self.ee_frame, name=self.name, task_dim=self.task_dim)
+
     @property
     def effort_limit(self) -> Vector:
         """Joint effort limits from the URDF, shape (nv,) [N·m]."""

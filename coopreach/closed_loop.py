@@ -14,7 +14,7 @@ potential (cancelled by a gravity-compensation term's storage −P_i).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -125,6 +125,18 @@ class ClosedLoop:
         enforce(extra, enforce_theorem)
         return ClosedLoop(self.system, (*self.terms, *terms), enforce_theorem=False,
                           laws=self.laws, coupling=self.coupling, notes=self._proof_notes)
+
+    def replacing(self, replace: Callable[[Term], Term], enforce_theorem: bool = True
+                  ) -> ClosedLoop:
+        """A new loop whose terms are ``replace(term)`` for each term of this loop, in order.
+
+        E.g. every :class:`~coopreach.terms.TaskSpring` saturated. Every condition is
+        evaluated again with the whole new controller (``enforce_theorem`` as for the
+        constructor).
+        """
+        terms = [replace(t) for t in self.terms]
+        return ClosedLoop(self.system, terms, enforce_theorem=enforce_theorem, laws=self.laws,
+                          coupling=self.coupling)
 
     # ---- what the run records ------------------------------------------------------------
     @property

@@ -185,6 +185,31 @@ class DualArm:
                        self.ee_frames[1], self.mirror_plane, self.visual_model,
                        self.package_dirs)
 
+    def with_armature(self, left: Any, right: Any) -> DualArm:
+        """A copy whose joints carry motor armature I_a [kg·m²] (left (n_L,), right (n_R,)).
+
+        Armature adds I_a,j to M_jj (Pinocchio's CRBA and ABA read ``model.armature``), so
+        the plant, its kinetic storage ½ vᵀ M v and the compiled engine all see it.
+
+        Raises
+        ------
+        DimensionError
+            A vector not of the arm's n joints, or an entry that is negative or not finite.
+        """
+        model = self.model.copy()
+        arm_values = []
+        for side, arm, value in (("left", self.left, left), ("right", self.right, right)):
+            a = check_vector(value, arm.nv, f"armature of the {side} arm [kg·m²]")
+            if not np.all(np.isfinite(a)) or np.any(a < 0):
+                raise DimensionError(f"armature of the {side} arm must be finite and >= 0 "
+                                     f"[kg·m²]; received {a.tolist()}")
+            model.armature[self.v_slices[0 if side == "left" else 1]] = a
+            arm_values.append(a)
+        return DualArm(model, self.left.with_armature(arm_values[0]),
+                       self.right.with_armature(arm_values[1]), self.joint_names[0],
+                       self.joint_names[1], self.ee_frames[0], self.ee_frames[1],
+                       self.mirror_plane, self.visual_model, self.package_dirs)
+
     # ---- stacked state -----------------------------------------------------------------
     def split(self, x: Any, kind: str = "v") -> tuple[Vector, Vector]:
         """Split a stacked vector into (left, right); ``kind`` is ``"q"`` or ``"v"``."""

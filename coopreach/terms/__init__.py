@@ -18,6 +18,8 @@ kind                           torque                                      compi
 ``wave_channel``               −b v_i + √(2b) S_i r_i  (wave variables)     Python only
 ``joint_viscous_friction``     −b ⊙ v_i  (plant: URDF damping)             linear block
 ``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)    Python only
+``saturated_task_spring``      −J_iᵀ σ(x_i − x_d), ``|σ| ≤ F_max``           Python only
+``joint_limit_barrier``        −∂P/∂q_i, P → ∞ at the joint limits         Python only
 =============================  ==========================================  ================
 
 A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
@@ -39,6 +41,7 @@ from .friction import (
     plant_friction_terms,
 )
 from .gravity import GravityCompensation
+from .joint_limit_barrier import JointLimitBarrier
 from .joint_spring import JointSpring
 from .output_coupling import OutputCoupling
 from .primitives import (
@@ -52,6 +55,7 @@ from .primitives import (
     coupling_pattern,
 )
 from .registry import register_term, term_class, term_kinds
+from .saturated_spring import SaturatedTaskSpring
 from .task_spring import TaskSpring
 from .tracking import JointTracking
 from .wave_channel import WaveChannel
@@ -70,6 +74,7 @@ __all__ = [
     "GravityCompensation",
     "JointCoulombFriction",
     "JointDamping",
+    "JointLimitBarrier",
     "JointSpring",
     "JointTracking",
     "JointViscousFriction",
@@ -78,6 +83,7 @@ __all__ = [
     "OutputCoupling",
     "Primitive",
     "Samples",
+    "SaturatedTaskSpring",
     "SignMapCoupling",
     "TaskSpring",
     "TaskSpringBlock",
