@@ -177,3 +177,33 @@ def test_armature_adds_to_the_inertia_diagonal_in_every_algorithm():
         system.with_armature(-a_l, a_r)
     with pytest.raises(DimensionError, match="armature of the right arm"):
         system.with_armature(a_l, np.ones(6))
+
+
+COMPILED_AGREE = 1e-9
+"""Compiled and Python fixed-step RK4 runs differ by summation order only: ~1e-15 per step,
+grown over 500 steps of a stable loop; 1e-9 rad leaves a wide margin (measured below 1e-12)."""
+
+
+def test_scenario_armature_reaches_both_engines_and_changes_the_motion():
+    from dataclasses import replace
+
+    from coopreach.sim import available
+    base = scenarios.get("panda-pair")
+    sc = replace(base, armature=0.2)
+    assert np.allclose(np.diag(sc.system.mass_matrix(sc.q0()) - base.system.mass_matrix(sc.q0())),
+                       0.2, atol=1e-12)
+    runs = {b: sc.simulate(t_final=0.5, method="rk4", dt=1e-3, backend=b)
+            for b in (["python", "compiled"] if available() else ["python"])}
+    plain = base.simulate(t_final=0.5, method="rk4", dt=1e-3, backend="python")
+    assert np.abs(runs["python"].q - plain.q).max() > 1e-3  # 0.2 kg·m² changes the motion
+    if "compiled" in runs:
+        assert np.abs(runs["python"].q - runs["compiled"].q).max() < COMPILED_AGREE
+
+
+def test_scenario_barrier_refuses_a_start_beyond_the_limits():
+    from dataclasses import replace
+    base = scenarios.get("planar2-shoulders")
+    sc = replace(base, joint_limit_barrier=10.0, q0_left=np.array([7.0, 0.0]))
+    with pytest.raises(OptionError, match=r"joint #0 of the left arm starts at 7 rad, at or "
+                                          r"beyond its limits"):
+        sc.closed_loop()

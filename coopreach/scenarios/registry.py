@@ -27,7 +27,13 @@ from ..exceptions import OptionError, ScenarioError
 from ..mirror import check_mirror_map
 from ..sampled import Encoders, SampledController, simulate_sampled
 from ..sim import simulate
-from ..terms import JointViscousFriction, plant_friction_terms
+from ..terms import (
+    JointLimitBarrier,
+    JointViscousFriction,
+    friction_coefficients,
+    plant_friction_terms,
+)
+from ..terms.joint_limit_barrier import DEFAULT_MARGIN
 from ..trajectory import Trajectory
 
 COUPLINGS = ("none", "joint", "mirror", "velocity", "output")
@@ -168,6 +174,16 @@ class Scenario:
         every joint, n numbers per joint of both arms, or 2n (left, then right); see
         :func:`coopreach.terms.friction_coefficients`. With viscous damping on every
         joint the controller's K_d may be 0 (positive semi-definite).
+    armature : None, float or list of float
+        Motor armature I_a [kg·m²] added to M's diagonal (a number, n or 2n numbers, as
+        for ``joint_damping``); ``None`` none.
+    task_force_max : float
+        F_max [N] of the saturated task spring (``saturate = "spring"``).
+    joint_limit_barrier : float
+        Stiffness k [N·m/rad] at the onset of a barrier at every joint's URDF limits
+        (:class:`~coopreach.terms.JointLimitBarrier`); 0 none.
+    joint_limit_margin_rad : float
+        Band δ [rad] next to each limit the barrier acts in.
     rate_hz : float
         Rate 1/T_s of a digital controller [Hz] (:mod:`coopreach.sampled`); 0 means
         continuous control (the default).
@@ -215,6 +231,10 @@ class Scenario:
     delay_modulation: bool = False
     joint_damping: Any = None
     joint_friction: Any = None
+    armature: Any = None
+    task_force_max: float = 0.0
+    joint_limit_barrier: float = 0.0
+    joint_limit_margin_rad: float = DEFAULT_MARGIN
     rate_hz: float = 0.0
     computation_delay: bool = False
     encoder_resolution_rad: float = 0.0
@@ -225,8 +245,10 @@ class Scenario:
     @cached_property
     def system(self) -> DualArm:
         """The two arms in one world (built once per arms and mass scales, then shared)."""
+        armature = (None if self.armature is None
+                    else tuple(np.atleast_1d(np.asarray(self.armature, dtype=float))))
         key = (self.name, getattr(self.build_system, "cache_key", id(self.build_system)),
-               self.left_mass_scale, self.right_mass_scale)
+               self.left_mass_scale, self.right_mass_scale, armature)
         if key not in _SYSTEMS:
             if len(_SYSTEMS) >= _SYSTEM_CACHE_SIZE:
                 _SYSTEMS.pop(next(iter(_SYSTEMS)))
@@ -242,7 +264,8 @@ class Scenario:
     def _scaled(self, system: DualArm) -> DualArm:
         if (self.left_mass_scale, self.right_mass_scale) != (1.0, 1.0):
             system = system.scaled(self.left_mass_scale, self.right_mass_scale)
-        return system
+        armature = friction_coefficients(system, self.armature, "armature")
+        return system if armature is None else system.with_armature(*armature)
 
     @cached_property
     def checked_sign_map(self) -> Vector:
@@ -292,7 +315,13 @@ class Scenario:
         else:
             raise ScenarioError(f"scenario {self.name!r} has law {self.law!r}; laws: "
                                 f"{list(LAWS)}")
-        return loop.with_terms(*friction) if friction else loop
+        barriers = [JointLimitBarrier.create(self.system, side, self.joint_limit_barrier,
+                                             self.joint_limit_margin_rad)
+                    for side in (0, 1)] if self.joint_limit_barrier > 0 else []
+        for b in barriers:
+            b.check_inside(self.q0()[self.system.q_slices[b.side]])
+        extra = [*barriers, *friction]
+        return loop.with_terms(*extra, enforce_theorem=enforce_theorem) if extra else loop
 
     def sampled_controller(self, loop: ClosedLoop) -> SampledController:
         """The digital controller of ``loop`` at :attr:`rate_hz` (SPEC §6.2)."""

@@ -52,7 +52,8 @@ class Parameter:
         What it sets, with its unit.
     kind : str
         ``"number"``, ``"gain"`` (a number or a list of diagonal entries), ``"choice"``,
-        ``"int"``, ``"bool"`` or ``"friction"`` (``"urdf"``, a number or a list, each >= 0).
+        ``"int"``, ``"bool"``, ``"friction"`` (``"urdf"``, a number or a list, each >= 0)
+        or ``"joints"`` (a number or a list, each >= 0).
     bound : str
         ``""`` (any finite number), ``"> 0"``, ``">= 0"`` or ``"in [0, 1)"``.
     why : str
@@ -119,6 +120,17 @@ _TABLE = (
     Parameter("joint_friction", "Coulomb joint friction f of the plant [N·m], f tanh(v/ε): "
                                 "\"urdf\" (its <dynamics friction>), a number, or a list of n "
                                 "or 2n numbers >= 0", "friction"),
+    Parameter("armature", "motor armature I_a of the plant, added to M's diagonal [kg·m²]: a "
+                          "number, or a list of n (each joint) or 2n (left, right) numbers "
+                          ">= 0", "joints"),
+    Parameter("task_force_max", "largest force F_max of the saturated task spring "
+                                "(saturate=spring) [N]", bound="> 0",
+              why="a force bound"),
+    Parameter("joint_limit_barrier", "stiffness k >= 0 at the onset of a barrier at every "
+                                     "joint's URDF limits, infinite at the limit [N·m/rad]; "
+                                     "0: none", bound=">= 0", why="a stiffness"),
+    Parameter("joint_limit_margin_rad", "band δ > 0 next to each limit the barrier acts in "
+                                        "[rad]", bound="> 0", why="a width"),
     Parameter("rate_hz", "rate 1/T_s of a digital controller with zero-order hold [Hz]; 0: "
                          "continuous control; T_s must divide dt_out", bound=">= 0",
               why="a rate"),
@@ -218,6 +230,8 @@ def check_value(name: str, value: Any, where: str) -> Any:
         return value
     if p.kind == "friction":
         return _friction_value(name, value, where)
+    if p.kind == "joints":
+        return _friction_value(name, value, where, urdf=False, why="an inertia")
     if p.kind == "int":
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise OptionError(f"{name} in {where} must be an integer >= 0; received {value!r}")
@@ -233,9 +247,13 @@ def check_value(name: str, value: Any, where: str) -> Any:
     return x
 
 
-def _friction_value(name: str, value: Any, where: str) -> Any:
-    """``"urdf"``, a number >= 0 or a non-empty list of numbers >= 0."""
+def _friction_value(name: str, value: Any, where: str, urdf: bool = True,
+                    why: str = "a friction removes energy") -> Any:
+    """``"urdf"`` (if ``urdf``), a number >= 0 or a non-empty list of numbers >= 0."""
     if isinstance(value, str):
+        if not urdf:
+            raise OptionError(f"{name} {value!r} in {where} is not a number; give a number or "
+                              "a list of numbers >= 0 (one per joint)")
         if value != "urdf":
             raise OptionError(f"{name} {value!r} in {where} is unknown; give \"urdf\", a number "
                               "or a list of numbers >= 0")
@@ -246,8 +264,7 @@ def _friction_value(name: str, value: Any, where: str) -> Any:
                           "number per joint")
     out = [check_number(name, v, where) for v in values]
     if min(out) < 0:
-        raise OptionError(f"{name} must be >= 0 (a friction removes energy); received "
-                          f"{value!r} in {where}")
+        raise OptionError(f"{name} must be >= 0 ({why}); received {value!r} in {where}")
     return out if isinstance(value, (list, tuple)) else out[0]
 
 
@@ -323,7 +340,8 @@ _FIELDS = ("lam", "Lambda", "left_mass_scale", "right_mass_scale", "delay_left",
            "delay_right", "delay_profile", "delay_amplitude", "delay_omega", "delay_rate_max",
            "delay_seed", "delay_modulation", "joint_damping", "joint_friction", "rate_hz",
            "computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
-           "velocity_filter_hz")
+           "velocity_filter_hz", "armature", "task_force_max", "joint_limit_barrier",
+           "joint_limit_margin_rad")
 
 
 def scenario_overrides(base: Scenario, values: Mapping[str, Any], *, seed: int = 0,

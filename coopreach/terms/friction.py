@@ -177,7 +177,8 @@ def friction_coefficients(system: DualArm, value: Any, which: str) -> tuple[Vect
         A number: every joint. n numbers: each joint of both arms. 2n numbers: the left
         arm's joints, then the right's.
     which : str
-        ``"damping"`` (viscous b [N·m·s/rad]) or ``"friction"`` (Coulomb f [N·m]).
+        ``"damping"`` (viscous b [N·m·s/rad]) or ``"friction"`` (Coulomb f [N·m]); another
+        name (e.g. ``"armature"``) takes the same per-joint forms without ``"urdf"``.
 
     Raises
     ------
@@ -191,9 +192,9 @@ def friction_coefficients(system: DualArm, value: Any, which: str) -> tuple[Vect
     if value is None:
         return None
     arms = (system.left, system.right)
-    name = f"joint_{which}"
+    name = f"joint_{which}" if which in ("damping", "friction") else which
     if isinstance(value, str):
-        if value != "urdf":
+        if value != "urdf" or name == which:
             raise OptionError(f"{name} {value!r} is unknown; give one of "
                               f"{', '.join(FRICTION_FORMS)}")
         return tuple(np.array(a.urdf_damping if which == "damping" else a.urdf_friction)

@@ -145,6 +145,21 @@ class JointLimitBarrier(ArmTerm):
         """(q_max − q, q − q_min) [rad]: the distances to each limit (inf: no limit)."""
         return self.upper - q_side, q_side - self.lower
 
+    def check_inside(self, q_side: Vector) -> None:
+        """Raise :class:`OptionError` if a barred joint of ``q_side`` (n,) [rad] is off-limits.
+
+        At or beyond a limit the barrier has no storage, so a run cannot start there.
+        """
+        up, lo = self.gaps(np.asarray(q_side, dtype=float))
+        bad = (self.k > 0) & ((up <= 0) | (lo <= 0))
+        if np.any(bad):
+            j = int(np.flatnonzero(bad)[0])
+            raise OptionError(
+                f"joint #{j} of the {SIDES[self.side]} arm starts at {q_side[j]:g} rad, at or "
+                f"beyond its limits [{self.lower[j]:g}, {self.upper[j]:g}] rad, where the "
+                "joint-limit barrier is infinite; start inside the limits or set "
+                "joint_limit_barrier = 0")
+
     def conservative(self, s: LoopState) -> Vector:
         """−P'(d) at the upper limits + P'(d) at the lower ones, per joint."""
         up, lo = self.gaps(s.q_of(self.side))
