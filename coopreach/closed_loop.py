@@ -171,6 +171,11 @@ class ClosedLoop:
 
     # ---- the past of a run (delayed terms) ------------------------------------------------
     @property
+    def has_supply(self) -> bool:
+        """True when a term puts power into the storage that no theorem balances."""
+        return any(type(t).supply is not Term.supply for t in self.terms)
+
+    @property
     def has_delays(self) -> bool:
         """True if a term reads the past through a delayed channel."""
         return bool(self.delays)
@@ -263,7 +268,7 @@ class ClosedLoop:
             s = LoopState(t, q, v, self.system, history=self.history)
         else:
             s = into
-            s.t, s.q, s.v, s.history = t, q, v, self.history
+            s.t, s.q, s.v, s.history, s.features = t, q, v, self.history, None
         if need_J:
             pin.computeJointJacobians(model, data, q)
         elif self._need_x:
@@ -292,9 +297,16 @@ class ClosedLoop:
             term.add_torque(s, tau)
         return tau
 
-    def torques(self, t: float, q: Vector, v: Vector) -> Vector:
-        """Stacked τ = Σ τ_term (nv,) [N·m] at time t [s] and state (q, v)."""
-        return self._torques(self.state(t, q, v))
+    def torques(self, t: float, q: Vector, v: Vector,
+                features: tuple[Vector, Vector] | None = None) -> Vector:
+        """Stacked τ = Σ τ_term (nv,) [N·m] at time t [s] and state (q, v).
+
+        ``features`` are camera measurements of the end points (left, right) for image
+        terms (see :attr:`LoopState.features`); ``None`` for ideal cameras.
+        """
+        s = self.state(t, q, v)
+        s.features = features
+        return self._torques(s)
 
     def acceleration(self, t: float, q: Vector, v: Vector) -> Vector:
         """a (nv,) [rad/s²] of the closed loop (one ABA call for both arms)."""

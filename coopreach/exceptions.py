@@ -69,6 +69,10 @@ class OptionError(CoopreachError, ValueError):
     """An option has a value outside its known set (integration method, backend, ...)."""
 
 
+class CameraError(CoopreachError, ValueError):
+    """A camera's parameters are invalid, or a point it must see is behind it or off its image."""
+
+
 class UsageError(CoopreachError, ValueError):
     """Bad command-line input: the command exits with status 2 and one line."""
 
@@ -123,6 +127,7 @@ class SchedulerUnreachable(CoopreachError, ConnectionError):
 
 __all__ = [
     "BudgetExceeded",
+    "CameraError",
     "CoopreachError",
     "DataFileError",
     "DimensionError",

@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from coopreach import ClosedLoop, simulate
 from coopreach.sim import available, compile_loop
-from coopreach.terms import GravityCompensation, JointDamping, Samples
+from coopreach.terms import GravityCompensation, JointDamping, Samples, Term
 
 FD_STEP = 1e-6
 """Central-difference step along each tangent direction [rad]."""
@@ -170,13 +170,16 @@ def check_power_balance(system, term, rng):
     gravity = [GravityCompensation(i) for i in (0, 1) if not system.planar
                and term.reference_velocity(i, 0.0) is not None]
     loop = ClosedLoop(system, [*gravity, *damping, term], enforce_theorem=False)
-    assert loop.proof_applies, loop.proof_note
+    # a term with a supply (a miscalibrated camera's skew stiffness) may leave its damping
+    # hypothesis open: its run checks the balance with the supply, not a decreasing storage
+    supplies = type(term).supply is not Term.supply
+    assert loop.proof_applies or supplies, loop.proof_note
     _, q0, v0 = random_state(system, rng, t=0.0)
     q0 = np.clip(q0, -0.8, 0.8)
     backends = ["python"] + (["compiled"] if check_compiled(system, term, rng) else [])
     out = {}
     for backend in backends:
-        if term.delays():
+        if term.delays() or supplies:
             out[backend] = check_delayed_balance(loop, q0, 0.3 * v0, backend)
             continue
         traj = simulate(loop, q0, 0.3 * v0, RUN_T, backend=backend, dt_out=0.05)

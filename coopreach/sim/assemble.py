@@ -44,7 +44,7 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
     if tau_run is not None:
         tau = tau_run
     supply_work = None
-    if N and getattr(loop, "has_delays", False):
+    if N and (getattr(loop, "has_delays", False) or getattr(loop, "has_supply", False)):
         supply_work = cumulative_work(t, loop.supply_samples(t, Q, Vv, (xl, xr)))
     parts = (loop.storage_samples(t, Q, Vv, (xl, xr), kinetic, potential) if N
              else np.empty((0, 3)))
@@ -53,7 +53,8 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
     taul, taur = system.split(tau, "v")
     S = loop.sign_map if sign_map is None else sign_map
     if supply_work is not None:
-        # V(t) + ∫ dissipation − V(0) = ∫ supply: what the delays' cross terms put in
+        # V(t) + ∫ dissipation − V(0) = ∫ supply: what the delays' cross terms (or a
+        # miscalibrated camera's skew stiffness) put in
         V = parts.sum(axis=1)
         meta["supply_work_J"] = float(supply_work[-1])
         meta["supply_work_max_abs_J"] = float(np.abs(supply_work).max())

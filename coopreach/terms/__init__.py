@@ -20,6 +20,7 @@ kind                           torque                                      compi
 ``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)    Python only
 ``saturated_task_spring``      −J_iᵀ σ(x_i − x_d), ``|σ| ≤ F_max``           Python only
 ``joint_limit_barrier``        −∂P/∂q_i, P → ∞ at the joint limits         Python only
+``image_spring``               −J_iᵀ Ĵ_sᵀ K_s (s − s_d)  (camera features)  Python only
 =============================  ==========================================  ================
 
 A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
@@ -41,6 +42,7 @@ from .friction import (
     plant_friction_terms,
 )
 from .gravity import GravityCompensation
+from .image_spring import ImageSpaceSpring
 from .joint_limit_barrier import JointLimitBarrier
 from .joint_spring import JointSpring
 from .output_coupling import OutputCoupling
@@ -72,6 +74,7 @@ __all__ = [
     "DelayedSpring",
     "GravityBlock",
     "GravityCompensation",
+    "ImageSpaceSpring",
     "JointCoulombFriction",
     "JointDamping",
     "JointLimitBarrier",

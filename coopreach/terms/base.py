@@ -73,6 +73,10 @@ class LoopState:
         Generalised gravity [N·m] (``None`` unless needed).
     history : History, optional
         The run's past (:class:`coopreach.history.History`), for delayed terms.
+    features : tuple of ndarray, optional
+        What cameras measured of each end point (left, right), shape (m,) each, as a
+        sampled controller holds it (:mod:`coopreach.camera`); ``None``: an ideal camera,
+        the image terms project x themselves.
     """
 
     t: float
@@ -85,6 +89,7 @@ class LoopState:
     C: Matrix | None = None
     g: Vector | None = None
     history: History | None = None
+    features: tuple[Vector, Vector] | None = None
 
     def q_of(self, side: int) -> Vector:
         """q of arm ``side`` (0 left, 1 right) [rad]."""
