@@ -51,6 +51,11 @@ class RobotModel:
         Reference posture (the robot's SRDF posture when it has one, else neutral) [rad].
     visual_model : pinocchio.GeometryModel or None
         Visual geometry, only when loaded with ``with_visuals=True``.
+    locked_values : mapping of str to tuple of float
+        Each locked joint (full URDF name) and the coordinates it is locked at, as in the
+        full model's q [rad or m] (a continuous joint: (cos θ, sin θ)); what
+        ``pin.buildReducedModel`` froze, for rebuilding the same reduced model elsewhere
+        (:mod:`coopreach.mujoco_plant`).
     """
 
     model: pin.Model
@@ -59,6 +64,7 @@ class RobotModel:
     package_dirs: list[str] = field(default_factory=list)
     q_reference: Vector = field(default_factory=lambda: np.zeros(0))
     visual_model: Any = None
+    locked_values: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
 
     def frame_id(self, frame: str) -> int:
         """Index of ``frame`` in the model, or a :class:`FrameNotFoundError` listing frames."""
@@ -361,9 +367,13 @@ def load_robot_model(
         for j, value in locked.items():
             if value is not None:
                 q_lock[model.idx_qs[joint_id(model, j)]] = value
+        locked_values: dict[str, tuple[float, ...]] = {}
         if locked:
             full = model
             ids = [joint_id(full, j) for j in locked]
+            locked_values = {j: tuple(float(x) for x in q_lock[
+                full.idx_qs[i]: full.idx_qs[i] + full.nqs[i]]) for j, i in zip(
+                    locked, ids, strict=True)}
             if visual is not None:
                 model, visual = pin.buildReducedModel(full, visual, ids, q_lock)
             else:
@@ -387,7 +397,8 @@ def load_robot_model(
             f"could not load the robot model from {where}: {type(exc).__name__}: "
             f"{str(exc)[:300]}; check the file (and its meshes when loading visuals)") from None
     return RobotModel(model=model, name=name, urdf_path=urdf, package_dirs=package_dirs,
-                      q_reference=np.asarray(q_ref, dtype=float), visual_model=visual)
+                      q_reference=np.asarray(q_ref, dtype=float), visual_model=visual,
+                      locked_values=locked_values)
 
 
 def _reduced_reference(full: pin.Model, reduced: pin.Model, q_full: Vector) -> Vector:

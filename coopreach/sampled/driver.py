@@ -75,6 +75,43 @@ def check_rate(period: float, dt_out: float, t_final: float) -> tuple[int, int]:
     return per_out, n
 
 
+def controller_of(loop: ClosedLoop, controller: SampledController | None,
+                  rate_hz: float | None, computation_delay: bool = False,
+                  velocity_filter_hz: float | None = None) -> SampledController:
+    """``controller``, or one built from ``loop`` at ``rate_hz`` [Hz] (exactly one given).
+
+    Raises
+    ------
+    OptionError
+        Neither or both of ``controller`` and ``rate_hz``; a rate <= 0.
+    """
+    if (controller is None) == (rate_hz is None):
+        raise OptionError("give a sampled controller or rate_hz (to build one), not both nor "
+                          "neither")
+    if controller is not None:
+        return controller
+    rate_hz = check_positive_float(rate_hz, "rate_hz [Hz]")
+    return SampledController(loop, 1.0 / rate_hz, computation_delay=computation_delay,
+                             velocity_filter_hz=velocity_filter_hz)
+
+
+def inner_steps(period: float, dt: float | None) -> int:
+    """Inner steps per sampling period: T_s / dt, or the fewest with h <= :data:`INNER_STEP`.
+
+    Raises
+    ------
+    OptionError
+        ``dt`` <= 0 or not dividing T_s.
+    """
+    if dt is None:
+        return int(np.ceil(period / INNER_STEP * (1 - GRID_RTOL)))
+    inner = _ratio(period, check_positive_float(dt, "dt [s]")) or 0
+    if not inner:
+        raise OptionError(f"the inner step dt = {dt:g} s must divide T_s = {period:g} s; use "
+                          f"T_s / m, e.g. {period / max(1, int(np.ceil(period / dt))):g} s")
+    return inner
+
+
 def simulate_sampled(
     loop: ClosedLoop,
     q0: Any,
@@ -136,22 +173,11 @@ def simulate_sampled(
     q, v = system.check_q(q0), system.check_v(v0, "stacked v0")
     t_final = check_positive_float(t_final, "t_final [s]")
     dt_out = check_positive_float(dt_out, "dt_out [s]")
-    if (controller is None) == (rate_hz is None):
-        raise OptionError("give a sampled controller or rate_hz (to build one), not both nor "
-                          "neither")
-    if controller is None:
-        rate_hz = check_positive_float(rate_hz, "rate_hz [Hz]")
-        controller = SampledController(loop, 1.0 / rate_hz, computation_delay=computation_delay,
-                                       velocity_filter_hz=velocity_filter_hz)
+    controller = controller_of(loop, controller, rate_hz, computation_delay,
+                               velocity_filter_hz)
     T_s = controller.period
     per_out, n_samples = check_rate(T_s, dt_out, t_final)
-    if dt is None:
-        inner = int(np.ceil(T_s / INNER_STEP * (1 - GRID_RTOL)))
-    else:
-        inner = _ratio(T_s, check_positive_float(dt, "dt [s]")) or 0
-        if not inner:
-            raise OptionError(f"the inner step dt = {dt:g} s must divide T_s = {T_s:g} s; use "
-                              f"T_s / m, e.g. {T_s / max(1, int(np.ceil(T_s / dt))):g} s")
+    inner = inner_steps(T_s, dt)
     h = T_s / inner
     check_run_size(t_final, dt_out, system.nq, system.nv)
     encoders = encoders or Encoders()
