@@ -63,9 +63,11 @@ ROOT_LINK = "coopreach_world"
 COMPILER = dict(angle="radian", discardvisual="true", fusestatic="false",
                 inertiafromgeom="false", balanceinertia="false")
 """MuJoCo compiler settings put into the URDF (see the module docstring)."""
-AGREEMENT_RTOL = 1e-9
-"""Relative difference of M(q) and of the end points [m] at q = 0 above which the MuJoCo model
-is not the loop's system (both are exact rigid-body algorithms: round-off is ~1e-15)."""
+AGREEMENT_RTOL = 1e-6
+"""Relative difference of M(0), and of the end points at q = 0 [m], above which the MuJoCo model
+is not the loop's system (another robot, mass scales ≠ 1). Both engines run exact rigid-body
+algorithms; what differs is MuJoCo's principal-axis form of each URDF inertia tensor: 1e-14
+relative with mujoco 4.1, ~6e-7 per link (3e-8 in M) with mujoco 3.2."""
 
 
 def _mujoco() -> Any:
