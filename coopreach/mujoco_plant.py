@@ -211,7 +211,7 @@ class JointMap:
     names : tuple of str
         Joint names, coopreach's stacked order (left then right, Pinocchio order).
     qpos, dof : ndarray of int, shape (nq,), (nv,)
-        ``qpos[qpos_index[i]]`` is coopreach's q[i], ``qvel[dof[i]]`` its v[i].
+        MuJoCo's ``data.qpos[qpos[i]]`` is coopreach's q[i] and ``data.qvel[dof[i]]`` its v[i].
     """
 
     names: tuple[str, ...]
