@@ -399,7 +399,7 @@ def simulate_mujoco(
     v0: Any,
     t_final: float,
     *,
-    robot: str | BimanualRobot,
+    robot: str | BimanualRobot | None = None,
     controller: SampledController | None = None,
     rate_hz: float | None = None,
     computation_delay: bool = False,
@@ -414,9 +414,9 @@ def simulate_mujoco(
     """Simulate ``loop``'s sampled controller on the MuJoCo model of ``robot``.
 
     The arguments are :func:`coopreach.sampled.simulate_sampled`'s, plus ``robot`` (the
-    record whose URDF MuJoCo compiles) and ``plant`` (a ready :class:`MujocoPlant` of
-    ``loop``, default :meth:`MujocoPlant.for_loop`). ``dt`` is MuJoCo's RK4 timestep h,
-    dividing T_s.
+    record whose URDF MuJoCo compiles) or ``plant`` (a ready :class:`MujocoPlant` of
+    ``loop``'s system; default :meth:`MujocoPlant.for_loop` of ``robot``). ``dt`` is
+    MuJoCo's RK4 timestep h, dividing T_s.
 
     Returns
     -------
@@ -429,8 +429,8 @@ def simulate_mujoco(
     Raises
     ------
     OptionError
-        As :func:`~coopreach.sampled.simulate_sampled`, or a plant term MuJoCo cannot
-        represent.
+        As :func:`~coopreach.sampled.simulate_sampled`; neither ``robot`` nor ``plant``; a
+        plant term MuJoCo cannot represent.
     SimulationDiverged
         A non-finite or exploding state, or MuJoCo's bad-acceleration warning.
     """
@@ -444,7 +444,11 @@ def simulate_mujoco(
     inner = inner_steps(T_s, dt)
     h = T_s / inner
     check_run_size(t_final, dt_out, system.nq, system.nv)
-    plant = plant or MujocoPlant.for_loop(loop, robot)
+    if plant is None:
+        if robot is None:
+            raise OptionError("give the robot whose URDF MuJoCo compiles (robot='panda_pair', "
+                              "...) or a ready MujocoPlant (plant=...)")
+        plant = MujocoPlant.for_loop(loop, robot)
     plant.model.opt.timestep = h
     plant.set_state(q, v)
     encoders = encoders or Encoders()

@@ -193,6 +193,13 @@ def test_scenarios_without_robot_or_rate_are_refused():
         mp.simulate_scenario(scenarios.get("panda-pair"))
 
 
+def test_a_run_needs_a_robot_or_a_plant():
+    sc = scenarios.get("panda-pair", rate_hz=RATE_HZ)
+    with pytest.raises(OptionError, match=r"give the robot .* or a ready MujocoPlant"):
+        mp.simulate_mujoco(sc.closed_loop("mirror"), sc.q0(), np.zeros(14), T_FINAL,
+                           rate_hz=RATE_HZ)
+
+
 def test_without_mujoco_the_error_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)
     with pytest.raises(OptionalDependencyError, match=r'pip install "coopreach\[mujoco\]"'):
