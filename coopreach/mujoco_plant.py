@@ -46,7 +46,7 @@ from ._checks import Vector, check_positive_float
 from .budget import check_run_size
 from .closed_loop import ClosedLoop
 from .dual_arm import LEFT_PREFIX, RIGHT_PREFIX, DualArm
-from .exceptions import ModelError, OptionalDependencyError, OptionError
+from .exceptions import GainError, ModelError, OptionalDependencyError, OptionError
 from .model import RobotModel, load_robot_model
 from .robots import BimanualRobot, get_robot
 from .sampled.controller import Encoders, SampledController
@@ -269,12 +269,15 @@ class MujocoPlant:
     system : DualArm
         The coopreach system (its joints, armature, gravity and, as a check, M and end points).
     model : mujoco.MjModel
-        From :func:`mujoco_model` of the same robot.
+        From :func:`mujoco_model` of the same robot; its options, damping, friction loss,
+        stiffness and armature are set in place.
     damping : ndarray, shape (nv,), optional
-        Viscous joint friction b [N·m·s/rad], coopreach order (default 0).
+        Viscous joint friction b >= 0 [N·m·s/rad], coopreach order (default 0).
 
     Raises
     ------
+    GainError
+        A negative damping.
     ModelError
         The joints do not match (:meth:`JointMap.create`), or M(0) or the end points at
         q = 0 differ by more than :data:`AGREEMENT_RTOL`: another robot, or mass scales ≠ 1.
@@ -296,7 +299,11 @@ class MujocoPlant:
         model.dof_armature[dof] = np.asarray(system.model.armature, dtype=float)
         model.dof_damping[:] = 0.0
         if damping is not None:
-            model.dof_damping[dof] = system.check_v(damping, "viscous joint friction b")
+            b = system.check_v(damping, "viscous joint friction b [N·m·s/rad]")
+            if np.any(b < 0):
+                raise GainError(f"viscous joint friction b must be >= 0 (a friction removes "
+                                f"energy); received {b.tolist()}; use non-negative numbers")
+            model.dof_damping[dof] = b
         self.data = mujoco.MjData(model)
         self.ee_bodies = tuple(model.body(f).id for f in system.ee_frames)
         self._check_same_robot()

@@ -28,7 +28,7 @@ import pinocchio as pin
 import pytest
 
 from coopreach import robots, scenarios
-from coopreach.exceptions import ModelError, OptionalDependencyError, OptionError
+from coopreach.exceptions import GainError, ModelError, OptionalDependencyError, OptionError
 from coopreach.sampled import simulate_sampled
 from coopreach.scenarios.registry import COUPLINGS, DELAYED_COUPLINGS
 
@@ -178,6 +178,12 @@ def test_a_missing_joint_is_named():
     with pytest.raises(ModelError, match=r"missing in MuJoCo \['left_w2'\], not in coopreach "
                        r"\[\]; build both from the same robot record"):
         mp.JointMap.create(robots.build_dual_arm("baxter"), mp.mujoco_model(fewer))
+
+
+def test_negative_damping_is_refused():
+    sc = scenarios.get("panda-pair")
+    with pytest.raises(GainError, match=r"must be >= 0 .*received \[-0.1, "):
+        mp.MujocoPlant(sc.system, mp.mujoco_model(sc.robot), damping=np.full(14, -0.1))
 
 
 def test_another_robot_or_mass_scale_is_refused():
