@@ -115,4 +115,43 @@ PYBIND11_MODULE(_fastloop, m) {
         return py::make_tuple(filled, Q, V, D);
       });
   m.def("run_many", &run_many);
+  py::class_<SampledSettings>(m, "SampledSettings")
+      .def(py::init<>())
+      .def_readwrite("period", &SampledSettings::period)
+      .def_readwrite("inner", &SampledSettings::inner)
+      .def_readwrite("per_out", &SampledSettings::per_out)
+      .def_readwrite("computation_delay", &SampledSettings::computation_delay)
+      .def_readwrite("filter", &SampledSettings::filter)
+      .def_readwrite("alpha", &SampledSettings::alpha)
+      .def_readwrite("resolution", &SampledSettings::resolution)
+      .def_readwrite("effort", &SampledSettings::effort)
+      .def_readwrite("blowup", &SampledSettings::blowup);
+  py::class_<SampledRun>(m, "SampledRun")
+      .def(py::init<FastLoop*, FastLoop*, const SampledSettings&, const VectorXd&,
+                    const VectorXd&>(),
+           py::keep_alive<1, 2>(), py::keep_alive<1, 3>())
+      .def("advance", [](SampledRun& r, long k0, long k1, long n_samples,
+                         const RowMatrixXd& noise, Eigen::Ref<RowMatrixXd> Q,
+                         Eigen::Ref<RowMatrixXd> V, Eigen::Ref<RowMatrixXd> DE,
+                         Eigen::Ref<RowMatrixXd> Tau) {
+        py::gil_scoped_release release;
+        return r.advance(k0, k1, n_samples, noise, Q, V, DE, Tau);
+      })
+      .def("state", [](const SampledRun& r) {
+        const SampledState& s = r.state();
+        py::dict out;
+        out["q"] = s.q;
+        out["v"] = s.v;
+        out["held"] = s.held;
+        out["pending"] = s.pending;
+        out["v_estimate"] = s.v_est;
+        out["q_prev"] = s.q_prev;
+        out["has_prev"] = s.has_prev;
+        out["dissipated"] = s.dissipated;
+        out["injected"] = s.injected;
+        out["steps"] = s.steps;
+        out["clipped_samples"] = s.clipped_samples;
+        out["clipped"] = s.clipped;
+        return out;
+      });
 }

@@ -16,6 +16,13 @@ const VectorXd& FastLoop::acceleration(const VectorXd& q, const VectorXd& v) {
   return pin::aba(pin_->model, pin_->data, q, v, tau_);
 }
 
+const VectorXd& FastLoop::acceleration_with(double t, const VectorXd& q, const VectorXd& v,
+                                            const VectorXd& extra) {
+  torques_at(t, q, v);
+  tau_ += extra;
+  return pin::aba(pin_->model, pin_->data, q, v, tau_);
+}
+
 const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;

@@ -182,6 +182,9 @@ class FastLoop {
     t_ = t;
     return torques(q, v);
   }
+  // a = ABA(q, v, tau(t, q, v) + extra): the plant under a held torque (sampled.cpp).
+  const VectorXd& acceleration_with(double t, const VectorXd& q, const VectorXd& v,
+                                    const VectorXd& extra);
 
   // model.cpp: q_out = q (+) dq on the configuration manifold (pinocchio::integrate).
   void integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const;
@@ -218,3 +221,50 @@ std::vector<FixedRun> run_many_fixed(const std::vector<FastLoop*>& loops,
                                      const std::vector<VectorXd>& v0s, double dt, int every,
                                      int n_out, double last_dt, int last_steps, bool rk4,
                                      double blowup, int threads);
+
+// sampled.cpp: a digital controller (the terms of `ctrl`) at period T_s with zero-order hold,
+// driving the plant (the terms of `plant` plus the held torque) integrated by RK4 at
+// T_s / inner, as coopreach/sampled/driver.py's simulate_sampled does it in Python.
+struct SampledSettings {
+  double period = 0.0;  // T_s [s]
+  int inner = 1;        // RK4 steps per period
+  int per_out = 1;      // periods per output sample
+  bool computation_delay = false;
+  bool filter = false;  // v from the filtered backward difference of q_m
+  double alpha = 0.0;   // its pole exp(-2 pi f_c T_s)
+  double resolution = 0.0;  // encoder step [rad]; 0: none
+  VectorXd effort;      // |tau| limits [N m] (nv), or empty: no clipping
+  double blowup = 1e4;
+};
+
+// The run's state between calls (the controller's memory, the plant's state, the audit).
+struct SampledState {
+  VectorXd q, v, held, pending, q_prev, v_est;
+  bool has_prev = false;
+  double dissipated = 0.0, injected = 0.0;  // integrals [J]
+  long steps = 0;                           // controller calls
+  long clipped_samples = 0;                 // calls with any joint clipped
+  Eigen::VectorXi clipped;                  // calls clipped, per joint
+};
+
+class SampledRun {
+ public:
+  SampledRun(FastLoop* ctrl, FastLoop* plant, const SampledSettings& s, const VectorXd& q0,
+             const VectorXd& v0);
+  // Samples k in [k0, k1): read, compute, hold, write output row k / per_out when due, then
+  // (k < n_samples) integrate over [k T_s, (k + 1) T_s). noise: (rows, nv) sigma * N(0, 1)
+  // for sample k at row k - k0 (or empty). Returns -1, or the k whose period diverged.
+  long advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
+               Eigen::Ref<RowMatrixXd> Q, Eigen::Ref<RowMatrixXd> V,
+               Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau);
+  const SampledState& state() const { return st_; }
+
+ private:
+  void step(double t, const VectorXd* noise);
+  void stage(double t, const VectorXd& q, const VectorXd& v, VectorXd& a, double& rd,
+             double& re);
+  FastLoop *ctrl_, *plant_;
+  SampledSettings s_;
+  SampledState st_;
+  VectorXd qm_, vm_, tau_, tc_;
+};

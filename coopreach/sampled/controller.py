@@ -13,8 +13,10 @@ backward difference through a first-order low-pass filter at f_c (exact discreti
     d_k = (q_k - q_{k-1}) / T_s, \qquad
     \hat v_k = \alpha \hat v_{k-1} + (1 - \alpha) d_k, \qquad \alpha = e^{-2\pi f_c T_s}
 
-with q_{−1} = q_0 and v̂_{−1} = 0 (the arms start at rest). :class:`Encoders` models the
-sensors of a simulation: q_m = δ round((q + n)/δ), n ~ N(0, σ²) seeded.
+with q_{−1} = q_0 and v̂_{−1} = 0 (the arms start at rest). With ``effort_limit`` the command
+is clipped to [−τ_max, τ_max] joint by joint before it is held, as drives do (SPEC §6.2 (a)).
+:class:`Encoders` models the sensors of a simulation: q_m = δ round((q + n)/δ), n ~ N(0, σ²)
+seeded.
 """
 
 from __future__ import annotations
@@ -61,6 +63,17 @@ class Encoders:
         """Restart the noise stream from the seed."""
         self._rng = np.random.default_rng(self.seed)
 
+    def draws(self, n: int, nq: int) -> Vector | None:
+        """The noise of the next ``n`` readings, σ n_k, shape (n, nq) [rad], or ``None``.
+
+        The same numbers, in the same order, as ``n`` calls of :meth:`read` draw (one
+        ``standard_normal`` stream, read row after row): the compiled sampled run adds them
+        in C++. The stream advances as those calls would advance it.
+        """
+        if self.noise <= 0:
+            return None
+        return self.noise * self._rng.standard_normal((n, nq))
+
     def read(self, q: Vector, v: Vector) -> tuple[Vector, Vector]:
         """(q_m, v_m): quantised noisy positions [rad] and the exact velocity [rad/s]."""
         q_m = np.array(q, dtype=float)
@@ -87,16 +100,28 @@ class SampledController:
     velocity_filter_hz : float, optional
         f_c > 0 [Hz]: estimate v by a filtered backward difference of q_measured. ``None``:
         use ``v_measured``.
+    effort_limit : array_like, shape (nv,), optional
+        τ_max > 0 per joint [N·m] (stacked, left then right; e.g. the arms'
+        :attr:`~coopreach.arm.Arm.effort_limit`): the command is clipped to [−τ_max, τ_max]
+        before it is held. ``None``: no clipping.
+
+    Attributes
+    ----------
+    clipped : ndarray of int, shape (nv,)
+        Calls of :meth:`step` that clipped each joint.
+    clipped_samples : int
+        Calls that clipped at least one joint.
 
     Raises
     ------
     OptionError
-        A period or cut-off <= 0, or a loop whose controller reads a delayed channel (its
-        past is the continuous run's, which a sampled controller does not keep).
+        A period or cut-off <= 0, effort limits of the wrong shape or not > 0, or a loop
+        whose controller reads a delayed channel (its past is the continuous run's, which a
+        sampled controller does not keep).
     """
 
     def __init__(self, loop: Any, period: float, *, computation_delay: bool = False,
-                 velocity_filter_hz: float | None = None) -> None:
+                 velocity_filter_hz: float | None = None, effort_limit: Any = None) -> None:
         self.period = check_positive_float(period, "sampling period T_s [s]")
         self.computation_delay = bool(computation_delay)
         if velocity_filter_hz is not None:
@@ -104,6 +129,7 @@ class SampledController:
                                                       "velocity_filter_hz [Hz]")
         self.velocity_filter_hz = velocity_filter_hz
         self.system = loop.system
+        self.effort_limit = _effort(effort_limit, self.system.nv)
         self.terms = tuple(t for t in loop.terms if not t.plant)
         delayed = [t.describe() for t in self.terms if t.delays()]
         if delayed:
@@ -123,6 +149,8 @@ class SampledController:
         self._q_prev: Vector | None = None
         self.v_estimate = np.zeros(nv)
         self.n_steps = 0
+        self.clipped = np.zeros(nv, dtype=int)
+        self.clipped_samples = 0
 
     def velocity(self, q_measured: Vector, v_measured: Vector | None) -> Vector:
         """The velocity the law reads [rad/s] (and the filter's update when it estimates)."""
@@ -152,6 +180,12 @@ class SampledController:
         v_m = self.velocity(q_m, v_measured)
         self._q_prev = q_m
         tau = self.law.torques(float(t), q_m, v_m)
+        if self.effort_limit is not None:
+            over = np.abs(tau) > self.effort_limit
+            if over.any():
+                self.clipped += over
+                self.clipped_samples += 1
+                tau = np.clip(tau, -self.effort_limit, self.effort_limit)
         self.n_steps += 1
         if self.computation_delay:
             self.tau_held, self._pending = self._pending, tau
@@ -164,7 +198,34 @@ class SampledController:
         return self.law.torques(t, q, v)
 
     def describe(self) -> dict[str, Any]:
-        """Run metadata: rate, delay, velocity source."""
+        """Run metadata: rate, delay, velocity source, effort limits [N·m] (or ``None``)."""
         return dict(rate_hz=1.0 / self.period, computation_delay=self.computation_delay,
                     velocity=("measured" if self.velocity_filter_hz is None else
-                              f"filtered difference at {self.velocity_filter_hz:g} Hz"))
+                              f"filtered difference at {self.velocity_filter_hz:g} Hz"),
+                    effort_limit_Nm=(None if self.effort_limit is None
+                                     else self.effort_limit.tolist()))
+
+    def clipping(self) -> dict[str, Any]:
+        """What clipping did: ``clipped_fraction`` of the calls [-], ``clipped_joints``.
+
+        ``clipped_joints`` maps each joint that was clipped at least once (the model's joint
+        name) to the fraction of the calls that clipped it; empty without clipping.
+        """
+        if self.effort_limit is None:
+            return {}
+        calls = max(self.n_steps, 1)
+        names = [*self.system.joint_names[0], *self.system.joint_names[1]]
+        return dict(clipped_fraction=self.clipped_samples / calls,
+                    clipped_joints={names[j]: int(c) / calls
+                                    for j, c in enumerate(self.clipped) if c})
+
+
+def _effort(limit: Any, nv: int) -> Vector | None:
+    """Effort limits (nv,) [N·m], each finite and > 0, or ``None``."""
+    if limit is None:
+        return None
+    out = np.array(limit, dtype=float)
+    if out.shape != (nv,) or not np.all(np.isfinite(out)) or np.any(out <= 0):
+        raise OptionError(f"effort_limit must be {nv} finite numbers > 0 [N·m] (one per joint "
+                          f"of both arms); received {np.asarray(limit).tolist()!r}")
+    return out

@@ -20,6 +20,14 @@ what the continuous law would have done. It is integrated with the state (same R
 The run reports E at the end and its maximum, the storage's largest rise
 max_t (V(t) − min_{s≤t} V(s)), and the residual max ``|V + D − V(0) − E|`` of the identity
 (integration accuracy).
+
+Backends. The compiled engine runs the same loop
+(:func:`coopreach.sim.compiled.run_sampled_compiled`: the controller's terms and the plant's
+compiled apart, the encoders' noise drawn from the same seeded stream): both paths do the
+same arithmetic in the same order, so they agree to round-off (the engine sums the linear
+terms into one block and runs Pinocchio's C++ rather than its Python bindings; measured
+~1e-15 rad, tests/test_sampled_compiled.py checks 1e-10). A loop with a Python-only term
+(Coulomb friction) runs on the Python path and says so in ``info["python_only_terms"]``.
 """
 
 from __future__ import annotations
@@ -34,7 +42,15 @@ from ..budget import check_run_size
 from ..closed_loop import ClosedLoop
 from ..exceptions import OptionError
 from ..sim.assemble import assemble
-from ..sim.common import diverged, finite, output_times, run_metadata
+from ..sim.common import (
+    BLOWUP_LIMIT,
+    check_backend,
+    diverged,
+    finite,
+    output_times,
+    run_metadata,
+)
+from ..sim.compiled import compile_sampled, run_sampled_compiled, why_not_sampled
 from ..trajectory import Trajectory
 from .controller import Encoders, SampledController
 
@@ -85,6 +101,7 @@ def simulate_sampled(
     rate_hz: float | None = None,
     computation_delay: bool = False,
     velocity_filter_hz: float | None = None,
+    effort_limit: Any = None,
     encoders: Encoders | None = None,
     dt_out: float = 0.01,
     dt: float | None = None,
@@ -92,6 +109,7 @@ def simulate_sampled(
     sign_map: Any = None,
     progress: Callable[[float], Any] | None = None,
     callback: Callable[[float, Vector, Vector], Any] | None = None,
+    backend: str = "auto",
 ) -> Trajectory:
     """Simulate ``loop`` with its controller terms run by a sampled controller.
 
@@ -105,9 +123,11 @@ def simulate_sampled(
         Duration [s], a whole number of sampling periods.
     controller : SampledController, optional
         The controller to call (it is reset first); default: one built from ``loop`` with
-        ``rate_hz``, ``computation_delay`` and ``velocity_filter_hz``.
+        ``rate_hz``, ``computation_delay``, ``velocity_filter_hz`` and ``effort_limit``.
     rate_hz : float, optional
         1/T_s [Hz] when ``controller`` is not given.
+    computation_delay, velocity_filter_hz, effort_limit :
+        As for :class:`SampledController`, when ``controller`` is not given.
     encoders : Encoders, optional
         The sensors (default: exact readings).
     dt_out : float
@@ -116,19 +136,26 @@ def simulate_sampled(
         Inner RK4 step [s], dividing T_s (default: the largest T_s/m <= :data:`INNER_STEP`).
     info, sign_map, progress, callback :
         As for :func:`coopreach.simulate`.
+    backend : str
+        ``"auto"`` (the compiled engine when the loop compiles and no ``callback`` is given,
+        else Python), ``"python"`` or ``"compiled"`` (required; with a ``callback`` it runs
+        one output period per call).
 
     Returns
     -------
     Trajectory
         ``info`` holds the audit: ``sampled_injected_work_J``,
         ``sampled_injected_work_max_J``, ``storage_largest_rise_J``,
-        ``power_balance_with_injection_max_J`` (see the module's docstring).
+        ``power_balance_with_injection_max_J`` (see the module's docstring), ``backend``,
+        and with effort limits ``clipped_fraction`` and ``clipped_joints``
+        (:meth:`SampledController.clipping`).
 
     Raises
     ------
     OptionError
         Neither or both of ``controller`` and ``rate_hz``; a period that does not divide
-        ``dt_out``; an inner step that does not divide T_s.
+        ``dt_out``; an inner step that does not divide T_s; an unknown backend, or
+        ``"compiled"`` for a loop the engine cannot run.
     SimulationDiverged
         A non-finite or exploding state (with the partial trajectory).
     """
@@ -136,13 +163,15 @@ def simulate_sampled(
     q, v = system.check_q(q0), system.check_v(v0, "stacked v0")
     t_final = check_positive_float(t_final, "t_final [s]")
     dt_out = check_positive_float(dt_out, "dt_out [s]")
+    check_backend(backend)
     if (controller is None) == (rate_hz is None):
         raise OptionError("give a sampled controller or rate_hz (to build one), not both nor "
                           "neither")
     if controller is None:
         rate_hz = check_positive_float(rate_hz, "rate_hz [Hz]")
         controller = SampledController(loop, 1.0 / rate_hz, computation_delay=computation_delay,
-                                       velocity_filter_hz=velocity_filter_hz)
+                                       velocity_filter_hz=velocity_filter_hz,
+                                       effort_limit=effort_limit)
     T_s = controller.period
     per_out, n_samples = check_rate(T_s, dt_out, t_final)
     if dt is None:
@@ -157,6 +186,53 @@ def simulate_sampled(
     encoders = encoders or Encoders()
     encoders.reset()
     controller.reset()
+    fasts = _compiled(loop, controller, encoders, backend, callback)
+    t_out = output_times(t_final, dt_out)
+    N = len(t_out)
+    Q, Vv = np.full((N, system.nq), np.nan), np.full((N, system.nv), np.nan)
+    DE, tau_out = np.zeros((N, 2)), np.full((N, system.nv), np.nan)
+    if fasts is not None:
+        filled, t_bad = run_sampled_compiled(fasts, controller, encoders, q, v, inner,
+                                             per_out, n_samples, t_out, Q, Vv, DE, tau_out,
+                                             progress, callback, BLOWUP_LIMIT)
+    else:
+        filled, t_bad = _run_python(loop, controller, encoders, q, v, T_s, inner, per_out,
+                                    n_samples, Q, Vv, DE, tau_out, progress, callback)
+    meta = run_metadata(loop, "rk4", "python" if fasts is None else "compiled", info, dt=h)
+    meta.update(sampled=True, **controller.describe(),
+                encoder_resolution_rad=encoders.resolution, encoder_noise_rad=encoders.noise,
+                encoder_seed=encoders.seed, controller_steps=controller.n_steps,
+                **controller.clipping())
+    S = None if sign_map is None else np.asarray(sign_map, dtype=float)
+    traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], DE[:filled, 0], meta,
+                    None if fasts is None else fasts[0], S, tau_out[:filled])
+    audit(traj, DE[:filled, 1])
+    if t_bad is not None:
+        raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
+    return traj
+
+
+def _compiled(loop: ClosedLoop, controller: SampledController, encoders: Encoders,
+              backend: str, callback: Any) -> tuple[Any, Any] | None:
+    """The engine's (controller, plant) loops for ``backend``, or ``None`` for Python."""
+    if backend == "python" or (backend == "auto" and callback is not None):
+        return None
+    why = why_not_sampled(loop, controller, encoders)
+    if why is None:
+        return compile_sampled(loop, controller)
+    if backend == "compiled":
+        raise OptionError(f"the compiled engine cannot run this sampled simulation: {why}; "
+                          "use backend='python'")
+    return None
+
+
+def _run_python(loop: ClosedLoop, controller: SampledController, encoders: Encoders,
+                q: Vector, v: Vector, T_s: float, inner: int, per_out: int, n_samples: int,
+                Q: Vector, Vv: Vector, DE: Vector, tau_out: Vector, progress: Any,
+                callback: Any) -> tuple[int, float | None]:
+    """The sampled run in Python: ``(filled, t_bad)``, filling the output arrays."""
+    system = loop.system
+    h = T_s / inner
     plant = ClosedLoop(system, [t for t in loop.terms if t.plant], enforce_theorem=False)
     refs = [(i, t) for t in loop.terms for i in (0, 1) if t.reference_velocity(i, 0.0) is not None]
 
@@ -171,11 +247,8 @@ def simulate_sampled(
         inj = float(storage_velocity(t, v) @ (tau - controller.continuous_torque(t, q, v)))
         return a, np.array([loop.dissipation_rate(t, q, v), inj])
 
-    t_out = output_times(t_final, dt_out)
-    N = len(t_out)
-    Q, Vv = np.full((N, system.nq), np.nan), np.full((N, system.nv), np.nan)
-    DE, tau_out = np.zeros((N, 2)), np.full((N, system.nv), np.nan)
     z = np.zeros(2)
+    N = len(Q)
     integ = system.integrate
     filled, t_bad = N, None
     with np.errstate(all="ignore"):
@@ -208,17 +281,7 @@ def simulate_sampled(
             if not finite(q, v):
                 filled, t_bad = k // per_out + 1, (k + 1) * T_s
                 break
-    meta = run_metadata(loop, "rk4", "python", info, dt=h)
-    meta.update(sampled=True, **controller.describe(),
-                encoder_resolution_rad=encoders.resolution, encoder_noise_rad=encoders.noise,
-                encoder_seed=encoders.seed, controller_steps=controller.n_steps)
-    S = None if sign_map is None else np.asarray(sign_map, dtype=float)
-    traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], DE[:filled, 0], meta, None,
-                    S, tau_out[:filled])
-    audit(traj, DE[:filled, 1])
-    if t_bad is not None:
-        raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
-    return traj
+    return filled, t_bad
 
 
 def audit(traj: Trajectory, injected: Vector) -> None:

@@ -10,6 +10,8 @@ armature, gravity, end-point frames) and the controller as the sum of its terms'
 A loop compiles when every term gives primitives and every joint is revolute about x, y or z;
 otherwise :func:`compile_loop` says why, and the run takes the Python reference path (its
 info names the terms that kept it there). Tests check both paths agree to 1e-12.
+:func:`run_sampled_compiled` runs a digital controller's loop (:mod:`coopreach.sampled`) on
+the engine: the controller's terms and the plant's as two ``FastLoop``, one ``SampledRun``.
 """
 
 from __future__ import annotations
@@ -176,3 +178,100 @@ def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, meth
         return filled, None, why or (f"the run went over its wall-time budget of "
                                      f"{budget.max_wall_s:g} s by t = {run['t_reached']:.6g} s")
     return filled, None, None
+
+
+def why_not_sampled(loop: Any, controller: Any, encoders: Any) -> str | None:
+    """Why the sampled run of ``loop`` cannot run on the engine, or ``None`` if it can."""
+    why = why_not_compiled(loop)
+    if why is not None:
+        return why
+    if not hasattr(_fastloop, "SampledRun"):
+        return "this build of the engine has no sampled run (rebuild the extension)"
+    from ..sampled.controller import Encoders, SampledController
+
+    if type(controller).step is not SampledController.step:
+        return f"the controller {type(controller).__name__} has its own step"
+    if type(encoders).read is not Encoders.read:
+        return f"the encoders {type(encoders).__name__} have their own read"
+    refs = [t.describe() for t in loop.terms for i in (0, 1)
+            if t.reference_velocity(i, 0.0) is not None]
+    if refs:
+        return f"the terms {refs} have a reference velocity (storage w = v − v_ref)"
+    return None
+
+
+def compile_sampled(loop: Any, controller: Any) -> tuple[Any, Any]:
+    """The engine's twins of the controller's terms and of the plant's (two ``FastLoop``).
+
+    Call only when :func:`why_not_sampled` is ``None``.
+    """
+    from ..closed_loop import ClosedLoop
+
+    plant = ClosedLoop(loop.system, [t for t in loop.terms if t.plant], enforce_theorem=False)
+    return compile_loop(controller.law), compile_loop(plant)
+
+
+def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any, q: Any,
+                         v: Any, inner: int, per_out: int, n_samples: int, t_out: Any,
+                         Q: Any, Vv: Any, DE: Any, tau: Any, progress: Any, callback: Any,
+                         blowup: float) -> tuple[int, float | None]:
+    r"""The sampled run of :func:`coopreach.sampled.simulate_sampled` on the engine.
+
+    The engine's ``SampledRun`` (coopreach/_native/sampled.cpp) repeats the Python driver's
+    arithmetic: per sample the encoders (noise drawn here, :meth:`Encoders.draws
+    <coopreach.sampled.Encoders.draws>`, and added there), the velocity estimate, the
+    controller's torque, clipping, the computation delay and the hold; between samples RK4
+    at T_s / ``inner`` on the plant with the dissipation and injected-work integrals. It
+    runs in chunks when ``progress`` or ``callback`` is given (they are called at the
+    output samples), in one call otherwise. Fills ``Q``, ``Vv`` (N, nv), ``DE`` (N, 2)
+    [J] and ``tau`` (N, nv) [N·m] and leaves ``controller`` in the state the Python calls
+    would (held and pending torque, filter, counts).
+
+    Returns
+    -------
+    filled : int
+        Output samples filled.
+    t_bad : float or None
+        End of the period that diverged [s], or ``None``.
+    """
+    ctrl, plant = fasts
+    nv = len(v)
+    s = _fastloop.SampledSettings()
+    s.period, s.inner, s.per_out = float(controller.period), int(inner), int(per_out)
+    s.computation_delay = bool(controller.computation_delay)
+    s.filter = controller.velocity_filter_hz is not None
+    s.alpha, s.resolution, s.blowup = float(controller.alpha), encoders.resolution, blowup
+    if controller.effort_limit is not None:
+        s.effort = np.asarray(controller.effort_limit, dtype=float)
+    run = _fastloop.SampledRun(ctrl, plant, s, np.asarray(q, dtype=float),
+                               np.asarray(v, dtype=float))
+    total = n_samples + 1
+    if callback is not None:
+        chunk = per_out
+    elif progress is not None:
+        chunk = per_out * max(1, (len(t_out) - 1) // 50)
+    else:
+        chunk = total
+    empty = np.zeros((0, nv))
+    filled, t_bad, k0 = len(t_out), None, 0
+    while k0 < total:
+        k1 = min(k0 + chunk, total)
+        noise = encoders.draws(k1 - k0, nv)
+        bad = run.advance(k0, k1, n_samples, empty if noise is None else noise, Q, Vv, DE, tau)
+        rows = range(-(-k0 // per_out), min(-(-k1 // per_out), len(t_out)))
+        for i in rows:
+            if callback is not None:
+                callback(float(t_out[i]), Q[i].copy(), Vv[i].copy())
+        if progress is not None and len(rows):
+            progress(float(t_out[rows[-1]]))
+        if bad >= 0:
+            filled, t_bad = bad // per_out + 1, (bad + 1) * controller.period
+            break
+        k0 = k1
+    state = run.state()
+    controller.tau_held, controller._pending = state["held"], state["pending"]
+    controller.v_estimate, controller.n_steps = state["v_estimate"], int(state["steps"])
+    controller._q_prev = state["q_prev"] if state["has_prev"] else None
+    controller.clipped = np.asarray(state["clipped"], dtype=int)
+    controller.clipped_samples = int(state["clipped_samples"])
+    return filled, t_bad

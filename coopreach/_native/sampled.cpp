@@ -1,0 +1,129 @@
+// The sampled-data run on the engine: coopreach/sampled/driver.py's simulate_sampled with
+// the controller of coopreach/sampled/controller.py, the same arithmetic in the same order
+// (encoders, velocity estimate, clip, computation delay, hold; RK4 with the audit).
+// Eigen only: the two FastLoops (controller terms, plant terms) do the Pinocchio work.
+#include <stdexcept>
+
+#include "loop.hpp"
+
+SampledRun::SampledRun(FastLoop* ctrl, FastLoop* plant, const SampledSettings& s,
+                       const VectorXd& q0, const VectorXd& v0)
+    : ctrl_(ctrl), plant_(plant), s_(s) {
+  const int nv = ctrl->nv();
+  if (plant->nv() != nv || q0.size() != nv || v0.size() != nv)
+    throw std::invalid_argument("sampled run: controller, plant and state sizes differ");
+  if (s.effort.size() && s.effort.size() != nv)
+    throw std::invalid_argument("sampled run: effort limits need one entry per joint");
+  if (s.inner < 1 || s.per_out < 1 || !(s.period > 0))
+    throw std::invalid_argument("sampled run: period, inner steps and output ratio");
+  st_.q = q0; st_.v = v0;
+  st_.held = VectorXd::Zero(nv); st_.pending = VectorXd::Zero(nv);
+  st_.q_prev = VectorXd::Zero(nv); st_.v_est = VectorXd::Zero(nv);
+  st_.clipped = Eigen::VectorXi::Zero(nv);
+}
+
+// SampledController.step(t, *Encoders.read(q, v)).
+void SampledRun::step(double t, const VectorXd* noise) {
+  qm_ = st_.q;
+  if (noise) qm_ += *noise;
+  if (s_.resolution > 0)  // numpy.round: half to even, as nearbyint in the default mode
+    for (int j = 0; j < qm_.size(); ++j)
+      qm_(j) = s_.resolution * std::nearbyint(qm_(j) / s_.resolution);
+  if (s_.filter) {
+    const VectorXd& prev = st_.has_prev ? st_.q_prev : qm_;
+    const VectorXd d = (qm_ - prev) / s_.period;
+    st_.v_est = s_.alpha * st_.v_est + (1.0 - s_.alpha) * d;
+    vm_ = st_.v_est;
+  } else {
+    vm_ = st_.v;
+  }
+  st_.q_prev = qm_;
+  st_.has_prev = true;
+  tau_ = ctrl_->torques_at(t, qm_, vm_);
+  if (s_.effort.size()) {
+    bool any = false;
+    for (int j = 0; j < tau_.size(); ++j) {
+      const double lim = s_.effort(j);
+      if (tau_(j) > lim || tau_(j) < -lim) {
+        st_.clipped(j) += 1;
+        any = true;
+        tau_(j) = std::min(std::max(tau_(j), -lim), lim);
+      }
+    }
+    st_.clipped_samples += any;
+  }
+  st_.steps += 1;
+  if (s_.computation_delay) {
+    st_.held.swap(st_.pending);
+    st_.pending = tau_;
+  } else {
+    st_.held = tau_;
+  }
+}
+
+// One RK4 stage: the plant's acceleration under the held torque, the dissipation rate and
+// the injected power w^T (tau_h - tau_c(t, q, v)) (w = v: a compiled loop has no reference
+// velocity).
+void SampledRun::stage(double t, const VectorXd& q, const VectorXd& v, VectorXd& a,
+                       double& rd, double& re) {
+  a = plant_->acceleration_with(t, q, v, st_.held);
+  rd = plant_->rate(v);
+  tc_ = ctrl_->torques_at(t, q, v);
+  rd = ctrl_->rate(v) + rd;
+  re = v.dot(st_.held - tc_);
+}
+
+long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
+                         Eigen::Ref<RowMatrixXd> Q, Eigen::Ref<RowMatrixXd> V,
+                         Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau) {
+  const int nv = ctrl_->nv();
+  const bool noisy = noise.size() > 0;
+  if (noisy && (noise.rows() < k1 - k0 || noise.cols() != nv))
+    throw std::invalid_argument("sampled run: noise rows");
+  VectorXd q = st_.q, v = st_.v, q2(nv), q3(nv), q4(nv), v2(nv), v3(nv), v4(nv), a1(nv),
+      a2(nv), a3(nv), a4(nv), dq(nv), tmp(nv), nk(nv);
+  const double T = s_.period, h = T / s_.inner, h2 = 0.5 * h, w6 = h / 6.0;
+  double r1, r2, r3, r4, e1, e2, e3, e4;
+  for (long k = k0; k < k1; ++k) {
+    const double t = static_cast<double>(k) * T;
+    st_.q = q; st_.v = v;
+    if (noisy) nk = noise.row(k - k0).transpose();
+    step(t, noisy ? &nk : nullptr);
+    if (k % s_.per_out == 0) {
+      const long i = k / s_.per_out;
+      Q.row(i) = q.transpose();
+      V.row(i) = v.transpose();
+      DE(i, 0) = st_.dissipated;
+      DE(i, 1) = st_.injected;
+      Tau.row(i) = (st_.held + plant_->torques_at(t, q, v)).transpose();
+    }
+    if (k == n_samples) break;
+    for (int j = 0; j < s_.inner; ++j) {
+      const double ts = t + j * h;
+      stage(ts, q, v, a1, r1, e1);
+      dq = h2 * v;
+      ctrl_->integrate(q, dq, q2);
+      v2 = v + h2 * a1;
+      stage(ts + h2, q2, v2, a2, r2, e2);
+      dq = h2 * v2;
+      ctrl_->integrate(q, dq, q3);
+      v3 = v + h2 * a2;
+      stage(ts + h2, q3, v3, a3, r3, e3);
+      dq = h * v3;
+      ctrl_->integrate(q, dq, q4);
+      v4 = v + h * a3;
+      stage(ts + h, q4, v4, a4, r4, e4);
+      dq = w6 * (v + 2.0 * v2 + 2.0 * v3 + v4);
+      ctrl_->integrate(q, dq, tmp);
+      v = v + w6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+      q = tmp;
+      st_.dissipated = st_.dissipated + w6 * (r1 + 2.0 * r2 + 2.0 * r3 + r4);
+      st_.injected = st_.injected + w6 * (e1 + 2.0 * e2 + 2.0 * e3 + e4);
+    }
+    st_.q = q; st_.v = v;
+    if (!q.allFinite() || !v.allFinite() || q.cwiseAbs().maxCoeff() >= s_.blowup ||
+        v.cwiseAbs().maxCoeff() >= s_.blowup)
+      return k;
+  }
+  return -1;
+}
