@@ -329,6 +329,10 @@ def cmd_run(args: argparse.Namespace) -> int:
               "V + dissipation - V(0) = injected work")
         for key in SAMPLED_AUDIT:
             print(f"  {key:40s} {traj.info[key]:.6g}")
+        if "clipped_fraction" in traj.info:  # saturate=clip
+            joints = ", ".join(traj.info["clipped_joints"]) or "none"
+            print(f"  {'clipped_fraction':40s} {traj.info['clipped_fraction']:.6g} "
+                  f"(joints clipped: {joints})")
     if not traj.info.get("proof_applies", True):
         print(f"  note: the stability proof does not apply: {traj.info.get('proof_note')}")
     print(f"wrote {folder}/")

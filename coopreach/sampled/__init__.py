@@ -7,7 +7,7 @@ spring, without simulation).
 """
 
 from .boundary import SampledBoundary, damping_threshold, sampled_map, spectral_radius
-from .controller import Encoders, SampledController
+from .controller import Encoders, SampledController, check_effort_covers_gravity
 from .driver import INNER_STEP, check_rate, simulate_sampled
 
 __all__ = [
@@ -15,6 +15,7 @@ __all__ = [
     "Encoders",
     "SampledBoundary",
     "SampledController",
+    "check_effort_covers_gravity",
     "check_rate",
     "damping_threshold",
     "sampled_map",

@@ -27,7 +27,7 @@ import numpy as np
 
 from .._checks import Vector, check_positive_float
 from ..closed_loop import ClosedLoop
-from ..exceptions import OptionError
+from ..exceptions import GainError, OptionError
 
 
 class Encoders:
@@ -229,3 +229,39 @@ def _effort(limit: Any, nv: int) -> Vector | None:
         raise OptionError(f"effort_limit must be {nv} finite numbers > 0 [N·m] (one per joint "
                           f"of both arms); received {np.asarray(limit).tolist()!r}")
     return out
+
+
+def check_effort_covers_gravity(system: Any, effort_limit: Any,
+                                postures: dict[str, Vector]) -> None:
+    """Refuse effort limits below gravity's need at the given postures (SPEC §6.2 (a)).
+
+    A clipped drive holds a posture only if τ_max,j > |g_j(q)| there: below it the target
+    is no longer an equilibrium (nor the start one the arms can leave under control).
+
+    Parameters
+    ----------
+    system : DualArm
+        The two arms.
+    effort_limit : array_like, shape (nv,)
+        τ_max [N·m], stacked.
+    postures : dict of str to ndarray, shape (nq,)
+        Postures [rad] by what they are (``"the start posture"``, ...).
+
+    Raises
+    ------
+    GainError
+        The first joint whose limit is at or below |g_j| at a posture: its name, g, τ_max
+        and the fix.
+    """
+    limit = np.asarray(effort_limit, dtype=float)
+    names = [*system.joint_names[0], *system.joint_names[1]]
+    for where, q in postures.items():
+        g = np.abs(system.gravity(q))
+        over = np.flatnonzero(g >= limit)
+        if over.size:
+            j = int(over[np.argmax(g[over] / limit[over])])
+            raise GainError(
+                f"saturation below gravity's need: joint {names[j]} needs |g| = {g[j]:.4g} "
+                f"N·m at {where}, above its effort limit τ_max = {limit[j]:.4g} N·m, so a "
+                "clipped drive cannot hold it; use saturate=none, a start posture or target "
+                "the arm can hold, or a robot with higher limits")

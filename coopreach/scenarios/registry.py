@@ -25,7 +25,12 @@ from ..delays import DelayProfile
 from ..dual_arm import DualArm
 from ..exceptions import OptionError, ScenarioError
 from ..mirror import check_mirror_map
-from ..sampled import Encoders, SampledController, simulate_sampled
+from ..sampled import (
+    Encoders,
+    SampledController,
+    check_effort_covers_gravity,
+    simulate_sampled,
+)
 from ..sim import simulate
 from ..terms import JointViscousFriction, plant_friction_terms
 from ..trajectory import Trajectory
@@ -40,6 +45,13 @@ DELAYED_COUPLINGS = ("wave",)
 """Labels that exist across a delayed channel only (set a delay > 0): the wave-variable
 channel with the mirror map and impedance K_d λ; it runs fixed-step RK4."""
 LAWS = ("reaching", "joint")
+TARGET_IK_STEPS = 200
+TARGET_IK_TOLERANCE = 1e-9
+"""End-point error [m] at which :meth:`Scenario.target_posture` stops."""
+TARGET_IK_DAMPING = 1e-6
+"""Damping of its least-squares steps [m²] (regularises near singular postures only)."""
+SATURATIONS = ("none", "clip")
+"""Torque saturations of a sampled controller (:attr:`Scenario.saturate`)."""
 """The primary laws a scenario can run."""
 
 Gain = npt.ArrayLike
@@ -180,6 +192,11 @@ class Scenario:
     velocity_filter_hz : float
         Cut-off f_c [Hz] of the filtered backward difference the sampled controller
         estimates v with; 0 means it reads the measured velocity.
+    saturate : str
+        Torque saturation of the sampled controller (SPEC §6.2 (a)), one of
+        :data:`SATURATIONS`: ``"none"``, or ``"clip"`` (clip the command at the URDF effort
+        limits, as drives do; needs rate_hz > 0 and limits above gravity's need at the start
+        and at the target, see :func:`coopreach.sampled.check_effort_covers_gravity`).
     """
 
     name: str
@@ -221,6 +238,7 @@ class Scenario:
     encoder_noise_rad: float = 0.0
     encoder_seed: int = 0
     velocity_filter_hz: float = 0.0
+    saturate: str = "none"
 
     @cached_property
     def system(self) -> DualArm:
@@ -295,10 +313,59 @@ class Scenario:
         return loop.with_terms(*friction) if friction else loop
 
     def sampled_controller(self, loop: ClosedLoop) -> SampledController:
-        """The digital controller of ``loop`` at :attr:`rate_hz` (SPEC §6.2)."""
+        """The digital controller of ``loop`` at :attr:`rate_hz` (SPEC §6.2).
+
+        With :attr:`saturate` ``"clip"`` it clips at the arms' URDF effort limits, after
+        checking they exceed gravity's need at the start and at the target
+        (:func:`coopreach.sampled.check_effort_covers_gravity`).
+
+        Raises
+        ------
+        OptionError
+            An unknown :attr:`saturate`.
+        GainError
+            An effort limit below max |g_j| at the start or at the target.
+        """
+        if self.saturate not in SATURATIONS:
+            raise OptionError(f"saturate {self.saturate!r} of scenario {self.name!r} is "
+                              f"unknown; saturations: {', '.join(SATURATIONS)}")
+        effort = None
+        if self.saturate == "clip":
+            system = self.system
+            effort = system.join(system.left.effort_limit, system.right.effort_limit, "v")
+            postures = {"the start posture": self.q0()}
+            target = self.target_posture()
+            if target is not None:
+                postures["the target posture"] = target
+            check_effort_covers_gravity(system, effort, postures)
         return SampledController(loop, 1.0 / self.rate_hz,
                                  computation_delay=self.computation_delay,
-                                 velocity_filter_hz=self.velocity_filter_hz or None)
+                                 velocity_filter_hz=self.velocity_filter_hz or None,
+                                 effort_limit=effort)
+
+    def target_posture(self) -> Vector | None:
+        """Both arms' posture at the target [rad], or ``None`` when no posture reaches it.
+
+        The joint law's q_d; for the reaching law each arm's posture nearest its start with
+        its end point at x_d (damped least squares from the start, to
+        :data:`TARGET_IK_TOLERANCE`): the equilibrium the loop settles at when the arms agree.
+        """
+        system = self.system
+        if self.law == "joint":
+            n = system.left.nv
+            q_d = np.zeros(n) if self.q_d is None else np.asarray(self.q_d, dtype=float)
+            return system.join(q_d, q_d, "q")
+        q, x_d = self.q0(), np.asarray(self.x_d, dtype=float)
+        k = system.task_dim
+        for _ in range(TARGET_IK_STEPS):
+            errors = [x - x_d for x in system.end_points(q)]
+            if max(float(np.linalg.norm(e)) for e in errors) < TARGET_IK_TOLERANCE:
+                return q
+            dq = np.zeros(system.nv)
+            for J, e, sl in zip(system.jacobians(q), errors, system.v_slices, strict=True):
+                dq[sl] = -J.T @ np.linalg.solve(J @ J.T + TARGET_IK_DAMPING * np.eye(k), e)
+            q = system.integrate(q, dq)
+        return None
 
     def _simulate_sampled(self, loop: ClosedLoop, info: dict[str, Any], t_final: float | None,
                           kwargs: dict[str, Any]) -> Trajectory:
@@ -319,7 +386,7 @@ class Scenario:
             info["sampled_ignored"] = ignored
         encoders = Encoders(self.encoder_resolution_rad, self.encoder_noise_rad,
                             self.encoder_seed)
-        keep = ("dt_out", "dt", "progress", "callback")
+        keep = ("dt_out", "dt", "progress", "callback", "backend")
         extra = sorted(set(kwargs) - set(keep))
         if extra:
             raise OptionError(f"a sampled run does not take {', '.join(extra)}; it takes "

@@ -34,7 +34,7 @@ import tomllib
 
 from ..exceptions import OptionError, UnknownNameError
 from ..sim.common import METHODS
-from .registry import COUPLINGS, DELAYED_COUPLINGS, Scenario
+from .registry import COUPLINGS, DELAYED_COUPLINGS, SATURATIONS, Scenario
 
 DELAY_PROFILES = ("constant", "sine", "jitter")
 """Delay profiles of the coupling signal: T₀, T₀ + a sin ωt, or seeded jitter."""
@@ -133,6 +133,9 @@ _TABLE = (
     Parameter("velocity_filter_hz", "cut-off f_c >= 0 of the filtered backward difference "
                                     "that estimates v from the encoders [Hz]; 0: measured v",
               bound=">= 0", why="a frequency"),
+    Parameter("saturate", "torque saturation of the digital controller, one of "
+                          f"{', '.join(SATURATIONS)} (clip: the command at the URDF effort "
+                          "limits, as drives do)", "choice", choices=SATURATIONS),
 )
 SPECS: dict[str, Parameter] = {p.name: p for p in _TABLE}
 """Every settable parameter by name, with its check (:class:`Parameter`)."""
@@ -208,7 +211,8 @@ def check_value(name: str, value: Any, where: str) -> Any:
     p = SPECS[name]
     if p.kind == "choice":
         if not isinstance(value, str) or value not in p.choices:
-            plural = "couplings" if name == "coupling" else "profiles"
+            plural = {"coupling": "couplings", "saturate": "saturations"}.get(name,
+                                                                               "profiles")
             raise OptionError(f"{name} {value!r} in {where} is unknown; {plural}: "
                               f"{', '.join(p.choices)}")
         return value
@@ -252,7 +256,7 @@ def _friction_value(name: str, value: Any, where: str) -> Any:
 
 
 SAMPLED = ("computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
-           "velocity_filter_hz")
+           "velocity_filter_hz", "saturate")
 """Parameters of the digital controller: they need ``rate_hz`` > 0."""
 
 
@@ -323,7 +327,7 @@ _FIELDS = ("lam", "Lambda", "left_mass_scale", "right_mass_scale", "delay_left",
            "delay_right", "delay_profile", "delay_amplitude", "delay_omega", "delay_rate_max",
            "delay_seed", "delay_modulation", "joint_damping", "joint_friction", "rate_hz",
            "computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
-           "velocity_filter_hz")
+           "velocity_filter_hz", "saturate")
 
 
 def scenario_overrides(base: Scenario, values: Mapping[str, Any], *, seed: int = 0,
