@@ -6,6 +6,9 @@ Workloads (10 s simulated at 1 ms steps):
   W-carry, W-carry-3D  both hands holding one object (scenarios planar2-shoulders-carry,
       panda-pair-carry): the closed chain's RK4 step against the free pair's, same arms,
       same controller, same dt (1 s simulated: the cooperative terms run in Python).
+  W1-sampled, W2-sampled  a digital controller at 1 kHz (coopreach.sampled) on the compiled
+      engine against the continuous compiled run of the same scenario, per simulated
+      second (``us/step`` per 0.1 ms simulated: the sampled run's RK4 inner step).
 
 Baseline ("straightforward"): a plain Python loop over Pinocchio, per arm and step
 forwardKinematics, updateFramePlacement, computeFrameJacobian, (computeGeneralizedGravity,)
@@ -14,6 +17,7 @@ Every option runs in this same process, interleaved with the baseline, repeated,
 median is reported with its ratio to the baseline of the same workload and integrator.
 
 Usage: python benchmarks/run.py [--json PATH] [--repeats N] [--quick] [--skip-sweep]
+                                [--only sampled]
 """
 
 from __future__ import annotations
@@ -270,12 +274,60 @@ def bench_carry(t_sim: float, repeats: int) -> list[tuple[str, str, str, float, 
     return out
 
 
+SAMPLED_RATE_HZ = 1000.0
+SAMPLED_INNER = 1e-4
+"""The sampled run's inner RK4 step [s] (coopreach.sampled.INNER_STEP: 10 a period at
+1 kHz); the records count per step of it, so ``us/step`` x 1e4 is the cost per simulated
+second, and the ratios are per simulated second."""
+SAMPLED_PYTHON_T_SIM = 1.0
+"""Simulated time of the Python sampled path [s] (~40 us per RK4 stage: 1 s is 40 000)."""
+
+
+def bench_sampled(t_sim: float, repeats: int) -> list[tuple[str, str, str, float, int, float,
+                                                            float]]:
+    """The 1 kHz sampled runs (issue 14/17): per workload, against the continuous compiled
+    RK4 run at the same step (baseline), the 1 ms steps of both, the continuous default
+    (DOP853) and the Python sampled path; (workload, option, integrator, run [s], inner
+    steps of 0.1 ms simulated, peak MiB, baseline us/step)."""
+    from dataclasses import replace
+
+    out = []
+    t_py = min(t_sim, SAMPLED_PYTHON_T_SIM)
+    n, n_py = int(round(t_sim / SAMPLED_INNER)), int(round(t_py / SAMPLED_INNER))
+    for workload, name in (("W1-sampled", "planar2-shared-base"),
+                           ("W2-sampled", "panda-pair")):
+        sc = scenarios.get(name)
+        sd = replace(sc, rate_hz=SAMPLED_RATE_HZ)
+        opts = {
+            "continuous rk4 0.1 ms (baseline)": lambda sc=sc: sc.simulate(
+                "mirror", t_final=t_sim, method="rk4", dt=SAMPLED_INNER, backend="compiled"),
+            "sampled 1 kHz, compiled, 0.1 ms": lambda sd=sd: sd.simulate(
+                "mirror", t_final=t_sim, backend="compiled"),
+            "continuous rk4 1 ms": lambda sc=sc: sc.simulate(
+                "mirror", t_final=t_sim, method="rk4", dt=DT, backend="compiled"),
+            "sampled 1 kHz, compiled, 1 ms": lambda sd=sd: sd.simulate(
+                "mirror", t_final=t_sim, dt=DT, backend="compiled"),
+            "continuous default (DOP853)": lambda sc=sc: sc.simulate(
+                "mirror", t_final=t_sim, backend="compiled"),
+        }
+        res = interleaved(opts, repeats)
+        b = res["continuous rk4 0.1 ms (baseline)"][0] / n * 1e6
+        out += [(workload, opt, "DOP853" if "DOP853" in opt else "rk4", el, n, peak, b)
+                for opt, (el, peak) in res.items()]
+        py = interleaved({"sampled 1 kHz, python, 0.1 ms": lambda sd=sd: sd.simulate(
+            "mirror", t_final=t_py, backend="python")}, 1)
+        out += [(workload, opt, "rk4", el, n_py, peak, b) for opt, (el, peak) in py.items()]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="1 s workloads, 1 repeat (smoke test)")
     ap.add_argument("--skip-sweep", action="store_true")
+    ap.add_argument("--only", choices=("sampled",), default=None,
+                    help="run one section only")
     args = ap.parse_args(argv)
     t_sim = 1.0 if args.quick else T_SIM
     repeats = 1 if args.quick else args.repeats
@@ -298,6 +350,17 @@ def main(argv: list[str] | None = None) -> int:
                             ratio_to_baseline=ratio))
         print(f"{workload:9s} {option:34s} {integrator:6s} {us:9.2f} {whole:8.3f} {peak:9.2f} "
               f"{ratio:7.3f}")
+
+    def sampled_section() -> None:  # issue 14/17: at most 1.3x the continuous run
+        for rec in bench_sampled(t_sim, repeats):
+            record(*rec)
+
+    if args.only == "sampled":
+        sampled_section()
+        print(f"finished in {time.perf_counter() - started:.0f} s")
+        if args.json:
+            args.json.write_text(json.dumps(records, indent=2))
+        return 0
 
     # ---- goal 1: fixed step, W1 and W2 ----------------------------------------------------
     for workload, name in (("W1", "planar2-shared-base"), ("W2", "panda-pair")):
@@ -417,6 +480,9 @@ def main(argv: list[str] | None = None) -> int:
     # ---- carrying together (issue 16): closed chain against the free pair -----------------
     for rec in bench_carry(0.2 if args.quick else CARRY_T_SIM, repeats):
         record(*rec)
+
+    # ---- a digital controller at 1 kHz (issues 14, 17) ----------------------------------
+    sampled_section()
 
     # ---- sweeps (issue 8) -------------------------------------------------------------------
     if not args.skip_sweep:
