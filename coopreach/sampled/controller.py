@@ -235,7 +235,7 @@ def check_effort_covers_gravity(system: Any, effort_limit: Any,
                                 postures: dict[str, Vector]) -> None:
     """Refuse effort limits below gravity's need at the given postures (SPEC §6.2 (a)).
 
-    A clipped drive holds a posture only if τ_max,j > |g_j(q)| there: below it the target
+    A clipped drive holds a posture only if τ_max,j > ``|g_j(q)|`` there: below it the target
     is no longer an equilibrium (nor the start one the arms can leave under control).
 
     Parameters
@@ -250,7 +250,7 @@ def check_effort_covers_gravity(system: Any, effort_limit: Any,
     Raises
     ------
     GainError
-        The first joint whose limit is at or below |g_j| at a posture: its name, g, τ_max
+        The first joint whose limit is at or below ``|g_j|`` at a posture: its name, g, τ_max
         and the fix.
     """
     limit = np.asarray(effort_limit, dtype=float)

@@ -324,7 +324,7 @@ class Scenario:
         OptionError
             An unknown :attr:`saturate`.
         GainError
-            An effort limit below max |g_j| at the start or at the target.
+            An effort limit below max ``|g_j|`` at the start or at the target.
         """
         if self.saturate not in SATURATIONS:
             raise OptionError(f"saturate {self.saturate!r} of scenario {self.name!r} is "
