@@ -30,6 +30,7 @@ from coopreach.sampled import (
 )
 from coopreach.scenarios import settings
 from coopreach.sim import compiled
+from coopreach.trajectory import load_trajectory
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="no compiled engine")
 
@@ -130,7 +131,7 @@ def test_compiled_path_agrees_with_the_exact_threshold(k, T, delay, t_final, dt_
 
 
 # ---- torque clipping -------------------------------------------------------------------------
-def test_clipping_bounds_the_held_torque_and_the_reach_still_converges():
+def test_clipping_bounds_the_held_torque_and_the_reach_still_converges(tmp_path):
     sc = scenarios.get("panda-pair")
     loop = sc.closed_loop()
     c = SampledController(loop, 1e-3, effort_limit=PANDA_LIMITS)
@@ -142,8 +143,11 @@ def test_clipping_bounds_the_held_torque_and_the_reach_still_converges():
     assert np.isclose(np.abs(tau).max(axis=0), PANDA_LIMITS).any()  # it did bind
     assert 0 < traj.info["clipped_fraction"] < 1
     assert "left/panda_joint3" in traj.info["clipped_joints"]
+    assert traj.info["clipped_samples"] == round(traj.info["clipped_fraction"] * 10001)
     m = traj.metrics()
     assert m["final_error_left_m"] < 1e-3 and m["final_error_right_m"] < 1e-3
+    saved = load_trajectory(traj.save(tmp_path / "clip.npz"))
+    assert saved.info["clipped_joints"] == traj.info["clipped_joints"]
     # the step itself: clipped joint by joint, counted
     c.reset()
     held = c.step(0.0, sc.q0() + 0.5, np.full(sc.system.nv, 3.0))

@@ -206,16 +206,19 @@ class SampledController:
                                      else self.effort_limit.tolist()))
 
     def clipping(self) -> dict[str, Any]:
-        """What clipping did: ``clipped_fraction`` of the calls [-], ``clipped_joints``.
+        """What clipping did: ``clipped_samples``, ``clipped_fraction``, ``clipped_joints``.
 
-        ``clipped_joints`` maps each joint that was clipped at least once (the model's joint
-        name) to the fraction of the calls that clipped it; empty without clipping.
+        ``clipped_samples`` counts the calls that clipped at least one joint,
+        ``clipped_fraction`` is their share of the calls [-], and ``clipped_joints`` maps each
+        joint that was clipped at least once (the model's joint name) to the share of the
+        calls that clipped it. Empty without effort limits.
         """
         if self.effort_limit is None:
             return {}
         calls = max(self.n_steps, 1)
         names = [*self.system.joint_names[0], *self.system.joint_names[1]]
-        return dict(clipped_fraction=self.clipped_samples / calls,
+        return dict(clipped_samples=int(self.clipped_samples),
+                    clipped_fraction=self.clipped_samples / calls,
                     clipped_joints={names[j]: int(c) / calls
                                     for j, c in enumerate(self.clipped) if c})
 

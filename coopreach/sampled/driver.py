@@ -147,7 +147,7 @@ def simulate_sampled(
         ``info`` holds the audit: ``sampled_injected_work_J``,
         ``sampled_injected_work_max_J``, ``storage_largest_rise_J``,
         ``power_balance_with_injection_max_J`` (see the module's docstring), ``backend``,
-        and with effort limits ``clipped_fraction`` and ``clipped_joints``
+        and with effort limits ``clipped_samples``, ``clipped_fraction`` and ``clipped_joints``
         (:meth:`SampledController.clipping`).
 
     Raises
