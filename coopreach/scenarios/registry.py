@@ -34,6 +34,8 @@ from ..sampled import (
 from ..sim import simulate
 from ..terms import (
     JointLimitBarrier,
+    SaturatedTaskSpring,
+    TaskSpring,
     JointViscousFriction,
     friction_coefficients,
     plant_friction_terms,
@@ -56,8 +58,9 @@ TARGET_IK_TOLERANCE = 1e-9
 """End-point error [m] at which :meth:`Scenario.target_posture` stops."""
 TARGET_IK_DAMPING = 1e-6
 """Damping of its least-squares steps [m²] (regularises near singular postures only)."""
-SATURATIONS = ("none", "clip")
-"""Torque saturations of a sampled controller (:attr:`Scenario.saturate`)."""
+SATURATIONS = ("none", "clip", "spring")
+"""Torque saturations (:attr:`Scenario.saturate`): none, the drive's clip (a sampled
+controller's), or the saturated task spring (a controller term, continuous or sampled)."""
 """The primary laws a scenario can run."""
 
 Gain = npt.ArrayLike
@@ -209,10 +212,12 @@ class Scenario:
         Cut-off f_c [Hz] of the filtered backward difference the sampled controller
         estimates v with; 0 means it reads the measured velocity.
     saturate : str
-        Torque saturation of the sampled controller (SPEC §6.2 (a)), one of
-        :data:`SATURATIONS`: ``"none"``, or ``"clip"`` (clip the command at the URDF effort
-        limits, as drives do; needs rate_hz > 0 and limits above gravity's need at the start
-        and at the target, see :func:`coopreach.sampled.check_effort_covers_gravity`).
+        Torque saturation (SPEC §6.2), one of :data:`SATURATIONS`: ``"none"``; ``"clip"``
+        (a sampled controller clips the command at the URDF effort limits, as drives do;
+        needs rate_hz > 0 and limits above gravity's need at the start and at the target,
+        see :func:`coopreach.sampled.check_effort_covers_gravity`); or ``"spring"`` (every
+        task spring saturated at :attr:`task_force_max`,
+        :class:`~coopreach.terms.SaturatedTaskSpring`, with its storage).
     """
 
     name: str
@@ -333,6 +338,7 @@ class Scenario:
         else:
             raise ScenarioError(f"scenario {self.name!r} has law {self.law!r}; laws: "
                                 f"{list(LAWS)}")
+        loop = self._saturated(loop, enforce_theorem)
         barriers = [JointLimitBarrier.create(self.system, side, self.joint_limit_barrier,
                                              self.joint_limit_margin_rad)
                     for side in (0, 1)] if self.joint_limit_barrier > 0 else []
@@ -340,6 +346,38 @@ class Scenario:
             b.check_inside(self.q0()[self.system.q_slices[b.side]])
         extra = [*barriers, *friction]
         return loop.with_terms(*extra, enforce_theorem=enforce_theorem) if extra else loop
+
+    def _saturated(self, loop: ClosedLoop, enforce_theorem: bool) -> ClosedLoop:
+        """``loop`` with its task springs saturated when :attr:`saturate` is ``"spring"``.
+
+        Raises
+        ------
+        OptionError
+            ``"spring"`` without ``task_force_max`` > 0 or on the joint law (no task
+            spring), or ``task_force_max`` without ``"spring"``; ``"clip"`` without a
+            digital controller.
+        """
+        if self.saturate not in SATURATIONS:
+            raise OptionError(f"saturate {self.saturate!r} of scenario {self.name!r} is "
+                              f"unknown; saturations: {', '.join(SATURATIONS)}")
+        if self.saturate == "clip" and not self.rate_hz:
+            raise OptionError("saturate=clip clips the command of a digital controller, as "
+                              "drives do; it needs rate_hz > 0 (e.g. rate_hz=1000), or use "
+                              "saturate=spring for a continuous run")
+        if self.saturate != "spring":
+            if self.task_force_max:
+                raise OptionError(f"task_force_max = {self.task_force_max:g} N sets the "
+                                  "saturated task spring; add saturate=spring")
+            return loop
+        if self.law != "reaching":
+            raise OptionError(f"saturate=spring saturates the task spring of the reaching "
+                              f"law; scenario {self.name!r} uses the {self.law!r} law")
+        if not self.task_force_max > 0:
+            raise OptionError("saturate=spring needs the largest spring force task_force_max "
+                              "> 0 [N], e.g. task_force_max=20")
+        F = self.task_force_max
+        return loop.replacing(lambda t: SaturatedTaskSpring.from_spring(t, F, self.system)
+                              if isinstance(t, TaskSpring) else t, enforce_theorem)
 
     def sampled_controller(self, loop: ClosedLoop) -> SampledController:
         """The digital controller of ``loop`` at :attr:`rate_hz` (SPEC §6.2).

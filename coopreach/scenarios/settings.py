@@ -145,9 +145,10 @@ _TABLE = (
     Parameter("velocity_filter_hz", "cut-off f_c >= 0 of the filtered backward difference "
                                     "that estimates v from the encoders [Hz]; 0: measured v",
               bound=">= 0", why="a frequency"),
-    Parameter("saturate", "torque saturation of the digital controller, one of "
-                          f"{', '.join(SATURATIONS)} (clip: the command at the URDF effort "
-                          "limits, as drives do)", "choice", choices=SATURATIONS),
+    Parameter("saturate", f"torque saturation, one of {', '.join(SATURATIONS)} (clip: the "
+                          "digital controller's command at the URDF effort limits, as drives "
+                          "do; spring: the task spring's force at task_force_max)", "choice",
+              choices=SATURATIONS),
 )
 SPECS: dict[str, Parameter] = {p.name: p for p in _TABLE}
 """Every settable parameter by name, with its check (:class:`Parameter`)."""
@@ -273,7 +274,7 @@ def _friction_value(name: str, value: Any, where: str, urdf: bool = True,
 
 
 SAMPLED = ("computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
-           "velocity_filter_hz", "saturate")
+           "velocity_filter_hz")
 """Parameters of the digital controller: they need ``rate_hz`` > 0."""
 
 
