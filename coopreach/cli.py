@@ -287,7 +287,13 @@ SAMPLED_AUDIT = ("sampled_injected_work_J", "sampled_injected_work_max_J",
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario, print its summary, write its files."""
-    from .results import check_run_folder, check_writable, run_folder_name, write_run
+    from .results import (
+        check_run_folder,
+        check_writable,
+        run_folder_name,
+        run_metrics,
+        write_run,
+    )
 
     if args.name in carry_names():
         return cmd_run_carry(args)
@@ -322,8 +328,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"{sc.name} with coupling {label!r} ({sc.source}), {t_final:g} s:")
     if run.given:
         print("  set: " + ", ".join(f"{k}={v}" for k, v in run.given.items()))
-    for key, value in traj.metrics().items():
+    metrics, notes = run_metrics(traj, run.scenario.system)
+    for key, value in metrics.items():
         print(f"  {key:40s} {value:.6g}")
+    for key, note in notes.items():
+        print(f"  {key:40s} {note}")
     if traj.info.get("sampled"):  # the energy audit of a digital controller (SPEC §6.2)
         print(f"  sampled at {traj.info['rate_hz']:g} Hz: the storage balance is "
               "V + dissipation - V(0) = injected work")

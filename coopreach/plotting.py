@@ -27,6 +27,7 @@ import numpy as np
 
 from ._io import atomic_write
 from .exceptions import DimensionError, OptionalDependencyError
+from .natural_motion import end_point_velocities, natural_motion
 from .trajectory import SETTLING_TOLERANCES_M, Trajectory
 
 PLOT_INSTALL = 'pip install "coopreach[plot]"'
@@ -50,7 +51,10 @@ STORAGE_LOG_DECADES = 14
 """Decades below max V shown on the log storage panel (V ~ Kp e², so 14 ~ 7 in the error)."""
 REACH_ERROR_FLOOR_M = 1e-10
 """Lower limit of the reach-error axis [m]: below it the curves are integration noise."""
-FIGURE_NAMES = ("paths", "reach_error", "sync_error", "storage", "joints")
+FIGURE_NAMES = ("paths", "reach_error", "sync_error", "storage", "joints", "speed")
+"""The figures of :func:`save_figures`; ``speed`` needs the arms (``system``)."""
+SPEED_TAIL = 1.5
+"""The speed plot's time axis ends at this many times the latest movement offset t_off."""
 
 Trajs = Trajectory | Mapping[str, Trajectory]
 
@@ -366,15 +370,76 @@ def plot_joints(trajs: Trajs) -> Any:
     return fig
 
 
+def plot_speed(trajs: Trajs, system: Any) -> Any:
+    """End-point speed of both arms against time, with the minimum-jerk profile dashed.
+
+    One panel per trajectory. Each arm's speed ``‖J(q) v‖`` is a solid line; the dashed line
+    of its colour is the minimum-jerk speed of the same distance and duration (SPEC §6.5,
+    :mod:`coopreach.natural_motion`), a dotted vertical line its offset t_off, and the
+    legend gives the arm's three measures. An arm whose measures are undefined gets no
+    dashed line; the legend says why. The time axis ends at :data:`SPEED_TAIL` times the
+    latest offset (the whole run when an arm has none), so that the long settled tail does
+    not squeeze the movement.
+
+    Parameters
+    ----------
+    trajs : Trajectory or dict of str to Trajectory
+        One trajectory or ``{label: Trajectory}`` for a comparison.
+    system : DualArm
+        The arms that produced the trajectories, for the end-point velocity J(q) v.
+    """
+    d = _as_dict(trajs)
+    speeds, measures = {}, {}
+    t_end = 0.0
+    for label, traj in d.items():
+        xdots = end_point_velocities(system, traj)
+        speeds[label] = [np.linalg.norm(xdot, axis=1) for xdot in xdots]
+        measures[label] = [natural_motion(traj.t, getattr(traj, f"x_{side}"), xdot)
+                           for side, xdot in zip(SIDES, xdots, strict=True)]
+        ends = [float(traj.t[-1]) if m.note else min(SPEED_TAIL * m.t_off, float(traj.t[-1]))
+                for m in measures[label]]
+        t_end = max(t_end, *ends)
+    fig, axes = _figure(len(d), 1, height=1.4 + 2.3 * len(d), sharex=True)
+    for ax, (label, traj) in zip(axes[:, 0], d.items(), strict=True):
+        shown = slice(0, int(np.searchsorted(traj.t, t_end, side="right")) + 1)
+        t = traj.t[shown]
+        for side, speed, m in zip(SIDES, speeds[label], measures[label], strict=True):
+            kw = dict(color=ARM_COLORS[side], lw=ARM_WIDTHS[side], gid=f"speed-{side}")
+            if m.note:
+                ax.plot(t, speed[shown], label=f"{side}: measures undefined ({m.note})", **kw)
+                continue
+            flag = " (under-resolved: sample faster)" if m.warning else ""
+            ax.plot(t, speed[shown], label=f"{side}: straightness {m.straightness:.3f}, "
+                    f"symmetry {m.speed_symmetry:.3f}, min-jerk distance "
+                    f"{m.min_jerk_distance:.3f}{flag}", **kw)
+            ax.plot(t, m.reference_speed(t), color=ARM_COLORS[side], lw=1.3, ls="--",
+                    gid=f"min-jerk-{side}",
+                    label=f"{side}: minimum jerk, D = {m.min_jerk_distance_m:.3g} m, "
+                          f"T = {m.min_jerk_duration:.3g} s; offset t_off = {m.t_off:.3g} s "
+                          "(dotted)")
+            ax.axvline(m.t_off, color=ARM_COLORS[side], ls=(0, (1, 2)), lw=1.0, gid="t-off")
+        if len(d) > 1:
+            ax.set_title(label, fontsize="medium", loc="left")
+        ax.set_ylabel("‖ẋ‖ [m/s]")
+        _grid(ax)
+        _legend(ax, loc="upper right")
+    axes[-1, 0].set_xlim(0.0, t_end)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(_title("End-point speed ‖J(q) v‖ (solid) and the minimum-jerk speed of the "
+                        "same distance and duration (dashed)", d))
+    return fig
+
+
 # ---- files -----------------------------------------------------------------------------
 def save_figures(trajs: Trajs, directory: str | os.PathLike[str], system: Any = None,
                  prefix: str = "") -> list[Path]:
     """Save every figure as ``{prefix}{name}.png`` in ``directory``; return the paths.
 
     Names are :data:`FIGURE_NAMES` (``paths``, ``reach_error``, ``sync_error``, ``storage``,
-    ``joints``). Each file is written to a temporary sibling and moved into place with
-    ``os.replace``, so a file is either complete or absent. ``system`` is passed to
-    :func:`plot_paths` for the stick figures.
+    ``joints``, ``speed``). Each file is written to a temporary sibling and moved into place
+    with ``os.replace``, so a file is either complete or absent. ``system`` is passed to
+    :func:`plot_paths` for the stick figures; without it there is no ``speed`` figure
+    (:func:`plot_speed` needs the arms for the end-point velocity).
     """
     directory = Path(directory)
     makers: dict[str, Callable[[], Any]] = {
@@ -383,9 +448,12 @@ def save_figures(trajs: Trajs, directory: str | os.PathLike[str], system: Any = 
         "sync_error": lambda: plot_sync_errors(trajs),
         "storage": lambda: plot_storage(trajs),
         "joints": lambda: plot_joints(trajs),
+        "speed": lambda: plot_speed(trajs, system),
     }
     out = []
     for name in FIGURE_NAMES:
+        if name == "speed" and system is None:
+            continue
         fig = makers[name]()
         path = directory / f"{prefix}{name}.png"
         try:
@@ -396,11 +464,21 @@ def save_figures(trajs: Trajs, directory: str | os.PathLike[str], system: Any = 
     return out
 
 
+def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
+    """Write ``fig`` as PNG at ``path`` atomically (its folder must exist), then clear it."""
+    path = Path(path)
+    try:
+        _atomic_savefig(fig, path)
+    finally:
+        fig.clear()  # pyplot never knew this figure: clearing it frees its artists
+    return path
+
+
 def _atomic_savefig(fig: Any, path: Path) -> None:
     """``fig`` as PNG at ``path``, written atomically."""
     fig.draw_without_rendering()  # a second layout pass settles fixed-aspect axes
     atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=DPI))
 
 
-__all__ = ["plot_joints", "plot_paths", "plot_reach_errors", "plot_storage", "plot_sync_errors",
-           "save_figures"]
+__all__ = ["plot_joints", "plot_paths", "plot_reach_errors", "plot_speed", "plot_storage",
+           "plot_sync_errors", "save_figure", "save_figures"]

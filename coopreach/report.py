@@ -3,8 +3,11 @@
 Each experiment runs one scenario with several couplings, writes every run's results, a
 comparison figure set, and a table; the report answers the decks' claims in numbers: does
 coupling help when the arms differ, and does the redundant pair end mirror-symmetric?
-A last section, "Carrying together", runs every carrying scenario (:mod:`coopreach.carry`)
-and tabulates its constraint drift, energy balance, statics, tracking and internal force.
+A section "Humanlike motion" compares the natural-motion measures of SPEC §6.5 across every
+coupling of the deck scenarios (:mod:`coopreach.natural_motion_study`). A last section,
+"Carrying together", runs every carrying scenario (:mod:`coopreach.carry`) and tabulates its
+constraint drift, energy balance, statics, tracking and internal force. Every run's row in
+``report.json`` holds SPEC §5's metrics and the natural-motion measures.
 """
 
 from __future__ import annotations
@@ -21,7 +24,14 @@ from . import scenarios
 from ._io import atomic_write
 from .budget import check_duration, check_run_size
 from .exceptions import CoopreachError
-from .results import check_run_folder, run_folder_name, save_plots, write_json, write_run
+from .results import (
+    check_run_folder,
+    run_folder_name,
+    run_metrics,
+    save_plots,
+    write_json,
+    write_run,
+)
 from .trajectory import Trajectory
 
 DT_OUT = 0.01
@@ -307,7 +317,7 @@ def reproduce(out: Path, t_final: float | None = None,
                 progress(f"{exp.scenario} [{label}]")
             traj = sc.simulate(label, t_final=t_final, dt_out=DT_OUT)
             trajs[label] = traj
-            rows[label] = traj.metrics()
+            rows[label] = run_metrics(traj, sc.system)[0]
             write_run(out / run_folder_name(exp.scenario, label, sc.default_coupling), traj,
                       sc.system)
         fig_dir = out / "figures" / exp.scenario
@@ -319,6 +329,13 @@ def reproduce(out: Path, t_final: float | None = None,
         lines += redundancy_lines(sc, trajs)
         lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in pngs] + [""]
         summary[exp.scenario] = rows
+    from .natural_motion_study import report_section as humanlike_section
+
+    humanlike_lines, humanlike = humanlike_section(out, [e.scenario for e in exps], t_final,
+                                                   progress)
+    lines += humanlike_lines
+    if humanlike:
+        summary["natural_motion"] = humanlike
     if t_final is None and experiments is None:  # the full report (not a quick check)
         from .delay_study import report_section
 

@@ -27,7 +27,33 @@ from ._io import (
     temp_sibling,
 )
 from .exceptions import CoopreachError
+from .natural_motion import (
+    natural_motion_metrics,
+    natural_motion_notes,
+    trajectory_natural_motion,
+)
 from .trajectory import Trajectory
+
+
+def run_metrics(traj: Trajectory, system: Any = None) -> tuple[dict[str, float], dict[str, str]]:
+    """A run's figures: SPEC §5's (:meth:`Trajectory.metrics`) and, with ``system``, §6.5's.
+
+    The natural-motion measures (:mod:`coopreach.natural_motion`) need the arms for the
+    end-point velocity J(q) v; without ``system`` they are left out.
+
+    Returns
+    -------
+    metrics : dict of str to float
+        Units in the keys; NaN for an undefined natural-motion measure.
+    notes : dict of str to str
+        ``natural_motion_note_{side}``: why an arm's measures are NaN.
+    """
+    out = traj.metrics()
+    if system is None:
+        return out, {}
+    measures = trajectory_natural_motion(system, traj)
+    out.update(natural_motion_metrics(measures))
+    return out, natural_motion_notes(measures)
 
 
 def json_ready(metrics: dict[str, Any]) -> dict[str, Any]:
@@ -189,13 +215,14 @@ def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool
     try:
         os.mkdir(tmp)  # mode 0o777 & ~umask, unlike tempfile.mkdtemp's 0700
         traj.save(tmp / "trajectory.npz")
+        metrics, notes = run_metrics(traj, system)
         summary = {"scenario": traj.info.get("scenario"),
                    "coupling": traj.info.get("coupling_label"),
                    "source": traj.info.get("source"),
                    "proof_applies": traj.info.get("proof_applies"),
                    "method": traj.info.get("method"),
                    "settings": traj.info.get("settings", {}),
-                   **json_ready(traj.metrics())}
+                   **json_ready(metrics), **notes}
         if system is not None:
             from .limits import limit_report
 

@@ -12,12 +12,16 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..results import run_metrics
 from ..sim import run_batch
 from .spec import SweepSpec
 
 
-def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> list[Any]:
-    """Simulate runs: a Trajectory or the exception that stopped it, for each (batch switch).
+def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> tuple[list[Any], list[Any]]:
+    """Simulate runs: each run's setup, and a Trajectory or the exception that stopped it.
+
+    The setups are ``(scenario, coupling, t_final)`` or the exception that stopped it; the
+    row's natural-motion measures need the scenario's arms.
 
     Uses ``coopreach.sim.run_batch(scenarios, couplings, t_final, dt_out, method=...,
     threads=1)`` when that module exists, the runs share ``t_final`` and the options are ones
@@ -43,7 +47,7 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> list[Any]:
             results = []
         if len(results) == len(ok):
             it = iter(results)
-            return [s if isinstance(s, Exception) else next(it) for s in setups]
+            return setups, [s if isinstance(s, Exception) else next(it) for s in setups]
     out: list[Any] = []
     for s in setups:
         if isinstance(s, Exception):
@@ -54,7 +58,7 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> list[Any]:
             out.append(sc.simulate(coupling, t_final, **kw))
         except Exception as exc:  # noqa: BLE001 - recorded in the run's row
             out.append(exc)
-    return out
+    return setups, out
 
 
 ERROR_TEXT_LIMIT = 2000
@@ -77,7 +81,8 @@ def run_chunk(spec_data: Mapping[str, Any], run_ids: Sequence[int]) -> list[dict
 
     A top-level function, so that any executor can pickle it. A run that raises (divergence,
     a violated gain condition, ...) gets its message in ``error`` and its type in
-    ``error_type``, and no metrics; the other runs go on.
+    ``error_type``, and no metrics; the other runs go on. A run's metrics are SPEC §5's and
+    the natural-motion measures of §6.5 (:func:`coopreach.results.run_metrics`).
 
     Parameters
     ----------
@@ -90,9 +95,9 @@ def run_chunk(spec_data: Mapping[str, Any], run_ids: Sequence[int]) -> list[dict
     names, text = spec.parameter_names, set(spec.text_columns)
     rows = []
     t0 = time.perf_counter()
-    results = _simulate_all(spec, list(run_ids))
+    setups, results = _simulate_all(spec, list(run_ids))
     elapsed = (time.perf_counter() - t0) / max(len(results), 1)
-    for r, res in zip(run_ids, results, strict=True):
+    for r, setup, res in zip(run_ids, setups, results, strict=True):
         try:
             params = spec.parameters(r)
         except Exception:  # noqa: BLE001 - cannot happen for ids from chunk_runs
@@ -103,7 +108,7 @@ def run_chunk(spec_data: Mapping[str, Any], run_ids: Sequence[int]) -> list[dict
             row.update(error=_one_line(f"{type(res).__name__}: {res}"),
                        error_type=type(res).__name__)
         else:
-            row.update(res.metrics())
+            row.update(run_metrics(res, setup[0].system)[0])
             row.update(error="", error_type="")
         row["elapsed_s"] = elapsed
         rows.append(row)
