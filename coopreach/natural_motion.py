@@ -37,7 +37,8 @@ Choices (the SPEC leaves them open):
   the measures are given with a ``warning``.
 - An arm that does not move (peak speed below :data:`STILL_SPEED_M_PER_S`), a movement that
   does not settle below 5 % within the run, one that spans fewer than three samples, and a
-  path that ends where it began (chord below :data:`MIN_CHORD_M`) give NaN measures and a
+  path that ends where it began (chord below :data:`MIN_CHORD_RATIO` of its largest
+  excursion) give NaN measures and a
   ``note`` that says which.
 """
 
@@ -56,8 +57,9 @@ SPEED_THRESHOLD = 0.05
 STILL_SPEED_M_PER_S = 1e-9
 """An end point whose peak speed is below this does not move [m/s] (round-off of a resting
 arm is ~1e-16 m/s; the slowest scenario's peak is ~0.1 m/s)."""
-MIN_CHORD_M = 1e-9
-"""Below this chord length [m] the path ends where it began: straightness is undefined."""
+MIN_CHORD_RATIO = 0.01
+"""A chord shorter than this fraction of the path's largest distance from its onset point
+means the path ends where it began (out and back): the measures are undefined."""
 MIN_JERK_PEAK_FACTOR = 1.875
 """Peak speed of a minimum-jerk movement in units of D/T (30/16, at τ = ½)."""
 MIN_JERK_TAU_ONSET = 0.5 * (1.0 - math.sqrt(1.0 - 4.0 * math.sqrt(
@@ -211,12 +213,14 @@ def natural_motion(t: Vector, x: Vector, xdot: Vector) -> NaturalMotion:
     chord_vec = x[i_off] - x[i_on]
     chord = float(np.linalg.norm(chord_vec))
     known["chord"] = chord
-    if chord < MIN_CHORD_M:
-        return _undefined(f"the path ends where it began (chord {chord:.1e} m < "
-                          f"{MIN_CHORD_M:g} m)", **known)
     window = slice(i_on, i_off + 1)
-    u = chord_vec / chord
     rel = x[window] - x[i_on]
+    excursion = float(np.linalg.norm(rel, axis=1).max())
+    if not chord >= MIN_CHORD_RATIO * excursion:
+        return _undefined(f"the path ends where it began (chord {chord:.1e} m, under "
+                          f"{MIN_CHORD_RATIO:.0%} of its largest excursion {excursion:.3g} m)",
+                          **known)
+    u = chord_vec / chord
     perpendicular = rel - np.outer(rel @ u, u)
     straightness = float(np.linalg.norm(perpendicular, axis=1).max()) / chord
     t_move = known["t_off"] - known["t_on"]

@@ -162,7 +162,7 @@ def test_save_figures_writes_pngs_atomically(heavy, tmp_path):
     paths = plotting.save_figures(trajs, tmp_path / "out", system=system, prefix="cmp_")
     names = sorted(p.name for p in paths)
     assert names == sorted(f"cmp_{n}.png" for n in
-                           ("paths", "reach_error", "sync_error", "storage", "joints"))
+                           ("paths", "reach_error", "sync_error", "storage", "joints", "speed"))
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert p.stat().st_size > 10_000
@@ -193,3 +193,10 @@ def test_spatial_paths_say_projection_and_times_can_be_given(shared):
     assert len(lines(ax, "stick-left")) == 2
     assert "t = 0, 1 s" in ax.get_title()
     np.testing.assert_array_equal(lines(ax, "path-left")[0].get_ydata(), traj.x_left[:, 1])
+
+
+def test_save_figures_without_the_arms_leaves_out_the_speed(heavy, tmp_path):
+    """The speed figure needs J(q) v: without ``system`` it is not drawn."""
+    trajs, _ = heavy
+    paths = plotting.save_figures(trajs["none"], tmp_path)
+    assert "speed.png" not in {p.name for p in paths} and len(paths) == 5
