@@ -28,6 +28,7 @@ from sweep_helpers import (
 from coopreach import scenarios
 from coopreach.cli import main
 from coopreach.exceptions import GainError
+from coopreach.results import run_metrics
 from coopreach.sweep import (
     PARAMETERS,
     SchedulerUnreachable,
@@ -56,7 +57,9 @@ def test_grid_rows_equal_single_runs_on_the_local_pool(tmp_path: Path) -> None:
         sc = scenarios.get("planar2-shoulders-heavy-left", lam=row["lam"],
                            left_mass_scale=row["left_mass_scale"])
         traj = sc.simulate(row["coupling"], t_final=T_SHORT, dt_out=0.01)
-        assert_metrics_equal(row, traj.metrics())
+        metrics = run_metrics(traj, sc.system)[0]  # SPEC §5 and the §6.5 measures
+        assert "straightness_left" in metrics
+        assert_metrics_equal(row, metrics)
     # the grid's order: row-major over the [grid] keys as written
     assert [(r["lam"], r["left_mass_scale"], r["coupling"]) for r in res.rows()[:4]] == [
         (0.0, 1.0, "none"), (0.0, 1.0, "velocity"), (0.0, 1.0, "output"), (0.0, 5.0, "none")]
