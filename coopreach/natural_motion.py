@@ -50,7 +50,8 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import Vector
+from ._checks import Vector, check_matrix, check_vector
+from .exceptions import DimensionError
 
 SPEED_THRESHOLD = 0.05
 """Onset and offset of a movement: the speed crosses this fraction of its peak (SPEC §6.5)."""
@@ -189,9 +190,21 @@ def natural_motion(t: Vector, x: Vector, xdot: Vector) -> NaturalMotion:
     NaturalMotion
         Sample-accurate: t_on, t_peak and t_off are sample times, so the symmetry is
         within about 2.5 h / t_move of its continuous value for a sample spacing h.
+
+    Raises
+    ------
+    DimensionError
+        If ``t`` is not 1-D, ``x`` and ``xdot`` not both (N, k), or an entry is not finite.
     """
-    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
-    speed = np.linalg.norm(np.asarray(xdot, dtype=float), axis=1)
+    if np.ndim(t) != 1:
+        raise DimensionError(f"t has shape {np.shape(t)}, expected (N,); pass the sample times")
+    t = check_vector(t, len(t), "t")
+    if np.ndim(x) != 2:
+        raise DimensionError(f"x has shape {np.shape(x)}, expected (N, k) = ({len(t)}, k); "
+                             "pass one end-point row per sample time")
+    x = check_matrix(x, (len(t), np.shape(x)[1]), "x", diagonal_ok=False)
+    xdot = check_matrix(xdot, x.shape, "xdot", diagonal_ok=False)
+    speed = np.linalg.norm(xdot, axis=1)
     if len(t) == 0:
         return _undefined("no samples")
     i_peak = int(np.argmax(speed))
@@ -208,7 +221,7 @@ def natural_motion(t: Vector, x: Vector, xdot: Vector) -> NaturalMotion:
     i_off = i_last + 1
     if i_off - i_on < 2:
         return _undefined(f"the movement spans fewer than 3 samples ({t[i_on]:g} to "
-                          f"{t[i_off]:g} s); sample faster (dt_out)", **known)
+                          f"{t[i_off]:g} s); sample faster (--dt-out)", **known)
     known["t_off"] = float(t[i_off])
     chord_vec = x[i_off] - x[i_on]
     chord = float(np.linalg.norm(chord_vec))
@@ -237,7 +250,7 @@ def natural_motion(t: Vector, x: Vector, xdot: Vector) -> NaturalMotion:
         warning = (f"the speed peaks {i_peak - i_on} sample(s) after its onset, so the peak, "
                    f"t_move and the symmetry are under-resolved at a sample spacing of "
                    f"{t[i_on] - t[i_on - 1] if i_on else t[1] - t[0]:g} s; sample faster "
-                   "(dt_out)")
+                   "(--dt-out)")
     return NaturalMotion(straightness, symmetry, rms / ref_peak, min_jerk_start=start,
                          min_jerk_duration=duration, min_jerk_distance_m=distance,
                          warning=warning, **known)

@@ -16,6 +16,7 @@ import pytest
 
 from coopreach import scenarios
 from coopreach.cli import main
+from coopreach.exceptions import DimensionError
 from coopreach.natural_motion import (
     end_point_velocities,
     min_jerk_position,
@@ -139,6 +140,14 @@ def test_a_peak_right_after_the_onset_is_flagged_under_resolved():
     t, x, xdot = min_jerk_movement(h=0.2)  # 0.2 s samples: onset 0.2 s, peak 0.4 s
     m = natural_motion(t, x, xdot)
     assert math.isfinite(m.speed_symmetry) and "under-resolved" in m.warning
+
+
+def test_mismatched_shapes_are_refused_with_the_expected_shape():
+    t, x, xdot = min_jerk_movement()
+    with pytest.raises(DimensionError, match=r"xdot has shape \(1300, 3\), expected \(1300, 2\)"):
+        natural_motion(t, x, np.c_[xdot, xdot[:, :1]])
+    with pytest.raises(DimensionError, match=r"x has shape \(1300,\), expected \(N, k\)"):
+        natural_motion(t, x[:, 0], xdot)
 
 
 # ---- real runs -----------------------------------------------------------------------------
