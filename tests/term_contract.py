@@ -206,7 +206,10 @@ def check_delayed_balance(loop, q0, v0, backend):
     # a wave channel runs fixed-step, 0.25 ms for the redundant arm's light last links
     waves = any(getattr(t, "signals_size", 0) for t in loop.terms)
     kw = dict(method="rk4", dt=2.5e-4) if waves else {}
-    traj = simulate(loop, q0, 0.0 * v0, RUN_T, backend=backend, dt_out=5e-3, **kw)
+    # an undelayed supply (a camera's skew stiffness on the redundant arm's light links)
+    # varies faster: its Simpson quadrature needs 1 ms samples (5 ms: 1e-3 of V, measured)
+    dt_out = 5e-3 if any(t.delays() for t in loop.terms) else 1e-3
+    traj = simulate(loop, q0, 0.0 * v0, RUN_T, backend=backend, dt_out=dt_out, **kw)
     scale = max(1.0, float(np.abs(traj.storage).max()))
     residual = traj.info["power_balance_with_supply_max_J"]
     assert residual <= DELAYED_RTOL * scale, (backend, residual, scale)

@@ -98,7 +98,8 @@ def test_saturated_run_keeps_its_storage_and_still_reaches_the_target(shoulders)
     assert np.abs(traj.power_balance_residual()).max() < BALANCE
     # 1e-6 m: the run settles to 1 mm in 2.2 s and decays exponentially after (measured 4e-15)
     assert traj.final_reach_error("left") < 1e-6 and traj.final_reach_error("right") < 1e-6
-    assert traj.info["python_only_terms"]  # no primitive: said, not silently compiled
+    from coopreach.sim import available
+    assert traj.info["backend"] == ("compiled" if available() else "python")
     # the spring's force along the run: J_i⁺ is not needed, recompute it from the samples
     spring = next(t for t in saturate(loop, F).terms if isinstance(t, SaturatedTaskSpring))
     forces = [np.linalg.norm(spring.force(x - spring.x_d)) for x in traj.x_left]
@@ -206,4 +207,37 @@ def test_scenario_barrier_refuses_a_start_beyond_the_limits():
     sc = replace(base, joint_limit_barrier=10.0, q0_left=np.array([7.0, 0.0]))
     with pytest.raises(OptionError, match=r"joint #0 of the left arm starts at 7 rad, at or "
                                           r"beyond its limits"):
+        sc.closed_loop()
+
+
+def test_scenario_saturate_spring_bounds_the_force_continuous_and_sampled():
+    from dataclasses import replace
+    base = scenarios.get("planar2-shoulders")
+    sc = replace(base, saturate="spring", task_force_max=12.0)
+    loop = sc.closed_loop()
+    springs = [t for t in loop.terms if isinstance(t, SaturatedTaskSpring)]
+    assert len(springs) == 2 and not any(type(t) is TaskSpring for t in loop.terms)
+    traj = sc.simulate(t_final=10.0)
+    assert traj.final_reach_error("left") < 1e-6 and np.max(np.diff(traj.storage)) < STORAGE_RISE
+    sampled = replace(sc, rate_hz=1000.0).simulate(t_final=2.0)
+    assert sampled.info["sampled"]
+    assert "saturated_task_spring(left, F_max=12 N)" in str(sampled.info["terms"])
+
+
+@pytest.mark.parametrize(("fields", "match"), [
+    (dict(saturate="spring"), "saturate=spring needs the largest spring force task_force_max"),
+    (dict(task_force_max=5.0), "task_force_max = 5 N sets the saturated task spring"),
+    (dict(saturate="clip"), "saturate=clip clips the command of a digital controller"),
+    (dict(saturate="magnet"), "saturate 'magnet' of scenario 'planar2-shoulders' is unknown"),
+])
+def test_scenario_saturation_refusals(fields, match):
+    from dataclasses import replace
+    with pytest.raises(OptionError, match=match):
+        replace(scenarios.get("planar2-shoulders"), **fields).closed_loop()
+
+
+def test_saturate_spring_on_the_joint_law_is_refused():
+    from dataclasses import replace
+    sc = replace(scenarios.get("linear-1dof-pair"), saturate="spring", task_force_max=1.0)
+    with pytest.raises(OptionError, match="saturates the task spring of the reaching law"):
         sc.closed_loop()

@@ -49,6 +49,9 @@ PYBIND11_MODULE(_fastloop, m) {
       .def("rate", &FastLoop::rate)
       .def("rhs", [](FastLoop& s, double t, const VectorXd& y) { return s.rhs(t, y); })
       .def("add_delayed", &FastLoop::add_delayed)
+      .def("set_coulomb", &FastLoop::set_coulomb)
+      .def("set_barrier", &FastLoop::set_barrier)
+      .def("set_spring_saturation", &FastLoop::set_spring_saturation)
       .def("start_history", &FastLoop::start_history)
       .def("record", [](FastLoop& s, double t, const VectorXd& q, const VectorXd& v,
                         const VectorXd& a) { s.record(t, q, v, a); })

@@ -3,6 +3,9 @@
 //         - sum_s J_{i(s)}^T Kp_s (x_{i(s)} - x_d,s)   task springs on end frames
 //         + g_i(q) for the arms flagged     gravity compensation
 //         + sum_b G_b zhat_b               delayed blocks (the past from the history)
+//         - f tanh(v / eps)                 smoothed Coulomb friction (plant)
+//         - dP/dq                           joint-limit barrier
+//     (a task spring may be saturated: f = Kp dx min(1, r0 / r), r = |dx|_Kp)
 //     a   = ABA(q, v, tau)
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
@@ -38,6 +41,10 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
       pin::getFrameJacobian(model, data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED, pin_->J);
       dx_ = oMf.translation().head(k_) - spring_xd_[s];
       f_.noalias() = spring_Kp_[s] * dx_;
+      if (std::isfinite(spring_r0_[s])) {
+        const double r = std::sqrt(std::max(dx_.dot(f_), 0.0));
+        if (r > spring_r0_[s]) f_ *= spring_r0_[s] / r;
+      }
       tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
           pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * f_;
     }
@@ -47,6 +54,25 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
     for (size_t i = 0; i < v_starts_.size(); ++i)
       if (gravity_arms_[i]) tau_.segment(v_starts_[i], v_sizes_[i]) += g.segment(v_starts_[i], v_sizes_[i]);
   }
+  if (coulomb_f_.size())
+    for (int j = 0; j < nv_; ++j)
+      if (coulomb_f_(j) != 0.0) tau_(j) -= coulomb_f_(j) * std::tanh(v(j) / coulomb_eps_(j));
+  if (bar_k_.size())
+    for (int j = 0; j < nv_; ++j) {
+      if (bar_k_(j) == 0.0) continue;
+      const double dl = bar_margin_(j);
+      // P(d) = k d^2 delta / (2 gap), d = delta - gap; tau = -P'(d) upper, +P'(d) lower
+      for (int side = 0; side < 2; ++side) {
+        const double gap = side == 0 ? bar_hi_(j) - q(j) : q(j) - bar_lo_(j);
+        if (!(gap < dl)) continue;
+        double dP = NAN;
+        if (gap > 0) {
+          const double d = dl - gap;
+          dP = bar_k_(j) * dl * d * (2 * dl - d) / (2 * gap * gap);
+        }
+        tau_(j) += side == 0 ? -dP : dP;
+      }
+    }
   for (auto& b : blocks_) {
     const int src = b.source, n = v_sizes_[src];
     const double T = b.profile.T(t_);
@@ -60,4 +86,26 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
     tau_.segment(v_starts_[b.receiver], v_sizes_[b.receiver]).noalias() += b.G * b.zhat;
   }
   return tau_;
+}
+
+void FastLoop::set_coulomb(const VectorXd& f, const VectorXd& eps) {
+  if (f.size() != nv_ || eps.size() != nv_) throw std::invalid_argument("coulomb: nv entries");
+  coulomb_f_ = f;
+  coulomb_eps_ = eps;
+}
+
+void FastLoop::set_barrier(const VectorXd& lower, const VectorXd& upper, const VectorXd& k,
+                           const VectorXd& margin) {
+  if (lower.size() != nv_ || upper.size() != nv_ || k.size() != nv_ || margin.size() != nv_)
+    throw std::invalid_argument("barrier: nv entries each");
+  bar_lo_ = lower;
+  bar_hi_ = upper;
+  bar_k_ = k;
+  bar_margin_ = margin;
+}
+
+void FastLoop::set_spring_saturation(int s, double r0) {
+  if (s < 0 || s >= static_cast<int>(spring_r0_.size()))
+    throw std::invalid_argument("spring index out of range");
+  spring_r0_[s] = r0;
 }

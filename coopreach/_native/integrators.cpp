@@ -43,6 +43,9 @@ void FastLoop::record(double t, const VectorXd& q, const VectorXd& v, const Vect
 double FastLoop::rate(const VectorXd& v) {
   Dv_.noalias() = D_ * v;
   double r = v.dot(Dv_);
+  if (coulomb_f_.size())
+    for (int j = 0; j < nv_; ++j)
+      if (coulomb_f_(j) != 0.0) r += coulomb_f_(j) * v(j) * std::tanh(v(j) / coulomb_eps_(j));
   for (const auto& b : blocks_)
     if (b.dissipates)
       r += -v.segment(v_starts_[b.receiver], v_sizes_[b.receiver]).dot(b.G * b.zhat) +

@@ -152,6 +152,15 @@ class FastLoop {
   int nv() const { return nv_; }
   bool delayed() const { return !blocks_.empty(); }
 
+  // dynamics.cpp: the nonlinear joint and spring primitives (coopreach/terms/primitives.py)
+  // tau_j -= f_j tanh(v_j / eps_j) (JointTanhBlock; dissipates f v tanh(v / eps))
+  void set_coulomb(const VectorXd& f, const VectorXd& eps);
+  // the joint-limit barrier's -dP/dq per joint (JointBarrierBlock; conservative)
+  void set_barrier(const VectorXd& lower, const VectorXd& upper, const VectorXd& k,
+                   const VectorXd& margin);
+  // task spring s saturated: f = Kp dx min(1, r0 / r), r = sqrt(dx^T Kp dx)
+  void set_spring_saturation(int s, double r0);
+
   // integrators.cpp
   void add_delayed(int receiver, int source, int signal, const MatrixXd& G, double T0,
                    const VectorXd& a, const VectorXd& w, const VectorXd& phi, bool modulate,
@@ -198,7 +207,10 @@ class FastLoop {
   std::vector<int> spring_arms_;
   std::vector<MatrixXd> spring_Kp_;
   std::vector<VectorXd> spring_xd_;
+  std::vector<double> spring_r0_;  // saturation radius per spring (inf: none)
   std::vector<int> gravity_arms_;
+  VectorXd coulomb_f_, coulomb_eps_;                               // empty: none
+  VectorXd bar_lo_, bar_hi_, bar_k_, bar_margin_;                  // empty: none
   std::vector<int> v_starts_, v_sizes_;
   MatrixXd A_, B_;
   VectorXd c_;

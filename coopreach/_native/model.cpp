@@ -19,6 +19,7 @@ FastLoop::FastLoop(const std::vector<JointSpec>& joints, const Eigen::Vector3d& 
       spring_xd_(spring_xd), gravity_arms_(gravity_arms), A_(A), B_(B), c_(c), D_(D) {
   if (spring_Kp_.size() != spring_arms_.size() || spring_xd_.size() != spring_arms_.size())
     throw std::invalid_argument("one Kp and one x_d per task spring");
+  spring_r0_.assign(spring_arms_.size(), INFINITY);
   Model& model = pin_->model;
   for (const auto& j : joints) {
     pin::SE3 M(j.placement.topLeftCorner<3, 3>(), j.placement.topRightCorner<3, 1>());

@@ -85,6 +85,16 @@ def compile_loop(loop: Any) -> Any:
         [np.asarray(s.Kp, dtype=float) for s in form.springs],
         [np.asarray(s.x_d, dtype=float) for s in form.springs],
         form.A, form.B, form.c, form.D, [int(g) for g in form.gravity])
+    for i, spring in enumerate(form.springs):
+        if np.isfinite(spring.r0):
+            fast.set_spring_saturation(i, float(spring.r0))
+    if form.coulomb is not None:
+        fast.set_coulomb(np.asarray(form.coulomb.f, dtype=float),
+                         np.asarray(form.coulomb.eps, dtype=float))
+    if form.barrier is not None:
+        b = form.barrier
+        fast.set_barrier(*(np.asarray(x, dtype=float) for x in (b.lower, b.upper, b.k,
+                                                                 b.margin)))
     for b in form.delayed:
         T0, a, w, phi = b.profile.arrays()
         H = np.zeros((0, 0)) if b.H is None else np.asarray(b.H, dtype=float)

@@ -17,9 +17,9 @@ kind                           torque                                      compi
 ``delayed_damper``             (−D_c (v_L − μ S v_R(t−T)), −D_c (…))       linear + delayed
 ``wave_channel``               −b v_i + √(2b) S_i r_i  (wave variables)     Python only
 ``joint_viscous_friction``     −b ⊙ v_i  (plant: URDF damping)             linear block
-``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)    Python only
-``saturated_task_spring``      −J_iᵀ σ(x_i − x_d), ``|σ| ≤ F_max``           Python only
-``joint_limit_barrier``        −∂P/∂q_i, P → ∞ at the joint limits         Python only
+``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)    tanh block
+``saturated_task_spring``      −J_iᵀ σ(x_i − x_d), ``|σ| ≤ F_max``           task spring
+``joint_limit_barrier``        −∂P/∂q_i, P → ∞ at the joint limits         barrier block
 ``image_spring``               −J_iᵀ Ĵ_sᵀ K_s (s − s_d)  (camera features)  Python only
 =============================  ==========================================  ================
 
@@ -50,6 +50,8 @@ from .primitives import (
     CompiledForm,
     DelayedJointBlock,
     GravityBlock,
+    JointBarrierBlock,
+    JointTanhBlock,
     LinearJointBlock,
     Primitive,
     TaskSpringBlock,
@@ -76,9 +78,11 @@ __all__ = [
     "GravityCompensation",
     "ImageSpaceSpring",
     "JointCoulombFriction",
+    "JointBarrierBlock",
     "JointDamping",
     "JointLimitBarrier",
     "JointSpring",
+    "JointTanhBlock",
     "JointTracking",
     "JointViscousFriction",
     "LinearJointBlock",

@@ -15,7 +15,7 @@ and their dissipation enters the power balance like a controller damper's:
 :func:`plant_friction_terms`.
 
 Viscous friction is linear in v and compiles (a :class:`~.primitives.LinearJointBlock` with
-B = D = diag(b)); Coulomb friction has no primitive and keeps a run on the Python path.
+B = D = diag(b)); Coulomb friction compiles as a :class:`~.primitives.JointTanhBlock`.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from .._checks import Vector
 from ..exceptions import DimensionError, GainError, OptionError
 from .arm_term import ArmTerm, resolve_side
 from .base import SIDES, LoopState, stacked
-from .primitives import LinearJointBlock, arm_block
+from .primitives import JointTanhBlock, LinearJointBlock, arm_block
 from .registry import register_term
 
 if TYPE_CHECKING:
@@ -150,6 +150,12 @@ class JointCoulombFriction(ArmTerm):
         """Σ f_j v_j tanh(v_j/ε) [W], >= 0."""
         v = s.v[s.system.v_slices[self.side]]
         return float(self.f @ (v * np.tanh(v / self.eps)))
+
+    def primitives(self, system: DualArm) -> tuple[JointTanhBlock]:
+        """f on the arm's joints (0 elsewhere), ε on every joint."""
+        f = np.zeros(system.nv)
+        f[system.v_slices[self.side]] = self.f
+        return (JointTanhBlock(f, np.full(system.nv, self.eps)),)
 
     @classmethod
     def example(cls, system: DualArm) -> JointCoulombFriction:

@@ -36,6 +36,7 @@ from .._checks import Vector, check_positive_float
 from ..exceptions import DimensionError, GainError, OptionError
 from .arm_term import ArmTerm, resolve_side
 from .base import SIDES, LoopState, Samples, stacked
+from .primitives import JointBarrierBlock
 from .registry import register_term
 
 if TYPE_CHECKING:
@@ -87,7 +88,7 @@ class JointLimitBarrier(ArmTerm):
 
     Notes
     -----
-    Runs on the Python path only (no compiled primitive).
+    Compiles as a :class:`~.primitives.JointBarrierBlock`.
     """
 
     side: int
@@ -188,6 +189,13 @@ class JointLimitBarrier(ArmTerm):
         k, dl, V0 = self.k, self.margin, float(V0)
         # the root 4 δ V0 / (2 V0 + √(4 V0² + 8 k δ² V0)), free of cancellation (δ at k = 0)
         return 4 * dl * V0 / (2 * V0 + np.sqrt(4 * V0 * V0 + 8 * k * dl * dl * V0))
+
+    def primitives(self, system: DualArm) -> tuple[JointBarrierBlock]:
+        """The barrier on the arm's joints (k = 0 elsewhere)."""
+        nv, sl = system.nv, system.v_slices[self.side]
+        lo, hi, k = np.full(nv, -np.inf), np.full(nv, np.inf), np.zeros(nv)
+        lo[sl], hi[sl], k[sl] = self.lower, self.upper, self.k
+        return (JointBarrierBlock(lo, hi, k, np.full(nv, self.margin)),)
 
     @classmethod
     def example(cls, system: DualArm) -> JointLimitBarrier:

@@ -6,7 +6,12 @@ A term compiles when it can be written with these (``Term.primitives``):
 - :class:`TaskSpringBlock`: τ_i = −J_iᵀ K_p (x_i − x_d) on one arm's end frame;
 - :class:`GravityBlock`: τ_i = g_i(q) on one arm;
 - :class:`DelayedJointBlock`: τ_i = G μ z_j(t − T(t)), the other arm's q or v as it arrives
-  over a delayed channel (μ = √(1 − Ṫ) if modulated, else 1).
+  over a delayed channel (μ = √(1 − Ṫ) if modulated, else 1);
+- :class:`JointTanhBlock`: τ_j = −f_j tanh(v_j/ε_j), smoothed Coulomb friction, dissipating
+  f_j v_j tanh(v_j/ε_j);
+- :class:`JointBarrierBlock`: the joint-limit barrier's −∂P/∂q_j (conservative).
+
+A :class:`TaskSpringBlock` may carry a saturation radius r₀ (the saturated task spring).
 
 :func:`combine` sums the linear blocks (every spring, damper and coupling that is linear in
 q and v) and lists the task springs and gravity blocks per arm: that is all the engine in
@@ -63,6 +68,43 @@ class TaskSpringBlock:
     side: int
     Kp: Matrix
     x_d: Vector
+    r0: float = float("inf")
+
+
+@dataclass(frozen=True, eq=False)
+class JointTanhBlock:
+    """τ_j = −f_j tanh(v_j/ε_j) over the stacked joints; dissipation Σ f_j v_j tanh(v_j/ε_j).
+
+    Attributes
+    ----------
+    f : ndarray, shape (nv,)
+        Coulomb torque [N·m] (0: none on that joint).
+    eps : ndarray, shape (nv,)
+        Smoothing velocity [rad/s], > 0.
+    """
+
+    f: Vector
+    eps: Vector
+
+
+@dataclass(frozen=True, eq=False)
+class JointBarrierBlock:
+    """The joint-limit barrier of :mod:`~coopreach.terms.joint_limit_barrier`, per joint.
+
+    Attributes
+    ----------
+    lower, upper : ndarray, shape (nv,)
+        Limits [rad] (±inf: none).
+    k : ndarray, shape (nv,)
+        Stiffness at the onset [N·m/rad] (0: none on that joint).
+    margin : ndarray, shape (nv,)
+        δ [rad] of each joint's band.
+    """
+
+    lower: Vector
+    upper: Vector
+    k: Vector
+    margin: Vector
 
 
 @dataclass(frozen=True)
@@ -105,7 +147,8 @@ class DelayedJointBlock:
     H: Matrix | None = None
 
 
-Primitive = LinearJointBlock | TaskSpringBlock | GravityBlock | DelayedJointBlock
+Primitive = (LinearJointBlock | TaskSpringBlock | GravityBlock | DelayedJointBlock
+             | JointTanhBlock | JointBarrierBlock)
 
 
 @dataclass(eq=False)
@@ -119,6 +162,24 @@ class CompiledForm:
     springs: list[TaskSpringBlock] = field(default_factory=list)
     gravity: list[bool] = field(default_factory=lambda: [False, False])
     delayed: list[DelayedJointBlock] = field(default_factory=list)
+    coulomb: JointTanhBlock | None = None
+    barrier: JointBarrierBlock | None = None
+
+
+def _merge_joints(old: Any, new: Any, names: tuple[str, ...], what: str) -> Any:
+    """Two per-joint blocks as one: on joints both set, the same shape parameters add."""
+    if old is None:
+        return new
+    first = getattr(old, names[0])
+    both = (first != 0) & (getattr(new, names[0]) != 0)
+    for n in names[1:]:
+        if np.any(both & (getattr(old, n) != getattr(new, n))):
+            raise TypeError(f"two {what} act on one joint with different {n}: give one term "
+                            "per joint")
+    merged = {names[0]: first + getattr(new, names[0])}
+    for n in names[1:]:
+        merged[n] = np.where(first != 0, getattr(old, n), getattr(new, n))
+    return type(old)(**merged)
 
 
 def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
@@ -137,10 +198,15 @@ def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
             form.gravity[p.side] = True
         elif isinstance(p, DelayedJointBlock):
             form.delayed.append(p)
+        elif isinstance(p, JointTanhBlock):
+            form.coulomb = _merge_joints(form.coulomb, p, ("f", "eps"), "Coulomb frictions")
+        elif isinstance(p, JointBarrierBlock):
+            form.barrier = _merge_joints(form.barrier, p, ("k", "lower", "upper", "margin"),
+                                         "joint-limit barriers")
         else:
             raise TypeError(f"not a compiled primitive: {p!r}; primitives are "
-                            "LinearJointBlock, TaskSpringBlock, GravityBlock and "
-                            "DelayedJointBlock")
+                            "LinearJointBlock, TaskSpringBlock, GravityBlock, "
+                            "DelayedJointBlock, JointTanhBlock and JointBarrierBlock")
     return form
 
 

@@ -38,6 +38,7 @@ import numpy as np
 from .._checks import Matrix, Vector, check_positive_definite, check_positive_float
 from .arm_term import ArmTerm, arm_matrix, arm_vector, resolve_side
 from .base import LoopState, Samples, stacked
+from .primitives import TaskSpringBlock
 from .registry import register_term
 
 if TYPE_CHECKING:
@@ -63,8 +64,7 @@ class SaturatedTaskSpring(ArmTerm):
 
     Notes
     -----
-    Runs on the Python path only (no compiled primitive); a run records it in
-    ``info["python_only_terms"]``.
+    Compiles as a :class:`~.primitives.TaskSpringBlock` with the saturation radius r₀.
     """
 
     side: int
@@ -125,6 +125,10 @@ class SaturatedTaskSpring(ArmTerm):
     def storage_samples(self, samples: Samples) -> Vector:
         """P(Δx) at every sample [J]."""
         return self.potential(samples.x[self.side] - self.x_d)
+
+    def primitives(self, system: DualArm) -> tuple[TaskSpringBlock]:
+        """The engine's task spring with its saturation radius r₀."""
+        return (TaskSpringBlock(self.side, self.Kp, self.x_d, self.r0),)
 
     @classmethod
     def example(cls, system: DualArm) -> SaturatedTaskSpring:
