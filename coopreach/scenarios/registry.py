@@ -34,9 +34,9 @@ from ..sampled import (
 from ..sim import simulate
 from ..terms import (
     JointLimitBarrier,
+    JointViscousFriction,
     SaturatedTaskSpring,
     TaskSpring,
-    JointViscousFriction,
     friction_coefficients,
     plant_friction_terms,
 )
