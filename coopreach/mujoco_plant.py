@@ -446,6 +446,9 @@ def simulate_mujoco(
     t_final = check_positive_float(t_final, "t_final [s]")
     dt_out = check_positive_float(dt_out, "dt_out [s]")
     controller = controller_of(loop, controller, rate_hz, computation_delay, velocity_filter_hz)
+    if getattr(controller, "visual", None) is not None:
+        raise OptionError("the MuJoCo plant does not take camera frames; run a camera "
+                          "scenario on coopreach's own plant (coopreach.sampled)")
     T_s = controller.period
     per_out, n_samples = check_rate(T_s, dt_out, t_final)
     inner = inner_steps(T_s, dt)

@@ -2,14 +2,13 @@ r"""What the cameras measure of a point, and the Jacobian a controller estimates
 
 Three rigs (SPEC §6.3), each giving a feature vector s(x) of a world point x:
 
-=========  ========================================  ==================  ======
-rig        s                                         arms                m
-=========  ========================================  ==================  ======
-``top``    p = (u, v) of one camera above the plane  planar (k = 2)      2
-``fixed``  (u, v, Z): pixels and the depth Z [m]      spatial (k = 3)     3
-           (an RGB-D camera: depth measured)
-``stereo`` (u₁, v₁, u₂, v₂) of two cameras            spatial (k = 3)     4
-=========  ========================================  ==================  ======
+==========  ==============================================  ===============  ===
+rig         s                                               arms             m
+==========  ==============================================  ===============  ===
+``top``     p = (u, v) of one camera above the plane        planar (k = 2)   2
+``fixed``   (u, v, Z): pixels and the depth Z [m] (RGB-D)   spatial (k = 3)  3
+``stereo``  (u₁, v₁, u₂, v₂) of two cameras                 spatial (k = 3)  4
+==========  ==============================================  ===============  ===
 
 The controller knows the cameras only as calibrated (:meth:`Camera.with_errors`). Its image
 Jacobian Ĵ_s (m, k) is the classic interaction matrix built from the *measured* features and
@@ -106,6 +105,10 @@ class CameraRig:
             c = self.cameras[0]
             return np.r_[c.project(x), c.depth(x)]
         return np.concatenate([c.project(x) for c in self.cameras])
+
+    def believed_features(self, x: Any) -> Vector:
+        """ŝ(x) (m,): what the believed cameras would measure of x (for predictions)."""
+        return CameraRig(self.kind, self.believed, self.believed).features(x)
 
     def jacobian(self, x: Any) -> Matrix:
         """∂s/∂x at x, shape (m, k): the true image Jacobian."""

@@ -104,6 +104,10 @@ class SampledController:
         τ_max > 0 per joint [N·m] (stacked, left then right; e.g. the arms'
         :attr:`~coopreach.arm.Arm.effort_limit`): the command is clipped to [−τ_max, τ_max]
         before it is held. ``None``: no clipping.
+    visual : VisualFeedback, optional
+        The camera pipeline its image terms read (:mod:`coopreach.camera.feedback`); its
+        frame period must be a whole number of T_s. ``None``: ideal cameras (image terms
+        project the encoders' end points).
 
     Attributes
     ----------
@@ -121,7 +125,8 @@ class SampledController:
     """
 
     def __init__(self, loop: Any, period: float, *, computation_delay: bool = False,
-                 velocity_filter_hz: float | None = None, effort_limit: Any = None) -> None:
+                 velocity_filter_hz: float | None = None, effort_limit: Any = None,
+                 visual: Any = None) -> None:
         self.period = check_positive_float(period, "sampling period T_s [s]")
         self.computation_delay = bool(computation_delay)
         if velocity_filter_hz is not None:
@@ -130,6 +135,8 @@ class SampledController:
         self.velocity_filter_hz = velocity_filter_hz
         self.system = loop.system
         self.effort_limit = _effort(effort_limit, self.system.nv)
+        self.visual = visual
+        self.frames_every = visual.frames_per(self.period) if visual is not None else 0
         self.terms = tuple(t for t in loop.terms if not t.plant)
         delayed = [t.describe() for t in self.terms if t.delays()]
         if delayed:
@@ -151,6 +158,8 @@ class SampledController:
         self.n_steps = 0
         self.clipped = np.zeros(nv, dtype=int)
         self.clipped_samples = 0
+        if getattr(self, "visual", None) is not None:
+            self.visual.reset()
 
     def velocity(self, q_measured: Vector, v_measured: Vector | None) -> Vector:
         """The velocity the law reads [rad/s] (and the filter's update when it estimates)."""
@@ -179,7 +188,11 @@ class SampledController:
         q_m = np.array(q_measured, dtype=float)
         v_m = self.velocity(q_m, v_measured)
         self._q_prev = q_m
-        tau = self.law.torques(float(t), q_m, v_m)
+        features = None
+        if self.visual is not None:
+            self.visual.note_reading(float(t), q_m)
+            features = self.visual.features(float(t), self.system, q_m)
+        tau = self.law.torques(float(t), q_m, v_m, features)
         if self.effort_limit is not None:
             over = np.abs(tau) > self.effort_limit
             if over.any():
@@ -203,7 +216,8 @@ class SampledController:
                     velocity=("measured" if self.velocity_filter_hz is None else
                               f"filtered difference at {self.velocity_filter_hz:g} Hz"),
                     effort_limit_Nm=(None if self.effort_limit is None
-                                     else self.effort_limit.tolist()))
+                                     else self.effort_limit.tolist()),
+                    **(self.visual.describe() if self.visual is not None else {}))
 
     def clipping(self) -> dict[str, Any]:
         """What clipping did: ``clipped_samples``, ``clipped_fraction``, ``clipped_joints``.

@@ -280,6 +280,8 @@ def _run_python(loop: ClosedLoop, controller: SampledController, encoders: Encod
     with np.errstate(all="ignore"):
         for k in range(n_samples + 1):
             t = k * T_s
+            if controller.visual is not None and k % controller.frames_every == 0:
+                controller.visual.frame(t, *system.end_points(q))  # the true end points
             tau = controller.step(t, *encoders.read(q, v))
             if k % per_out == 0:
                 i = k // per_out

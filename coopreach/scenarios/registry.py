@@ -18,6 +18,9 @@ import numpy as np
 import numpy.typing as npt
 
 from .._checks import Vector, check_vector
+from ..camera import CameraRig
+from ..camera.feedback import VisualFeedback
+from ..camera.placement import feature_stiffness, scenario_rig
 from ..closed_loop import ClosedLoop, reaching_loop
 from ..controllers import JointRegulation
 from ..couplings import make_coupling
@@ -33,6 +36,7 @@ from ..sampled import (
 )
 from ..sim import simulate
 from ..terms import (
+    ImageSpaceSpring,
     JointLimitBarrier,
     JointViscousFriction,
     SaturatedTaskSpring,
@@ -218,6 +222,24 @@ class Scenario:
         see :func:`coopreach.sampled.check_effort_covers_gravity`); or ``"spring"`` (every
         task spring saturated at :attr:`task_force_max`,
         :class:`~coopreach.terms.SaturatedTaskSpring`, with its storage).
+    camera : str
+        ``"none"`` (the end points are known from the encoders), or the rig that sees them
+        (SPEC §6.3; :mod:`coopreach.camera.placement`): ``"top"`` (planar), ``"fixed"``
+        (an RGB-D camera) or ``"stereo"`` (spatial). Every task spring becomes an
+        :class:`~coopreach.terms.ImageSpaceSpring` on what the rig measures.
+    camera_rotation_error_deg, camera_scale_error, camera_center_error_px : float
+        The calibration's errors (:meth:`coopreach.camera.Camera.with_errors`): rotation
+        about the optical axis [deg], focal length ratio − 1 [-], principal point [px].
+    camera_rate_hz : float
+        Frame rate [Hz] of a sampled controller's camera; 0: a frame every sample.
+    camera_latency_s : float
+        Time from a frame's exposure to its arrival [s].
+    pixel_noise_px : float
+        σ [px] of seeded pixel noise (frames and the target's measurement).
+    camera_seed : int
+        Seed of the pixel noise.
+    camera_prediction : str
+        Between frames: ``"hold"`` the last frame or ``"predict"`` it from the encoders.
     """
 
     name: str
@@ -264,6 +286,15 @@ class Scenario:
     encoder_seed: int = 0
     velocity_filter_hz: float = 0.0
     saturate: str = "none"
+    camera: str = "none"
+    camera_rotation_error_deg: float = 0.0
+    camera_scale_error: float = 0.0
+    camera_center_error_px: float = 0.0
+    camera_rate_hz: float = 0.0
+    camera_latency_s: float = 0.0
+    pixel_noise_px: float = 0.0
+    camera_seed: int = 0
+    camera_prediction: str = "hold"
 
     @cached_property
     def system(self) -> DualArm:
@@ -339,6 +370,7 @@ class Scenario:
             raise ScenarioError(f"scenario {self.name!r} has law {self.law!r}; laws: "
                                 f"{list(LAWS)}")
         loop = self._saturated(loop, enforce_theorem)
+        loop = self._seen_by_camera(loop, enforce_theorem)
         barriers = [JointLimitBarrier.create(self.system, side, self.joint_limit_barrier,
                                              self.joint_limit_margin_rad)
                     for side in (0, 1)] if self.joint_limit_barrier > 0 else []
@@ -379,6 +411,58 @@ class Scenario:
         return loop.replacing(lambda t: SaturatedTaskSpring.from_spring(t, F, self.system)
                               if isinstance(t, TaskSpring) else t, enforce_theorem)
 
+    def camera_rig(self) -> CameraRig | None:
+        """The scenario's camera rig as calibrated (true and believed cameras), or ``None``.
+
+        Raises
+        ------
+        OptionError
+            An unknown camera, one that does not fit the arms, or camera timing and noise
+            without a digital controller.
+        CameraError
+            Invalid calibration errors, or the target or an end point not seen at t = 0.
+        """
+        timing = {n: getattr(self, n) for n in ("camera_rate_hz", "camera_latency_s",
+                                                  "pixel_noise_px") if getattr(self, n)}
+        if self.camera == "none":
+            if timing or self.camera_rotation_error_deg or self.camera_scale_error \
+                    or self.camera_center_error_px:
+                raise OptionError("camera parameters are set but camera = none; choose a "
+                                  "camera (top for planar arms, fixed or stereo in space)")
+            return None
+        if timing and not self.rate_hz:
+            raise OptionError(f"{', '.join(timing)} set the camera of a digital controller; "
+                              "add rate_hz (e.g. rate_hz=1000), or leave them out for an "
+                              "ideal camera in continuous control")
+        start = self.system.end_points(self.q0())
+        rig = scenario_rig(self.camera, self.x_d, start, self.system.planar)
+        return rig.with_errors(self.camera_rotation_error_deg, self.camera_scale_error,
+                               self.camera_center_error_px)
+
+    def _seen_by_camera(self, loop: ClosedLoop, enforce_theorem: bool) -> ClosedLoop:
+        """``loop`` with its task springs on what the camera sees (:attr:`camera`)."""
+        rig = self.camera_rig()
+        if rig is None:
+            return loop
+        if self.law != "reaching" or self.saturate == "spring":
+            raise OptionError("camera feedback replaces the task spring of the reaching law; "
+                              f"scenario {self.name!r} has law {self.law!r}, saturate "
+                              f"{self.saturate!r} (use the reaching law, saturate none or clip)")
+        rng = np.random.default_rng([self.camera_seed, 1])  # the target's measurement
+        x_d = np.asarray(self.x_d, dtype=float)
+        s_d = rig.features(x_d)
+        if self.pixel_noise_px:
+            mask = rig.pixel_rows()
+            s_d[mask] += self.pixel_noise_px * rng.standard_normal(int(mask.sum()))
+
+        def swap(t: Any) -> Any:
+            if not isinstance(t, TaskSpring):
+                return t
+            k_bar = float(np.trace(t.Kp)) / len(t.x_d)
+            return ImageSpaceSpring.create(self.system, t.side, rig,
+                                           feature_stiffness(rig, k_bar, s_d), t.x_d, s_d)
+        return loop.replacing(swap, enforce_theorem)
+
     def sampled_controller(self, loop: ClosedLoop) -> SampledController:
         """The digital controller of ``loop`` at :attr:`rate_hz` (SPEC §6.2).
 
@@ -405,10 +489,14 @@ class Scenario:
             if target is not None:
                 postures["the target posture"] = target
             check_effort_covers_gravity(system, effort, postures)
+        rig = self.camera_rig()
+        visual = None if rig is None else VisualFeedback(
+            rig, self.camera_rate_hz or self.rate_hz, self.camera_latency_s,
+            self.pixel_noise_px, self.camera_seed, self.camera_prediction)
         return SampledController(loop, 1.0 / self.rate_hz,
                                  computation_delay=self.computation_delay,
                                  velocity_filter_hz=self.velocity_filter_hz or None,
-                                 effort_limit=effort)
+                                 effort_limit=effort, visual=visual)
 
     def target_posture(self) -> Vector | None:
         """Both arms' posture at the target [rad], or ``None`` when no posture reaches it.

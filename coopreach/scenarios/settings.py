@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 import tomllib
 
+from ..camera.feedback import PREDICTIONS
+from ..camera.rig import RIGS
 from ..exceptions import OptionError, UnknownNameError
 from ..sim.common import METHODS
 from .registry import COUPLINGS, DELAYED_COUPLINGS, SATURATIONS, Scenario
@@ -149,6 +151,24 @@ _TABLE = (
                           "digital controller's command at the URDF effort limits, as drives "
                           "do; spring: the task spring's force at task_force_max)", "choice",
               choices=SATURATIONS),
+    Parameter("camera", "what sees the end points and the target: none (the encoders), top "
+                        "(planar), fixed (an RGB-D camera) or stereo (spatial)", "choice",
+              choices=("none", *RIGS)),
+    Parameter("camera_rotation_error_deg", "calibration error of the camera's rotation about "
+                                           "its optical axis [deg]"),
+    Parameter("camera_scale_error", "calibration error of the focal length, f̂/f − 1 [-], "
+                                    "> −1"),
+    Parameter("camera_center_error_px", "calibration error of the principal point, both "
+                                        "axes [px]"),
+    Parameter("camera_rate_hz", "frame rate of the digital controller's camera [Hz]; 0: a "
+                                "frame every controller sample", bound=">= 0", why="a rate"),
+    Parameter("camera_latency_s", "time from a frame's exposure to its arrival [s]",
+              bound=">= 0", why="a latency"),
+    Parameter("pixel_noise_px", "standard deviation σ >= 0 of seeded pixel noise [px]",
+              bound=">= 0", why="a standard deviation"),
+    Parameter("camera_seed", "seed (integer >= 0) of the pixel noise", "int"),
+    Parameter("camera_prediction", "between frames: hold the last frame, or predict it from "
+                                   "the encoders", "choice", choices=PREDICTIONS),
 )
 SPECS: dict[str, Parameter] = {p.name: p for p in _TABLE}
 """Every settable parameter by name, with its check (:class:`Parameter`)."""
@@ -224,8 +244,8 @@ def check_value(name: str, value: Any, where: str) -> Any:
     p = SPECS[name]
     if p.kind == "choice":
         if not isinstance(value, str) or value not in p.choices:
-            plural = {"coupling": "couplings", "saturate": "saturations"}.get(name,
-                                                                               "profiles")
+            plural = {"coupling": "couplings", "saturate": "saturations",
+                      "camera": "cameras", "camera_prediction": "choices"}.get(name, "profiles")
             raise OptionError(f"{name} {value!r} in {where} is unknown; {plural}: "
                               f"{', '.join(p.choices)}")
         return value
@@ -274,7 +294,8 @@ def _friction_value(name: str, value: Any, where: str, urdf: bool = True,
 
 
 SAMPLED = ("computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
-           "velocity_filter_hz")
+           "velocity_filter_hz", "camera_rate_hz", "camera_latency_s", "pixel_noise_px",
+           "camera_prediction")
 """Parameters of the digital controller: they need ``rate_hz`` > 0."""
 
 
@@ -346,7 +367,10 @@ _FIELDS = ("lam", "Lambda", "left_mass_scale", "right_mass_scale", "delay_left",
            "delay_seed", "delay_modulation", "joint_damping", "joint_friction", "rate_hz",
            "computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
            "velocity_filter_hz", "saturate", "armature", "task_force_max",
-           "joint_limit_barrier", "joint_limit_margin_rad")
+           "joint_limit_barrier", "joint_limit_margin_rad", "camera",
+           "camera_rotation_error_deg", "camera_scale_error", "camera_center_error_px",
+           "camera_rate_hz", "camera_latency_s", "pixel_noise_px", "camera_seed",
+           "camera_prediction")
 
 
 def scenario_overrides(base: Scenario, values: Mapping[str, Any], *, seed: int = 0,

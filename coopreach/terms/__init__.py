@@ -18,9 +18,9 @@ kind                           torque                                      compi
 ``wave_channel``               −b v_i + √(2b) S_i r_i  (wave variables)     Python only
 ``joint_viscous_friction``     −b ⊙ v_i  (plant: URDF damping)             linear block
 ``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)    tanh block
-``saturated_task_spring``      −J_iᵀ σ(x_i − x_d), ``|σ| ≤ F_max``           task spring
+``saturated_task_spring``      −J_iᵀ σ(x_i − x_d), ``|σ| ≤ F_max``         task spring
 ``joint_limit_barrier``        −∂P/∂q_i, P → ∞ at the joint limits         barrier block
-``image_spring``               −J_iᵀ Ĵ_sᵀ K_s (s − s_d)  (camera features)  Python only
+``image_spring``               −J_iᵀ Ĵ_sᵀ K_s (s − s_d)  (camera)          Python only
 =============================  ==========================================  ================
 
 A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).

@@ -23,7 +23,7 @@ the torque (the skew part A − A_s, and what the projection's curvature adds) i
 power w·τ_rest that no theorem balances, reported by the loop as ``supply_work_J`` with
 V + ∫ dissipation − V(0) = ∫ supply. The conditions: A_s positive definite (a gain
 condition: for the planar camera with rotation error Δφ, A_s = ŝ s k cos Δφ I, so
-|Δφ| < 90°), and enough damping to dominate the supply (recorded as a hypothesis when the
+``|Δφ|`` < 90°), and enough damping to dominate the supply (recorded as a hypothesis when the
 skew part is not zero; :mod:`coopreach.camera_study` computes the exact local bound).
 
 The target x_d enters only the storage, which is the analysis's: the torque reads the
@@ -124,15 +124,21 @@ class ImageSpaceSpring(ArmTerm):
         """½ (A + Aᵀ) (k, k) [N/m]: the stiffness of the storage."""
         return 0.5 * (self.A + self.A.T)
 
-    def measured(self, s: LoopState) -> Vector:
-        """s (m,): the held camera measurement, or the ideal camera's projection of x."""
-        if s.features is not None and s.features[self.side] is not None:
+    def measured(self, s: LoopState) -> Vector | None:
+        """s (m,): the camera's measurement as the controller holds it.
+
+        The ideal camera's projection of x when the loop has no camera pipeline, or
+        ``None`` before a sampled controller's first frame arrives.
+        """
+        if s.features is not None:
             return s.features[self.side]
         return self.rig.features(s.x[self.side])
 
     def force(self, s: LoopState) -> Vector:
         """Ĵ_sᵀ K_s (s − s_d) (k,) [N]: the task force the law applies (with a minus)."""
         meas = self.measured(s)
+        if meas is None:
+            return np.zeros(self.rig.k)
         return self.rig.estimated_jacobian(meas).T @ (self.Ks @ (meas - self.s_d))
 
     def torque(self, s: LoopState) -> Vector:

@@ -20,11 +20,11 @@ It is the gradient of the storage
 (quadratic inside, linear outside, C¹ at r = r₀), so with gravity compensation and joint
 damping the storage ½ vᵀ M v + P(Δx) never increases, exactly as for the unsaturated spring,
 and the target stays the only equilibrium of the arm's task. The force never exceeds
-F_max: |K_p Δx| ≤ √λ_max r, so |σ| ≤ r₀ √λ_max = F_max.
+F_max: ``|K_p Δx|`` ≤ √λ_max r, so ``|σ|`` ≤ r₀ √λ_max = F_max.
 
 For an isotropic K_p = k I this is the norm saturation of SPEC §6.2, σ = K_p Δx · min(1,
-F_max/|K_p Δx|). For an anisotropic K_p the norm saturation is **not** a gradient field
-(its Jacobian (F/|f|)(I − f̂ f̂ᵀ) K_p is not symmetric), so it has no storage at all; the
+F_max/``|K_p Δx|``). For an anisotropic K_p the norm saturation is **not** a gradient field
+(its Jacobian (F/``|f|``)(I − f̂ f̂ᵀ) K_p is not symmetric), so it has no storage at all; the
 saturation is therefore taken in the K_p metric, which is.
 """
 
