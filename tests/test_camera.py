@@ -154,7 +154,7 @@ def test_calibration_errors_do_not_bias_the_final_position(name, camera, t_final
 # ---- the camera in a sampled loop -----------------------------------------------------
 def test_frames_latency_hold_and_predict():
     """Frames at 50 Hz: with 0.1 s of latency the held image loses the loop (measured: still
-    0.33 m off after 5 s) while the image predicted from the encoders converges (1e-8 m)."""
+    0.33 m off after 5 s) while the image predicted from the encoders converges."""
     base = replace(scenarios.get("planar2-shoulders"), camera="top", rate_hz=1000.0,
                    camera_rate_hz=50.0, camera_latency_s=0.1)
     # RK4 at 1 ms: the planar arms' fastest closed-loop mode is ~10 1/s, h·|λ| = 0.01
@@ -167,7 +167,8 @@ def test_frames_latency_hold_and_predict():
     predict = replace(base, camera_prediction="predict").simulate(t_final=3.0, dt=1e-3)
     late = hold.t >= 2.0
     assert hold.reach_error("left")[late].max() > 0.1  # a sustained oscillation
-    assert predict.final_reach_error("left") < 1e-5
+    # converging at ~3.5 1/s (measured 3.7e-4 m at 2 s, 1.1e-5 m at 3 s, 1e-8 m at 5 s)
+    assert predict.final_reach_error("left") < 1e-4
 
 
 def test_pixel_noise_is_seeded_and_only_on_pixels():
