@@ -46,6 +46,9 @@ VELOCITY_FILTER_HZ = 50.0
 """f_c [Hz] of the velocity estimate. At 1 kHz a one-count step δ is a velocity spike of
 δ/T_s = 0.096 rad/s; the filter passes 1 - exp(-2π f_c T_s) = 27 % of it and keeps the
 estimate's lag, 1/(2π f_c) = 3 ms, a tenth of the arms' fastest closed-loop time constant."""
+RISE_NOTE_J = 0.1
+"""A storage rise above which the report says the controller fed energy in [J] (the 1 kHz
+runs measure ≤ 2e-6 J)."""
 SETTLE_TOL_M = 1e-3
 """The settling tolerance of the table [m] (SPEC §5's 1 mm)."""
 
@@ -124,9 +127,17 @@ def _fmt(x: float, spec: str) -> str:
 
 def report_section(out: str | os.PathLike[str], t_final: float | None = None,
                    progress: Callable[[str], Any] | None = None) -> tuple[list[str], list[dict]]:
-    """The report's "As the robot would see it" section (Markdown lines) and its rows."""
+    """The report's "As the robot would see it" section (Markdown lines) and its rows.
+
+    Runs :func:`compare` on :data:`ROBOTS` (about 25 s of CPU with the compiled engine).
+    """
     del out  # the section has a table only
     rows = compare(t_final=t_final, progress=progress)
+    return section_lines(rows), rows
+
+
+def section_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The section's Markdown lines for the rows of :func:`compare`."""
     lines = ["## As the robot would see it (SPEC §6.2)", "",
              f"Each robot scenario ideal (continuous law, no friction, unlimited torque) and "
              f"with everything a real arm adds: a digital controller at {RATE_HZ:g} Hz (and "
@@ -149,7 +160,14 @@ def report_section(out: str | os.PathLike[str], t_final: float | None = None,
             f"{r['peak_torque_ratio']:.2f} | {100 * r['clipped_fraction']:.1f} % | "
             f"{r['storage_largest_rise_J']:.2e} | {r['injected_work_J']:.2e} |")
     lines += ["", "A peak τ / limit above 1 in an ideal run is a torque no drive could give; "
-              "the robot's run clips it. Its final error is set by the encoders' "
+              "the robot's run clips it. A robot's final error is set by the encoders' "
               "quantisation and by Coulomb friction, which the law (no integral action) "
-              "balances with a spring force J^T K_p Δx.", ""]
-    return lines, rows
+              "cannot overcome once Jᵀ K_p Δx falls inside the friction band f: the hand "
+              "stops short.", ""]
+    for r in rows:
+        if r.get("storage_largest_rise_J", 0.0) > RISE_NOTE_J:
+            lines.append(f"- {r['scenario']} {r['variant']}: the storage rose by "
+                         f"{r['storage_largest_rise_J']:.3g} J and the controller injected "
+                         f"{r['injected_work_J']:.3g} J: at this rate the held torque "
+                         "feeds energy into the arms (SPEC §6.2's sampled-data effect).")
+    return lines
