@@ -192,3 +192,54 @@ def test_camera_parameters_without_their_setting_are_refused():
         replace(base, camera="top", camera_latency_s=0.01).closed_loop()
     with pytest.raises(OptionError, match="does not fit planar arms; use camera=top"):
         replace(base, camera="stereo").closed_loop()
+
+
+COMPILED_AGREE = 1e-10
+"""Compiled and Python sampled camera runs repeat the same arithmetic in the same order
+(features, noise from one stream, hold or predict, RK4): they differ by round-off (measured
+≤ 3e-13 rad over 1 s of the Panda pair's stereo run)."""
+
+
+@pytest.mark.skipif(not __import__("coopreach.sim", fromlist=["available"]).available(),
+                    reason="the compiled engine was not built")
+@pytest.mark.parametrize(("name", "camera", "extra"), [
+    ("planar2-shoulders", "top", dict(camera_latency_s=0.03, camera_prediction="hold")),
+    ("planar2-shoulders", "top", dict(camera_latency_s=0.1, camera_prediction="predict")),
+    ("panda-pair", "fixed", dict(camera_latency_s=0.02, camera_prediction="predict",
+                                 encoder_resolution_rad=1e-5, velocity_filter_hz=50.0)),
+])
+def test_camera_runs_on_the_compiled_engine_as_in_python(name, camera, extra):
+    sc = replace(scenarios.get(name), camera=camera, rate_hz=1000.0, camera_rate_hz=50.0,
+                 pixel_noise_px=0.5, camera_rotation_error_deg=10.0, camera_scale_error=0.1,
+                 **extra)
+    dt = 1e-3 if name.startswith("planar") else None
+    a = sc.simulate(t_final=0.5, dt=dt, backend="python")
+    b = sc.simulate(t_final=0.5, dt=dt, backend="compiled")
+    assert b.info["backend"] == "compiled" and a.info["camera_frames"] == b.info[
+        "camera_frames"] == 26
+    assert np.abs(a.q - b.q).max() < COMPILED_AGREE
+    assert np.abs(a.tau_left - b.tau_left).max() < COMPILED_AGREE * 1e3  # N·m vs rad
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_hand_leaving_the_image_stops_the_run_with_the_time(backend):
+    """A camera cropped so that the start is seen (u = 5.8 px) but seed 001's path, which
+    swings 12 px left of its start, leaves the image."""
+    from coopreach.sampled import SampledController, simulate_sampled
+    from coopreach.sim import available
+    if backend == "compiled" and not available():
+        pytest.skip("the compiled engine was not built")
+    sc = replace(scenarios.get("planar2-shoulders"), camera="top")
+    full = sc.camera_rig().cameras[0]
+    crop = Camera.create(full.focal_length, full.pixel_pitch,
+                         full.principal_point - [588.0, 0.0], (1280 - 588, 960),
+                         full.rotation, full.position, "cropped camera")
+    rig = CameraRig.create("top", [crop])
+    loop = sc.closed_loop()
+    loop = loop.replacing(lambda t: ImageSpaceSpring.create(
+        loop.system, t.side, rig, t.Ks, t.x_d) if isinstance(t, ImageSpaceSpring) else t)
+    ctrl = SampledController(loop, 1e-3, visual=VisualFeedback(rig, 1000.0))
+    with pytest.raises(CameraError, match=r"at t = 0\.\d+ s the (left|right) end point .* "
+                                          r"outside cropped camera's 692x960 image"):
+        simulate_sampled(loop, sc.q0(), np.zeros(4), 2.0, controller=ctrl, dt=1e-3,
+                         backend=backend)

@@ -52,6 +52,29 @@ PYBIND11_MODULE(_fastloop, m) {
       .def("set_coulomb", &FastLoop::set_coulomb)
       .def("set_barrier", &FastLoop::set_barrier)
       .def("set_spring_saturation", &FastLoop::set_spring_saturation)
+      .def("add_image", [](FastLoop& s, int side, int kind, int k, const std::vector<double>& sc,
+                           const std::vector<Eigen::Vector2d>& c,
+                           const std::vector<Eigen::Vector2d>& size,
+                           const std::vector<Eigen::Matrix3d>& R,
+                           const std::vector<Eigen::Vector3d>& t, const std::vector<double>& bsc,
+                           const std::vector<Eigen::Vector2d>& bc,
+                           const std::vector<Eigen::Matrix3d>& bR,
+                           const std::vector<Eigen::Vector3d>& bt, double height,
+                           const MatrixXd& Ks, const VectorXd& s_d) {
+        ImageBlock b;
+        b.side = side; b.kind = kind; b.k = k; b.m = static_cast<int>(s_d.size());
+        b.height = height; b.Ks = Ks; b.s_d = s_d;
+        for (size_t i = 0; i < sc.size(); ++i) {
+          PinholeCam cam{sc[i], c[i], size[i], R[i], t[i]};
+          PinholeCam bel{bsc[i], bc[i], size[i], bR[i], bt[i]};
+          b.cams.push_back(cam);
+          b.believed.push_back(bel);
+        }
+        s.add_image(b);
+      })
+      .def("image_force", [](FastLoop& s, int i, const VectorXd& x) {
+        return VectorXd(s.images().at(i).force(x));
+      })
       .def("start_history", &FastLoop::start_history)
       .def("record", [](FastLoop& s, double t, const VectorXd& q, const VectorXd& v,
                         const VectorXd& a) { s.record(t, q, v, a); })
@@ -128,7 +151,10 @@ PYBIND11_MODULE(_fastloop, m) {
       .def_readwrite("alpha", &SampledSettings::alpha)
       .def_readwrite("resolution", &SampledSettings::resolution)
       .def_readwrite("effort", &SampledSettings::effort)
-      .def_readwrite("blowup", &SampledSettings::blowup);
+      .def_readwrite("blowup", &SampledSettings::blowup)
+      .def_readwrite("frames_every", &SampledSettings::frames_every)
+      .def_readwrite("latency", &SampledSettings::latency)
+      .def_readwrite("predict", &SampledSettings::predict);
   py::class_<SampledRun>(m, "SampledRun")
       .def(py::init<FastLoop*, FastLoop*, const SampledSettings&, const VectorXd&,
                     const VectorXd&>(),
@@ -136,9 +162,9 @@ PYBIND11_MODULE(_fastloop, m) {
       .def("advance", [](SampledRun& r, long k0, long k1, long n_samples,
                          const RowMatrixXd& noise, Eigen::Ref<RowMatrixXd> Q,
                          Eigen::Ref<RowMatrixXd> V, Eigen::Ref<RowMatrixXd> DE,
-                         Eigen::Ref<RowMatrixXd> Tau) {
+                         Eigen::Ref<RowMatrixXd> Tau, const RowMatrixXd& frame_noise) {
         py::gil_scoped_release release;
-        return r.advance(k0, k1, n_samples, noise, Q, V, DE, Tau);
+        return r.advance(k0, k1, n_samples, noise, Q, V, DE, Tau, frame_noise);
       })
       .def("state", [](const SampledRun& r) {
         const SampledState& s = r.state();
@@ -155,6 +181,8 @@ PYBIND11_MODULE(_fastloop, m) {
         out["steps"] = s.steps;
         out["clipped_samples"] = s.clipped_samples;
         out["clipped"] = s.clipped;
+        out["frames"] = s.n_frames;
+        out["invisible_at"] = s.invisible_at;
         return out;
       });
 }

@@ -49,6 +49,18 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
           pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * f_;
     }
   }
+  if (!images_.empty()) {
+    if (spring_arms_.empty()) pin::computeJointJacobians(model, data, q);
+    for (const auto& b : images_) {
+      const int i = b.side;
+      const pin::SE3& oMf = pin::updateFramePlacement(model, data, pin_->frames[i]);
+      pin_->J.setZero();
+      pin::getFrameJacobian(model, data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED, pin_->J);
+      const VectorXd x = oMf.translation().head(k_);
+      tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
+          pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * b.force(x);
+    }
+  }
   if (gravity_arms_[0] || gravity_arms_[1]) {
     const VectorXd& g = pin::computeGeneralizedGravity(model, data, q);
     for (size_t i = 0; i < v_starts_.size(); ++i)
@@ -108,4 +120,21 @@ void FastLoop::set_spring_saturation(int s, double r0) {
   if (s < 0 || s >= static_cast<int>(spring_r0_.size()))
     throw std::invalid_argument("spring index out of range");
   spring_r0_[s] = r0;
+}
+
+void FastLoop::add_image(const ImageBlock& b) {
+  if (b.side < 0 || b.side > 1 || b.k != k_ || b.Ks.rows() != b.m || b.Ks.cols() != b.m ||
+      b.s_d.size() != b.m || b.cams.empty() || b.cams.size() != b.believed.size())
+    throw std::invalid_argument("image spring: side, k, Ks (m, m), s_d (m) and cameras");
+  images_.push_back(b);
+}
+
+std::vector<VectorXd> FastLoop::end_points(const VectorXd& q) {
+  const Model& model = pin_->model;
+  Data& data = pin_->data;
+  pin::forwardKinematics(model, data, q);
+  std::vector<VectorXd> out;
+  for (const auto f : pin_->frames)
+    out.push_back(pin::updateFramePlacement(model, data, f).translation().head(k_));
+  return out;
 }

@@ -10,10 +10,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
+
+#include "camera.hpp"
 
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
@@ -160,6 +163,11 @@ class FastLoop {
                    const VectorXd& margin);
   // task spring s saturated: f = Kp dx min(1, r0 / r), r = sqrt(dx^T Kp dx)
   void set_spring_saturation(int s, double r0);
+  // an image-space spring (camera.hpp); the sampled run sets its held frame
+  void add_image(const ImageBlock& b);
+  std::vector<ImageBlock>& images() { return images_; }
+  // both end points (left, right) at q, world frame, k each
+  std::vector<VectorXd> end_points(const VectorXd& q);
 
   // integrators.cpp
   void add_delayed(int receiver, int source, int signal, const MatrixXd& G, double T0,
@@ -211,6 +219,7 @@ class FastLoop {
   std::vector<int> gravity_arms_;
   VectorXd coulomb_f_, coulomb_eps_;                               // empty: none
   VectorXd bar_lo_, bar_hi_, bar_k_, bar_margin_;                  // empty: none
+  std::vector<ImageBlock> images_;
   std::vector<int> v_starts_, v_sizes_;
   MatrixXd A_, B_;
   VectorXd c_;
@@ -247,6 +256,18 @@ struct SampledSettings {
   double resolution = 0.0;  // encoder step [rad]; 0: none
   VectorXd effort;      // |tau| limits [N m] (nv), or empty: no clipping
   double blowup = 1e4;
+  // the camera (coopreach/camera/feedback.py) of the controller's image springs
+  int frames_every = 0;  // controller periods per frame; 0: no camera pipeline
+  double latency = 0.0;  // exposure to arrival [s]
+  bool predict = false;  // between frames: predict from the encoders (else hold)
+};
+
+// A camera frame: both end points' features, exposed at t, arriving at t + latency, with
+// the encoders' reading at t (for the prediction).
+struct Frame {
+  double arrival = 0.0, t = 0.0;
+  VectorXd s[2];
+  VectorXd qm;
 };
 
 // The run's state between calls (the controller's memory, the plant's state, the audit).
@@ -257,6 +278,11 @@ struct SampledState {
   long steps = 0;                           // controller calls
   long clipped_samples = 0;                 // calls with any joint clipped
   Eigen::VectorXi clipped;                  // calls clipped, per joint
+  std::deque<Frame> frames;                 // exposed, not yet arrived
+  Frame latest;                             // the newest arrived frame
+  bool has_frame = false;
+  long n_frames = 0;
+  long invisible_at = -1;                   // the sample whose frame missed a point
 };
 
 class SampledRun {
@@ -265,18 +291,25 @@ class SampledRun {
              const VectorXd& v0);
   // Samples k in [k0, k1): read, compute, hold, write output row k / per_out when due, then
   // (k < n_samples) integrate over [k T_s, (k + 1) T_s). noise: (rows, nv) sigma * N(0, 1)
-  // for sample k at row k - k0 (or empty). Returns -1, or the k whose period diverged.
+  // for sample k at row k - k0 (or empty); frame_noise: one row per frame exposed in
+  // [k0, k1) (the left point's pixel noise, then the right's), or empty. Returns -1, or
+  // the k whose period diverged, or the k whose frame missed a point (state().invisible_at).
   long advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
                Eigen::Ref<RowMatrixXd> Q, Eigen::Ref<RowMatrixXd> V,
-               Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau);
+               Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau,
+               const RowMatrixXd& frame_noise = RowMatrixXd());
   const SampledState& state() const { return st_; }
 
  private:
   void step(double t, const VectorXd* noise);
+  bool expose(double t, const VectorXd& q, const VectorXd* pixel_noise);
+  void set_image(double t);
+  void clear_image();
   void stage(double t, const VectorXd& q, const VectorXd& v, VectorXd& a, double& rd,
              double& re);
   FastLoop *ctrl_, *plant_;
   SampledSettings s_;
   SampledState st_;
   VectorXd qm_, vm_, tau_, tc_;
+  VectorXd predicted_[2];
 };

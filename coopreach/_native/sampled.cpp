@@ -39,7 +39,12 @@ void SampledRun::step(double t, const VectorXd* noise) {
   }
   st_.q_prev = qm_;
   st_.has_prev = true;
+  if (s_.frames_every > 0 && !ctrl_->images().empty()) {
+    if (!st_.frames.empty() && st_.frames.back().t == t) st_.frames.back().qm = qm_;
+    set_image(t);
+  }
   tau_ = ctrl_->torques_at(t, qm_, vm_);
+  clear_image();
   if (s_.effort.size()) {
     bool any = false;
     for (int j = 0; j < tau_.size(); ++j) {
@@ -61,6 +66,57 @@ void SampledRun::step(double t, const VectorXd* noise) {
   }
 }
 
+// VisualFeedback.frame: the features of the true end points, with pixel noise; false when a
+// point is not seen (the Python side raises the CameraError with its message).
+bool SampledRun::expose(double t, const VectorXd& q, const VectorXd* pixel_noise) {
+  const ImageBlock& rig = ctrl_->images().front();  // the scenario's one rig
+  const std::vector<VectorXd> x = ctrl_->end_points(q);
+  Frame f;
+  f.t = t;
+  f.arrival = t + s_.latency;
+  const int np = rig.pixel_count();
+  for (int i = 0; i < 2; ++i) {
+    if (!rig.visible(x[i])) return false;
+    f.s[i] = rig.features(x[i]);
+    if (pixel_noise) f.s[i].head(np) += pixel_noise->segment(i * np, np);
+  }
+  st_.frames.push_back(f);
+  st_.n_frames += 1;
+  return true;
+}
+
+// VisualFeedback.features: the newest arrived frame, held or predicted, for every image
+// spring; blind before the first frame arrives.
+void SampledRun::set_image(double t) {
+  while (!st_.frames.empty() && st_.frames.front().arrival <= t + 1e-12) {
+    st_.latest = st_.frames.front();
+    st_.frames.pop_front();
+    st_.has_frame = true;
+  }
+  std::vector<ImageBlock>& blocks = ctrl_->images();
+  if (!st_.has_frame) {
+    for (auto& b : blocks) b.blind = true;
+    return;
+  }
+  if (s_.predict) {
+    const std::vector<VectorXd> now = ctrl_->end_points(qm_), then = ctrl_->end_points(st_.latest.qm);
+    const ImageBlock& rig = blocks.front();
+    for (int i = 0; i < 2; ++i)
+      predicted_[i] = st_.latest.s[i] + rig.believed_features(now[i]) -
+                      rig.believed_features(then[i]);
+    for (auto& b : blocks) b.override_s = &predicted_[b.side];
+  } else {
+    for (auto& b : blocks) b.override_s = &st_.latest.s[b.side];
+  }
+}
+
+void SampledRun::clear_image() {
+  for (auto& b : ctrl_->images()) {
+    b.override_s = nullptr;
+    b.blind = false;
+  }
+}
+
 // One RK4 stage: the plant's acceleration under the held torque, the dissipation rate and
 // the injected power w^T (tau_h - tau_c(t, q, v)) (w = v: a compiled loop has no reference
 // velocity).
@@ -75,8 +131,12 @@ void SampledRun::stage(double t, const VectorXd& q, const VectorXd& v, VectorXd&
 
 long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
                          Eigen::Ref<RowMatrixXd> Q, Eigen::Ref<RowMatrixXd> V,
-                         Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau) {
+                         Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau,
+                         const RowMatrixXd& frame_noise) {
   const int nv = ctrl_->nv();
+  const bool camera = s_.frames_every > 0 && !ctrl_->images().empty();
+  long frame_row = 0;
+  VectorXd pn;
   const bool noisy = noise.size() > 0;
   if (noisy && (noise.rows() < k1 - k0 || noise.cols() != nv))
     throw std::invalid_argument("sampled run: noise rows");
@@ -87,6 +147,15 @@ long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& no
   for (long k = k0; k < k1; ++k) {
     const double t = static_cast<double>(k) * T;
     st_.q = q; st_.v = v;
+    if (camera && k % s_.frames_every == 0) {
+      const bool with_noise = frame_noise.size() > 0;
+      if (with_noise) pn = frame_noise.row(frame_row).transpose();
+      frame_row += 1;
+      if (!expose(t, q, with_noise ? &pn : nullptr)) {
+        st_.invisible_at = k;
+        return k;
+      }
+    }
     if (noisy) nk = noise.row(k - k0).transpose();
     step(t, noisy ? &nk : nullptr);
     if (k % s_.per_out == 0) {

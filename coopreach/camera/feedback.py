@@ -110,6 +110,18 @@ class VisualFeedback:
             s[mask] += self.pixel_noise * self._rng.standard_normal(int(mask.sum()))
         return s
 
+    def draws(self, n: int) -> Vector | None:
+        """The pixel noise of the next ``n`` frames, shape (n, 2 p) [px], or ``None``.
+
+        Row j holds what :meth:`frame` would add to the left point's p pixel entries, then
+        the right's (one ``standard_normal`` stream in the same order): the compiled sampled
+        run adds them in C++. The stream advances as those calls would advance it.
+        """
+        if self.pixel_noise <= 0:
+            return None
+        p = int(self.rig.pixel_rows().sum())
+        return self.pixel_noise * self._rng.standard_normal((n, 2 * p))
+
     def frame(self, t: float, x_left: Vector, x_right: Vector) -> None:
         """Expose a frame at t [s] of the true end points (it arrives at t + latency)."""
         s = (self.measure(x_left, "left end point", t),

@@ -95,12 +95,34 @@ def compile_loop(loop: Any) -> Any:
         b = form.barrier
         fast.set_barrier(*(np.asarray(x, dtype=float) for x in (b.lower, b.upper, b.k,
                                                                  b.margin)))
+    for img in form.images:
+        _add_image(fast, img, system.task_dim)
     for b in form.delayed:
         T0, a, w, phi = b.profile.arrays()
         H = np.zeros((0, 0)) if b.H is None else np.asarray(b.H, dtype=float)
         fast.add_delayed(b.receiver, b.source, {"q": 0, "v": 1}[b.signal],
                          np.asarray(b.G, dtype=float), T0, a, w, phi, bool(b.modulate), H)
     return fast
+
+
+RIG_KINDS = {"top": 0, "fixed": 1, "stereo": 2}
+"""The engine's numbers for the camera rigs (coopreach/_native/camera.hpp)."""
+
+
+def _add_image(fast: Any, block: Any, k: int) -> None:
+    """Give the engine an image-space spring (its rig's true and believed cameras)."""
+    rig = block.rig
+
+    def cams(cs: Any) -> tuple[list[Any], ...]:
+        return ([float(c.scale) for c in cs], [np.asarray(c.principal_point) for c in cs],
+                [np.asarray(c.image_size, dtype=float) for c in cs],
+                [np.asarray(c.rotation) for c in cs], [np.asarray(c.position) for c in cs])
+
+    sc, c, size, R, t = cams(rig.cameras)
+    bsc, bc, _, bR, bt = cams(rig.believed)
+    fast.add_image(int(block.side), RIG_KINDS[rig.kind], int(k), sc, c, size, R, t, bsc, bc,
+                   bR, bt, float(rig.cameras[0].position[2]),
+                   np.asarray(block.Ks, dtype=float), np.asarray(block.s_d, dtype=float))
 
 
 def run_many(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: float,
@@ -203,6 +225,10 @@ def why_not_sampled(loop: Any, controller: Any, encoders: Any) -> str | None:
         return f"the controller {type(controller).__name__} has its own step"
     if type(encoders).read is not Encoders.read:
         return f"the encoders {type(encoders).__name__} have their own read"
+    visual = getattr(controller, "visual", None)
+    rigs = [t.rig.describe() for t in loop.terms if hasattr(t, "rig")]
+    if visual is not None and any(r != visual.rig.describe() for r in rigs):
+        return "the camera pipeline's rig is not the image terms' rig"
     refs = [t.describe() for t in loop.terms for i in (0, 1)
             if t.reference_velocity(i, 0.0) is not None]
     if refs:
@@ -253,6 +279,11 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
     s.alpha, s.resolution, s.blowup = float(controller.alpha), encoders.resolution, blowup
     if controller.effort_limit is not None:
         s.effort = np.asarray(controller.effort_limit, dtype=float)
+    visual = controller.visual
+    if visual is not None:
+        s.frames_every, s.latency = int(controller.frames_every), float(visual.latency)
+        s.predict = visual.prediction == "predict"
+        frames_every = int(controller.frames_every)
     run = _fastloop.SampledRun(ctrl, plant, s, np.asarray(q, dtype=float),
                                np.asarray(v, dtype=float))
     total = n_samples + 1
@@ -267,7 +298,17 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
     while k0 < total:
         k1 = min(k0 + chunk, total)
         noise = encoders.draws(k1 - k0, nv)
-        bad = run.advance(k0, k1, n_samples, empty if noise is None else noise, Q, Vv, DE, tau)
+        pixels = None
+        if visual is not None:
+            n_frames = len(range(-(-k0 // frames_every) * frames_every, k1, frames_every))
+            pixels = visual.draws(n_frames)
+        bad = run.advance(k0, k1, n_samples, empty if noise is None else noise, Q, Vv, DE, tau,
+                          np.zeros((0, 0)) if pixels is None else pixels)
+        if bad >= 0 and run.state()["invisible_at"] >= 0:
+            state = run.state()  # the frame at sample `bad` missed a point: say which
+            x = controller.system.end_points(state["q"])
+            visual.rig.check_visible(x[0], "left end point", bad * controller.period)
+            visual.rig.check_visible(x[1], "right end point", bad * controller.period)
         rows = range(-(-k0 // per_out), min(-(-k1 // per_out), len(t_out)))
         for i in rows:
             if callback is not None:
@@ -284,4 +325,6 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
     controller._q_prev = state["q_prev"] if state["has_prev"] else None
     controller.clipped = np.asarray(state["clipped"], dtype=int)
     controller.clipped_samples = int(state["clipped_samples"])
+    if visual is not None:
+        visual.n_frames = int(state["frames"])
     return filled, t_bad

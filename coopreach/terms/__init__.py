@@ -20,7 +20,7 @@ kind                           torque                                      compi
 ``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)    tanh block
 ``saturated_task_spring``      −J_iᵀ σ(x_i − x_d), ``|σ| ≤ F_max``         task spring
 ``joint_limit_barrier``        −∂P/∂q_i, P → ∞ at the joint limits         barrier block
-``image_spring``               −J_iᵀ Ĵ_sᵀ K_s (s − s_d)  (camera)          Python only
+``image_spring``               −J_iᵀ Ĵ_sᵀ K_s (s − s_d)  (camera)          image block
 =============================  ==========================================  ================
 
 A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
@@ -50,6 +50,7 @@ from .primitives import (
     CompiledForm,
     DelayedJointBlock,
     GravityBlock,
+    ImageSpringBlock,
     JointBarrierBlock,
     JointTanhBlock,
     LinearJointBlock,
@@ -77,6 +78,7 @@ __all__ = [
     "GravityBlock",
     "GravityCompensation",
     "ImageSpaceSpring",
+    "ImageSpringBlock",
     "JointCoulombFriction",
     "JointBarrierBlock",
     "JointDamping",

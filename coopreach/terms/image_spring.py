@@ -41,6 +41,7 @@ from .._checks import Matrix, Vector, check_positive_definite
 from ..exceptions import DimensionError
 from .arm_term import ArmTerm, resolve_side
 from .base import SIDES, Condition, LoopState, Samples, stacked
+from .primitives import ImageSpringBlock
 from .registry import register_term
 
 SKEW_TOL = 1e-9
@@ -202,6 +203,10 @@ class ImageSpaceSpring(ArmTerm):
             f"{skew:.4g} N/m: its supply must be dominated by damping (local bound: "
             "coopreach.camera_study)", gain=False)
         return (pd, damp)
+
+    def primitives(self, system: DualArm) -> tuple[ImageSpringBlock]:
+        """The engine's image spring (coopreach/_native/camera.cpp)."""
+        return (ImageSpringBlock(self.side, self.rig, self.Ks, self.s_d),)
 
     def describe(self) -> str:
         """``image_spring(side, rig)``."""

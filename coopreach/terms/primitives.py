@@ -9,7 +9,9 @@ A term compiles when it can be written with these (``Term.primitives``):
   over a delayed channel (μ = √(1 − Ṫ) if modulated, else 1);
 - :class:`JointTanhBlock`: τ_j = −f_j tanh(v_j/ε_j), smoothed Coulomb friction, dissipating
   f_j v_j tanh(v_j/ε_j);
-- :class:`JointBarrierBlock`: the joint-limit barrier's −∂P/∂q_j (conservative).
+- :class:`JointBarrierBlock`: the joint-limit barrier's −∂P/∂q_j (conservative);
+- :class:`ImageSpringBlock`: τ_i = −J_iᵀ Ĵ_sᵀ K_s (s − s_d), the image-space spring on what a
+  camera rig measures (coopreach/_native/camera.cpp repeats coopreach/camera/'s formulas).
 
 A :class:`TaskSpringBlock` may carry a saturation radius r₀ (the saturated task spring).
 
@@ -107,6 +109,28 @@ class JointBarrierBlock:
     margin: Vector
 
 
+@dataclass(frozen=True, eq=False)
+class ImageSpringBlock:
+    """τ_side = −J_sideᵀ Ĵ_s(s)ᵀ K_s (s − s_d) for the features s of a camera rig.
+
+    Attributes
+    ----------
+    side : int
+        0 left, 1 right.
+    rig : CameraRig
+        The true and believed cameras (:mod:`coopreach.camera.rig`).
+    Ks : ndarray, shape (m, m)
+        Feature stiffness.
+    s_d : ndarray, shape (m,)
+        The target's measured features.
+    """
+
+    side: int
+    rig: Any
+    Ks: Matrix
+    s_d: Vector
+
+
 @dataclass(frozen=True)
 class GravityBlock:
     """τ_side = g_side(q): gravity compensation of one arm."""
@@ -148,7 +172,7 @@ class DelayedJointBlock:
 
 
 Primitive = (LinearJointBlock | TaskSpringBlock | GravityBlock | DelayedJointBlock
-             | JointTanhBlock | JointBarrierBlock)
+             | JointTanhBlock | JointBarrierBlock | ImageSpringBlock)
 
 
 @dataclass(eq=False)
@@ -164,6 +188,7 @@ class CompiledForm:
     delayed: list[DelayedJointBlock] = field(default_factory=list)
     coulomb: JointTanhBlock | None = None
     barrier: JointBarrierBlock | None = None
+    images: list[ImageSpringBlock] = field(default_factory=list)
 
 
 def _merge_joints(old: Any, new: Any, names: tuple[str, ...], what: str) -> Any:
@@ -200,13 +225,16 @@ def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
             form.delayed.append(p)
         elif isinstance(p, JointTanhBlock):
             form.coulomb = _merge_joints(form.coulomb, p, ("f", "eps"), "Coulomb frictions")
+        elif isinstance(p, ImageSpringBlock):
+            form.images.append(p)
         elif isinstance(p, JointBarrierBlock):
             form.barrier = _merge_joints(form.barrier, p, ("k", "lower", "upper", "margin"),
                                          "joint-limit barriers")
         else:
             raise TypeError(f"not a compiled primitive: {p!r}; primitives are "
                             "LinearJointBlock, TaskSpringBlock, GravityBlock, "
-                            "DelayedJointBlock, JointTanhBlock and JointBarrierBlock")
+                            "DelayedJointBlock, JointTanhBlock, JointBarrierBlock and "
+                            "ImageSpringBlock")
     return form
 
 
