@@ -30,8 +30,9 @@ eps · p / h ≈ 2e-16 · 1e3 / 1e-6 = 2e-7 px; 1e-6 relative to ``|∂p/∂x|``
 both."""
 UNBIASED_M = 1e-6
 """Final reach error [m] a calibrated-wrong but stable run reaches in its horizon: the
-errors decay exponentially, at 0.5 1/s for the Panda pair's fixed camera (3.4e-5 m at 15 s,
-1.9e-7 m at 25 s, measured), faster for the planar pair."""
+errors decay exponentially, at about 0.45 1/s for the Panda pair's RGB-D camera with its
+depth 15 % off (3.0e-6 m at 25 s, 3.5e-7 m at 30 s, measured) and its stereo pair
+(3.8e-7 m at 25 s), faster for the planar pair."""
 
 
 def central_jacobian(f, x, h=FD_STEP):
@@ -108,10 +109,11 @@ def test_bad_cameras_are_refused_with_what_was_wrong():
 
 
 def test_a_target_the_camera_cannot_see_at_t0_is_an_error():
-    sc = replace(scenarios.get("planar2-shoulders"), camera="top", x_d=np.array([3.0, 0.0]))
-    with pytest.raises((CameraError, Exception), match="outside top camera's|out of reach|"
-                                                       "reach"):
-        sc.closed_loop()
+    system = scenarios.get("planar2-shoulders").system
+    rig = CameraRig.create("top", [top_camera([2.0, 0.0], 1.5)])  # sees x in [0.8, 3.2] m
+    with pytest.raises(CameraError, match=r"at t = 0 s the target \[0.4, 0.0, 0.0\] m "
+                                          r"projects to pixel .* outside top camera's"):
+        ImageSpaceSpring.create(system, 0, rig, 1e-4, [0.4, 0.0])
 
 
 # ---- what the theory says -------------------------------------------------------------
@@ -137,7 +139,7 @@ def test_planar_calibrated_stiffness_is_a_rotation_by_the_error(dphi):
 
 
 @pytest.mark.parametrize(("name", "camera", "t_final"), [
-    ("planar2-shoulders", "top", 20.0), ("panda-pair", "fixed", 25.0),
+    ("planar2-shoulders", "top", 20.0), ("panda-pair", "fixed", 30.0),
     ("panda-pair", "stereo", 25.0)])
 def test_calibration_errors_do_not_bias_the_final_position(name, camera, t_final):
     """The hand and the target are seen by the same cameras: s(x) = s(x_d) at x = x_d."""

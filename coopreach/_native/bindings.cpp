@@ -60,10 +60,10 @@ PYBIND11_MODULE(_fastloop, m) {
                            const std::vector<Eigen::Vector2d>& bc,
                            const std::vector<Eigen::Matrix3d>& bR,
                            const std::vector<Eigen::Vector3d>& bt, double height,
-                           const MatrixXd& Ks, const VectorXd& s_d) {
+                           double depth_scale, const MatrixXd& Ks, const VectorXd& s_d) {
         ImageBlock b;
         b.side = side; b.kind = kind; b.k = k; b.m = static_cast<int>(s_d.size());
-        b.height = height; b.Ks = Ks; b.s_d = s_d;
+        b.height = height; b.depth_scale = depth_scale; b.Ks = Ks; b.s_d = s_d;
         for (size_t i = 0; i < sc.size(); ++i) {
           PinholeCam cam{sc[i], c[i], size[i], R[i], t[i]};
           PinholeCam bel{bsc[i], bc[i], size[i], bR[i], bt[i]};

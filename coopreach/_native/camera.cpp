@@ -52,7 +52,9 @@ Eigen::VectorXd ImageBlock::features(const Eigen::VectorXd& x) const {
 }
 
 Eigen::VectorXd ImageBlock::believed_features(const Eigen::VectorXd& x) const {
-  return rig_features(kind, believed, x);
+  Eigen::VectorXd s = rig_features(kind, believed, x);
+  if (kind == 1) s(2) *= depth_scale;
+  return s;
 }
 
 Eigen::MatrixXd ImageBlock::estimated_jacobian(const Eigen::VectorXd& s) const {
@@ -60,7 +62,7 @@ Eigen::MatrixXd ImageBlock::estimated_jacobian(const Eigen::VectorXd& s) const {
     return interaction(believed[0], s.head<2>(), height).leftCols(k);
   if (kind == 1) {
     Eigen::MatrixXd J(3, 3);
-    J.topRows<2>() = interaction(believed[0], s.head<2>(), s(2));
+    J.topRows<2>() = interaction(believed[0], s.head<2>(), depth_scale * s(2));
     J.row(2) = believed[0].R.col(2).transpose();
     return J;
   }

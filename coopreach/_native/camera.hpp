@@ -21,6 +21,7 @@ struct ImageBlock {
   int side = 0, kind = 0, k = 2, m = 2;  // kind 0: top, 1: fixed (RGB-D), 2: stereo
   std::vector<PinholeCam> cams, believed;
   double height = 1.0;                   // the top camera's depth [m]
+  double depth_scale = 1.0;              // an RGB-D rig's believed depth / measured
   Eigen::MatrixXd Ks;
   Eigen::VectorXd s_d;
   const Eigen::VectorXd* override_s = nullptr;

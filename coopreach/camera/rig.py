@@ -20,9 +20,10 @@ depth estimate Ẑ, and
     \hat J_p = \frac{\hat f}{\rho \hat Z}
     \begin{pmatrix} 1 & 0 & -\hat x_n \\ 0 & 1 & -\hat y_n \end{pmatrix} \hat R_c^T
 
-per camera. Ẑ is the known height for ``top``, the measured depth for ``fixed`` (whose depth
-row is ∂Z/∂x = (R̂_c e₃)ᵀ), and the believed cameras' triangulation of the two pixels for
-``stereo``. With exact calibration Ĵ_s = ∂s/∂x.
+per camera. Ẑ is the known height for ``top``, the measured depth as the controller scales
+it for ``fixed`` (whose depth row is ∂Z/∂x = (R̂_c e₃)ᵀ; :attr:`CameraRig.depth_scale`), and
+the believed cameras' triangulation of the two pixels for ``stereo``. With exact calibration
+Ĵ_s = ∂s/∂x.
 
 Both the hand and the target are measured by the same cameras, so s(x) = s(x_d) holds at
 x = x_d whatever the calibration: the final position is unbiased (each s is injective in
@@ -60,11 +61,15 @@ class CameraRig:
         The true cameras (one, or two for ``stereo``).
     believed : tuple of Camera
         The same cameras as calibrated (same order).
+    depth_scale : float
+        Ẑ/Z of an RGB-D (``fixed``) rig's depth as the controller takes it, > 0: its scale
+        error is in the depth, not the focal length.
     """
 
     kind: str
     cameras: tuple[Camera, ...]
     believed: tuple[Camera, ...]
+    depth_scale: float = 1.0
 
     @classmethod
     def create(cls, kind: str, cameras: Any, believed: Any = None) -> CameraRig:
@@ -93,10 +98,20 @@ class CameraRig:
 
     def with_errors(self, rotation_error_deg: float = 0.0, scale_error: float = 0.0,
                     center_error_px: float = 0.0) -> CameraRig:
-        """The rig whose belief has these calibration errors (every camera alike)."""
-        return CameraRig(self.kind, self.cameras, tuple(
-            c.with_errors(rotation_error_deg, scale_error, center_error_px)
-            for c in self.cameras))
+        """The rig whose belief has these calibration errors (every camera alike).
+
+        ``scale_error`` e is the focal length's (f̂ = (1 + e) f) for ``top`` and ``stereo``,
+        and the depth's for ``fixed`` (an RGB-D camera's depth known approximately:
+        Ẑ = (1 + e) Z in the interaction matrix), as SPEC §6.3's "focal length or depth".
+        """
+        in_depth = self.kind == "fixed"
+        believed = tuple(c.with_errors(rotation_error_deg, 0.0 if in_depth else scale_error,
+                                       center_error_px) for c in self.cameras)
+        if in_depth and not (np.isfinite(scale_error) and scale_error > -1):
+            raise CameraError(f"camera_scale_error must be a finite ratio > −1 (Ẑ = (1 + e) Z "
+                              f"> 0); received {scale_error!r}")
+        return CameraRig(self.kind, self.cameras, believed,
+                         1.0 + scale_error if in_depth else 1.0)
 
     # ---- what the cameras measure -------------------------------------------------------
     def features(self, x: Any) -> Vector:
@@ -108,7 +123,8 @@ class CameraRig:
 
     def believed_features(self, x: Any) -> Vector:
         """ŝ(x) (m,): what the believed cameras would measure of x (for predictions)."""
-        return CameraRig(self.kind, self.believed, self.believed).features(x)
+        return CameraRig(self.kind, self.believed, self.believed).features(x) * np.where(
+            self.pixel_rows(), 1.0, self.depth_scale)
 
     def jacobian(self, x: Any) -> Matrix:
         """∂s/∂x at x, shape (m, k): the true image Jacobian."""
@@ -136,7 +152,8 @@ class CameraRig:
             return _interaction(c, s[:2], self.cameras[0].position[2])[:, :k]
         if self.kind == "fixed":
             c = self.believed[0]
-            return np.vstack([_interaction(c, s[:2], s[2]), c.rotation[:, 2][None, :]])
+            return np.vstack([_interaction(c, s[:2], self.depth_scale * s[2]),
+                              c.rotation[:, 2][None, :]])
         depths = self.triangulated_depths(s)
         return np.vstack([_interaction(c, s[2 * i: 2 * i + 2], depths[i])
                           for i, c in enumerate(self.believed)])
@@ -164,7 +181,8 @@ class CameraRig:
     def describe(self) -> dict[str, Any]:
         """The rig, for run metadata."""
         return dict(kind=self.kind, cameras=[c.describe() for c in self.cameras],
-                    believed=[c.describe() for c in self.believed])
+                    believed=[c.describe() for c in self.believed],
+                    depth_scale=self.depth_scale)
 
 
 def _interaction(c: Camera, p: Vector, Z: float) -> Matrix:

@@ -121,7 +121,7 @@ def _add_image(fast: Any, block: Any, k: int) -> None:
     sc, c, size, R, t = cams(rig.cameras)
     bsc, bc, _, bR, bt = cams(rig.believed)
     fast.add_image(int(block.side), RIG_KINDS[rig.kind], int(k), sc, c, size, R, t, bsc, bc,
-                   bR, bt, float(rig.cameras[0].position[2]),
+                   bR, bt, float(rig.cameras[0].position[2]), float(rig.depth_scale),
                    np.asarray(block.Ks, dtype=float), np.asarray(block.s_d, dtype=float))
 
 
