@@ -171,7 +171,8 @@ def test_the_sweep_run_table_takes_the_same_run_settings() -> None:
 # ---- bad input: exit 2, one line, nothing written -------------------------------------------
 BAD = [
     (["lamda=0.3"], r"unknown parameter 'lamda' in --set lamda=0.3 \(did you mean 'lam'\?\); "
-                    r"settable: Kp, Kd, .*saturate, camera, .*camera_prediction, enforce_theorem, method"),
+                    r"settable: Kp, Kd, .*saturate, camera, .*camera_prediction, "
+                    r"enforce_theorem, method"),
     (["lam0.3"], r"--set 'lam0.3' is not of the form NAME=VALUE, e.g. --set lam=0.3"),
     (["=0.3"], r"--set '=0.3' is not of the form NAME=VALUE"),
     (["lam=abc"], r"lam in --set lam=abc must be a number; received 'abc'"),
