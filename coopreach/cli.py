@@ -450,6 +450,10 @@ def cmd_view(args: argparse.Namespace) -> int:
                              "'scenario' and 'info_json' are empty), so the arms to draw are "
                              "unknown; pass a file written by coopreach run")
         sc = _scenario(found.scenario)
+        recorded = found.info.get("settings") or {}
+        if recorded.get("camera", "none") != "none":  # the run's cameras, as it was set
+            sc = _usage(settings.configure, sc, {k: v for k, v in recorded.items()
+                                                 if k in settings.PARAMETERS})[0]
     else:
         sc = _scenario(args.target)
         _check_coupling(args.coupling)
@@ -461,12 +465,13 @@ def cmd_view(args: argparse.Namespace) -> int:
     system = sc.viewer_system()
     _, motion = _usage(viz.as_motion, system, traj)
     motion.frame_count(VIEW_FPS, args.speed, args.max_frames)  # before drawing anything
-    return _show(system, traj, args)
+    return _show(system, traj, args, camera=_usage(sc.camera_rig))
 
 
-def _show(system: Any, run: Any, args: argparse.Namespace) -> int:
+def _show(system: Any, run: Any, args: argparse.Namespace, camera: Any = None) -> int:
     """Write ``run`` as an offline HTML page (``--html``) or replay it in meshcat.
 
+    ``camera`` (a :class:`~coopreach.camera.CameraRig`, or ``None``) is drawn as frustums.
     The replay serves until Ctrl-C; the viewer's server is closed on every way out.
     """
     from . import visualization as viz
@@ -474,7 +479,7 @@ def _show(system: Any, run: Any, args: argparse.Namespace) -> int:
     if args.html is not None:
         try:
             path = viz.export_html(system, run, args.html, VIEW_FPS, speed=args.speed,
-                                   max_frames=args.max_frames)
+                                   max_frames=args.max_frames, camera=camera)
         except OSError as exc:
             raise UsageError(f"cannot write --html {str(args.html)!r} ({exc.strerror})"
                              ) from None
@@ -483,7 +488,8 @@ def _show(system: Any, run: Any, args: argparse.Namespace) -> int:
     viewer = viz.Viewer(system)
     try:
         print(f"meshcat serves {viewer.url}", flush=True)
-        viewer.replay(run, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames)
+        viewer.replay(run, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames,
+                      camera=camera)
         print("replayed in meshcat; press Ctrl-C to stop the server", flush=True)
         import time
 

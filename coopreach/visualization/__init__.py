@@ -19,6 +19,7 @@ One concept per module, dependencies pointing down the list:
 - ``motion``: :class:`Motion`, :func:`as_motion`, :func:`resolve_system`
 - ``camera``: :func:`arm_reach`, :func:`scene_box`, :class:`CameraPlacement`,
   :func:`camera_placement`
+- ``frustums``: a scenario's cameras as frustums, true and as calibrated
 - ``drawing``: sending geometry, triads, target, paths and camera to a visualizer
 - ``html``: :func:`scene_html`, :func:`export_html`, :func:`notebook_html`
 - ``server``: :class:`LocalServer`
@@ -41,6 +42,8 @@ from .drawing import PATH_COLORS as PATH_COLORS
 from .drawing import TARGET_COLOR as TARGET_COLOR
 from .frames import _kinematics as _kinematics
 from .frames import frame_transforms, reference_configuration
+from .frustums import FRUSTUM_COLORS as FRUSTUM_COLORS
+from .frustums import draw_frustums
 from .html import export_html, notebook_html, scene_html
 from .live import LiveView, Viewer, replay
 from .motion import Motion, as_motion, resolve_system
@@ -62,6 +65,7 @@ __all__ = [
     "camera_placement",
     "carried_body",
     "carried_run",
+    "draw_frustums",
     "export_html",
     "frame_transforms",
     "notebook_html",

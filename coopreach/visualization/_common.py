@@ -14,9 +14,10 @@ from ..exceptions import CoopreachError, OptionalDependencyError
 
 VIZ_INSTALL = 'pip install "coopreach[viz]"'
 SIDES = ("left", "right")
-PARTS = ("robot", "target", "paths", "frames", "object")
-"""What a scene can show: arm geometry, target sphere, end-point paths, base/end triads, and
-the object both hands hold (a carrying run only, :mod:`coopreach.visualization.carried`)."""
+PARTS = ("robot", "target", "paths", "frames", "object", "camera")
+"""What a scene can show: arm geometry, target sphere, end-point paths, base/end triads, the
+object both hands hold (a carrying run only, :mod:`coopreach.visualization.carried`) and the
+scenario's cameras (a run with a camera only, :mod:`coopreach.visualization.frustums`)."""
 _Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
 """Rotation about x by +90°: three.js cylinders lie along y, URDF cylinders along z."""
 

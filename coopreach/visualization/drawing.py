@@ -1,5 +1,8 @@
 """Drawing a scene into a meshcat visualizer: geometry, triads, target, paths, camera.
 
+(The scenario's cameras, drawn with ``show`` holding ``"camera"``, are
+:mod:`~coopreach.visualization.frustums`; the *view*'s camera is meshcat's default one.)
+
 Every function here takes the visualizer (live, or the HTML recorder) as ``vis``.
 """
 
@@ -14,11 +17,13 @@ from typing import Any
 import numpy as np
 
 from .._checks import Matrix, Vector
+from ..camera import CameraRig
 from ..dual_arm import DualArm
 from ._common import _Y_TO_Z, PARTS, SIDES, ViewerInputError, _meshcat
 from .camera import camera_placement, scene_box
 from .carried import OBJECT_COLOR, OBJECT_PATH, CarriedBody
 from .frames import _kinematics, frame_transforms
+from .frustums import draw_frustums, frustum_depths, frustum_points
 from .motion import path_indices
 
 PATH_COLORS = {"left": 0x1F77B4, "right": 0xFF7F0E}
@@ -67,11 +72,13 @@ def _color(rgba: Any) -> int:
 def _draw_scene(vis: Any, system: DualArm, q: Vector, *, show: Collection[str] = PARTS,
                 x_d: Any = None, paths: tuple[Any, Any] | None = None,
                 colors: Mapping[str, Any] | None = None, points: Any = None,
-                carried: CarriedBody | None = None, carried_at: Matrix | None = None) -> None:
+                carried: CarriedBody | None = None, carried_at: Matrix | None = None,
+                camera: CameraRig | None = None) -> None:
     """Send the objects, their placement at ``q`` and the camera to ``vis``.
 
     ``carried`` (a carrying run's object) is drawn at ``carried_at`` (4, 4), by default its
-    first placement.
+    first placement. ``camera`` (a scenario's rig) is drawn as frustums at the target's
+    depth, true and as calibrated, and framed with the rest.
     """
     mg = _meshcat().geometry
     unknown = set(show) - set(PARTS)
@@ -108,11 +115,18 @@ def _draw_scene(vis: Any, system: DualArm, q: Vector, *, show: Collection[str] =
         _draw_paths(vis, *paths)
     if "object" in show and carried is not None:
         _draw_carried(vis, carried, carried.placements[0] if carried_at is None else carried_at)
-    camera = camera_placement(system, points)
+    if "camera" in show and camera is not None:
+        centre = 0.5 * (lo + hi)
+        depths = frustum_depths(camera, None if x_d is None else np.asarray(x_d), centre)
+        draw_frustums(vis, camera, depths)
+        seen = frustum_points(camera, depths)
+        points = seen if points is None or not np.size(points) else np.vstack(
+            [np.asarray(points, dtype=float).reshape(-1, 3), seen])
+    view = camera_placement(system, points)
     for root in ("/meshcat", "/Grid", "/Axes"):
-        vis[root].set_transform(camera.scene_transform)
-    vis["/Cameras/default"].set_transform(camera.transform)
-    vis["/Cameras/default/rotated/<object>"].set_property("position", camera.position.tolist())
+        vis[root].set_transform(view.scene_transform)
+    vis["/Cameras/default"].set_transform(view.transform)
+    vis["/Cameras/default/rotated/<object>"].set_property("position", view.position.tolist())
 
 
 def _draw_target(vis: Any, x_d: Any, radius: float) -> None:

@@ -16,6 +16,7 @@ import numpy as np
 
 from .._checks import check_positive_float
 from .._io import atomic_write
+from ..camera import CameraRig
 from ..dual_arm import DualArm
 from ._common import PARTS, _meshcat
 from .carried import OBJECT_PATH
@@ -101,7 +102,8 @@ _PAGE = """<!DOCTYPE html>
 
 def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
                speed: float = 1.0, show: Collection[str] = PARTS,
-               colors: Mapping[str, Any] | None = None, max_frames: int | None = None) -> str:
+               colors: Mapping[str, Any] | None = None, max_frames: int | None = None,
+               camera: CameraRig | None = None) -> str:
     """Return the self-contained HTML page of :func:`export_html` as a string."""
     meshcat = _meshcat()
     fps = check_positive_float(fps, "fps")
@@ -118,7 +120,8 @@ def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
     _draw_scene(vis, system, motion.q[0], show=show, x_d=motion.x_d,
                 paths=(motion.x_left, motion.x_right), colors=colors,
                 points=np.concatenate(points), carried=carried,
-                carried_at=None if carried is None else carried.at(float(motion.t[0])))
+                carried_at=None if carried is None else carried.at(float(motion.t[0])),
+                camera=camera)
     if {"robot", "frames"} & set(show) or carried is not None:
         kin = _kinematics(system)
         animation = meshcat.animation.Animation(default_framerate=fps)
@@ -138,8 +141,8 @@ def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
 
 def export_html(system: DualArm | None, trajectory: Any, path: str | os.PathLike[str],
                 fps: float = 30.0, *, speed: float = 1.0, show: Collection[str] = PARTS,
-                colors: Mapping[str, Any] | None = None, max_frames: int | None = None
-                ) -> Path:
+                colors: Mapping[str, Any] | None = None, max_frames: int | None = None,
+                camera: CameraRig | None = None) -> Path:
     """Write a self-contained HTML replay of ``trajectory`` (opens offline); return its path.
 
     Parameters
@@ -163,6 +166,11 @@ def export_html(system: DualArm | None, trajectory: Any, path: str | os.PathLike
     max_frames : int, optional
         Most animation frames to record (duration / speed × fps + 1); ``None`` reads
         ``COOPREACH_MAX_FRAMES``, else :data:`coopreach.budget.DEFAULT_MAX_FRAMES`.
+    camera : CameraRig, optional
+        The run's cameras (:meth:`Scenario.camera_rig
+        <coopreach.scenarios.Scenario.camera_rig>`), drawn as frustums at the target's depth,
+        true and as calibrated, when ``show`` holds ``"camera"``
+        (:mod:`~coopreach.visualization.frustums`); ``None``: no cameras.
 
     Raises
     ------
@@ -170,7 +178,7 @@ def export_html(system: DualArm | None, trajectory: Any, path: str | os.PathLike
         If the animation needs more than ``max_frames`` frames (checked before drawing).
     """
     text = scene_html(system, trajectory, fps, speed=speed, show=show, colors=colors,
-                      max_frames=max_frames)
+                      max_frames=max_frames, camera=camera)
     path = Path(path)
     atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
     return path

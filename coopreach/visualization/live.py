@@ -13,11 +13,13 @@ from typing import Any
 import numpy as np
 
 from .._checks import Matrix, Vector, check_positive_float
+from ..camera import CameraRig
 from ..dual_arm import DualArm
 from ._common import SIDES, _meshcat
 from .carried import OBJECT_PATH, CarriedBody
 from .drawing import _draw_paths, _draw_scene
 from .frames import _kinematics, frame_transforms, reference_configuration
+from .frustums import CAMERA_PATH
 from .motion import _pad_z, as_motion
 from .server import LocalServer
 
@@ -63,17 +65,19 @@ class Viewer:
         self.close()
 
     def reset(self, q: Any, *, x_d: Any = None, paths: tuple[Any, Any] | None = None,
-              carried: CarriedBody | None = None) -> None:
+              carried: CarriedBody | None = None, camera: CameraRig | None = None) -> None:
         """Redraw the whole scene at ``q`` with a target, end-point paths and a held object.
 
         ``paths`` are (N, 3) world frame [m]; ``carried`` (a carrying run's object) is drawn
-        at its first placement.
+        at its first placement; ``camera`` (a scenario's rig) as its frustums, true and as
+        calibrated (:mod:`~coopreach.visualization.frustums`).
         """
         self.vis["robot"].delete()
         for side in SIDES:
             self.vis[side].delete()
         self.vis["target"].delete()
         self.vis[OBJECT_PATH].delete()
+        self.vis[CAMERA_PATH].delete()
         if x_d is not None:
             x_d = _pad_z(np.asarray(x_d, dtype=float), float(
                 frame_transforms(self.system, q)["left/ee"][2, 3]))
@@ -83,7 +87,7 @@ class Viewer:
                   if p is not None]
         _draw_scene(self.vis, self.system, np.asarray(q, dtype=float), x_d=x_d, paths=paths,
                     colors=self._colors, points=np.concatenate(points) if points else None,
-                    carried=carried)
+                    carried=carried, camera=camera)
 
     def display(self, q: Any, carried_at: Any = None) -> dict[str, Matrix]:
         """Move the arms to ``q`` [rad] (and the held object to ``carried_at``); return frames.
@@ -103,19 +107,19 @@ class Viewer:
         _draw_paths(self.vis, x_left, x_right)
 
     def replay(self, trajectory: Any, speed: float = 1.0, fps: float = 30.0,
-               max_frames: int | None = None) -> None:
+               max_frames: int | None = None, camera: CameraRig | None = None) -> None:
         """Play ``trajectory`` at ``speed`` × real time, ``fps`` frames per wall-clock second.
 
         At most ``max_frames`` frames (``None``: ``COOPREACH_MAX_FRAMES``, else
         :data:`coopreach.budget.DEFAULT_MAX_FRAMES`); above, BudgetExceeded is raised
-        before anything is drawn.
+        before anything is drawn. ``camera``: the run's cameras, drawn as in :meth:`reset`.
         """
         speed, fps = check_positive_float(speed, "speed"), check_positive_float(fps, "fps")
         _, motion = as_motion(self.system, trajectory)
         motion.frame_count(fps, speed, max_frames)
         carried = motion.carried
         self.reset(motion.q[0], x_d=motion.x_d, paths=(motion.x_left, motion.x_right),
-                   carried=carried)
+                   carried=carried, camera=camera)
         start = time.perf_counter()
         for tau, q in motion.frames(self.system.model, fps, speed, max_frames):
             delay = start + tau - time.perf_counter()
@@ -131,17 +135,18 @@ class Viewer:
 
 
 def replay(system: DualArm | None, trajectory: Any, speed: float = 1.0, *, fps: float = 30.0,
-           viewer: Viewer | None = None, max_frames: int | None = None) -> Viewer:
+           viewer: Viewer | None = None, max_frames: int | None = None,
+           camera: CameraRig | None = None) -> Viewer:
     """Replay ``trajectory`` (object or ``.npz`` path) in a live viewer; return the viewer.
 
     The trajectory and the frame budget (see :meth:`Viewer.replay`) are checked before a
-    server starts.
+    server starts; ``camera`` is the run's cameras (:meth:`Viewer.reset`).
     """
     speed, fps = check_positive_float(speed, "speed"), check_positive_float(fps, "fps")
     system, motion = as_motion(system, trajectory)
     motion.frame_count(fps, speed, max_frames)
     viewer = viewer or Viewer(system)
-    viewer.replay(trajectory, speed=speed, fps=fps, max_frames=max_frames)
+    viewer.replay(trajectory, speed=speed, fps=fps, max_frames=max_frames, camera=camera)
     return viewer
 
 
