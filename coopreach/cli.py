@@ -320,7 +320,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             bar.close()
     try:
         with _undo_on_failure(args.out):
-            write_run(folder, traj, run.scenario.system, plots=not args.no_plots)
+            write_run(folder, traj, run.scenario.system, plots=not args.no_plots,
+                      camera=run.scenario.camera_rig())
     except OSError as exc:
         raise UsageError(f"cannot write the run folder {str(folder)!r} ({exc.strerror}: "
                          f"{exc.filename!s}); pass --out with a folder you can write to"

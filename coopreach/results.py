@@ -180,21 +180,34 @@ def run_folder_name(scenario: str, coupling: str, default: str) -> str:
     return scenario if coupling == default else f"{scenario}-{coupling}"
 
 
-def save_plots(trajs: Any, directory: Path, system: Any = None) -> list[Path]:
-    """Save the standard figures as PNG; without matplotlib, save none and return []."""
+def save_plots(trajs: Any, directory: Path, system: Any = None, camera: Any = None
+               ) -> list[Path]:
+    """Save the standard figures as PNG; without matplotlib, save none and return [].
+
+    ``camera`` (the run's :class:`~coopreach.camera.CameraRig`, or ``None``) adds the
+    camera's image of the run, ``camera_image.png`` (:mod:`coopreach.image_panel`).
+    """
     from .exceptions import OptionalDependencyError
 
     try:
         from .plotting import save_figures
 
-        return list(save_figures(trajs, directory, system=system))
+        out = list(save_figures(trajs, directory, system=system))
+        if camera is not None:
+            from .image_panel import save_camera_image
+
+            out.append(save_camera_image(trajs, camera, directory))
+        return out
     except OptionalDependencyError:
         return []
 
 
-def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool = True
-              ) -> Path:
+def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool = True,
+              camera: Any = None) -> Path:
     """Write ``trajectory.npz``, ``summary.json`` and the PNG plots into ``directory``.
+
+    ``camera``: the run's :class:`~coopreach.camera.CameraRig` (``None``: none), whose
+    image of the run is one more plot (:func:`save_plots`).
 
     The folder appears complete or not at all: it is built in a hidden sibling
     ``.NAME.PID-RANDOM.tmp`` (every file fsynced), renamed into place, and the parent
@@ -229,7 +242,7 @@ def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool
             summary.update(limit_report(system, traj))
         write_json(tmp / "summary.json", summary)
         if plots:
-            save_plots(traj, tmp, system)
+            save_plots(traj, tmp, system, camera)
         fsync_dir(tmp)
         if os.path.lexists(directory):
             old = temp_sibling(directory, "old")
