@@ -10,6 +10,13 @@ Workloads (10 s simulated at 1 ms steps):
       engine against the continuous compiled run of the same scenario, per simulated
       second (``us/step`` per 0.1 ms simulated: the sampled run's RK4 inner step).
 
+  W1-camera, W2-camera  camera-in-the-loop runs (coopreach.camera, issue 15): the planar
+      pair seen by the top camera, the Panda pair by the stereo pair, continuous with an
+      ideal camera and sampled at 1 kHz with camera frames (100 Hz, 20 ms latency, 0.5 px
+      noise), against the same scenario without a camera, per simulated second (``us/step``
+      per 1 ms simulated). The image terms have no compiled form: camera runs are on the
+      Python path (each record's ``backend`` and ``python_only_terms``).
+
 Baseline ("straightforward"): a plain Python loop over Pinocchio, per arm and step
 forwardKinematics, updateFramePlacement, computeFrameJacobian, (computeGeneralizedGravity,)
 aba and numpy glue, semi-implicit Euler or RK4 with the controller evaluated at every stage.
@@ -17,7 +24,7 @@ Every option runs in this same process, interleaved with the baseline, repeated,
 median is reported with its ratio to the baseline of the same workload and integrator.
 
 Usage: python benchmarks/run.py [--json PATH] [--repeats N] [--quick] [--skip-sweep]
-                                [--only sampled]
+                                [--only sampled|camera]
 """
 
 from __future__ import annotations
@@ -320,13 +327,61 @@ def bench_sampled(t_sim: float, repeats: int) -> list[tuple[str, str, str, float
     return out
 
 
+CAMERA_T_SIM = 1.0
+"""Simulated time of the camera workloads [s]: their image terms run in Python (the sampled
+camera run ~3-7 s per simulated second), so 1 s (1000 controller periods) times them."""
+CAMERA_FRAMES = dict(camera_rate_hz=100.0, camera_latency_s=0.02, pixel_noise_px=0.5)
+"""The sampled camera: 100 frames per second, each 20 ms old on arrival, 0.5 px noise."""
+
+
+def bench_camera(t_sim: float, repeats: int) -> list[tuple[str, str, str, float, int, float,
+                                                           float, dict[str, Any]]]:
+    """Camera in the loop (issue 15): per workload, against the same scenario without a
+    camera on the compiled engine (baseline), continuous RK4 at 1 ms and sampled at 1 kHz;
+    (workload, option, integrator, run [s], ms simulated, peak MiB, baseline us per ms
+    simulated, {backend, python_only_terms}): the ratios are per simulated second."""
+    from dataclasses import replace
+
+    out = []
+    n = int(round(t_sim / DT))
+    rk4 = dict(method="rk4", dt=DT)  # the continuous runs' fixed step
+    for workload, name, camera in (("W1-camera", "planar2-shared-base", "top"),
+                                   ("W2-camera", "panda-pair", "stereo")):
+        sc = scenarios.get(name)
+        cam = replace(sc, camera=camera)
+        sd = replace(sc, rate_hz=SAMPLED_RATE_HZ)
+        sd_cam = replace(sd, camera=camera, **CAMERA_FRAMES)
+        opts = {
+            "no camera, compiled rk4 1 ms (baseline)": lambda sc=sc: sc.simulate(
+                "mirror", t_final=t_sim, backend="compiled", **rk4),
+            "no camera, python rk4 1 ms": lambda sc=sc: sc.simulate(
+                "mirror", t_final=t_sim, backend="python", **rk4),
+            f"ideal {camera} camera, rk4 1 ms": lambda cam=cam: cam.simulate(
+                "mirror", t_final=t_sim, **rk4),
+            "sampled 1 kHz, no camera, compiled": lambda sd=sd: sd.simulate(
+                "mirror", t_final=t_sim, backend="compiled"),
+            "sampled 1 kHz, no camera, python": lambda sd=sd: sd.simulate(
+                "mirror", t_final=t_sim, backend="python"),
+            f"sampled 1 kHz, {camera} 100 Hz frames": lambda sd_cam=sd_cam: sd_cam.simulate(
+                "mirror", t_final=t_sim),
+        }
+        info = {k: fn().info for k, fn in opts.items()}  # also warms every path once
+        res = interleaved(opts, repeats)
+        b = res["no camera, compiled rk4 1 ms (baseline)"][0] / n * 1e6
+        out += [(workload, opt, "rk4", el, n, peak, b,
+                 dict(backend=info[opt].get("backend"),
+                      python_only_terms=info[opt].get("python_only_terms", [])))
+                for opt, (el, peak) in res.items()]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="1 s workloads, 1 repeat (smoke test)")
     ap.add_argument("--skip-sweep", action="store_true")
-    ap.add_argument("--only", choices=("sampled",), default=None,
+    ap.add_argument("--only", choices=("sampled", "camera"), default=None,
                     help="run one section only")
     args = ap.parse_args(argv)
     t_sim = 1.0 if args.quick else T_SIM
@@ -355,8 +410,16 @@ def main(argv: list[str] | None = None) -> int:
         for rec in bench_sampled(t_sim, repeats):
             record(*rec)
 
-    if args.only == "sampled":
-        sampled_section()
+    def camera_section() -> None:  # issue 15: the image terms' cost, on the Python path
+        for *rec, extra in bench_camera(min(t_sim, CAMERA_T_SIM), repeats):
+            record(*rec)
+            records[-1].update(extra)
+            if extra["python_only_terms"]:
+                print(f"  {'':9s} on the {extra['backend']} path: "
+                      f"{', '.join(extra['python_only_terms'])} have no compiled form")
+
+    if args.only is not None:
+        {"sampled": sampled_section, "camera": camera_section}[args.only]()
         print(f"finished in {time.perf_counter() - started:.0f} s")
         if args.json:
             args.json.write_text(json.dumps(records, indent=2))
@@ -483,6 +546,9 @@ def main(argv: list[str] | None = None) -> int:
 
     # ---- a digital controller at 1 kHz (issues 14, 17) ----------------------------------
     sampled_section()
+
+    # ---- camera in the loop (issue 15) ----------------------------------------------------
+    camera_section()
 
     # ---- sweeps (issue 8) -------------------------------------------------------------------
     if not args.skip_sweep:
