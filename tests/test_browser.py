@@ -264,3 +264,43 @@ def test_exported_carrying_page_draws_the_bar_between_the_hands(browser, tmp_pat
         assert diff[row - 1: row + 2, col - 1: col + 2].any(), (along, row, col)
     r, g, b = shown[diff].astype(int).mean(axis=0)
     assert r > b + 20, f"the bar's pixels are not brown: {(r, g, b)}"
+
+
+# ---- a scenario's camera: its frustums, true and as calibrated ---------------------------
+def test_exported_page_draws_the_cameras_frustums(browser, tmp_path):
+    """planar2-shared-base under a top camera calibrated 30° off, seen from above: the true
+    frustum's image rectangle (on the plane) is green where the view puts it, the calibrated
+    one's, turned 30°, purple."""
+    from dataclasses import replace
+
+    from coopreach import scenarios
+    from coopreach.camera import frustum_corners
+    from coopreach.visualization.frustums import frustum_depths, frustum_points
+
+    sc = replace(scenarios.get("planar2-shared-base"), camera="top",
+                 camera_rotation_error_deg=30.0)
+    rig, system = sc.camera_rig(), sc.system
+    q0 = sc.q0()
+    x = np.array(system.end_points(q0))
+    run = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([q0, q0]),
+                          x_left=np.array([x[0]] * 2), x_right=np.array([x[1]] * 2),
+                          x_d=np.asarray(sc.x_d))
+    page = viz.export_html(system, run, tmp_path / "camera.html", camera=rig)
+    shown, png = screenshot(browser, page.as_uri(), STATIC_READY)
+    (tmp_path / "camera.png").write_bytes(png)
+    # where the view is: as _draw_scene frames it (the end points, the target, the frustums)
+    x_d = np.r_[sc.x_d, 0.0]
+    depths = frustum_depths(rig, x_d, x_d)
+    points = np.vstack([np.c_[x, np.zeros(2)], x_d, frustum_points(rig, depths)])
+    cam = viz.camera_placement(system, points)
+    h, w = shown.shape[:2]
+    ppm = h / (2 * cam.world_position[2] * np.tan(np.radians(viz.FIELD_OF_VIEW_DEG) / 2))
+    rgb = shown.astype(int)
+    green = (rgb[..., 1] > rgb[..., 0] + 40) & (rgb[..., 1] > rgb[..., 2] + 40)
+    purple = (rgb[..., 0] > rgb[..., 1] + 25) & (rgb[..., 2] > rgb[..., 1] + 50)
+    for mask, camera in ((green, rig.cameras[0]), (purple, rig.believed[0])):
+        corners = frustum_corners(camera, depths[0])
+        for a, b in zip(corners, np.roll(corners, -1, axis=0), strict=True):
+            px, py = 0.5 * (a + b)[:2] - cam.centre[:2]  # an edge's midpoint, on the plane
+            row, col = int(round(h / 2 - ppm * py)), int(round(w / 2 + ppm * px))
+            assert mask[row - 2: row + 3, col - 2: col + 3].any(), (camera.name, row, col)
