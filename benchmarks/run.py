@@ -14,8 +14,9 @@ Workloads (10 s simulated at 1 ms steps):
       pair seen by the top camera, the Panda pair by the stereo pair, continuous with an
       ideal camera and sampled at 1 kHz with camera frames (100 Hz, 20 ms latency, 0.5 px
       noise), against the same scenario without a camera, per simulated second (``us/step``
-      per 1 ms simulated). The image terms have no compiled form: camera runs are on the
-      Python path (each record's ``backend`` and ``python_only_terms``).
+      per 1 ms simulated). Camera runs go on the Python path, and compiled where the engine
+      has the image terms (else that option is skipped, saying why); each record carries
+      its ``backend`` and ``python_only_terms``.
 
 Baseline ("straightforward"): a plain Python loop over Pinocchio, per arm and step
 forwardKinematics, updateFramePlacement, computeFrameJacobian, (computeGeneralizedGravity,)
@@ -337,10 +338,13 @@ CAMERA_FRAMES = dict(camera_rate_hz=100.0, camera_latency_s=0.02, pixel_noise_px
 def bench_camera(t_sim: float, repeats: int) -> list[tuple[str, str, str, float, int, float,
                                                            float, dict[str, Any]]]:
     """Camera in the loop (issue 15): per workload, against the same scenario without a
-    camera on the compiled engine (baseline), continuous RK4 at 1 ms and sampled at 1 kHz;
+    camera on the compiled engine (baseline), continuous RK4 at 1 ms and sampled at 1 kHz,
+    camera runs on the Python path and, where the engine takes the image terms, compiled;
     (workload, option, integrator, run [s], ms simulated, peak MiB, baseline us per ms
     simulated, {backend, python_only_terms}): the ratios are per simulated second."""
     from dataclasses import replace
+
+    from coopreach.exceptions import OptionError
 
     out = []
     n = int(round(t_sim / DT))
@@ -351,21 +355,32 @@ def bench_camera(t_sim: float, repeats: int) -> list[tuple[str, str, str, float,
         cam = replace(sc, camera=camera)
         sd = replace(sc, rate_hz=SAMPLED_RATE_HZ)
         sd_cam = replace(sd, camera=camera, **CAMERA_FRAMES)
+        frames = f"sampled 1 kHz, {camera} 100 Hz frames"
         opts = {
             "no camera, compiled rk4 1 ms (baseline)": lambda sc=sc: sc.simulate(
                 "mirror", t_final=t_sim, backend="compiled", **rk4),
             "no camera, python rk4 1 ms": lambda sc=sc: sc.simulate(
                 "mirror", t_final=t_sim, backend="python", **rk4),
-            f"ideal {camera} camera, rk4 1 ms": lambda cam=cam: cam.simulate(
-                "mirror", t_final=t_sim, **rk4),
+            f"ideal {camera} camera, python rk4 1 ms": lambda cam=cam: cam.simulate(
+                "mirror", t_final=t_sim, backend="python", **rk4),
+            f"ideal {camera} camera, compiled rk4 1 ms": lambda cam=cam: cam.simulate(
+                "mirror", t_final=t_sim, backend="compiled", **rk4),
             "sampled 1 kHz, no camera, compiled": lambda sd=sd: sd.simulate(
                 "mirror", t_final=t_sim, backend="compiled"),
             "sampled 1 kHz, no camera, python": lambda sd=sd: sd.simulate(
                 "mirror", t_final=t_sim, backend="python"),
-            f"sampled 1 kHz, {camera} 100 Hz frames": lambda sd_cam=sd_cam: sd_cam.simulate(
-                "mirror", t_final=t_sim),
+            f"{frames}, python": lambda sd_cam=sd_cam: sd_cam.simulate(
+                "mirror", t_final=t_sim, backend="python"),
+            f"{frames}, compiled": lambda sd_cam=sd_cam: sd_cam.simulate(
+                "mirror", t_final=t_sim, backend="compiled"),
         }
-        info = {k: fn().info for k, fn in opts.items()}  # also warms every path once
+        info = {}
+        for opt, fn in list(opts.items()):  # one untimed run each: warms it, gives its info
+            try:
+                info[opt] = fn().info
+            except OptionError as exc:  # the engine has no form of the image terms
+                print(f"  {workload:9s} {opt}: not run ({str(exc).split(';')[0]})")
+                del opts[opt]
         res = interleaved(opts, repeats)
         b = res["no camera, compiled rk4 1 ms (baseline)"][0] / n * 1e6
         out += [(workload, opt, "rk4", el, n, peak, b,
@@ -410,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
         for rec in bench_sampled(t_sim, repeats):
             record(*rec)
 
-    def camera_section() -> None:  # issue 15: the image terms' cost, on the Python path
+    def camera_section() -> None:  # issue 15: what a camera in the loop costs
         for *rec, extra in bench_camera(min(t_sim, CAMERA_T_SIM), repeats):
             record(*rec)
             records[-1].update(extra)
