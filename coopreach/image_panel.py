@@ -142,8 +142,10 @@ def plot_camera_image(traj: Trajectory, rig: CameraRig, title: str | None = None
             ax.plot(*target[1][i], marker="*", ms=15, mfc="none", mec=TARGET_COLOR, ls="none",
                     gid="believed-target", zorder=5)
         dphi, e, dc = calibration_errors(cam, rig.believed[i])
+        scale = (f"Ẑ/Z − 1 = {rig.depth_scale - 1.0:.3g}" if rig.kind == "fixed"
+                 else f"f̂/f − 1 = {e:.3g}")
         ax.set_title(f"{cam.name}, {w}x{h} px\ncalibrated with Δφ = {dphi:.3g}°, "
-                     f"f̂/f − 1 = {e:.3g}, |ĉ − c| = {dc:.3g} px", fontsize="medium")
+                     f"{scale}, |ĉ − c| = {dc:.3g} px", fontsize="medium")
         ax.set_xlim(-pad, w + pad)
         ax.set_ylim(h + pad, -pad)  # v down, as the image's rows
         ax.set_aspect("equal", adjustable="box")
