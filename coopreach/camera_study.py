@@ -170,13 +170,18 @@ def equilibrium(name: str, t_final: float = 20.0) -> np.ndarray:
                          f"|a(q, 0)| = {np.abs(a).max():.3g} rad/s² after 20 Newton steps")
 
 
-def rate(name: str, q_eq: np.ndarray, dphi_deg: float, kappa: float) -> float:
-    """max Re λ [1/s] of ``name``'s loop linearised at q*, rotation error Δφ, K_d → κ K_d."""
-    loop = camera_scenario(name, dphi_deg, kappa).closed_loop(enforce_theorem=False)
+def rate(name: str, q_eq: np.ndarray, dphi_deg: float, kappa: float,
+         coupling: str | None = None) -> float:
+    """max Re λ [1/s] of ``name``'s loop linearised at q*, rotation error Δφ, K_d → κ K_d.
+
+    ``coupling`` is a coupling label (default: the scenario's; ``"none"``: uncoupled arms).
+    """
+    loop = camera_scenario(name, dphi_deg, kappa).closed_loop(coupling, enforce_theorem=False)
     return float(np.linalg.eigvals(linearise(loop, q_eq)).real.max())
 
 
-def damping_boundary(name: str, q_eq: np.ndarray, dphi_deg: float) -> float:
+def damping_boundary(name: str, q_eq: np.ndarray, dphi_deg: float,
+                     coupling: str | None = None) -> float:
     """κ*(Δφ): the smallest damping scale with max Re λ < −:data:`STABLE_MARGIN`.
 
     0 if already stable at 1e-3; ∞ if none up to :data:`KAPPA_MAX`.
@@ -186,13 +191,13 @@ def damping_boundary(name: str, q_eq: np.ndarray, dphi_deg: float) -> float:
     """
     prev = None
     for k in SCAN:
-        if rate(name, q_eq, dphi_deg, float(k)) < -STABLE_MARGIN:
+        if rate(name, q_eq, dphi_deg, float(k), coupling) < -STABLE_MARGIN:
             if prev is None:
                 return 0.0
             lo, hi = prev, float(k)
             while hi - lo > KAPPA_RTOL * hi:
                 mid = 0.5 * (lo + hi)
-                stable = rate(name, q_eq, dphi_deg, mid) < -STABLE_MARGIN
+                stable = rate(name, q_eq, dphi_deg, mid, coupling) < -STABLE_MARGIN
                 lo, hi = (lo, mid) if stable else (mid, hi)
             return hi
         prev = float(k)
@@ -233,6 +238,8 @@ class BoundTable:
         Rotation errors Δφ [deg].
     exact : ndarray
         κ*(Δφ) of the linearised loop [-] (∞: none).
+    uncoupled : ndarray
+        κ*(Δφ) of the same arms without their coupling (label ``"none"``) [-].
     closed_form : ndarray
         √(c m sin θ tan θ) / d₁ with the left arm's ½ tr M_x and ½ tr D_x at q* [-].
     arm : dict
@@ -244,6 +251,7 @@ class BoundTable:
     name: str
     dphi: np.ndarray
     exact: np.ndarray
+    uncoupled: np.ndarray
     closed_form: np.ndarray
     arm: dict[str, Any]
     q_eq: np.ndarray
@@ -251,14 +259,19 @@ class BoundTable:
 
 def bound_table(name: str = SEED001, dphi: Sequence[float] = (0, 15, 30, 45, 60, 75, 85, 89,
                                                              90, 100, 120),
-                q_eq: np.ndarray | None = None) -> BoundTable:
-    """κ*(Δφ) exact and closed form (no simulation but the one run locating q*)."""
+                q_eq: np.ndarray | None = None, with_uncoupled: bool = True) -> BoundTable:
+    """κ*(Δφ) exact (coupled and not) and closed form (no simulation but the run to q*).
+
+    ``uncoupled`` is computed only if ``with_uncoupled`` (else NaN).
+    """
     q_eq = equilibrium(name) if q_eq is None else q_eq
     arm = task_space(name, q_eq)
     dphi = np.asarray(dphi, dtype=float)
     exact = np.array([damping_boundary(name, q_eq, a) for a in dphi])
+    free = np.array([damping_boundary(name, q_eq, a, "none") if with_uncoupled else np.nan
+                     for a in dphi])
     closed = np.array([closed_form_scale(a, arm["c"], arm["m"], arm["d1"]) for a in dphi])
-    return BoundTable(name, dphi, exact, closed, arm, q_eq)
+    return BoundTable(name, dphi, exact, free, closed, arm, q_eq)
 
 
 # ---- the map --------------------------------------------------------------------------------
@@ -405,7 +418,8 @@ def plot_convergence_map(record: ConvergenceMap, path: str | os.PathLike[str],
     src = bound if bound is not None else None
     a_line = src.dphi if src is not None else record.dphi
     k_line = src.exact if src is not None else record.exact
-    fin = np.isfinite(k_line) & (k_line > 0)
+    k_line = np.where(k_line > 0, k_line, ky[0])  # κ* < 0.001: drawn on the bottom edge
+    fin = np.isfinite(k_line)
     ax.plot(a_line[fin], k_line[fin], "k-o", lw=2, ms=3, label="exact κ*(Δφ) (linearised)")
     if src is not None:
         fin = np.isfinite(src.closed_form) & (src.closed_form > 0)
@@ -634,7 +648,8 @@ REPORT_DPHI = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0, 120.0)
 """Rotation errors of the report's map [deg]."""
 REPORT_KAPPA = (0.1, 0.2, 0.4, 0.8, 1.6, 3.2)
 """Damping scales of the report's map [-]: both sides of κ*(Δφ) from 40° to 80°."""
-BOUND_DPHI = (0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 85.0, 89.0, 90.0, 91.0, 100.0, 120.0)
+BOUND_DPHI = (0.0, 15.0, 30.0, 35.0, 38.0, 40.0, 45.0, 60.0, 75.0, 85.0, 89.0, 90.0, 91.0,
+              100.0, 120.0)
 """Rotation errors of the report's bound table [deg]."""
 REPORT_SIGMAS = (0.0, 0.5, 1.0, 2.0)
 """Pixel noises of the report's noise table [px]."""
@@ -686,17 +701,29 @@ def report_section(out: str | os.PathLike[str],
              f"{arm['m']:.3f} kg, d₁ = {arm['d1']:.2f} N·s/m, eigenvalues "
              f"{np.round(arm['m_eig'], 3).tolist()} kg and "
              f"{np.round(arm['d_eig'], 2).tolist()} N·s/m).", "",
-             "| Δφ [deg] | seed 001 exact κ* | seed 001 closed form | seed 000 exact κ* | "
-             "seed 000 closed form |", "|---|---|---|---|---|"]
+             "| Δφ [deg] | seed 001 exact κ* | seed 001 uncoupled | seed 001 closed form | "
+             "seed 000 exact κ* | seed 000 uncoupled | seed 000 closed form |",
+             "|---|---|---|---|---|---|---|"]
     for i, a in enumerate(b1.dphi):
-        lines.append(f"| {a:g} | {_k(b1.exact[i])} | {_k(b1.closed_form[i])} | "
-                     f"{_k(b0.exact[i])} | {_k(b0.closed_form[i])} |")
-    lines += ["", "Seed 001 (velocity coupling) follows the closed form within "
-              "15 % from 60° to 89° and needs no damping scale below ~35°, where the "
-              "coupling damper already suffices; no damping holds it from 90° on. Seed 000's "
-              "mirror spring ties the pair (q_L ≈ −q_R), so the mirrored right arm's R(+Δφ) "
-              "cancels the left's R(−Δφ) skew part: it is stable at every κ > 0 up to 90° "
-              "and at none from 91°.", "",
+        lines.append(f"| {a:g} | {_k(b1.exact[i])} | {_k(b1.uncoupled[i])} | "
+                     f"{_k(b1.closed_form[i])} | {_k(b0.exact[i])} | {_k(b0.uncoupled[i])} | "
+                     f"{_k(b0.closed_form[i])} |")
+    band = (b1.dphi >= 60) & (b1.dphi < 90)
+    gap = float(np.max(np.abs(b1.exact[band] / b1.closed_form[band] - 1)))
+    free1 = float(max(a for a, k in zip(b1.dphi, b1.exact, strict=True) if k == 0))
+    free0 = float(max(a for a, k in zip(b0.dphi, b0.exact, strict=True) if k == 0))
+    first_inf0 = float(min(a for a, k in zip(b0.dphi, b0.exact, strict=True) if k == np.inf))
+    lines += ["", f"Seed 001 (velocity coupling) follows the closed form within {gap:.0%} "
+              f"from 60° to 89°; on this grid it is stable at every κ ≥ 0.001 up to "
+              f"{free1:g}° (where the isotropic closed form is conservative: the arm's "
+              "damping is 7x stronger along one task direction than the other), and no "
+              "damping holds it from 90° on; without the coupling damper (uncoupled) it needs "
+              "~25 % more damping from 60° on. Seed 000's mirror spring "
+              "(K_c = 20 N·m/rad) ties the pair, q_L ≈ −q_R: the mirrored right arm feels "
+              "R(+Δφ) where the left feels R(−Δφ), so the skew parts cancel in the tied "
+              f"motion; the pair is stable at every κ ≥ 0.001 up to {free0:g}° and at none "
+              f"from {first_inf0:g}°, while its uncoupled arms need damping near the closed "
+              "form's.", "",
               f"![convergence map]({png.relative_to(out).as_posix()})", "",
               f"**The map** (seed 001, {record.t_final:g} s continuous runs): the simulated "
               f"verdicts agree with the exact local bound in {int(agree[away].sum())} of "

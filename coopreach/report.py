@@ -4,7 +4,10 @@ Each experiment runs one scenario with several couplings, writes every run's res
 comparison figure set, and a table; the report answers the decks' claims in numbers: does
 coupling help when the arms differ, and does the redundant pair end mirror-symmetric?
 A section "Humanlike motion" compares the natural-motion measures of SPEC §6.5 across every
-coupling of the deck scenarios (:mod:`coopreach.natural_motion_study`). A last section,
+coupling of the deck scenarios (:mod:`coopreach.natural_motion_study`). The full report adds
+the delay study (:mod:`coopreach.delay_study`) and the camera study
+(:mod:`coopreach.camera_study`: the miscalibrated camera's stability bound, its convergence
+map, pixel noise and latency). A last section,
 "Carrying together", runs every carrying scenario (:mod:`coopreach.carry`) and tabulates its
 constraint drift, energy balance, statics, tracking and internal force. Every run's row in
 ``report.json`` holds SPEC §5's metrics and the natural-motion measures.
@@ -337,9 +340,11 @@ def reproduce(out: Path, t_final: float | None = None,
     if humanlike:
         summary["natural_motion"] = humanlike
     if t_final is None and experiments is None:  # the full report (not a quick check)
+        from .camera_study import report_section as camera_section
         from .delay_study import report_section
 
         lines += report_section(out, progress)
+        lines += camera_section(out, progress)
     carry_lines, carry_summaries = carry_section(out, carries, t_final, progress)
     lines += carry_lines
     if carry_summaries:

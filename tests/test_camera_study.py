@@ -108,7 +108,7 @@ def test_no_damping_holds_a_rotation_error_of_90_degrees_or_more(q_eq, dphi):
 
 
 def test_the_exact_bound_follows_the_closed_form(q_eq):
-    table = cs.bound_table(cs.SEED001, (60.0, 85.0), q_eq)
+    table = cs.bound_table(cs.SEED001, (60.0, 85.0), q_eq, with_uncoupled=False)
     np.testing.assert_allclose(table.exact, table.closed_form, rtol=CLOSED_FORM_RTOL)
     # the bisection's κ* is the edge: stable 1 % above it, unstable 1 % below it
     for a, k in zip(table.dphi, table.exact, strict=True):
