@@ -498,14 +498,21 @@ def noise_runs(sigmas: Sequence[float] = (0.0, 0.5, 1.0, 2.0), seeds: Sequence[i
 
 
 # ---- latency --------------------------------------------------------------------------------
-def delayed_stiffness_boundary(A: np.ndarray, omega_max: float = 200.0, n: int = 4000
-                               ) -> tuple[float, float]:
-    """The smallest delay τ [s] at which δq̈ = A_v δq̇ + A_q δq(t − τ) has a root on iω.
+DELAYED_ZERO = 1e-6
+"""Relative size of the delayed stiffness A_τ below which it counts as none [-]: with an
+exact calibration the predicted image's A_τ is the differences' error, ~1e-8 relative."""
 
-    ``A`` is :func:`linearise`'s matrix; its lower blocks are A_q (the stiffness, here the
-    image springs' alone) and A_v (the damping, read without delay). At λ = iω,
-    det(−ω² I − iω A_v − z A_q) = 0 with z = e^{−iωτ}: the z are the eigenvalues of
-    A_q⁻¹ (−ω² I − iω A_v), and a crossing is an ω with ``|z|`` = 1, at τ = (−arg z mod 2π)/ω.
+
+def delayed_stiffness_boundary(A: np.ndarray, A_now: np.ndarray | None = None,
+                               omega_max: float = 200.0, n: int = 4000) -> tuple[float, float]:
+    """The smallest delay τ [s] at which δq̈ = A_v δq̇ + A_n δq + A_τ δq(t − τ) has a root on iω.
+
+    ``A`` is :func:`linearise`'s matrix; its lower blocks are A_q = A_n + A_τ (the
+    stiffness, here the image springs' alone) and A_v (the damping, read without delay);
+    ``A_now`` is A_n, the part of the stiffness acting on the present position (default 0:
+    all of it delayed). At λ = iω, det(P₀ − z A_τ) = 0 with P₀ = −ω² I − iω A_v − A_n and
+    z = e^{−iωτ}: the z are the eigenvalues of A_τ⁻¹ P₀, and a crossing is an ω with
+    ``|z|`` = 1, at τ = (−arg z mod 2π)/ω.
     The ω grid is ``n`` points on (0, ``omega_max``]; each change in the count of
     ``|z|`` < 1 is refined by bisection.
 
@@ -516,11 +523,14 @@ def delayed_stiffness_boundary(A: np.ndarray, omega_max: float = 200.0, n: int =
     """
     nv = A.shape[0] // 2
     Aq, Av = A[nv:, :nv], A[nv:, nv:]
-    Aqi = np.linalg.inv(Aq)
+    An = np.zeros_like(Aq) if A_now is None else np.asarray(A_now, dtype=float)
+    if np.abs(Aq - An).max() <= DELAYED_ZERO * np.abs(Aq).max():
+        return float("inf"), float("nan")  # nothing acts late: the delay cannot destabilise
+    Adi = np.linalg.inv(Aq - An)
     eye = np.eye(nv)
 
     def zs(w: float) -> np.ndarray:
-        return np.linalg.eigvals(Aqi @ (-w * w * eye - 1j * w * Av))
+        return np.linalg.eigvals(Adi @ (-w * w * eye - 1j * w * Av - An))
 
     def inside(w: float) -> int:
         return int(np.sum(np.abs(zs(w)) < 1.0))
@@ -544,14 +554,35 @@ def delayed_stiffness_boundary(A: np.ndarray, omega_max: float = 200.0, n: int =
     return best
 
 
-def predicted_latency(camera_rate_hz: float = CAMERA_RATE_HZ, q_eq: np.ndarray | None = None
-                      ) -> dict[str, float]:
-    """The held image's critical latency by the linearised loop (no simulation).
+def predicted_stiffness(loop: Any, q_eq: np.ndarray) -> np.ndarray:
+    """A_n (nv, nv): the part of ∂a/∂q that a prediction from the encoders keeps undelayed.
 
-    The held frame is the position delayed by L plus, on average, half a frame period, and
-    the controller's hold adds half a sample: τ = L + T_cam/2 + T_s/2. With τ* from
-    :func:`delayed_stiffness_boundary` at the default gains (κ = 1, exact calibration),
-    L* = τ* − T_cam/2 − T_s/2.
+    The predicted image s(x(t − τ)) + ŝ(x(t)) − ŝ(x(t − τ)) linearises to
+    Ĵ δx(t) + (J_s − Ĵ) δx(t − τ): the force Ĵᵀ K_s Ĵ δx acts on the present position,
+    Ĵᵀ K_s (J_s − Ĵ) δx on the delayed one. A_n = −M⁻¹ blockdiag(J_iᵀ Ĵᵀ K_s Ĵ J_i).
+    """
+    from .terms import ImageSpaceSpring
+
+    system = loop.system
+    K = np.zeros((system.nv, system.nv))
+    springs = [t for t in loop.terms if isinstance(t, ImageSpaceSpring)]
+    for term, J in zip(springs, system.jacobians(q_eq), strict=True):
+        Jh = term.rig.estimated_jacobian(term.rig.features(term.x_d))
+        sl = system.v_slices[term.side]
+        K[sl, sl] = J.T @ Jh.T @ term.Ks @ Jh @ J
+    return -np.linalg.solve(system.mass_matrix(q_eq), K)
+
+
+def predicted_latency(camera_rate_hz: float = CAMERA_RATE_HZ, q_eq: np.ndarray | None = None,
+                      prediction: str = "hold", dphi_deg: float = 0.0) -> dict[str, float]:
+    """The critical latency of the held or predicted image by the linearised loop.
+
+    The frame is the position delayed by L plus, on average, half a frame period, and the
+    controller's hold adds half a sample: τ = L + T_cam/2 + T_s/2. Held, the whole image
+    stiffness acts on the delayed position; predicted, only Ĵᵀ K_s (J_s − Ĵ)
+    (:func:`predicted_stiffness`), zero with an exact calibration. With τ* from
+    :func:`delayed_stiffness_boundary` at the default gains (κ = 1),
+    L* = τ* − T_cam/2 − T_s/2 (no simulation).
 
     Returns
     -------
@@ -559,8 +590,9 @@ def predicted_latency(camera_rate_hz: float = CAMERA_RATE_HZ, q_eq: np.ndarray |
         ``tau_s`` (τ*), ``omega_rad_s`` (ω*), ``latency_s`` (L*).
     """
     q_eq = equilibrium(SEED001) if q_eq is None else q_eq
-    loop = camera_scenario(SEED001).closed_loop()
-    tau, w = delayed_stiffness_boundary(linearise(loop, q_eq))
+    loop = camera_scenario(SEED001, dphi_deg).closed_loop(enforce_theorem=False)
+    A_now = predicted_stiffness(loop, q_eq) if prediction == "predict" else None
+    tau, w = delayed_stiffness_boundary(linearise(loop, q_eq), A_now)
     return {"tau_s": tau, "omega_rad_s": w,
             "latency_s": tau - 0.5 / camera_rate_hz - 0.5 / RATE_HZ}
 
@@ -574,16 +606,16 @@ LATENCY_T_FINAL = 10.0
 
 
 def latency_verdict(latency: float, prediction: str = "hold", t_final: float = LATENCY_T_FINAL,
-                    camera_rate_hz: float = CAMERA_RATE_HZ) -> str:
+                    camera_rate_hz: float = CAMERA_RATE_HZ, dphi_deg: float = 0.0) -> str:
     """The verdict of a sampled run at a latency [s].
 
     :func:`classify`, and ``converged`` only if the final reach error is below
     :data:`LATENCY_REACH`.
     """
-    sc = sampled_scenario(camera_latency_s=float(latency), camera_prediction=prediction,
-                          camera_rate_hz=camera_rate_hz)
+    sc = sampled_scenario(dphi_deg, camera_latency_s=float(latency),
+                          camera_prediction=prediction, camera_rate_hz=camera_rate_hz)
     try:
-        traj = sc.simulate(t_final=t_final, dt=SAMPLED_DT)
+        traj = sc.simulate(t_final=t_final, dt=SAMPLED_DT, enforce_theorem=False)
     except (SimulationDiverged, CoopreachError):
         return "diverged"
     verdict = classify(traj, t_final)
@@ -593,10 +625,33 @@ def latency_verdict(latency: float, prediction: str = "hold", t_final: float = L
     return verdict
 
 
+def local_latency_verdict(latency: float, q_eq: np.ndarray, prediction: str = "hold",
+                          dphi_deg: float = 0.0, offset: float = 0.02,
+                          t_final: float = LATENCY_T_FINAL) -> str:
+    """As :func:`latency_verdict`, started near the equilibrium: q* ± ``offset`` [rad].
+
+    The left arm's joints start ``offset`` above q*, the right arm's below: a test of the
+    local (linearised) stability, apart from the scenario's 0.5 m start.
+    """
+    n = len(q_eq) // 2
+    sc = sampled_scenario(dphi_deg, camera_latency_s=float(latency),
+                          camera_prediction=prediction, q0_left=q_eq[:n] + offset,
+                          q0_right=q_eq[n:] - offset)
+    try:
+        traj = sc.simulate(t_final=t_final, dt=SAMPLED_DT, enforce_theorem=False)
+    except (SimulationDiverged, CoopreachError):
+        return "diverged"
+    return classify(traj, t_final)
+
+
 def latency_bound(prediction: str = "hold", lo: float = 0.0, hi: float = 0.1,
                   resolution: float = 0.004, t_final: float = LATENCY_T_FINAL,
-                  camera_rate_hz: float = CAMERA_RATE_HZ) -> dict[str, Any]:
+                  camera_rate_hz: float = CAMERA_RATE_HZ, dphi_deg: float = 0.0
+                  ) -> dict[str, Any]:
     """Bisect the latency at which the default gains stop converging (simulated verdicts).
+
+    ``dphi_deg`` is the camera's rotation error [deg] (the prediction from the encoders is
+    exact only with an exact calibration).
 
     ``lo`` must converge and ``hi`` not (checked); the bracket is halved until narrower
     than ``resolution`` [s]. If ``hi`` converges the bound is reported as ``> hi``.
@@ -607,17 +662,20 @@ def latency_bound(prediction: str = "hold", lo: float = 0.0, hi: float = 0.1,
         ``prediction``, ``converged_s`` (largest latency seen converging), ``lost_s``
         (smallest not converging; ``inf`` if ``hi`` converged), ``runs`` ([(L, verdict)]).
     """
-    runs = [(float(hi), latency_verdict(hi, prediction, t_final, camera_rate_hz))]
+    def verdict(L: float) -> str:
+        return latency_verdict(L, prediction, t_final, camera_rate_hz, dphi_deg)
+
+    runs = [(float(hi), verdict(hi))]
     if runs[0][1] == "converged":
         return {"prediction": prediction, "converged_s": float(hi), "lost_s": float("inf"),
                 "runs": runs}
-    runs.append((float(lo), latency_verdict(lo, prediction, t_final, camera_rate_hz)))
+    runs.append((float(lo), verdict(lo)))
     if runs[-1][1] != "converged":
         raise CoopreachError(f"the {prediction} camera does not converge at the bracket's "
                              f"low latency {lo:g} s ({runs[-1][1]}); lower it")
     while hi - lo > resolution:
         mid = 0.5 * (lo + hi)
-        v = latency_verdict(mid, prediction, t_final, camera_rate_hz)
+        v = verdict(mid)
         runs.append((mid, v))
         lo, hi = (mid, hi) if v == "converged" else (lo, mid)
     return {"prediction": prediction, "converged_s": lo, "lost_s": hi, "runs": sorted(runs)}
@@ -687,6 +745,9 @@ def report_section(out: str | os.PathLike[str],
     pred = predicted_latency(q_eq=q1)
     hold = latency_bound("hold", lo=0.02, hi=0.1, resolution=0.005)
     predict = latency_bound("predict", hi=0.3)
+    predict60 = latency_bound("predict", lo=0.0, hi=0.3, resolution=0.02, dphi_deg=60.0)
+    pred60 = predicted_latency(q_eq=q1, prediction="predict", dphi_deg=60.0)
+    local60 = local_latency_verdict(0.3, q1, "predict", 60.0)
     arm = b1.arm
     lines = ["## Visual feedback: a miscalibrated camera in the loop (SPEC §6.3)", "",
              "The top camera 1.5 m above the plane sees both end points and the target; the "
@@ -763,5 +824,18 @@ def report_section(out: str | os.PathLike[str],
               f"{1e3 * pred['tau_s']:.1f} ms (ω = {pred['omega_rad_s']:.2f} rad/s): L* = "
               f"{1e3 * pred['latency_s']:.1f} ms predicted. The image predicted from the "
               "encoders (exact calibration) is s(x(t)) whatever the latency: "
-              + ", ".join(f"{1e3 * L:.0f} ms {v}" for L, v in predict["runs"]) + ".", ""]
+              + ", ".join(f"{1e3 * L:.0f} ms {v}" for L, v in predict["runs"]) + ". With a "
+              "60° rotation error (continuous κ* = 0.56 < 1) the prediction through the "
+              "believed camera is wrong by the calibration's change since the frame, and "
+              "from the scenario's start the predicted image loses the loop between "
+              f"{1e3 * predict60['converged_s']:.0f} and {1e3 * predict60['lost_s']:.0f} ms ("
+              + ", ".join(f"{1e3 * L:.0f} ms {v}" for L, v in predict60["runs"]) + "). "
+              "Locally it does not: only Ĵᵀ K_s (J_s − Ĵ) acts late, and the linearised "
+              "loop has "
+              + ("no imaginary-axis crossing at any delay" if not np.isfinite(
+                  pred60["tau_s"]) else f"its crossing at L* = {1e3 * pred60['latency_s']:.0f}"
+                 " ms")
+              + f"; started 0.02 rad from q*, the 300 ms run is {local60}. The start, 0.5 m "
+              "away, lies outside the delayed loop's basin: a bound the local analysis does "
+              "not give.", ""]
     return lines

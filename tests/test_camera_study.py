@@ -68,6 +68,25 @@ def test_the_delayed_stiffness_boundary_matches_the_one_dof_closed_form():
     assert tau_num == pytest.approx(tau, rel=1e-9)
 
 
+def test_the_delayed_part_alone_sets_the_crossing():
+    """q̈ = −b q̇ − k₁ q − k₂ q(t − τ): a crossing needs k₂² = (k₁ − ω²)² + b²ω². With b = 10:
+    for k₁ = 60 the right side is at least 3500 > 40² (no crossing, stable at any delay);
+    for k₁ = 40, k₂ = 60 one ω solves it."""
+    b = 10.0
+    for k1, k2 in ((60.0, 40.0), (40.0, 60.0)):
+        A = np.array([[0.0, 1.0], [-(k1 + k2), -b]])
+        tau, w = cs.delayed_stiffness_boundary(A, np.array([[-k1]]))
+        if k2 < k1:
+            assert tau == np.inf
+            continue
+        # ω² solves (k₁ − ω²)² + b²ω² = k₂²
+        x = np.roots([1.0, b**2 - 2 * k1, k1**2 - k2**2]).real.max()
+        w_ref = np.sqrt(x)
+        tau_ref = np.mod(-np.angle((w_ref**2 - 1j * b * w_ref - k1) / k2), 2 * np.pi) / w_ref
+        assert w == pytest.approx(w_ref, rel=1e-9)
+        assert tau == pytest.approx(tau_ref, rel=1e-9)
+
+
 # ---- the exact local bound ------------------------------------------------------------------
 def test_the_equilibrium_is_the_target(q_eq):
     sc = cs.camera_scenario(cs.SEED001, 30.0)
@@ -155,3 +174,24 @@ def test_the_example_sweep_file_is_the_study_s_sweep():
     study = SweepSpec.from_dict(cs.sweep_spec(cs.REPORT_DPHI, cs.REPORT_KAPPA)).to_dict()
     for table in ("sweep", "grid", "fixed", "run"):
         assert example[table] == study[table]
+
+
+# ---- latency --------------------------------------------------------------------------------
+def test_an_exact_prediction_leaves_nothing_delayed(q_eq):
+    """With exact calibration Ĵ = J_s: the predicted image's stiffness is all present-time."""
+    loop = cs.camera_scenario(cs.SEED001).closed_loop()
+    A = cs.linearise(loop, q_eq)
+    nv = loop.system.nv
+    np.testing.assert_allclose(cs.predicted_stiffness(loop, q_eq), A[nv:, :nv], rtol=FD_RTOL,
+                               atol=FD_RTOL * np.abs(A[nv:, :nv]).max())
+    assert cs.predicted_latency(q_eq=q_eq, prediction="predict")["latency_s"] == np.inf
+
+
+@pytest.mark.slow  # two 10 s sampled runs: ~8 s of computing
+def test_the_held_image_loses_the_loop_near_the_predicted_latency(q_eq):
+    """Predicted L* = 46.7 ms (τ* = 57.2 ms less half a frame and half a sample); simulated,
+    30 ms converges and 60 ms does not (bisection: between 40 and 45 ms)."""
+    pred = cs.predicted_latency(q_eq=q_eq)["latency_s"]
+    assert 0.040 < pred < 0.055
+    assert cs.latency_verdict(0.03) == "converged"
+    assert cs.latency_verdict(0.06) != "converged"
