@@ -34,7 +34,10 @@ and the 90° line.
 on the target's features s_d biases the end point by J_s⁻¹ n_d, ‖n_d‖ / :data:`PIXELS_PER_M`
 for the top camera. :func:`latency_bound` bisects the latency at which the held image loses
 the default gains, and sets it beside the linearised loop whose stiffness acts on a delayed
-position, τ = L + T_cam/2 + T_s/2 (:func:`predicted_latency`).
+position, τ = L + T_cam/2 + T_s/2 (:func:`predicted_latency`). An image predicted from the
+encoders leaves only Ĵᵀ K_s (J_s − Ĵ) acting late (:func:`predicted_stiffness`): nothing with
+an exact calibration; :func:`local_latency_verdict` runs a loop started near q*, apart from
+the scenario's start.
 
 >>> from coopreach import camera_study
 >>> camera_study.closed_form_damping(100.0, 60.0)  # d* for c = 100, Δφ = 60°  # doctest: +SKIP
@@ -726,8 +729,8 @@ def report_section(out: str | os.PathLike[str],
     """The report's "Visual feedback" section (Markdown lines); writes its figure.
 
     The bound tables of seeds 001 and 000, the convergence map on :data:`REPORT_DPHI` ×
-    :data:`REPORT_KAPPA` (10 s runs), the noise table and the latency bisections; about
-    two minutes on one core.
+    :data:`REPORT_KAPPA` (10 s runs), the noise table and the latency bisections: 148 s of
+    computing measured (bound 8 s, map 30 s, noise 36 s, latency 75 s).
     """
     out = Path(out)
     if progress:
@@ -826,7 +829,7 @@ def report_section(out: str | os.PathLike[str],
               "encoders (exact calibration) is s(x(t)) whatever the latency: "
               + ", ".join(f"{1e3 * L:.0f} ms {v}" for L, v in predict["runs"]) + ". With a "
               "60° rotation error (continuous κ* = 0.56 < 1) the prediction through the "
-              "believed camera is wrong by the calibration's change since the frame, and "
+              "believed camera is off by (J_s − Ĵ) times the motion since the frame, and "
               "from the scenario's start the predicted image loses the loop between "
               f"{1e3 * predict60['converged_s']:.0f} and {1e3 * predict60['lost_s']:.0f} ms ("
               + ", ".join(f"{1e3 * L:.0f} ms {v}" for L, v in predict60["runs"]) + "). "
