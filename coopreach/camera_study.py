@@ -792,7 +792,7 @@ def report_section(out: str | os.PathLike[str],
               f"**The map** (seed 001, {record.t_final:g} s continuous runs): the simulated "
               f"verdicts agree with the exact local bound in {int(agree[away].sum())} of "
               f"{int(away.sum())} cells away from the boundary (κ more than "
-              f"{BOUNDARY_MARGIN:.0%} from κ* and ``|max Re λ|`` ≥ {DECIDABLE_RATE:g} 1/s), and "
+              f"{BOUNDARY_MARGIN:.0%} from κ* and |max Re λ| ≥ {DECIDABLE_RATE:g} 1/s), and "
               f"in {int(agree.sum())} of {agree.size} cells in all.", "",
               "| Δφ [deg] | κ* | converged at κ | not converged at κ |", "|---|---|---|---|"]
     for i, a in enumerate(record.dphi):
@@ -808,7 +808,7 @@ def report_section(out: str | os.PathLike[str],
               f"‖n_d‖ / {PIXELS_PER_M:.1f} px/m (mean σ √(π/2) / 533 m over seeds); the end "
               f"point is averaged over the last {BIAS_WINDOW:g} s of each 9 s run.", "",
               "| σ [px] | final error mean / std / max [mm] | bias mean [mm] | predicted "
-              "‖n_d‖/533 mean [mm] | Rayleigh mean [mm] | max ``|bias − predicted|`` [mm] | "
+              "‖n_d‖/533 mean [mm] | Rayleigh mean [mm] | max abs(bias − predicted) [mm] | "
               "bias / σ [mm/px] |", "|---|---|---|---|---|---|---|"]
     for r in noise:
         f, b, p = 1e3 * r["final"], 1e3 * r["bias"], 1e3 * r["predicted"]
