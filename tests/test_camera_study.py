@@ -51,6 +51,7 @@ def test_the_closed_form_bound_is_the_roots_sign():
     # at d* the rightmost root sits on the imaginary axis
     d_star = cs.closed_form_damping(100.0, 60.0)
     assert d_star == pytest.approx(np.sqrt(100.0 * np.sin(np.pi / 3) * np.tan(np.pi / 3)))
+    # np.roots of a quadratic is accurate to ~1e-15 relative: 1e-9 leaves a wide margin
     assert abs(cs.unit_mass_roots(100.0, d_star, 60.0).real.max()) < 1e-9 * d_star
     assert cs.closed_form_damping(100.0, 90.0) == np.inf
     assert cs.closed_form_damping(100.0, 120.0) == np.inf
@@ -64,6 +65,7 @@ def test_the_delayed_stiffness_boundary_matches_the_one_dof_closed_form():
     tau = np.mod(-np.angle((w**2 - 1j * b * w) / k), 2 * np.pi) / w
     A = np.array([[0.0, 1.0], [-k, -b]])
     tau_num, w_num = cs.delayed_stiffness_boundary(A)
+    # 60 bisections of a 0.05 rad/s grid cell reach round-off; 1e-9 relative with margin
     assert w_num == pytest.approx(w, rel=1e-9)
     assert tau_num == pytest.approx(tau, rel=1e-9)
 
@@ -195,3 +197,15 @@ def test_the_held_image_loses_the_loop_near_the_predicted_latency(q_eq):
     assert 0.040 < pred < 0.055
     assert cs.latency_verdict(0.03) == "converged"
     assert cs.latency_verdict(0.06) != "converged"
+
+
+def test_the_map_is_drawn(tmp_path):
+    record = cs.ConvergenceMap(np.array([0.0, 60.0, 100.0]), np.array([0.2, 1.6]),
+                               np.array([["converged", "converged"], ["growing", "converged"],
+                                         ["undecided", "growing"]]),
+                               np.full((3, 2), np.nan), np.array([[-1.0, -1.0], [2.4, -1.4],
+                                                                  [5.0, 1.0]]),
+                               np.array([0.0, 0.559, np.inf]), 10.0)
+    assert record.agrees_with_exact().all() and record.away_from_boundary().all()
+    png = cs.plot_convergence_map(record, tmp_path / "map.png")
+    assert png.stat().st_size > 10_000  # a drawn figure, not an empty file
