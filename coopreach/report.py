@@ -5,8 +5,10 @@ comparison figure set, and a table; the report answers the decks' claims in numb
 coupling help when the arms differ, and does the redundant pair end mirror-symmetric?
 A section "Humanlike motion" compares the natural-motion measures of SPEC §6.5 across every
 coupling of the deck scenarios (:mod:`coopreach.natural_motion_study`). The full report also
-has "Coupling across a delay" (:mod:`coopreach.delay_study`) and "As the robot would see it"
-(:mod:`coopreach.robot_study`). A last section,
+has "Coupling across a delay" (:mod:`coopreach.delay_study`), "As the robot would see it"
+(:mod:`coopreach.robot_study`) and the camera study (:mod:`coopreach.camera_study`: the
+miscalibrated camera's stability bound, its convergence map, pixel noise and latency). A
+last section,
 "Carrying together", runs every carrying scenario (:mod:`coopreach.carry`) and tabulates its
 constraint drift, energy balance, statics, tracking and internal force. Every run's row in
 ``report.json`` holds SPEC §5's metrics and the natural-motion measures.
@@ -339,6 +341,7 @@ def reproduce(out: Path, t_final: float | None = None,
     if humanlike:
         summary["natural_motion"] = humanlike
     if t_final is None and experiments is None:  # the full report (not a quick check)
+        from .camera_study import report_section as camera_section
         from .delay_study import report_section
         from .robot_study import report_section as robot_section
 
@@ -346,6 +349,7 @@ def reproduce(out: Path, t_final: float | None = None,
         robot_lines, robot_rows = robot_section(out, progress=progress)
         lines += robot_lines
         summary["as_the_robot_sees_it"] = robot_rows
+        lines += camera_section(out, progress)
     carry_lines, carry_summaries = carry_section(out, carries, t_final, progress)
     lines += carry_lines
     if carry_summaries:
