@@ -164,8 +164,10 @@ def test_defaults_unchanged_and_friction_balances(pair):
     assert [t.kind for t in loop.terms if t.plant] == ["joint_viscous_friction"] * 2 + [
         "joint_coulomb_friction"] * 2
     traj = sc.simulate(t_final=2.0)
-    assert traj.info["python_only_terms"] == ["joint_coulomb_friction(left)",
-                                              "joint_coulomb_friction(right)"]
+    # both frictions compile (a linear block, a tanh block): nothing keeps the run on Python
+    from coopreach.sim import available
+    assert "python_only_terms" not in traj.info
+    assert traj.info["backend"] == ("compiled" if available() else "python")
     assert np.abs(traj.power_balance_residual()).max() <= 1e-9 * traj.storage[0]
 
 

@@ -28,7 +28,6 @@ from coopreach.sampled import (
     damping_threshold,
     simulate_sampled,
 )
-from coopreach.scenarios import settings
 from coopreach.sim import compiled
 from coopreach.trajectory import load_trajectory
 
@@ -99,17 +98,38 @@ def test_compiled_path_reports_progress_callback_and_divergence():
 
 
 def test_python_only_plant_terms_stay_on_python_and_say_so():
-    sc = scenarios.get("linear-1dof-pair", joint_damping=0.5, joint_friction=0.2,
-                       rate_hz=100.0)
-    traj = sc.simulate("none", 0.1)
+    """A plant term without a compiled form (a user's, here) keeps the run on Python."""
+    from dataclasses import dataclass
+
+    from coopreach.sampled import simulate_sampled
+    from coopreach.terms import Term
+    from coopreach.terms.base import stacked
+
+    @dataclass(frozen=True, eq=False)
+    class UserFriction(Term):
+        b: float = 0.5
+        kind = "user_friction"
+        plant = True
+        part = "left"
+
+        def dissipative(self, s):
+            return stacked(s.system, 0, -self.b * s.v_of(0))
+
+        def dissipation(self, s):
+            return self.b * float(s.v_of(0) @ s.v_of(0))
+
+    sc = scenarios.get("linear-1dof-pair", joint_damping=0.5, rate_hz=100.0)
+    loop = sc.closed_loop("none").with_terms(UserFriction())
+    run = dict(rate_hz=100.0, dt_out=0.01)
+    traj = simulate_sampled(loop, sc.q0(), np.zeros(2), 0.1, **run)
     assert traj.info["backend"] == "python"
-    assert traj.info["python_only_terms"] == ["joint_coulomb_friction(left)",
-                                              "joint_coulomb_friction(right)"]
+    assert traj.info["python_only_terms"] == ["user_friction(left)"]
     with pytest.raises(OptionError, match=r"cannot run this sampled simulation: the terms "
-                                          r"\['joint_coulomb_friction\(left\)'.*backend='python'"):
-        sc.simulate("none", 0.1, backend="compiled")
-    viscous = scenarios.get("linear-1dof-pair", joint_damping=0.5, rate_hz=100.0)
-    assert viscous.simulate("none", 0.1).info["backend"] == "compiled"
+                                          r"\['user_friction\(left\)'\].*backend='python'"):
+        simulate_sampled(loop, sc.q0(), np.zeros(2), 0.1, backend="compiled", **run)
+    coulomb = scenarios.get("linear-1dof-pair", joint_damping=0.5, joint_friction=0.2,
+                            rate_hz=100.0)
+    assert coulomb.simulate("none", 0.1).info["backend"] == "compiled"  # a tanh block
 
 
 @pytest.mark.parametrize("k, T, delay, t_final, dt_out", ORACLE_CASES)
@@ -195,7 +215,8 @@ def test_saturate_on_the_command_line(tmp_path, capsys):
                  str(tmp_path / "bad")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "saturate 'bogus'" in err
-    assert err.endswith("is unknown; saturations: none, clip")
-    with pytest.raises(OptionError, match="saturate set the digital controller, which runs "
-                                          "only with rate_hz > 0"):
-        settings.check_together(["saturate"], scenarios.get("panda-pair"))
+    assert err.endswith("is unknown; saturations: none, clip, spring")
+    # clipping is a drive's, so it needs a digital controller (spring saturation does not)
+    assert main(["run", "panda-pair", "--set", "saturate=clip", "--no-plots", "--out",
+                 str(tmp_path / "bad2")]) == 2
+    assert "saturate=clip clips the command of a digital controller" in capsys.readouterr().err
