@@ -81,6 +81,13 @@ def check_mirror_map(system: Any, S: Any, samples: int = 64, seed: int = 0) -> V
             f"{system.left.nv}, right has {system.right.nv}"
         )
     S = as_sign_map(S, system.left.nv)
+    # a system's arms do not change once built (scaled and with_armature copy them), so a
+    # sign map found to mirror them is remembered on the system: a sweep builds a scenario
+    # per run over a few shared systems, and the check costs ~3 ms (64 configurations)
+    memo = system.__dict__.setdefault(_CHECKED, set())
+    key = (tuple(S.tolist()), samples, seed)
+    if key in memo:
+        return S
     worst = mirror_residual(system, S, samples, seed)
     if worst <= MIRROR_TOLERANCE and system.task_dim == 3:
         turn = mirror_orientation_residual(system, S, samples, seed)
@@ -101,7 +108,12 @@ def check_mirror_map(system: Any, S: Any, samples: int = 64, seed: int = 0) -> V
             f"{MIRROR_TOLERANCE:g} m); derive S from the joint axes (see "
             "coopreach.mirror.derive_mirror_map) or use the plain joint coupling (S = +I)"
         )
+    memo.add(key)
     return S
+
+
+_CHECKED = "_checked_sign_maps"
+"""Attribute of a DualArm: the (S, samples, seed) that :func:`check_mirror_map` passed."""
 
 
 def _reflection(plane: Any) -> Any:
