@@ -267,6 +267,9 @@ def end_point_velocities(system: Any, traj: Any) -> tuple[Vector, Vector]:
     traj : Trajectory
         The run: its ``q_left``, ``q_right``, ``v_left``, ``v_right``.
     """
+    kept = getattr(traj, "remembered_end_point_velocities", None)
+    if kept is not None and (found := kept(system)) is not None:
+        return found  # the compiled engine's, computed with the samples (same Jacobians)
     N, k = len(traj.t), system.task_dim
     xdot_left, xdot_right = np.empty((N, k)), np.empty((N, k))
     for j in range(N):

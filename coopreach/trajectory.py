@@ -86,6 +86,31 @@ class Trajectory:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
+    # ---- the end-point velocities the engine computed with the samples -------------------
+    _XDOT_CACHE = "_end_point_velocities_of"
+
+    def remember_end_point_velocities(self, system: Any, xdot_left: Vector,
+                                      xdot_right: Vector) -> None:
+        """Keep J(q) v of both end points at the samples, computed by ``system``'s engine.
+
+        :func:`coopreach.natural_motion.end_point_velocities` returns them (copies) for this
+        same ``system`` instead of recomputing them sample by sample; a pickle or a copy of
+        the trajectory leaves them out (they are recomputed there).
+        """
+        self.__dict__[self._XDOT_CACHE] = (system, xdot_left, xdot_right)
+
+    def remembered_end_point_velocities(self, system: Any) -> tuple[Vector, Vector] | None:
+        """The velocities :meth:`remember_end_point_velocities` kept for ``system``, or None."""
+        kept = self.__dict__.get(self._XDOT_CACHE)
+        if kept is None or kept[0] is not system or len(kept[1]) != len(self.t):
+            return None
+        return kept[1].copy(), kept[2].copy()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state.pop(self._XDOT_CACHE, None)
+        return state
+
     def __repr__(self) -> str:
         return (f"Trajectory(N={len(self)}, t=[{self.t[0]:.3g}, {self.t[-1]:.3g}] s, "
                 f"n={self.q_left.shape[1]}, k={self.x_left.shape[1]})")

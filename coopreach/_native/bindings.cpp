@@ -23,6 +23,38 @@ py::list run_many(std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s
   return out;
 }
 
+py::dict adaptive_dict(const AdaptiveRun& r) {
+  py::dict out;
+  out["filled"] = r.filled;
+  out["status"] = r.status;
+  out["t_bad"] = r.t_bad;
+  out["t_reached"] = r.t_reached;
+  out["evaluations"] = r.evaluations;
+  out["steps"] = r.steps;
+  out["rejected"] = r.rejected;
+  out["Q"] = r.Q;
+  out["V"] = r.V;
+  out["D"] = r.D;
+  out["tau"] = r.Tau;
+  return out;
+}
+
+py::list run_many_adaptive_py(std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s,
+                              const std::vector<VectorXd>& v0s, const VectorXd& t_out,
+                              const std::string& method, double rtol, double atol,
+                              double blowup, const std::vector<long>& max_evaluations,
+                              const std::vector<double>& max_wall_s, int threads) {
+  std::vector<AdaptiveRun> runs;
+  {
+    py::gil_scoped_release release;
+    runs = run_many_adaptive(loops, q0s, v0s, t_out, method, rtol, atol, blowup,
+                             max_evaluations, max_wall_s, threads);
+  }
+  py::list out;
+  for (const auto& r : runs) out.append(adaptive_dict(r));
+  return out;
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_fastloop, m) {
@@ -96,7 +128,7 @@ PYBIND11_MODULE(_fastloop, m) {
       })
       .def("diagnostics", [](FastLoop& s, const RowMatrixXd& Q, const RowMatrixXd& V) {
         Diagnostics d = s.diagnostics(Q, V);
-        return py::make_tuple(d.X, d.T, d.K, d.P);
+        return py::make_tuple(d.X, d.T, d.K, d.P, d.Xdot);
       })
       .def("run_adaptive", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0,
                               const VectorXd& t_out, const std::string& method, double rtol, double atol, double max_step,
@@ -114,19 +146,7 @@ PYBIND11_MODULE(_fastloop, m) {
           r = s.run_adaptive(q0, v0, t_out, method, rtol, atol, max_step, breaks, blowup,
                              max_evaluations, max_wall_s, report);
         }
-        py::dict out;
-        out["filled"] = r.filled;
-        out["status"] = r.status;
-        out["t_bad"] = r.t_bad;
-        out["t_reached"] = r.t_reached;
-        out["evaluations"] = r.evaluations;
-        out["steps"] = r.steps;
-        out["rejected"] = r.rejected;
-        out["Q"] = r.Q;
-        out["V"] = r.V;
-        out["D"] = r.D;
-        out["tau"] = r.Tau;
-        return out;
+        return adaptive_dict(r);
       })
       .def("run_fixed", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0, double dt,
                            int every, int n_out, double last_dt, int last_steps, bool rk4,
@@ -141,6 +161,7 @@ PYBIND11_MODULE(_fastloop, m) {
         return py::make_tuple(filled, Q, V, D);
       });
   m.def("run_many", &run_many);
+  m.def("run_many_adaptive", &run_many_adaptive_py);
   py::class_<SampledSettings>(m, "SampledSettings")
       .def(py::init<>())
       .def_readwrite("period", &SampledSettings::period)

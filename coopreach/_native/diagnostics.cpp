@@ -1,7 +1,10 @@
 // Per sample: end points (N, 2k), torques (N, nv), each arm's kinetic energy (N, 2) (its
-// block of M, not M itself) and gravity potential (N, 2).
+// block of M, not M itself), gravity potential (N, 2) and end-point velocity J(q) v (N, 2k:
+// the translational rows of the frame Jacobian, LOCAL_WORLD_ALIGNED, as DualArm.jacobians
+// and coopreach.natural_motion.end_point_velocities take them).
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 
 #include "pin_model.hpp"
@@ -15,13 +18,21 @@ Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
   out.T.resize(N, nv_);
   out.K.resize(N, 2);
   out.P = RowMatrixXd::Zero(N, 2);
+  out.Xdot.resize(N, 2 * k_);
   for (int j = 0; j < N; ++j) {
     const VectorXd q = Q.row(j).transpose(), v = V.row(j).transpose();
     out.T.row(j) = torques(q, v).transpose();
-    pin::forwardKinematics(model, data, q);
-    for (size_t i = 0; i < pin_->frames.size(); ++i)
+    // the kinematics (data.oMi, as forwardKinematics computes them) and the joint Jacobians
+    pin::computeJointJacobians(model, data, q);
+    for (size_t i = 0; i < pin_->frames.size(); ++i) {
       out.X.row(j).segment(i * k_, k_) =
           pin::updateFramePlacement(model, data, pin_->frames[i]).translation().head(k_).transpose();
+      pin_->J.setZero();
+      pin::getFrameJacobian(model, data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED, pin_->J);
+      out.Xdot.row(j).segment(i * k_, k_) =
+          (pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]) *
+           v.segment(v_starts_[i], v_sizes_[i])).transpose();
+    }
     // gravity potential of each arm's bodies: P_i = -sum m g . c (DualArm.gravity_potentials)
     for (int jj = 1; jj < model.njoints; ++jj) {
       const int idx = model.joints[jj].idx_v();

@@ -118,10 +118,11 @@ struct History {
   }
 };
 
-// Per sample: end points (N, 2k), torques (N, nv), each arm's kinetic energy (N, 2) and
-// gravity potential (N, 2).
+// Per sample: end points (N, 2k), torques (N, nv), each arm's kinetic energy (N, 2),
+// gravity potential (N, 2) and end-point velocity J(q) v (N, 2k; translational,
+// LOCAL_WORLD_ALIGNED, as DualArm.jacobians).
 struct Diagnostics {
-  RowMatrixXd X, T, K, P;
+  RowMatrixXd X, T, K, P, Xdot;
 };
 
 // What an adaptive run returns (FastLoop::run_adaptive).
@@ -242,6 +243,16 @@ std::vector<FixedRun> run_many_fixed(const std::vector<FastLoop*>& loops,
                                      const std::vector<VectorXd>& v0s, double dt, int every,
                                      int n_out, double last_dt, int last_steps, bool rk4,
                                      double blowup, int threads);
+
+// adaptive.cpp: many loops' adaptive runs (DOP853 or RK45, undelayed) in parallel threads,
+// each FastLoop::run_adaptive on its own loop; per-run evaluation and wall-time budgets.
+std::vector<AdaptiveRun> run_many_adaptive(const std::vector<FastLoop*>& loops,
+                                           const std::vector<VectorXd>& q0s,
+                                           const std::vector<VectorXd>& v0s,
+                                           const VectorXd& t_out, const std::string& method,
+                                           double rtol, double atol, double blowup,
+                                           const std::vector<long>& max_evaluations,
+                                           const std::vector<double>& max_wall_s, int threads);
 
 // sampled.cpp: a digital controller (the terms of `ctrl`) at period T_s with zero-order hold,
 // driving the plant (the terms of `plant` plus the held torque) integrated by RK4 at

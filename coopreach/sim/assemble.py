@@ -32,8 +32,8 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
     tau = np.empty((N, system.nv))
     kinetic = potential = None
     if fast is not None and N:
-        X, tau, kinetic, potential = fast.diagnostics(np.ascontiguousarray(Q),
-                                                      np.ascontiguousarray(Vv))
+        X, tau, kinetic, potential, Xdot = fast.diagnostics(np.ascontiguousarray(Q),
+                                                            np.ascontiguousarray(Vv))
         xl, xr = X[:, :k].copy(), X[:, k:].copy()
     else:
         xl, xr = np.empty((N, k)), np.empty((N, k))
@@ -60,13 +60,16 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
         meta["supply_work_max_abs_J"] = float(np.abs(supply_work).max())
         meta["power_balance_with_supply_max_J"] = float(
             np.abs(V + D - V[0] - supply_work).max())
-    return Trajectory(
+    traj = Trajectory(
         t=t.copy(), q_left=ql.copy(), q_right=qr.copy(), v_left=vl.copy(), v_right=vr.copy(),
         tau_left=taul.copy(), tau_right=taur.copy(), x_left=xl, x_right=xr,
         x_d=_target(loop, k), storage=parts.sum(axis=1), storage_left=parts[:, 0].copy(),
         storage_right=parts[:, 1].copy(), storage_coupling=parts[:, 2].copy(),
         dissipation=D.copy(), sign_map=np.asarray(S, dtype=float).copy(), q=Q.copy(),
         info=meta)
+    if fast is not None and N:  # J(q) v at the samples, for the natural-motion measures
+        traj.remember_end_point_velocities(system, Xdot[:, :k].copy(), Xdot[:, k:].copy())
+    return traj
 
 
 def cumulative_work(t: Vector, power: Vector) -> Vector:

@@ -3,8 +3,11 @@
 :func:`simulate_batch` takes closed loops that may differ in anything (gains, couplings,
 start states, mass ratios, arms) and returns one result per loop, equal to running
 :func:`coopreach.simulate` on each with the same integrator (tests check 1e-12). Fixed-step
-methods (``"rk4"``, ``"euler"``) run in the engine's ``run_many`` with the GIL released;
-adaptive methods and loops that cannot be compiled run one at a time.
+methods (``"rk4"``, ``"euler"``) run in the engine's ``run_many``, the engine's adaptive
+methods (``"DOP853"``, ``"RK45"``) in its ``run_many_adaptive`` (each run its own
+``run_adaptive``, with its own evaluation and wall-time budget), in C++ threads with the GIL
+released; other methods, delayed loops under an adaptive method and loops that cannot be
+compiled run one at a time.
 :func:`run_batch` does the same for scenarios, which is what sweeps call.
 """
 
@@ -17,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import check_positive_float
-from ..budget import check_run_size
+from ..budget import RunBudget, check_run_size, check_tolerances
 from ..exceptions import CoopreachError, DimensionError
 from ..trajectory import Trajectory
 from .assemble import assemble
@@ -30,10 +33,11 @@ from .common import (
     diverged,
     last_interval,
     output_times,
+    over_budget,
     run_metadata,
     steps_per_sample,
 )
-from .compiled import compile_loop, run_many
+from .compiled import COMPILED_ADAPTIVE_METHODS, compile_loop, run_many, run_many_adaptive
 from .integrators import FIXED_STEP_METHODS
 from .simulate import simulate
 
@@ -44,7 +48,8 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
                    t_final: float, *, dt_out: float = 0.01, method: str = DEFAULT_METHOD,
                    dt: float = 1e-3, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
                    threads: int | None = None, infos: Sequence[dict[str, Any]] | None = None,
-                   sign_maps: Sequence[Any] | None = None) -> list[Result]:
+                   sign_maps: Sequence[Any] | None = None, max_evaluations: int | None = None,
+                   max_wall_s: float | None = None) -> list[Result]:
     """Simulate every loop from its start state; return a Trajectory or the error per loop.
 
     Parameters
@@ -56,18 +61,22 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
     t_final, dt_out, method, dt, rtol, atol :
         As for :func:`coopreach.simulate`; the same for every loop.
     threads : int, optional
-        C++ threads for fixed-step methods (default: the number of CPUs).
+        C++ threads (default: the number of CPUs).
     infos : sequence of dict, optional
         Metadata per loop, stored in each ``Trajectory.info``.
     sign_maps : sequence of array_like, optional
         S of each run's reported synchronisation error (default: each loop's coupling's).
+    max_evaluations, max_wall_s : optional
+        Each run's budget, as for :func:`coopreach.simulate` (every run has its own: its
+        wall time counts from its own start).
 
     Returns
     -------
     list
         Per loop, a :class:`Trajectory`, or the :class:`CoopreachError` it raised (for
         divergence, a :class:`SimulationDiverged` whose ``partial`` holds the samples up to
-        the last finite state). A failing loop never stops the others.
+        the last finite state; over its budget, a :class:`BudgetExceeded` with its
+        ``partial``). A failing loop never stops the others.
     """
     n = len(loops)
     if len(q0s) != n or len(v0s) != n:
@@ -78,13 +87,19 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
     signs = list(sign_maps) if sign_maps is not None else [None] * n
     results: list[Result | None] = [None] * n
     fixed = method in FIXED_STEP_METHODS
-    compiled = [compile_loop(loop) if fixed else None for loop in loops]
-    kwargs = dict(dt_out=dt_out, method=method, dt=dt, rtol=rtol, atol=atol)
+    adaptive = method in COMPILED_ADAPTIVE_METHODS and run_many_adaptive is not None
+    compiled = [compile_loop(loop) if fixed or (adaptive and _batches_adaptive(loop)) else None
+                for loop in loops]
+    kwargs = dict(dt_out=dt_out, method=method, dt=dt, rtol=rtol, atol=atol,
+                  max_evaluations=max_evaluations, max_wall_s=max_wall_s)
     for i, loop in enumerate(loops):
         if compiled[i] is None:
             results[i] = _one(loop, q0s[i], v0s[i], t_final, infos[i], signs[i], kwargs)
     todo = [i for i in range(n) if compiled[i] is not None]
-    if todo:
+    if todo and not fixed:
+        _adaptive_batch(loops, q0s, v0s, t_final, dt_out, method, rtol, atol, threads,
+                        infos, signs, max_evaluations, max_wall_s, compiled, todo, results)
+    elif todo:
         t_final = check_positive_float(t_final, "t_final [s]")
         dt_out = check_positive_float(dt_out, "dt_out [s]")
         dt = check_positive_float(dt, "dt [s]")
@@ -110,6 +125,59 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
     return results  # type: ignore[return-value]
 
 
+def _batches_adaptive(loop: Any) -> bool:
+    """Whether ``loop`` runs an engine adaptive method in a batch: undelayed, joints that add."""
+    return not getattr(loop, "has_delays", False) and loop.system.euclidean
+
+
+def _adaptive_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
+                    t_final: float, dt_out: float, method: str, rtol: float, atol: float,
+                    threads: int | None, infos: list[dict[str, Any]], signs: list[Any],
+                    max_evaluations: int | None, max_wall_s: float | None,
+                    compiled: list[Any], todo: list[int], results: list[Result | None]
+                    ) -> None:
+    """The runs ``todo`` by the engine's ``run_many_adaptive``, as :func:`simulate` runs each.
+
+    The checks, the budget, the metadata and the trajectory are :func:`simulate`'s; the run
+    itself is the engine's ``run_adaptive`` (called once per loop in C++), so each result
+    equals the single compiled run's.
+    """
+    t_final = check_positive_float(t_final, "t_final [s]")
+    dt_out = check_positive_float(dt_out, "dt_out [s]")
+    rtol, atol = check_tolerances(rtol, atol)
+    starts = []
+    for i in todo:
+        system = loops[i].system
+        check_run_size(t_final, dt_out, system.nq, system.nv)
+        starts.append((system.check_q(q0s[i]), system.check_v(v0s[i], "stacked v0")))
+    budget = RunBudget.create(max_evaluations, max_wall_s)
+    t_out = output_times(t_final, dt_out)
+    runs = run_many_adaptive([compiled[i] for i in todo], [s[0] for s in starts],
+                             [s[1] for s in starts], t_out, method, rtol, atol, BLOWUP_LIMIT,
+                             [budget.max_evaluations] * len(todo),
+                             [budget.max_wall_s] * len(todo), threads or os.cpu_count() or 1)
+    for i, run in zip(todo, runs, strict=True):
+        loop, filled = loops[i], run["filled"]
+        loop.n_evaluations += run["evaluations"]
+        meta = run_metadata(loop, method, "compiled", infos[i], rtol=rtol, atol=atol)
+        meta["n_evaluations"] = run["evaluations"]
+        S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
+        traj = assemble(loop, t_out[:filled], run["Q"][:filled], run["V"][:filled],
+                        run["D"][:filled], meta, compiled[i], S)
+        if run["status"] == 1:
+            results[i] = diverged(float(run["t_bad"]), run["Q"][filled - 1],
+                                  run["V"][filled - 1], traj)
+        elif run["status"] == 2:
+            results[i] = over_budget(budget.check(run["evaluations"], float(run["t_reached"]))
+                                     or "over the evaluation budget", traj)
+        elif run["status"] == 3:
+            results[i] = over_budget(f"the run went over its wall-time budget of "
+                                     f"{budget.max_wall_s:g} s by t = {run['t_reached']:.6g} s",
+                                     traj)
+        else:
+            results[i] = traj
+
+
 def _one(loop: Any, q0: Any, v0: Any, t_final: float, info: dict[str, Any], sign_map: Any,
          kwargs: dict[str, Any]) -> Result:
     try:
@@ -120,10 +188,12 @@ def _one(loop: Any, q0: Any, v0: Any, t_final: float, info: dict[str, Any], sign
 
 def run_batch(scenarios: Sequence[Any], couplings: Sequence[str | None], t_final: float | None,
               dt_out: float = 0.01, method: str = DEFAULT_METHOD, dt: float = 1e-3,
-              threads: int | None = None) -> list[Result]:
+              threads: int | None = None, rtol: float = DEFAULT_RTOL,
+              atol: float = DEFAULT_ATOL) -> list[Result]:
     """Run scenarios (each with its coupling label) as one batch; errors are returned.
 
-    Equal to ``[sc.simulate(c, t_final, method=..., dt_out=...) for sc, c in ...]``.
+    Equal to ``[sc.simulate(c, t_final, method=..., dt_out=..., rtol=..., atol=...) for sc,
+    c in ...]``.
     ``t_final=None`` uses each scenario's own duration (they must then agree).
     """
     loops, q0s, v0s, infos, signs, results = [], [], [], [], [], {}
@@ -151,7 +221,8 @@ def run_batch(scenarios: Sequence[Any], couplings: Sequence[str | None], t_final
         raise DimensionError(f"scenarios of one batch need one duration; got {sorted(durations)}")
     t = durations.pop() if durations else 1.0
     for idx, res in zip(slots, simulate_batch(loops, q0s, v0s, t, dt_out=dt_out, method=method,
-                                              dt=dt, threads=threads, infos=infos,
+                                              dt=dt, rtol=rtol, atol=atol,
+                                              threads=threads, infos=infos,
                                               sign_maps=signs), strict=True):
         results[idx] = res
     return [results[i] for i in range(len(scenarios))]

@@ -133,6 +133,27 @@ def run_many(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: f
                               last_steps, rk4, blowup, threads)
 
 
+def _run_many_adaptive(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
+                       t_out: Any, method: str, rtol: float, atol: float, blowup: float,
+                       max_evaluations: Sequence[int], max_wall_s: Sequence[float],
+                       threads: int) -> list[dict[str, Any]]:
+    """Adaptive runs (DOP853, RK45) of many undelayed compiled loops in C++ threads.
+
+    Each is the engine's ``run_adaptive`` of its loop (the dict it returns), with its own
+    budget: ``max_evaluations[i]`` evaluations and ``max_wall_s[i]`` seconds from its start.
+    """
+    return _fastloop.run_many_adaptive(
+        list(fasts), [np.asarray(q, dtype=float) for q in q0s],
+        [np.asarray(v, dtype=float) for v in v0s], np.asarray(t_out, dtype=float), method,
+        float(rtol), float(atol), float(blowup), [int(m) for m in max_evaluations],
+        [float(w) for w in max_wall_s], int(threads))
+
+
+run_many_adaptive = (_run_many_adaptive if _fastloop is not None
+                     and hasattr(_fastloop, "run_many_adaptive") else None)
+"""Batched adaptive runs, or ``None`` when this build of the engine has none."""
+
+
 def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: int,
                        dt: float, method: str, Q: Any, Vv: Any, D: Any, progress: Any,
                        blowup: float, tau: Any = None) -> tuple[int, float | None, str | None]:

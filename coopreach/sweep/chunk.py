@@ -24,10 +24,9 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> tuple[list[Any], l
     row's natural-motion measures need the scenario's arms.
 
     Uses ``coopreach.sim.run_batch(scenarios, couplings, t_final, dt_out, method=...,
-    threads=1)`` when that module exists, the runs share ``t_final`` and the options are ones
-    it takes (no rtol/atol, theorem enforced); one thread, since the sweep's parallelism is
-    its workers. Anything else, or a batch that raises, runs :meth:`Scenario.simulate` one at
-    a time.
+    rtol=..., atol=..., threads=1)`` when the runs share ``t_final`` and the theorem is
+    enforced; one thread, since the sweep's parallelism is its workers. Anything else, or a
+    batch that raises, runs :meth:`Scenario.simulate` one at a time.
     """
     setups: list[Any] = []
     for r in run_ids:
@@ -38,11 +37,14 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> tuple[list[Any], l
     kw = spec.simulate_kwargs()
     ok = [s for s in setups if not isinstance(s, Exception)]
     batch = run_batch
+    tolerances = {k: kw[k] for k in ("rtol", "atol") if k in kw}
     if (ok and len({s[2] for s in ok}) == 1
-            and set(kw) == {"dt_out", "method", "enforce_theorem"} and kw["enforce_theorem"]):
+            and set(kw) - set(tolerances) == {"dt_out", "method", "enforce_theorem"}
+            and kw["enforce_theorem"]):
         try:
             results = list(batch([s[0] for s in ok], [s[1] for s in ok], ok[0][2],
-                                 dt_out=kw["dt_out"], method=kw["method"], threads=1))
+                                 dt_out=kw["dt_out"], method=kw["method"], threads=1,
+                                 **tolerances))
         except Exception:  # noqa: BLE001 - fall back to single runs, which record errors
             results = []
         if len(results) == len(ok):
