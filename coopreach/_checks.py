@@ -80,7 +80,13 @@ def check_positive_definite(A: Matrix, name: str, semi: bool = False, rtol: floa
 
     Symmetry is checked to ``rtol`` relative to the largest entry (round-off level for
     gains typed in by a user); definiteness by the smallest eigenvalue of the symmetric part.
+    A matrix that passed is remembered by its bytes (a sweep checks the same few gains in
+    every run: eight checks, ~0.5 ms a run).
     """
+    arr = np.asarray(A, dtype=float)
+    key = (arr.shape, arr.tobytes(), bool(semi), float(rtol))
+    if key in _PASSED:
+        return
     scale = max(float(np.max(np.abs(A))), 1.0)
     if not np.allclose(A, A.T, rtol=0.0, atol=rtol * scale):
         raise GainError(
@@ -98,6 +104,14 @@ def check_positive_definite(A: Matrix, name: str, semi: bool = False, rtol: floa
             f"{name} must be positive definite; its smallest eigenvalue is {eig_min:.3g}; "
             "use strictly positive diagonal gains"
         )
+    if len(_PASSED) >= _PASSED_LIMIT:
+        _PASSED.clear()
+    _PASSED.add(key)
+
+
+_PASSED: set[tuple[Any, ...]] = set()
+"""Matrices :func:`check_positive_definite` passed: (shape, bytes, semi, rtol)."""
+_PASSED_LIMIT = 4096
 
 
 def check_positive_float(value: Any, name: str, allow_zero: bool = False) -> float:
