@@ -25,7 +25,7 @@ Every option runs in this same process, interleaved with the baseline, repeated,
 median is reported with its ratio to the baseline of the same workload and integrator.
 
 Usage: python benchmarks/run.py [--json PATH] [--repeats N] [--quick] [--skip-sweep]
-                                [--only sampled|camera]
+                                [--only sampled|camera|sweep]
 """
 
 from __future__ import annotations
@@ -396,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="1 s workloads, 1 repeat (smoke test)")
     ap.add_argument("--skip-sweep", action="store_true")
-    ap.add_argument("--only", choices=("sampled", "camera"), default=None,
+    ap.add_argument("--only", choices=("sampled", "camera", "sweep"), default=None,
                     help="run one section only")
     args = ap.parse_args(argv)
     t_sim = 1.0 if args.quick else T_SIM
@@ -433,8 +433,24 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  {'':9s} on the {extra['backend']} path: "
                       f"{', '.join(extra['python_only_terms'])} have no compiled form")
 
+    def sweep_section() -> None:  # issues 8, 17: runs per second, local pool and Dask
+        try:
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            from sweep_bench import bench_sweep
+        except ImportError as exc:
+            print(f"  sweep benchmark skipped ({exc})")
+            return
+        for rec in bench_sweep(n_runs=100 if args.quick else 1000, t_final=t_sim,
+                               repeats=1 if args.quick else 3):
+            records.append(rec)
+            print(f"{rec['workload']:9s} {rec['option']:34s} {rec['integrator']:6s} "
+                  f"{rec['us_per_step']:9.2f} {rec['whole_run_s']:8.3f} "
+                  f"{rec['peak_mib']:9.2f} {rec['ratio_to_baseline']:7.3f}  "
+                  f"{rec['runs_per_s']:.1f} runs/s")
+
     if args.only is not None:
-        {"sampled": sampled_section, "camera": camera_section}[args.only]()
+        {"sampled": sampled_section, "camera": camera_section,
+         "sweep": sweep_section}[args.only]()
         print(f"finished in {time.perf_counter() - started:.0f} s")
         if args.json:
             args.json.write_text(json.dumps(records, indent=2))
@@ -565,20 +581,9 @@ def main(argv: list[str] | None = None) -> int:
     # ---- camera in the loop (issue 15) ----------------------------------------------------
     camera_section()
 
-    # ---- sweeps (issue 8) -------------------------------------------------------------------
+    # ---- sweeps (issues 8, 17) --------------------------------------------------------------
     if not args.skip_sweep:
-        try:
-            sys.path.insert(0, str(Path(__file__).resolve().parent))
-            from sweep_bench import bench_sweep
-        except ImportError as exc:
-            print(f"  sweep benchmark skipped ({exc})")
-        else:
-            for rec in bench_sweep(n_runs=100 if args.quick else 1000, t_final=t_sim,
-                                   repeats=1 if args.quick else 2):
-                records.append(rec)
-                print(f"{rec['workload']:9s} {rec['option']:34s} {rec['integrator']:6s} "
-                      f"{rec['us_per_step']:9.2f} {rec['whole_run_s']:8.3f} "
-                      f"{rec['peak_mib']:9.2f} {rec['ratio_to_baseline']:7.3f}")
+        sweep_section()
 
     print(f"finished in {time.perf_counter() - started:.0f} s")
     if args.json:

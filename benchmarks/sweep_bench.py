@@ -18,14 +18,18 @@ pool's workers or the cluster's nannies and workers) sampled every 0.2 s, and
 ``worker_s_per_run`` the mean time a worker spent per run (the same on both engines unless
 the machine is busy: it separates contention from the engines' overhead).
 
+Each figure is the median of ``repeats`` (default 3) pool-then-Dask pairs.
+
 Run ``python benchmarks/sweep_bench.py [N_RUNS [T_FINAL [REPEATS]]]``.
 """
 
 from __future__ import annotations
 
+import os
+import statistics
+import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -47,42 +51,55 @@ def workload_spec(n_runs: int, t_final: float, chunk_size: int = 16) -> SweepSpe
     })
 
 
+_SAMPLER = r"""
+import sys, psutil
+root, period, me = psutil.Process(int(sys.argv[1])), float(sys.argv[2]), psutil.Process()
+peak = 0.0
+def sample():
+    global peak
+    total = 0
+    for p in [root, *root.children(recursive=True)]:
+        if p.pid == me.pid:
+            continue
+        try:
+            total += p.memory_info().rss
+        except psutil.Error:
+            pass
+    peak = max(peak, total / 2**20)
+import select
+while True:
+    sample()
+    if select.select([sys.stdin], [], [], period)[0]:  # the benchmark closed the pipe
+        break
+sample()
+print(peak)
+"""
+
+
 class PeakMemory:
-    """Largest summed RSS of this process and all its descendants [MiB], sampled in a thread."""
+    """Largest summed RSS of this process and all its descendants [MiB], sampled every 0.2 s.
+
+    The sampler is a separate process, not a thread: a thread in this process would make the
+    sweep's local pool start its workers by forkserver (``_start_method`` forks only from a
+    single-threaded process), fresh interpreters whose start-up the timing would include,
+    where ``coopreach sweep`` forks.
+    """
 
     def __init__(self, period_s: float = 0.2) -> None:
-        import psutil
-
-        self._me = psutil.Process()
         self._period = period_s
-        self._stop = threading.Event()
         self.peak_mib = 0.0
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _sample(self) -> None:
-        import psutil
-
-        total = 0
-        for p in [self._me, *self._me.children(recursive=True)]:
-            try:
-                total += p.memory_info().rss
-            except psutil.Error:
-                pass
-        self.peak_mib = max(self.peak_mib, total / 2**20)
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            self._sample()
-            self._stop.wait(self._period)
+        self._proc: subprocess.Popen[str] | None = None
 
     def __enter__(self) -> PeakMemory:
-        self._thread.start()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", _SAMPLER, str(os.getpid()), str(self._period)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        self._stop.set()
-        self._thread.join()
-        self._sample()
+        assert self._proc is not None
+        out, _ = self._proc.communicate("", timeout=30)
+        self.peak_mib = float(out.strip() or 0.0)
 
 
 def _record(option: str, spec: SweepSpec, seconds: float, peak: float, base: float | None,
@@ -127,52 +144,64 @@ def _timed(spec: SweepSpec, out: Path, **where: Any) -> tuple[float, float, floa
 
 
 def bench_sweep(n_runs: int = 1000, t_final: float = 10.0, workers: int = WORKERS,
-                repeats: int = 1) -> list[dict[str, Any]]:
+                repeats: int = 3) -> list[dict[str, Any]]:
     """Run the workload on the local pool and on a Dask LocalCluster; one record each.
 
-    Each repeat runs the pool, then starts a cluster and runs on it; with ``repeats`` > 1
-    each engine keeps its fastest run (the machine may be shared).
+    Each repeat runs the pool, then starts a cluster and runs on it, so that the two runs of
+    a repeat see the same load on a shared machine. Each record gives the median over the
+    repeats (wall time, peak memory, worker time per run; ``whole_run_s_each`` lists every
+    repeat's wall time), and Dask's ``ratio_to_baseline`` is the median of the repeats' own
+    ratios Dask / pool.
     """
     import distributed
 
     from coopreach.sweep import _start_method
 
     spec = workload_spec(n_runs, t_final)
-    best: dict[str, tuple[float, float, float]] = {}
-    method, started = _start_method(), 0.0
+    got: dict[str, list[tuple[float, float, float]]] = {"pool": [], "dask": []}
+    method, started = _start_method(), []
     with tempfile.TemporaryDirectory(prefix="coopreach-bench-") as tmp:
         for rep in range(repeats):
-            got = _timed(spec, Path(tmp) / f"pool-{rep}", workers=workers)
-            if "pool" not in best or got[0] < best["pool"][0]:
-                best["pool"] = got
+            got["pool"].append(_timed(spec, Path(tmp) / f"pool-{rep}", workers=workers))
             t0 = time.perf_counter()
             with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                           processes=True, host="127.0.0.1",
                                           dashboard_address=":0") as cluster:
-                started = time.perf_counter() - t0
-                got = _timed(spec, Path(tmp) / f"dask-{rep}",
-                             scheduler=cluster.scheduler_address)
-            if "dask" not in best or got[0] < best["dask"][0]:
-                best["dask"] = got
-    pool, dask = best["pool"], best["dask"]
-    return [_record("local-pool", spec, pool[0], pool[1], None, pool[2],
-                    f"ProcessPoolExecutor, {workers} processes, {method} start"),
-            _record(f"dask-localcluster-{workers}", spec, dask[0], dask[1], pool[0], dask[2],
-                    f"LocalCluster, {workers} worker processes x 1 thread, default config",
-                    started)]
+                started.append(time.perf_counter() - t0)
+                got["dask"].append(_timed(spec, Path(tmp) / f"dask-{rep}",
+                                          scheduler=cluster.scheduler_address))
+
+    def median(engine: str, k: int) -> float:
+        return statistics.median(g[k] for g in got[engine])
+
+    ratio = statistics.median(d[0] / p[0] for p, d in zip(got["pool"], got["dask"],
+                                                         strict=True))
+    rows = [_record("local-pool", spec, median("pool", 0), median("pool", 1), None,
+                    median("pool", 2),
+                    f"ProcessPoolExecutor, {workers} processes, {method} start; median of "
+                    f"{repeats}"),
+            _record(f"dask-localcluster-{workers}", spec, median("dask", 0), median("dask", 1),
+                    None, median("dask", 2),
+                    f"LocalCluster, {workers} worker processes x 1 thread, default config; "
+                    f"median of {repeats}, ratio the median of the repeats' ratios",
+                    statistics.median(started))]
+    rows[1]["ratio_to_baseline"] = ratio
+    for row, engine in zip(rows, ("pool", "dask"), strict=True):
+        row["whole_run_s_each"] = [g[0] for g in got[engine]]
+    return rows
 
 
 if __name__ == "__main__":
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
     t = float(sys.argv[2]) if len(sys.argv) > 2 else 10.0
-    r = int(sys.argv[3]) if len(sys.argv) > 3 else 1
+    r = int(sys.argv[3]) if len(sys.argv) > 3 else 3
     rows = bench_sweep(n, t, repeats=r)
     for r in rows:
         print(f"{r['option']:22s} {r['runs_per_s']:7.2f} runs/s  {r['whole_run_s']:8.2f} s  "
               f"{r['us_per_step']:8.2f} us/step  peak {r['peak_mib']:7.1f} MiB  "
               f"x{r['ratio_to_baseline']:.3f}  worker {r['worker_s_per_run']:.3f} s/run"
               + (f"  (cluster start {r['cluster_start_s']:.2f} s)" if r["cluster_start_s"]
-                 else ""))
+                 else "") + "  each " + " ".join(f"{x:.2f}" for x in r["whole_run_s_each"]))
     overhead = 100 * (rows[1]["ratio_to_baseline"] - 1)
     print(f"workload: {rows[0]['workload']}")
     for r in rows:
