@@ -115,3 +115,13 @@ def run_chunk(spec_data: Mapping[str, Any], run_ids: Sequence[int]) -> list[dict
         row["elapsed_s"] = elapsed
         rows.append(row)
     return rows
+
+
+def run_chunks(spec_data: Mapping[str, Any], chunks: Sequence[Sequence[int]]
+               ) -> list[list[dict[str, Any]]]:
+    """Run several chunks in one task; the rows of each, as :func:`run_chunk` gives them.
+
+    A Dask task of a few chunks amortises the scheduler's round trip over more runs while
+    every chunk keeps its own table (:func:`coopreach.sweep.run.run_sweep` groups them).
+    """
+    return [run_chunk(spec_data, runs) for runs in chunks]

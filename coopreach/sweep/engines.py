@@ -61,6 +61,15 @@ def connect(scheduler: str, timeout_s: float = 5.0) -> Any:
         ) from None
 
 
+def _dask_threads(client: Any) -> int:
+    """Worker threads of the cluster now (at least 1: workers may join later)."""
+    try:
+        workers = client.scheduler_info().get("workers", {})
+        return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+    except Exception:  # noqa: BLE001 - a hint only
+        return 1
+
+
 def dask_summary(client: Any) -> str:
     """One line: the scheduler, its dashboard link and how many workers it has."""
     n = len(client.scheduler_info().get("workers", {}))
@@ -204,23 +213,27 @@ def _start_method() -> str:
 
 @contextlib.contextmanager
 def _executor(executor: cf.Executor | None, workers: int | None, scheduler: str | None,
-              n_chunks: int) -> Iterator[tuple[cf.Executor, str]]:
-    """Yield the executor to use and a note to show (the Dask dashboard link)."""
+              n_chunks: int) -> Iterator[tuple[cf.Executor, str, int]]:
+    """Yield the executor, a note to show (the Dask dashboard link) and its threads.
+
+    The threads are a Dask cluster's worker threads (to size tasks of several chunks); 0
+    for a local pool or the caller's executor (one chunk per task).
+    """
     if executor is not None:
-        yield executor, ""  # the caller's: never shut down here
+        yield executor, "", 0  # the caller's: never shut down here
         return
     if scheduler is not None:
         client = connect(scheduler)
         note = dask_summary(client)
         try:
-            yield client.get_executor(pure=False), note
+            yield client.get_executor(pure=False), note, _dask_threads(client)
         finally:
             client.close()
         return
     with _single_threaded_blas():
         pool = _local_pool(workers, n_chunks)
         try:
-            yield pool, ""
+            yield pool, "", 0
         except BaseException:
             _stop_pool(pool)
             raise

@@ -26,7 +26,7 @@ from typing import Any
 from .._io import atomic_write
 from ..exceptions import CoopreachError, SweepError
 from . import tables
-from .chunk import _one_line, run_chunk
+from .chunk import _one_line, run_chunk, run_chunks
 from .engines import _executor
 from .lock import folder_lock
 from .parameters import _TABLES
@@ -55,6 +55,13 @@ cluster and hold about 2 GB of rows in the final merge."""
 MAX_IN_FLIGHT = 256
 """Chunks submitted to the executor and not yet finished, at most: enough to keep a cluster of
 a hundred workers busy, few enough that a huge sweep costs no memory before it runs."""
+
+TASKS_PER_THREAD = 4
+"""On a Dask cluster chunks go out in tasks of several (:func:`~coopreach.sweep.chunk.run_chunks`):
+each task takes the chunks left over ``TASKS_PER_THREAD`` x the cluster's threads (at least
+one, at most :data:`MAX_CHUNKS_PER_TASK`), so early tasks are big (few round trips) and the
+last ones single chunks (no worker idles long at the end)."""
+MAX_CHUNKS_PER_TASK = 16
 
 STOP_POLL_S = 0.2
 """While chunks run, a stop asked for by :func:`request_stop` is acted on within this [s]."""
@@ -279,11 +286,12 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
     try:
         if n_todo:
             with _deferring_stops(), \
-                    _executor(executor, workers, scheduler, n_todo) as (ex, note):
+                    _executor(executor, workers, scheduler, n_todo) as (ex, note, threads):
                 # the local pool is stopped as a whole; another executor's futures are
                 # cancelled one by one
                 _execute(spec, out, ex, todo, lambda: make_bar(note),
-                         cancel=executor is not None or scheduler is not None)
+                         cancel=executor is not None or scheduler is not None,
+                         group=(n_todo, threads) if threads else None)
     finally:
         for bar in bars:
             bar.close()
@@ -299,36 +307,62 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
 
 
 def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
-             make_bar: Callable[[], Any], cancel: bool = True) -> None:
-    """Submit the chunks of ``todo``, at most MAX_IN_FLIGHT at a time; write each as it arrives."""
+             make_bar: Callable[[], Any], cancel: bool = True,
+             group: tuple[int, int] | None = None) -> None:
+    """Submit the chunks of ``todo``, at most MAX_IN_FLIGHT at a time; write each as it arrives.
+
+    ``group`` = (chunks to do, cluster threads) sends several chunks per task (Dask);
+    otherwise each task is one :func:`run_chunk`.
+    """
     data = spec.to_dict()
     suffix = tables.table_suffix()
-    pending: dict[cf.Future, int] = {}
+    pending: dict[cf.Future, list[int]] = {}
     written = 0
     bar = None
+    left = group[0] if group else 0
 
-    def save(fut: cf.Future, chunk: int) -> None:
+    def save_rows(rows: Any, chunk: int) -> None:
         nonlocal written
-        rows = fut.result()
         check_rows(rows, spec, chunk)
         write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk))
         written += 1
         if bar is not None:
             bar.update(len(spec.chunk_runs(chunk)))
 
+    def save(fut: cf.Future, chunks: list[int]) -> None:
+        if group is None:
+            save_rows(fut.result(), chunks[0])
+            return
+        got = fut.result()
+        if not isinstance(got, list) or len(got) != len(chunks):
+            raise SweepError(f"a task of chunks {chunks} came back with "
+                             f"{type(got).__name__} rather than one row list per chunk")
+        for rows, chunk in zip(got, chunks, strict=True):
+            save_rows(rows, chunk)
+
     def fill() -> None:
-        while len(pending) < MAX_IN_FLIGHT:
-            c = next(todo, None)
-            if c is None:
+        nonlocal left
+        while sum(len(c) for c in pending.values()) < MAX_IN_FLIGHT:
+            if group is None:
+                c = next(todo, None)
+                if c is None:
+                    return
+                pending[ex.submit(run_chunk, data, list(spec.chunk_runs(c)))] = [c]
+                continue
+            size = min(MAX_CHUNKS_PER_TASK, max(1, -(-left // (TASKS_PER_THREAD * group[1]))))
+            chunks = [c for _, c in zip(range(size), todo, strict=False)]
+            if not chunks:
                 return
-            pending[ex.submit(run_chunk, data, list(spec.chunk_runs(c)))] = c
+            left -= len(chunks)
+            pending[ex.submit(run_chunks, data,
+                              [list(spec.chunk_runs(c)) for c in chunks])] = chunks
 
     try:
         fill()
         bar = make_bar()
         while pending:
             finished, _ = cf.wait(pending, timeout=STOP_POLL_S, return_when=cf.FIRST_COMPLETED)
-            for fut in sorted(finished, key=pending.__getitem__):
+            for fut in sorted(finished, key=lambda f: pending[f][0]):
                 save(fut, pending.pop(fut))
             _check_stop()
             fill()
@@ -336,12 +370,13 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
         if cancel:
             for fut in pending:
                 fut.cancel()
-        for fut, chunk in pending.items():  # keep every chunk that did finish
+        for fut, chunks in pending.items():  # keep every chunk that did finish
             if fut.done() and not fut.cancelled() and fut.exception() is None:
                 try:
-                    save(fut, chunk)
+                    save(fut, chunks)
                 except (CoopreachError, OSError) as later:
-                    log.warning("chunk %d is not saved: %s", chunk, later)
+                    log.warning("chunk %s is not saved: %s",
+                                ", ".join(str(c) for c in chunks), later)
         if isinstance(exc, (KeyboardInterrupt, CoopreachError)):
             raise
         what = _one_line(f"{type(exc).__name__}: {exc}", 300)
