@@ -344,11 +344,12 @@ def reproduce(out: Path, t_final: float | None = None,
         from .camera_study import report_section as camera_section
         from .delay_study import report_section
         from .robot_study import report_section as robot_section
+        from .robot_study import summary as robot_summary
 
         lines += report_section(out, progress)
         robot_lines, robot_rows = robot_section(out, progress=progress)
         lines += robot_lines
-        summary["as_the_robot_sees_it"] = robot_rows
+        summary["as_the_robot_sees_it"] = robot_summary(robot_rows)
         lines += camera_section(out, progress)
     carry_lines, carry_summaries = carry_section(out, carries, t_final, progress)
     lines += carry_lines

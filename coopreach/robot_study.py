@@ -136,6 +136,11 @@ def report_section(out: str | os.PathLike[str], t_final: float | None = None,
     return section_lines(rows), rows
 
 
+def summary(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """The rows keyed ``"scenario [variant]"``, as ``report.json`` holds them."""
+    return {f"{r['scenario']} [{r['variant']}]": r for r in rows}
+
+
 def section_lines(rows: list[dict[str, Any]]) -> list[str]:
     """The section's Markdown lines for the rows of :func:`compare`."""
     lines = ["## As the robot would see it (SPEC §6.2)", "",
@@ -170,4 +175,4 @@ def section_lines(rows: list[dict[str, Any]]) -> list[str]:
                          f"{r['storage_largest_rise_J']:.3g} J and the controller injected "
                          f"{r['injected_work_J']:.3g} J: at this rate the held torque "
                          "feeds energy into the arms (SPEC §6.2's sampled-data effect).")
-    return lines
+    return lines + [""]

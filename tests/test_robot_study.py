@@ -31,3 +31,15 @@ def test_compare_rows_and_the_section_for_the_panda_pair():
         {"scenario": "x", "variant": "robot @ 10 Hz", "diverged": 0.5}]))
     assert "| panda-pair | robot @ 1000 Hz |" in text
     assert "| x | robot @ 10 Hz | diverged at 0.5 s |" in text
+
+
+def test_the_rows_fit_report_json():
+    """report.json holds {section: {row: figures}}: the comparison's rows must fit it."""
+    import json
+
+    from coopreach.report import _jsonable
+    rows = [{"scenario": "panda-pair", "variant": "ideal", "final_error_left_m": 1e-6,
+             "settle_1mm_left_s": float("inf")},
+            {"scenario": "panda-pair", "variant": "robot @ 10 Hz", "diverged": 0.5}]
+    text = json.dumps(_jsonable({"as_the_robot_sees_it": robot_study.summary(rows)}))
+    assert '"panda-pair [robot @ 10 Hz]": {"scenario": "panda-pair"' in text
