@@ -245,3 +245,9 @@ def test_a_hand_leaving_the_image_stops_the_run_with_the_time(backend):
                                           r"outside cropped camera's 692x960 image"):
         simulate_sampled(loop, sc.q0(), np.zeros(4), 2.0, controller=ctrl, dt=1e-3,
                          backend=backend)
+
+
+def test_a_frame_rate_too_slow_for_the_engine_is_refused():
+    rig = CameraRig.create("top", [top_camera([0.3, 0.0], 1.5)])
+    with pytest.raises(OptionError, match="controller periods, beyond 1e"):
+        VisualFeedback(rig, 1e-300).frames_per(1e-3)

@@ -37,6 +37,9 @@ PREDICTIONS = ("hold", "predict")
 ARRIVAL_TOL = 1e-12
 """A frame due at t + L arrives at the sample t_k if t + L <= t_k + 1e-12 s (round-off of
 k T_s)."""
+MAX_PERIODS_PER_FRAME = 1e6
+"""Controller periods per camera frame at most (a 1 kHz loop with a frame every 1000 s): the
+engine counts them in a C int."""
 GRID_RTOL = 1e-9
 """Relative tolerance on "the frame period is a whole number of controller periods"."""
 
@@ -90,6 +93,10 @@ class VisualFeedback:
     def frames_per(self, controller_period: float) -> int:
         """Controller periods per frame; :class:`OptionError` if not a whole number."""
         r = self.period / controller_period
+        if not r < MAX_PERIODS_PER_FRAME:
+            raise OptionError(f"the camera's frame period {self.period:g} s is {r:.3g} "
+                              f"controller periods, beyond {MAX_PERIODS_PER_FRAME:.0e}; give "
+                              "camera_rate_hz of at least 1e-6 of rate_hz")
         n = int(round(r))
         if n < 1 or abs(r - n) > GRID_RTOL * max(1.0, r):
             rate = 1.0 / controller_period

@@ -314,6 +314,11 @@ def _run_python(loop: ClosedLoop, controller: SampledController, encoders: Encod
 
 def audit(traj: Trajectory, injected: Vector) -> None:
     """Add the sampled run's energy audit to ``traj.info`` (see the module's docstring)."""
+    with np.errstate(invalid="ignore", over="ignore"):  # a diverged run's last samples
+        _audit(traj, injected)
+
+
+def _audit(traj: Trajectory, injected: Vector) -> None:
     V = traj.storage
     if not len(V):
         return

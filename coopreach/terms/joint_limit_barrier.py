@@ -139,7 +139,7 @@ class JointLimitBarrier(ArmTerm):
             name = names[j] if len(names) == n else f"#{j}"
             raise OptionError(f"joint {name!r} of the {SIDES[side]} arm has the range [{lo[j]:g}, "
                               f"{hi[j]:g}] rad, not wider than twice the barrier's margin "
-                              f"δ = {margin:g} rad; use a smaller joint_limit_margin")
+                              f"δ = {margin:g} rad; use a smaller joint_limit_margin_rad")
         return cls(side, lo, hi, k, margin)
 
     def gaps(self, q_side: Vector) -> tuple[Vector, Vector]:
