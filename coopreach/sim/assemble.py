@@ -58,8 +58,9 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
         V = parts.sum(axis=1)
         meta["supply_work_J"] = float(supply_work[-1])
         meta["supply_work_max_abs_J"] = float(np.abs(supply_work).max())
-        meta["power_balance_with_supply_max_J"] = float(
-            np.abs(V + D - V[0] - supply_work).max())
+        with np.errstate(invalid="ignore", over="ignore"):  # a diverged run's last samples
+            meta["power_balance_with_supply_max_J"] = float(
+                np.abs(V + D - V[0] - supply_work).max())
     traj = Trajectory(
         t=t.copy(), q_left=ql.copy(), q_right=qr.copy(), v_left=vl.copy(), v_right=vr.copy(),
         tau_left=taul.copy(), tau_right=taur.copy(), x_left=xl, x_right=xr,
