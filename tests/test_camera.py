@@ -251,3 +251,10 @@ def test_a_frame_rate_too_slow_for_the_engine_is_refused():
     rig = CameraRig.create("top", [top_camera([0.3, 0.0], 1.5)])
     with pytest.raises(OptionError, match="controller periods, beyond 1e"):
         VisualFeedback(rig, 1e-300).frames_per(1e-3)
+
+
+def test_pixel_noise_larger_than_the_image_is_refused():
+    sc = replace(scenarios.get("planar2-shoulders"), camera="top", rate_hz=1000.0,
+                 pixel_noise_px=1e300)
+    with pytest.raises(OptionError, match="is not below the image's 960 px"):
+        sc.closed_loop()

@@ -436,6 +436,11 @@ class Scenario:
                               "ideal camera in continuous control")
         start = self.system.end_points(self.q0())
         rig = scenario_rig(self.camera, self.x_d, start, self.system.planar)
+        smallest = min(min(c.image_size) for c in rig.cameras)
+        if self.pixel_noise_px >= smallest:
+            raise OptionError(f"pixel_noise_px = {self.pixel_noise_px:g} px is not below the "
+                              f"image's {smallest} px: such a frame measures nothing; give a "
+                              "noise of a few pixels at most")
         return rig.with_errors(self.camera_rotation_error_deg, self.camera_scale_error,
                                self.camera_center_error_px)
 
