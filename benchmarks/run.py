@@ -18,6 +18,11 @@ Workloads (10 s simulated at 1 ms steps):
       has the image terms (else that option is skipped, saying why); each record carries
       its ``backend`` and ``python_only_terms``.
 
+The C++ floor (W1, W2): per step, 1 (Euler) or 4 (RK4) times Pinocchio's joint Jacobians,
+both end frames' placements and LOCAL_WORLD_ALIGNED Jacobians and ABA, timed in C++ on the
+engine's own model with no controller arithmetic (``FastLoop.floor_us``); its record carries
+``compiled_over_floor``, the compiled fixed-step run's cost over it (issue 17: at most 2).
+
 Baseline ("straightforward"): a plain Python loop over Pinocchio, per arm and step
 forwardKinematics, updateFramePlacement, computeFrameJacobian, (computeGeneralizedGravity,)
 aba and numpy glue, semi-implicit Euler or RK4 with the controller evaluated at every stage.
@@ -390,6 +395,24 @@ def bench_camera(t_sim: float, repeats: int) -> list[tuple[str, str, str, float,
     return out
 
 
+FLOOR_REPS = 20000
+"""Right-hand sides the C++ floor is timed over (~25-100 ms)."""
+
+
+def cxx_floor(sc: Any, stages: int) -> float | None:
+    """µs per step of the C++ floor: ``stages`` × (Pinocchio's joint Jacobians, both end
+    frames' placements and LOCAL_WORLD_ALIGNED Jacobians, ABA), timed in C++; ``None``
+    without the engine. The median of 3 timings."""
+    from coopreach.sim import available, compile_loop
+    if not available():
+        return None
+    fast = compile_loop(sc.closed_loop())
+    q = sc.q0()
+    v = np.full(len(q), 0.1)
+    return stages * float(np.median([fast.floor_us(q, v, np.zeros(len(q)), FLOOR_REPS)
+                                     for _ in range(3)]))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
@@ -478,6 +501,15 @@ def main(argv: list[str] | None = None) -> int:
             b = res["straightforward (baseline)"][0] / steps * 1e6
             for opt, (el, peak) in res.items():
                 record(workload, opt, integ, el, steps, peak, b)
+            floor = cxx_floor(sc, 4 if integ == "rk4" else 1)
+            if floor is not None:
+                record(workload, "C++ floor: Jacobians + end frames + ABA, per step", integ,
+                       floor * steps * 1e-6, steps, 0.0, b)
+                comp = next(r["us_per_step"] for r in records if r["workload"] == workload
+                            and r["integrator"] == integ
+                            and r["option"] == "coopreach compiled (default)")
+                records[-1]["compiled_over_floor"] = comp / floor
+                print(f"  {'':9s} compiled run / C++ floor = {comp / floor:.2f}")
 
     # ---- goal 2: the default simulation of seed 000 (60 s) to 1e-6 m ----------------------
     sc = scenarios.get("planar2-shared-base")

@@ -218,3 +218,17 @@ def test_compiled_dop853_reports_progress_and_passes_errors_back() -> None:
     tr = simulate(loop, sc.q0(), np.zeros(4), 1.0, backend="compiled",
                   callback=lambda t, q, v: seen.append(t))
     np.testing.assert_array_equal(seen, tr.t)
+
+
+def test_the_engine_times_its_floor():
+    """benchmarks/run.py's C++ floor (Jacobians, end frames, ABA per right-hand side)."""
+    import pytest
+
+    from coopreach import scenarios
+    from coopreach.sim import available, compile_loop
+    if not available():
+        pytest.skip("the compiled engine was not built")
+    sc = scenarios.get("planar2-shared-base")
+    fast = compile_loop(sc.closed_loop())
+    us = fast.floor_us(sc.q0(), np.full(4, 0.1), np.zeros(4), 1000)
+    assert 0.0 < us < 1e3  # µs per right-hand side (measured 1.2 µs on this machine)

@@ -104,6 +104,11 @@ PYBIND11_MODULE(_fastloop, m) {
         }
         s.add_image(b);
       })
+      .def("floor_us", [](FastLoop& s, const VectorXd& q, const VectorXd& v,
+                          const VectorXd& tau, long n) {
+        py::gil_scoped_release release;
+        return s.floor_us(q, v, tau, n);
+      })
       .def("image_force", [](FastLoop& s, int i, const VectorXd& x) {
         return VectorXd(s.images().at(i).force(x));
       })

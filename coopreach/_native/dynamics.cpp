@@ -12,6 +12,8 @@
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
+#include <chrono>
+
 #include "pin_model.hpp"
 
 const VectorXd& FastLoop::acceleration(const VectorXd& q, const VectorXd& v) {
@@ -137,4 +139,24 @@ std::vector<VectorXd> FastLoop::end_points(const VectorXd& q) {
   for (const auto f : pin_->frames)
     out.push_back(pin::updateFramePlacement(model, data, f).translation().head(k_));
   return out;
+}
+
+double FastLoop::floor_us(const VectorXd& q, const VectorXd& v, const VectorXd& tau, long n) {
+  const Model& model = pin_->model;
+  Data& data = pin_->data;
+  volatile double sink = 0.0;  // keeps the optimiser from dropping the work
+  const auto start = std::chrono::steady_clock::now();
+  for (long i = 0; i < n; ++i) {
+    pin::computeJointJacobians(model, data, q);
+    for (const auto f : pin_->frames) {
+      sink += pin::updateFramePlacement(model, data, f).translation()(0);
+      pin_->J.setZero();
+      pin::getFrameJacobian(model, data, f, pin::LOCAL_WORLD_ALIGNED, pin_->J);
+      sink += pin_->J(0, 0);
+    }
+    sink += pin::aba(model, data, q, v, tau)(0);
+  }
+  const double us = std::chrono::duration<double, std::micro>(
+      std::chrono::steady_clock::now() - start).count();
+  return us / static_cast<double>(n);
 }

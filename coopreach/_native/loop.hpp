@@ -169,6 +169,10 @@ class FastLoop {
   std::vector<ImageBlock>& images() { return images_; }
   // both end points (left, right) at q, world frame, k each
   std::vector<VectorXd> end_points(const VectorXd& q);
+  // the C++ floor of one right-hand side, timed over n repetitions [us each]: Pinocchio's
+  // joint Jacobians, both end frames' placements and LOCAL_WORLD_ALIGNED Jacobians, and ABA
+  // (what any controller of this kind must compute), with no controller arithmetic
+  double floor_us(const VectorXd& q, const VectorXd& v, const VectorXd& tau, long n);
 
   // integrators.cpp
   void add_delayed(int receiver, int source, int signal, const MatrixXd& G, double T0,
