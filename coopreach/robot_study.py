@@ -49,8 +49,6 @@ estimate's lag, 1/(2π f_c) = 3 ms, a tenth of the arms' fastest closed-loop tim
 RISE_NOTE_J = 0.1
 """A storage rise above which the report says the controller fed energy in [J] (the 1 kHz
 runs measure ≤ 2e-6 J)."""
-SETTLE_TOL_M = 1e-3
-"""The settling tolerance of the table [m] (SPEC §5's 1 mm)."""
 
 
 def robot_variant(sc: Any, rate_hz: float = RATE_HZ) -> Any:
