@@ -1,7 +1,8 @@
 // Per sample: end points (N, 2k), torques (N, nv), each arm's kinetic energy (N, 2) (its
 // block of M, not M itself), gravity potential (N, 2) and end-point velocity J(q) v (N, 2k:
 // the translational rows of the frame Jacobian, LOCAL_WORLD_ALIGNED, as DualArm.jacobians
-// and coopreach.natural_motion.end_point_velocities take them).
+// and coopreach.natural_motion.end_point_velocities take them). The joint Jacobians are
+// computed once per sample, for the torque and the end frames.
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
@@ -16,14 +17,23 @@ Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
   Diagnostics out;
   out.X.resize(N, 2 * k_);
   out.T.resize(N, nv_);
-  out.K.resize(N, 2);
+  out.K = RowMatrixXd::Zero(N, 2);
   out.P = RowMatrixXd::Zero(N, 2);
   out.Xdot.resize(N, 2 * k_);
+  // the arm (0 left, 1 right) that moves each joint's body, by its velocity index
+  std::vector<int> arm_of(model.njoints, -1);
+  for (int jj = 1; jj < model.njoints; ++jj) {
+    const int idx = model.joints[jj].idx_v();
+    for (size_t i = 0; i < v_starts_.size(); ++i)
+      if (idx >= v_starts_[i] && idx < v_starts_[i] + v_sizes_[i]) arm_of[jj] = static_cast<int>(i);
+  }
+  VectorXd q(nv_), v(nv_);
   for (int j = 0; j < N; ++j) {
-    const VectorXd q = Q.row(j).transpose(), v = V.row(j).transpose();
-    out.T.row(j) = torques(q, v).transpose();
-    // the kinematics (data.oMi, as forwardKinematics computes them) and the joint Jacobians
+    q = Q.row(j).transpose();
+    v = V.row(j).transpose();
+    // the kinematics (data.oMi and the joint Jacobians), once for the torque and the frames
     pin::computeJointJacobians(model, data, q);
+    out.T.row(j) = torques_from_kinematics(q, v).transpose();
     for (size_t i = 0; i < pin_->frames.size(); ++i) {
       out.X.row(j).segment(i * k_, k_) =
           pin::updateFramePlacement(model, data, pin_->frames[i]).translation().head(k_).transpose();
@@ -35,13 +45,12 @@ Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
     }
     // gravity potential of each arm's bodies: P_i = -sum m g . c (DualArm.gravity_potentials)
     for (int jj = 1; jj < model.njoints; ++jj) {
-      const int idx = model.joints[jj].idx_v();
-      for (size_t i = 0; i < v_starts_.size(); ++i)
-        if (idx >= v_starts_[i] && idx < v_starts_[i] + v_sizes_[i]) {
-          const pin::Inertia& I = model.inertias[jj];
-          out.P(j, i) -= I.mass() * model.gravity.linear().dot(data.oMi[jj].act(I.lever()));
-        }
+      const int i = arm_of[jj];
+      if (i < 0) continue;
+      const pin::Inertia& I = model.inertias[jj];
+      out.P(j, i) -= I.mass() * model.gravity.linear().dot(data.oMi[jj].act(I.lever()));
     }
+    // each arm's kinetic energy 1/2 v_i^T M_ii v_i (crba's upper triangle, armature included)
     pin::crba(model, data, q);
     data.M.triangularView<Eigen::StrictlyLower>() =
         data.M.transpose().triangularView<Eigen::StrictlyLower>();

@@ -7,6 +7,14 @@
 //         - dP/dq                           joint-limit barrier
 //     (a task spring may be saturated: f = Kp dx min(1, r0 / r), r = |dx|_Kp)
 //     a   = ABA(q, v, tau)
+//
+// The acceleration runs Pinocchio's ABA (world convention) pass by pass: its first forward
+// pass, which reads q and v but not tau, leaves the joint placements data.oMi and the joint
+// Jacobian data.J exactly as computeJointJacobians leaves them; the torque is assembled from
+// them (the end frames' placements and Jacobians), then ABA's backward and second forward
+// passes run on it. The kinematics are computed once per evaluation instead of twice; the
+// arithmetic of each quantity is Pinocchio's own (pinocchio::impl's pass visitors, which
+// pinocchio::aba(..., Convention::WORLD) runs in the same order).
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
@@ -16,26 +24,74 @@
 
 #include "pin_model.hpp"
 
+namespace {
+
+using JointIndex = Model::JointIndex;
+
+}  // namespace
+
+// ABA's first forward pass (pinocchio::impl::abaWorldConvention): placements, Jacobian
+// columns, spatial velocities, bias accelerations and articulated inertias at (q, v).
+void FastLoop::aba_forward_kinematics(const VectorXd& q, const VectorXd& v) {
+  const Model& model = pin_->model;
+  Data& data = pin_->data;
+  typedef pin::impl::AbaWorldConventionForwardStep1<double, 0, RevoluteCollectionTpl,
+                                                    VectorXd, VectorXd>
+      Pass1;
+  data.oa_gf[0] = -model.gravity;
+  data.of[0].setZero();
+  for (JointIndex i = 1; i < static_cast<JointIndex>(model.njoints); ++i)
+    Pass1::run(model.joints[i], data.joints[i], Pass1::ArgsType(model, data, q, v));
+}
+
+namespace {
+
+// ABA's backward and second forward passes under tau, after aba_forward_kinematics at the
+// same (q, v); returns data.ddq.
+const VectorXd& aba_finish(const Model& model, Data& data, const VectorXd& tau) {
+  typedef pin::impl::AbaWorldConventionBackwardStep<double, 0, RevoluteCollectionTpl> Pass2;
+  typedef pin::impl::AbaWorldConventionForwardStep2<double, 0, RevoluteCollectionTpl> Pass3;
+  data.u = tau;
+  for (JointIndex i = static_cast<JointIndex>(model.njoints) - 1; i > 0; --i)
+    Pass2::run(model.joints[i], data.joints[i], Pass2::ArgsType(model, data));
+  for (JointIndex i = 1; i < static_cast<JointIndex>(model.njoints); ++i)
+    Pass3::run(model.joints[i], data.joints[i], Pass3::ArgsType(model, data));
+  for (JointIndex i = static_cast<JointIndex>(model.njoints) - 1; i > 0; --i)
+    data.of[model.parents[i]] += data.of[i];
+  return data.ddq;
+}
+
+}  // namespace
+
+bool FastLoop::needs_kinematics() const { return !spring_arms_.empty() || !images_.empty(); }
+
 const VectorXd& FastLoop::acceleration(const VectorXd& q, const VectorXd& v) {
-  torques(q, v);
-  return pin::aba(pin_->model, pin_->data, q, v, tau_);
+  aba_forward_kinematics(q, v);
+  torques_from_kinematics(q, v);
+  return aba_finish(pin_->model, pin_->data, tau_);
 }
 
 const VectorXd& FastLoop::acceleration_with(double t, const VectorXd& q, const VectorXd& v,
                                             const VectorXd& extra) {
-  torques_at(t, q, v);
+  t_ = t;
+  aba_forward_kinematics(q, v);
+  torques_from_kinematics(q, v);
   tau_ += extra;
-  return pin::aba(pin_->model, pin_->data, q, v, tau_);
+  return aba_finish(pin_->model, pin_->data, tau_);
 }
 
 const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
+  if (needs_kinematics()) pin::computeJointJacobians(pin_->model, pin_->data, q);
+  return torques_from_kinematics(q, v);
+}
+
+const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;
   tau_.noalias() = c_;
   tau_.noalias() -= A_ * q;
   tau_.noalias() -= B_ * v;
   if (!spring_arms_.empty()) {
-    pin::computeJointJacobians(model, data, q);
     for (size_t s = 0; s < spring_arms_.size(); ++s) {
       const int i = spring_arms_[s];
       const pin::SE3& oMf = pin::updateFramePlacement(model, data, pin_->frames[i]);
@@ -52,7 +108,6 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
     }
   }
   if (!images_.empty()) {
-    if (spring_arms_.empty()) pin::computeJointJacobians(model, data, q);
     for (const auto& b : images_) {
       const int i = b.side;
       const pin::SE3& oMf = pin::updateFramePlacement(model, data, pin_->frames[i]);

@@ -196,6 +196,13 @@ class FastLoop {
   // dynamics.cpp: a = ABA(q, v, tau(t, q, v)); also leaves tau_ set.
   const VectorXd& acceleration(const VectorXd& q, const VectorXd& v);
   const VectorXd& torques(const VectorXd& q, const VectorXd& v);
+  // tau(t, q, v) from the kinematics already in the data (data.oMi and data.J at q: after
+  // computeJointJacobians or ABA's first pass), when the terms need them
+  const VectorXd& torques_from_kinematics(const VectorXd& q, const VectorXd& v);
+  bool needs_kinematics() const;
+  // ABA's first forward pass at (q, v) into the data: data.oMi, data.J (as
+  // computeJointJacobians), data.ov, data.oinertias
+  void aba_forward_kinematics(const VectorXd& q, const VectorXd& v);
   const VectorXd& acceleration_at(double t, const VectorXd& q, const VectorXd& v) {
     t_ = t;
     return acceleration(q, v);
