@@ -22,6 +22,12 @@ The C++ floor (W1, W2): per step, 1 (Euler) or 4 (RK4) times Pinocchio's joint J
 both end frames' placements and LOCAL_WORLD_ALIGNED Jacobians and ABA, timed in C++ on the
 engine's own model with no controller arithmetic (``FastLoop.floor_us``); its record carries
 ``compiled_over_floor``, the compiled fixed-step run's cost over it (issue 17: at most 2).
+The engine itself computes less than the floor: its right-hand side runs ABA's passes one
+by one and assembles the torque from the first pass's kinematics, so it does not compute
+the joint Jacobians a second time (a ratio below 1 is possible). The batch records
+(W1-batch, and W2-batch: 32 Panda pairs in one compiled batch on 1 thread, Euler and RK4)
+carry ``compiled_over_floor`` too, as CPU time per scenario step (wall time × threads)
+over the floor.
 
 Baseline ("straightforward"): a plain Python loop over Pinocchio, per arm and step
 forwardKinematics, updateFramePlacement, computeFrameJacobian, (computeGeneralizedGravity,)
@@ -413,6 +419,39 @@ def cxx_floor(sc: Any, stages: int) -> float | None:
                                      for _ in range(3)]))
 
 
+W2_BATCH = 32
+"""Scenarios in the W2 batch (the Panda pair, λ drawn in [0.25, 1])."""
+
+
+def w2_batch(t_sim: float, repeats: int, record: Callable[..., None],
+             records: list[dict[str, Any]],
+             over_floor: Callable[[dict[str, Any], float | None, int], None]) -> None:
+    """W2-batch: ``W2_BATCH`` Panda pairs in one compiled batch (1 thread), Euler and RK4,
+    each per scenario step against the single compiled run's baseline and the C++ floor."""
+    from coopreach.sim import simulate_batch
+    rng = np.random.default_rng(1)
+    n = 8 if t_sim < T_SIM else W2_BATCH
+    loops, q0s = [], []
+    for _ in range(n):
+        s = scenarios.get("panda-pair", lam=float(rng.uniform(0.25, 1.0)))
+        loops.append(s.closed_loop("mirror"))
+        q0s.append(s.q0())
+    v0s = [np.zeros(len(q0s[0]))] * n
+    steps = int(round(t_sim / DT))
+    for integ in ("euler", "rk4"):
+        res = interleaved({f"batch of {n}, 1 thread": lambda integ=integ: simulate_batch(
+            loops, q0s, v0s, t_sim, method=integ, dt=DT, threads=1)}, repeats)
+        single = next(r for r in records if r["workload"] == "W2" and r["integrator"] == integ
+                      and r["option"] == "coopreach compiled (default)")
+        floor = next((r["us_per_step"] for r in records if r["workload"] == "W2"
+                      and r["integrator"] == integ and r["option"].startswith("C++ floor")),
+                     None)
+        for opt, (el, peak) in res.items():
+            record("W2-batch", opt + " (per scenario)", integ, el, steps * n, peak,
+                   single["us_per_step"])
+            over_floor(records[-1], floor, 1)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
@@ -443,6 +482,12 @@ def main(argv: list[str] | None = None) -> int:
                             ratio_to_baseline=ratio))
         print(f"{workload:9s} {option:34s} {integrator:6s} {us:9.2f} {whole:8.3f} {peak:9.2f} "
               f"{ratio:7.3f}")
+
+    def batch_over_floor(rec: dict[str, Any], floor: float | None, threads: int) -> None:
+        # a batch's CPU time per scenario step (wall time x threads) over the floor's
+        if floor:
+            rec["compiled_over_floor"] = rec["us_per_step"] * threads / floor
+            print(f"  {'':9s} batch CPU per step / C++ floor = {rec['compiled_over_floor']:.2f}")
 
     def sampled_section() -> None:  # issue 14/17: at most 1.3x the continuous run
         for rec in bench_sampled(t_sim, repeats):
@@ -557,9 +602,14 @@ def main(argv: list[str] | None = None) -> int:
     base_euler = next(r["us_per_step"] for r in records
                       if r["workload"] == "W1" and r["integrator"] == "euler"
                       and r["option"].startswith("straightforward"))
+    floor_w1 = next((r["us_per_step"] for r in records if r["workload"] == "W1"
+                     and r["integrator"] == "euler" and r["option"].startswith("C++ floor")),
+                    None)
     for opt, (el, peak) in res.items():
         record("W1-batch", opt + " (per scenario)", "euler", el, steps * n_batch, peak,
                base_euler)
+        batch_over_floor(records[-1], floor_w1, 2 if "2 threads" in opt else 1)
+    w2_batch(t_sim, repeats, record, records, batch_over_floor)
     batch = simulate_batch(loops[:5], q0s[:5], v0s[:5], t_sim, method="euler", dt=DT)
     single = [s.simulate(c, t_final=t_sim, method="euler", dt=DT, backend="python")
               for s, c in scs[:5]]
