@@ -19,7 +19,7 @@ from setuptools.command.build_ext import build_ext
 
 NATIVE = Path("coopreach") / "_native"
 UNITS = ["dynamics.cpp", "diagnostics.cpp", "model.cpp", "bindings.cpp", "adaptive.cpp",
-         "integrators.cpp", "sampled.cpp", "camera.cpp"]
+         "integrators.cpp", "sampled.cpp", "camera.cpp", "wave.cpp"]
 """The translation units, slowest first (the parallel build starts them in this order): the
 Pinocchio algorithms (ABA, Jacobians, gravity; ~20 s alone), the diagnostics (kinematics,
 CRBA), the model builder, the pybind11 bindings (~12 s each), then the integrators and the

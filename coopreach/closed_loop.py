@@ -27,7 +27,7 @@ from .couplings import Coupling, make_coupling, no_coupling
 from .dual_arm import DualArm
 from .exceptions import DimensionError
 from .history import History
-from .terms import LoopState, Samples, Term, enforce
+from .terms import LoopState, Samples, Term, WaveBlock, enforce
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 
@@ -228,8 +228,8 @@ class ClosedLoop:
         (``live_storage``: on the Python path they read the run's past; on the compiled path
         they come from the samples).
         """
-        if fast is not None:
-            self._live = {}
+        if fast is not None:  # the engine computes the wave channels' (engine_live_terms)
+            self._live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.engine_live_terms()}
         live = [t for t in self.terms if id(t) in self._live]
         for t in live:
             self._live[id(t)] = (np.zeros(n_samples), np.zeros(n_samples))
@@ -244,6 +244,24 @@ class ClosedLoop:
                     V, W = self._live[id(term)]
                     V[i], W[i] = term.storage(s), term.supply(s)
         return on_sample
+
+    def engine_live_terms(self) -> list[Term]:
+        """The live-storage terms the compiled engine audits itself (its wave blocks), in order.
+
+        The engine computes their storage and supply at the samples during a fixed-step run.
+        """
+        return [t for t in self.terms if getattr(t, "live_storage", False)
+                and any(isinstance(p, WaveBlock) for p in t.primitives(self.system) or ())]
+
+    def record_engine_live(self, i0: int, audit: Vector) -> None:
+        """Samples i0, i0 + 1, … of the engine's live storage [J] and supply [W].
+
+        ``audit`` (N, 2 per wave block): each block's storage, then its supply.
+        """
+        for j, term in enumerate(self.engine_live_terms()):
+            V, W = self._live[id(term)]
+            V[i0: i0 + len(audit)] = audit[:, 2 * j]
+            W[i0: i0 + len(audit)] = audit[:, 2 * j + 1]
 
     def supply_samples(self, t: Vector, Q: Vector, Vv: Vector, X: tuple[Vector, Vector]
                        ) -> Vector:

@@ -113,6 +113,19 @@ PYBIND11_MODULE(_fastloop, m) {
         return VectorXd(s.images().at(i).force(x));
       })
       .def("start_history", &FastLoop::start_history)
+      .def("add_wave", [](FastLoop& s, const VectorXd& b, const VectorXd& S, double T0l,
+                          const VectorXd& al, const VectorXd& wl, const VectorXd& phil,
+                          double T0r, const VectorXd& ar, const VectorXd& wr,
+                          const VectorXd& phir, const VectorXd& nodes,
+                          const VectorXd& weights) {
+        s.add_wave(b, S, Profile{T0l, al, wl, phil}, Profile{T0r, ar, wr, phir}, nodes,
+                   weights);
+      })
+      .def("wave_audit", [](FastLoop& s, double t, const VectorXd& v) {
+        VectorXd out(2 * s.n_waves());
+        s.wave_audit(t, v, out.data());
+        return out;
+      })
       .def("record", [](FastLoop& s, double t, const VectorXd& q, const VectorXd& v,
                         const VectorXd& a) { s.record(t, q, v, a); })
       .def("torques_at", [](FastLoop& s, double t, const VectorXd& q, const VectorXd& v) {
@@ -120,17 +133,19 @@ PYBIND11_MODULE(_fastloop, m) {
       })
       .def("run_fixed_at", [](FastLoop& s, double t0, const VectorXd& q0, const VectorXd& v0,
                               double dt, int every, int n_out, double last_dt, int last_steps,
-                              bool rk4, double blowup) {
-        RowMatrixXd Q = RowMatrixXd::Constant(n_out, s.nv(), NAN), V = Q, T = Q;
+                              bool rk4, double blowup, const VectorXd& times) {
+        RowMatrixXd Q = RowMatrixXd::Constant(n_out, s.nv(), NAN), V = Q, T = Q, W;
         VectorXd D = VectorXd::Zero(n_out);
         int filled;
         {
           py::gil_scoped_release release;
           filled = s.run_fixed(q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup, Q, V,
-                               D, t0, &T);
+                               D, t0, &T, &W, times.size() ? &times : nullptr);
         }
-        return py::make_tuple(filled, Q, V, D, T);
-      })
+        return py::make_tuple(filled, Q, V, D, T, W);  // W: each wave's storage, supply
+      }, py::arg("t0"), py::arg("q0"), py::arg("v0"), py::arg("dt"), py::arg("every"),
+         py::arg("n_out"), py::arg("last_dt"), py::arg("last_steps"), py::arg("rk4"),
+         py::arg("blowup"), py::arg("times") = VectorXd())
       .def("diagnostics", [](FastLoop& s, const RowMatrixXd& Q, const RowMatrixXd& V) {
         Diagnostics d = s.diagnostics(Q, V);
         return py::make_tuple(d.X, d.T, d.K, d.P, d.Xdot);

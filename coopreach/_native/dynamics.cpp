@@ -3,6 +3,7 @@
 //         - sum_s J_{i(s)}^T Kp_s (x_{i(s)} - x_d,s)   task springs on end frames
 //         + g_i(q) for the arms flagged     gravity compensation
 //         + sum_b G_b zhat_b               delayed blocks (the past from the history)
+//         - b v_i + sqrt(2b) S_i r_i        wave channels (wave.cpp)
 //         - f tanh(v / eps)                 smoothed Coulomb friction (plant)
 //         - dP/dq                           joint-limit barrier
 //     (a task spring may be saturated: f = Kp dx min(1, r0 / r), r = |dx|_Kp)
@@ -99,6 +100,7 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
     if (b.modulate) b.zhat *= std::sqrt(1.0 - b.profile.Tdot(t_));
     tau_.segment(v_starts_[b.receiver], v_sizes_[b.receiver]).noalias() += b.G * b.zhat;
   }
+  if (!waves_.empty()) wave_torques(v);  // wave.cpp
   return tau_;
 }
 

@@ -21,20 +21,26 @@ void FastLoop::add_delayed(int receiver, int source, int signal, const MatrixXd&
 }
 
 void FastLoop::start_history(const VectorXd& q0, const VectorXd& v0, int order) {
-  VectorXd y(2 * nv_);
-  y << q0, v0;
+  VectorXd y = VectorXd::Zero(history_width());  // the waves are zero before t = 0
+  y.head(2 * nv_) << q0, v0;
   double keep = 0.0;
   for (const auto& b : blocks_)
     keep = std::max(keep, b.profile.T0 + b.profile.a.cwiseAbs().sum());
+  for (const auto& w : waves_)
+    for (const Profile* p : {&w.left, &w.right}) keep = std::max(keep, p->T0 + p->a.cwiseAbs().sum());
   history_.reset(y, order, 1.5 * keep + 1e-3);
   past_ = VectorXd::Zero(2 * nv_);
 }
 
 void FastLoop::record(double t, const VectorXd& q, const VectorXd& v, const VectorXd& a,
                       const MatrixXd& F) {
-  VectorXd y(2 * nv_), dy(2 * nv_);
-  y << q, v;
-  dy << v, a;
+  VectorXd y(history_width()), dy(history_width());
+  y.head(2 * nv_) << q, v;
+  dy.head(2 * nv_) << v, a;
+  if (!waves_.empty()) {
+    if (F.size()) throw std::logic_error("a wave channel runs fixed-step only");
+    wave_signals(t, v, a, y, dy);  // wave.cpp: before this point joins the past
+  }
   history_.record(t, y, dy, F);
 }
 
@@ -57,7 +63,10 @@ double FastLoop::rate(const VectorXd& v) {
 int FastLoop::run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int every,
                         int n_out, double last_dt, int last_steps, bool rk4, double blowup,
                         RowMatrixXd& Q, RowMatrixXd& V, VectorXd& Dint, double t0,
-                        RowMatrixXd* Tau) {
+                        RowMatrixXd* Tau, RowMatrixXd* Live, const VectorXd* times) {
+  if (times && times->size() != n_out) throw std::invalid_argument("times: n_out entries");
+  if (times) t0 = (*times)(0);
+  if (Live) *Live = RowMatrixXd::Constant(n_out, 2 * n_waves(), NAN);
   VectorXd q = q0, v = v0, q2(nv_), q3(nv_), q4(nv_), v2(nv_), v3(nv_), v4(nv_), a1(nv_),
       a2(nv_), a3(nv_), a4(nv_), tmp(nv_), dq(nv_);
   double d = 0.0, t = t0;
@@ -66,6 +75,7 @@ int FastLoop::run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int e
   V.row(0) = v;
   Dint(0) = 0.0;
   if (Tau) Tau->row(0) = torques_at(t, q, v).transpose();
+  if (Tau && Live && !waves_.empty()) wave_audit(t, v, Live->row(0).data());
   for (int i = 1; i < n_out; ++i) {
     const int steps = (i < n_out - 1) ? every : last_steps;
     const double h = (i < n_out - 1) ? dt : last_dt;
@@ -108,6 +118,7 @@ int FastLoop::run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int e
       }
       t += h;
     }
+    if (times) t = (*times)(i);  // the sample's own time (a delay's t - T may meet a kink)
     if (!q.allFinite() || !v.allFinite() || q.cwiseAbs().maxCoeff() >= blowup ||
         v.cwiseAbs().maxCoeff() >= blowup)
       return i;
@@ -115,6 +126,7 @@ int FastLoop::run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int e
     V.row(i) = v;
     Dint(i) = d;
     if (Tau) Tau->row(i) = torques_at(t, q, v).transpose();
+    if (Tau && Live && !waves_.empty()) wave_audit(t, v, Live->row(i).data());
   }
   return n_out;
 }

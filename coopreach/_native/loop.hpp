@@ -58,6 +58,17 @@ struct DelayedBlock {
   VectorXd zhat;
 };
 
+// The wave-variable channel (coopreach/terms/primitives.py WaveBlock; wave.cpp): impedance b,
+// c = sqrt(2b), sign map S, T_RL (left receives) and T_LR (right receives); its outgoing waves
+// o_L, o_R are history columns offset.. offset + 2n; r_l, r_r arrive at the last torques.
+struct WaveBlock {
+  VectorXd b, c, S;
+  Profile left, right;
+  int offset = 0;
+  VectorXd nodes, weights;  // Gauss-Legendre nodes on [-1, 1] of the window storage
+  VectorXd r_l, r_r;
+};
+
 // Step points (t, y = [q, v], dy = [v, a]) with linear or cubic Hermite interpolation
 // (coopreach/history.py).
 struct History {
@@ -154,7 +165,14 @@ class FastLoop {
   FastLoop& operator=(const FastLoop&) = delete;
 
   int nv() const { return nv_; }
-  bool delayed() const { return !blocks_.empty(); }
+  bool delayed() const { return !blocks_.empty() || !waves_.empty(); }
+  int n_waves() const { return static_cast<int>(waves_.size()); }
+  // columns of a history row: q, v, then each wave channel's o_L, o_R
+  int history_width() const {
+    int w = 2 * nv_;
+    for (const auto& b : waves_) w += 2 * static_cast<int>(b.b.size());
+    return w;
+  }
 
   // dynamics.cpp: the nonlinear joint and spring primitives (coopreach/terms/primitives.py)
   // tau_j -= f_j tanh(v_j / eps_j) (JointTanhBlock; dissipates f v tanh(v / eps))
@@ -182,9 +200,18 @@ class FastLoop {
   void record(double t, const VectorXd& q, const VectorXd& v, const VectorXd& a,
               const MatrixXd& F = MatrixXd());
   double rate(const VectorXd& v);
+  // with Tau, also each wave's storage [J] and supply [W] per sample in Live (N, 2 waves);
+  // with times (n_out), t restarts at times(i) at sample i, as coopreach/sim/reference.py does
   int run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int every, int n_out,
                 double last_dt, int last_steps, bool rk4, double blowup, RowMatrixXd& Q,
-                RowMatrixXd& V, VectorXd& Dint, double t0 = 0.0, RowMatrixXd* Tau = nullptr);
+                RowMatrixXd& V, VectorXd& Dint, double t0 = 0.0, RowMatrixXd* Tau = nullptr,
+                RowMatrixXd* Live = nullptr, const VectorXd* times = nullptr);
+
+  // wave.cpp: the wave-variable channel (fixed-step runs only)
+  void add_wave(const VectorXd& b, const VectorXd& S, const Profile& left,
+                const Profile& right, const VectorXd& nodes, const VectorXd& weights);
+  // each wave's (storage, supply) at t with the waves of the last torques_at(t, q, v)
+  void wave_audit(double t, const VectorXd& v, double* out);
   VectorXd rhs(double t, const VectorXd& y);
 
   // adaptive.cpp: "DOP853" or "RK45" with its dense output over the sample times t_out.
@@ -232,6 +259,10 @@ class FastLoop {
   VectorXd tau_, dx_, f_, Dv_;
   double t_ = 0.0;
   std::vector<DelayedBlock> blocks_;
+  std::vector<WaveBlock> waves_;
+  void wave_torques(const VectorXd& v);  // wave.cpp
+  void wave_signals(double t, const VectorXd& v, const VectorXd& a, VectorXd& y,
+                    VectorXd& dy);       // wave.cpp: the tail of a history row
   History history_;
   VectorXd past_;
 };

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..terms import combine
+from ..terms.delayed_base import WINDOW_NODES
 from .common import last_interval
 
 try:  # the optional extension (setup.py builds it)
@@ -50,6 +51,9 @@ def why_not_compiled(loop: Any) -> str | None:
         return f"the terms {slow} have no compiled form"
     if loop.has_delays and not hasattr(_fastloop.FastLoop, "start_history"):
         return "this build of the engine has no delayed blocks (rebuild the extension)"
+    if any(getattr(t, "signals_size", 0) for t in loop.terms) and not hasattr(
+            _fastloop.FastLoop, "add_wave"):
+        return "this build of the engine has no wave channel (rebuild the extension)"
     model = loop.system.model
     bad = sorted({model.joints[j].shortname() for j in range(1, model.njoints)
                   if model.joints[j].shortname() not in AXES})
@@ -97,6 +101,10 @@ def compile_loop(loop: Any) -> Any:
                                                                  b.margin)))
     for img in form.images:
         _add_image(fast, img, system.task_dim)
+    nodes, weights = np.polynomial.legendre.leggauss(WINDOW_NODES)
+    for w in form.waves:
+        fast.add_wave(np.asarray(w.b, dtype=float), np.asarray(w.sign_map, dtype=float),
+                      *w.delay_left.arrays(), *w.delay_right.arrays(), nodes, weights)
     for b in form.delayed:
         T0, a, w, phi = b.profile.arrays()
         H = np.zeros((0, 0)) if b.H is None else np.asarray(b.H, dtype=float)
@@ -161,7 +169,9 @@ def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: 
 
     Returns ``(filled, t_bad, None)`` as the drivers of :mod:`coopreach.sim.reference` do
     (the evaluation budget of a fixed-step run is checked before it starts). A delayed
-    loop's engine records its own past and fills ``tau`` (N, nv) at the samples.
+    loop's engine records its own past and fills ``tau`` (N, nv) at the samples, and its
+    wave channels' storage and supply (:meth:`ClosedLoop.record_engine_live
+    <coopreach.closed_loop.ClosedLoop.record_engine_live>`).
     """
     last_steps, last_dt = last_interval(t_out, every, dt)
     n_out = len(t_out)
@@ -174,8 +184,13 @@ def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: 
         args = (q, v, dt, every, i1 - i0 + 1, last_dt if final else dt,
                 last_steps if final else every, method == "rk4", blowup)
         if tau is not None:
-            filled, Qc, Vc, Dc, Tc = fast.run_fixed_at(float(t_out[i0]), *args)
+            # t restarts at each sample's time, as on the Python path: a constant delay's
+            # t − T then meets the past's kink at 0 on the same side
+            filled, Qc, Vc, Dc, Tc, Wc = fast.run_fixed_at(
+                float(t_out[i0]), *args, np.asarray(t_out[i0: i1 + 1], dtype=float))
             tau[i0: i0 + filled] = Tc[:filled]
+            if Wc.shape[1]:  # the wave channels' storage and supply at the samples
+                loop.record_engine_live(i0, Wc[:filled])
         else:
             filled, Qc, Vc, Dc = fast.run_fixed(*args)
         loop.n_evaluations += (4 if method == "rk4" else 1) * every * (filled - 1)

@@ -15,7 +15,7 @@ kind                           torque                                      compi
 ``output_coupling``            (−D_L (ė + Λe), +S D_R (ė + Λe))            linear block
 ``delayed_spring``             (−K_c (q_L − S q_R(t−T)), +S K_c (…))       linear + delayed
 ``delayed_damper``             (−D_c (v_L − μ S v_R(t−T)), −D_c (…))       linear + delayed
-``wave_channel``               −b v_i + √(2b) S_i r_i  (wave variables)     Python only
+``wave_channel``               −b v_i + √(2b) S_i r_i  (wave variables)     wave block
 ``joint_viscous_friction``     −b ⊙ v_i  (plant: URDF damping)             linear block
 ``joint_coulomb_friction``     −f ⊙ tanh(v_i/ε)  (plant: URDF friction)    tanh block
 ``saturated_task_spring``      −J_iᵀ σ(x_i − x_d), ``|σ| ≤ F_max``         task spring
@@ -56,6 +56,7 @@ from .primitives import (
     LinearJointBlock,
     Primitive,
     TaskSpringBlock,
+    WaveBlock,
     combine,
     coupling_pattern,
 )
@@ -97,6 +98,7 @@ __all__ = [
     "TaskSpring",
     "TaskSpringBlock",
     "Term",
+    "WaveBlock",
     "WaveChannel",
     "combine",
     "coupling_pattern",

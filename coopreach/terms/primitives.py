@@ -12,6 +12,9 @@ A term compiles when it can be written with these (``Term.primitives``):
 - :class:`JointBarrierBlock`: the joint-limit barrier's −∂P/∂q_j (conservative);
 - :class:`ImageSpringBlock`: τ_i = −J_iᵀ Ĵ_sᵀ K_s (s − s_d), the image-space spring on what a
   camera rig measures (coopreach/_native/camera.cpp repeats coopreach/camera/'s formulas).
+- :class:`WaveBlock`: the wave-variable channel, τ_i = −b v_i + √(2b) S_i r_i with its
+  outgoing waves recorded in the engine's past and its energy in transit computed during the
+  run (coopreach/_native/wave.cpp repeats coopreach/terms/wave_channel.py's formulas).
 
 A :class:`TaskSpringBlock` may carry a saturation radius r₀ (the saturated task spring).
 
@@ -171,8 +174,36 @@ class DelayedJointBlock:
     H: Matrix | None = None
 
 
+@dataclass(frozen=True, eq=False)
+class WaveBlock:
+    r"""The wave channel of :class:`~coopreach.terms.wave_channel.WaveChannel` on the engine.
+
+    .. math:: \tau_L = -b\,v_L + \sqrt{2b}\,r_L, \qquad \tau_R = -b\,v_R + \sqrt{2b}\,S\,r_R,
+
+    with r_L(t) = o_R(t − T_RL(t)), r_R(t) = o_L(t − T_LR(t)) and o_L = √(2b) v_L − r_L,
+    o_R = √(2b) S v_R − r_R recorded in the engine's past at every step. The engine also
+    computes the channel's storage (energy in transit, Gauss–Legendre on each recorded step,
+    as :func:`~coopreach.terms.delayed_base.window_integral`) and supply at the samples.
+    Fixed-step runs only.
+
+    Attributes
+    ----------
+    b : ndarray, shape (n,)
+        Wave impedance per joint [N·m·s/rad], > 0.
+    sign_map : ndarray, shape (n,)
+        S (±1).
+    delay_left, delay_right : DelayProfile
+        T_RL(t) (what the left arm receives) and T_LR(t) [s].
+    """
+
+    b: Vector
+    sign_map: Vector
+    delay_left: Any
+    delay_right: Any
+
+
 Primitive = (LinearJointBlock | TaskSpringBlock | GravityBlock | DelayedJointBlock
-             | JointTanhBlock | JointBarrierBlock | ImageSpringBlock)
+             | JointTanhBlock | JointBarrierBlock | ImageSpringBlock | WaveBlock)
 
 
 @dataclass(eq=False)
@@ -189,6 +220,7 @@ class CompiledForm:
     coulomb: JointTanhBlock | None = None
     barrier: JointBarrierBlock | None = None
     images: list[ImageSpringBlock] = field(default_factory=list)
+    waves: list[WaveBlock] = field(default_factory=list)
 
 
 def _merge_joints(old: Any, new: Any, names: tuple[str, ...], what: str) -> Any:
@@ -227,14 +259,16 @@ def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
             form.coulomb = _merge_joints(form.coulomb, p, ("f", "eps"), "Coulomb frictions")
         elif isinstance(p, ImageSpringBlock):
             form.images.append(p)
+        elif isinstance(p, WaveBlock):
+            form.waves.append(p)
         elif isinstance(p, JointBarrierBlock):
             form.barrier = _merge_joints(form.barrier, p, ("k", "lower", "upper", "margin"),
                                          "joint-limit barriers")
         else:
             raise TypeError(f"not a compiled primitive: {p!r}; primitives are "
                             "LinearJointBlock, TaskSpringBlock, GravityBlock, "
-                            "DelayedJointBlock, JointTanhBlock, JointBarrierBlock and "
-                            "ImageSpringBlock")
+                            "DelayedJointBlock, JointTanhBlock, JointBarrierBlock, "
+                            "ImageSpringBlock and WaveBlock")
     return form
 
 

@@ -18,6 +18,9 @@ the :meth:`supply`.
 Only velocities travel, so the pair may drift apart in position; reports give e(t).
 
 The outgoing waves are signals of the run: they are recorded in the history beside q and v.
+On the compiled engine the channel is a :class:`~coopreach.terms.primitives.WaveBlock`
+(coopreach/_native/wave.cpp repeats these formulas), which records the waves in the engine's
+past and computes the storage and supply at the samples during the run.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from ..delays import DelayProfile
 from ..exceptions import GainError
 from .base import Condition, LoopState, Samples, Term
 from .delayed_base import DelayedCoupling, window_integral
+from .primitives import WaveBlock
 from .registry import register_term
 
 if TYPE_CHECKING:
@@ -152,7 +156,10 @@ class WaveChannel(DelayedCoupling):
         raise NotImplementedError("the wave channel's supply is computed during the run")
 
     def storage_samples(self, samples: Samples) -> Vector:
-        """The channel's energy is computed during the run (``live_storage``)."""
+        """The channel's energy is computed during the run (``live_storage``).
+
+        On the compiled engine its :class:`~coopreach.terms.primitives.WaveBlock` does it.
+        """
         raise NotImplementedError("the wave channel's storage is computed during the run")
 
     def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
@@ -165,6 +172,11 @@ class WaveChannel(DelayedCoupling):
                              "½ Ṫ rᵀr (reported as supply)", "use constant delays",
                              gain=False))
         return tuple(out)
+
+    def primitives(self, system: DualArm) -> tuple[WaveBlock]:
+        """The whole channel as one wave block (torques, recorded waves, storage, supply)."""
+        return (WaveBlock(self.b, np.asarray(self.sign_map, dtype=float).copy(),
+                          self.delay_left, self.delay_right),)
 
     @classmethod
     def example(cls, system: DualArm) -> WaveChannel:
