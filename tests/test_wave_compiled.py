@@ -156,3 +156,19 @@ def test_the_engine_records_the_waves_the_python_loop_records():
         s = loop.state(t, q, v)
         np.testing.assert_allclose(fast.wave_audit(t, v), [term.storage(s), term.supply(s)],
                                    rtol=0, atol=ROUNDOFF)
+
+
+@pytest.mark.parametrize("coupling", ["wave", "mirror"])
+def test_a_batch_of_delayed_loops_runs_each_as_simulate_does(coupling):
+    """simulate_batch's run_many does not start or record a past (it crashed the process on a
+    delayed loop): delayed loops run alone, compiled, and equal coopreach.simulate bitwise."""
+    from coopreach.sim import simulate, simulate_batch
+
+    sc = planar(**CONSTANT)
+    q0, v0 = sc.q0(), np.zeros(sc.system.nv)
+    one = simulate(sc.closed_loop(coupling), q0, v0, 0.5, method="rk4", dt=1e-3)
+    (batch,) = simulate_batch([sc.closed_loop(coupling)], [q0], [v0], 0.5, method="rk4",
+                              dt=1e-3)
+    assert batch.info["backend"] == one.info["backend"] == "compiled"
+    np.testing.assert_array_equal(batch.q, one.q)
+    np.testing.assert_array_equal(batch.storage, one.storage)

@@ -6,8 +6,7 @@ start states, mass ratios, arms) and returns one result per loop, equal to runni
 methods (``"rk4"``, ``"euler"``) run in the engine's ``run_many``, the engine's adaptive
 methods (``"DOP853"``, ``"RK45"``) in its ``run_many_adaptive`` (each run its own
 ``run_adaptive``, with its own evaluation and wall-time budget), in C++ threads with the GIL
-released; other methods, delayed loops under an adaptive method and loops that cannot be
-compiled run one at a time.
+released; other methods, delayed loops and loops that cannot be compiled run one at a time.
 :func:`run_batch` does the same for scenarios, which is what sweeps call.
 """
 
@@ -88,8 +87,10 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
     results: list[Result | None] = [None] * n
     fixed = method in FIXED_STEP_METHODS
     adaptive = method in COMPILED_ADAPTIVE_METHODS and run_many_adaptive is not None
-    compiled = [compile_loop(loop) if fixed or (adaptive and _batches_adaptive(loop)) else None
-                for loop in loops]
+    # a delayed loop runs alone (coopreach.simulate, still compiled): its engine must start
+    # and record its past, which run_many does not
+    compiled = [compile_loop(loop) if (fixed and not getattr(loop, "has_delays", False))
+                or (adaptive and _batches_adaptive(loop)) else None for loop in loops]
     kwargs = dict(dt_out=dt_out, method=method, dt=dt, rtol=rtol, atol=atol,
                   max_evaluations=max_evaluations, max_wall_s=max_wall_s)
     for i, loop in enumerate(loops):
