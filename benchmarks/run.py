@@ -6,6 +6,9 @@ Workloads (10 s simulated at 1 ms steps):
   W-carry, W-carry-3D  both hands holding one object (scenarios planar2-shoulders-carry,
       panda-pair-carry): the closed chain's RK4 step against the free pair's, same arms,
       same controller, same dt (1 s simulated: the cooperative terms run in Python).
+  W1-delay  the W1 pair with 20 ms delays each way (issues 13, 17): the delayed spring and
+      damper against their undelayed couplings, and the wave channel (compiled and Python,
+      RK4 and Euler) against the undelayed mirror spring.
   W1-sampled, W2-sampled  a digital controller at 1 kHz (coopreach.sampled) on the compiled
       engine against the continuous compiled run of the same scenario, per simulated
       second (``us/step`` per 0.1 ms simulated: the sampled run's RK4 inner step).
@@ -30,7 +33,7 @@ Every option runs in this same process, interleaved with the baseline, repeated,
 median is reported with its ratio to the baseline of the same workload and integrator.
 
 Usage: python benchmarks/run.py [--json PATH] [--repeats N] [--quick] [--skip-sweep]
-                                [--only sampled|camera|sweep]
+                                [--only sampled|camera|sweep|delay]
 """
 
 from __future__ import annotations
@@ -419,7 +422,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="1 s workloads, 1 repeat (smoke test)")
     ap.add_argument("--skip-sweep", action="store_true")
-    ap.add_argument("--only", choices=("sampled", "camera", "sweep"), default=None,
+    ap.add_argument("--only", choices=("sampled", "camera", "sweep", "delay"), default=None,
                     help="run one section only")
     args = ap.parse_args(argv)
     t_sim = 1.0 if args.quick else T_SIM
@@ -471,9 +474,49 @@ def main(argv: list[str] | None = None) -> int:
                   f"{rec['peak_mib']:9.2f} {rec['ratio_to_baseline']:7.3f}  "
                   f"{rec['runs_per_s']:.1f} runs/s")
 
+    def delay_section() -> None:  # issues 13, 17: delayed couplings and the wave channel
+        from dataclasses import replace
+
+        sc = scenarios.get("planar2-shared-base")
+        sc_d = replace(sc, delay_left=0.02, delay_right=0.02)
+        for integ, kw in (("rk4", dict(method="rk4", dt=DT)), ("DOP853", {})):
+            for label in ("mirror", "velocity"):
+                opts = {
+                    f"{label} undelayed (baseline)": lambda kw=kw, label=label: sc.simulate(
+                        label, t_final=t_sim, backend="compiled", **kw),
+                    f"{label} delayed 20 ms, compiled": lambda kw=kw, label=label:
+                        sc_d.simulate(label, t_final=t_sim, backend="compiled", **kw),
+                }
+                res = interleaved(opts, repeats)
+                b = res[f"{label} undelayed (baseline)"][0] / steps * 1e6
+                for opt, (el, peak) in res.items():
+                    record("W1-delay", opt, integ, el, steps, peak, b)
+        # the wave channel (fixed-step only), compiled against the undelayed mirror spring
+        # and against its Python path, in the same run
+        for integ in ("rk4", "euler"):
+            kw = dict(method=integ, dt=DT)
+            base, fast, slow = ("mirror undelayed (baseline)", "wave channel 20 ms, compiled",
+                                "wave channel 20 ms, python")
+            res = interleaved({
+                base: lambda kw=kw: sc.simulate("mirror", t_final=t_sim, backend="compiled",
+                                                **kw),
+                fast: lambda kw=kw: sc_d.simulate("wave", t_final=t_sim, backend="compiled",
+                                                  **kw),
+                slow: lambda kw=kw: sc_d.simulate("wave", t_final=t_sim, backend="python",
+                                                  **kw)}, repeats)
+            b = res[base][0] / steps * 1e6
+            for opt, (el, peak) in res.items():
+                record("W1-delay", opt, integ, el, steps, peak, b)
+                if opt == fast:
+                    records[-1]["compiled_over_python"] = el / res[slow][0]
+            print(f"  {'':9s} wave channel {integ}: compiled {res[fast][0] / steps * 1e6:.2f} "
+                  f"us/step = {res[fast][0] / res[base][0]:.2f}x the undelayed run, "
+                  f"{res[fast][0] / res[slow][0]:.4f}x the Python path "
+                  f"({res[slow][0] / steps * 1e6:.1f} us/step)")
+
     if args.only is not None:
         {"sampled": sampled_section, "camera": camera_section,
-         "sweep": sweep_section}[args.only]()
+         "sweep": sweep_section, "delay": delay_section}[args.only]()
         print(f"finished in {time.perf_counter() - started:.0f} s")
         if args.json:
             args.json.write_text(json.dumps(records, indent=2))
@@ -586,22 +629,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # ---- delayed couplings (issue 13): 20 ms each way against the undelayed coupling -------
     # goal: at most 1.3x the undelayed run per simulated second, fixed-step and adaptive
-    from dataclasses import replace
-
-    sc = scenarios.get("planar2-shared-base")
-    sc_d = replace(sc, delay_left=0.02, delay_right=0.02)
-    for integ, kw in (("rk4", dict(method="rk4", dt=DT)), ("DOP853", {})):
-        for label in ("mirror", "velocity"):
-            opts = {
-                f"{label} undelayed (baseline)": lambda kw=kw, label=label: sc.simulate(
-                    label, t_final=t_sim, backend="compiled", **kw),
-                f"{label} delayed 20 ms, compiled": lambda kw=kw, label=label: sc_d.simulate(
-                    label, t_final=t_sim, backend="compiled", **kw),
-            }
-            res = interleaved(opts, repeats)
-            b = res[f"{label} undelayed (baseline)"][0] / steps * 1e6
-            for opt, (el, peak) in res.items():
-                record("W1-delay", opt, integ, el, steps, peak, b)
+    delay_section()
 
     # ---- carrying together (issue 16): closed chain against the free pair -----------------
     for rec in bench_carry(0.2 if args.quick else CARRY_T_SIM, repeats):
