@@ -172,3 +172,27 @@ def test_a_batch_of_delayed_loops_runs_each_as_simulate_does(coupling):
     assert batch.info["backend"] == one.info["backend"] == "compiled"
     np.testing.assert_array_equal(batch.q, one.q)
     np.testing.assert_array_equal(batch.storage, one.storage)
+
+
+def test_two_pandas_under_their_mirror_map_agree():
+    """In space, 7 joints, gravity compensated, S = (−, +, −, +, −, +, −) (the scenario's)."""
+    sc = replace(scenarios.get("panda-pair"), delay_left=0.02, delay_right=0.03)
+    py, cc = (sc.simulate("wave", t_final=1.0, backend=b) for b in ("python", "compiled"))
+    assert cc.info["backend"] == "compiled" and len(set(cc.sign_map)) == 2
+    np.testing.assert_allclose(cc.q, py.q, rtol=0, atol=SAME_RAD)  # measured 4.4e-16
+    np.testing.assert_allclose(cc.tau_right, py.tau_right, rtol=0, atol=SAME_NM)  # 3.2e-14
+    np.testing.assert_allclose(cc.storage, py.storage, rtol=0, atol=SAME_J)  # 4.4e-15
+    assert py.storage_coupling.max() > 1e-2
+
+
+def test_a_run_in_chunks_is_the_run_in_one_call():
+    """With progress the engine runs in chunks (run_fixed_compiled): t, the past and the live
+    audit carry over exactly."""
+    sc = planar(**VARYING)
+    whole = sc.simulate("wave", t_final=1.0, enforce_theorem=False)
+    seen = []
+    chunked = sc.simulate("wave", t_final=1.0, enforce_theorem=False, progress=seen.append)
+    assert len(seen) > 10 and chunked.info["backend"] == "compiled"
+    np.testing.assert_array_equal(chunked.q, whole.q)
+    np.testing.assert_array_equal(chunked.storage, whole.storage)
+    assert chunked.info["supply_work_J"] == whole.info["supply_work_J"]
