@@ -27,7 +27,8 @@ void FastLoop::start_history(const VectorXd& q0, const VectorXd& v0, int order) 
   for (const auto& b : blocks_)
     keep = std::max(keep, b.profile.T0 + b.profile.a.cwiseAbs().sum());
   for (const auto& w : waves_)
-    for (const Profile* p : {&w.left, &w.right}) keep = std::max(keep, p->T0 + p->a.cwiseAbs().sum());
+    for (const Profile* p : {&w.left, &w.right})
+      keep = std::max(keep, p->T0 + p->a.cwiseAbs().sum());
   history_.reset(y, order, 1.5 * keep + 1e-3);
   past_ = VectorXd::Zero(2 * nv_);
 }
