@@ -18,13 +18,14 @@ from setuptools.command.build_ext import build_ext
 
 
 NATIVE = Path("coopreach") / "_native"
-UNITS = ["dynamics.cpp", "diagnostics.cpp", "model.cpp", "bindings.cpp", "adaptive.cpp",
+UNITS = ["carry.cpp", "dynamics.cpp", "diagnostics.cpp", "model.cpp", "bindings.cpp", "adaptive.cpp",
          "integrators.cpp", "sampled.cpp", "camera.cpp"]
 """The translation units, slowest first (the parallel build starts them in this order): the
 Pinocchio algorithms (ABA, Jacobians, gravity; ~20 s alone), the diagnostics (kinematics,
 CRBA), the model builder, the pybind11 bindings (~12 s each), then the integrators and the
 sampled-data run, which see Eigen only (~2-4 s each)."""
-HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp", "rk45.hpp", "camera.hpp"]
+HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp", "rk45.hpp", "camera.hpp", "carry.hpp",
+           "carry_bindings.hpp"]
 OPT = os.environ.get("COOPREACH_OPT", "-O3")
 """-O3: -O2 built no quicker here (the split units took the same ±10 %, the old single unit
 8 % less CPU) and ran 10-12 % slower per step (README, Performance)."""

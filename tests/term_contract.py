@@ -145,8 +145,14 @@ def check_samples(system, term, rng):
 
 
 def check_compiled(system, term, rng):
-    """True if the term compiled (and agreed), False if it has no compiled form."""
-    if term.primitives(system) is None or not available():
+    """True if the term compiled (and agreed), False if it has no compiled form.
+
+    A term whose primitives only the closed-chain engine runs (the carrying terms) is checked
+    on that engine (tests/test_carry_compiled.py), not on the free arms'.
+    """
+    prims = term.primitives(system)
+    if prims is None or not available() or any(getattr(p, "closed_chain_only", False)
+                                                for p in prims):
         return False
     fast = compile_loop(ClosedLoop(system, [term], enforce_theorem=False))
     assert fast is not None

@@ -3,6 +3,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "carry_bindings.hpp"
 #include "loop.hpp"
 
 namespace py = pybind11;
@@ -166,6 +167,7 @@ PYBIND11_MODULE(_fastloop, m) {
         return py::make_tuple(filled, Q, V, D);
       });
   m.def("run_many", &run_many);
+  bind_carry(m);  // the closed chain (carry.hpp)
   m.def("run_many_adaptive", &run_many_adaptive_py);
   py::class_<SampledSettings>(m, "SampledSettings")
       .def(py::init<>())

@@ -37,7 +37,8 @@ from .._checks import Matrix, Vector, check_matrix, check_positive_definite
 from ..closed_loop import ClosedLoop
 from ..dual_arm import DualArm
 from ..terms import Condition, GravityCompensation, JointDamping, LoopState, Term
-from ..terms.base import stacked
+from ..terms.base import Samples, stacked
+from .primitives import HandForceBlock, HandOrientationBlock, HandSqueezeBlock
 
 SQUEEZE_MIN_DISTANCE = 1e-9
 """‖x_r‖ [m] below which the squeeze direction is undefined (the hands coincide)."""
@@ -59,6 +60,11 @@ def _rates(s: LoopState) -> tuple[Vector, Vector]:
     """
     J = s.J if s.J is not None else s.system.jacobians(s.q)
     return J[0] @ s.v_of(0), J[1] @ s.v_of(1)
+
+
+def _quadratic(dx: Matrix, K: Matrix) -> Vector:
+    """½ dxᵀ K dx per row of dx (N, k) [J]."""
+    return 0.5 * np.einsum("ni,ij,nj->n", dx, K, dx)
 
 
 def _psd(K: Matrix, name: str) -> Condition:
@@ -117,6 +123,17 @@ class AbsoluteSpringDamper(Term):
         dl, dr = _rates(s)
         xa_dot = 0.5 * (dl + dr)
         return float(xa_dot @ self.Da @ xa_dot)
+
+    def storage_samples(self, samples: Samples) -> Vector:
+        """½ Δx_aᵀ K_a Δx_a along the samples [J]."""
+        return _quadratic(0.5 * (samples.x[0] + samples.x[1]) - self.x_d, self.Ka)
+
+    def primitives(self, system: DualArm) -> tuple[HandForceBlock]:
+        """f_L = f_R = ½ K_a x_d − ¼ K_a (x_L + x_R) − ¼ D_a (ẋ_L + ẋ_R)."""
+        Kq, Dq = 0.25 * self.Ka, 0.25 * self.Da
+        c = 0.5 * self.Ka @ self.x_d
+        return (HandForceBlock(np.block([[Kq, Kq], [Kq, Kq]]), np.block([[Dq, Dq], [Dq, Dq]]),
+                               np.concatenate([c, c])),)
 
     def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
                    ) -> tuple[Condition, ...]:
@@ -181,6 +198,16 @@ class RelativeSpringDamper(Term):
         dl, dr = _rates(s)
         return float((dr - dl) @ self.Dr @ (dr - dl))
 
+    def storage_samples(self, samples: Samples) -> Vector:
+        """½ Δx_rᵀ K_r Δx_r along the samples [J]."""
+        return _quadratic(samples.x[1] - samples.x[0] - self.x_r_d, self.Kr)
+
+    def primitives(self, system: DualArm) -> tuple[HandForceBlock]:
+        """f_L = −K_r (x_L − x_R) − K_r x_r,d − D_r (ẋ_L − ẋ_R), f_R its negative."""
+        K, D, c = self.Kr, self.Dr, self.Kr @ self.x_r_d
+        return (HandForceBlock(np.block([[K, -K], [-K, K]]), np.block([[D, -D], [-D, D]]),
+                               np.concatenate([-c, c])),)
+
     def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
                    ) -> tuple[Condition, ...]:
         """K_r ⪰ 0 and D_r ⪰ 0."""
@@ -219,6 +246,14 @@ class Squeeze(Term):
         """s ‖x_r‖ [J]."""
         return self.force * float(np.linalg.norm(s.x[1] - s.x[0]))
 
+    def storage_samples(self, samples: Samples) -> Vector:
+        """s ‖x_r‖ along the samples [J]."""
+        return self.force * np.linalg.norm(samples.x[1] - samples.x[0], axis=1)
+
+    def primitives(self, system: DualArm) -> tuple[HandSqueezeBlock]:
+        """The engine's squeeze."""
+        return (HandSqueezeBlock(float(self.force)),)
+
     @classmethod
     def example(cls, system: DualArm) -> Squeeze:
         """A 5 N squeeze."""
@@ -256,6 +291,16 @@ class ObjectGravityCompensation(Term):
     def storage(self, s: LoopState) -> float:
         """m gᵀ x_a [J]."""
         return self.mass * float(self.gravity @ (0.5 * (s.x[0] + s.x[1])))
+
+    def storage_samples(self, samples: Samples) -> Vector:
+        """m gᵀ x_a along the samples [J]."""
+        return self.mass * ((0.5 * (samples.x[0] + samples.x[1])) @ self.gravity)
+
+    def primitives(self, system: DualArm) -> tuple[HandForceBlock]:
+        """A constant force −½ m g on each hand."""
+        n = 2 * len(self.gravity)
+        return (HandForceBlock(np.zeros((n, n)), np.zeros((n, n)),
+                               np.concatenate([self._force(), self._force()])),)
 
     @classmethod
     def example(cls, system: DualArm) -> ObjectGravityCompensation:
@@ -329,6 +374,23 @@ class HandOrientation(Term):
         _, Jw = self._frame(s)
         w = Jw @ s.v_of(self.side)
         return self.Do * float(w @ w)
+
+    def storage_samples(self, samples: Samples) -> Vector:
+        """½ K_o ‖φ‖² along the samples [J] (forward kinematics only)."""
+        system = samples.system
+        model, data = system.model, system.model.createData()
+        f = system.ee_frame_ids[self.side]
+        out = np.empty(len(samples.t))
+        for j, q in enumerate(samples.q):
+            pin.forwardKinematics(model, data, q)
+            phi = pin.log3(pin.updateFramePlacement(model, data, f).rotation @ self.R_d.T)
+            out[j] = 0.5 * self.Ko * float(phi @ phi)
+        return out
+
+    def primitives(self, system: DualArm) -> tuple[HandOrientationBlock]:
+        """The engine's orientation spring-damper."""
+        return (HandOrientationBlock(self.side, float(self.Ko), float(self.Do),
+                                     np.asarray(self.R_d, dtype=float)),)
 
     def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
                    ) -> tuple[Condition, ...]:

@@ -22,10 +22,12 @@ import numpy as np
 
 from .._checks import Matrix, Vector, check_positive_float
 from ..closed_loop import ClosedLoop
-from ..exceptions import SimulationDiverged
-from ..sim.common import steps_per_sample
+from ..exceptions import OptionError, SimulationDiverged
+from ..sim.common import check_backend, steps_per_sample
 from ..sim.integrators import rk4_step
+from ..terms.base import Samples
 from .chain import ClosedChain
+from .compiled import compile_chain, run_chain, why_not_chain_compiled
 from .control import AbsoluteSpringDamper, Squeeze
 
 SETTLE_TOLERANCE = 1e-3
@@ -217,8 +219,13 @@ class _Evaluator:
 def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_final: float, *,
                    dt: float = 1e-3, dt_out: float = 0.01,
                    progress: Callable[[float], Any] | None = None,
-                   info: dict[str, Any] | None = None) -> CarryTrajectory:
+                   info: dict[str, Any] | None = None, backend: str = "auto"
+                   ) -> CarryTrajectory:
     """Simulate the held object for ``t_final`` seconds with fixed-step RK4.
+
+    The run is the compiled engine's (:mod:`coopreach.carry.compiled`) when every term of
+    ``loop`` compiles, else the Python loop below; both take the same RK4 stages and record
+    the same quantities, and agree to round-off (``tests/test_carry_compiled.py``).
 
     Parameters
     ----------
@@ -230,11 +237,16 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
         Chain state (from :meth:`ClosedChain.grasp`); v0 must satisfy J_c v0 = 0.
     t_final, dt, dt_out : float
         Duration, RK4 step and output period [s]; ``dt_out`` a multiple of ``dt``.
+    backend : str
+        ``"auto"`` (compiled when every term compiles, else Python: ``info`` says why),
+        ``"compiled"`` or ``"python"``.
 
     Raises
     ------
     SimulationDiverged
         A non-finite state.
+    OptionError
+        An unknown ``backend``, or ``"compiled"`` for a loop that does not compile.
     """
     q = chain.check_q(q0).copy()
     v = chain.check_v(v0).copy()
@@ -242,6 +254,12 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
     dt = check_positive_float(dt, "dt [s]")
     every = steps_per_sample(check_positive_float(dt_out, "dt_out [s]"), dt)
     n_out = int(round(t_final / (every * dt))) + 1
+    why = None if check_backend(backend) == "python" else why_not_chain_compiled(chain, loop)
+    if backend == "compiled" and why is not None:
+        raise OptionError(f"the compiled engine cannot run this closed chain: {why}; use "
+                          "backend='python'")
+    if why is None and backend != "python":
+        return _simulate_compiled(chain, loop, q, v, dt, every, n_out, progress, info)
     ev = _Evaluator(chain, loop)
     x_d3 = np.zeros(3)
     target = next((t for t in loop.terms if isinstance(t, AbsoluteSpringDamper)), None)
@@ -286,9 +304,58 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
         cols["s"].append(squeeze_of(forces, x_hands, centre, weld))  # type: ignore[arg-type]
     meta = dict(dt_s=dt, dt_out_s=every * dt, t_final_s=t, object_mass_kg=chain.object.mass,
                 baumgarte_Kp_per_s2=chain.gains.Kp, baumgarte_Kd_per_s=chain.gains.Kd,
-                n_evaluations=chain.n_evaluations)
+                n_evaluations=chain.n_evaluations, backend="python")
+    if why is not None:
+        meta["compiled_fallback"] = why
     meta.update(info or {})
     arr = {k: np.array(val) for k, val in cols.items()}
     return CarryTrajectory(arr["t"], arr["q"], arr["v"], arr["F"], arr["x"], x_d3.copy(),
                            arr["V"], arr["D"], arr["dm"], arr["dr"], arr["P"], arr["s"],
+                           float(squeeze_cmd), meta)
+
+
+def _simulate_compiled(chain: ClosedChain, loop: ClosedLoop, q: Vector, v: Vector, dt: float,
+                       every: int, n_out: int, progress: Callable[[float], Any] | None,
+                       info: dict[str, Any] | None) -> CarryTrajectory:
+    """:func:`simulate_carry` on the compiled engine (same stages, same records)."""
+    fast = compile_chain(chain, loop)
+    run = run_chain(fast, q, v, dt, every, n_out, progress)
+    chain.n_evaluations += int(fast.evaluations)
+    N = run["filled"]
+    # the sample times as the Python loop accumulates them (t += dt per step)
+    t = np.concatenate([[0.0], np.cumsum(np.full((n_out - 1) * every, dt))[every - 1::every]])
+    if N < n_out:
+        raise SimulationDiverged(f"the closed chain diverged at t = {t[N]:.3f} s; lower dt or "
+                                 "the gains", t=float(t[N]),
+                                 last_state=(run["Q"][N - 1].copy(), run["V"][N - 1].copy()))
+    t = t[:N]
+    Q, Vv = run["Q"], run["V"]
+    k, system = loop.system.task_dim, loop.system
+    X = run["X"]
+    xl, xr = X[:, :k].copy(), X[:, 3:3 + k].copy()
+    potential = np.zeros((N, 2)) if system.planar else run["potential"]
+    Qa, Va = Q[:, : chain.nq_arms], Vv[:, : chain.nv_arms]
+    samples = Samples(t, Qa, Va, (xl, xr), system,
+                      lambda j: loop.state(float(t[j]), Qa[j], Va[j], everything=True),
+                      potential)
+    V = run["E"] + sum((term.storage_samples(samples) for term in loop.terms), np.zeros(N))
+    F = run["F"].reshape(N, 2, 6)
+    weld = not chain.planar
+    squeeze = np.array([squeeze_of((F[j, 0], F[j, 1]), (X[j, :3], X[j, 3:]), run["Xo"][j],
+                                   weld) for j in range(N)])
+    x_d3 = np.zeros(3)
+    target = next((t for t in loop.terms if isinstance(t, AbsoluteSpringDamper)), None)
+    if target is not None:
+        x_d3[: len(target.x_d)] = target.x_d
+        if target.x_d.shape[0] == 2:
+            x_d3[2] = run["Xo"][-1, 2]
+    squeeze_cmd = sum(t.force for t in loop.terms if isinstance(t, Squeeze))
+    meta = dict(dt_s=dt, dt_out_s=every * dt, t_final_s=float(t[-1]),
+                object_mass_kg=chain.object.mass, baumgarte_Kp_per_s2=chain.gains.Kp,
+                baumgarte_Kd_per_s=chain.gains.Kd, n_evaluations=chain.n_evaluations,
+                backend="compiled")
+    meta.update(info or {})
+    return CarryTrajectory(t, Q.copy(), Vv.copy(), F.copy(), run["Xo"].copy(), x_d3, V,
+                           run["D"].copy(), run["drift"][:, 0].copy(),
+                           run["drift"][:, 1].copy(), run["power"].copy(), squeeze,
                            float(squeeze_cmd), meta)

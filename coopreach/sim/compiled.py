@@ -48,6 +48,11 @@ def why_not_compiled(loop: Any) -> str | None:
     slow = loop.python_only_terms()
     if slow:
         return f"the terms {slow} have no compiled form"
+    chain = [t.describe() for t in loop.terms if any(
+        getattr(p, "closed_chain_only", False) for p in t.primitives(loop.system))]
+    if chain:
+        return (f"the terms {chain} compile for the closed chain only (both hands holding one "
+                "object: coopreach.carry.simulate_carry)")
     if loop.has_delays and not hasattr(_fastloop.FastLoop, "start_history"):
         return "this build of the engine has no delayed blocks (rebuild the extension)"
     model = loop.system.model

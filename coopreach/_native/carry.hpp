@@ -1,0 +1,104 @@
+// coopreach's compiled closed chain: two arms and the object they hold (coopreach/carry/).
+//
+// The chain is Pinocchio's model of both arms plus the object's joint (planar for a pinned
+// bar, free flyer for a welded box), closed by two rigid constraints and integrated with
+// Pinocchio's constraint dynamics (Baumgarte correction, proximal solver), exactly as
+// coopreach/carry/chain.py's ClosedChain builds it. The carrying controller's torques are
+// the primitives of coopreach/carry/primitives.py plus the linear joint block, task springs
+// and gravity blocks of coopreach/terms/primitives.py. Only carry.cpp includes Pinocchio;
+// this header sees Eigen alone (the bindings include it).
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "loop.hpp"
+
+// What a run records at each output sample (rows), besides Q, V and the dissipation D.
+struct CarryRun {
+  int filled = 0;        // samples filled (stops at a non-finite state)
+  RowMatrixXd Q, V;      // (N, nq), (N, nv)
+  VectorXd D;            // dissipated energy [J]
+  RowMatrixXd Lam;       // (N, 2 d) lambda at the sample (object on each hand, constraint frame)
+  RowMatrixXd F;         // (N, 12) each hand's wrench on the object, world axes [N, N m]
+  RowMatrixXd X;         // (N, 6) the hand points (left, right), world frame [m]
+  RowMatrixXd Xo;        // (N, 3) the object's centre of mass, world frame [m]
+  RowMatrixXd Pot;       // (N, 2) each arm's gravity potential (DualArm.gravity_potentials) [J]
+  RowMatrixXd Drift;     // (N, 2) largest hand-to-grasp distance [m], weld rotation [rad]
+  VectorXd E;            // (N,) kinetic + gravity potential energy of arms and object [J]
+  VectorXd Power;        // (N,) lambda^T J_c v [W]
+};
+
+struct CarryPin;  // carry.cpp: Pinocchio's model, data, constraints and work arrays
+
+class CarryChain {
+ public:
+  // arms: the arms' revolute joints (as FastLoop's); the object joint is appended under the
+  // world at object_placement; hands: each arm's end frame (parent joint, placement); grasps:
+  // the grasp frames on the object; arm_roots: each arm's first joint (its potential).
+  CarryChain(const std::vector<JointSpec>& arms, bool planar,
+             const Eigen::Matrix4d& object_placement, double object_mass,
+             const Eigen::Vector3d& object_lever, const Eigen::Matrix3d& object_inertia,
+             const Eigen::Vector3d& gravity, const VectorXd& armature,
+             const std::vector<int>& hand_parents,
+             const std::vector<Eigen::Matrix4d>& hand_placements,
+             const std::vector<Eigen::Matrix4d>& grasp_placements,
+             const std::vector<int>& arm_roots, double baumgarte_Kp, double baumgarte_Kd,
+             double accuracy, double mu, int max_iter, const std::vector<int>& v_starts,
+             const std::vector<int>& v_sizes, int k);
+  ~CarryChain();
+  CarryChain(const CarryChain&) = delete;
+  CarryChain& operator=(const CarryChain&) = delete;
+
+  // the controller's primitives (the arms' nv_arms coordinates; hands: 2 k stacked)
+  void set_linear(const MatrixXd& A, const MatrixXd& B, const VectorXd& c, const MatrixXd& D);
+  void add_spring(int side, const MatrixXd& Kp, const VectorXd& x_d, double r0);
+  void set_gravity(int side);
+  void set_hands(const MatrixXd& K, const MatrixXd& D, const VectorXd& c);
+  void set_squeeze(double force);
+  void add_orientation(int side, double Ko, double Do, const Eigen::Matrix3d& R_d);
+
+  int nq() const { return nq_; }
+  int nv() const { return nv_; }
+  int nv_arms() const { return nv_arms_; }
+  int constraint_dim() const { return cdim_; }
+
+  // tau (nv_arms) of the controller at the chain state (q, v); also sets the rate
+  const VectorXd& torques(const VectorXd& q, const VectorXd& v);
+  double rate() const { return rate_; }
+  // a (nv) of the chain under the controller; lambda() after it
+  const VectorXd& acceleration(const VectorXd& q, const VectorXd& v);
+  const VectorXd& lambda() const { return lam_; }
+  int solver_iterations() const { return iters_; }
+  void integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const;
+  // simulate_carry's run: RK4 steps of dt, a sample every `every` steps, n_out samples
+  CarryRun run(const VectorXd& q0, const VectorXd& v0, double dt, int every, int n_out);
+  long evaluations() const { return evaluations_; }
+
+ private:
+  void sample(double t, const VectorXd& q, const VectorXd& v, CarryRun& out, int row);
+  std::unique_ptr<CarryPin> pin_;
+  bool planar_;
+  int nq_ = 0, nv_ = 0, nq_arms_ = 0, nv_arms_ = 0, k_, cdim_;
+  std::vector<int> v_starts_, v_sizes_, arm_roots_;
+  // controller
+  MatrixXd A_, B_, Dlin_;
+  VectorXd c_;
+  std::vector<int> spring_arms_;
+  std::vector<MatrixXd> spring_Kp_;
+  std::vector<VectorXd> spring_xd_;
+  std::vector<double> spring_r0_;
+  bool gravity_[2] = {false, false};
+  MatrixXd Kh_, Dh_;
+  VectorXd ch_;
+  bool hands_ = false;
+  double squeeze_ = 0.0;
+  std::vector<int> or_side_;
+  std::vector<double> or_Ko_, or_Do_;
+  std::vector<Eigen::Matrix3d> or_Rd_;
+  // work
+  VectorXd tau_arms_, tau_, a_, lam_, x_, xdot_, f_, Dv_;
+  double rate_ = 0.0;
+  int iters_ = 0;
+  long evaluations_ = 0;
+};
