@@ -7,6 +7,10 @@
 // Its joint collection is the engine's revolute x/y/z (pin_model.hpp) plus the object's
 // joints, planar and free flyer (and the mimic joint Pinocchio's Model refers to): six
 // types instead of the default collection's 25, so the constraint dynamics builds quickly.
+// Pinocchio 4.1 marks RigidConstraintModel and constraintDynamics "the API will change"
+// (PINOCCHIO_UNSUPPORTED_MESSAGE, a deprecation attribute); coopreach/carry/chain.py calls the
+// same API from Python. The pragma keeps the build log readable.
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/spatial.hpp>
 #include <pinocchio/algorithm/center-of-mass.hpp>
