@@ -21,7 +21,8 @@ NATIVE = Path("coopreach") / "_native"
 UNITS = ["carry.cpp", "dynamics.cpp", "diagnostics.cpp", "model.cpp", "bindings.cpp", "adaptive.cpp",
          "integrators.cpp", "sampled.cpp", "camera.cpp"]
 """The translation units, slowest first (the parallel build starts them in this order): the
-Pinocchio algorithms (ABA, Jacobians, gravity; ~20 s alone), the diagnostics (kinematics,
+closed chain (its own joint collection with Pinocchio's constraint dynamics; ~40 s alone),
+the Pinocchio algorithms (ABA, Jacobians, gravity; ~20 s alone), the diagnostics (kinematics,
 CRBA), the model builder, the pybind11 bindings (~12 s each), then the integrators and the
 sampled-data run, which see Eigen only (~2-4 s each)."""
 HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp", "rk45.hpp", "camera.hpp", "carry.hpp",

@@ -212,8 +212,9 @@ def interleaved(options: dict[str, Callable[[], Any]], repeats: int,
 
 
 CARRY_T_SIM = 1.0
-"""Simulated time of the carrying workloads [s]: their controller is Python terms (~0.4-0.9
-ms per RK4 step), so 1 s (1000 steps) already times the step to a few percent."""
+"""Simulated time of the carrying workloads [s]: their Python paths take ~0.4-0.9 ms per RK4
+step, so 1 s (1000 steps) already times the step to a few percent ("closed chain compiled",
+~15-50 us a step, is timed over the same 1000 steps)."""
 
 
 class CarrySteps:
@@ -278,7 +279,10 @@ def bench_carry(t_sim: float, repeats: int) -> list[tuple[str, str, str, float, 
             "free pair, same controller (baseline)": lambda cs=cs: cs.run(steps, False),
             "closed chain (constraint dynamics)": lambda cs=cs: cs.run(steps, True),
             "closed chain, simulate_carry (10 ms out)": lambda cs=cs: cs.sc.simulate(
-                t_final=t_sim),
+                t_final=t_sim, backend="python"),
+            # issue 17: the same run on the engine (coopreach/_native/carry.cpp), audit included
+            "closed chain compiled": lambda cs=cs: cs.sc.simulate(t_final=t_sim,
+                                                                  backend="compiled"),
         }, repeats, memory={
             "free pair, same controller (baseline)": lambda cs=cs: cs.run(steps // 10, False),
             "closed chain (constraint dynamics)": lambda cs=cs: cs.run(steps // 10, True)})

@@ -6,6 +6,8 @@
 - :mod:`coopreach.carry.control`: the cooperative task-space terms (absolute spring-damper,
   relative hold, squeeze, object gravity compensation, hand orientation) and the loop;
 - :mod:`coopreach.carry.simulate`: the fixed-step run and what it measures;
+- :mod:`coopreach.carry.primitives`, :mod:`coopreach.carry.compiled`: the terms' compiled
+  forms and the run on the compiled engine (the default when every term compiles);
 - :mod:`coopreach.carry.scenarios`: the carrying scenarios and their registry;
 - :mod:`coopreach.carry.results`: the run folder (summary.json, trajectory.npz, plots).
 

@@ -10,6 +10,9 @@ records at every output sample the constraint forces, the drift, the storage
 constraint power λᵀ J_c v. :class:`CarryTrajectory` audits itself: the energy balance
 V(t) + D(t) − V(0) (zero when the constraint forces do no work), the internal force and the
 hand forces against the statics.
+
+When every term compiles the run is the compiled engine's (:mod:`coopreach.carry.compiled`):
+the same stages and records in C++, the terms' storages added from the samples here.
 """
 
 from __future__ import annotations
@@ -120,17 +123,42 @@ class CarryTrajectory:
         )
 
 
-def _grasp_matrix(r_left: Vector, r_right: Vector, weld: bool) -> Matrix:
-    """W mapping the hands' wrenches (at the hands) to the object's wrench at its centre."""
-    def skew(r: Vector) -> Matrix:
-        return np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+def _skew(r: Matrix) -> Matrix:
+    """[r]× of each row of r (N, 3): (N, 3, 3)."""
+    out = np.zeros((len(r), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    return out
 
-    blocks = []
-    for r in (r_left, r_right):
-        top = [np.eye(3)] + ([np.zeros((3, 3))] if weld else [])
-        bottom = [skew(r)] + ([np.eye(3)] if weld else [])
-        blocks.append(np.vstack([np.hstack(top), np.hstack(bottom)]))
-    return np.hstack(blocks)
+
+def _grasp_matrices(r_left: Matrix, r_right: Matrix, weld: bool) -> Matrix:
+    """W (N, 6, 12 or 6): the hands' wrenches (at the hands) to the object's at its centre.
+
+    For N pairs of hand-to-centre offsets (N, 3) [m].
+    """
+    N, n = len(r_left), 6 if weld else 3
+    W = np.zeros((N, 6, 2 * n))
+    for i, r in enumerate((r_left, r_right)):
+        W[:, :3, i * n:i * n + 3] = np.eye(3)
+        W[:, 3:, i * n:i * n + 3] = _skew(r)
+        if weld:
+            W[:, 3:, i * n + 3:i * n + 6] = np.eye(3)
+    return W
+
+
+def internal_wrench_samples(hands: Matrix, x_hands: Matrix, centre: Matrix, weld: bool
+                            ) -> Matrix:
+    r""":func:`internal_wrench` at N samples at once.
+
+    ``hands`` (N, 2, 6) are the wrenches of each hand on the object, ``x_hands`` (N, 2, 3)
+    the hand points and ``centre`` (N, 3) the object's centre [m]; returns (N, 12) for
+    welds, (N, 6) for pins.
+    """
+    hands, x_hands = np.asarray(hands, dtype=float), np.asarray(x_hands, dtype=float)
+    centre = np.asarray(centre, dtype=float)
+    W = _grasp_matrices(x_hands[:, 0] - centre, x_hands[:, 1] - centre, weld)
+    h = hands.reshape(len(hands), 12) if weld else hands[:, :, :3].reshape(len(hands), 6)
+    return h - np.einsum("nij,nj->ni", np.linalg.pinv(W), np.einsum("nij,nj->ni", W, h))
 
 
 def internal_wrench(hands: tuple[Vector, Vector], x_hands: tuple[Vector, Vector],
@@ -141,19 +169,26 @@ def internal_wrench(hands: tuple[Vector, Vector], x_hands: tuple[Vector, Vector]
     returns (12,) for welds, (6,) (forces only) for pins. W⁺W projects in the Euclidean
     metric of the stacked N and N·m entries (Caccavale et al. 2008, SPEC §6.4).
     """
-    W = _grasp_matrix(x_hands[0] - centre, x_hands[1] - centre, weld)
-    h = np.concatenate(hands) if weld else np.concatenate([hands[0][:3], hands[1][:3]])
-    return h - np.linalg.pinv(W) @ (W @ h)
+    return internal_wrench_samples(np.asarray(hands, dtype=float)[None],
+                                   np.asarray(x_hands, dtype=float)[None],
+                                   np.asarray(centre, dtype=float)[None], weld)[0]
+
+
+def squeeze_samples(hands: Matrix, x_hands: Matrix, centre: Matrix, weld: bool) -> Vector:
+    """½ (f_L,int − f_R,int)·û [N] at N samples (shapes as :func:`internal_wrench_samples`)."""
+    h_int = internal_wrench_samples(hands, x_hands, centre, weld)
+    n = 6 if weld else 3
+    r = np.asarray(x_hands, dtype=float)[:, 1] - np.asarray(x_hands, dtype=float)[:, 0]
+    u = r / np.linalg.norm(r, axis=1, keepdims=True)
+    return 0.5 * np.einsum("ni,ni->n", h_int[:, :3] - h_int[:, n:n + 3], u)
 
 
 def squeeze_of(hands: tuple[Vector, Vector], x_hands: tuple[Vector, Vector],
                centre: Vector, weld: bool) -> float:
     """½ (f_L,int − f_R,int)·û [N]: the internal force along the hands' line (> 0 squeezes)."""
-    h_int = internal_wrench(hands, x_hands, centre, weld)
-    n = 6 if weld else 3
-    r = x_hands[1] - x_hands[0]
-    u = r / np.linalg.norm(r)
-    return 0.5 * float((h_int[:3] - h_int[n:n + 3]) @ u)
+    return float(squeeze_samples(np.asarray(hands, dtype=float)[None],
+                                 np.asarray(x_hands, dtype=float)[None],
+                                 np.asarray(centre, dtype=float)[None], weld)[0])
 
 
 def static_hand_forces(mass: float, gravity: Vector, u: Vector, squeeze: float
@@ -341,8 +376,7 @@ def _simulate_compiled(chain: ClosedChain, loop: ClosedLoop, q: Vector, v: Vecto
     V = run["E"] + sum((term.storage_samples(samples) for term in loop.terms), np.zeros(N))
     F = run["F"].reshape(N, 2, 6)
     weld = not chain.planar
-    squeeze = np.array([squeeze_of((F[j, 0], F[j, 1]), (X[j, :3], X[j, 3:]), run["Xo"][j],
-                                   weld) for j in range(N)])
+    squeeze = squeeze_samples(F, X.reshape(N, 2, 3), run["Xo"], weld)
     x_d3 = np.zeros(3)
     target = next((t for t in loop.terms if isinstance(t, AbsoluteSpringDamper)), None)
     if target is not None:

@@ -7,7 +7,8 @@ armature, gravity, end-point frames) and the controller as the sum of its terms'
 
 .. math:: \tau = c - A q - B v - \sum_s J_{i(s)}^T K_{p,s} (x_{i(s)} - x_{d,s}) + \sum g_i(q).
 
-A loop compiles when every term gives primitives and every joint is revolute about x, y or z;
+A loop compiles when every term gives primitives and every joint is revolute about x, y or z
+(the carrying terms' primitives act on a closed chain: :mod:`coopreach.carry.compiled`);
 otherwise :func:`compile_loop` says why, and the run takes the Python reference path (its
 info names the terms that kept it there). Tests check both paths agree to 1e-12.
 :func:`run_sampled_compiled` runs a digital controller's loop (:mod:`coopreach.sampled`) on
