@@ -17,7 +17,7 @@ from coopreach.terms import CouplingDamper, CouplingSpring, JointCoulombFriction
 
 pytestmark = pytest.mark.skipif(not available(), reason="the compiled engine was not built")
 
-SCENARIOS = ("planar2-shoulders-carry", "panda-pair-carry")
+SCENARIOS = tuple(carry.names())  # the bar, the Pandas' box, Talos's box
 TERM_ATOL = 1e-12
 """Compiled against Python torques [N·m] and rates [W] of one evaluation, relative to
 max(1, scale): the same formulas, summed in another order (blocks summed before the
