@@ -18,8 +18,8 @@ from setuptools.command.build_ext import build_ext
 
 
 NATIVE = Path("coopreach") / "_native"
-UNITS = ["carry.cpp", "dynamics.cpp", "diagnostics.cpp", "model.cpp", "bindings.cpp", "adaptive.cpp",
-         "integrators.cpp", "sampled.cpp", "camera.cpp"]
+UNITS = ["carry.cpp", "dynamics.cpp", "diagnostics.cpp", "model.cpp", "bindings.cpp",
+         "adaptive.cpp", "integrators.cpp", "sampled.cpp", "camera.cpp"]
 """The translation units, slowest first (the parallel build starts them in this order): the
 closed chain (its own joint collection with Pinocchio's constraint dynamics; ~40 s alone),
 the Pinocchio algorithms (ABA, Jacobians, gravity; ~20 s alone), the diagnostics (kinematics,
