@@ -10,6 +10,9 @@ records at every output sample the constraint forces, the drift, the storage
 constraint power λᵀ J_c v. :class:`CarryTrajectory` audits itself: the energy balance
 V(t) + D(t) − V(0) (zero when the constraint forces do no work), the internal force and the
 hand forces against the statics.
+
+When every term compiles the run is the compiled engine's (:mod:`coopreach.carry.compiled`):
+the same stages and records in C++, the terms' storages added from the samples here.
 """
 
 from __future__ import annotations
@@ -22,10 +25,12 @@ import numpy as np
 
 from .._checks import Matrix, Vector, check_positive_float
 from ..closed_loop import ClosedLoop
-from ..exceptions import SimulationDiverged
-from ..sim.common import steps_per_sample
+from ..exceptions import OptionError, SimulationDiverged
+from ..sim.common import check_backend, steps_per_sample
 from ..sim.integrators import rk4_step
+from ..terms.base import Samples
 from .chain import ClosedChain
+from .compiled import compile_chain, run_chain, why_not_chain_compiled
 from .control import AbsoluteSpringDamper, Squeeze
 
 SETTLE_TOLERANCE = 1e-3
@@ -118,17 +123,42 @@ class CarryTrajectory:
         )
 
 
-def _grasp_matrix(r_left: Vector, r_right: Vector, weld: bool) -> Matrix:
-    """W mapping the hands' wrenches (at the hands) to the object's wrench at its centre."""
-    def skew(r: Vector) -> Matrix:
-        return np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+def _skew(r: Matrix) -> Matrix:
+    """[r]× of each row of r (N, 3): (N, 3, 3)."""
+    out = np.zeros((len(r), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    return out
 
-    blocks = []
-    for r in (r_left, r_right):
-        top = [np.eye(3)] + ([np.zeros((3, 3))] if weld else [])
-        bottom = [skew(r)] + ([np.eye(3)] if weld else [])
-        blocks.append(np.vstack([np.hstack(top), np.hstack(bottom)]))
-    return np.hstack(blocks)
+
+def _grasp_matrices(r_left: Matrix, r_right: Matrix, weld: bool) -> Matrix:
+    """W (N, 6, 12 or 6): the hands' wrenches (at the hands) to the object's at its centre.
+
+    For N pairs of hand-to-centre offsets (N, 3) [m].
+    """
+    N, n = len(r_left), 6 if weld else 3
+    W = np.zeros((N, 6, 2 * n))
+    for i, r in enumerate((r_left, r_right)):
+        W[:, :3, i * n:i * n + 3] = np.eye(3)
+        W[:, 3:, i * n:i * n + 3] = _skew(r)
+        if weld:
+            W[:, 3:, i * n + 3:i * n + 6] = np.eye(3)
+    return W
+
+
+def internal_wrench_samples(hands: Matrix, x_hands: Matrix, centre: Matrix, weld: bool
+                            ) -> Matrix:
+    r""":func:`internal_wrench` at N samples at once.
+
+    ``hands`` (N, 2, 6) are the wrenches of each hand on the object, ``x_hands`` (N, 2, 3)
+    the hand points and ``centre`` (N, 3) the object's centre [m]; returns (N, 12) for
+    welds, (N, 6) for pins.
+    """
+    hands, x_hands = np.asarray(hands, dtype=float), np.asarray(x_hands, dtype=float)
+    centre = np.asarray(centre, dtype=float)
+    W = _grasp_matrices(x_hands[:, 0] - centre, x_hands[:, 1] - centre, weld)
+    h = hands.reshape(len(hands), 12) if weld else hands[:, :, :3].reshape(len(hands), 6)
+    return h - np.einsum("nij,nj->ni", np.linalg.pinv(W), np.einsum("nij,nj->ni", W, h))
 
 
 def internal_wrench(hands: tuple[Vector, Vector], x_hands: tuple[Vector, Vector],
@@ -139,19 +169,26 @@ def internal_wrench(hands: tuple[Vector, Vector], x_hands: tuple[Vector, Vector]
     returns (12,) for welds, (6,) (forces only) for pins. W⁺W projects in the Euclidean
     metric of the stacked N and N·m entries (Caccavale et al. 2008, SPEC §6.4).
     """
-    W = _grasp_matrix(x_hands[0] - centre, x_hands[1] - centre, weld)
-    h = np.concatenate(hands) if weld else np.concatenate([hands[0][:3], hands[1][:3]])
-    return h - np.linalg.pinv(W) @ (W @ h)
+    return internal_wrench_samples(np.asarray(hands, dtype=float)[None],
+                                   np.asarray(x_hands, dtype=float)[None],
+                                   np.asarray(centre, dtype=float)[None], weld)[0]
+
+
+def squeeze_samples(hands: Matrix, x_hands: Matrix, centre: Matrix, weld: bool) -> Vector:
+    """½ (f_L,int − f_R,int)·û [N] at N samples (shapes as :func:`internal_wrench_samples`)."""
+    h_int = internal_wrench_samples(hands, x_hands, centre, weld)
+    n = 6 if weld else 3
+    r = np.asarray(x_hands, dtype=float)[:, 1] - np.asarray(x_hands, dtype=float)[:, 0]
+    u = r / np.linalg.norm(r, axis=1, keepdims=True)
+    return 0.5 * np.einsum("ni,ni->n", h_int[:, :3] - h_int[:, n:n + 3], u)
 
 
 def squeeze_of(hands: tuple[Vector, Vector], x_hands: tuple[Vector, Vector],
                centre: Vector, weld: bool) -> float:
     """½ (f_L,int − f_R,int)·û [N]: the internal force along the hands' line (> 0 squeezes)."""
-    h_int = internal_wrench(hands, x_hands, centre, weld)
-    n = 6 if weld else 3
-    r = x_hands[1] - x_hands[0]
-    u = r / np.linalg.norm(r)
-    return 0.5 * float((h_int[:3] - h_int[n:n + 3]) @ u)
+    return float(squeeze_samples(np.asarray(hands, dtype=float)[None],
+                                 np.asarray(x_hands, dtype=float)[None],
+                                 np.asarray(centre, dtype=float)[None], weld)[0])
 
 
 def static_hand_forces(mass: float, gravity: Vector, u: Vector, squeeze: float
@@ -217,8 +254,13 @@ class _Evaluator:
 def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_final: float, *,
                    dt: float = 1e-3, dt_out: float = 0.01,
                    progress: Callable[[float], Any] | None = None,
-                   info: dict[str, Any] | None = None) -> CarryTrajectory:
+                   info: dict[str, Any] | None = None, backend: str = "auto"
+                   ) -> CarryTrajectory:
     """Simulate the held object for ``t_final`` seconds with fixed-step RK4.
+
+    The run is the compiled engine's (:mod:`coopreach.carry.compiled`) when every term of
+    ``loop`` compiles, else the Python loop below; both take the same RK4 stages and record
+    the same quantities, and agree to round-off (``tests/test_carry_compiled.py``).
 
     Parameters
     ----------
@@ -230,11 +272,16 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
         Chain state (from :meth:`ClosedChain.grasp`); v0 must satisfy J_c v0 = 0.
     t_final, dt, dt_out : float
         Duration, RK4 step and output period [s]; ``dt_out`` a multiple of ``dt``.
+    backend : str
+        ``"auto"`` (compiled when every term compiles, else Python: ``info`` says why),
+        ``"compiled"`` or ``"python"``.
 
     Raises
     ------
     SimulationDiverged
         A non-finite state.
+    OptionError
+        An unknown ``backend``, or ``"compiled"`` for a loop that does not compile.
     """
     q = chain.check_q(q0).copy()
     v = chain.check_v(v0).copy()
@@ -242,6 +289,12 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
     dt = check_positive_float(dt, "dt [s]")
     every = steps_per_sample(check_positive_float(dt_out, "dt_out [s]"), dt)
     n_out = int(round(t_final / (every * dt))) + 1
+    why = None if check_backend(backend) == "python" else why_not_chain_compiled(chain, loop)
+    if backend == "compiled" and why is not None:
+        raise OptionError(f"the compiled engine cannot run this closed chain: {why}; use "
+                          "backend='python'")
+    if why is None and backend != "python":
+        return _simulate_compiled(chain, loop, q, v, dt, every, n_out, progress, info)
     ev = _Evaluator(chain, loop)
     x_d3 = np.zeros(3)
     target = next((t for t in loop.terms if isinstance(t, AbsoluteSpringDamper)), None)
@@ -286,9 +339,57 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
         cols["s"].append(squeeze_of(forces, x_hands, centre, weld))  # type: ignore[arg-type]
     meta = dict(dt_s=dt, dt_out_s=every * dt, t_final_s=t, object_mass_kg=chain.object.mass,
                 baumgarte_Kp_per_s2=chain.gains.Kp, baumgarte_Kd_per_s=chain.gains.Kd,
-                n_evaluations=chain.n_evaluations)
+                n_evaluations=chain.n_evaluations, backend="python")
+    if why is not None:
+        meta["compiled_fallback"] = why
     meta.update(info or {})
     arr = {k: np.array(val) for k, val in cols.items()}
     return CarryTrajectory(arr["t"], arr["q"], arr["v"], arr["F"], arr["x"], x_d3.copy(),
                            arr["V"], arr["D"], arr["dm"], arr["dr"], arr["P"], arr["s"],
+                           float(squeeze_cmd), meta)
+
+
+def _simulate_compiled(chain: ClosedChain, loop: ClosedLoop, q: Vector, v: Vector, dt: float,
+                       every: int, n_out: int, progress: Callable[[float], Any] | None,
+                       info: dict[str, Any] | None) -> CarryTrajectory:
+    """:func:`simulate_carry` on the compiled engine (same stages, same records)."""
+    fast = compile_chain(chain, loop)
+    run = run_chain(fast, q, v, dt, every, n_out, progress)
+    chain.n_evaluations += int(fast.evaluations)
+    N = run["filled"]
+    # the sample times as the Python loop accumulates them (t += dt per step)
+    t = np.concatenate([[0.0], np.cumsum(np.full((n_out - 1) * every, dt))[every - 1::every]])
+    if N < n_out:
+        raise SimulationDiverged(f"the closed chain diverged at t = {t[N]:.3f} s; lower dt or "
+                                 "the gains", t=float(t[N]),
+                                 last_state=(run["Q"][N - 1].copy(), run["V"][N - 1].copy()))
+    t = t[:N]
+    Q, Vv = run["Q"], run["V"]
+    k, system = loop.system.task_dim, loop.system
+    X = run["X"]
+    xl, xr = X[:, :k].copy(), X[:, 3:3 + k].copy()
+    potential = np.zeros((N, 2)) if system.planar else run["potential"]
+    Qa, Va = Q[:, : chain.nq_arms], Vv[:, : chain.nv_arms]
+    samples = Samples(t, Qa, Va, (xl, xr), system,
+                      lambda j: loop.state(float(t[j]), Qa[j], Va[j], everything=True),
+                      potential)
+    V = run["E"] + sum((term.storage_samples(samples) for term in loop.terms), np.zeros(N))
+    F = run["F"].reshape(N, 2, 6)
+    weld = not chain.planar
+    squeeze = squeeze_samples(F, X.reshape(N, 2, 3), run["Xo"], weld)
+    x_d3 = np.zeros(3)
+    target = next((t for t in loop.terms if isinstance(t, AbsoluteSpringDamper)), None)
+    if target is not None:
+        x_d3[: len(target.x_d)] = target.x_d
+        if target.x_d.shape[0] == 2:
+            x_d3[2] = run["Xo"][-1, 2]
+    squeeze_cmd = sum(t.force for t in loop.terms if isinstance(t, Squeeze))
+    meta = dict(dt_s=dt, dt_out_s=every * dt, t_final_s=float(t[-1]),
+                object_mass_kg=chain.object.mass, baumgarte_Kp_per_s2=chain.gains.Kp,
+                baumgarte_Kd_per_s=chain.gains.Kd, n_evaluations=chain.n_evaluations,
+                backend="compiled")
+    meta.update(info or {})
+    return CarryTrajectory(t, Q.copy(), Vv.copy(), F.copy(), run["Xo"].copy(), x_d3, V,
+                           run["D"].copy(), run["drift"][:, 0].copy(),
+                           run["drift"][:, 1].copy(), run["power"].copy(), squeeze,
                            float(squeeze_cmd), meta)

@@ -7,7 +7,8 @@ armature, gravity, end-point frames) and the controller as the sum of its terms'
 
 .. math:: \tau = c - A q - B v - \sum_s J_{i(s)}^T K_{p,s} (x_{i(s)} - x_{d,s}) + \sum g_i(q).
 
-A loop compiles when every term gives primitives and every joint is revolute about x, y or z;
+A loop compiles when every term gives primitives and every joint is revolute about x, y or z
+(the carrying terms' primitives act on a closed chain: :mod:`coopreach.carry.compiled`);
 otherwise :func:`compile_loop` says why, and the run takes the Python reference path (its
 info names the terms that kept it there). Tests check both paths agree to 1e-12.
 :func:`run_sampled_compiled` runs a digital controller's loop (:mod:`coopreach.sampled`) on
@@ -49,6 +50,11 @@ def why_not_compiled(loop: Any) -> str | None:
     slow = loop.python_only_terms()
     if slow:
         return f"the terms {slow} have no compiled form"
+    chain = [t.describe() for t in loop.terms if any(
+        getattr(p, "closed_chain_only", False) for p in t.primitives(loop.system))]
+    if chain:
+        return (f"the terms {chain} compile for the closed chain only (both hands holding one "
+                "object: coopreach.carry.simulate_carry)")
     if loop.has_delays and not hasattr(_fastloop.FastLoop, "start_history"):
         return "this build of the engine has no delayed blocks (rebuild the extension)"
     if any(getattr(t, "signals_size", 0) for t in loop.terms) and not hasattr(
