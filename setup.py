@@ -18,15 +18,21 @@ from setuptools.command.build_ext import build_ext
 
 
 NATIVE = Path("coopreach") / "_native"
-UNITS = ["carry.cpp", "dynamics.cpp", "diagnostics.cpp", "model.cpp", "bindings.cpp",
-         "adaptive.cpp", "integrators.cpp", "wave.cpp", "sampled.cpp", "camera.cpp"]
-"""The translation units, slowest first (the parallel build starts them in this order): the
-closed chain (its own joint collection with Pinocchio's constraint dynamics; ~40 s alone),
-the Pinocchio algorithms (ABA, Jacobians, gravity; ~20 s alone), the diagnostics (kinematics,
-CRBA), the model builder, the pybind11 bindings (~12 s each), then the integrators and the
-sampled-data run, which see Eigen only (~2-4 s each)."""
+UNITS = ["carry.cpp", "dynamics.cpp", "diagnostics.cpp", "bindings.cpp", "model.cpp",
+         "integration.cpp"]
+"""The translation units, slowest first (the parallel build starts them in this order), CPU
+seconds each on 2026-12-16: the closed chain (its own joint collection with Pinocchio's
+constraint dynamics; 44), the Pinocchio algorithms (ABA, Jacobians, gravity; 19), the
+diagnostics (kinematics, CRBA; 12), the pybind11 bindings (12) and the model builder (9),
+then ``integration.cpp``, which compiles the Eigen-only sources (``EIGEN_ONLY``) as one
+unit (10 against 14.8 for the five apart: Eigen and loop.hpp are parsed once)."""
+EIGEN_ONLY = ["adaptive.cpp", "integrators.cpp", "wave.cpp", "sampled.cpp", "camera.cpp"]
 HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp", "rk45.hpp", "camera.hpp", "carry.hpp",
-           "carry_bindings.hpp"]
+           "carry_bindings.hpp", *EIGEN_ONLY]
+GLUE_OPT = {"bindings.cpp": "-O1", "model.cpp": "-O1"}
+"""Units that run no per-step arithmetic (the pybind11 glue, the model builder, once per
+loop) build at -O1 when the others build at -O3: 5 s of CPU less to install (bindings 15.0
+against 12.3 s, model 11.2 against 8.7 s, measured one at a time on 2026-12-16)."""
 OPT = os.environ.get("COOPREACH_OPT", "-O3")
 """-O3: -O2 built no quicker here (the split units took the same ±10 %, the old single unit
 8 % less CPU) and ran 10-12 % slower per step (README, Performance)."""
@@ -81,9 +87,12 @@ class OptionalBuildExt(build_ext):
              f"({min(jobs, len(ext.sources))} at a time)")
         started = time.perf_counter()
 
-        def logged(obj, src, *args, **kwargs):
+        def logged(obj, src, ext_, cc_args, extra_postargs, pp_opts):
             t0 = time.perf_counter()
-            compile_one(obj, src, *args, **kwargs)
+            glue = GLUE_OPT.get(Path(src).name) if OPT == "-O3" else None
+            if glue:
+                extra_postargs = [glue if a == OPT else a for a in extra_postargs]
+            compile_one(obj, src, ext_, cc_args, extra_postargs, pp_opts)
             _log(f"coopreach:   {Path(src).name:16s} {time.perf_counter() - t0:6.1f} s")
 
         self.compiler._compile, self.compiler.compile = logged, slowest_first

@@ -19,6 +19,7 @@
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
 #include <chrono>
@@ -63,6 +64,11 @@ const VectorXd& aba_finish(const Model& model, Data& data, const VectorXd& tau) 
 }
 
 }  // namespace
+
+// q_out = q (+) dq on the configuration manifold (pinocchio::integrate)
+void FastLoop::integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const {
+  pin::integrate(pin_->model, q, dq, q_out);
+}
 
 bool FastLoop::needs_kinematics() const { return !spring_arms_.empty() || !images_.empty(); }
 
@@ -211,7 +217,7 @@ double FastLoop::floor_us(const VectorXd& q, const VectorXd& v, const VectorXd& 
       pin::getFrameJacobian(model, data, f, pin::LOCAL_WORLD_ALIGNED, pin_->J);
       sink += pin_->J(0, 0);
     }
-    sink += pin::aba(model, data, q, v, tau)(0);
+    sink += pin::impl::abaWorldConvention(model, data, q, v, tau)(0);  // aba(..., WORLD)
   }
   const double us = std::chrono::duration<double, std::micro>(
       std::chrono::steady_clock::now() - start).count();

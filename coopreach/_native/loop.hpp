@@ -242,7 +242,7 @@ class FastLoop {
   const VectorXd& acceleration_with(double t, const VectorXd& q, const VectorXd& v,
                                     const VectorXd& extra);
 
-  // model.cpp: q_out = q (+) dq on the configuration manifold (pinocchio::integrate).
+  // dynamics.cpp: q_out = q (+) dq on the configuration manifold (pinocchio::integrate).
   void integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const;
 
   // diagnostics.cpp

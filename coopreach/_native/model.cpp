@@ -1,8 +1,7 @@
 // The model builder: Pinocchio's model rebuilt from the Python-side pin.Model (joint types
-// RX/RY/RZ, placements, inertias, armature, gravity, end-point frames), and the manifold
-// step q (+) dq.
-#include <pinocchio/algorithm/joint-configuration.hpp>
-
+// RX/RY/RZ, placements, inertias, armature, gravity, end-point frames). It runs once per
+// loop, so setup.py builds it at -O1 (GLUE_OPT); the manifold step q (+) dq, which the
+// integrators call at every stage, is in dynamics.cpp.
 #include <stdexcept>
 
 #include "pin_model.hpp"
@@ -52,7 +51,3 @@ FastLoop::FastLoop(const std::vector<JointSpec>& joints, const Eigen::Vector3d& 
 }
 
 FastLoop::~FastLoop() = default;
-
-void FastLoop::integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const {
-  pin::integrate(pin_->model, q, dq, q_out);
-}

@@ -22,14 +22,11 @@ from typing import Any
 
 import numpy as np
 
+from ..sim import compiled as _engine
 from .primitives import CHAIN_ENGINE_RUNS, combine_chain
 
-try:  # the optional extension (setup.py builds it)
-    from .. import _fastloop
-except ImportError:  # pragma: no cover - exercised only without a compiler
-    _fastloop = None  # type: ignore[assignment]
-
-AXES = {"JointModelRX": "x", "JointModelRY": "y", "JointModelRZ": "z"}
+_fastloop = _engine._fastloop  # coopreach.sim.compiled is the one module importing it
+AXES = _engine.AXES
 
 
 def why_not_chain_compiled(chain: Any, loop: Any) -> str | None:

@@ -1,0 +1,9 @@
+// The engine's Eigen-only sources in one translation unit (a unity build): the adaptive and
+// fixed-step integrators, the wave channel, the sampled-data run and the camera pipeline.
+// Each stays its own file and concept; compiled together they parse Eigen and loop.hpp once
+// instead of five times (setup.py, UNITS). None includes Pinocchio.
+#include "adaptive.cpp"
+#include "integrators.cpp"
+#include "wave.cpp"
+#include "sampled.cpp"
+#include "camera.cpp"
