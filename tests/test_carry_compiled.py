@@ -249,3 +249,24 @@ def test_bad_input_raises_coopreach_errors_not_a_crash():
         fast.set_hands(np.zeros((3, 3)), np.zeros((4, 4)), np.zeros(4))
     with pytest.raises(ValueError, match="dt"):
         fast.run(q0, np.zeros(chain.nv), 0.0, 1, 2)
+
+
+@pytest.mark.parametrize("backend", ["compiled", "python"])
+def test_a_carrying_run_has_a_budget(backend):
+    """Samples and RK4 evaluations are refused before the run starts, and the wall time stops
+    it while it goes, on both paths (before: t_final = 1e300 overflowed the engine's int,
+    and the Python loop ran without a wall-time bound)."""
+    import time
+
+    from coopreach.exceptions import BudgetExceeded
+    sc = carry.get("planar2-shoulders-carry")
+    with pytest.raises(BudgetExceeded, match="output samples"):
+        sc.simulate(t_final=1e300, backend=backend)
+    with pytest.raises(BudgetExceeded, match="8000 evaluations"):  # 4 stages x 2000 steps
+        sc.simulate(t_final=2.0, backend=backend, max_evaluations=100)
+    started = time.perf_counter()
+    with pytest.raises(BudgetExceeded, match="wall time"):
+        sc.simulate(t_final=600.0, backend=backend, max_wall_s=0.2)
+    # stops within a sample (Python) or a chunk of 1/50 of the run (compiled: 12 s
+    # simulated, ~0.2 s of engine time); 5 s bounds it on a busy 2-core machine
+    assert time.perf_counter() - started < 5.0

@@ -24,8 +24,9 @@ from typing import Any
 import numpy as np
 
 from .._checks import Matrix, Vector, check_positive_float
+from ..budget import ENV_MAX_EVALUATIONS, RunBudget, check_run_size
 from ..closed_loop import ClosedLoop
-from ..exceptions import OptionError, SimulationDiverged
+from ..exceptions import BudgetExceeded, OptionError, SimulationDiverged
 from ..sim.common import check_backend, steps_per_sample
 from ..sim.integrators import rk4_step
 from ..terms.base import Samples
@@ -254,7 +255,8 @@ class _Evaluator:
 def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_final: float, *,
                    dt: float = 1e-3, dt_out: float = 0.01,
                    progress: Callable[[float], Any] | None = None,
-                   info: dict[str, Any] | None = None, backend: str = "auto"
+                   info: dict[str, Any] | None = None, backend: str = "auto",
+                   max_evaluations: int | None = None, max_wall_s: float | None = None
                    ) -> CarryTrajectory:
     """Simulate the held object for ``t_final`` seconds with fixed-step RK4.
 
@@ -275,9 +277,16 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
     backend : str
         ``"auto"`` (compiled when every term compiles, else Python: ``info`` says why),
         ``"compiled"`` or ``"python"``.
+    max_evaluations, max_wall_s : optional
+        The run's budget (:class:`~coopreach.budget.RunBudget`: the arguments, else the
+        environment, else the defaults): the RK4 evaluations are counted before the run
+        starts, and its wall time is checked at every sample (Python) or between the
+        engine's 50 chunks (compiled).
 
     Raises
     ------
+    BudgetExceeded
+        A run longer than its budget of samples, evaluations or (Python loop) wall time.
     SimulationDiverged
         A non-finite state.
     OptionError
@@ -288,13 +297,27 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
     t_final = check_positive_float(t_final, "t_final [s]")
     dt = check_positive_float(dt, "dt [s]")
     every = steps_per_sample(check_positive_float(dt_out, "dt_out [s]"), dt)
+    check_run_size(t_final, every * dt, chain.nq, chain.nv)
+    budget = RunBudget.create(max_evaluations, max_wall_s)
     n_out = int(round(t_final / (every * dt))) + 1
+    evals = 4 * every * (n_out - 1)
+    if evals > budget.max_evaluations:
+        raise BudgetExceeded(
+            f"RK4 at dt = {dt:g} s over {t_final:g} s needs {evals} evaluations of the closed "
+            f"chain, over the budget of {budget.max_evaluations}; raise max_evaluations= (or "
+            f"${ENV_MAX_EVALUATIONS}), shorten the run or lengthen dt")
     why = None if check_backend(backend) == "python" else why_not_chain_compiled(chain, loop)
     if backend == "compiled" and why is not None:
         raise OptionError(f"the compiled engine cannot run this closed chain: {why}; use "
                           "backend='python'")
     if why is None and backend != "python":
-        return _simulate_compiled(chain, loop, q, v, dt, every, n_out, progress, info)
+        def guarded(t: float) -> None:  # between the engine's chunks: the wall-time budget
+            if progress is not None:
+                progress(t)
+            if (why_stop := budget.check(0, t)) is not None:
+                raise BudgetExceeded(why_stop)
+
+        return _simulate_compiled(chain, loop, q, v, dt, every, n_out, guarded, info)
     ev = _Evaluator(chain, loop)
     x_d3 = np.zeros(3)
     target = next((t for t in loop.terms if isinstance(t, AbsoluteSpringDamper)), None)
@@ -316,6 +339,8 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
                                          last_state=(cols["q"][-1], cols["v"][-1]))
         if progress is not None:
             progress(t)
+        if (why_stop := budget.check(0, t)) is not None:
+            raise BudgetExceeded(why_stop)
         ev.acceleration(t, q, v)  # λ at this sample
         forces = chain.hand_forces_world(q)
         pin_data = chain.data
