@@ -63,13 +63,7 @@ def compile_chain(chain: Any, loop: Any) -> Any:
         return None
     system = loop.system
     model = chain.model
-    joints = []
-    for j in range(1, chain.object_joint):
-        inertia = model.inertias[j]
-        joints.append(_fastloop.JointSpec(
-            int(model.parents[j]), AXES[model.joints[j].shortname()],
-            model.jointPlacements[j].homogeneous, float(inertia.mass),
-            np.array(inertia.lever), np.array(inertia.inertia), model.names[j]))
+    joints = _engine.joint_specs(model, chain.object_joint)  # the arms' joints
     obj = model.inertias[chain.object_joint]
     hands = [model.frames[f] for f in system.ee_frame_ids]
     prox = chain.prox

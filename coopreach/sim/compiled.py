@@ -68,6 +68,22 @@ def why_not_compiled(loop: Any) -> str | None:
     return None
 
 
+def joint_specs(model: Any, stop: int) -> list[Any]:
+    """The engine's description of joints 1 … ``stop − 1`` of the pin.Model ``model``.
+
+    Each: parent, revolute axis (x, y or z), placement in the parent (4, 4), the body's mass
+    [kg], centre of mass (3,) [m] and rotational inertia at it (3, 3) [kg·m²], name.
+    """
+    specs = []
+    for j in range(1, stop):
+        inertia = model.inertias[j]
+        specs.append(_fastloop.JointSpec(
+            int(model.parents[j]), AXES[model.joints[j].shortname()],
+            model.jointPlacements[j].homogeneous, float(inertia.mass),
+            np.array(inertia.lever), np.array(inertia.inertia), model.names[j]))
+    return specs
+
+
 def compile_loop(loop: Any) -> Any:
     """The compiled twin of ``loop`` (a ``FastLoop``), or ``None`` when it cannot be compiled.
 
@@ -78,13 +94,7 @@ def compile_loop(loop: Any) -> Any:
     system = loop.system
     form = combine([p for t in loop.terms for p in t.primitives(system)], system.nv)
     model = system.model
-    joints = []
-    for j in range(1, model.njoints):
-        inertia = model.inertias[j]
-        joints.append(_fastloop.JointSpec(
-            int(model.parents[j]), AXES[model.joints[j].shortname()],
-            model.jointPlacements[j].homogeneous, float(inertia.mass),
-            np.array(inertia.lever), np.array(inertia.inertia), model.names[j]))
+    joints = joint_specs(model, model.njoints)
     frames = [model.frames[f] for f in system.ee_frame_ids]
     starts = [sl.start for sl in system.v_slices]
     sizes = [sl.stop - sl.start for sl in system.v_slices]
