@@ -135,7 +135,10 @@ class Trajectory:
 
     def settling_time(self, side: str, tol: float) -> float:
         """First time after which ‖x_i − x_d‖ stays below ``tol`` [s]; inf if never."""
-        err = self.reach_error(side)
+        return self._settling(self.reach_error(side), tol)
+
+    def _settling(self, err: Vector, tol: float) -> float:
+        """First time after which ``err`` (N,) stays below ``tol``; inf if never."""
         above = np.flatnonzero(err >= tol)
         if above.size == 0:
             return float(self.t[0])
@@ -151,10 +154,11 @@ class Trajectory:
         """The figures of SPEC §5, with units in the keys."""
         out: dict[str, float] = {}
         for side in ("left", "right"):
-            out[f"final_error_{side}_m"] = self.final_reach_error(side)
+            err = self.reach_error(side)
+            out[f"final_error_{side}_m"] = float(err[-1])
             for tol in SETTLING_TOLERANCES_M:
                 label = f"{tol * 1e3:g}mm".replace(".", "p")
-                out[f"settle_time_{label}_{side}_s"] = self.settling_time(side, tol)
+                out[f"settle_time_{label}_{side}_s"] = self._settling(err, tol)
         e, de = self.sync_error(), self.sync_velocity_error()
         out["sync_error_max_rad"] = float(e.max())
         out["sync_error_integral_rad_s"] = float(np.trapezoid(e, self.t))

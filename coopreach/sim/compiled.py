@@ -17,6 +17,7 @@ the engine: the controller's terms and the plant's as two ``FastLoop``, one ``Sa
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -68,6 +69,12 @@ def why_not_compiled(loop: Any) -> str | None:
     return None
 
 
+@functools.cache
+def _window_rule() -> tuple[Any, Any]:
+    """Gauss–Legendre nodes and weights of the wave channel's window integral (once)."""
+    return np.polynomial.legendre.leggauss(WINDOW_NODES)
+
+
 def joint_specs(model: Any, stop: int) -> list[Any]:
     """The engine's description of joints 1 … ``stop − 1`` of the pin.Model ``model``.
 
@@ -117,7 +124,7 @@ def compile_loop(loop: Any) -> Any:
                                                                  b.margin)))
     for img in form.images:
         _add_image(fast, img, system.task_dim)
-    nodes, weights = np.polynomial.legendre.leggauss(WINDOW_NODES)
+    nodes, weights = _window_rule() if form.waves else (None, None)
     for w in form.waves:
         fast.add_wave(np.asarray(w.b, dtype=float), np.asarray(w.sign_map, dtype=float),
                       *w.delay_left.arrays(), *w.delay_right.arrays(), nodes, weights)
