@@ -142,7 +142,8 @@ def check_run_size(t_final: float, dt_out: float, nq: int, nv: int, *,
     need = n * per
     what = f"a run of {t_final:g} s sampled every {dt_out:g} s"
     if n > limit_n:
-        count = f"{n:,.0f} output samples ({_size(need)})" if math.isfinite(need) else \
+        shown = f"{n:,.0f}" if n < 1e15 else f"{n:.3g}"  # not 300 digits for 1e300 s
+        count = f"{shown} output samples ({_size(need)})" if math.isfinite(need) else \
             "more output samples than a float can count (t_final / dt_out overflows)"
         raise BudgetExceeded(
             f"{what} needs {count}, above the budget of "

@@ -260,7 +260,7 @@ def test_a_carrying_run_has_a_budget(backend):
 
     from coopreach.exceptions import BudgetExceeded
     sc = carry.get("planar2-shoulders-carry")
-    with pytest.raises(BudgetExceeded, match="output samples"):
+    with pytest.raises(BudgetExceeded, match=r"needs 1e\+302 output samples"):  # not 302 digits
         sc.simulate(t_final=1e300, backend=backend)
     with pytest.raises(BudgetExceeded, match="8000 evaluations"):  # 4 stages x 2000 steps
         sc.simulate(t_final=2.0, backend=backend, max_evaluations=100)
