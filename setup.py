@@ -28,7 +28,7 @@ then ``integration.cpp``, which compiles the Eigen-only sources (``EIGEN_ONLY``)
 unit (10 against 14.8 for the five apart: Eigen and loop.hpp are parsed once)."""
 EIGEN_ONLY = ["adaptive.cpp", "integrators.cpp", "wave.cpp", "sampled.cpp", "camera.cpp"]
 HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp", "rk45.hpp", "camera.hpp", "carry.hpp",
-           "carry_bindings.hpp", *EIGEN_ONLY]
+           "carry_bindings.hpp"]
 GLUE_OPT = {"bindings.cpp": "-O1", "model.cpp": "-O1"}
 """Units that run no per-step arithmetic (the pybind11 glue, the model builder, once per
 loop) build at -O1 when the others build at -O3: 5 s of CPU less to install (bindings 15.0
@@ -51,7 +51,7 @@ def _extensions():
         Pybind11Extension(
             "coopreach._fastloop",
             [str(NATIVE / u) for u in UNITS],
-            depends=[str(NATIVE / h) for h in HEADERS],
+            depends=[str(NATIVE / h) for h in [*HEADERS, *EIGEN_ONLY]],
             include_dirs=[str(include), str(include / "eigen3"),
                           str(include / "pinocchio" / "deprecated")],
             define_macros=[("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
@@ -123,9 +123,11 @@ except ImportError:  # pragma: no cover - the build requirements are missing
     pass
 else:
     def _stale(obj, src):
-        """Recompile when the source or a shared header is newer than the object."""
+        """Recompile when the source, a shared header or (integration.cpp) one of the
+        sources it includes is newer than the object."""
         built = os.path.getmtime(obj)
-        return any(os.path.getmtime(p) > built for p in [src, *(NATIVE / h for h in HEADERS)])
+        deps = [*HEADERS, *(EIGEN_ONLY if Path(src).name == "integration.cpp" else [])]
+        return any(os.path.getmtime(p) > built for p in [src, *(NATIVE / h for h in deps)])
 
     ParallelCompile(JOBS_ENV, default=0, needs_recompile=_stale).install()  # 0: one per CPU
 

@@ -196,3 +196,19 @@ def test_a_run_in_chunks_is_the_run_in_one_call():
     np.testing.assert_array_equal(chunked.q, whole.q)
     np.testing.assert_array_equal(chunked.storage, whole.storage)
     assert chunked.info["supply_work_J"] == whole.info["supply_work_J"]
+
+
+WAVE_BALANCE_1MS_J = 1.5e-5
+"""The power balance of the wave run (constant 20/30 ms delays, RK4 at 1 ms, 3 s) [J]. Its
+residual is the channel storage's quadrature of the waves in transit, whose last step
+before a sample is not recorded yet: extended linearly from the last recorded wave to the
+current one it measured 1.02e-5 J on both paths (2.56e-6 J at 0.5 ms: second order), held
+constant it measured 2.89e-5 J; 1.5e-5 J lies between them."""
+
+
+@pytest.mark.parametrize("backend", ["compiled", "python"])
+def test_the_storage_extends_the_last_step_linearly(backend):
+    tr = planar(**CONSTANT).simulate("wave", t_final=3.0, method="rk4", dt=1e-3,
+                                     backend=backend)
+    assert tr.info["backend"] == backend
+    assert float(np.abs(tr.power_balance_residual()).max()) < WAVE_BALANCE_1MS_J

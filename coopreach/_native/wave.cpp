@@ -57,7 +57,7 @@ void received(const History& h, const WaveBlock& w, double t, VectorXd& r_l, Vec
 
 // 1/2 int_a^b |o|^2 over the past (coopreach/terms/delayed_base.py window_integral): pieces
 // cut at the recorded step times inside (a, b) and at 0; o from columns col .. col + n up to
-// the last recorded point, o_now after it
+// the last recorded point, then linear from there to o_now at b (the step not yet recorded)
 double window(const History& h, const WaveBlock& w, double a, double b, int col,
               const VectorXd& o_now) {
   if (!(b > a)) return 0.0;
@@ -70,14 +70,19 @@ double window(const History& h, const WaveBlock& w, double a, double b, int col,
   std::sort(cuts.begin(), cuts.end());
   cuts.erase(std::unique(cuts.begin(), cuts.end()), cuts.end());
   const double t_last = h.t.empty() ? -INFINITY : h.t.back();
-  VectorXd o(n);
+  VectorXd o(n), o_last(n);
+  if (t_last < b && std::isfinite(t_last)) at_columns(h, t_last, col, n, o_last);
+  else o_last = o_now;
   double total = 0.0;
   for (size_t p = 0; p + 1 < cuts.size(); ++p) {
     const double mid = 0.5 * (cuts[p] + cuts[p + 1]), half = 0.5 * (cuts[p + 1] - cuts[p]);
     double sum = 0.0;
     for (int k = 0; k < w.nodes.size(); ++k) {
       const double tt = mid + half * w.nodes(k);
-      if (tt <= t_last) at_columns(h, tt, col, n, o); else o = o_now;
+      if (tt <= t_last) at_columns(h, tt, col, n, o);
+      else if (std::isfinite(t_last))
+        o = o_last + ((tt - t_last) / (b - t_last)) * (o_now - o_last);
+      else o = o_now;
       sum += w.weights(k) * (0.5 * o.dot(o));
     }
     total += half * sum;

@@ -122,8 +122,21 @@ class WaveChannel(DelayedCoupling):
         for profile, col, o_now in ((self.delay_right, off, now[0]),
                                     (self.delay_left, off + n, now[1])):
 
-            def f(tt: float, col: int = col, o_now: Vector = o_now) -> float:
-                o = h.at(tt)[col: col + n] if tt <= h.t_last else o_now
+            t_last = h.t_last
+            known = bool(np.isfinite(t_last)) and t_last < s.t
+            o_last = h.at(t_last)[col: col + n] if known else o_now
+
+            def f(tt: float, col: int = col, o_now: Vector = o_now, o_last: Vector = o_last,
+                  t_last: float = t_last, known: bool = known) -> float:
+                # the recorded past, then linear from its last point to o_now at t (the step
+                # not recorded yet; a constant o_now there left 2.9e-5 J in the balance at
+                # 1 ms, 1.0e-5 J linear)
+                if tt <= t_last:
+                    o = h.at(tt)[col: col + n]
+                elif known:
+                    o = o_last + ((tt - t_last) / (s.t - t_last)) * (o_now - o_last)
+                else:
+                    o = o_now
                 return 0.5 * float(o @ o)
 
             total += window_integral(s, s.t - float(profile.T(s.t)), f)
