@@ -17,7 +17,6 @@ the engine: the controller's terms and the plant's as two ``FastLoop``, one ``Sa
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -25,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..terms import combine
-from ..terms.delayed_base import WINDOW_NODES
+from ..terms.delayed_base import window_rule
 from .common import last_interval
 
 try:  # the optional extension (setup.py builds it)
@@ -67,12 +66,6 @@ def why_not_compiled(loop: Any) -> str | None:
     if bad:
         return f"it runs revolute joints about x, y or z only, and this model has {bad}"
     return None
-
-
-@functools.cache
-def _window_rule() -> tuple[Any, Any]:
-    """Gauss–Legendre nodes and weights of the wave channel's window integral (once)."""
-    return np.polynomial.legendre.leggauss(WINDOW_NODES)
 
 
 def joint_specs(model: Any, stop: int) -> list[Any]:
@@ -124,7 +117,7 @@ def compile_loop(loop: Any) -> Any:
                                                                  b.margin)))
     for img in form.images:
         _add_image(fast, img, system.task_dim)
-    nodes, weights = _window_rule() if form.waves else (None, None)
+    nodes, weights = window_rule() if form.waves else (None, None)
     for w in form.waves:
         fast.add_wave(np.asarray(w.b, dtype=float), np.asarray(w.sign_map, dtype=float),
                       *w.delay_left.arrays(), *w.delay_right.arrays(), nodes, weights)

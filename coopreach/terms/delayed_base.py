@@ -9,6 +9,7 @@ t − T_RL(t) (``delay_left``), the right arm sees the left arm's at t − T_LR(
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
@@ -110,6 +111,12 @@ WINDOW_NODES = 8
 square, degree 6 < 2·8 − 1)."""
 
 
+@functools.cache
+def window_rule() -> tuple[Vector, Vector]:
+    """The WINDOW_NODES-point Gauss–Legendre nodes and weights on [−1, 1] (computed once)."""
+    return np.polynomial.legendre.leggauss(WINDOW_NODES)
+
+
 def window_integral(s: LoopState, a: float, f: Callable[[float], float]) -> float:
     """∫_a^t f over the past [J]: Gauss–Legendre on each recorded step inside (a, t).
 
@@ -121,7 +128,7 @@ def window_integral(s: LoopState, a: float, f: Callable[[float], float]) -> floa
         return 0.0
     inner = s.history.times_between(a, b) if s.history is not None else np.zeros(0)
     cuts = np.unique(np.concatenate([[a, b], inner, [0.0] if a < 0.0 < b else []]))
-    nodes, weights = np.polynomial.legendre.leggauss(WINDOW_NODES)
+    nodes, weights = window_rule()
     total = 0.0
     for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
