@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 from chromium import CHROMEDRIVER, CHROMIUM, start_chromium
+from printed import assert_prints
 
 for _name in ("sphinx", "numpydoc", "myst_nb", "sphinx-mathjax-offline"):
     pytest.importorskip(_name, reason=f"{_name} is not installed (pip install -e '.[docs]')")
@@ -104,7 +105,7 @@ def test_tutorial_output_is_what_the_example_prints() -> None:
     proc = subprocess.run([sys.executable, str(ROOT / "examples" / "custom_coupling.py")],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == expected.strip()
+    assert_prints(proc.stdout, expected)
 
 
 @pytest.mark.slow

@@ -7,6 +7,8 @@ import io
 import re
 from pathlib import Path
 
+from printed import assert_prints
+
 README = Path(__file__).parent.parent / "README.md"
 
 
@@ -23,7 +25,7 @@ def test_readme_example_prints_what_it_claims() -> None:
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         exec(compile(code, "README-example", "exec"), {})
-    assert buf.getvalue().strip() == expected.strip()
+    assert_prints(buf.getvalue(), expected)
 
 
 def test_readme_gives_the_two_commands() -> None:
@@ -49,7 +51,8 @@ def test_readme_shows_the_whole_custom_term_file_and_its_output() -> None:
     assert code and code.group(1).strip() == example.read_text().strip()
     proc = subprocess.run([sys.executable, str(example)], capture_output=True, text=True,
                           timeout=120)
-    assert out and proc.stdout.strip() == out.group(1).strip()
+    assert out and proc.returncode == 0, proc.stderr
+    assert_prints(proc.stdout, out.group(1))
 
 
 def test_readme_carrying_example_prints_what_it_claims() -> None:
@@ -63,4 +66,4 @@ def test_readme_carrying_example_prints_what_it_claims() -> None:
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         exec(compile(code.group(1), "README-carrying", "exec"), {})
-    assert buf.getvalue().strip() == out.group(1).strip()
+    assert_prints(buf.getvalue(), out.group(1))
