@@ -117,3 +117,21 @@ def yourdfpy_load():
                                   build_collision_scene_graph=False, load_collision_meshes=False)
 
     return load
+
+
+@pytest.fixture
+def record_property(request: pytest.FixtureRequest):
+    """pytest's ``record_property``, with numpy scalars stored as Python numbers.
+
+    With ``-n`` (pytest-xdist) a test's report, properties included, travels from the worker
+    to the controller through execnet, which serialises built-in types only.
+    """
+
+    def record(name: str, value: object) -> None:
+        if isinstance(value, np.generic):
+            value = value.item()
+        elif isinstance(value, np.ndarray):
+            value = value.tolist()
+        request.node.user_properties.append((name, value))
+
+    return record

@@ -14,7 +14,8 @@ examples/custom_coupling.py (tests/test_examples.py).
 5. a term with primitives: the compiled engine's torque and dissipation rate equal the
    Python term's;
 6. along a short run of the plant with this term (plus light joint damping), the storage
-   V(t) + ∫ dissipation = V(0) to integration accuracy.
+   V(t) + ∫ dissipation = V(0) to integration accuracy; a delayed term's run starts at rest
+   with joint springs that set the arms moving (+ ∫ supply), and every run must move.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import pinocchio as pin
 
 from coopreach import ClosedLoop, simulate
 from coopreach.sim import available, compile_loop
-from coopreach.terms import GravityCompensation, JointDamping, Samples, Term
+from coopreach.terms import GravityCompensation, JointDamping, JointSpring, Samples, Term
 
 FD_STEP = 1e-6
 """Central-difference step along each tangent direction [rad]."""
@@ -175,13 +176,18 @@ def check_power_balance(system, term, rng):
     # a tracking arm in space needs its gravity compensated (the term's own condition)
     gravity = [GravityCompensation(i) for i in (0, 1) if not system.planar
                and term.reference_velocity(i, 0.0) is not None]
-    loop = ClosedLoop(system, [*gravity, *damping, term], enforce_theorem=False)
+    _, q0, v0 = random_state(system, rng, t=0.0)
+    q0 = np.clip(q0, -0.8, 0.8)
+    # a delayed term's balance is checked from rest (below); joint springs towards q = 0 set
+    # the arms moving, which a damper or a wave channel alone would not
+    M = np.diag(system.mass_matrix(q0))
+    springs = [JointSpring(i, np.diag(DELAYED_OMEGA**2 * M[system.v_slices[i]]),
+                           np.zeros(n[i])) for i in (0, 1) if term.delays()]
+    loop = ClosedLoop(system, [*gravity, *damping, *springs, term], enforce_theorem=False)
     # a term with a supply (a miscalibrated camera's skew stiffness) may leave its damping
     # hypothesis open: its run checks the balance with the supply, not a decreasing storage
     supplies = type(term).supply is not Term.supply
     assert loop.proof_applies or supplies, loop.proof_note
-    _, q0, v0 = random_state(system, rng, t=0.0)
-    q0 = np.clip(q0, -0.8, 0.8)
     backends = ["python"] + (["compiled"] if check_compiled(system, term, rng) else [])
     out = {}
     for backend in backends:
@@ -189,6 +195,7 @@ def check_power_balance(system, term, rng):
             out[backend] = check_delayed_balance(loop, q0, 0.3 * v0, backend)
             continue
         traj = simulate(loop, q0, 0.3 * v0, RUN_T, backend=backend, dt_out=0.05)
+        assert max(np.abs(traj.v_left).max(), np.abs(traj.v_right).max()) >= MOVED, "no motion"
         scale = max(1.0, float(np.abs(traj.storage).max()))
         residual = float(np.abs(traj.power_balance_residual()).max())
         assert residual <= ENERGY_RTOL * scale, (backend, residual, scale)
@@ -197,12 +204,48 @@ def check_power_balance(system, term, rng):
     return out
 
 
+DELAYED_OMEGA = 2 * np.pi
+"""Natural frequency [rad/s] of the joint springs (stiffness ω² M_jj at the start) that pull
+the arms from their start towards q = 0 in a delayed term's run: 1 Hz, slow against the
+delays (1/T ≥ 14 Hz) and the light links of the redundant arm alike."""
+DELAYED_RUN_T = 0.2
+"""Duration of a delayed term's run [s]: three of the longest example delay (70 ms), so the
+term's window storage reads a past the run wrote; the Python path's delayed DOP853 restarts
+at about a thousand delay breakpoints per simulated second (about 1 ms per evaluation)."""
+MOVED = 1e-2
+"""Smallest peak joint speed [rad/s] of a balance run: a run that does not move checks
+nothing."""
+
 DELAYED_RTOL = 1e-4
 """A delayed term's balance V + ∫dissipation − V(0) = ∫supply, relative to V. The past is
 interpolated to fourth order (cubic Hermite) over steps up to the smallest delay (30 ms
 here): error h⁴/384 · v⁽⁴⁾ ≈ 2e-9 · 1e4 for the redundant arm's light last links; the
 supply and the compiled path's window storage are integrated from the 5 ms samples by
-Simpson's rule (≈ 6e-10 · f⁽⁴⁾). Measured ≤ 2.3e-5 (planar 4-link, delayed damper)."""
+Simpson's rule (≈ 6e-10 · f⁽⁴⁾). Measured ≤ 6.5e-6 (planar 4-link, delayed damper, compiled;
+2026-12-23, with the joint springs that set the arms moving)."""
+
+
+WAVE_STEP = 2.5e-4
+"""The wave channel's RK4 step [s] unless its damping asks for less (:func:`wave_step`)."""
+RK4_STABLE = 2.78
+"""RK4 is stable for h·λ up to 2.78 on the negative real axis."""
+
+
+def wave_step(loop, q0):
+    """RK4 step [s] for a loop with a wave channel: WAVE_STEP, or half RK4's stability limit
+    for the fastest damped mode, the largest eigenvalue of M(q0)⁻¹ (b + joint damping) of
+    either arm (the redundant arm's light links: 1.2e4 1/s, so 1e-4 s), as a divisor of 1 ms."""
+    system = loop.system
+    M = system.mass_matrix(q0)
+    rates = []
+    for i, sl in enumerate(system.v_slices):
+        B = sum(t.Kd for t in loop.terms if getattr(t, "kind", "") == "joint_damping"
+                and t.side == i)
+        B = B + sum((t.K_left, t.K_right)[i] for t in loop.terms
+                    if getattr(t, "signals_size", 0))
+        rates.append(np.linalg.eigvals(np.linalg.solve(M[sl, sl], B)).real.max())
+    h = min(WAVE_STEP, 0.5 * RK4_STABLE / max(rates))
+    return 1e-3 / np.ceil(1e-3 / h)  # divides the samples' 1 ms and 5 ms
 
 
 def check_delayed_balance(loop, q0, v0, backend):
@@ -211,11 +254,13 @@ def check_delayed_balance(loop, q0, v0, backend):
     # from rest, as SPEC §6.1 assumes (a wave channel would otherwise start with a step);
     # a wave channel runs fixed-step, 0.25 ms for the redundant arm's light last links
     waves = any(getattr(t, "signals_size", 0) for t in loop.terms)
-    kw = dict(method="rk4", dt=2.5e-4) if waves else {}
+    kw = dict(method="rk4", dt=wave_step(loop, q0)) if waves else {}
     # an undelayed supply (a camera's skew stiffness on the redundant arm's light links)
     # varies faster: its Simpson quadrature needs 1 ms samples (5 ms: 1e-3 of V, measured)
     dt_out = 5e-3 if any(t.delays() for t in loop.terms) else 1e-3
-    traj = simulate(loop, q0, 0.0 * v0, RUN_T, backend=backend, dt_out=dt_out, **kw)
+    duration = DELAYED_RUN_T if any(t.delays() for t in loop.terms) else RUN_T
+    traj = simulate(loop, q0, 0.0 * v0, duration, backend=backend, dt_out=dt_out, **kw)
+    assert max(np.abs(traj.v_left).max(), np.abs(traj.v_right).max()) >= MOVED, "no motion"
     scale = max(1.0, float(np.abs(traj.storage).max()))
     residual = traj.info["power_balance_with_supply_max_J"]
     assert residual <= DELAYED_RTOL * scale, (backend, residual, scale)
