@@ -259,7 +259,7 @@ def plot_reach_errors(trajs: Trajs) -> Any:
         ax.axhline(tol, color="gray", ls=(0, (1, 2)), lw=1.0, gid="threshold")
         ax.annotate(f"{tol * 1e3:g} mm", (1.0, tol), xycoords=("axes fraction", "data"),
                     xytext=(-4, 3), textcoords="offset points", ha="right", va="bottom",
-                    color="gray", fontsize="small")
+                    color="gray", fontsize="small", annotation_clip=True)  # none off the axis
     ax.set_yscale("log")
     err = np.concatenate([t.reach_error(side) for t in d.values() for side in SIDES])
     err = err[np.isfinite(err) & (err > 0)]
@@ -475,8 +475,13 @@ def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
 
 
 def _atomic_savefig(fig: Any, path: Path) -> None:
-    """``fig`` as PNG at ``path``, written atomically."""
-    fig.draw_without_rendering()  # a second layout pass settles fixed-aspect axes
+    """``fig`` as PNG at ``path``, written atomically.
+
+    A figure with fixed-aspect axes gets a second layout pass first, which settles them (a
+    draw costs about 0.4 s here, so the others go without).
+    """
+    if any(ax.get_aspect() != "auto" for ax in fig.axes):
+        fig.draw_without_rendering()
     atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=DPI))
 
 
