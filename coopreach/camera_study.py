@@ -725,9 +725,11 @@ def _k(v: float) -> str:
 
 
 def report_section(out: str | os.PathLike[str],
-                   progress: Callable[[str], Any] | None = None) -> list[str]:
+                   progress: Callable[[str], Any] | None = None, plots: bool = True
+                   ) -> list[str]:
     """The report's "Visual feedback" section (Markdown lines); writes its figure.
 
+    ``plots=False``: no figure, and no image line.
     The bound tables of seeds 001 and 000, the convergence map on :data:`REPORT_DPHI` ×
     :data:`REPORT_KAPPA` (10 s runs), the noise table and the latency bisections: 148 s of
     computing measured (bound 8 s, map 30 s, noise 36 s, latency 75 s).
@@ -739,7 +741,8 @@ def report_section(out: str | os.PathLike[str],
     b1 = bound_table(SEED001, BOUND_DPHI, q1)
     b0 = bound_table(SEED000, BOUND_DPHI)
     record = convergence_map(REPORT_DPHI, REPORT_KAPPA, q_eq=q1, progress=progress)
-    png = plot_convergence_map(record, out / "figures" / "camera" / "convergence_map.png", b1)
+    png = (plot_convergence_map(record, out / "figures" / "camera" / "convergence_map.png", b1)
+           if plots else None)
     away = record.away_from_boundary()
     agree = record.agrees_with_exact()
     noise = noise_runs(REPORT_SIGMAS, REPORT_SEEDS, progress=progress)
@@ -788,7 +791,7 @@ def report_section(out: str | os.PathLike[str],
               f"motion; the pair is stable at every κ ≥ 0.001 up to {free0:g}° and at none "
               f"from {first_inf0:g}°, while its uncoupled arms need damping near the closed "
               "form's.", "",
-              f"![convergence map]({png.relative_to(out).as_posix()})", "",
+              *([f"![convergence map]({png.relative_to(out).as_posix()})", ""] if png else []),
               f"**The map** (seed 001, {record.t_final:g} s continuous runs): the simulated "
               f"verdicts agree with the exact local bound in {int(agree[away].sum())} of "
               f"{int(away.sum())} cells away from the boundary (κ more than "

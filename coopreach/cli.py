@@ -92,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     rep.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS",
                      help="override every run's duration (quick check)")
+    rep.add_argument("--no-plots", action="store_true",
+                     help="skip the PNG figures (the report keeps its tables)")
     view = sub.add_parser("view", help="show a scenario or a trajectory.npz in meshcat",
                           epilog=_SET_EPILOG,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -406,7 +408,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     outputs.append(args.out / "figures")  # last: removed once its new entries are gone
     try:
         with _undo_on_failure(args.out, outputs):
-            report = reproduce(args.out, t_final=args.t_final, progress=progress)
+            report = reproduce(args.out, t_final=args.t_final, progress=progress,
+                               plots=not args.no_plots)
     except OSError as exc:
         raise UsageError(f"cannot write the report into {str(args.out)!r} ({exc.strerror}: "
                          f"{exc.filename!s}); pass --out with a folder you can write to"

@@ -465,9 +465,11 @@ REPORT_SCALES = (0.2, 0.3, 0.4, 0.6, 0.75, 0.9, 1.2)
 
 
 def report_section(out: str | os.PathLike[str],
-                   progress: Callable[[str], Any] | None = None) -> list[str]:
+                   progress: Callable[[str], Any] | None = None, plots: bool = True
+                   ) -> list[str]:
     """The report's "Coupling across a delay" section (Markdown lines); writes its figure.
 
+    ``plots=False``: no figure, and no image line.
     Runs the stability map on :data:`REPORT_DELAYS` × :data:`REPORT_SCALES` (20 s runs), the
     tolerated-delay table and the velocity table; about 2 minutes on one core.
     """
@@ -475,7 +477,8 @@ def report_section(out: str | os.PathLike[str],
     if progress:
         progress("delays: stability map")
     record = stability_map(REPORT_DELAYS, REPORT_SCALES)
-    png = plot_stability_map(record, out / "figures" / "delays" / "stability_map.png")
+    png = (plot_stability_map(record, out / "figures" / "delays" / "stability_map.png")
+           if plots else None)
     if progress:
         progress("delays: tolerated delay, velocity coupling")
     tol = tolerated_delay_table()
@@ -499,7 +502,7 @@ def report_section(out: str | os.PathLike[str],
         lines.append(f"| {T:g} | {record.exact[i]:.4f} | {record.sufficient[i]:.2f} | "
                      f"{', '.join(conv) or '-'} | {', '.join(bad) or '-'} |")
     exact = tol["exact_s"]
-    lines += ["", f"![stability map]({png.relative_to(out).as_posix()})", "",
+    lines += ["", *([f"![stability map]({png.relative_to(out).as_posix()})", ""] if png else []),
               f"**The deck's own gains (s = 1)** tolerate a delay of {tol['sufficient_s']:g} s "
               f"by the sufficient condition, and "
               f"{'any constant delay' if not np.isfinite(exact) else f'{exact:.4g} s'} "

@@ -159,7 +159,7 @@ def _figures(out: Path, measured: Mapping[str, Measured]) -> list[str]:
 
 def report_section(out: str | os.PathLike[str], names: Sequence[str],
                    t_final: float | None = None,
-                   progress: Callable[[str], Any] | None = None
+                   progress: Callable[[str], Any] | None = None, plots: bool = True
                    ) -> tuple[list[str], dict[str, dict[str, float]]]:
     """The section's Markdown lines and its summary ``{"SCENARIO [COUPLING]": metrics}``.
 
@@ -171,6 +171,8 @@ def report_section(out: str | os.PathLike[str], names: Sequence[str],
         Scenarios; only the planar deck ones are measured (:func:`deck_scenarios`).
     t_final : float, optional
         Duration of every run [s] (a quick check); ``None`` runs :data:`T_FINAL`.
+    plots : bool
+        Write the speed figures (default) or none.
     """
     out = Path(out)
     duration = T_FINAL if t_final is None else t_final
@@ -196,7 +198,8 @@ def report_section(out: str | os.PathLike[str], names: Sequence[str],
         f"is good to about 2.5 · {DT_OUT:g} s / t_move. The earliest speed peak comes "
         f"{_earliest_peak(measured) * 1e3:.1f} ms after the start.",
         "", table(measured), "", *_notes(measured), *_findings(measured),
-        *_early_peak(measured), "", *_figures(out, measured), ""]
+        *_early_peak(measured), "",
+        *(_figures(out, measured) if plots else []), ""]
     return lines, summary
 
 

@@ -222,32 +222,32 @@ def carry_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 
 def carry_section(out: Path, names: list[str], t_final: float | None = None,
-                  progress: Callable[[str], Any] | None = None
+                  progress: Callable[[str], Any] | None = None, plots: bool = True
                   ) -> tuple[list[str], dict[str, Any]]:
     """Run the carrying scenarios, write their run folders; the report's lines and summaries.
 
     Each run folder is ``out/NAME`` (as ``coopreach run NAME`` writes it), with its three
-    plots, which the section links.
+    plots (``plots=False``: none), which the section links.
     """
     from . import carry
     from .carry.results import PLOTS, summary, write_carry_run
 
     if not names:
         return [], {}
-    rows, summaries, plots = [], {}, []
+    rows, summaries, images = [], {}, []
     durations = set()
     for name in names:
         sc = carry.get(name)
         if progress:
             progress(f"{name} [carrying]")
         traj = sc.simulate(t_final=t_final, dt_out=DT_OUT, info=dict(start=sc.start))
-        write_carry_run(out / name, traj, name)
+        write_carry_run(out / name, traj, name, plots=plots)
         m = dict(summary(traj, name), statics_error_hold_N=sc.hold_statics_error(),
                  statics_error_final_N=sc.final_statics_error(traj))
         rows.append((name, m))
         summaries[name] = m
         durations.add(round(float(traj.t[-1]), 6))
-        plots += [f"![{name} {Path(p).stem}]({name}/{p})" for p in PLOTS]
+        images += [f"![{name} {Path(p).stem}]({name}/{p})" for p in PLOTS] if plots else []
     duration = ", ".join(f"{d:g}" for d in sorted(durations))
     lines = [
         "## Carrying together", "",
@@ -266,14 +266,14 @@ def carry_section(out: Path, names: list[str], t_final: float | None = None,
         "- object final error: distance of the object's centre of mass to its target at the "
         "end; settle: the time after which it stays within 1 mm; internal-force error: the "
         "measured squeeze against its command at the end.", "",
-        *plots, ""]
+        *images, ""]
     return lines, summaries
 
 
 def reproduce(out: Path, t_final: float | None = None,
               progress: Callable[[str], Any] | None = None,
               experiments: tuple[Experiment, ...] | None = None,
-              carrying: tuple[str, ...] | None = None) -> Path:
+              carrying: tuple[str, ...] | None = None, plots: bool = True) -> Path:
     """Run every experiment, write its results and ``report.md``; return the report's path.
 
     Parameters
@@ -287,6 +287,10 @@ def reproduce(out: Path, t_final: float | None = None,
     carrying : tuple of str, optional
         The carrying scenarios of the "Carrying together" section
         (:func:`planned_carries`); ``None`` runs all of them unless ``experiments`` is given.
+    plots : bool
+        Write the figures (default) or none: the runs' folders then hold their trajectories
+        and summaries, and the report its tables (on 2 cores the figures are most of a quick
+        check's time).
 
     Raises
     ------
@@ -323,9 +327,9 @@ def reproduce(out: Path, t_final: float | None = None,
             trajs[label] = traj
             rows[label] = run_metrics(traj, sc.system)[0]
             write_run(out / run_folder_name(exp.scenario, label, sc.default_coupling), traj,
-                      sc.system)
+                      sc.system, plots=plots)
         fig_dir = out / "figures" / exp.scenario
-        pngs = save_plots(trajs, fig_dir, sc.system)
+        pngs = save_plots(trajs, fig_dir, sc.system) if plots else []
         lines += [f"## {exp.title}", "", f"Scenario `{exp.scenario}`: {sc.description} "
                   f"({sc.source}); {sc.arms}; {trajs[exp.couplings[0]].t[-1]:.0f} s.", "",
                   f"**Question.** {exp.question}", "", table(list(rows.items())), ""]
@@ -336,7 +340,7 @@ def reproduce(out: Path, t_final: float | None = None,
     from .natural_motion_study import report_section as humanlike_section
 
     humanlike_lines, humanlike = humanlike_section(out, [e.scenario for e in exps], t_final,
-                                                   progress)
+                                                   progress, plots)
     lines += humanlike_lines
     if humanlike:
         summary["natural_motion"] = humanlike
@@ -346,12 +350,12 @@ def reproduce(out: Path, t_final: float | None = None,
         from .robot_study import report_section as robot_section
         from .robot_study import summary as robot_summary
 
-        lines += report_section(out, progress)
+        lines += report_section(out, progress, plots)
         robot_lines, robot_rows = robot_section(out, progress=progress)
         lines += robot_lines
         summary["as_the_robot_sees_it"] = robot_summary(robot_rows)
-        lines += camera_section(out, progress)
-    carry_lines, carry_summaries = carry_section(out, carries, t_final, progress)
+        lines += camera_section(out, progress, plots)
+    carry_lines, carry_summaries = carry_section(out, carries, t_final, progress, plots)
     lines += carry_lines
     if carry_summaries:
         summary["carrying"] = carry_summaries

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -88,11 +89,29 @@ def test_failed_run_leaves_no_folder(tmp_path: Path, monkeypatch) -> None:
 
 @pytest.mark.slow
 def test_reproduce_writes_a_report_with_tables(tmp_path: Path) -> None:
-    assert main(["reproduce", "--out", str(tmp_path), "--t-final", "1"]) == 0
+    """Every experiment and carrying run, without figures (they are most of the time; the
+    next test draws one experiment's)."""
+    assert main(["reproduce", "--out", str(tmp_path), "--t-final", "1", "--no-plots"]) == 0
     report = (tmp_path / "report.md").read_text()
     assert report.count("| coupling |") >= 5
     assert "synchronisation-error integral" in report and "mirror-symmetric" in report
     assert "## Carrying together" in report and "| `talos-carry` |" in report
+    assert "![" not in report and not list(tmp_path.rglob("*.png"))
+    assert len(list(tmp_path.rglob("trajectory.npz"))) >= 21  # every run's folder
+
+
+def test_reproduce_links_the_figures_it_draws(tmp_path: Path) -> None:
+    """One experiment with its figures: every image the report links is a PNG it wrote."""
+    pytest.importorskip("matplotlib")
+    import dataclasses
+
+    from coopreach.report import EXPERIMENTS, reproduce
+
+    two = dataclasses.replace(EXPERIMENTS[0], couplings=EXPERIMENTS[0].couplings[:2])
+    report = reproduce(tmp_path, t_final=0.2, experiments=(two,)).read_text()
+    links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", report)
+    assert len(links) >= 6
+    assert all((tmp_path / link).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for link in links)
 
 
 def test_out_may_be_a_link_to_a_folder_and_a_rerun_replaces_the_run(tmp_path: Path) -> None:

@@ -39,7 +39,7 @@ def write_carry_run(folder: Path, traj: CarryTrajectory, scenario: str = "",
     written = [folder / "summary.json", folder / "trajectory.npz"]
     if plots:
         for name, fig in zip(PLOTS, figures(traj), strict=True):
-            fig.savefig(folder / name, dpi=110)
+            atomic_write(folder / name, lambda fh, f=fig: f.savefig(fh, format="png", dpi=110))
             written.append(folder / name)
     return written
 
