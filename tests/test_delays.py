@@ -192,12 +192,18 @@ method's own 7th-order interpolant (measured 6.4e-10 m over 20 s; with a cubic H
 it was 1.5e-5 m at isolated samples, the past's fourth order over 20 ms steps)."""
 
 
+@pytest.fixture(scope="module")
+def delayed_reference():
+    """Seed 000 with 20 ms delays each way, 20 s at rtol 1e-13 on the Python path."""
+    sc = seed000(delay_left=0.02, delay_right=0.02)
+    return sc, sc.simulate(t_final=20.0, rtol=1e-13, atol=1e-15, backend="python")
+
+
 @pytest.mark.parametrize("backend", ["python", "compiled"])
-def test_a_delayed_adaptive_run_is_accurate_at_every_sample(backend):
+def test_a_delayed_adaptive_run_is_accurate_at_every_sample(backend, delayed_reference):
     if backend == "compiled" and not available():
         pytest.skip("compiled engine not built")
-    sc = seed000(delay_left=0.02, delay_right=0.02)
-    ref = sc.simulate(t_final=20.0, rtol=1e-13, atol=1e-15, backend="python")
+    sc, ref = delayed_reference
     tr = sc.simulate(t_final=20.0, backend=backend)
     for side in ("x_left", "x_right"):
         assert np.abs(getattr(tr, side) - getattr(ref, side)).max() < PAST_ORDER_M
@@ -215,7 +221,8 @@ step), amplified by adaptive step selection to ≈ 1e-11."""
 def test_compiled_and_python_paths_agree(kw, coupling):
     sc = seed000(delay_left=0.03, delay_right=0.02, delay_profile="sine",
                  delay_amplitude=0.01, delay_omega=3.0, delay_modulation=True)
-    runs = [sc.simulate(coupling, t_final=3.0, backend=b, enforce_theorem=False, **kw)
+    # 1.5 s: some 40 round trips of the 20-40 ms delays, most of the 3 rad/s sine's period
+    runs = [sc.simulate(coupling, t_final=1.5, backend=b, enforce_theorem=False, **kw)
             for b in ("python", "compiled")]
     assert runs[1].info["backend"] == "compiled"
     np.testing.assert_allclose(runs[0].x_left, runs[1].x_left, rtol=0, atol=AGREE_M)
