@@ -478,7 +478,7 @@ def _atomic_savefig(fig: Any, path: Path) -> None:
     """``fig`` as PNG at ``path``, written atomically.
 
     A figure with fixed-aspect axes gets a second layout pass first, which settles them (a
-    draw costs about 0.4 s here, so the others go without).
+    draw costs about 0.3 s on a 2-core machine, so the others go without).
     """
     if any(ax.get_aspect() != "auto" for ax in fig.axes):
         fig.draw_without_rendering()

@@ -5,7 +5,7 @@ residuals an example prints (a synchronisation error of a mirror pair, a power b
 largest storage rise) are round-off and integration error: they differ between CPUs, since
 numpy's OpenBLAS and the compiler pick different kernels (an AVX-512 machine printed a
 power balance of 6.8e-11 J where an AVX2 one printed 1.0e-10 J, and sync errors of 1.9e-15
-against 2.4e-15 rad). A document states such a figure only as "below ROUND_OFF".
+against 2.4e-15 rad). Such a figure is compared only as "below ROUND_OFF".
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import re
 ROUND_OFF = 1e-9
 """A printed residual [m, rad, J, N] below this is round-off or integration error. The
 examples integrate at rtol 1e-10; 1e-9 is 1e-10 of their largest storage (V(0) ≈ 9.5 J) and
-a thousand times their reach errors' rounding (4.3e-06 m printed to 2 digits), so a real
-change of the physics prints above it."""
+far below their smallest physical figure (reach errors of 4.3e-06 m), which must print the
+same."""
 
 NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
 
