@@ -75,7 +75,7 @@ def test_compiled_and_python_runs_are_the_same(method, delays, S):
     loop = sc.closed_loop("wave", enforce_theorem=False)
     if S is not None:
         loop = with_sign_map(loop, S)
-    py, cc = both(loop, sc, method, 3.0)
+    py, cc = both(loop, sc, method, 1.5)  # 1.5 s: 50 round trips of the 20-30 ms delays
     assert (py.info["backend"], cc.info["backend"]) == ("python", "compiled")
     np.testing.assert_allclose(cc.q, py.q, rtol=0, atol=SAME_RAD)
     for side in ("left", "right"):
