@@ -195,7 +195,7 @@ def check_power_balance(system, term, rng):
             out[backend] = check_delayed_balance(loop, q0, 0.3 * v0, backend)
             continue
         traj = simulate(loop, q0, 0.3 * v0, RUN_T, backend=backend, dt_out=0.05)
-        assert max(np.abs(traj.v_left).max(), np.abs(traj.v_right).max()) >= MOVED, "no motion"
+        assert_moves(traj)
         scale = max(1.0, float(np.abs(traj.storage).max()))
         residual = float(np.abs(traj.power_balance_residual()).max())
         assert residual <= ENERGY_RTOL * scale, (backend, residual, scale)
@@ -215,6 +215,12 @@ at about a thousand delay breakpoints per simulated second (about 1 ms per evalu
 MOVED = 1e-2
 """Smallest peak joint speed [rad/s] of a balance run: a run that does not move checks
 nothing."""
+
+
+def assert_moves(traj):
+    """Assert that some joint of ``traj`` reaches MOVED."""
+    peak = max(np.abs(traj.v_left).max(), np.abs(traj.v_right).max())
+    assert peak >= MOVED, f"the balance run does not move (peak joint speed {peak:.3g} rad/s)"
 
 DELAYED_RTOL = 1e-4
 """A delayed term's balance V + ∫dissipation − V(0) = ∫supply, relative to V. The past is
@@ -239,8 +245,7 @@ def wave_step(loop, q0):
     M = system.mass_matrix(q0)
     rates = []
     for i, sl in enumerate(system.v_slices):
-        B = sum(t.Kd for t in loop.terms if getattr(t, "kind", "") == "joint_damping"
-                and t.side == i)
+        B = sum(t.Kd for t in loop.terms if isinstance(t, JointDamping) and t.side == i)
         B = B + sum((t.K_left, t.K_right)[i] for t in loop.terms
                     if getattr(t, "signals_size", 0))
         rates.append(np.linalg.eigvals(np.linalg.solve(M[sl, sl], B)).real.max())
@@ -257,10 +262,11 @@ def check_delayed_balance(loop, q0, v0, backend):
     kw = dict(method="rk4", dt=wave_step(loop, q0)) if waves else {}
     # an undelayed supply (a camera's skew stiffness on the redundant arm's light links)
     # varies faster: its Simpson quadrature needs 1 ms samples (5 ms: 1e-3 of V, measured)
-    dt_out = 5e-3 if any(t.delays() for t in loop.terms) else 1e-3
-    duration = DELAYED_RUN_T if any(t.delays() for t in loop.terms) else RUN_T
+    delayed = any(t.delays() for t in loop.terms)
+    dt_out = 5e-3 if delayed else 1e-3
+    duration = DELAYED_RUN_T if delayed else RUN_T
     traj = simulate(loop, q0, 0.0 * v0, duration, backend=backend, dt_out=dt_out, **kw)
-    assert max(np.abs(traj.v_left).max(), np.abs(traj.v_right).max()) >= MOVED, "no motion"
+    assert_moves(traj)
     scale = max(1.0, float(np.abs(traj.storage).max()))
     residual = traj.info["power_balance_with_supply_max_J"]
     assert residual <= DELAYED_RTOL * scale, (backend, residual, scale)
