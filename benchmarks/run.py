@@ -138,7 +138,7 @@ def mujoco_w1(sc: Any) -> Callable[[int], Any] | None:
         import mujoco
     except ImportError:
         return None
-    from coopreach.planar import PLANAR_ARMS
+    from coopreach.model.planar import PLANAR_ARMS
 
     p = PLANAR_ARMS["planar_2link_a"]
 

@@ -5,11 +5,10 @@ u = g − K_d v − Jᵀ K_p (x − x_d) brings each end point to a common targe
 τ̄ (spring, velocity or output, with a sign map S) makes the two arms move as one.
 """
 
-from .arm import Arm, load_arm
+from . import _compat
 from .closed_loop import ClosedLoop, reaching_loop
 from .controllers import JointRegulation, JointTracking, TaskSpaceReaching
 from .couplings import Coupling, make_coupling, no_coupling
-from .dual_arm import DualArm, MirrorPlane
 from .exceptions import (
     CoopreachError,
     DimensionError,
@@ -21,12 +20,18 @@ from .exceptions import (
     SimulationDiverged,
     UnreachableTargetError,
 )
-from .mirror import check_mirror_map
+from .model.mirror import check_mirror_map
 from .sim import simulate, simulate_batch
+from .system.arm import Arm, load_arm
+from .system.dual_arm import DualArm, MirrorPlane
 from .terms import Term, register_term
 from .trajectory import Trajectory, load_trajectory
 
 __version__ = "0.1.0"
+
+_compat.install()
+
+_compat.install()
 
 __all__ = [
     "Arm",

@@ -24,9 +24,9 @@ import pinocchio as pin
 from ._checks import Vector
 from .controllers import Law, TaskSpaceReaching
 from .couplings import Coupling, make_coupling, no_coupling
-from .dual_arm import DualArm
+from .delays.history import History
 from .exceptions import DimensionError
-from .history import History
+from .system.dual_arm import DualArm
 from .terms import LoopState, Samples, Term, WaveBlock, enforce
 
 LWA = pin.LOCAL_WORLD_ALIGNED

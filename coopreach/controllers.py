@@ -23,12 +23,12 @@ import numpy as np
 
 from . import terms as T
 from ._checks import Matrix, Vector, check_matrix, check_positive_definite, check_vector
-from .arm import check_reachable
 from .exceptions import DimensionError, GainError
+from .system.arm import check_reachable
 from .terms.tracking import Reference
 
 if TYPE_CHECKING:
-    from .dual_arm import DualArm
+    from .system.dual_arm import DualArm
 
 
 def _gravity(system: DualArm, side: int, on: bool) -> list[T.Term]:

@@ -27,9 +27,9 @@ import numpy as np
 
 from . import terms as T
 from ._checks import Matrix, Vector, check_matrix, check_positive_definite
-from .delays import DelayProfile
+from .delays.profiles import DelayProfile
 from .exceptions import GainError, OptionError, ScenarioError
-from .mirror import as_sign_map
+from .model.mirror import as_sign_map
 from .terms.coupling_base import GAIN_CONDITION_RTOL  # noqa: F401  (re-exported)
 
 

@@ -5,7 +5,7 @@ storage function and the dissipation integral, sampled at the output rate the us
 :meth:`Trajectory.metrics` gives final errors, settling times, synchronisation errors, the
 largest storage increase and the power-balance residual. :meth:`save` writes an ``.npz``
 atomically (fsynced); :func:`load_trajectory` reads it back after checking it
-(:func:`coopreach.trajectory_file.read_trajectory_file`: keys, dtypes, shapes, sizes,
+(:func:`coopreach.files.trajectory_file.read_trajectory_file`: keys, dtypes, shapes, sizes,
 finite values, increasing t).
 """
 
@@ -20,13 +20,8 @@ from typing import Any
 import numpy as np
 
 from ._checks import Vector
-from ._io import atomic_write
-from .trajectory_file import (  # noqa: F401  (re-exported: the file format's checks)
-    ARRAY_FIELDS,
-    REQUIRED_FIELDS,
-    TrajectoryFile,
-    check_finite,
-    check_sample_times,
+from .files.atomic import atomic_write
+from .files.trajectory_file import (
     read_trajectory_file,
 )
 
@@ -93,8 +88,8 @@ class Trajectory:
                                       xdot_right: Vector) -> None:
         """Keep J(q) v of both end points at the samples, computed by ``system``'s engine.
 
-        :func:`coopreach.natural_motion.end_point_velocities` returns them (copies) for this
-        same ``system`` instead of recomputing them sample by sample; a pickle or a copy of
+        :func:`coopreach.analysis.natural_motion.end_point_velocities` returns them (copies) for
+        this same ``system`` instead of recomputing them sample by sample; a pickle or a copy of
         the trajectory leaves them out (they are recomputed there).
         """
         self.__dict__[self._XDOT_CACHE] = (system, xdot_left, xdot_right)

@@ -19,7 +19,7 @@
 # Seed 000's mirror spring (P+d) runs across a constant delay T each way, with the joint
 # damping scaled, K_d = s·diag(4, 1) N·m·s/rad. Each run is classified converged, growing or
 # diverged and set beside the exact boundary s*(T) of the linearised pair
-# (`coopreach.delay_boundary`) and the sufficient bound of SPEC §6.1, s > 20 T.
+# (`coopreach.delays.boundary`) and the sufficient bound of SPEC §6.1, s > 20 T.
 
 # %%
 import os
@@ -28,7 +28,7 @@ from pathlib import Path
 
 from IPython.display import Image, display
 
-from coopreach import delay_study
+from coopreach.studies import delay as delay_study
 
 T_FINAL = float(os.environ.get("COOPREACH_T_FINAL", "20"))  # the tests shorten the runs
 sc, pair = delay_study.seed000_pair()

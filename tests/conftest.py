@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopreach.arm import Arm, load_arm
-from coopreach.dual_arm import DualArm
-from coopreach.planar import END_POINT_FRAME, PLANAR_ARMS, PlanarArmParameters
+from coopreach.model.planar import END_POINT_FRAME, PLANAR_ARMS, PlanarArmParameters
+from coopreach.system.arm import Arm, load_arm
+from coopreach.system.dual_arm import DualArm
 
 PLANAR_NAMES = ("planar_2link_a", "planar_2link_b", "planar_4link")
 """The built-in planar arms of SPEC §2."""

@@ -1,11 +1,16 @@
-"""The package's shape, checked: no import circle inside coopreach (imports inside functions
-count), the compiled extension imported in exactly one module, and no module guarding against
-a sibling of its own package being absent (STYLE §10: collect plugins from above)."""
+"""The package's shape, checked: no import circle inside coopreach, between modules or between
+packages (imports inside functions count), a short top level (STYLE §11: a package per
+family), no import of another package's private names, the compiled extension imported in
+exactly one module, no module guarding against a sibling of its own package being absent
+(STYLE §10: collect plugins from above), and every moved module still importable by its old
+name."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
+
+import pytest
 
 PKG = Path(__file__).resolve().parent.parent / "coopreach"
 
@@ -59,10 +64,133 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
+def _unit(name: str) -> str:
+    """The family a module belongs to: ``coopreach.X`` for a top-level module or package X."""
+    return ".".join(name.split(".")[:2])
+
+
+def _package_graph() -> dict[str, set[str]]:
+    mods = _modules()
+    graph: dict[str, set[str]] = {}
+    for m, p in mods.items():
+        if m == "coopreach":  # the root re-exports from every family; it is above them all
+            continue
+        graph.setdefault(_unit(m), set())
+        graph[_unit(m)] |= {_unit(d) for d in _imports(m, p, mods)
+                            if _unit(d) != _unit(m) and d != "coopreach"}
+    return graph
+
+
 def test_no_import_circle():
     mods = _modules()
     graph = {m: _imports(m, p, mods) for m, p in mods.items()}
     assert _cycles(graph) == []
+
+
+def test_no_circle_between_packages():
+    """``sim`` -> ``sampled`` -> ``sim`` is a circle even when no module imports itself back."""
+    assert _cycles(_package_graph()) == []
+
+
+def test_package_graph_sees_a_package_circle():
+    """The unit of the package check is the family: a.x -> b.y and b.z -> a.w is a circle."""
+    graph = {"coopreach.a": {"coopreach.b"}, "coopreach.b": {"coopreach.a"}}
+    assert _cycles(graph) == [["coopreach.a", "coopreach.b", "coopreach.a"]]
+    assert _unit("coopreach.sim.sampled") == "coopreach.sim"
+
+
+TOP_LEVEL_LIMIT = 10
+"""At most this many Python files beside the family packages (issue 24's bound)."""
+
+
+def test_top_level_is_short():
+    top = sorted(p.name for p in PKG.glob("*.py"))
+    assert len(top) <= TOP_LEVEL_LIMIT, top
+
+
+def _private_imports_across_packages() -> list[str]:
+    mods = _modules()
+    offenders = []
+    for name, path in mods.items():
+        parts = name.split(".")
+        is_pkg = path.name == "__init__.py"
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                base = parts[: len(parts) - node.level + (1 if is_pkg else 0)]
+                root = ".".join(base + ([node.module] if node.module else []))
+            else:
+                root = node.module or ""
+            if not root.startswith("coopreach"):
+                continue
+            for alias in node.names:
+                full = f"{root}.{alias.name}".split(".")
+                private = [x for x in full[1:] if x.startswith("_")]
+                # the root package's own private modules serve every family (shape checks,
+                # old names, the extension, which only sim/compiled.py imports)
+                shared = full[1] in ("_checks", "_compat", "_fastloop")
+                if private and not shared and _unit(root) != _unit(name):
+                    offenders.append(f"{path.relative_to(PKG)}:{node.lineno}: "
+                                     f"{root} import {alias.name}")
+    return offenders
+
+
+def test_no_private_names_across_packages():
+    assert _private_imports_across_packages() == []
+
+
+def test_old_import_paths_still_work():
+    """Every moved module answers to its old name: the same module object, with a warning."""
+    import importlib
+    import sys
+    import warnings
+
+    from coopreach._compat import MOVED
+
+    for old, new in MOVED.items():
+        sys.modules.pop(old, None)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            module = importlib.import_module(old)
+        assert module is importlib.import_module(new), old
+        assert any(issubclass(w.category, DeprecationWarning) and new in str(w.message)
+                   for w in caught), old
+        sys.modules.pop(old, None)
+
+
+def test_moved_attribute_of_a_package():
+    import warnings
+
+    import coopreach.sampled as sampled
+    from coopreach.sim import simulate_sampled
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert sampled.simulate_sampled is simulate_sampled
+    assert [w.category for w in caught] == [DeprecationWarning]
+    with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
+        sampled.nonsense  # noqa: B018
+
+
+def test_same_name_packages_keep_the_old_public_names():
+    """``coopreach.cli``, ``model``, ``robots``, ``delays``, ``plotting``, ``results`` were
+    modules; as packages they re-export every public name the module had."""
+    import importlib
+
+    for pkg, part in [("cli", "main"), ("model", "robot_model"), ("robots", "catalogue"),
+                      ("delays", "profiles"), ("plotting", "figures"),
+                      ("results", "run_folder")]:
+        package = importlib.import_module(f"coopreach.{pkg}")
+        module = importlib.import_module(f"coopreach.{pkg}.{part}")
+        tree = ast.parse(Path(module.__file__).read_text())
+        defined = {n.name for n in tree.body
+                   if isinstance(n, (ast.FunctionDef, ast.ClassDef))} | {
+            t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets
+            if isinstance(t, ast.Name)}
+        public = {d for d in defined if not d.startswith("_")}
+        missing = sorted(d for d in public if getattr(package, d, None) is not getattr(module, d))
+        assert missing == [], (pkg, missing)
 
 
 def test_cycle_finder_finds_a_circle():

@@ -1,4 +1,4 @@
-"""coopreach.arm: one arm's kinematics and dynamics against closed forms and identities.
+"""coopreach.system.arm: one arm's kinematics and dynamics against closed forms and identities.
 
 Scales the tolerances are built on (over q in [-pi, pi] rad, v, a in [-5, 5] rad/s): planar
 arms |M| <= 0.44 kg·m², |C| <= 0.64 kg·m²/s, |x| <= 0.745 m, |tau| <= 5 N·m; Panda |M| <= 3.7
@@ -19,8 +19,8 @@ from reference import planar as ref
 from scipy.integrate import solve_ivp
 from strategies import joint_states, joint_vectors, joint_velocities
 
-from coopreach.arm import Arm, load_arm
-from coopreach.planar import END_POINT_FRAME, PLANAR_ARMS
+from coopreach.model.planar import END_POINT_FRAME, PLANAR_ARMS
+from coopreach.system.arm import Arm, load_arm
 
 # --- tolerances ---------------------------------------------------------------------------
 CLOSED_FORM_ATOL = 1e-13

@@ -108,7 +108,7 @@ def test_batched_adaptive_runs_equal_single_compiled_runs(method: str) -> None:
 
 def test_natural_motion_velocities_are_the_jacobians() -> None:
     """The engine's J(q) v kept with a batched run equals DualArm.jacobians' (Python)."""
-    from coopreach.natural_motion import end_point_velocities
+    from coopreach.analysis.natural_motion import end_point_velocities
 
     sc = scenarios.get("planar2-shared-base")
     (traj,) = simulate_batch([sc.closed_loop("mirror")], [sc.q0()], [np.zeros(4)], 2.0)

@@ -33,8 +33,8 @@ webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not in
 pytest.importorskip("meshcat")
 
 from coopreach import visualization as viz  # noqa: E402
-from coopreach.arm import load_arm  # noqa: E402
-from coopreach.dual_arm import DualArm  # noqa: E402
+from coopreach.system.arm import load_arm  # noqa: E402
+from coopreach.system.dual_arm import DualArm  # noqa: E402
 
 Q_SHOWN = np.array([-0.6, 1.0, 0.6, -1.0])
 """Elbows out, hands forward (end points at x = 0.49 m, y = ∓0.20 m): the links stay

@@ -227,8 +227,8 @@ def test_camera_runs_on_the_compiled_engine_as_in_python(name, camera, extra):
 def test_a_hand_leaving_the_image_stops_the_run_with_the_time(backend):
     """A camera cropped so that the start is seen (u = 5.8 px) but seed 001's path, which
     swings 12 px left of its start, leaves the image."""
-    from coopreach.sampled import SampledController, simulate_sampled
-    from coopreach.sim import available
+    from coopreach.sampled import SampledController
+    from coopreach.sim import available, simulate_sampled
     if backend == "compiled" and not available():
         pytest.skip("the compiled engine was not built")
     sc = replace(scenarios.get("planar2-shoulders"), camera="top")

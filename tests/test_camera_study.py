@@ -1,4 +1,4 @@
-"""The camera results of issue 15 (coopreach.camera_study): the closed-form bound against the
+"""The camera results of issue 15 (coopreach.studies.camera): the closed-form bound against the
 roots, the linearisation against the loop's own stiffness, κ* against the closed form, and
 simulated cells on either side of the bound."""
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopreach import camera_study as cs
+from coopreach.studies import camera as cs
 from coopreach.terms import ImageSpaceSpring
 
 BOUNDARY_GAP = 1e-3

@@ -238,7 +238,7 @@ def test_cooperative_terms_power_balance(cls):
 def test_cli_runs_a_carrying_scenario(tmp_path, capsys):
     import json
 
-    from coopreach.cli import main
+    from coopreach.cli.main import main
 
     assert main(["run", "planar2-shoulders-carry", "--t-final", "0.2", "--out", str(tmp_path),
                  "--no-plots"]) == 0
@@ -263,7 +263,7 @@ def test_reproduce_writes_the_carrying_section(tmp_path):
     """A short carrying section alone (no reaching experiment): table, plots linked, json."""
     import json
 
-    from coopreach import report
+    from coopreach.studies import report
 
     pytest.importorskip("matplotlib")
     assert report.planned_carries() == carry.names()  # `coopreach reproduce` runs them all

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from coopreach import load_trajectory, scenarios
-from coopreach.cli import main
+from coopreach.cli.main import main
 
 
 def test_list_names_every_scenario_with_its_source(capsys: pytest.CaptureFixture) -> None:
@@ -76,7 +76,7 @@ def test_bad_input_exits_2_with_one_line(argv, message, tmp_path: Path) -> None:
 
 
 def test_failed_run_leaves_no_folder(tmp_path: Path, monkeypatch) -> None:
-    from coopreach import results
+    from coopreach.results import run_folder as results
 
     def boom(*args, **kwargs):
         raise RuntimeError("disk full")
@@ -105,7 +105,7 @@ def test_reproduce_links_the_figures_it_draws(tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     import dataclasses
 
-    from coopreach.report import EXPERIMENTS, reproduce
+    from coopreach.studies.report import EXPERIMENTS, reproduce
 
     two = dataclasses.replace(EXPERIMENTS[0], couplings=EXPERIMENTS[0].couplings[:2])
     report = reproduce(tmp_path, t_final=0.2, experiments=(two,)).read_text()

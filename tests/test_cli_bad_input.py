@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.cli import main
+from coopreach.cli.main import main
 
 SCENARIO = "planar2-shared-base"
 """The smallest scenario (two 2-link arms): every good file below is one of its runs."""

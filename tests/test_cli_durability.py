@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from coopreach import load_trajectory, scenarios
-from coopreach.cli import main
+from coopreach.cli.main import main
 from coopreach.exceptions import SimulationDiverged
-from coopreach.results import write_run
+from coopreach.results.run_folder import write_run
 from coopreach.trajectory import atomic_write
 
 SCENARIO = "planar2-shared-base"
@@ -151,7 +151,7 @@ def test_a_failed_run_leaves_no_folder(failure, tmp_path, monkeypatch, capsys):
 
 def test_a_failed_write_removes_the_folders_it_made(tmp_path, monkeypatch):
     """A write that fails after creating --out (and its parents) removes them again."""
-    from coopreach import results
+    from coopreach.results import run_folder as results
 
     def boom(*args, **kwargs):
         raise RuntimeError("disk full")
@@ -164,7 +164,7 @@ def test_a_failed_write_removes_the_folders_it_made(tmp_path, monkeypatch):
 
 def test_a_failed_rewrite_keeps_the_previous_run(short_run, tmp_path, monkeypatch):
     """Rewriting a run folder that fails half-way leaves the previous folder as it was."""
-    from coopreach import results
+    from coopreach.results import run_folder as results
 
     folder = write_run(tmp_path / SCENARIO, short_run, plots=False)
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
@@ -184,7 +184,7 @@ def test_a_failed_reproduce_removes_what_it_wrote_and_keeps_what_was_there(tmp_p
                                                                           monkeypatch, capsys):
     """reproduce fails after its first experiment's runs: its new run folders go, the
     user's file and an earlier run folder stay."""
-    from coopreach import report
+    from coopreach.studies import report
 
     out = tmp_path / "out"
     out.mkdir()

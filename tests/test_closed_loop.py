@@ -30,7 +30,7 @@ from coopreach import (
     scenarios,
     simulate,
 )
-from coopreach.planar import PLANAR_ARMS
+from coopreach.model.planar import PLANAR_ARMS
 
 ENERGY_RTOL = 1e-9
 """Bound on the storage increase between samples and on the power-balance residual, relative

@@ -22,8 +22,8 @@ from coopreach import (
     reaching_loop,
     scenarios,
 )
-from coopreach.arm import check_reachable, reach_bound
-from coopreach.planar import PLANAR_ARMS
+from coopreach.model.planar import PLANAR_ARMS
+from coopreach.system.arm import check_reachable, reach_bound
 from coopreach.terms import GravityCompensation
 
 KP_TASK = np.diag([40.0, 40.0])

@@ -25,7 +25,7 @@ from coopreach import (
     scenarios,
 )
 from coopreach.couplings import COUPLING_KINDS
-from coopreach.mirror import as_sign_map, mirror_residual
+from coopreach.model.mirror import as_sign_map, mirror_residual
 
 H = 1e-4
 """Central-difference step [rad]. The storages are quadratic, so a central difference has no

@@ -1,4 +1,4 @@
-"""coopreach.delay_boundary: the exact damping boundary of a delayed spring pair (SPEC §6.1,
+"""coopreach.delays.boundary: the exact damping boundary of a delayed spring pair (SPEC §6.1,
 §7), checked against an independent root finder, the sufficient condition, and seed 000's arms.
 
 The boundary is computed from the imaginary-axis crossings; :func:`rightmost_roots` (Chebyshev
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.delay_boundary import (
+from coopreach.delays.boundary import (
     LinearPair,
     delay_independent_scale,
     exact_damping_boundary,

@@ -1,4 +1,4 @@
-"""coopreach.delay_study: simulated verdicts of seed 000's delayed spring on either side of
+"""coopreach.studies.delay: simulated verdicts of seed 000's delayed spring on either side of
 the exact damping boundary s*(T), and the map's PNG."""
 
 from __future__ import annotations
@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coopreach import delay_boundary, delay_study
+from coopreach.delays import boundary as delay_boundary
+from coopreach.studies import delay as delay_study
 
 pytest.importorskip("matplotlib")
 

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.delay_boundary import exact_damping_boundary_1dof
-from coopreach.delays import MIN_DELAY, DelayProfile, breakpoints
+from coopreach.delays.boundary import exact_damping_boundary_1dof
+from coopreach.delays.history import History
+from coopreach.delays.profiles import MIN_DELAY, DelayProfile, breakpoints
 from coopreach.exceptions import GainError, OptionError, SimulationDiverged
-from coopreach.history import History
 from coopreach.sim import available
 
 ROUNDOFF = 1e-12

@@ -68,6 +68,24 @@ def test_every_public_module_has_a_page() -> None:
     assert public | {"coopreach"} <= documented, sorted(public - documented)
 
 
+def test_api_pages_follow_the_layout() -> None:
+    """``docs/api/`` is what ``docs/api_pages.py`` writes from the package's layout (a page per
+    module and per package): a moved or new module that was not written up fails here."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("api_pages", DOCS / "api_pages.py")
+    api_pages = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(api_pages)
+    want = api_pages.pages()
+    stale = sorted(rel for rel, text in want.items()
+                   if not (DOCS / "api" / rel).exists()
+                   or (DOCS / "api" / rel).read_text() != text)
+    extra = sorted(p.relative_to(DOCS / "api").as_posix() for p in (DOCS / "api").rglob("*.rst")
+                   if p.relative_to(DOCS / "api").as_posix() not in want
+                   and p.name not in api_pages.HAND_WRITTEN)
+    assert (stale, extra) == ([], []), "run python docs/api_pages.py"
+
+
 @pytest.mark.slow
 def test_site_builds_and_links_the_api(site: Path) -> None:
     for page in ("index", "architecture", "adding_a_term", "notebooks", "api/index",

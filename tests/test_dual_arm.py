@@ -1,4 +1,4 @@
-"""coopreach.dual_arm: two arms in one model agree with the two arms on their own.
+"""coopreach.system.dual_arm: two arms in one model agree with the two arms on their own.
 
 Scales (q in [-pi, pi] rad, v, a, tau in [-5, 5]): planar |M| <= 0.34 kg·m², Panda |M| <= 3.7
 kg·m², Talos arms |M| <= 2.4 kg·m²; |x| <= 1.2 m; |tau| <= 171 N·m (Panda pair). Every worst
@@ -16,11 +16,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from strategies import joint_vectors, joint_velocities
 
-from coopreach.arm import load_arm
-from coopreach.dual_arm import LEFT_PREFIX, RIGHT_PREFIX, DualArm
 from coopreach.exceptions import CoopreachError, DimensionError
-from coopreach.model import load_robot_model
-from coopreach.planar import END_POINT_FRAME
+from coopreach.model.planar import END_POINT_FRAME
+from coopreach.model.robot_model import load_robot_model
+from coopreach.system.arm import load_arm
+from coopreach.system.dual_arm import LEFT_PREFIX, RIGHT_PREFIX, DualArm
 
 # --- tolerances ---------------------------------------------------------------------------
 SAME_RECURSION_ATOL = 1e-12

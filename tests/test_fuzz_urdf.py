@@ -372,7 +372,7 @@ class Case:
 
 def source_files() -> dict[str, Path]:
     """The shipped planar URDFs and example-robot-data's Panda (installed wheel)."""
-    from coopreach.model import load_robot_model
+    from coopreach.model.robot_model import load_robot_model
 
     files = {name: ROOT / "urdf" / f"{name}.urdf"
              for name in ("planar_2link_a", "planar_2link_b", "planar_4link")}
@@ -430,7 +430,7 @@ def classify(entry: dict) -> tuple[str, str]:
     import pinocchio as pin
 
     from coopreach.exceptions import CoopreachError
-    from coopreach.model import load_robot_model
+    from coopreach.model.robot_model import load_robot_model
 
     try:
         canary = entry.get("canary")

@@ -1,4 +1,4 @@
-"""The camera's image of a run (coopreach.image_panel): panels, tracks, target, the file."""
+"""The camera's image of a run (coopreach.plotting.image_panel): panels, tracks, target."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import pytest
 matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")  # never a window
 
-from coopreach import image_panel, scenarios  # noqa: E402
+from coopreach import scenarios  # noqa: E402
 from coopreach.exceptions import DimensionError  # noqa: E402
+from coopreach.plotting import image_panel  # noqa: E402
 
 T_FINAL = 1.0
 """[s] The figure's structure does not depend on the duration."""
@@ -93,7 +94,7 @@ def test_end_points_of_the_wrong_dimension_are_refused(top_run):
 
 
 def test_cli_run_writes_the_camera_image(tmp_path, capsys):
-    from coopreach.cli import main
+    from coopreach.cli.main import main
 
     assert main(["run", "planar2-shared-base", "--set", "camera=top", "--t-final", "0.3",
                  "--out", str(tmp_path)]) == 0

@@ -18,7 +18,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from coopreach.arm import load_arm
 from coopreach.exceptions import (
     CoopreachError,
     DimensionError,
@@ -26,13 +25,14 @@ from coopreach.exceptions import (
     ModelError,
     UnknownNameError,
 )
-from coopreach.model import (
+from coopreach.model.robot_model import (
     as_placement,
     builtin_urdf_path,
     example_robot_names,
     frame_id,
     load_robot_model,
 )
+from coopreach.system.arm import load_arm
 
 NATURAL_BUILTIN = {ModelError: ValueError, DimensionError: ValueError,
                    FrameNotFoundError: LookupError, UnknownNameError: LookupError}
@@ -503,7 +503,7 @@ def test_huge_file_refused_before_reading(tmp_path):
 
 def test_size_limits_can_be_raised_and_lowered(tmp_path, monkeypatch):
     """The message's two ways to raise a limit work; a bad environment value is refused."""
-    from coopreach.urdf_guard import UrdfLimits
+    from coopreach.model.urdf_guard import UrdfLimits
 
     path = write(tmp_path, tree_urdf(1100, branch=True, kind="fixed"), "many.urdf")
     robot = load_robot_model(path, urdf_limits=UrdfLimits(max_joints=1101, max_links=1102))

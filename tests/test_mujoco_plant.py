@@ -27,20 +27,21 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from coopreach import robots, scenarios
+from coopreach import scenarios
 from coopreach.exceptions import GainError, ModelError, OptionalDependencyError, OptionError
-from coopreach.sampled import simulate_sampled
+from coopreach.robots import catalogue as robots
 from coopreach.scenarios.registry import COUPLINGS, DELAYED_COUPLINGS
+from coopreach.sim import simulate_sampled
 
 mujoco = pytest.importorskip("mujoco", minversion="4.1")
-from coopreach import mujoco_plant as mp  # noqa: E402  (after the skip)
+from coopreach.sim import mujoco_plant as mp  # noqa: E402  (after the skip)
 
 ROBOT_SCENARIOS = ("talos-arms", "baxter-arms", "panda-pair")
 RATE_HZ = 1000.0
 """A robot's control rate: T_s = 1 ms."""
 H = 5e-4
 """Inner RK4 step [s], two a period: the stiffest loop (a Panda's wrist under K_d) needs
-h ≲ 1e-3 s (coopreach.sampled.driver.INNER_STEP)."""
+h ≲ 1e-3 s (coopreach.sim.sampled.INNER_STEP)."""
 T_FINAL = 0.5
 """Half a second: 500 controller calls, 1,000 steps; the arms move 0.1-0.3 m."""
 ROUNDOFF = 1e-12

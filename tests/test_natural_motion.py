@@ -15,15 +15,15 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.cli import main
-from coopreach.exceptions import DimensionError
-from coopreach.natural_motion import (
+from coopreach.analysis.natural_motion import (
     end_point_velocities,
     min_jerk_position,
     min_jerk_speed,
     natural_motion,
     trajectory_natural_motion,
 )
+from coopreach.cli.main import main
+from coopreach.exceptions import DimensionError
 
 H = 1e-3
 """Sample spacing of the synthetic movements [s]."""
@@ -200,7 +200,7 @@ def test_a_run_too_short_to_settle_says_why_in_its_summary(tmp_path: Path):
 def test_speed_plot_draws_speeds_and_dashed_min_jerk_profiles(shoulders):
     matplotlib = pytest.importorskip("matplotlib")
     matplotlib.use("Agg")
-    from coopreach import plotting
+    from coopreach.plotting import figures as plotting
 
     system, traj = shoulders
     fig = plotting.plot_speed({"velocity": traj, "again": traj}, system)

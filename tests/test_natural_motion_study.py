@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from coopreach import natural_motion_study, scenarios
+from coopreach import scenarios
+from coopreach.studies import natural_motion as natural_motion_study
 
 T_FINAL = 2.0
 """Seed 001's equal pair settles below 5 % of its peak speed by 0.73 s in every coupling."""

@@ -1,4 +1,4 @@
-"""coopreach.planar: the parameters are SPEC §2's table and the committed URDFs are generated."""
+"""coopreach.model.planar: SPEC §2's parameters; the committed URDFs are generated."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopreach.arm import load_arm
-from coopreach.planar import END_POINT_FRAME, ORACLE_ARMS, PLANAR_ARMS, planar_urdf
+from coopreach.model.planar import END_POINT_FRAME, ORACLE_ARMS, PLANAR_ARMS, planar_urdf
+from coopreach.system.arm import load_arm
 
 URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
 """The repository's committed URDF folder."""
@@ -50,9 +50,9 @@ def test_parameters_equal_spec_table(name):
 def test_committed_urdf_matches_generator(name):
     """urdf/<name>.urdf is byte-for-byte what planar_urdf writes from its parameters."""
     path = URDF_DIR / f"{name}.urdf"
-    assert path.is_file(), f"{path} missing; run `python -m coopreach.planar`"
+    assert path.is_file(), f"{path} missing; run `python -m coopreach.model.planar`"
     assert path.read_text() == planar_urdf({**PLANAR_ARMS, **ORACLE_ARMS}[name]), (
-        f"{path} is stale; run `python -m coopreach.planar`"
+        f"{path} is stale; run `python -m coopreach.model.planar`"
     )
 
 

@@ -14,8 +14,9 @@ matplotlib.use("Agg")  # before pyplot: these tests never open a window
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from coopreach import plotting, scenarios  # noqa: E402
+from coopreach import scenarios  # noqa: E402
 from coopreach.exceptions import DimensionError, OptionalDependencyError  # noqa: E402
+from coopreach.plotting import figures as plotting  # noqa: E402
 from coopreach.trajectory import load_trajectory  # noqa: E402
 
 T_FINAL = 2.0

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.limits import limit_report
-from coopreach.storage import decay_rate, redundant_storage
+from coopreach.analysis.limits import limit_report
+from coopreach.analysis.storage import decay_rate, redundant_storage
 
 ROBOTS = ("talos-arms", "baxter-arms", "panda-pair")
 

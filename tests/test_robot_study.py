@@ -1,11 +1,12 @@
-"""The report's "As the robot would see it" comparison (coopreach.robot_study)."""
+"""The report's "As the robot would see it" comparison (coopreach.studies.robots)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from coopreach import robot_study, scenarios
+from coopreach import scenarios
 from coopreach.sim import available
+from coopreach.studies import robots as robot_study
 
 
 def test_the_robot_variant_switches_on_everything_a_real_arm_adds():
@@ -37,7 +38,7 @@ def test_the_rows_fit_report_json():
     """report.json holds {section: {row: figures}}: the comparison's rows must fit it."""
     import json
 
-    from coopreach.report import _jsonable
+    from coopreach.studies.report import _jsonable
     rows = [{"scenario": "panda-pair", "variant": "ideal", "final_error_left_m": 1e-6,
              "settle_1mm_left_s": float("inf")},
             {"scenario": "panda-pair", "variant": "robot @ 10 Hz", "diverged": 0.5}]

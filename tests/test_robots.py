@@ -13,10 +13,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from coopreach import robots
 from coopreach.exceptions import FrameNotFoundError, MirrorMapError, UnknownNameError
-from coopreach.mirror import MIRROR_TOLERANCE, check_mirror_map, mirror_residual
-from coopreach.model import load_robot_model
+from coopreach.model.mirror import MIRROR_TOLERANCE, check_mirror_map, mirror_residual
+from coopreach.model.robot_model import load_robot_model
+from coopreach.robots import catalogue as robots
 
 NAMES = ["baxter", "panda_pair", "talos"]
 

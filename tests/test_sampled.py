@@ -19,10 +19,10 @@ from coopreach.sampled import (
     SampledController,
     damping_threshold,
     sampled_map,
-    simulate_sampled,
     spectral_radius,
 )
 from coopreach.scenarios import settings
+from coopreach.sim import simulate_sampled
 from coopreach.terms import (
     COULOMB_SMOOTHING,
     JointCoulombFriction,

@@ -18,17 +18,16 @@ import pytest
 from test_sampled import AUDIT_RTOL, ORACLE_CASES
 
 from coopreach import scenarios
-from coopreach.arm import Arm
-from coopreach.cli import main
+from coopreach.cli.main import main
 from coopreach.exceptions import GainError, OptionError, SimulationDiverged
 from coopreach.sampled import (
     Encoders,
     SampledController,
     check_effort_covers_gravity,
     damping_threshold,
-    simulate_sampled,
 )
-from coopreach.sim import compiled
+from coopreach.sim import compiled, simulate_sampled
+from coopreach.system.arm import Arm
 from coopreach.trajectory import load_trajectory
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="no compiled engine")
@@ -101,7 +100,7 @@ def test_python_only_plant_terms_stay_on_python_and_say_so():
     """A plant term without a compiled form (a user's, here) keeps the run on Python."""
     from dataclasses import dataclass
 
-    from coopreach.sampled import simulate_sampled
+    from coopreach.sim import simulate_sampled
     from coopreach.terms import Term
     from coopreach.terms.base import stacked
 

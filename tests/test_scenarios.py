@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from coopreach import ScenarioError, Trajectory, check_mirror_map, scenarios
-from coopreach.arm import check_reachable
+from coopreach.system.arm import check_reachable
 
 T_SHORT = 0.5
 """Duration of the contract runs [s]: 51 samples, long enough for every coupling to act."""

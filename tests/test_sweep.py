@@ -26,9 +26,9 @@ from sweep_helpers import (
 )
 
 from coopreach import scenarios
-from coopreach.cli import main
+from coopreach.cli.main import main
 from coopreach.exceptions import GainError
-from coopreach.results import run_metrics
+from coopreach.results.run_folder import run_metrics
 from coopreach.sweep import (
     PARAMETERS,
     SchedulerUnreachable,

@@ -16,10 +16,10 @@ import pytest
 pytest.importorskip("meshcat")
 
 from coopreach import visualization as viz  # noqa: E402
-from coopreach.arm import load_arm  # noqa: E402
-from coopreach.dual_arm import DualArm  # noqa: E402
 from coopreach.exceptions import OptionalDependencyError  # noqa: E402
-from coopreach.planar import PLANAR_ARMS  # noqa: E402
+from coopreach.model.planar import PLANAR_ARMS  # noqa: E402
+from coopreach.system.arm import load_arm  # noqa: E402
+from coopreach.system.dual_arm import DualArm  # noqa: E402
 
 SHOULDER = 0.15
 """Half the distance between the two planar shoulders [m]."""
@@ -43,7 +43,7 @@ def planar_pair() -> DualArm:
 @pytest.fixture(scope="module")
 def talos_pair() -> DualArm:
     pytest.importorskip("example_robot_data")
-    from coopreach.model import load_robot_model
+    from coopreach.model.robot_model import load_robot_model
 
     robot = load_robot_model("talos", active_joints=TALOS_LEFT + TALOS_RIGHT, with_visuals=True)
     return DualArm.from_robot(robot, TALOS_LEFT, TALOS_RIGHT, "gripper_left_base_link",
@@ -340,7 +340,7 @@ def test_carried_object_input_is_checked(bar_carry):
 
 
 def test_cli_view_writes_the_carrying_html(tmp_path, capsys):
-    from coopreach.cli import main
+    from coopreach.cli.main import main
 
     out = tmp_path / "carry.html"
     assert main(["view", "planar2-shoulders-carry", "--t-final", "0.2", "--html",

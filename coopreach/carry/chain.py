@@ -38,8 +38,8 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import Vector, check_vector
-from ..dual_arm import DualArm
 from ..exceptions import GraspError, ModelError
+from ..system.dual_arm import DualArm
 from .object import CarriedObject
 
 GRASP_TOLERANCE = 1e-6

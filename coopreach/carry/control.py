@@ -35,7 +35,7 @@ import pinocchio as pin
 
 from .._checks import Matrix, Vector, check_matrix, check_positive_definite
 from ..closed_loop import ClosedLoop
-from ..dual_arm import DualArm
+from ..system.dual_arm import DualArm
 from ..terms import Condition, GravityCompensation, JointDamping, LoopState, Term
 from ..terms.base import Samples, stacked
 from .primitives import HandForceBlock, HandOrientationBlock, HandSqueezeBlock

@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from .._io import atomic_write
 from ..exceptions import OptionalDependencyError
-from ..results import write_json
+from ..files.atomic import atomic_write
+from ..results.run_folder import write_json
 from .simulate import CarryTrajectory
 
 PLOTS = ("object_path.png", "internal_force.png", "constraint_forces.png")

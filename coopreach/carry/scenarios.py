@@ -26,10 +26,10 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import Vector
-from ..arm import load_arm
-from ..dual_arm import DualArm, MirrorPlane
 from ..exceptions import ScenarioError
-from ..robots import build_dual_arm, get_robot, sign_map
+from ..robots.catalogue import build_dual_arm, get_robot, sign_map
+from ..system.arm import load_arm
+from ..system.dual_arm import DualArm, MirrorPlane
 from ..terms import Term
 from .chain import BaumgarteGains, ClosedChain
 from .control import CarryGains, carry_loop

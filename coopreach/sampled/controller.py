@@ -102,7 +102,7 @@ class SampledController:
         use ``v_measured``.
     effort_limit : array_like, shape (nv,), optional
         τ_max > 0 per joint [N·m] (stacked, left then right; e.g. the arms'
-        :attr:`~coopreach.arm.Arm.effort_limit`): the command is clipped to [−τ_max, τ_max]
+        :attr:`~coopreach.system.arm.Arm.effort_limit`): the command is clipped to [−τ_max, τ_max]
         before it is held. ``None``: no clipping.
     visual : VisualFeedback, optional
         The camera pipeline its image terms read (:mod:`coopreach.camera.feedback`); its

@@ -14,8 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..arm import load_arm
-from ..dual_arm import DualArm, MirrorPlane
+from ..system.arm import load_arm
+from ..system.dual_arm import DualArm, MirrorPlane
 from .registry import Scenario, register
 
 X_AXIS = MirrorPlane(point=(0.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0))

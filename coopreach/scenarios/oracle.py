@@ -4,16 +4,16 @@ Each arm is the built-in ``urdf/linear_1dof.urdf`` (inertia 1 kg·m² about its 
 about world z, so no gravity torque), regulated to q_d = 0 with k_p = 10 N·m/rad and
 b = 2 N·m·s/rad, coupled by the plain spring K_c = k_p λ = 20 N·m/rad (λ = 2, S = +1).
 With a delay T each way its modes obey λ² + bλ + k_p + K_c (1 ± e^{−λT}) = 0, whose exact
-stability boundary :mod:`coopreach.delay_boundary` computes without simulation.
+stability boundary :mod:`coopreach.delays.boundary` computes without simulation.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..arm import load_arm
-from ..dual_arm import DualArm, MirrorPlane
-from ..planar import URDF_DIR
+from ..model.planar import URDF_DIR
+from ..system.arm import load_arm
+from ..system.dual_arm import DualArm, MirrorPlane
 from .registry import Scenario, register
 
 X_AXIS = MirrorPlane(point=(0.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0))

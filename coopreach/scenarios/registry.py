@@ -24,17 +24,16 @@ from ..camera.placement import feature_stiffness, scenario_rig
 from ..closed_loop import ClosedLoop, reaching_loop
 from ..controllers import JointRegulation
 from ..couplings import make_coupling
-from ..delays import DelayProfile
-from ..dual_arm import DualArm
+from ..delays.profiles import DelayProfile
 from ..exceptions import OptionError, ScenarioError
-from ..mirror import check_mirror_map
+from ..model.mirror import check_mirror_map
 from ..sampled import (
     Encoders,
     SampledController,
     check_effort_covers_gravity,
-    simulate_sampled,
 )
-from ..sim import simulate
+from ..sim import simulate, simulate_sampled
+from ..system.dual_arm import DualArm
 from ..terms import (
     ImageSpaceSpring,
     JointLimitBarrier,
@@ -323,7 +322,7 @@ class Scenario:
 
     @cached_property
     def checked_sign_map(self) -> Vector:
-        """:attr:`sign_map`, checked against the kinematics (see :mod:`coopreach.mirror`)."""
+        """:attr:`sign_map`, checked against the kinematics (see :mod:`coopreach.model.mirror`)."""
         return check_mirror_map(self.system, self.sign_map)
 
     def q0(self) -> Vector:

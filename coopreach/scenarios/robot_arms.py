@@ -19,8 +19,8 @@ from functools import partial
 
 import numpy as np
 
-from .. import robots
-from ..dual_arm import DualArm
+from ..robots import catalogue as robots
+from ..system.dual_arm import DualArm
 from .registry import Scenario, register
 
 

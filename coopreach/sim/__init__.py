@@ -3,7 +3,9 @@
 Modules: :mod:`~.common` (defaults, sample times, budgets, metadata, errors),
 :mod:`~.integrators` (fixed steps on the manifold), :mod:`~.reference` (the Python drivers),
 :mod:`~.compiled` (the compiled engine: the only module importing the extension),
-:mod:`~.assemble` (samples to a Trajectory), :mod:`~.simulate`, :mod:`~.batch`.
+:mod:`~.assemble` (samples to a Trajectory), :mod:`~.simulate`, :mod:`~.batch`,
+:mod:`~.sampled` (a sampled controller on the free arms), :mod:`~.mujoco_plant` (MuJoCo as the
+plant; imported on use).
 """
 
 from .batch import run_batch, simulate_batch
@@ -19,9 +21,11 @@ from .common import (
 )
 from .compiled import available, compile_loop, why_not_compiled
 from .integrators import FIXED_STEP_METHODS, rk4_step, semi_implicit_euler_step
+from .sampled import INNER_STEP, check_rate, simulate_sampled
 from .simulate import simulate
 
 __all__ = [
+    "INNER_STEP",
     "ADAPTIVE_METHODS",
     "BLOWUP_LIMIT",
     "DEFAULT_ATOL",
@@ -32,11 +36,13 @@ __all__ = [
     "MAX_WALL_S",
     "METHODS",
     "available",
+    "check_rate",
     "compile_loop",
     "rk4_step",
     "run_batch",
     "semi_implicit_euler_step",
     "simulate",
     "simulate_batch",
+    "simulate_sampled",
     "why_not_compiled",
 ]

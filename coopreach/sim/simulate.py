@@ -25,7 +25,7 @@ import numpy as np
 
 from .._checks import check_positive_float
 from ..budget import RunBudget, check_run_size, check_tolerances
-from ..delays import BREAKPOINT_DEPTH, UNSMOOTHED_DEPTH, breakpoints, check_run
+from ..delays.profiles import BREAKPOINT_DEPTH, UNSMOOTHED_DEPTH, breakpoints, check_run
 from ..exceptions import BudgetExceeded, DimensionError, OptionError
 from ..trajectory import Trajectory
 from .assemble import assemble

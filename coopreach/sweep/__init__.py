@@ -8,9 +8,9 @@ to a deterministic list of runs with stable ids: run ``r`` is grid point ``r // 
 sample ``r % samples`` (grid points in row-major order of the ``[grid]`` keys as written).
 Runs are cut into chunks of ``chunk_size``; a worker runs a chunk with the top-level function
 :func:`run_chunk` and returns one row per run: its parameters, the metrics of SPEC §5 and the
-natural-motion measures of §6.5 (``straightness_left``, ..., :mod:`coopreach.natural_motion`;
-NaN where undefined, the reason is in ``coopreach run``'s summary), or the error that stopped
-it (``error`` column, NaN metrics).
+natural-motion measures of §6.5 (``straightness_left``, ...,
+:mod:`coopreach.analysis.natural_motion`; NaN where undefined, the reason is in
+``coopreach run``'s summary), or the error that stopped it (``error`` column, NaN metrics).
 
 The results folder of :func:`run_sweep`::
 

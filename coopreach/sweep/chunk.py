@@ -12,7 +12,7 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ..results import run_metrics
+from ..results.run_folder import run_metrics
 from ..sim import run_batch
 from .spec import SweepSpec
 

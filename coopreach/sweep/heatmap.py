@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from .._io import atomic_write
 from ..exceptions import OptionalDependencyError, SweepError
+from ..files.atomic import atomic_write
 from .parameters import PARAMETERS
 from .results import Pivot, SweepResults, load_results
 

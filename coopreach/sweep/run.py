@@ -23,8 +23,8 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from .._io import atomic_write
 from ..exceptions import CoopreachError, SweepError
+from ..files.atomic import atomic_write
 from . import tables
 from .chunk import _one_line, run_chunk, run_chunks
 from .engines import _executor

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from .._io import atomic_write
 from ..exceptions import SweepError
+from ..files.atomic import atomic_write
 from .spec import SweepSpec
 
 CHUNK_DIR = "chunks"

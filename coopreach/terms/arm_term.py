@@ -8,7 +8,7 @@ from .._checks import Matrix, Vector, check_matrix, check_vector
 from .base import SIDES, Term, side_index
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 
 class ArmTerm(Term):

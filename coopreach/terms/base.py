@@ -29,9 +29,9 @@ from .._checks import Matrix, Vector
 from ..exceptions import GainError, OptionError
 
 if TYPE_CHECKING:
-    from ..delays import DelayProfile
-    from ..dual_arm import DualArm
-    from ..history import History
+    from ..delays.history import History
+    from ..delays.profiles import DelayProfile
+    from ..system.dual_arm import DualArm
     from .primitives import Primitive
 
 SIDES = ("left", "right")
@@ -72,7 +72,7 @@ class LoopState:
     g : ndarray, shape (nv,)
         Generalised gravity [N·m] (``None`` unless needed).
     history : History, optional
-        The run's past (:class:`coopreach.history.History`), for delayed terms.
+        The run's past (:class:`coopreach.delays.history.History`), for delayed terms.
     features : tuple of ndarray, optional
         What cameras measured of each end point (left, right), shape (m,) each, as a
         sampled controller holds it (:mod:`coopreach.camera`); ``None``: an ideal camera,

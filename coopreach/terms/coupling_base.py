@@ -18,7 +18,7 @@ from ..exceptions import GainError
 from .base import Condition, LoopState, Term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 GAIN_CONDITION_RTOL = 1e-9
 """Relative tolerance of the theorem's gain equality: gains typed as decimals agree to

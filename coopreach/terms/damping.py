@@ -14,7 +14,7 @@ from .primitives import LinearJointBlock, arm_block
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 
 @register_term

@@ -3,7 +3,7 @@ r"""What every coupling across a delayed channel shares (SPEC §6.1).
 Each arm receives the other arm's signal late: the left arm sees the right arm's state at
 t − T_RL(t) (``delay_left``), the right arm sees the left arm's at t − T_LR(t)
 (``delay_right``). Before t = 0 a signal is its value at t = 0. The past comes from the run's
-:class:`~coopreach.history.History` (``LoopState.history``), or after a run from the samples
+:class:`~coopreach.delays.history.History` (``LoopState.history``), or after a run from the samples
 (:meth:`~coopreach.terms.base.Samples.past`).
 """
 
@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from .._checks import Matrix, Vector
-from ..delays import DelayProfile
+from ..delays.profiles import DelayProfile
 from ..exceptions import OptionError
 from .base import LoopState, Samples, Term
 from .coupling_base import SignMapCoupling

@@ -35,14 +35,14 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .._checks import Vector
-from ..delays import DelayProfile
+from ..delays.profiles import DelayProfile
 from .base import Condition, LoopState, Samples, Term
 from .delayed_base import DelayedCoupling, window_integral
 from .primitives import DelayedJointBlock, LinearJointBlock, arm_block
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 @register_term
 @dataclass(frozen=True, eq=False)

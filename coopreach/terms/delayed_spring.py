@@ -24,14 +24,14 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from .._checks import Vector
-from ..delays import DelayProfile
+from ..delays.profiles import DelayProfile
 from .base import Condition, LoopState, Samples, Term, quadratic_samples
 from .delayed_base import DelayedCoupling, smallest_damping
 from .primitives import DelayedJointBlock, LinearJointBlock, arm_block
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 
 @register_term

@@ -33,7 +33,7 @@ from .primitives import JointTanhBlock, LinearJointBlock, arm_block
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 COULOMB_SMOOTHING = 1e-2
 r"""ε [rad/s] of f tanh(v/ε). At 5 ε = 0.05 rad/s (3°/s) the friction is within 0.02 % of

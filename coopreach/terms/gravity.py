@@ -19,7 +19,7 @@ from .primitives import GravityBlock
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 
 @register_term

@@ -24,7 +24,7 @@ power w·τ_rest that no theorem balances, reported by the loop as ``supply_work
 V + ∫ dissipation − V(0) = ∫ supply. The conditions: A_s positive definite (a gain
 condition: for the planar camera with rotation error Δφ, A_s = ŝ s k cos Δφ I, so
 ``|Δφ|`` < 90°), and enough damping to dominate the supply (recorded as a hypothesis when the
-skew part is not zero; :mod:`coopreach.camera_study` computes the exact local bound).
+skew part is not zero; :mod:`coopreach.studies.camera` computes the exact local bound).
 
 The target x_d enters only the storage, which is the analysis's: the torque reads the
 measured s and s_d alone.
@@ -50,7 +50,7 @@ interaction matrix, ~1e-15, with margin)."""
 
 if TYPE_CHECKING:
     from ..camera.rig import CameraRig
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 
 @register_term
@@ -201,7 +201,7 @@ class ImageSpaceSpring(ArmTerm):
             skew <= SKEW_TOL * max(1.0, float(np.abs(self.A).max())),
             f"the {side} arm's calibrated stiffness has a skew part "
             f"{skew:.4g} N/m: its supply must be dominated by damping (local bound: "
-            "coopreach.camera_study)", gain=False)
+            "coopreach.studies.camera)", gain=False)
         return (pd, damp)
 
     def primitives(self, system: DualArm) -> tuple[ImageSpringBlock]:

@@ -40,7 +40,7 @@ from .primitives import JointBarrierBlock
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 UNLIMITED = 1e6
 """A URDF limit at or beyond ±1e6 rad is "no limit" (Pinocchio's default is ±1.8e308)."""

@@ -42,7 +42,7 @@ from .primitives import TaskSpringBlock
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
     from .task_spring import TaskSpring
 
 

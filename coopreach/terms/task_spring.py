@@ -12,14 +12,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from .._checks import Matrix, Vector, check_positive_definite
-from ..arm import check_reachable
+from ..system.arm import check_reachable
 from .arm_term import ArmTerm, arm_matrix, arm_vector, resolve_side
 from .base import LoopState, Samples, quadratic_samples, stacked
 from .primitives import TaskSpringBlock
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 
 @register_term

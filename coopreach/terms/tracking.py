@@ -22,7 +22,7 @@ from .gravity import GravityCompensation
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
+    from ..system.dual_arm import DualArm
 
 Reference = Callable[[float], tuple[Vector, Vector, Vector]]
 """A joint-space reference t -> (q_d, v_d, a_d), each shape (n,) [rad, rad/s, rad/s²]."""

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from .._checks import Vector
-from ..delays import DelayProfile
+from ..delays.profiles import DelayProfile
 from ..exceptions import GainError
 from .base import Condition, LoopState, Samples, Term
 from .delayed_base import DelayedCoupling, window_integral
@@ -40,8 +40,8 @@ from .primitives import WaveBlock
 from .registry import register_term
 
 if TYPE_CHECKING:
-    from ..dual_arm import DualArm
-    from ..history import History
+    from ..delays.history import History
+    from ..system.dual_arm import DualArm
 
 
 @register_term

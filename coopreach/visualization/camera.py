@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import Matrix, Vector
-from ..dual_arm import DualArm
+from ..system.dual_arm import DualArm
 from ._common import _Y_TO_Z, SIDES
 from .frames import frame_transforms, reference_configuration
 

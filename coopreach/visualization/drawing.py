@@ -18,7 +18,7 @@ import numpy as np
 
 from .._checks import Matrix, Vector
 from ..camera import CameraRig
-from ..dual_arm import DualArm
+from ..system.dual_arm import DualArm
 from ._common import _Y_TO_Z, PARTS, SIDES, ViewerInputError, _meshcat
 from .camera import camera_placement, scene_box
 from .carried import OBJECT_COLOR, OBJECT_PATH, CarriedBody

@@ -13,7 +13,7 @@ from typing import Any
 import pinocchio as pin
 
 from .._checks import Matrix, Vector
-from ..dual_arm import LEFT_PREFIX, RIGHT_PREFIX, DualArm
+from ..system.dual_arm import LEFT_PREFIX, RIGHT_PREFIX, DualArm
 from ._common import SIDES
 
 

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from .._checks import check_positive_float
-from .._io import atomic_write
 from ..camera import CameraRig
-from ..dual_arm import DualArm
+from ..files.atomic import atomic_write
+from ..system.dual_arm import DualArm
 from ._common import PARTS, _meshcat
 from .carried import OBJECT_PATH
 from .drawing import _draw_scene

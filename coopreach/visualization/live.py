@@ -14,7 +14,7 @@ import numpy as np
 
 from .._checks import Matrix, Vector, check_positive_float
 from ..camera import CameraRig
-from ..dual_arm import DualArm
+from ..system.dual_arm import DualArm
 from ._common import SIDES, _meshcat
 from .carried import OBJECT_PATH, CarriedBody
 from .drawing import _draw_paths, _draw_scene

@@ -13,8 +13,8 @@ import pinocchio as pin
 from .. import scenarios
 from .._checks import Matrix, Vector
 from ..budget import check_frame_count
-from ..dual_arm import DualArm
 from ..exceptions import DataFileError, DimensionError, ScenarioError
+from ..system.dual_arm import DualArm
 from ..trajectory import check_finite, check_sample_times, read_trajectory_file
 from ._common import SIDES, ViewerInputError
 from .carried import CarriedBody

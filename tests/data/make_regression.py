@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from coopreach import scenarios
-from coopreach.report import EXPERIMENTS
+from coopreach.studies.report import EXPERIMENTS
 
 HERE = Path(__file__).resolve().parent
 COUPLINGS = ("none", "joint", "mirror", "velocity", "output")

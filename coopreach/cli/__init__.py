@@ -1,0 +1,38 @@
+"""The ``coopreach`` command line: ``list``, ``run``, ``reproduce``, ``view``, ``sweep``.
+
+Modules: :mod:`~.main` (the parser and every command but the sweeps), :mod:`~.sweep`
+(``coopreach sweep`` and ``coopreach sweep-plot``), :mod:`~.argtypes` (argparse types with
+one-line messages).
+"""
+
+from .main import (
+    COMMANDS,
+    SAMPLED_AUDIT,
+    VIEW_FPS,
+    Terminated,
+    build_parser,
+    carry_names,
+    cmd_list,
+    cmd_reproduce,
+    cmd_run,
+    cmd_run_carry,
+    cmd_view,
+    cmd_view_carry,
+    main,
+)
+
+__all__ = [
+    "COMMANDS",
+    "SAMPLED_AUDIT",
+    "VIEW_FPS",
+    "Terminated",
+    "build_parser",
+    "carry_names",
+    "cmd_list",
+    "cmd_reproduce",
+    "cmd_run",
+    "cmd_run_carry",
+    "cmd_view",
+    "cmd_view_carry",
+    "main",
+]

@@ -1,0 +1,185 @@
+"""The ``coopreach sweep`` and ``coopreach sweep-plot`` commands (see :mod:`coopreach.sweep`).
+
+``coopreach sweep SPEC_FILE [--out DIR] [--scheduler ADDRESS] [--workers N] [--max-runs N]``
+runs or resumes a sweep (SIGTERM and SIGHUP stop it as Ctrl-C does: finished chunks are kept,
+the workers end, the exit status is 128 + the signal number);
+``coopreach sweep-plot DIR --metric NAME --x PARAM --y PARAM`` draws a heat map of one metric
+over two swept parameters into ``DIR``. :func:`add_commands` is called by
+:func:`coopreach.cli.build_parser`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import signal
+import sys
+import threading
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from .argtypes import positive_int
+
+
+def add_commands(sub: Any) -> None:
+    """Add the ``sweep`` and ``sweep-plot`` subcommands to ``sub`` (argparse subparsers)."""
+    run = sub.add_parser("sweep", help="run or resume a parameter sweep (grid or Monte Carlo)",
+                         description="Run the sweep described in SPEC_FILE (.toml or .json). "
+                                     "Rerunning it resumes: finished chunks are kept.")
+    run.add_argument("spec", type=Path, metavar="SPEC_FILE", help="sweep description")
+    run.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="results folder (default: results/SPEC_STEM, or the folder of "
+                          "SPEC_FILE if it is a results folder's sweep.toml)")
+    run.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (default: a "
+                          "local process pool)")
+    run.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                     help="processes of the local pool (default: one per core)")
+    run.add_argument("--max-runs", type=positive_int, default=None, metavar="N",
+                     help="refuse a sweep of more than N runs (default: 10000000)")
+    bar = run.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
+                     help="always show the progress bar (default: only on a terminal)")
+    bar.add_argument("--no-progress", dest="progress", action="store_false")
+    run.set_defaults(handler=cmd_sweep)
+
+    plot = sub.add_parser("sweep-plot", help="heat map of one metric over two swept parameters")
+    plot.add_argument("out", type=Path, metavar="DIR", help="results folder of a sweep")
+    plot.add_argument("--metric", required=True, metavar="NAME",
+                      help="metric column, e.g. sync_error_integral_rad_s")
+    plot.add_argument("--x", required=True, metavar="PARAM", help="parameter on the x axis")
+    plot.add_argument("--y", required=True, metavar="PARAM", help="parameter on the y axis")
+    plot.add_argument("--where", action="append", default=None, metavar="PARAM=VALUE",
+                      help="keep only these runs (repeatable), e.g. coupling=velocity")
+    plot.add_argument("--baseline", action="append", default=None, metavar="PARAM=VALUE",
+                      help="plot the change [%%] against these runs, e.g. coupling=none")
+    plot.add_argument("--reduce", default="mean", choices=("mean", "median", "min", "max"),
+                      help="how runs sharing a cell combine (default: mean)")
+    plot.add_argument("--png", type=Path, default=None, metavar="FILE",
+                      help="output file (default: DIR/heatmap-METRIC-X-Y.png)")
+    plot.set_defaults(handler=cmd_sweep_plot)
+
+
+def _default_out(spec_path: Path) -> Path:
+    if spec_path.name == "sweep.toml" and (spec_path.parent / "chunks").is_dir():
+        return spec_path.parent
+    return Path("results") / spec_path.stem
+
+
+def _stop_signals() -> list[signal.Signals]:
+    return [s for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None), signal.SIGINT)
+            if s is not None]
+
+
+def _on_stop_signal(signum: int, frame: Any) -> None:
+    from ..sweep.run import request_stop
+
+    for s in _stop_signals():  # a second one must not break the clean-up
+        signal.signal(s, signal.SIG_IGN)
+    request_stop(signum)
+
+
+@contextlib.contextmanager
+def _stop_signals_interrupt() -> Iterator[None]:
+    """While the sweep runs: SIGTERM, SIGHUP and SIGINT stop it at a safe point.
+
+    Each raises :class:`~coopreach.sweep.run.StopRequested` (a KeyboardInterrupt) through
+    :func:`~coopreach.sweep.run.request_stop`; installed from the main thread only.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, _on_stop_signal) for s in _stop_signals()}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+@contextlib.contextmanager
+def _warnings_to_stderr() -> Iterator[None]:
+    """Show the sweep's warnings (rejected chunks) on stderr, one line each."""
+    logger = logging.getLogger("coopreach.sweep")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("coopreach sweep: %(message)s"))
+    handler.setLevel(logging.WARNING)
+    logger.addHandler(handler)
+    propagate, logger.propagate = logger.propagate, False
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run or resume a sweep; print where its rows went."""
+    from ..exceptions import UsageError
+    from ..sweep import connect, dask_summary, finished_chunks, load_spec, run_sweep
+    from ..sweep.run import StopRequested
+
+    if args.scheduler is not None and args.workers is not None:
+        raise UsageError("--workers sizes the local pool; a Dask cluster has its own workers "
+                         "(leave out --workers or --scheduler)")
+    spec = load_spec(args.spec)
+    out = args.out or _default_out(args.spec)
+
+    def started(done: int) -> None:
+        print(f"sweep {spec.summary()}" + (f"; {done} chunks already done" if done else ""),
+              flush=True)
+
+    client = executor = None
+    try:
+        with _stop_signals_interrupt(), _warnings_to_stderr():
+            if args.scheduler is not None:
+                client = connect(args.scheduler)
+                print(dask_summary(client))
+                executor = client.get_executor(pure=False)
+            res = run_sweep(spec, out, executor=executor, workers=args.workers,
+                            progress=args.progress, max_runs=args.max_runs, on_start=started)
+    except KeyboardInterrupt as exc:
+        n = len(finished_chunks(out, spec))
+        by = exc.signum if isinstance(exc, StopRequested) else signal.SIGINT
+        what = "interrupted" if by == signal.SIGINT else f"stopped by {signal.Signals(by).name}"
+        print(f"{what}: {n} of {spec.n_chunks} chunks are saved in {out}/chunks; rerun "
+              f"`coopreach sweep {out / 'sweep.toml'}` to resume", file=sys.stderr)
+        if by != signal.SIGINT:
+            return 128 + by
+        raise
+    finally:
+        if client is not None:
+            client.close()
+    failed = Counter(str(e) for e, bad in zip(res["error_type"], res.failed, strict=True)
+                     if bad)
+    rate = res.timing.get("runs_per_s", float("nan"))
+    new = int(res.timing.get("new_runs", 0))
+    print(f"{len(res)} runs ({new} new"
+          + (f", {rate:.2f} runs/s" if new else "") + ")"
+          + (f"; {sum(failed.values())} failed: "
+             + ", ".join(f"{k} x{v}" for k, v in failed.items()) if failed else "; none failed"))
+    print(f"wrote {res.path}")
+    return 0
+
+
+def cmd_sweep_plot(args: argparse.Namespace) -> int:
+    """Draw a heat map of a finished (or partial) sweep into its folder."""
+    from ..exceptions import SweepError, UsageError
+    from ..sweep import load_results, save_heatmap
+
+    if not args.out.is_dir():
+        raise UsageError(f"no folder {str(args.out)!r}; pass the --out DIR of a sweep")
+    try:
+        res = load_results(args.out)
+    except SweepError as exc:
+        raise UsageError(str(exc)) from None
+    if not res.complete:
+        print(f"note: the sweep is incomplete ({len(res)} of {res.spec.n_runs} runs); "
+              "plotting the finished ones", file=sys.stderr)
+    path = save_heatmap(args.out, args.metric, args.x, args.y, where=args.where,
+                        baseline=args.baseline, reduce=args.reduce, path=args.png)
+    print(f"wrote {path}")
+    return 0
