@@ -44,6 +44,7 @@ MOVED: dict[str, str] = {
     "coopreach.image_panel": "coopreach.plotting.image_panel",
     "coopreach.mujoco_plant": "coopreach.sim.mujoco_plant",
     "coopreach.sampled.driver": "coopreach.sim.sampled",
+    "coopreach.carry.scenarios": "coopreach.scenarios.carry",
 }
 """Old module name -> its new home. Modules that became a package of the same name
 (``coopreach.cli``, ``model``, ``robots``, ``delays``, ``plotting``, ``results``) need no
@@ -85,11 +86,15 @@ class _MovedFinder(importlib.abc.MetaPathFinder):
 def moved_attribute(package: str, name: str, homes: dict[str, str]) -> object:
     """A name that moved out of ``package`` to the module ``homes[name]``, with a warning.
 
+    A submodule of ``package`` that moved (an entry of :data:`MOVED`) is served too.
+
     Raises
     ------
     AttributeError
         ``name`` never was in ``package``.
     """
+    if f"{package}.{name}" in MOVED:  # a submodule that moved (coopreach.carry.scenarios)
+        return importlib.import_module(f"{package}.{name}")
     home = homes.get(name)
     if home is None:
         raise AttributeError(f"module {package!r} has no attribute {name!r}")

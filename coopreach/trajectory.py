@@ -21,7 +21,12 @@ import numpy as np
 
 from ._checks import Vector
 from .files.atomic import atomic_write
-from .files.trajectory_file import (
+from .files.trajectory_file import (  # noqa: F401  (re-exported: the file format's checks)
+    ARRAY_FIELDS,
+    REQUIRED_FIELDS,
+    TrajectoryFile,
+    check_finite,
+    check_sample_times,
     read_trajectory_file,
 )
 

@@ -8,15 +8,18 @@
 - :mod:`coopreach.carry.simulate`: the fixed-step run and what it measures;
 - :mod:`coopreach.carry.primitives`, :mod:`coopreach.carry.compiled`: the terms' compiled
   forms and the run on the compiled engine (the default when every term compiles);
-- :mod:`coopreach.carry.scenarios`: the carrying scenarios and their registry;
+- the carrying scenarios are registered with the others, tagged ``"carry"``
+  (:mod:`coopreach.scenarios.carry`; ``coopreach.carry.get`` and ``names`` still work, with a
+  deprecation warning);
 - :mod:`coopreach.carry.results`: the run folder (summary.json, trajectory.npz, plots).
 
->>> from coopreach import carry
->>> traj = carry.get("planar2-shoulders-carry").simulate(t_final=0.1)
+>>> from coopreach import scenarios
+>>> traj = scenarios.get("planar2-shoulders-carry").simulate(t_final=0.1)
 >>> bool(traj.metrics()["constraint_drift_max_m"] < 1e-6)
 True
 """
 
+from .._compat import moved_attribute
 from .chain import BaumgarteGains, ClosedChain, constraint_api
 from .control import (
     AbsoluteSpringDamper,
@@ -28,7 +31,6 @@ from .control import (
     carry_loop,
 )
 from .object import CarriedObject
-from .scenarios import CarryScenario, get, names, register
 from .simulate import (
     CarryTrajectory,
     internal_wrench,
@@ -42,7 +44,6 @@ __all__ = [
     "BaumgarteGains",
     "CarriedObject",
     "CarryGains",
-    "CarryScenario",
     "CarryTrajectory",
     "ClosedChain",
     "HandOrientation",
@@ -51,11 +52,16 @@ __all__ = [
     "Squeeze",
     "carry_loop",
     "constraint_api",
-    "get",
     "internal_wrench",
-    "names",
-    "register",
     "simulate_carry",
     "static_hand_forces",
     "statics_error",
 ]
+
+_MOVED = {name: "coopreach.scenarios.carry" for name in ("CarryScenario", "get", "names",
+                                                         "register")}
+
+
+def __getattr__(name: str) -> object:
+    """The carrying scenarios' names, which moved to :mod:`coopreach.scenarios.carry`."""
+    return moved_attribute(__name__, name, _MOVED)

@@ -5,11 +5,17 @@ Modules: :mod:`~.main` (the parser and every command but the sweeps), :mod:`~.sw
 one-line messages).
 """
 
-from .main import (
+from .argtypes import (  # noqa: F401  (the old module's names)
+    positive_factor,
+    positive_float,
+    positive_int,
+)
+from .main import (  # noqa: F401  (the old module's names)
     COMMANDS,
     SAMPLED_AUDIT,
     VIEW_FPS,
     Terminated,
+    add_sweep_commands,
     build_parser,
     carry_names,
     cmd_list,

@@ -148,20 +148,42 @@ def cmd_list(args: argparse.Namespace) -> int:
         sc = scenarios.get(name)
         print(f"{name:30s} {sc.arms:28s} default coupling {sc.default_coupling:9s} "
               f"[{sc.source.split(' (')[0]}] {sc.description}")
-    from ..carry import get as get_carry
-
     for name in carry_names():
-        cs = get_carry(name)
+        cs = scenarios.get(name)
         print(f"{name:30s} {cs.arms:28s} carrying (closed chain)    "
               f"[{cs.source.split(' (')[0]}] {cs.description}")
     return 0
 
 
 def carry_names() -> list[str]:
-    """The carrying scenarios (:mod:`coopreach.carry`), run by ``coopreach run`` too."""
-    from ..carry import names
+    """The carrying scenarios (tag ``"carry"`` of :mod:`coopreach.scenarios`)."""
+    return scenarios.names("carry")
 
-    return names()
+
+def _carry_settings(name: str, args: argparse.Namespace) -> tuple[float, float]:
+    """``(t_final, dt_out)`` of a carrying run from ``--set``, --t-final and --dt-out.
+
+    ``--set`` names are checked as for every scenario (an unknown name exits 2 with the
+    valid ones); a known parameter that a carrying scenario does not take exits 2 too,
+    naming the ones it takes (never silently ignored).
+    """
+    from ..scenarios.carry import SETTABLE, SETTABLE_RUN
+
+    if args.coupling is not None:
+        raise UsageError(f"{name!r} is a carrying scenario: it takes no --coupling")
+    given = _usage(settings.parse_assignments, list(args.settings))
+    foreign = [k for k in given if k not in SETTABLE + SETTABLE_RUN]
+    if foreign:
+        raise UsageError(f"{', '.join(foreign)} does not apply to the carrying scenario "
+                         f"{name!r} (a closed chain, no coupling); it takes --set "
+                         f"{', '.join(SETTABLE + SETTABLE_RUN)}")
+    for key, option in _OPTION_OF.items():
+        if key in given and getattr(args, key, None) is not None:
+            raise UsageError(f"{option} and --set {key} both set {key}; give one")
+    sc = scenarios.get(name)
+    t_final = given.get("t_final", getattr(args, "t_final", None) or sc.t_final)
+    dt_out = given.get("dt_out", getattr(args, "dt_out", None) or 0.01)
+    return float(t_final), float(dt_out)
 
 
 def _usage(call: Callable[..., Any], *args: Any) -> Any:
@@ -347,18 +369,14 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_run_carry(args: argparse.Namespace) -> int:
     """Simulate one carrying scenario (:mod:`coopreach.carry`), print and write its summary."""
-    from ..carry import get as get_carry
     from ..carry.results import write_carry_run
     from ..results.run_folder import check_run_folder, check_writable
 
-    if args.coupling is not None:
-        raise UsageError(f"{args.name!r} is a carrying scenario: it takes no --coupling")
-    sc = get_carry(args.name)
+    t_final, dt_out = _carry_settings(args.name, args)
+    sc = scenarios.get(args.name)
     folder = args.out / sc.name
     _usage(check_writable, args.out)
     _usage(check_run_folder, folder)
-    t_final = args.t_final or sc.t_final
-    dt_out = args.dt_out or 0.01
     _check_duration(t_final, dt_out)
     traj = _usage(lambda: sc.simulate(t_final=t_final, dt_out=dt_out,
                                       info=dict(start=sc.start)))
@@ -505,16 +523,12 @@ def cmd_view_carry(args: argparse.Namespace) -> int:
     """Run a carrying scenario and show it (arms and the object held) or write it as HTML."""
     from .. import visualization as viz
     from ..budget import check_frame_count
-    from ..carry import get as get_carry
 
-    if args.coupling is not None or args.settings:
-        raise UsageError(f"{args.target!r} is a carrying scenario: it takes no --coupling and "
-                         "no --set")
-    sc = get_carry(args.target)
-    t_final = args.t_final or sc.t_final
-    _check_duration(t_final, 0.01)
+    t_final, dt_out = _carry_settings(args.target, args)
+    sc = scenarios.get(args.target)
+    _check_duration(t_final, dt_out)
     check_frame_count(t_final, VIEW_FPS, args.speed, args.max_frames)
-    traj = _usage(lambda: sc.simulate(t_final=t_final))
+    traj = _usage(lambda: sc.simulate(t_final=t_final, dt_out=dt_out))
     run = viz.carried_run(sc.chain, traj)
     system = sc.viewer_system()
     return _show(system, run, args)

@@ -5,12 +5,19 @@ Modules: :mod:`~.robot_model` (:func:`load_robot_model` -> :class:`RobotModel`),
 decks' planar arms: parameters and URDF), :mod:`~.mirror` (sign maps S, checked numerically).
 """
 
-from .robot_model import (
+from .planar import (  # noqa: F401  (the old module's names)
+    PLANAR_ARMS,
+    URDF_DIR,
+    planar_urdf,
+)
+from .robot_model import (  # noqa: F401  (the old module's names)
     MASS_MATRIX_RTOL,
     RobotModel,
+    UrdfLimits,
     as_placement,
     builtin_urdf_path,
     check_mass_matrix,
+    check_urdf,
     example_robot_names,
     frame_id,
     joint_id,

@@ -5,7 +5,7 @@ comparison, and :func:`save_figures`), :mod:`~.image_panel` (the camera's image 
 Importing this package does not import matplotlib; each ``plot_*`` does.
 """
 
-from .figures import (
+from .figures import (  # noqa: F401  (the old module's names)
     ARM_COLORS,
     ARM_WIDTHS,
     DPI,
@@ -13,6 +13,7 @@ from .figures import (
     LINE_STYLES,
     PLOT_INSTALL,
     REACH_ERROR_FLOOR_M,
+    SETTLING_TOLERANCES_M,
     SIDES,
     SPEED_TAIL,
     STORAGE_COLORS,
@@ -21,8 +22,12 @@ from .figures import (
     STORAGE_WIDTHS,
     SYNC_COLOR,
     TARGET_COLOR,
+    Trajectory,
     Trajs,
     atomic_savefig,
+    atomic_write,
+    end_point_velocities,
+    natural_motion,
     new_figure,
     plot_joints,
     plot_paths,

@@ -4,14 +4,25 @@ Modules: :mod:`~.catalogue` (:class:`BimanualRobot` records, :func:`get_robot`,
 :func:`build_dual_arm`, :func:`derive_mirror_map`).
 """
 
-from .catalogue import (
+from .catalogue import (  # noqa: F401  (the old module's names)
+    LEFT_PREFIX,
+    MIRROR_ORIENTATION_TOLERANCE,
     PANDA_PAIR_HALF_SPACING,
+    RIGHT_PREFIX,
     ROBOTS,
     SAGITTAL_PLANE,
     BasePose,
     BimanualRobot,
+    DualArm,
+    MirrorPlane,
     build_dual_arm,
+    check_mirror_map,
+    derive_mirror_map,
     get_robot,
+    joint_id,
+    load_arm,
+    load_robot_model,
+    mirror_orientation_residual,
     names,
     sign_map,
 )

@@ -1,7 +1,11 @@
 """Named scenarios, registered like dm_control's suite: the decks' and the real robots'.
 
-``names()`` lists them and ``get(name)`` builds one (:mod:`.registry`); the scenario modules
-:mod:`.decks` (seed 000 and seed 001) and :mod:`.robot_arms` (Talos, Baxter, a Panda pair)
+One registry holds every scenario, each with its tags (:data:`TAGS`): ``"free"`` for two
+free arms (a :class:`Scenario`), ``"carry"`` for two hands holding one object (a
+:class:`~coopreach.scenarios.carry.CarryScenario`). ``names()`` lists the free-arm ones,
+``names("carry")`` the carrying ones, ``names(None)`` all; ``get(name)`` builds any
+(:mod:`.registry`). The scenario modules :mod:`.decks` (seed 000 and seed 001),
+:mod:`.robot_arms` (Talos, Baxter, a Panda pair) and :mod:`.carry` (the carrying scenarios)
 are imported here, from above, and register themselves. :mod:`.settings` is the table of
 the parameters a user sets (sweep files, ``coopreach run --set``) and their translation into
 a scenario.
@@ -11,16 +15,18 @@ a scenario.
 >>> traj = sc.simulate(t_final=1.0)
 """
 
-from . import decks, oracle, robot_arms, settings  # noqa: F401  (scenario modules register)
+from . import carry, decks, oracle, robot_arms, settings  # noqa: F401  (modules register)
 from .registry import (
     COUPLING_OF_LABEL,
     COUPLINGS,
     DELAYED_COUPLINGS,
+    TAGS,
     Scenario,
     check_coupling_label,
     get,
     names,
     register,
+    tags,
 )
 
 __all__ = [
@@ -28,9 +34,11 @@ __all__ = [
     "DELAYED_COUPLINGS",
     "COUPLING_OF_LABEL",
     "Scenario",
+    "TAGS",
     "check_coupling_label",
     "get",
     "names",
     "register",
     "settings",
+    "tags",
 ]

@@ -69,45 +69,91 @@ controller's), or the saturated task spring (a controller term, continuous or sa
 Gain = npt.ArrayLike
 """A gain as the laws accept it: a scalar (× I), a diagonal, or a matrix."""
 
-_REGISTRY: dict[str, Callable[[], Scenario]] = {}
+_REGISTRY: dict[str, Callable[[], Any]] = {}
+_TAGS: dict[str, tuple[str, ...]] = {}
+TAGS = {"free": "two free arms: reaching or regulation, with a coupling (a Scenario)",
+        "carry": "both hands hold one object, a closed chain (a CarryScenario)"}
+"""The kinds of scenario the one registry holds, by tag."""
 _SYSTEMS: dict[tuple[Any, ...], DualArm] = {}
 _SYSTEM_CACHE_SIZE = 64
 """Built systems kept for reuse: sweeps build thousands of scenarios over a few arms."""
 
 
-def register(name: str) -> Callable[[Callable[[], Scenario]], Callable[[], Scenario]]:
-    """Decorator registering a scenario factory under ``name``.
+def register(name: str, tags: tuple[str, ...] = ("free",)
+             ) -> Callable[[Callable[[], Any]], Callable[[], Any]]:
+    """Decorator registering a scenario factory under ``name``, with its ``tags``.
+
+    Every scenario, of every kind, is registered here once (dm_control's suite with its
+    tags): ``"free"`` for a :class:`Scenario` of two free arms, ``"carry"`` for a
+    :class:`~coopreach.scenarios.carry.CarryScenario`.
 
     Raises
     ------
     ScenarioError
-        If ``name`` is already registered.
+        If ``name`` is already registered, or a tag is not one of :data:`TAGS`.
     """
+    unknown = [t for t in tags if t not in TAGS]
+    if unknown or not tags:
+        raise ScenarioError(f"scenario {name!r} has tags {tags!r}; each must be one of "
+                            f"{', '.join(TAGS)}")
 
-    def deco(factory: Callable[[], Scenario]) -> Callable[[], Scenario]:
+    def deco(factory: Callable[[], Any]) -> Callable[[], Any]:
         if name in _REGISTRY:
             raise ScenarioError(f"scenario {name!r} is registered twice; pick another name")
         _REGISTRY[name] = factory
+        _TAGS[name] = tuple(tags)
         return factory
 
     return deco
 
 
-def names() -> list[str]:
-    """Registered scenario names, in registration order."""
-    return list(_REGISTRY)
+def names(tag: str | None = "free") -> list[str]:
+    """Registered scenario names with ``tag``, in registration order.
+
+    ``names()`` lists the scenarios of two free arms (as it always did), ``names("carry")``
+    the carrying ones, ``names(None)`` every scenario.
+
+    Raises
+    ------
+    ScenarioError
+        ``tag`` is not one of :data:`TAGS` (a ``LookupError``).
+    """
+    if tag is not None and tag not in TAGS:
+        raise ScenarioError(f"no scenario tag {tag!r}; tags: {', '.join(TAGS)}")
+    return [n for n in _REGISTRY if tag is None or tag in _TAGS[n]]
 
 
-def get(name: str, **overrides: Any) -> Scenario:
-    """Build the scenario ``name``; keyword arguments replace its fields.
+def tags(name: str) -> tuple[str, ...]:
+    """The tags of the registered scenario ``name``.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name (the message lists the registered ones).
+    """
+    _check_name(name)
+    return _TAGS[name]
+
+
+def _check_name(name: Any) -> None:
+    if not isinstance(name, str) or name not in _REGISTRY:
+        raise ScenarioError(f"no scenario {name!r}; registered: {list(_REGISTRY)}")
+
+
+def get(name: str, **overrides: Any) -> Any:
+    """Build the scenario ``name`` (of any tag); keyword arguments replace its fields.
+
+    Returns
+    -------
+    Scenario or CarryScenario
+        By the scenario's tag (:func:`tags`).
 
     Raises
     ------
     ScenarioError
         Unknown name (a ``LookupError``; the message lists the registered ones).
     """
-    if name not in _REGISTRY:
-        raise ScenarioError(f"no scenario {name!r}; registered: {list(_REGISTRY)}")
+    _check_name(name)
     sc = _REGISTRY[name]()
     return replace(sc, **overrides) if overrides else sc
 

@@ -1,13 +1,14 @@
-r"""Named carrying scenarios, in their own registry.
+r"""Named carrying scenarios, registered with the tag ``"carry"``.
 
 A bar between two planar arms, a box between two Pandas, a box between Talos's hands.
 
-Why not the reaching registry (:mod:`coopreach.scenarios`): a reaching :class:`Scenario` is
-two arms, one end-point target and a coupling label, and its contract tests run every
-registered name with every coupling through :func:`coopreach.simulate`. A carrying run has a
-third body, two constraints and a different state (nq ≠ nv), so it has its own record
-(:class:`CarryScenario`), registry (:func:`names`, :func:`get`) and run
-(:func:`~coopreach.carry.simulate.simulate_carry`).
+They are in the one registry (:func:`coopreach.scenarios.get` builds them,
+``coopreach.scenarios.names("carry")`` lists them), tagged ``"carry"``: a reaching
+:class:`~coopreach.scenarios.Scenario` is two arms, one end-point target and a coupling
+label, while a carrying run has a third body, two constraints and a different state
+(nq ≠ nv), so it has its own record (:class:`CarryScenario`) and run
+(:func:`~coopreach.carry.simulate.simulate_carry`). :data:`SETTABLE` are the parameters it
+takes from ``--set``; every other parameter name is refused.
 
 Every scenario **starts grasped**: the hands are closed on the object at rest, and the
 controller then lifts and moves it. Reaching first and grasping later would need an impact
@@ -26,15 +27,24 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import Vector
+from ..carry.chain import BaumgarteGains, ClosedChain
+from ..carry.control import CarryGains, carry_loop
+from ..carry.object import CarriedObject
+from ..carry.simulate import CarryTrajectory, simulate_carry, statics_error
 from ..exceptions import ScenarioError
 from ..robots.catalogue import build_dual_arm, get_robot, sign_map
 from ..system.arm import load_arm
 from ..system.dual_arm import DualArm, MirrorPlane
 from ..terms import Term
-from .chain import BaumgarteGains, ClosedChain
-from .control import CarryGains, carry_loop
-from .object import CarriedObject
-from .simulate import CarryTrajectory, simulate_carry, statics_error
+from .registry import get as _get_any
+from .registry import names as _names_of
+from .registry import register as _register_any
+
+SETTABLE = ("t_final",)
+"""The parameters of :data:`coopreach.scenarios.settings.PARAMETERS` a carrying scenario
+takes (``--set t_final=2``); the run settings it takes are ``dt_out``. The gains, targets and
+couplings of the free-arm scenarios have no meaning on the closed chain."""
+SETTABLE_RUN = ("dt_out",)
 
 FRONTAL_PLANE = pin.SE3(pin.utils.rotate("y", -np.pi / 2), np.zeros(3))
 """Placement of the planar arms' plane: their x axis (the reach) points up (world +z), their
@@ -43,7 +53,6 @@ horizontal plane of SPEC §2 the object's planar joint would carry it)."""
 SHOULDER_OFFSET = 0.15
 """Half the shoulder distance of seed 001's pair (SPEC §4) [m]."""
 
-_REGISTRY: dict[str, Callable[[], CarryScenario]] = {}
 
 
 @dataclass(frozen=True, eq=False)
@@ -152,21 +161,13 @@ class CarryScenario:
 
 
 def register(name: str) -> Callable[[Callable[[], CarryScenario]], Callable[[], CarryScenario]]:
-    """Decorator registering a carrying scenario factory under ``name`` (once)."""
-
-    def deco(factory: Callable[[], CarryScenario]) -> Callable[[], CarryScenario]:
-        if name in _REGISTRY:
-            raise ScenarioError(f"carry scenario {name!r} is registered twice; pick another "
-                                "name")
-        _REGISTRY[name] = factory
-        return factory
-
-    return deco
+    """Decorator registering a carrying scenario factory under ``name`` (once), tag ``carry``."""
+    return _register_any(name, tags=("carry",))
 
 
 def names() -> list[str]:
-    """Registered carrying scenarios, in registration order."""
-    return list(_REGISTRY)
+    """Registered carrying scenarios, in registration order (``scenarios.names("carry")``)."""
+    return _names_of("carry")
 
 
 def get(name: str, **overrides: Any) -> CarryScenario:
@@ -175,12 +176,11 @@ def get(name: str, **overrides: Any) -> CarryScenario:
     Raises
     ------
     ScenarioError
-        Unknown name (the message lists the registered ones).
+        Unknown name, or a scenario of another tag (the message lists the carrying ones).
     """
-    if name not in _REGISTRY:
-        raise ScenarioError(f"no carry scenario {name!r}; registered: {list(_REGISTRY)}")
-    sc = _REGISTRY[name]()
-    return replace(sc, **overrides) if overrides else sc
+    if not isinstance(name, str) or name not in names():
+        raise ScenarioError(f"no carry scenario {name!r}; registered: {names()}")
+    return _get_any(name, **overrides)
 
 
 # ---- the planar bar --------------------------------------------------------------------
