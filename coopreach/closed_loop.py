@@ -120,7 +120,12 @@ class ClosedLoop:
                    coupling=coupling)
 
     def with_terms(self, *terms: Term, enforce_theorem: bool = True) -> ClosedLoop:
-        """A new loop with ``terms`` added after this loop's terms."""
+        """A new loop with ``terms`` added after this loop's terms.
+
+        Coupling terms cross the coupling's delayed channel, if it has one
+        (:meth:`Coupling.across_channel <coopreach.couplings.Coupling.across_channel>`).
+        """
+        terms = self.coupling.across_channel(terms)
         extra = [c for t in terms for c in t.conditions((*self.terms, *terms), self.system)]
         enforce(extra, enforce_theorem)
         return ClosedLoop(self.system, (*self.terms, *terms), enforce_theorem=False,

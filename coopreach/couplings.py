@@ -19,7 +19,7 @@ their conditions and :func:`make_coupling` raises :class:`GainError` unless
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +30,7 @@ from ._checks import Matrix, Vector, check_matrix, check_positive_definite
 from .delays import DelayProfile
 from .exceptions import GainError, OptionError, ScenarioError
 from .mirror import as_sign_map
+from .terms.channel_delay import across_channel
 from .terms.coupling_base import GAIN_CONDITION_RTOL  # noqa: F401  (re-exported)
 
 
@@ -49,6 +50,10 @@ class Coupling:
         False when the theorem's gain condition was waived (``enforce_theorem=False``).
     note : str
         Why the proof does not apply, or ``""``.
+    channel : tuple of DelayProfile
+        (T_RL, T_LR): the delays of the channel between the arms, or ``()`` when undelayed.
+        Every coupling term added to a loop of this coupling crosses it
+        (:meth:`across_channel`), whatever the coupling's own kind (``"none"`` too).
     """
 
     kind: str
@@ -56,6 +61,22 @@ class Coupling:
     terms: tuple[T.Term, ...] = ()
     proof_applies: bool = True
     note: str = ""
+    channel: tuple[DelayProfile, ...] = ()
+
+    def across_channel(self, terms: Sequence[T.Term]) -> tuple[T.Term, ...]:
+        """``terms`` as they act across :attr:`channel`: each coupling term delayed.
+
+        Terms of one arm, plant terms and every term of an undelayed channel are unchanged;
+        see :func:`coopreach.terms.channel_delay.across_channel`.
+
+        Raises
+        ------
+        OptionError
+            A coupling term that cannot cross a delayed channel (it is never run undelayed).
+        """
+        if not self.channel:
+            return tuple(terms)
+        return tuple(across_channel(t, *self.channel) for t in terms)
 
     @property
     def n(self) -> int:
@@ -85,7 +106,7 @@ class Coupling:
     @property
     def Lambda(self) -> Matrix:
         """Λ of the output coupling [1/s]; zero for other kinds."""
-        term = self.term
+        term = getattr(self.term, "inner", self.term)  # across a channel: the inner term's
         return term.Lambda if isinstance(term, T.OutputCoupling) else np.zeros((self.n, self.n))
 
     def error(self, q_left: Vector, q_right: Vector) -> Vector:
@@ -138,9 +159,12 @@ def _profile(value: Any) -> DelayProfile:
     return DelayProfile.constant(value)
 
 
-def no_coupling(n: int) -> Coupling:
-    """The uncoupled pair ("no information sharing")."""
-    return Coupling("none", np.ones(n))
+def no_coupling(n: int, channel: tuple[DelayProfile, ...] = ()) -> Coupling:
+    """The uncoupled pair ("no information sharing").
+
+    ``channel`` (T_RL, T_LR) is the delayed channel that coupling terms added later cross.
+    """
+    return Coupling("none", np.ones(n), channel=channel)
 
 
 def _spring(law_left: Any, law_right: Any, lam_LR: Matrix, lam_RL: Matrix, S: Vector,
@@ -188,7 +212,8 @@ def _wave(law_left: Any, law_right: Any, lam_LR: Matrix, lam_RL: Matrix, S: Vect
 
 DELAYED_BUILDERS: dict[str, Callable[..., T.Term]] = {
     "spring": _delayed_spring, "velocity": _delayed_velocity, "wave": _wave}
-"""The coupling kinds that can cross a delayed channel, and their delayed terms."""
+"""The coupling kinds with a delayed term of their own (and its theorem). Every other kind
+crosses a delayed channel through :class:`~coopreach.terms.channel_delay.ChannelDelayed`."""
 
 
 CouplingBuilder = Callable[[Any, Any, Matrix, Matrix, Vector, Any], T.Term]
@@ -222,7 +247,11 @@ def make_coupling(kind: str, law_left: Any, law_right: Any, lam_LR: Any = 0.5,
         the coupling is built anyway and marks ``proof_applies = False``.
     delay_left, delay_right : float or DelayProfile
         T_RL (the right arm's signal as the left arm receives it) and T_LR [s]; a nonzero
-        delay builds the delayed term of :data:`DELAYED_BUILDERS` (SPEC §6.1).
+        delay builds the delayed term of :data:`DELAYED_BUILDERS` (SPEC §6.1), or the kind's
+        term across the channel (:class:`~coopreach.terms.channel_delay.ChannelDelayed`,
+        e.g. ``"output"``). The coupling keeps the channel (:attr:`Coupling.channel`), so
+        coupling terms added later (``ClosedLoop.with_terms``) cross it too, ``"none"``
+        included.
     modulate : bool
         Scale delayed velocities by √(1 − Ṫ) (velocity coupling).
 
@@ -240,28 +269,26 @@ def make_coupling(kind: str, law_left: Any, law_right: Any, lam_LR: Any = 0.5,
         raise GainError(f"the arms have {n} and {law_right.n} joints; couplings need equal n")
     delays = (_profile(delay_left), _profile(delay_right))
     delayed = not all(p.is_zero for p in delays)
+    channel = delays if delayed else ()
     if kind == "wave" and any(p.is_zero for p in delays):
         raise OptionError("the wave-variable channel needs a delay > 0 both ways (at zero "
                           "delay it is a rigid link); set delay_left and delay_right")
-    if delayed and kind not in DELAYED_BUILDERS:
-        if kind == "none":
-            return no_coupling(n)
-        raise OptionError(f"the {kind!r} coupling has no delayed form; couplings across a "
-                          f"delay: {', '.join(DELAYED_BUILDERS)}")
-    builder = DELAYED_BUILDERS[kind] if delayed else COUPLING_BUILDERS[kind]
+    own = delayed and kind in DELAYED_BUILDERS  # a delayed term of its own, with its theorem
+    builder = DELAYED_BUILDERS[kind] if own else COUPLING_BUILDERS[kind]
     if builder is None:
-        return no_coupling(n)
+        return no_coupling(n, channel)
     S = as_sign_map(sign_map, n)
     lam_LR = check_matrix(lam_LR, (n, n), "lambda_LR")
     lam_RL = lam_LR if lam_RL is None else check_matrix(lam_RL, (n, n), "lambda_RL")
     check_positive_definite(lam_LR, "lambda_LR", semi=True)
     check_positive_definite(lam_RL, "lambda_RL", semi=True)
     Lam = None if Lambda is None else check_matrix(Lambda, (n, n), "Lambda")
-    if delayed:
+    if own:
         term = builder(law_left, law_right, lam_LR, lam_RL, S, Lam, delays, modulate)
-    else:
-        term = builder(law_left, law_right, lam_LR, lam_RL, S, Lam)
+    else:  # undelayed, or across the channel (what its other arm sends arrives late)
+        term = across_channel(builder(law_left, law_right, lam_LR, lam_RL, S, Lam), *delays)
     # the arms' damping, for conditions that involve it (the delayed spring's)
     context = (T.JointDamping(0, law_left.Kd), T.JointDamping(1, law_right.Kd))
     notes = T.enforce(term.conditions(context), enforce_theorem)
-    return Coupling(kind, S, (term,), proof_applies=not notes, note="; ".join(notes))
+    return Coupling(kind, S, (term,), proof_applies=not notes, note="; ".join(notes),
+                    channel=channel)

@@ -241,9 +241,7 @@ def test_the_sufficient_condition_raises_or_is_waived():
     assert seed000(delay_left=0.02, delay_right=0.02).closed_loop().proof_applies
 
 
-def test_output_coupling_has_no_delayed_form():
-    with pytest.raises(OptionError, match="no delayed form"):
-        seed000(delay_left=0.02, delay_right=0.02).closed_loop("output")
+# (the output coupling crosses a delay as any coupling term: tests/test_delay_any_term.py)
 
 
 # ---- the command line ---------------------------------------------------------------------

@@ -13,6 +13,7 @@ import numpy as np
 from .._checks import Vector
 from ..budget import DEFAULT_MAX_EVALUATIONS, DEFAULT_MAX_WALL_S
 from ..exceptions import BudgetExceeded, DimensionError, OptionError, SimulationDiverged
+from ..terms.channel_delay import term_delays
 from .integrators import FIXED_STEP_METHODS
 
 DEFAULT_METHOD = "DOP853"
@@ -88,6 +89,9 @@ def run_metadata(loop: Any, method: str, backend: str, info: dict[str, Any] | No
     meta.update(method=method, **settings, proof_applies=loop.proof_applies,
                 proof_note=loop.proof_note, coupling=loop.coupling_kind, backend=backend,
                 terms=[t.describe() for t in loop.terms])
+    delays = term_delays(loop.terms)  # each delayed term's channel: {kind: {left, right}}
+    if delays:
+        meta["term_delays"] = delays
     if backend == "python":
         slow = loop.python_only_terms()
         if slow:

@@ -23,10 +23,14 @@ kind                           torque                                      compi
 ``image_spring``               −J_iᵀ Ĵ_sᵀ K_s (s − s_d)  (camera)          image block
 =============================  ==========================================  ================
 
+Any coupling term crosses a delayed channel as :class:`ChannelDelayed`
+(:mod:`~coopreach.terms.channel_delay`): the other arm's state arrives late.
+
 A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
 """
 
 from .base import Condition, LoopState, Samples, Term, enforce
+from .channel_delay import ChannelDelayed, across_channel
 from .coupling_base import SignMapCoupling
 from .coupling_damper import CouplingDamper
 from .coupling_spring import CouplingSpring
@@ -68,6 +72,7 @@ from .wave_channel import WaveChannel
 
 __all__ = [
     "COULOMB_SMOOTHING",
+    "ChannelDelayed",
     "CompiledForm",
     "Condition",
     "CouplingDamper",
@@ -98,6 +103,7 @@ __all__ = [
     "TaskSpring",
     "TaskSpringBlock",
     "Term",
+    "across_channel",
     "WaveBlock",
     "WaveChannel",
     "combine",

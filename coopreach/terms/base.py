@@ -38,9 +38,10 @@ SIDES = ("left", "right")
 """The two arms, in the order of the stacked state."""
 PARTS = ("left", "right", "coupling")
 """The storage parts a term can add to: one arm's, or the coupling's."""
-NEEDS = frozenset({"x", "J", "M", "C", "g", "history"})
+NEEDS = frozenset({"x", "J", "M", "C", "g", "history", "features"})
 """What a term can ask the loop to compute at a state: end points x, Jacobians J,
-the inertia matrix M, the Coriolis matrix C, the generalised gravity g, the run's past."""
+the inertia matrix M, the Coriolis matrix C, the generalised gravity g, the run's past; and
+what it reads when given: camera ``features`` (:attr:`LoopState.features`)."""
 
 
 def side_index(side: str) -> int:
@@ -203,11 +204,16 @@ class Term:
         True for a force of the plant itself (joint friction, :mod:`~.friction`), False for
         a controller's term. A sampled controller (:mod:`coopreach.sampled`) computes only
         the controller's terms; plant terms act continuously.
+    crosses_delay : bool
+        True (default) when a coupling term can run across a delayed channel by reading
+        the other arm's (q, v) late (:mod:`~.channel_delay`); False for one that reads
+        signals the channel does not carry (it is then refused across a delay).
     """
 
     kind: ClassVar[str] = ""
     needs: ClassVar[frozenset[str]] = frozenset()
     plant: ClassVar[bool] = False
+    crosses_delay: ClassVar[bool] = True
     part: str = "coupling"
 
     # ---- torque ----------------------------------------------------------------------
