@@ -141,15 +141,18 @@ class ChannelDelayed(Term):
         return getattr(self.inner, name)
 
     @property  # type: ignore[override]
-    def kind(self) -> str:  # noqa: D102
+    def kind(self) -> str:
+        """The inner term's kind: reports name it as they name the undelayed term."""
         return self.inner.kind
 
     @property  # type: ignore[override]
-    def needs(self) -> frozenset[str]:  # noqa: D102
+    def needs(self) -> frozenset[str]:
+        """The inner term's needs and the run's past."""
         return self.inner.needs | {"history"}
 
     @property  # type: ignore[override]
-    def part(self) -> str:  # noqa: D102
+    def part(self) -> str:
+        """The inner term's storage part (``"coupling"``)."""
         return self.inner.part
 
     def delays(self) -> tuple[DelayProfile, DelayProfile]:
