@@ -140,6 +140,35 @@ def test_no_private_names_across_packages():
     assert _private_imports_across_packages() == []
 
 
+def test_no_module_imports_an_old_path():
+    """The old names are for users' code: the package itself imports the new homes only."""
+    from coopreach._compat import MOVED
+
+    offenders = []
+    for p in [*PKG.rglob("*.py"), *(PKG.parent / "tests").rglob("*.py"),
+              *(PKG.parent / "benchmarks").rglob("*.py"), *(PKG.parent / "examples").rglob("*.py"),
+              *(PKG.parent / "notebooks").glob("*.py")]:
+        if p.name == "test_architecture.py":
+            continue
+        rel = p.relative_to(PKG.parent)
+        name = ".".join(rel.with_suffix("").parts).removesuffix(".__init__")
+        parts = name.split(".")
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = parts[: len(parts) - node.level + (1 if p.name == "__init__.py" else 0)]
+                    root = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    root = node.module or ""
+                found = [root] + [f"{root}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                found = [a.name for a in node.names]
+            else:
+                continue
+            offenders += [f"{rel}:{node.lineno}: {f}" for f in found if f in MOVED]
+    assert offenders == []
+
+
 def test_old_import_paths_still_work():
     """Every moved module answers to its old name: the same module object, with a warning."""
     import importlib
