@@ -28,12 +28,7 @@ import os
 import numpy as np
 
 from coopreach import DualArm, load_arm, reaching_loop, simulate
-from coopreach.plotting.figures import (
-    plot_paths,
-    plot_reach_errors,
-    plot_storage,
-    plot_sync_errors,
-)
+from coopreach.plotting import plot_paths, plot_reach_errors, plot_storage, plot_sync_errors
 
 T_FINAL = float(os.environ.get("COOPREACH_T_FINAL", "60"))  # the tests shorten the run
 

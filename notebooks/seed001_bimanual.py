@@ -26,7 +26,7 @@ import os
 import numpy as np
 
 from coopreach import scenarios
-from coopreach.plotting.figures import plot_joints, plot_paths, plot_sync_errors
+from coopreach.plotting import plot_joints, plot_paths, plot_sync_errors
 
 T_FINAL = float(os.environ.get("COOPREACH_T_FINAL", "20"))
 for name in scenarios.names():

@@ -207,7 +207,7 @@ def test_same_name_packages_keep_the_old_public_names():
     modules; as packages they re-export every public name the module had."""
     import importlib
 
-    for pkg, part in [("cli", "main"), ("model", "robot_model"), ("robots", "catalogue"),
+    for pkg, part in [("cli", "commands"), ("model", "robot_model"), ("robots", "catalogue"),
                       ("delays", "profiles"), ("plotting", "figures"),
                       ("results", "run_folder")]:
         package = importlib.import_module(f"coopreach.{pkg}")

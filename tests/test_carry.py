@@ -238,7 +238,7 @@ def test_cooperative_terms_power_balance(cls):
 def test_cli_runs_a_carrying_scenario(tmp_path, capsys):
     import json
 
-    from coopreach.cli.main import main
+    from coopreach.cli import main
 
     assert main(["run", "planar2-shoulders-carry", "--t-final", "0.2", "--out", str(tmp_path),
                  "--no-plots"]) == 0

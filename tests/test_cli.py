@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from coopreach import load_trajectory, scenarios
-from coopreach.cli.main import main
+from coopreach.cli import main
 
 
 def test_list_names_every_scenario_with_its_source(capsys: pytest.CaptureFixture) -> None:

@@ -1,6 +1,6 @@
 """Bad input of ``coopreach view | run | reproduce``: exit 2, one line on stderr, no files.
 
-Each case builds its input in a fresh folder, runs :func:`coopreach.cli.main` in-process
+Each case builds its input in a fresh folder, runs :func:`coopreach.cli.commands` in-process
 (an uncaught exception fails the test: that is the traceback a user would see), and checks
 the status, the single line and its text, and that the folder is exactly as before.
 """
@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.cli.main import main
+from coopreach.cli import main
 
 SCENARIO = "planar2-shared-base"
 """The smallest scenario (two 2-link arms): every good file below is one of its runs."""

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from coopreach import load_trajectory, scenarios
-from coopreach.cli.main import main
+from coopreach.cli import main
 from coopreach.exceptions import SimulationDiverged
 from coopreach.results.run_folder import write_run
 from coopreach.trajectory import atomic_write

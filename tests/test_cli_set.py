@@ -20,8 +20,8 @@ import pytest
 from sweep_helpers import InlineExecutor
 
 from coopreach import scenarios
-from coopreach.cli import main as cli
-from coopreach.cli.main import main
+from coopreach.cli import commands as cli
+from coopreach.cli import main
 from coopreach.exceptions import OptionError, SweepError, UnknownNameError
 from coopreach.scenarios import settings
 from coopreach.sweep import PARAMETERS, SweepSpec, load_results, run_sweep

@@ -138,7 +138,7 @@ def test_the_scene_draws_the_true_and_the_calibrated_frustums(planar_camera_run)
 def test_cli_view_and_run_draw_the_scenarios_camera(tmp_path, capsys):
     """``view NAME --set camera=...`` draws it, and so does replaying a camera run's file."""
     pytest.importorskip("meshcat")
-    from coopreach.cli.main import main
+    from coopreach.cli import main
 
     html = tmp_path / "view.html"
     assert main(["view", "panda-pair", "--set", "camera=stereo", "--set",

@@ -94,7 +94,7 @@ def test_end_points_of_the_wrong_dimension_are_refused(top_run):
 
 
 def test_cli_run_writes_the_camera_image(tmp_path, capsys):
-    from coopreach.cli.main import main
+    from coopreach.cli import main
 
     assert main(["run", "planar2-shared-base", "--set", "camera=top", "--t-final", "0.3",
                  "--out", str(tmp_path)]) == 0

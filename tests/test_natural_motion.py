@@ -22,7 +22,7 @@ from coopreach.analysis.natural_motion import (
     natural_motion,
     trajectory_natural_motion,
 )
-from coopreach.cli.main import main
+from coopreach.cli import main
 from coopreach.exceptions import DimensionError
 
 H = 1e-3

@@ -18,7 +18,7 @@ import pytest
 from test_sampled import AUDIT_RTOL, ORACLE_CASES
 
 from coopreach import scenarios
-from coopreach.cli.main import main
+from coopreach.cli import main
 from coopreach.exceptions import GainError, OptionError, SimulationDiverged
 from coopreach.sampled import (
     Encoders,

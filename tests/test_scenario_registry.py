@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from coopreach import scenarios
-from coopreach.cli.main import main
+from coopreach.cli import main
 from coopreach.exceptions import ScenarioError
 from coopreach.scenarios.carry import CarryScenario
 

@@ -26,7 +26,7 @@ from sweep_helpers import (
 )
 
 from coopreach import scenarios
-from coopreach.cli.main import main
+from coopreach.cli import main
 from coopreach.exceptions import GainError
 from coopreach.results.run_folder import run_metrics
 from coopreach.sweep import (

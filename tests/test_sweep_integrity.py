@@ -25,7 +25,7 @@ from sweep_helpers import (
     grid_spec,
 )
 
-from coopreach.cli.main import main
+from coopreach.cli import main
 from coopreach.sweep import SweepError, SweepSpec, load_results, load_spec, run_sweep, tables
 
 HANG_S = 30

@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 import tomllib
 
-from coopreach.cli.main import main
+from coopreach.cli import main
 from coopreach.sweep import SweepSpec, tables
 from coopreach.sweep.lock import LOCK_NAME, folder_lock
 

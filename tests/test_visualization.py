@@ -340,7 +340,7 @@ def test_carried_object_input_is_checked(bar_carry):
 
 
 def test_cli_view_writes_the_carrying_html(tmp_path, capsys):
-    from coopreach.cli.main import main
+    from coopreach.cli import main
 
     out = tmp_path / "carry.html"
     assert main(["view", "planar2-shoulders-carry", "--t-final", "0.2", "--html",
@@ -351,7 +351,7 @@ def test_cli_view_writes_the_carrying_html(tmp_path, capsys):
                if c["type"] == "set_object")
     assert main(["view", "planar2-shoulders-carry", "--set", "lam=0.3", "--html",
                  str(tmp_path / "x.html")]) == 2
-    assert "takes no --coupling and no --set" in capsys.readouterr().err
+    assert "lam does not apply to the carrying scenario" in capsys.readouterr().err
     assert not (tmp_path / "x.html").exists()
 
 

@@ -1,6 +1,6 @@
 """The ``coopreach`` command line: ``list``, ``run``, ``reproduce``, ``view``, ``sweep``.
 
-Modules: :mod:`~.main` (the parser and every command but the sweeps), :mod:`~.sweep`
+Modules: :mod:`~.commands` (the parser and every command but the sweeps), :mod:`~.sweep`
 (``coopreach sweep`` and ``coopreach sweep-plot``), :mod:`~.argtypes` (argparse types with
 one-line messages).
 """
@@ -10,7 +10,7 @@ from .argtypes import (  # noqa: F401  (the old module's names)
     positive_float,
     positive_int,
 )
-from .main import (  # noqa: F401  (the old module's names)
+from .commands import (  # noqa: F401  (the old module's names)
     COMMANDS,
     SAMPLED_AUDIT,
     VIEW_FPS,

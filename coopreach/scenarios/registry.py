@@ -137,7 +137,8 @@ def tags(name: str) -> tuple[str, ...]:
 
 def _check_name(name: Any) -> None:
     if not isinstance(name, str) or name not in _REGISTRY:
-        raise ScenarioError(f"no scenario {name!r}; registered: {list(_REGISTRY)}")
+        every = [n for tag in TAGS for n in names(tag)]  # free-arm ones first, as listed
+        raise ScenarioError(f"no scenario {name!r}; registered: {every}")
 
 
 def get(name: str, **overrides: Any) -> Any:
