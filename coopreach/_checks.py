@@ -87,19 +87,24 @@ def check_positive_definite(A: Matrix, name: str, semi: bool = False, rtol: floa
     key = (arr.shape, arr.tobytes(), bool(semi), float(rtol))
     if key in _PASSED:
         return
-    scale = max(float(np.max(np.abs(A))), 1.0)
-    if not np.allclose(A, A.T, rtol=0.0, atol=rtol * scale):
+    if not np.all(np.isfinite(arr)):
+        raise GainError(f"{name} must be finite; received {arr.tolist()}")
+    scale = max(float(np.max(np.abs(arr))), 1.0)
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=rtol * scale):
         raise GainError(
             f"{name} must be symmetric; received {np.round(A, 6).tolist()}; "
             "use a symmetric (e.g. diagonal) gain matrix"
         )
-    eig_min = float(np.min(np.linalg.eigvalsh(0.5 * (A + A.T))))
-    if semi and eig_min < -rtol * scale:
+    # On A / scale, whose entries are at most 1: the sum A + Aᵀ of entries near 1.8e308
+    # overflowed to inf, its eigenvalues were NaN and every comparison with NaN passed.
+    unit = float(np.min(np.linalg.eigvalsh(0.5 * (arr / scale + arr.T / scale))))
+    eig_min = scale * unit
+    if semi and unit < -rtol:
         raise GainError(
             f"{name} must be positive semi-definite; its smallest eigenvalue is {eig_min:.3g}; "
             "use non-negative diagonal gains"
         )
-    if not semi and eig_min <= rtol * scale:
+    if not semi and unit <= rtol:
         raise GainError(
             f"{name} must be positive definite; its smallest eigenvalue is {eig_min:.3g}; "
             "use strictly positive diagonal gains"

@@ -280,10 +280,13 @@ def reach_bound(arm: Any) -> tuple[Vector, float]:
 def check_reachable(arm: Any, x_d: Vector) -> None:
     """Raise :class:`UnreachableTargetError` if ‖x_d − first joint‖ exceeds the reach bound."""
     origin, reach = reach_bound(arm)
-    dist = float(np.linalg.norm(np.asarray(x_d) - origin))
+    d = np.asarray(x_d, dtype=float) - origin
+    size = float(np.max(np.abs(d), initial=0.0))  # scaled: ‖d‖² of a 1e308 m target overflows
+    dist = size * float(np.linalg.norm(d / size)) if size > 0 else 0.0
     if dist > reach * (1 + 1e-9):
+        shown = [float(f"{x:.4g}") for x in np.asarray(x_d, dtype=float)]  # np.round(1e308)=inf
         raise UnreachableTargetError(
-            f"target x_d = {np.round(x_d, 4).tolist()} m is {dist:.4f} m from the first joint "
+            f"target x_d = {shown} m is {dist:.4f} m from the first joint "
             f"of arm {arm.name!r} at {np.round(origin, 4).tolist()} m, but the arm reaches at "
             f"most {reach:.4f} m; move the target closer"
         )

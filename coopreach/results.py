@@ -9,7 +9,6 @@ output paths before it starts work.
 from __future__ import annotations
 
 import errno
-import json
 import math
 import os
 import shutil
@@ -18,6 +17,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from . import _json as strict_json
 from ._io import (
     atomic_write,
     fsync_dir,
@@ -68,8 +68,11 @@ def json_ready(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_json(path: Path, payload: Any) -> None:
-    """Write JSON atomically."""
-    text = json.dumps(payload, indent=2, sort_keys=False)
+    """Write ``payload`` as strict JSON atomically: NaN and ±inf are written as ``null``.
+
+    See :mod:`coopreach._json` (``Infinity`` is not JSON: strict readers refuse the file).
+    """
+    text = strict_json.dumps(payload, indent=2, sort_keys=False)
     atomic_write(path, lambda fh: fh.write(text), mode="w")
 
 

@@ -141,6 +141,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 executor = client.get_executor(pure=False)
             res = run_sweep(spec, out, executor=executor, workers=args.workers,
                             progress=args.progress, max_runs=args.max_runs, on_start=started)
+    except OSError as exc:  # what the folder checks could not foresee (a disk full, ...)
+        raise UsageError(f"cannot write the sweep's results into {str(out)[:60]!r} "
+                         f"({exc.strerror}: {str(exc.filename)[:80]}); pass --out with a "
+                         "folder you can write to") from None
     except KeyboardInterrupt as exc:
         n = len(finished_chunks(out, spec))
         by = exc.signum if isinstance(exc, StopRequested) else signal.SIGINT
@@ -170,7 +174,12 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     from .exceptions import SweepError, UsageError
     from .sweep import load_results, save_heatmap
 
-    if not args.out.is_dir():
+    try:
+        found = args.out.is_dir()
+    except OSError as exc:  # a name too long
+        raise UsageError(f"cannot read the folder {str(args.out)[:60]!r} ({exc.strerror}); "
+                         "pass the --out DIR of a sweep") from None
+    if not found:
         raise UsageError(f"no folder {str(args.out)!r}; pass the --out DIR of a sweep")
     try:
         res = load_results(args.out)
@@ -179,7 +188,15 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     if not res.complete:
         print(f"note: the sweep is incomplete ({len(res)} of {res.spec.n_runs} runs); "
               "plotting the finished ones", file=sys.stderr)
-    path = save_heatmap(args.out, args.metric, args.x, args.y, where=args.where,
-                        baseline=args.baseline, reduce=args.reduce, path=args.png)
+    try:
+        if args.png is not None and (args.png.is_dir() or args.png.name in ("", ".", "..")):
+            raise UsageError(f"--png {str(args.png)!r} is a folder; pass the path of a .png "
+                             f"file, e.g. {str(args.png / 'heatmap.png')!r}")
+        path = save_heatmap(args.out, args.metric, args.x, args.y, where=args.where,
+                            baseline=args.baseline, reduce=args.reduce, path=args.png)
+    except OSError as exc:
+        raise UsageError(f"cannot write the heat map {str(args.png or args.out)[:60]!r} "
+                         f"({exc.strerror}); pass --png with a file in a folder you can write "
+                         "to") from None
     print(f"wrote {path}")
     return 0

@@ -11,7 +11,6 @@ finite values, increasing t).
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _json as strict_json
 from ._checks import Vector
 from ._io import atomic_write
 from .trajectory_file import (  # noqa: F401  (re-exported: the file format's checks)
@@ -184,11 +184,12 @@ class Trajectory:
         """Write the trajectory to ``path`` (.npz) atomically; return the path.
 
         The file holds every array field (``t``, ``q_left``, ``x_d``, ``storage``, ...) and
-        ``info`` as a JSON string; the scenario name is also stored as ``scenario``.
+        ``info`` as a strict JSON string (NaN and ±inf written as ``null``,
+        :mod:`coopreach._json`); the scenario name is also stored as ``scenario``.
         """
         path = Path(path)
         payload = dict(self.arrays())
-        payload["info_json"] = np.array(json.dumps(self.info, default=_jsonable))
+        payload["info_json"] = np.array(strict_json.dumps(self.info, default=_jsonable))
         payload["scenario"] = np.array(str(self.info.get("scenario", "")))
         atomic_write(path, lambda fh: np.savez_compressed(fh, **payload))
         return path

@@ -57,7 +57,8 @@ class Parameter:
         ``"int"``, ``"bool"``, ``"friction"`` (``"urdf"``, a number or a list, each >= 0)
         or ``"joints"`` (a number or a list, each >= 0).
     bound : str
-        ``""`` (any finite number), ``"> 0"``, ``">= 0"`` or ``"in [0, 1)"``.
+        ``""`` (any finite number), ``"> 0"``, ``">= 0"``, ``"> -1"`` or ``"in [0, 1)"``;
+        every number also lies within ±:data:`MAX_MAGNITUDE`.
     why : str
         Why the bound holds, for the message.
     choices : tuple of str
@@ -157,7 +158,8 @@ _TABLE = (
     Parameter("camera_rotation_error_deg", "calibration error of the camera's rotation about "
                                            "its optical axis [deg]"),
     Parameter("camera_scale_error", "calibration error of the focal length, f̂/f − 1 [-], "
-                                    "> −1"),
+                                    "> −1", bound="> -1",
+              why="the believed focal length (1 + e) f is positive"),
     Parameter("camera_center_error_px", "calibration error of the principal point, both "
                                         "axes [px]"),
     Parameter("camera_rate_hz", "frame rate of the digital controller's camera [Hz]; 0: a "
@@ -204,13 +206,111 @@ def random_stream(seed: int, sample: int, name: str) -> np.random.Generator:
     return np.random.default_rng([seed, sample, zlib.crc32(name.encode())])
 
 
+MAX_SHOWN = 60
+"""Most characters of a received value quoted in a message (the rest is cut, marked …)."""
+MAX_DEPTH = 32
+"""Deepest nesting of lists and tables read from ``--set``, a sweep file or ``info_json``.
+
+A parameter's value is a number, a string or a flat list; deeper nesting is refused before
+the parsers recurse (TOML at ~1 000 levels, JSON at ~100 000 levels end in a RecursionError).
+"""
+MAX_MAGNITUDE = 1e12
+"""Largest size |x| of a number given to a parameter or run setting.
+
+Far beyond any physical quantity of these arms in SI units (a stiffness of 1e9 N/m is
+already stiff enough to stall the integrator); larger values only overflow double
+precision in the products of the checks and the dynamics (1e308 × 10 = inf), which showed
+as RuntimeWarnings and failures far from the value's name.
+"""
+MAX_SEED = 2**63 - 1
+"""Largest seed (``*_seed``, a sweep's ``[sweep] seed``): what a signed 64-bit integer holds."""
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` for a message, cut to :data:`MAX_SHOWN` characters.
+
+    An integer too large for ``repr`` (over 4 300 digits) or a list nested too deeply for it
+    is described instead of raising.
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 200:
+        digits = int(value.bit_length() * math.log10(2)) + 1
+        return f"an integer of about {digits} digits"
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):
+        return f"a {type(value).__name__} nested too deeply to print"
+    return cut(text)
+
+
+def cut(text: str) -> str:
+    """``text`` for a message, cut to :data:`MAX_SHOWN` characters (the rest marked …)."""
+    return text if len(text) <= MAX_SHOWN else text[:MAX_SHOWN - 1] + "…"
+
+
+def nesting_depth(value: Any, limit: int = MAX_DEPTH) -> int:
+    """Depth of nested lists, tuples and mappings in ``value`` (0: a scalar), up to ``limit + 1``.
+
+    Iterative, so a value nested deeper than the recursion limit is measured too.
+    """
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, Mapping):
+            children: Iterable[Any] = item.values()
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        depth += 1
+        deepest = max(deepest, depth)
+        if deepest > limit:
+            return deepest
+        stack.extend((child, depth) for child in children)
+    return deepest
+
+
+def text_depth(text: str) -> int:
+    """Deepest nesting of ``[``/``{`` in ``text``, brackets inside quoted strings excluded.
+
+    How deep a TOML or JSON parser recurses on ``text``: measured before parsing, so a
+    text too deep for the parser is refused with a message instead of a RecursionError.
+    """
+    deepest = depth = 0
+    quote = ""
+    escaped = False
+    for ch in text:
+        if quote:
+            if escaped:
+                escaped = False
+            elif ch == "\\" and quote == '"':
+                escaped = True
+            elif ch == quote or ch == "\n":
+                quote = ""
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth = max(depth - 1, 0)
+    return deepest
+
+
 def check_number(name: str, value: Any, where: str) -> float:
     """``value`` as a finite float; :class:`OptionError` naming ``name`` and ``where``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise OptionError(f"{name} in {where} must be a number; received {value!r}")
-    x = float(value)
+        raise OptionError(f"{name} in {where} must be a number; received {shown(value)}")
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond 1.8e308
+        raise OptionError(f"{name} in {where} must lie within ±{MAX_MAGNITUDE:g}; received "
+                          f"{shown(value)}") from None
     if not math.isfinite(x):
-        raise OptionError(f"{name} in {where} must be finite; received {value!r}")
+        raise OptionError(f"{name} in {where} must be finite; received {shown(value)}")
+    if abs(x) > MAX_MAGNITUDE:
+        raise OptionError(f"{name} in {where} must lie within ±{MAX_MAGNITUDE:g} (larger "
+                          "values are beyond any physical quantity of the arms and overflow "
+                          f"double precision); received {shown(value)}")
     return x
 
 
@@ -239,27 +339,29 @@ def check_value(name: str, value: Any, where: str) -> Any:
         The value has the wrong type or lies outside its range.
     """
     if name not in SPECS:
-        raise UnknownNameError(f"unknown parameter {name!r} in {where}"
-                               f"{did_you_mean(name, list(SPECS))}; valid: {', '.join(SPECS)}")
+        raise UnknownNameError(f"unknown parameter {shown(name)} in {where}"
+                               f"{did_you_mean(str(name)[:MAX_SHOWN], list(SPECS))}; valid: "
+                               f"{', '.join(SPECS)}")
     p = SPECS[name]
     if p.kind == "choice":
         if not isinstance(value, str) or value not in p.choices:
             plural = {"coupling": "couplings", "saturate": "saturations",
                       "camera": "cameras", "camera_prediction": "choices"}.get(name, "profiles")
-            raise OptionError(f"{name} {value!r} in {where} is unknown; {plural}: "
+            raise OptionError(f"{name} {shown(value)} in {where} is unknown; {plural}: "
                               f"{', '.join(p.choices)}")
         return value
     if p.kind == "bool":
         if not isinstance(value, bool):
-            raise OptionError(f"{name} in {where} must be true or false; received {value!r}")
+            raise OptionError(f"{name} in {where} must be true or false; received {shown(value)}")
         return value
     if p.kind == "friction":
         return _friction_value(name, value, where)
     if p.kind == "joints":
         return _friction_value(name, value, where, urdf=False, why="an inertia")
     if p.kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise OptionError(f"{name} in {where} must be an integer >= 0; received {value!r}")
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
+            raise OptionError(f"{name} in {where} must be an integer in [0, 2**63 - 1]; "
+                              f"received {shown(value)}")
         return value
     if p.kind == "gain" and isinstance(value, (list, tuple)):
         if not value:
@@ -268,7 +370,7 @@ def check_value(name: str, value: Any, where: str) -> Any:
         return [check_number(name, v, where) for v in value]
     x = check_number(name, value, where)
     if not _in_bound(x, p.bound):
-        raise OptionError(f"{name} must be {p.bound} ({p.why}); received {value!r} in {where}")
+        raise OptionError(f"{name} must be {p.bound} ({p.why}); received {shown(value)} in {where}")
     return x
 
 
@@ -277,11 +379,11 @@ def _friction_value(name: str, value: Any, where: str, urdf: bool = True,
     """``"urdf"`` (if ``urdf``), a number >= 0 or a non-empty list of numbers >= 0."""
     if isinstance(value, str):
         if not urdf:
-            raise OptionError(f"{name} {value!r} in {where} is not a number; give a number or "
+            raise OptionError(f"{name} {shown(value)} in {where} is not a number; give a number or "
                               "a list of numbers >= 0 (one per joint)")
         if value != "urdf":
-            raise OptionError(f"{name} {value!r} in {where} is unknown; give \"urdf\", a number "
-                              "or a list of numbers >= 0")
+            raise OptionError(f"{name} {shown(value)} in {where} is unknown; give \"urdf\", a "
+                              "number or a list of numbers >= 0")
         return value
     values = value if isinstance(value, (list, tuple)) else [value]
     if not values:
@@ -289,7 +391,7 @@ def _friction_value(name: str, value: Any, where: str, urdf: bool = True,
                           "number per joint")
     out = [check_number(name, v, where) for v in values]
     if min(out) < 0:
-        raise OptionError(f"{name} must be >= 0 ({why}); received {value!r} in {where}")
+        raise OptionError(f"{name} must be >= 0 ({why}); received {shown(value)} in {where}")
     return out if isinstance(value, (list, tuple)) else out[0]
 
 
@@ -300,7 +402,8 @@ SAMPLED = ("computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "
 
 
 def _in_bound(x: float, bound: str) -> bool:
-    return {"": True, "> 0": x > 0, ">= 0": x >= 0, "in [0, 1)": 0 <= x < 1}[bound]
+    return {"": True, "> 0": x > 0, ">= 0": x >= 0, "> -1": x > -1,
+            "in [0, 1)": 0 <= x < 1}[bound]
 
 
 def check_run_setting(name: str, value: Any, where: str) -> Any:
@@ -314,22 +417,22 @@ def check_run_setting(name: str, value: Any, where: str) -> Any:
         ``enforce_theorem`` not a bool, an unknown method, a tolerance or period <= 0.
     """
     if name not in RUN_SETTINGS:
-        raise UnknownNameError(f"unknown run setting {name!r} in {where}"
-                               f"{did_you_mean(name, list(RUN_SETTINGS))}; valid: "
+        raise UnknownNameError(f"unknown run setting {shown(name)} in {where}"
+                               f"{did_you_mean(str(name)[:MAX_SHOWN], list(RUN_SETTINGS))}; valid: "
                                f"{', '.join(RUN_SETTINGS)}")
     if name == "enforce_theorem":
         if not isinstance(value, bool):
             raise OptionError(f"{where} enforce_theorem must be true or false; received "
-                              f"{value!r}")
+                              f"{shown(value)}")
         return value
     if name == "method":
         if not isinstance(value, str) or value not in METHODS:
             raise OptionError(f"{where} method must be one of {', '.join(METHODS)}; "
-                              f"received {value!r}")
+                              f"received {shown(value)}")
         return value
     x = check_number(name, value, where)
     if x <= 0:
-        raise OptionError(f"{where} {name} must be > 0; received {x!r}")
+        raise OptionError(f"{where} {name} must be > 0; received {shown(value)}")
     return x
 
 
@@ -439,12 +542,24 @@ def parse_value(text: str, where: str) -> Any:
     OptionError
         ``text`` is empty or neither a TOML value nor a bare word.
     """
+    if text_depth(text) > MAX_DEPTH:
+        raise OptionError(f"the value of {where} nests lists more than "
+                          f"{MAX_DEPTH} deep; a value is a number, a string or a flat list "
+                          "like [40, 40]")
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         if _BARE_WORD.fullmatch(text.strip()):
             return text.strip()
-    raise OptionError(f"cannot read the value {text!r} of {where}; expected a TOML value: a "
+    except ValueError:  # tomllib reads an integer of over 4 300 digits with int()
+        raise OptionError(f"cannot read the value {shown(text)} of {where}: an integer of "
+                          f"more than 4300 digits; give a number within ±{MAX_MAGNITUDE:g}"
+                          ) from None
+    except RecursionError:
+        raise OptionError(f"cannot read the value {shown(text)} of {where}: nested too "
+                          "deeply; give a number, a string or a flat list like [40, 40]"
+                          ) from None
+    raise OptionError(f"cannot read the value {shown(text)} of {where}; expected a TOML value: a "
                       "number, a list like [40, 40], true or false, or a string")
 
 
@@ -467,16 +582,16 @@ def parse_assignments(texts: Sequence[str], option: str = "--set") -> dict[str, 
     for text in texts:
         name, eq, raw = text.partition("=")
         name = name.strip()
-        where = f"{option} {text}"
+        where = f"{option} {cut(text)}"
         if not eq or not name:
-            raise OptionError(f"{option} {text!r} is not of the form {_FORM}")
+            raise OptionError(f"{option} {shown(text)} is not of the form {_FORM}")
         if name not in valid:
-            raise UnknownNameError(f"unknown parameter {name!r} in {where}"
-                                   f"{did_you_mean(name, valid)}; settable: "
+            raise UnknownNameError(f"unknown parameter {shown(name)} in {where}"
+                                   f"{did_you_mean(name[:MAX_SHOWN], valid)}; settable: "
                                    f"{', '.join(valid)}")
         if name in out:
-            raise OptionError(f"{name} is set twice ({option} {texts_of[name]} and {option} "
-                              f"{text}); give it once")
+            raise OptionError(f"{name} is set twice ({option} {cut(texts_of[name])} and "
+                              f"{option} {cut(text)}); give it once")
         value = parse_value(raw.strip(), where)
         out[name] = (check_value(name, value, where) if name in PARAMETERS
                      else check_run_setting(name, value, option))

@@ -11,7 +11,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from .. import scenarios
-from ..exceptions import SweepError
+from ..budget import check_duration
+from ..exceptions import CoopreachError, SweepError
+from ..scenarios.settings import MAX_DEPTH, MAX_SEED, nesting_depth, shown
 from .parameters import (
     _RUN_DEFAULTS,
     _RUN_KEYS,
@@ -33,12 +35,16 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
     the result, for what is checked and raised.
     """
     if not isinstance(raw, Mapping):
-        raise SweepError(f"a sweep description is a table of tables; received {raw!r}")
+        raise SweepError(f"a sweep description is a table of tables; received {shown(raw)}")
+    if nesting_depth(raw) > MAX_DEPTH:
+        raise SweepError(f"the sweep description nests tables and lists more than {MAX_DEPTH} "
+                         "deep; a value is a number, a string, a flat list or a distribution "
+                         "table")
     for table in raw:
         if table not in _TABLES:
             raise _unknown("table", table, _TABLES, "the sweep description")
         if not isinstance(raw[table], Mapping):
-            raise SweepError(f"[{table}] must be a table; received {raw[table]!r}")
+            raise SweepError(f"[{table}] must be a table; received {shown(raw[table])}")
     head = dict(raw.get("sweep", {}))
     for key in head:
         if key not in _SWEEP_KEYS:
@@ -49,14 +55,16 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
     base = scenarios.get(str(head["scenario"]))
     mode = head.get("mode", "grid")
     if mode not in ("grid", "random"):
-        raise SweepError(f"[sweep] mode must be 'grid' or 'random'; received {mode!r}")
+        raise SweepError(f"[sweep] mode must be 'grid' or 'random'; received {shown(mode)}")
     seed = head.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise SweepError(f"[sweep] seed must be an integer >= 0; received {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise SweepError(f"[sweep] seed must be an integer in [0, 2**63 - 1]; received "
+                         f"{shown(seed)}")
     samples = head.get("samples", 1 if mode == "grid" else None)
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise SweepError(f"[sweep] samples must be an integer >= 1 (the number of random "
-                         f"draws); received {samples!r}")
+    if isinstance(samples, bool) or not isinstance(samples, int) \
+            or not 1 <= samples <= MAX_SEED:
+        raise SweepError(f"[sweep] samples must be an integer in [1, 2**63 - 1] (the number of "
+                         f"random draws); received {shown(samples)}")
     grid = {}
     for name, values in raw.get("grid", {}).items():
         if name not in PARAMETERS:
@@ -108,16 +116,41 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
     for key in ("dt_out", "rtol", "atol", "method", "enforce_theorem"):
         if key in run:
             run[key] = _check_run_setting(key, run[key])
+    _check_durations(run, grid, rand, fixed)
     if isinstance(run["chunk_size"], bool) or not isinstance(run["chunk_size"], int) \
-            or run["chunk_size"] < 1:
-        raise SweepError(f"[run] chunk_size must be an integer >= 1; received "
-                         f"{run['chunk_size']!r}")
+            or not 1 <= run["chunk_size"] <= MAX_SEED:
+        raise SweepError(f"[run] chunk_size must be an integer in [1, 2**63 - 1]; received "
+                         f"{shown(run['chunk_size'])}")
     head_out = {"scenario": base.name, "mode": mode, "seed": seed, "samples": samples}
     if "description" in head:
         head_out["description"] = str(head["description"])
     data = {"sweep": head_out, "grid": grid, "random": rand, "fixed": fixed,
             "run": {k: run[k] for k in _RUN_KEYS if k in run}}
     return data, base
+
+
+def _check_durations(run: dict[str, Any], grid: Mapping[str, Any], rand: Mapping[str, Any],
+                     fixed: Mapping[str, Any]) -> None:
+    """Refuse every duration of the sweep that ``coopreach run`` refuses (shorter than dt_out).
+
+    ``[run] t_final``, and ``t_final`` in ``[grid]`` and ``[fixed]``, the choices of its
+    ``[random]`` distribution or its ``low`` bound (the shortest draw):
+    :func:`coopreach.budget.check_duration`, so that ``t_final = 1e-300`` is an error and not
+    a sweep of start states that "none failed".
+    """
+    durations = [("[run] t_final", run["t_final"])]
+    durations += [("[grid] t_final", t) for t in grid.get("t_final", [])]
+    if "t_final" in fixed:
+        durations.append(("[fixed] t_final", fixed["t_final"]))
+    dist = rand.get("t_final", {})
+    durations += [("[random] t_final", t) for t in dist.get("choices", [])]
+    if "low" in dist:
+        durations.append(("[random] t_final low", dist["low"]))
+    for where, t_final in durations:
+        try:
+            check_duration(t_final, run["dt_out"])
+        except CoopreachError as exc:
+            raise SweepError(f"{where}: {exc}") from None
 
 
 def _example(name: str) -> str:

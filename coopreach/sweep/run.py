@@ -159,8 +159,20 @@ def _differs(old: SweepSpec, spec: SweepSpec) -> list[str]:
 def _check_folder(out: Path, spec: SweepSpec) -> None:
     """Refuse ``out`` before anything is written.
 
-    A file, a folder with chunks but no description, or another sweep's folder.
+    A file, a path the system refuses (a name too long), a results table that is not a
+    file, a folder with chunks but no description, or another sweep's folder.
     """
+    try:
+        os.lstat(out)
+    except FileNotFoundError:
+        pass
+    except OSError as exc:  # ENAMETOOLONG, ELOOP, EACCES: before any chunk is computed
+        raise SweepError(f"cannot use the results folder {str(out)[:60]!r} ({exc.strerror}); "
+                         "pass --out with a shorter path to a folder you can write to"
+                         ) from None
+    final = out / f"results{tables.table_suffix()}"
+    if os.path.lexists(final) and not final.is_file():
+        raise SweepError(f"{str(final)!r} is not a file; move it away or pick another --out")
     if out.exists() and not out.is_dir():
         raise SweepError(f"the results folder {str(out)!r} is a file; pass --out with a "
                          "folder (it is created if missing)")

@@ -21,7 +21,14 @@ import tomllib
 
 from .. import scenarios
 from ..exceptions import SweepError
-from ..scenarios.settings import configure, random_stream
+from ..scenarios.settings import (
+    MAX_DEPTH,
+    MAX_MAGNITUDE,
+    configure,
+    cut,
+    random_stream,
+    text_depth,
+)
 from .normalise import normalise
 from .parameters import _MATRIX_PARAMS, _TABLES, _TEXT_PARAMS, _draw
 
@@ -230,16 +237,30 @@ def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
         description (see :meth:`SweepSpec.from_dict`).
     """
     path = Path(path)
-    if not path.is_file():
-        raise SweepError(f"no sweep description {str(path)!r}; pass a .toml or .json file")
+    name = cut(str(path))
     try:
+        if not path.is_file():
+            raise SweepError(f"no sweep description {name!r}; pass a .toml or .json file")
+        if path.suffix not in (".toml", ".json"):
+            raise SweepError(f"{name!r}: a sweep description ends in .toml or .json")
         text = path.read_text(encoding="utf-8")
-        if path.suffix == ".toml":
-            raw = tomllib.loads(text)
-        elif path.suffix == ".json":
-            raw = json.loads(text)
-        else:
-            raise SweepError(f"{str(path)!r}: a sweep description ends in .toml or .json")
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SweepError(f"cannot parse {str(path)!r}: {exc}") from None
+    except OSError as exc:  # a name too long, a file not readable
+        raise SweepError(f"cannot read the sweep description {name!r} ({exc.strerror}); "
+                         "pass a readable .toml or .json file") from None
+    except UnicodeDecodeError as exc:
+        raise SweepError(f"cannot parse {name!r}: {exc}") from None
+    if text_depth(text) > MAX_DEPTH:
+        raise SweepError(f"cannot parse {name!r}: it nests lists or tables more than "
+                         f"{MAX_DEPTH} deep; a sweep description holds numbers, strings, flat "
+                         "lists and distribution tables")
+    try:
+        raw = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise SweepError(f"cannot parse {name!r}: {exc}") from None
+    except ValueError:  # the parsers read integers with int(): at most 4 300 digits
+        raise SweepError(f"cannot parse {name!r}: it holds an integer of more than 4300 "
+                         f"digits; give numbers within ±{MAX_MAGNITUDE:g}") from None
+    except RecursionError:
+        raise SweepError(f"cannot parse {name!r}: it nests lists or tables too deeply"
+                         ) from None
     return SweepSpec.from_dict(raw)
