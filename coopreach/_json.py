@@ -1,4 +1,11 @@
-"""Strict JSON for every file coopreach writes: non-finite numbers become ``null``.
+"""Strict JSON for every file coopreach writes, and guards for the texts it reads.
+
+Reading: :func:`text_depth` measures how deep a TOML or JSON text nests before a parser
+recurses into it (refused above :data:`MAX_DEPTH`), :func:`nesting_depth` the same of a
+parsed value, and :func:`shown` / :func:`cut` quote a received value in a message without
+failing on an integer of 5 000 digits or a list nested 100 000 deep.
+
+Writing: non-finite numbers become ``null``.
 
 Python's :func:`json.dumps` writes ``NaN``, ``Infinity`` and ``-Infinity`` by default, which
 are not JSON (RFC 8259): strict readers (``jq``, JavaScript's ``JSON.parse``, most
@@ -16,10 +23,89 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
+
+MAX_SHOWN = 60
+"""Most characters of a received value quoted in a message (the rest is cut, marked …)."""
+MAX_DEPTH = 32
+"""Deepest nesting of lists and tables read from ``--set``, a sweep file or ``info_json``.
+
+A parameter's value is a number, a string or a flat list; deeper nesting is refused before
+the parsers recurse (TOML at ~1 000 levels, JSON at ~100 000 levels end in a RecursionError).
+"""
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` for a message, cut to :data:`MAX_SHOWN` characters.
+
+    An integer too large for ``repr`` (over 4 300 digits) or a list nested too deeply for it
+    is described instead of raising.
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 200:
+        digits = int(value.bit_length() * math.log10(2)) + 1
+        return f"an integer of about {digits} digits"
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):
+        return f"a {type(value).__name__} nested too deeply to print"
+    return cut(text)
+
+
+def cut(text: str) -> str:
+    """``text`` for a message, cut to :data:`MAX_SHOWN` characters (the rest marked …)."""
+    return text if len(text) <= MAX_SHOWN else text[:MAX_SHOWN - 1] + "…"
+
+
+def nesting_depth(value: Any, limit: int = MAX_DEPTH) -> int:
+    """Depth of nested lists, tuples and mappings in ``value`` (0: a scalar), up to ``limit + 1``.
+
+    Iterative, so a value nested deeper than the recursion limit is measured too.
+    """
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, Mapping):
+            children: Iterable[Any] = item.values()
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        depth += 1
+        deepest = max(deepest, depth)
+        if deepest > limit:
+            return deepest
+        stack.extend((child, depth) for child in children)
+    return deepest
+
+
+def text_depth(text: str) -> int:
+    """Deepest nesting of ``[``/``{`` in ``text``, brackets inside quoted strings excluded.
+
+    How deep a TOML or JSON parser recurses on ``text``: measured before parsing, so a
+    text too deep for the parser is refused with a message instead of a RecursionError.
+    """
+    deepest = depth = 0
+    quote = ""
+    escaped = False
+    for ch in text:
+        if quote:
+            if escaped:
+                escaped = False
+            elif ch == "\\" and quote == '"':
+                escaped = True
+            elif ch == quote or ch == "\n":
+                quote = ""
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth = max(depth - 1, 0)
+    return deepest
 
 
 def strict(value: Any) -> Any:

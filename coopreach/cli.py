@@ -454,10 +454,13 @@ def cmd_view(args: argparse.Namespace) -> int:
                              "'scenario' and 'info_json' are empty), so the arms to draw are "
                              "unknown; pass a file written by coopreach run")
         sc = _scenario(found.scenario)
-        recorded = found.info.get("settings") or {}
+        # Checked as --set values are: the file may have been altered (a list, a string
+        # where a number belongs).
+        recorded = _usage(settings.check_recorded, found.info.get("settings") or {},
+                          f"trajectory file {str(target)[:60]!r}")
         if recorded.get("camera", "none") != "none":  # the run's cameras, as it was set
-            sc = _usage(settings.configure, sc, {k: v for k, v in recorded.items()
-                                                 if k in settings.PARAMETERS})[0]
+            _usage(settings.check_together, list(recorded), sc)
+            sc = _usage(settings.configure, sc, recorded)[0]
     else:
         sc = _scenario(args.target)
         _check_coupling(args.coupling)

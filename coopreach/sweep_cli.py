@@ -181,6 +181,13 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
                          "pass the --out DIR of a sweep") from None
     if not found:
         raise UsageError(f"no folder {str(args.out)!r}; pass the --out DIR of a sweep")
+    try:  # before reading the results: refused in a moment, not after the table is read
+        if args.png is not None and (args.png.is_dir() or args.png.name in ("", ".", "..")):
+            raise UsageError(f"--png {str(args.png)!r} is a folder; pass the path of a .png "
+                             f"file, e.g. {str(args.png / 'heatmap.png')!r}")
+    except OSError as exc:  # a name too long
+        raise UsageError(f"cannot write the heat map {str(args.png)[:60]!r} ({exc.strerror}); "
+                         "pass --png with a file in a folder you can write to") from None
     try:
         res = load_results(args.out)
     except SweepError as exc:
@@ -189,9 +196,6 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
         print(f"note: the sweep is incomplete ({len(res)} of {res.spec.n_runs} runs); "
               "plotting the finished ones", file=sys.stderr)
     try:
-        if args.png is not None and (args.png.is_dir() or args.png.name in ("", ".", "..")):
-            raise UsageError(f"--png {str(args.png)!r} is a folder; pass the path of a .png "
-                             f"file, e.g. {str(args.png / 'heatmap.png')!r}")
         path = save_heatmap(args.out, args.metric, args.x, args.y, where=args.where,
                             baseline=args.baseline, reduce=args.reduce, path=args.png)
     except OSError as exc:

@@ -4,7 +4,8 @@
 :meth:`~coopreach.trajectory.Trajectory.save` through :class:`~coopreach._npz.NpzArchive`
 (never unpickling), then checks its keys, dtypes, shapes (consistent with ``t``), sizes
 (within the budgets, read from the array headers before any data), finite values and
-strictly increasing ``t``; a bad file raises :class:`~coopreach.exceptions.DataFileError`.
+strictly increasing ``t``, and an ``info_json`` that is a JSON object nested at most
+:data:`MAX_INFO_DEPTH` deep; a bad file raises :class:`~coopreach.exceptions.DataFileError`.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ._json import MAX_DEPTH, text_depth
 from ._npz import NpzArchive
 from .budget import (
     DEFAULT_MAX_BYTES,
@@ -25,6 +27,10 @@ from .budget import (
     resolve_limit,
 )
 from .exceptions import BudgetExceeded, DataFileError
+
+MAX_INFO_DEPTH = MAX_DEPTH
+"""Deepest nesting of lists and objects read from ``info_json`` (a run's record nests 3 deep).
+"""
 
 _PER_SAMPLE: dict[str, tuple[str, ...]] = {
     "t": (), "q_left": ("nq",), "q_right": ("nq",), "v_left": ("nv",), "v_right": ("nv",),
@@ -177,10 +183,18 @@ def read_trajectory_file(path: str | os.PathLike[str],
         check_sample_times(arrays["t"], label, DataFileError)
     info: dict[str, Any] = {}
     if "info_json" in raw:
+        text = str(raw["info_json"])
+        if text_depth(text) > MAX_INFO_DEPTH:
+            raise DataFileError(f"{label} has 'info_json' nested more than {MAX_INFO_DEPTH} "
+                                "deep; Trajectory.save writes a flat record of the run, so "
+                                "the file was altered: write it again with coopreach run")
         try:
-            info = json.loads(str(raw["info_json"]))
-        except ValueError as exc:
-            raise DataFileError(f"{label} has 'info_json' that is not JSON ({exc})") from None
+            info = json.loads(text)
+        except RecursionError:  # a backstop: text_depth counts what json recurses on
+            raise DataFileError(f"{label} has 'info_json' nested too deeply to read") from None
+        except ValueError as exc:  # not JSON, or an integer of over 4 300 digits
+            raise DataFileError(f"{label} has 'info_json' that is not JSON "
+                                f"({str(exc)[:120]})") from None
         if not isinstance(info, dict):
             raise DataFileError(f"{label} has 'info_json' holding a {type(info).__name__}, "
                                 "expected a JSON object")

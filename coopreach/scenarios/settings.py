@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import tomllib
 
+from .._json import MAX_DEPTH, MAX_SHOWN, cut, shown, text_depth
 from ..camera.feedback import PREDICTIONS
 from ..camera.rig import RIGS
 from ..exceptions import OptionError, UnknownNameError
@@ -206,14 +207,6 @@ def random_stream(seed: int, sample: int, name: str) -> np.random.Generator:
     return np.random.default_rng([seed, sample, zlib.crc32(name.encode())])
 
 
-MAX_SHOWN = 60
-"""Most characters of a received value quoted in a message (the rest is cut, marked …)."""
-MAX_DEPTH = 32
-"""Deepest nesting of lists and tables read from ``--set``, a sweep file or ``info_json``.
-
-A parameter's value is a number, a string or a flat list; deeper nesting is refused before
-the parsers recurse (TOML at ~1 000 levels, JSON at ~100 000 levels end in a RecursionError).
-"""
 MAX_MAGNITUDE = 1e12
 """Largest size |x| of a number given to a parameter or run setting.
 
@@ -224,76 +217,6 @@ as RuntimeWarnings and failures far from the value's name.
 """
 MAX_SEED = 2**63 - 1
 """Largest seed (``*_seed``, a sweep's ``[sweep] seed``): what a signed 64-bit integer holds."""
-
-
-def shown(value: Any) -> str:
-    """``repr(value)`` for a message, cut to :data:`MAX_SHOWN` characters.
-
-    An integer too large for ``repr`` (over 4 300 digits) or a list nested too deeply for it
-    is described instead of raising.
-    """
-    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 200:
-        digits = int(value.bit_length() * math.log10(2)) + 1
-        return f"an integer of about {digits} digits"
-    try:
-        text = repr(value)
-    except (ValueError, RecursionError):
-        return f"a {type(value).__name__} nested too deeply to print"
-    return cut(text)
-
-
-def cut(text: str) -> str:
-    """``text`` for a message, cut to :data:`MAX_SHOWN` characters (the rest marked …)."""
-    return text if len(text) <= MAX_SHOWN else text[:MAX_SHOWN - 1] + "…"
-
-
-def nesting_depth(value: Any, limit: int = MAX_DEPTH) -> int:
-    """Depth of nested lists, tuples and mappings in ``value`` (0: a scalar), up to ``limit + 1``.
-
-    Iterative, so a value nested deeper than the recursion limit is measured too.
-    """
-    deepest, stack = 0, [(value, 0)]
-    while stack:
-        item, depth = stack.pop()
-        if isinstance(item, Mapping):
-            children: Iterable[Any] = item.values()
-        elif isinstance(item, (list, tuple)):
-            children = item
-        else:
-            continue
-        depth += 1
-        deepest = max(deepest, depth)
-        if deepest > limit:
-            return deepest
-        stack.extend((child, depth) for child in children)
-    return deepest
-
-
-def text_depth(text: str) -> int:
-    """Deepest nesting of ``[``/``{`` in ``text``, brackets inside quoted strings excluded.
-
-    How deep a TOML or JSON parser recurses on ``text``: measured before parsing, so a
-    text too deep for the parser is refused with a message instead of a RecursionError.
-    """
-    deepest = depth = 0
-    quote = ""
-    escaped = False
-    for ch in text:
-        if quote:
-            if escaped:
-                escaped = False
-            elif ch == "\\" and quote == '"':
-                escaped = True
-            elif ch == quote or ch == "\n":
-                quote = ""
-        elif ch in "\"'":
-            quote = ch
-        elif ch in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif ch in "]}":
-            depth = max(depth - 1, 0)
-    return deepest
 
 
 def check_number(name: str, value: Any, where: str) -> float:
@@ -374,6 +297,38 @@ def check_value(name: str, value: Any, where: str) -> Any:
     return x
 
 
+def check_recorded(recorded: Any, where: str) -> dict[str, Any]:
+    """The parameter values a trajectory file records, checked as ``--set`` checks them.
+
+    ``recorded`` is ``info["settings"]`` as read from the file (:func:`parse_assignments`
+    wrote it); every name must be a parameter or a run setting and every value pass
+    :func:`check_value` / :func:`check_run_setting`, since a file may have been altered.
+
+    Returns
+    -------
+    dict
+        The parameters (run settings left out), checked and normalised.
+
+    Raises
+    ------
+    OptionError
+        ``recorded`` is not a table, or a value has the wrong type or range.
+    UnknownNameError
+        A name that is neither a parameter nor a run setting.
+    """
+    if not isinstance(recorded, Mapping):
+        raise OptionError(f"{where} records its settings as {shown(recorded)}, expected a "
+                          "table of NAME: VALUE as coopreach run writes it; write the file "
+                          "again with coopreach run")
+    out: dict[str, Any] = {}
+    for name, value in recorded.items():
+        if name in RUN_SETTINGS:
+            check_run_setting(name, value, where)
+        else:
+            out[name] = check_value(name, value, f"{where} (settings)")
+    return out
+
+
 def _friction_value(name: str, value: Any, where: str, urdf: bool = True,
                     why: str = "a friction removes energy") -> Any:
     """``"urdf"`` (if ``urdf``), a number >= 0 or a non-empty list of numbers >= 0."""
@@ -418,7 +373,8 @@ def check_run_setting(name: str, value: Any, where: str) -> Any:
     """
     if name not in RUN_SETTINGS:
         raise UnknownNameError(f"unknown run setting {shown(name)} in {where}"
-                               f"{did_you_mean(str(name)[:MAX_SHOWN], list(RUN_SETTINGS))}; valid: "
+                               f"{did_you_mean(str(name)[:MAX_SHOWN], list(RUN_SETTINGS))}; "
+                               "valid: "
                                f"{', '.join(RUN_SETTINGS)}")
     if name == "enforce_theorem":
         if not isinstance(value, bool):

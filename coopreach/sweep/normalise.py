@@ -11,9 +11,10 @@ from collections.abc import Mapping
 from typing import Any
 
 from .. import scenarios
+from .._json import MAX_DEPTH, nesting_depth, shown
 from ..budget import check_duration
 from ..exceptions import CoopreachError, SweepError
-from ..scenarios.settings import MAX_DEPTH, MAX_SEED, nesting_depth, shown
+from ..scenarios.settings import MAX_SEED
 from .parameters import (
     _RUN_DEFAULTS,
     _RUN_KEYS,
