@@ -54,9 +54,16 @@ def shown(value: Any) -> str:
     return cut(text)
 
 
-def cut(text: str) -> str:
-    """``text`` for a message, cut to :data:`MAX_SHOWN` characters (the rest marked …)."""
-    return text if len(text) <= MAX_SHOWN else text[:MAX_SHOWN - 1] + "…"
+def cut(text: str, limit: int = MAX_SHOWN) -> str:
+    """``text`` for a one-line message: control characters escaped, cut to ``limit``.
+
+    A longer text keeps its start and its end (a path keeps its file name), marked ``…``.
+    """
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
+    if len(text) <= limit:
+        return text
+    head = (limit - 1) * 2 // 3
+    return text[:head] + "…" + text[len(text) - (limit - 1 - head):]
 
 
 def nesting_depth(value: Any, limit: int = MAX_DEPTH) -> int:

@@ -118,7 +118,7 @@ def _warnings_to_stderr() -> Iterator[None]:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run or resume a sweep; print where its rows went."""
-    from .exceptions import UsageError
+    from .exceptions import CoopreachError, UsageError
     from .sweep import connect, dask_summary, finished_chunks, load_spec, run_sweep
     from .sweep.run import StopRequested
 
@@ -141,9 +141,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 executor = client.get_executor(pure=False)
             res = run_sweep(spec, out, executor=executor, workers=args.workers,
                             progress=args.progress, max_runs=args.max_runs, on_start=started)
+    except CoopreachError:  # SchedulerUnreachable is a ConnectionError, an OSError too
+        raise
     except OSError as exc:  # what the folder checks could not foresee (a disk full, ...)
         raise UsageError(f"cannot write the sweep's results into {str(out)[:60]!r} "
-                         f"({exc.strerror}: {str(exc.filename)[:80]}); pass --out with a "
+                         f"({exc.strerror or exc}: {str(exc.filename)[:80]}); pass --out with a "
                          "folder you can write to") from None
     except KeyboardInterrupt as exc:
         n = len(finished_chunks(out, spec))
@@ -171,7 +173,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_sweep_plot(args: argparse.Namespace) -> int:
     """Draw a heat map of a finished (or partial) sweep into its folder."""
-    from .exceptions import SweepError, UsageError
+    from .exceptions import CoopreachError, SweepError, UsageError
     from .sweep import load_results, save_heatmap
 
     try:
@@ -198,6 +200,8 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     try:
         path = save_heatmap(args.out, args.metric, args.x, args.y, where=args.where,
                             baseline=args.baseline, reduce=args.reduce, path=args.png)
+    except CoopreachError:
+        raise
     except OSError as exc:
         raise UsageError(f"cannot write the heat map {str(args.png or args.out)[:60]!r} "
                          f"({exc.strerror}); pass --png with a file in a folder you can write "

@@ -283,7 +283,7 @@ def check_value(name: str, value: Any, where: str) -> Any:
         return _friction_value(name, value, where, urdf=False, why="an inertia")
     if p.kind == "int":
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
-            raise OptionError(f"{name} in {where} must be an integer in [0, 2**63 - 1]; "
+            raise OptionError(f"{name} in {where} must be an integer >= 0 and <= 2**63 - 1; "
                               f"received {shown(value)}")
         return value
     if p.kind == "gain" and isinstance(value, (list, tuple)):
@@ -388,7 +388,7 @@ def check_run_setting(name: str, value: Any, where: str) -> Any:
         return value
     x = check_number(name, value, where)
     if x <= 0:
-        raise OptionError(f"{where} {name} must be > 0; received {shown(value)}")
+        raise OptionError(f"{where} {name} must be > 0; received {x!r}")
     return x
 
 

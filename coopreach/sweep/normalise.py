@@ -59,12 +59,12 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
         raise SweepError(f"[sweep] mode must be 'grid' or 'random'; received {shown(mode)}")
     seed = head.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
-        raise SweepError(f"[sweep] seed must be an integer in [0, 2**63 - 1]; received "
+        raise SweepError(f"[sweep] seed must be an integer >= 0 and <= 2**63 - 1; received "
                          f"{shown(seed)}")
     samples = head.get("samples", 1 if mode == "grid" else None)
     if isinstance(samples, bool) or not isinstance(samples, int) \
             or not 1 <= samples <= MAX_SEED:
-        raise SweepError(f"[sweep] samples must be an integer in [1, 2**63 - 1] (the number of "
+        raise SweepError(f"[sweep] samples must be an integer >= 1 and <= 2**63 - 1 (the number of "
                          f"random draws); received {shown(samples)}")
     grid = {}
     for name, values in raw.get("grid", {}).items():
@@ -120,7 +120,7 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
     _check_durations(run, grid, rand, fixed)
     if isinstance(run["chunk_size"], bool) or not isinstance(run["chunk_size"], int) \
             or not 1 <= run["chunk_size"] <= MAX_SEED:
-        raise SweepError(f"[run] chunk_size must be an integer in [1, 2**63 - 1]; received "
+        raise SweepError(f"[run] chunk_size must be an integer >= 1 and <= 2**63 - 1; received "
                          f"{shown(run['chunk_size'])}")
     head_out = {"scenario": base.name, "mode": mode, "seed": seed, "samples": samples}
     if "description" in head:

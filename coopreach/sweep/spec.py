@@ -237,7 +237,7 @@ def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
         description (see :meth:`SweepSpec.from_dict`).
     """
     path = Path(path)
-    name = cut(str(path))
+    name = cut(str(path), 200)
     try:
         if not path.is_file():
             raise SweepError(f"no sweep description {name!r}; pass a .toml or .json file")
