@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import errno
 import logging
 import math
 import os
@@ -164,12 +165,10 @@ def _check_folder(out: Path, spec: SweepSpec) -> None:
     """
     try:
         os.lstat(out)
-    except FileNotFoundError:
-        pass
-    except OSError as exc:  # ENAMETOOLONG, ELOOP, EACCES: before any chunk is computed
-        raise SweepError(f"cannot use the results folder {str(out)[:60]!r} ({exc.strerror}); "
-                         "pass --out with a shorter path to a folder you can write to"
-                         ) from None
+    except OSError as exc:  # exists() below raises on a name too long: say so first
+        if exc.errno == errno.ENAMETOOLONG:
+            raise SweepError(f"cannot use the results folder {str(out)[:60]!r} "
+                             f"({exc.strerror}); pass --out with a shorter path") from None
     final = out / f"results{tables.table_suffix()}"
     if os.path.lexists(final) and not final.is_file():
         raise SweepError(f"{str(final)!r} is not a file; move it away or pick another --out")
