@@ -10,9 +10,9 @@ def _finite_positive(text: str, unreadable: str, bad: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{unreadable}, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"{unreadable}, got {_shown(text)}") from None
     if not (value > 0 and value != float("inf")):
-        raise argparse.ArgumentTypeError(f"{bad}, got {text!r}")
+        raise argparse.ArgumentTypeError(f"{bad}, got {_shown(text)}")
     return value
 
 
@@ -22,14 +22,25 @@ def positive_float(text: str) -> float:
     return _finite_positive(text, what, what)
 
 
+MAX_INT = 2**63 - 1
+"""Largest integer option (--workers, --max-runs, --max-frames): a signed 64-bit integer.
+
+Beyond it a count only overflows where it meets a float or the engine's int."""
+
+
+def _shown(text: str) -> str:
+    return repr(text) if len(text) <= 40 else repr(text[:20] + "…" + text[-19:])
+
+
 def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
+    """argparse type: an integer >= 1 and <= :data:`MAX_INT`."""
+    what = "expected an integer >= 1 and <= 2**63 - 1"
     try:
         value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    except ValueError:  # also an integer of over 4 300 digits
+        raise argparse.ArgumentTypeError(f"{what}, got {_shown(text)}") from None
+    if not 1 <= value <= MAX_INT:
+        raise argparse.ArgumentTypeError(f"{what}, got {_shown(text)}")
     return value
 
 

@@ -325,8 +325,11 @@ def test_fuzz_trajectory_info_long(saved: dict[str, np.ndarray], data: st.DataOb
 @pytest.mark.slow
 @LONG
 @pytest.mark.parametrize("name", [n for n in NAMES if n not in HANGS])
-def test_the_command_line_runs_or_refuses_every_hostile_value(name: str,
-                                                              tmp_path: Path) -> None:
+def test_the_command_line_runs_or_refuses_every_hostile_value(
+        name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A stiff run (Kd = 1e12) would take minutes to end in BudgetExceeded (issue 25); 10 s
+    # of wall time ends it with one line, as the budget promises.
+    monkeypatch.setenv("COOPREACH_MAX_WALL_S", "10")
     scenario = CAMERA_SCENARIO if name.startswith("camera") else SCENARIO
     failures = []
     for text in HOSTILE:

@@ -317,3 +317,12 @@ def test_d16_a_run_summary_is_strict(tmp_path: Path) -> None:
     (folder,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     summary = strict_loads((folder / "summary.json").read_text())
     assert summary["settle_time_0p1mm_left_s"] is None, "not settled in 0.05 s: inf -> null"
+
+
+def test_a_huge_integer_option_is_one_line(capsys: pytest.CaptureFixture) -> None:
+    """--max-frames of 401 digits reached float() in the frame budget (OverflowError)."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(["view", SCENARIO, "--max-frames", HUGE_400])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert exit_info.value.code == 2
+    assert len(lines) == 1 and "2**63 - 1" in lines[0] and len(lines[0]) < 200
