@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import errno
 import logging
 import math
 import os
@@ -159,8 +160,18 @@ def _differs(old: SweepSpec, spec: SweepSpec) -> list[str]:
 def _check_folder(out: Path, spec: SweepSpec) -> None:
     """Refuse ``out`` before anything is written.
 
-    A file, a folder with chunks but no description, or another sweep's folder.
+    A file, a path the system refuses (a name too long), a results table that is not a
+    file, a folder with chunks but no description, or another sweep's folder.
     """
+    try:
+        os.lstat(out)
+    except OSError as exc:  # exists() below raises on a name too long: say so first
+        if exc.errno == errno.ENAMETOOLONG:
+            raise SweepError(f"cannot use the results folder {str(out)[:60]!r} "
+                             f"({exc.strerror}); pass --out with a shorter path") from None
+    final = out / f"results{tables.table_suffix()}"
+    if os.path.lexists(final) and not final.is_file():
+        raise SweepError(f"{str(final)!r} is not a file; move it away or pick another --out")
     if out.exists() and not out.is_dir():
         raise SweepError(f"the results folder {str(out)!r} is a file; pass --out with a "
                          "folder (it is created if missing)")
