@@ -34,17 +34,18 @@ RUN_RTOL = 1e-10
 dissipated energy, object centre and squeeze relative to max(1, the quantity's largest
 magnitude), over 0.5 s (500 RK4 steps). The engine takes the same stages in the same order
 (test_the_engine_is_simulate_carrys_loop: bitwise), so only the per-evaluation round-off of
-the torques (≤ 2e-15) differs, and the run amplifies it: measured ≤ 2e-14 relative for the
-bare carries, and up to 8e-13 rad in q, 5e-11 N in the hand forces with a coupling spring on
-top, where perturbing q0 by 1e-15 rad changes a run as much (the difference lies along the
-constraint drift, which the Baumgarte correction then pulls back)."""
+the torques (≤ 2e-15) differs, and the run amplifies it: measured ≤ 1e-14 relative for the
+bare carries, and up to 1.2e-14 rad in q, 2.3e-13 N in the hand forces with a coupling spring
+on top (8e-13 rad, 5e-11 N with the old second-order step), where perturbing q0 by 1e-15 rad
+changes a run as much (the difference lies along the constraint drift, which the Baumgarte
+correction then pulls back)."""
 DRIFT_ATOL = 1e-11
-"""Drift [m, rad] of both paths (the drift itself ~1e-8 m): it moves with the q difference
-along the constraint, ≤ RUN_RTOL × 1 m; measured ≤ 7e-16 bare, 6.5e-13 with the spring."""
+"""Drift [m, rad] of both paths (the drift itself ≤ 1e-11 m): it moves with the q difference
+along the constraint, ≤ RUN_RTOL × 1 m; measured ≤ 2.4e-16 bare, 1.7e-14 with the spring."""
 POWER_ATOL = 1e-10
 """Constraint power λᵀ J_c v [W] of both paths: λ O(10) N times the difference of J_c v,
-which follows the drift's rate (≤ DRIFT_ATOL × 40 /s Baumgarte); measured ≤ 5e-14 bare,
-2.6e-11 with the spring."""
+which follows the drift's rate (≤ DRIFT_ATOL × 40 /s Baumgarte); measured ≤ 1.2e-14 bare,
+7.5e-13 with the spring."""
 ENERGY_RTOL = 1e-7
 """The compiled run's energy balance relative to max(1, V) (test_carry.py's bound: RK4 at 1 ms
 on the fastest mode)."""
@@ -145,10 +146,11 @@ def test_a_synchronisation_coupling_on_top_compiles_and_agrees(coupling):
 
 
 def test_the_engine_is_simulate_carrys_loop():
-    """Python's rk4_step with the engine's acceleration and rate, sample by sample, gives the
-    compiled run bit for bit: the C++ loop takes the same stages, integrate calls and
-    dissipation sums (so every difference from the Python run is the torques' round-off)."""
-    from coopreach.sim.integrators import rk4_step
+    """Python's lie_rk4_step with the engine's acceleration and rate, sample by sample, gives
+    the compiled run bit for bit: the C++ loop takes the same stages, integrate and dDifference
+    calls and dissipation sums (so every difference from the Python run is the torques'
+    round-off; tests/test_carry_lie_rk4.py covers the boxes)."""
+    from coopreach.carry.lie_rk4 import lie_rk4_step
 
     bar = carry.get("planar2-shoulders-carry")
     chain, q0 = bar.chain_and_start
@@ -158,8 +160,8 @@ def test_the_engine_is_simulate_carrys_loop():
     q, v, D, t = q0.copy(), np.zeros(chain.nv), 0.0, 0.0
     for j in range(1, 11):
         for _ in range(10):
-            q, v, D = rk4_step(lambda t, q, v: fast.acceleration(q, v)[0],
-                               lambda t, q, v: fast.rate(), chain.integrate, t, q, v, D, 1e-3)
+            q, v, D = lie_rk4_step(lambda t, q, v: fast.acceleration(q, v)[0],
+                                   lambda t, q, v: fast.rate(), chain.model, t, q, v, D, 1e-3)
             t += 1e-3
         np.testing.assert_array_equal(run["Q"][j], q)
         np.testing.assert_array_equal(run["V"][j], v)

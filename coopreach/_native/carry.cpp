@@ -2,7 +2,8 @@
 // its two rigid constraints, the carrying controller's torques, simulate_carry's RK4 loop and
 // what it records at the samples. It repeats coopreach/carry/chain.py (model, constraints,
 // Baumgarte gains, proximal settings), coopreach/carry/control.py (the terms' forces) and
-// coopreach/carry/simulate.py (the stages, q moved with pinocchio::integrate) call by call.
+// coopreach/carry/simulate.py and lie_rk4.py (the Lie-group RK4 stages, q moved with
+// pinocchio::integrate and pinocchio::dDifference) call by call.
 //
 // Its joint collection is the engine's revolute x/y/z (pin_model.hpp) plus the object's
 // joints, planar and free flyer (and the mimic joint Pinocchio's Model refers to): six
@@ -13,6 +14,7 @@
 #pragma GCC diagnostic ignored "-Wdeprecated-declarations"
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/spatial.hpp>
+#include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/constrained-dynamics.hpp>
 #include <pinocchio/algorithm/energy.hpp>
@@ -62,6 +64,50 @@ using ConstraintData = pin::RigidConstraintDataTpl<double, 0>;
 
 pin::SE3 se3(const Eigen::Matrix4d& M) {
   return pin::SE3(M.topLeftCorner<3, 3>(), M.topRightCorner<3, 1>());
+}
+
+// Work arrays of lie_rk4_step for a model of (nq, nv).
+struct LieRk4Work {
+  VectorXd q2, q3, q4, qn, v2, v3, v4, a1, a2, a3, a4, k2, k3, k4, dq;
+  Data::MatrixXs Jlog;  // dDifference(q_n, q_stage, ARG1) (nv, nv); only its joint blocks set
+  LieRk4Work(int nq, int nv)
+      : q2(nq), q3(nq), q4(nq), qn(nq), v2(nv), v3(nv), v4(nv), a1(nv), a2(nv), a3(nv),
+        a4(nv), k2(nv), k3(nv), k4(nv), dq(nv), Jlog(Data::MatrixXs::Zero(nv, nv)) {}
+};
+
+// coopreach/carry/lie_rk4.py's lie_rk4_step (RKMK4 with the exact dexp^-1), stage by stage:
+// classical RK4 on the local coordinates xi of q around q_n (q = q_n + xi), whose rate is
+// J_log(q_n, q) v, then q_{n+1} = q_n + xi_{n+1}. accel(q, v, a) sets a and returns the
+// dissipation rate at that stage.
+template <typename Accel>
+void lie_rk4_step(const Model& model, Accel&& accel, VectorXd& q, VectorXd& v, double& D,
+                  double dt, LieRk4Work& w) {
+  const double h2 = 0.5 * dt, s = dt / 6.0;
+  auto local_rate = [&](const VectorXd& qs, const VectorXd& vs, VectorXd& k) {
+    pin::dDifference(model, q, qs, w.Jlog, pin::ARG1);
+    k.noalias() = w.Jlog * vs;
+  };
+  const double r1 = accel(q, v, w.a1);
+  w.dq = h2 * v;
+  pin::integrate(model, q, w.dq, w.q2);
+  w.v2 = v + h2 * w.a1;
+  const double r2 = accel(w.q2, w.v2, w.a2);
+  local_rate(w.q2, w.v2, w.k2);
+  w.dq = h2 * w.k2;
+  pin::integrate(model, q, w.dq, w.q3);
+  w.v3 = v + h2 * w.a2;
+  const double r3 = accel(w.q3, w.v3, w.a3);
+  local_rate(w.q3, w.v3, w.k3);
+  w.dq = dt * w.k3;
+  pin::integrate(model, q, w.dq, w.q4);
+  w.v4 = v + dt * w.a3;
+  const double r4 = accel(w.q4, w.v4, w.a4);
+  local_rate(w.q4, w.v4, w.k4);
+  w.dq = s * (v + 2.0 * w.k2 + 2.0 * w.k3 + w.k4);
+  pin::integrate(model, q, w.dq, w.qn);
+  v = v + s * (w.a1 + 2.0 * w.a2 + 2.0 * w.a3 + w.a4);
+  q = w.qn;
+  D = D + s * (r1 + 2.0 * r2 + 2.0 * r3 + r4);
 }
 
 }  // namespace
@@ -334,7 +380,7 @@ void CarryChain::sample(double, const VectorXd& q, const VectorXd& v, CarryRun& 
   }
 }
 
-// simulate.py's loop: RK4 (coopreach.sim.integrators.rk4_step) with q moved by integrate
+// simulate.py's loop: lie_rk4_step (coopreach/carry/lie_rk4.py) every step
 CarryRun CarryChain::run(const VectorXd& q0, const VectorXd& v0, double dt, int every,
                          int n_out) {
   if (q0.size() != nq_ || v0.size() != nv_)
@@ -354,35 +400,17 @@ CarryRun CarryChain::run(const VectorXd& q0, const VectorXd& v0, double dt, int 
   out.Drift = RowMatrixXd::Constant(n_out, 2, NAN);
   out.E = VectorXd::Constant(n_out, NAN);
   out.Power = VectorXd::Constant(n_out, NAN);
-  VectorXd q = q0, v = v0, q2(nq_), q3(nq_), q4(nq_), qn(nq_), v2(nv_), v3(nv_), v4(nv_),
-      a1(nv_), a2(nv_), a3(nv_), a4(nv_), dq(nv_);
+  VectorXd q = q0, v = v0;
+  LieRk4Work work(nq_, nv_);
+  auto accel = [this](const VectorXd& qs, const VectorXd& vs, VectorXd& a) {
+    a = acceleration(qs, vs);
+    return rate_;
+  };
   double D = 0.0, t = 0.0;
-  const double h = dt, h2 = 0.5 * dt, w = dt / 6.0;
   for (int j = 0; j < n_out; ++j) {
     if (j) {
       for (int s = 0; s < every; ++s) {
-        a1 = acceleration(q, v);
-        const double r1 = rate_;
-        dq = h2 * v;
-        integrate(q, dq, q2);
-        v2 = v + h2 * a1;
-        a2 = acceleration(q2, v2);
-        const double r2 = rate_;
-        dq = h2 * v2;
-        integrate(q, dq, q3);
-        v3 = v + h2 * a2;
-        a3 = acceleration(q3, v3);
-        const double r3 = rate_;
-        dq = h * v3;
-        integrate(q, dq, q4);
-        v4 = v + h * a3;
-        a4 = acceleration(q4, v4);
-        const double r4 = rate_;
-        dq = w * (v + 2.0 * v2 + 2.0 * v3 + v4);
-        integrate(q, dq, qn);
-        v = v + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
-        q = qn;
-        D = D + w * (r1 + 2.0 * r2 + 2.0 * r3 + r4);
+        lie_rk4_step(pin_->model, accel, q, v, D, dt, work);
         t += dt;
       }
       if (!q.allFinite() || !v.allFinite()) {
@@ -395,4 +423,33 @@ CarryRun CarryChain::run(const VectorXd& q0, const VectorXd& v0, double dt, int 
   }
   out.filled = n_out;
   return out;
+}
+
+// A lone rigid body on a free flyer (no arms, no constraints, no torque; gravity as given),
+// stepped n_steps times by lie_rk4_step with Pinocchio's ABA: the engine's step on its own,
+// for the order test (tests/test_carry_lie_rk4.py).
+std::pair<VectorXd, VectorXd> lie_rk4_free_body(double mass, const Eigen::Vector3d& lever,
+                                                const Eigen::Matrix3d& inertia,
+                                                const Eigen::Vector3d& gravity,
+                                                const VectorXd& q0, const VectorXd& v0,
+                                                double dt, int n_steps) {
+  Model model;
+  const pin::JointIndex j =
+      model.addJoint(0, pin::JointModelFreeFlyer(), pin::SE3::Identity(), "body");
+  model.appendBodyToJoint(j, pin::Inertia(mass, lever, inertia), pin::SE3::Identity());
+  model.gravity.linear(gravity);
+  if (q0.size() != model.nq || v0.size() != model.nv)
+    throw std::invalid_argument("free body: q0 (7) and v0 (6)");
+  if (!(dt > 0) || n_steps < 0) throw std::invalid_argument("free body: dt > 0, n_steps >= 0");
+  Data data(model);
+  const VectorXd tau = VectorXd::Zero(model.nv);
+  auto accel = [&](const VectorXd& qs, const VectorXd& vs, VectorXd& a) {
+    a = pin::aba(model, data, qs, vs, tau);
+    return 0.0;
+  };
+  LieRk4Work work(model.nq, model.nv);
+  VectorXd q = q0, v = v0;
+  double D = 0.0;
+  for (int i = 0; i < n_steps; ++i) lie_rk4_step(model, accel, q, v, D, dt, work);
+  return {q, v};
 }

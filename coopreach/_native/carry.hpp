@@ -10,6 +10,7 @@
 #pragma once
 
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "loop.hpp"
@@ -71,7 +72,8 @@ class CarryChain {
   const VectorXd& lambda() const { return lam_; }
   int solver_iterations() const { return iters_; }
   void integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const;
-  // simulate_carry's run: RK4 steps of dt, a sample every `every` steps, n_out samples
+  // simulate_carry's run: Lie-group RK4 steps of dt (coopreach/carry/lie_rk4.py), a sample
+  // every `every` steps, n_out samples
   CarryRun run(const VectorXd& q0, const VectorXd& v0, double dt, int every, int n_out);
   long evaluations() const { return evaluations_; }
 
@@ -102,3 +104,11 @@ class CarryChain {
   int iters_ = 0;
   long evaluations_ = 0;
 };
+
+// The engine's Lie-group RK4 step alone, on a rigid body (mass, lever, inertia at the lever)
+// on a free flyer under gravity: (q, v) after n_steps steps of dt from (q0 (7), v0 (6)).
+std::pair<VectorXd, VectorXd> lie_rk4_free_body(double mass, const Eigen::Vector3d& lever,
+                                                const Eigen::Matrix3d& inertia,
+                                                const Eigen::Vector3d& gravity,
+                                                const VectorXd& q0, const VectorXd& v0,
+                                                double dt, int n_steps);

@@ -9,6 +9,10 @@
 
 inline void bind_carry(pybind11::module_& m) {
   namespace py = pybind11;
+  m.def("lie_rk4_free_body", &lie_rk4_free_body, py::arg("mass"), py::arg("lever"),
+        py::arg("inertia"), py::arg("gravity"), py::arg("q0"), py::arg("v0"), py::arg("dt"),
+        py::arg("n_steps"),
+        "(q, v) of a free rigid body after n_steps of the closed chain's Lie-group RK4 step");
   py::class_<CarryChain>(m, "CarryChain")
       .def(py::init<const std::vector<JointSpec>&, bool, const Eigen::Matrix4d&, double,
                     const Eigen::Vector3d&, const Eigen::Matrix3d&, const Eigen::Vector3d&,

@@ -5,8 +5,9 @@ C++ (the arms' revolute joints, the object's planar or free-flyer joint, the two
 constraints with the same Baumgarte gains and proximal settings) and gives it the
 controller as the sum of its terms' primitives (:mod:`coopreach.carry.primitives` for the
 carrying terms, :mod:`coopreach.terms.primitives` for the arms' own). :func:`run_chain` is
-:func:`~coopreach.carry.simulate.simulate_carry`'s loop in one C++ call: the same RK4 stages
-with q moved by ``pinocchio::integrate``, and at each sample the constraint forces, hand
+:func:`~coopreach.carry.simulate.simulate_carry`'s loop in one C++ call: the same Lie-group RK4
+stages (:func:`~coopreach.carry.lie_rk4.lie_rk4_step`, q moved by ``pinocchio::integrate``
+and ``pinocchio::dDifference``), and at each sample the constraint forces, hand
 points, object centre, drift, constraint power, mechanical energy and the arms' gravity
 potentials. The terms' storages are added in Python from the samples (their
 ``storage_samples``), as for the free arms' engine.

@@ -1,8 +1,9 @@
 r"""Running a held object: fixed-step RK4 of the closed chain, and what the run measures.
 
-:func:`simulate_carry` integrates the chain under the cooperative controller with classical
-RK4 (:func:`coopreach.sim.integrators.rk4_step`), q moving with ``pin.integrate``, and
-records at every output sample the constraint forces, the drift, the storage
+:func:`simulate_carry` integrates the chain under the cooperative controller with the
+Lie-group RK4 of :func:`coopreach.carry.lie_rk4.lie_rk4_step` (RKMK4: fourth order on the
+object's planar or free-flyer joint too, q moving with ``pin.integrate``), and records at
+every output sample the constraint forces, the drift, the storage
 
 .. math:: V = \underbrace{T(q, v) + P(q)}_{\text{arms and object}} + \sum_\text{terms} V_\text{term}
 
@@ -28,11 +29,11 @@ from ..budget import ENV_MAX_EVALUATIONS, RunBudget, check_run_size
 from ..closed_loop import ClosedLoop
 from ..exceptions import BudgetExceeded, OptionError, SimulationDiverged
 from ..sim.common import check_backend, steps_per_sample
-from ..sim.integrators import rk4_step
 from ..terms.base import Samples
 from .chain import ClosedChain
 from .compiled import compile_chain, run_chain, why_not_chain_compiled
 from .control import AbsoluteSpringDamper, Squeeze
+from .lie_rk4 import lie_rk4_step
 
 SETTLE_TOLERANCE = 1e-3
 """Object position error [m] for the settling time in the summary."""
@@ -258,7 +259,7 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
                    info: dict[str, Any] | None = None, backend: str = "auto",
                    max_evaluations: int | None = None, max_wall_s: float | None = None
                    ) -> CarryTrajectory:
-    """Simulate the held object for ``t_final`` seconds with fixed-step RK4.
+    """Simulate the held object for ``t_final`` seconds with fixed-step Lie-group RK4.
 
     The run is the compiled engine's (:mod:`coopreach.carry.compiled`) when every term of
     ``loop`` compiles, else the Python loop below; both take the same RK4 stages and record
@@ -331,7 +332,7 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
     for j in range(n_out):
         if j:
             for _ in range(every):
-                q, v, D = rk4_step(ev.acceleration, ev.rate, chain.integrate, t, q, v, D, dt)
+                q, v, D = lie_rk4_step(ev.acceleration, ev.rate, chain.model, t, q, v, D, dt)
                 t += dt
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 raise SimulationDiverged(f"the closed chain diverged at t = {t:.3f} s; "
