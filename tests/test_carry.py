@@ -25,15 +25,16 @@ from coopreach.carry import (
 from coopreach.exceptions import CoopreachError, GraspError, ScenarioError
 
 DRIFT_MAX = 1e-6
-"""The issue's bound on the constraint drift over 10 s [m] (measured ~7e-9 with RK4 at 1 ms
-and Baumgarte ω = 20 rad/s)."""
+"""The issue's bound on the constraint drift over 10 s [m] (measured 8.1e-12 with the
+Lie-group RK4 at 1 ms and Baumgarte ω = 20 rad/s; 6.8e-9 with the old second-order step)."""
 ENERGY_RTOL = 1e-7
 """Energy-balance residual relative to the storage's scale: RK4 at 1 ms errs by ~(ω dt)⁴ per
 unit time on the fastest mode (ω ~ 40 rad/s: ~3e-6 per second of stored energy, mostly
-cancelling); measured 5e-9 of V on the bar and 1e-9 on the box."""
+cancelling); measured 7.5e-10 of V on the bar and 1.3e-10 on the box (5e-9 and 1e-9 with
+the old second-order step)."""
 CONSTRAINT_POWER_MAX = 1e-5
-"""|λᵀ J_c v| [W] along a run: J_c v is held at the Baumgarte-corrected drift rate (~1e-8
-m/s) and λ is O(10) N, so ~1e-7 W measured."""
+"""|λᵀ J_c v| [W] along a run: J_c v is held at the Baumgarte-corrected drift rate and λ is
+O(10) N, so ~3.5e-10 W measured (1.4e-7 W with the old second-order step)."""
 STATICS_ATOL = 1e-9
 """Hand forces against the analytic statics [N]: the proximal solver's accuracy (1e-12 in
 acceleration units) times masses O(1) kg, with margin for the Jacobian solve."""
