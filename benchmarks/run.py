@@ -236,9 +236,7 @@ class CarrySteps:
     """
 
     def __init__(self, name: str) -> None:
-        from coopreach import carry
-
-        self.sc = carry.get(name)
+        self.sc = scenarios.get(name)
         self.chain, self.q0 = self.sc.chain_and_start
         self.loop = self.sc.closed_loop()
         self.model = self.sc.system.model

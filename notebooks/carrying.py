@@ -31,7 +31,7 @@ import os
 import matplotlib.pyplot as plt
 import numpy as np
 
-from coopreach import carry
+from coopreach import scenarios
 from coopreach.carry import (
     BaumgarteGains,
     CarriedObject,
@@ -42,7 +42,7 @@ from coopreach.carry import (
 )
 
 T_FINAL = float(os.environ.get("COOPREACH_T_FINAL", "10"))
-sc = carry.get("planar2-shoulders-carry")  # the arms, their plane and the grasp posture
+sc = scenarios.get("planar2-shoulders-carry")  # the arms, their plane and the grasp posture
 arms = sc.system
 bar = CarriedObject.bar(0.30, 0.5, radius=0.015)
 chain, q0 = ClosedChain.grasp(arms, bar, sc.q0_arms(arms), plane=sc.plane,

@@ -239,9 +239,9 @@ def project(cam, point: np.ndarray, shape: tuple[int, int]) -> tuple[int, int]:
 
 
 def test_exported_carrying_page_draws_the_bar_between_the_hands(browser, tmp_path):
-    from coopreach import carry
+    from coopreach import scenarios
 
-    sc = carry.get("planar2-shoulders-carry")
+    sc = scenarios.get("planar2-shoulders-carry")
     chain, q0 = sc.chain_and_start
     run = viz.carried_run(chain, SimpleNamespace(t=np.array([0.0, 1.0]), q=np.array([q0, q0]),
                                                  x_d=sc.x_d))

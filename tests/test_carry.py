@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 from term_contract import check_dissipation, check_gradient, check_power_balance, check_split
 
-from coopreach import carry
+from coopreach import carry, scenarios
 from coopreach.carry import (
     AbsoluteSpringDamper,
     BaumgarteGains,
@@ -48,7 +48,7 @@ SQUEEZE_ERROR = 1e-4
 
 @pytest.fixture(scope="module")
 def bar():
-    return carry.get("planar2-shoulders-carry")
+    return scenarios.get("planar2-shoulders-carry")
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ def test_grasp_inconsistent_with_object_size_is_refused(bar):
 
 
 def test_box_off_its_grasp_axis_is_refused():
-    sc = carry.get("panda-pair-carry")
+    sc = scenarios.get("panda-pair-carry")
     tilted = pin.utils.rotate("z", 0.3)
     with pytest.raises(GraspError, match="do not lie along the grasp axis"):
         ClosedChain.grasp(sc.system, sc.obj, sc.q0_arms(sc.system), object_rotation=tilted)
@@ -106,7 +106,7 @@ def test_box_off_its_grasp_axis_is_refused():
 
 def test_unknown_carry_scenario_lists_the_registered():
     with pytest.raises(ScenarioError, match=r"no carry scenario 'bar'; registered: \["):
-        carry.get("bar")
+        scenarios.get("bar")
 
 
 # ---- Pinocchio's constraint dynamics ------------------------------------------------------
@@ -156,13 +156,13 @@ def test_baumgarte_pulls_a_violated_constraint_back(bar):
 
 
 # ---- statics of a hold --------------------------------------------------------------------
-@pytest.mark.parametrize("name", carry.names())
+@pytest.mark.parametrize("name", scenarios.names("carry"))
 def test_static_hold_forces_equal_the_statics(name):
     """At the grasp with the target where the object is: rest, and each hand carries half
     the weight plus ± the squeeze along the line between the hands, no moment."""
-    sc = carry.get(name)
+    sc = scenarios.get(name)
     chain, q0 = sc.chain_and_start
-    hold = carry.get(name, x_d=chain.object_placement(q0).translation[: sc.system.task_dim])
+    hold = scenarios.get(name, x_d=chain.object_placement(q0).translation[: sc.system.task_dim])
     loop = hold.closed_loop()
     qa = q0[: chain.nq_arms]
     tau = loop.torques(0.0, qa, np.zeros(chain.nv_arms))
@@ -202,10 +202,10 @@ def test_bar_reaches_its_target_and_the_squeeze_tracks(bar_run):
             "internal_force_error_final_N"} <= set(m)
 
 
-@pytest.mark.parametrize("name", carry.names())
+@pytest.mark.parametrize("name", scenarios.names("carry"))
 def test_short_run_of_every_scenario(name):
     """0.3 s: constraints kept, energy balanced, storage never rises, the object moves."""
-    traj = carry.get(name).simulate(t_final=0.3, dt_out=0.05)
+    traj = scenarios.get(name).simulate(t_final=0.3, dt_out=0.05)
     m = traj.metrics()
     assert m["constraint_drift_max_m"] <= DRIFT_MAX
     assert m["energy_balance_residual_over_V"] <= ENERGY_RTOL
@@ -220,7 +220,7 @@ TERMS = (AbsoluteSpringDamper, RelativeSpringDamper, Squeeze, ObjectGravityCompe
 
 @pytest.mark.parametrize("cls", TERMS, ids=lambda c: c.kind)
 def test_cooperative_terms_keep_the_term_contract(cls):
-    system = carry.get("panda-pair-carry").system
+    system = scenarios.get("panda-pair-carry").system
     term = cls.example(system)
     rng = np.random.default_rng(7)
     check_split(system, term, rng)
@@ -231,7 +231,7 @@ def test_cooperative_terms_keep_the_term_contract(cls):
 @pytest.mark.slow
 @pytest.mark.parametrize("cls", TERMS, ids=lambda c: c.kind)
 def test_cooperative_terms_power_balance(cls):
-    system = carry.get("panda-pair-carry").system
+    system = scenarios.get("panda-pair-carry").system
     check_power_balance(system, cls.example(system), np.random.default_rng(11))
 
 
@@ -256,8 +256,8 @@ def test_cli_runs_a_carrying_scenario(tmp_path, capsys):
 
 # ---- the report's "Carrying together" section -----------------------------------------------
 def test_statics_error_of_every_hold_is_round_off():
-    for name in carry.names():
-        assert carry.get(name).hold_statics_error() <= STATICS_ATOL, name
+    for name in scenarios.names("carry"):
+        assert scenarios.get(name).hold_statics_error() <= STATICS_ATOL, name
 
 
 def test_reproduce_writes_the_carrying_section(tmp_path):
@@ -267,7 +267,7 @@ def test_reproduce_writes_the_carrying_section(tmp_path):
     from coopreach.studies import report
 
     pytest.importorskip("matplotlib")
-    assert report.planned_carries() == carry.names()  # `coopreach reproduce` runs them all
+    assert report.planned_carries() == scenarios.names("carry")  # reproduce runs them all
     assert report.planned_carries(experiments=()) == []
     name = "planar2-shoulders-carry"
     path = report.reproduce(tmp_path, t_final=0.2, experiments=(), carrying=(name,))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coopreach import carry
+from coopreach import scenarios
 from coopreach.carry import HandOrientation, Squeeze, simulate_carry
 from coopreach.carry.compiled import compile_chain, why_not_chain_compiled
 from coopreach.closed_loop import ClosedLoop
@@ -17,7 +17,7 @@ from coopreach.terms import CouplingDamper, CouplingSpring, JointCoulombFriction
 
 pytestmark = pytest.mark.skipif(not available(), reason="the compiled engine was not built")
 
-SCENARIOS = tuple(carry.names())  # the bar, the Pandas' box, Talos's box
+SCENARIOS = tuple(scenarios.names("carry"))  # the bar, the Pandas' box, Talos's box
 TERM_ATOL = 1e-12
 """Compiled against Python torques [N·m] and rates [W] of one evaluation, relative to
 max(1, scale): the same formulas, summed in another order (blocks summed before the
@@ -59,7 +59,7 @@ CONSTRAINT_POWER_MAX = 1e-5
 
 @pytest.fixture(scope="module", params=SCENARIOS)
 def scenario(request):
-    return carry.get(request.param)
+    return scenarios.get(request.param)
 
 
 def _random_chain_state(chain, q0, rng):
@@ -135,7 +135,7 @@ def test_compiled_run_agrees_with_the_python_run(scenario):
 @pytest.mark.parametrize("coupling", ["spring", "damper"])
 def test_a_synchronisation_coupling_on_top_compiles_and_agrees(coupling):
     """SPEC §3.2's couplings (linear joint blocks) on the carrying arms run compiled too."""
-    bar = carry.get("planar2-shoulders-carry")
+    bar = scenarios.get("planar2-shoulders-carry")
     n = bar.system.left.nv
     S, K = -np.ones(n), 2.0 * np.eye(n)
     term = (CouplingSpring(S, K, K.copy()) if coupling == "spring"
@@ -152,7 +152,7 @@ def test_the_engine_is_simulate_carrys_loop():
     round-off; tests/test_carry_lie_rk4.py covers the boxes)."""
     from coopreach.carry.lie_rk4 import lie_rk4_step
 
-    bar = carry.get("planar2-shoulders-carry")
+    bar = scenarios.get("planar2-shoulders-carry")
     chain, q0 = bar.chain_and_start
     loop = bar.closed_loop()
     run = compile_chain(chain, loop).run(q0, np.zeros(chain.nv), 1e-3, 10, 11)
@@ -182,7 +182,7 @@ def test_compiled_run_keeps_the_constraints_and_the_energy_balance(scenario):
 def test_progress_chunks_do_not_change_the_run():
     """With progress the engine runs in chunks; the samples are the same (the dissipation
     integral restarts per chunk: round-off 1e-15 of D)."""
-    bar = carry.get("planar2-shoulders-carry")
+    bar = scenarios.get("planar2-shoulders-carry")
     seen = []
     a = bar.simulate(t_final=0.5, backend="compiled")
     b = bar.simulate(t_final=0.5, backend="compiled", progress=seen.append)
@@ -193,7 +193,7 @@ def test_progress_chunks_do_not_change_the_run():
 
 
 def test_a_term_without_a_chain_form_falls_back_with_its_reason():
-    bar = carry.get("planar2-shoulders-carry")
+    bar = scenarios.get("planar2-shoulders-carry")
     friction = JointCoulombFriction.create(bar.system, 0, np.full(bar.system.left.nv, 0.01))
     chain, q0 = bar.chain_and_start
     loop = bar.closed_loop(extra=[friction])
@@ -211,7 +211,7 @@ def test_a_term_without_a_chain_form_falls_back_with_its_reason():
 def test_the_free_arms_engine_refuses_the_carrying_terms():
     """Their primitives act on hands of a closed chain: the free arms' engine says so, and a
     reaching run of them takes the Python path."""
-    system = carry.get("panda-pair-carry").system
+    system = scenarios.get("panda-pair-carry").system
     for term in (Squeeze(5.0), HandOrientation.example(system)):
         why = why_not_compiled(ClosedLoop(system, [term], enforce_theorem=False))
         assert why is not None and "closed chain only" in why
@@ -221,7 +221,7 @@ def test_the_free_arms_engine_refuses_the_carrying_terms():
 def test_divergence_is_reported_alike():
     """A step far too long for the gains: both paths raise at the same sample, with the last
     finite sample as the last state (its values, ~1e117, are round-off grown unbounded)."""
-    bar = carry.get("planar2-shoulders-carry")
+    bar = scenarios.get("planar2-shoulders-carry")
     errors = []
     for backend in ("python", "compiled"):
         with pytest.raises(SimulationDiverged) as err:
@@ -233,7 +233,7 @@ def test_divergence_is_reported_alike():
 
 
 def test_bad_input_raises_coopreach_errors_not_a_crash():
-    bar = carry.get("planar2-shoulders-carry")
+    bar = scenarios.get("planar2-shoulders-carry")
     chain, q0 = bar.chain_and_start
     loop = bar.closed_loop()
     with pytest.raises(CoopreachError):
@@ -261,7 +261,7 @@ def test_a_carrying_run_has_a_budget(backend):
     import time
 
     from coopreach.exceptions import BudgetExceeded
-    sc = carry.get("planar2-shoulders-carry")
+    sc = scenarios.get("planar2-shoulders-carry")
     with pytest.raises(BudgetExceeded, match=r"needs 1e\+302 output samples"):  # not 302 digits
         sc.simulate(t_final=1e300, backend=backend)
     with pytest.raises(BudgetExceeded, match="8000 evaluations"):  # 4 stages x 2000 steps

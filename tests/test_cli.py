@@ -18,7 +18,7 @@ from coopreach.cli import main
 def test_list_names_every_scenario_with_its_source(capsys: pytest.CaptureFixture) -> None:
     assert main(["list"]) == 0
     out = capsys.readouterr().out.splitlines()
-    from coopreach.carry import names as carry_names
+    from coopreach.scenarios.carry import names as carry_names
 
     assert len(out) == len(scenarios.names()) + len(carry_names())  # carrying ones last
     for name, line in zip(scenarios.names(), out, strict=False):

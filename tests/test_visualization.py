@@ -15,6 +15,7 @@ import pytest
 
 pytest.importorskip("meshcat")
 
+from coopreach import scenarios  # noqa: E402
 from coopreach import visualization as viz  # noqa: E402
 from coopreach.exceptions import OptionalDependencyError  # noqa: E402
 from coopreach.model.planar import PLANAR_ARMS  # noqa: E402
@@ -246,9 +247,9 @@ leaves the chord by about the turn between samples times the step, ~1e-5 m measu
 @pytest.fixture(scope="module")
 def bar_carry():
     """(scenario, its 0.3 s run, the viewer's view of it)."""
-    from coopreach import carry
+    from coopreach import scenarios
 
-    sc = carry.get("planar2-shoulders-carry")
+    sc = scenarios.get("planar2-shoulders-carry")
     traj = sc.simulate(t_final=CARRY_T, dt_out=0.05)
     return sc, traj, viz.carried_run(sc.chain, traj)
 
@@ -302,9 +303,9 @@ def test_exported_carrying_page_draws_the_object_moving_with_the_run(bar_carry, 
 
 
 def test_a_box_is_drawn_as_a_box():
-    from coopreach import carry
+    from coopreach import scenarios
 
-    sc = carry.get("panda-pair-carry")
+    sc = scenarios.get("panda-pair-carry")
     chain, q0 = sc.chain_and_start
     still = SimpleNamespace(t=np.array([0.0, 0.1]), q=np.array([q0, q0]), x_d=sc.x_d)
     page = viz.scene_html(sc.viewer_system(), viz.carried_run(chain, still), fps=10)
@@ -329,13 +330,12 @@ def test_carried_object_input_is_checked(bar_carry):
     with pytest.raises(DimensionError, match="3 finite edges > 0 m"):
         viz.carried_body(SimpleNamespace(name="bar", shape="bar", size=[0, 0.3, 0.03]),
                          [0.0], np.eye(4)[None])
-    from coopreach import carry
 
     with pytest.raises(DimensionError, match=r"expected \(\d+, 8\) = \(N, nq of the chain"):
-        viz.carried_run(carry.get("planar2-shoulders-carry").chain,
+        viz.carried_run(scenarios.get("planar2-shoulders-carry").chain,
                         SimpleNamespace(t=traj.t, q=traj.q[:, :4], x_d=traj.x_d))
     with pytest.raises(viz.ViewerInputError, match="expected a CarriedBody"):
-        viz.as_motion(carry.get("planar2-shoulders-carry").viewer_system(),
+        viz.as_motion(scenarios.get("planar2-shoulders-carry").viewer_system(),
                       SimpleNamespace(t=run.t, q=run.q, carried="bar"))
 
 

@@ -200,11 +200,9 @@ def planned_carries(experiments: tuple[Experiment, ...] | None = None,
     ``carrying`` if given; else every registered one when ``experiments`` is ``None`` too,
     and none when only ``experiments`` is given.
     """
-    from .. import carry
-
     if carrying is not None:
         return list(carrying)
-    return carry.names() if experiments is None else []
+    return scenarios.names("carry") if experiments is None else []
 
 
 def carry_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
@@ -229,7 +227,6 @@ def carry_section(out: Path, names: list[str], t_final: float | None = None,
     Each run folder is ``out/NAME`` (as ``coopreach run NAME`` writes it), with its three
     plots (``plots=False``: none), which the section links.
     """
-    from .. import carry
     from ..carry.results import PLOTS, summary, write_carry_run
 
     if not names:
@@ -237,7 +234,7 @@ def carry_section(out: Path, names: list[str], t_final: float | None = None,
     rows, summaries, images = [], {}, []
     durations = set()
     for name in names:
-        sc = carry.get(name)
+        sc = scenarios.get(name)
         if progress:
             progress(f"{name} [carrying]")
         traj = sc.simulate(t_final=t_final, dt_out=DT_OUT, info=dict(start=sc.start))
@@ -299,8 +296,6 @@ def reproduce(out: Path, t_final: float | None = None,
         overwrite (:func:`check_outputs`), a duration is invalid, or a run is above its
         budget (:func:`coopreach.budget.check_run_size`).
     """
-    from .. import carry
-
     exps = planned_experiments(experiments)
     carries = planned_carries(experiments, carrying)
     check_outputs(out, exps, carries)
@@ -310,7 +305,7 @@ def reproduce(out: Path, t_final: float | None = None,
         check_duration(duration, DT_OUT)
         check_run_size(duration, DT_OUT, sc.system.nq, sc.system.nv)
     for name in carries:
-        cs = carry.get(name)
+        cs = scenarios.get(name)
         check_duration(cs.t_final if t_final is None else t_final, DT_OUT)
     lines = ["# coopreach: the decks' experiments reproduced", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M')} by `coopreach reproduce`. Each run "
