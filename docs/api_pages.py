@@ -10,7 +10,9 @@ hand in ``docs/api/optional.rst``.
 
 from __future__ import annotations
 
+import ast
 import importlib
+import inspect
 import pkgutil
 import sys
 from pathlib import Path
@@ -45,19 +47,26 @@ def _exports(package: str) -> list[str]:
     for name in getattr(mod, "__all__", []):
         obj = getattr(mod, name)
         home = getattr(obj, "__module__", None)
-        if not isinstance(home, str) or not home.startswith("coopreach"):
-            home = None
-        # constants have no __module__: find the submodule that assigns them
-        if home is None or home == package:
-            for sub in pkgutil.iter_modules(mod.__path__, package + "."):
-                if name in vars(importlib.import_module(sub.name)):
-                    home = sub.name
-                    break
+        if not (inspect.isclass(obj) or inspect.isroutine(obj)) or not isinstance(home, str) \
+                or not home.startswith("coopreach"):
+            home = _assigned_in(name, mod, package)  # a constant: where it is assigned
         if home is None:
             continue
         ref = home[len(package) + 1:] if home.startswith(package + ".") else home
         lines.append(f"   ~{ref}.{name}")
     return lines
+
+
+def _assigned_in(name: str, mod, package: str) -> str | None:
+    """The submodule of ``package`` whose top level assigns ``name`` (a constant's home)."""
+    for sub in pkgutil.iter_modules(mod.__path__, package + "."):
+        tree = ast.parse(Path(importlib.import_module(sub.name).__file__).read_text())
+        for node in tree.body:
+            targets = (node.targets if isinstance(node, ast.Assign)
+                       else [node.target] if isinstance(node, ast.AnnAssign) else [])
+            if any(isinstance(t, ast.Name) and t.id == name for t in targets):
+                return sub.name
+    return None
 
 
 def pages() -> dict[str, str]:

@@ -105,7 +105,7 @@ def test_box_off_its_grasp_axis_is_refused():
 
 
 def test_unknown_carry_scenario_lists_the_registered():
-    with pytest.raises(ScenarioError, match=r"no carry scenario 'bar'; registered: \["):
+    with pytest.raises(ScenarioError, match=r"no scenario 'bar'; registered: \[.*'planar2-shou"):
         scenarios.get("bar")
 
 

@@ -300,7 +300,7 @@ def plot_storage(trajs: Trajs) -> Any:
 
     Three panels share the time axis: V, V_L, V_R, V_c and ∫₀ᵗ diss on a linear scale (the
     energy flow); V and its parts on a log scale (the decay over the whole run, down to
-    :data:`STORAGE_LOG_DECADES` decades below V(0)); and |V(t) + ∫₀ᵗ diss − V(0)| on a log
+    :data:`STORAGE_LOG_DECADES` decades below V(0)); and ``|V(t) + ∫₀ᵗ diss − V(0)|`` on a log
     scale, zero along exact trajectories, so its size is the integration error [J]. Exact
     zeros are not drawn on the log panels.
     """

@@ -208,7 +208,7 @@ def random_stream(seed: int, sample: int, name: str) -> np.random.Generator:
 
 
 MAX_MAGNITUDE = 1e12
-"""Largest size |x| of a number given to a parameter or run setting.
+"""Largest size ``|x|`` of a number given to a parameter or run setting.
 
 Far beyond any physical quantity of these arms in SI units (a stiffness of 1e9 N/m is
 already stiff enough to stall the integrator); larger values only overflow double
