@@ -230,7 +230,7 @@ class CarrySteps:
     """RK4 steps of two arms under a carrying scenario's controller, free or holding the object.
 
     Both paths evaluate the same cooperative controller (every term's torque and dissipation
-    rate, as :func:`coopreach.carry.simulate_carry` does) and step with the same
+    rate, as :func:`coopreach.sim.simulate_carry` does) and step with the same
     :func:`~coopreach.sim.integrators.rk4_step` at the same dt; they differ only in the
     dynamics: Pinocchio's ABA on the arms alone, or its constraint dynamics on arms + object.
     """

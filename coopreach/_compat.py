@@ -45,6 +45,8 @@ MOVED: dict[str, str] = {
     "coopreach.mujoco_plant": "coopreach.sim.mujoco_plant",
     "coopreach.sampled.driver": "coopreach.sim.sampled",
     "coopreach.carry.scenarios": "coopreach.scenarios.carry",
+    "coopreach.carry.simulate": "coopreach.sim.carry",
+    "coopreach.carry.compiled": "coopreach.sim.carry_engine",
 }
 """Old module name -> its new home. Modules that became a package of the same name
 (``coopreach.cli``, ``model``, ``robots``, ``delays``, ``plotting``, ``results``) need no

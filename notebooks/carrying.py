@@ -38,8 +38,8 @@ from coopreach.carry import (
     CarryGains,
     ClosedChain,
     carry_loop,
-    simulate_carry,
 )
+from coopreach.sim import simulate_carry
 
 T_FINAL = float(os.environ.get("COOPREACH_T_FINAL", "10"))
 sc = scenarios.get("planar2-shoulders-carry")  # the arms, their plane and the grasp posture

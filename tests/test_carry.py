@@ -23,6 +23,7 @@ from coopreach.carry import (
     static_hand_forces,
 )
 from coopreach.exceptions import CoopreachError, GraspError, ScenarioError
+from coopreach.sim import simulate_carry
 
 DRIFT_MAX = 1e-6
 """The issue's bound on the constraint drift over 10 s [m] (measured 8.1e-12 with the
@@ -149,7 +150,7 @@ def test_baumgarte_pulls_a_violated_constraint_back(bar):
     chain, q0 = bar.chain_and_start
     q = q0.copy()
     q[chain.nq_arms] += 1e-3  # shift the bar along the plane's x: both pins open by 1 mm
-    traj = carry.simulate_carry(chain, bar.closed_loop(), q, np.zeros(chain.nv), 0.5,
+    traj = simulate_carry(chain, bar.closed_loop(), q, np.zeros(chain.nv), 0.5,
                                 dt_out=0.05)
     assert traj.drift_m[0] == pytest.approx(1e-3, rel=1e-9)
     assert traj.drift_m[-1] < 1e-3 * np.exp(-20 * 0.5) * (1 + 20 * 0.5) * 1.5

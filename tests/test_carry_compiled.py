@@ -1,4 +1,4 @@
-"""The closed chain on the compiled engine (coopreach.carry.compiled, coopreach/_native/carry.cpp)
+"""The closed chain on the compiled engine (coopreach.sim.carry_engine, coopreach/_native/carry.cpp)
 against the Python path: the carrying terms' compiled forms, the constraint dynamics, whole
 runs and their audit, the fall-back and the bad-input errors."""
 
@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
-from coopreach.carry import HandOrientation, Squeeze, simulate_carry
-from coopreach.carry.compiled import compile_chain, why_not_chain_compiled
+from coopreach.carry import HandOrientation, Squeeze
 from coopreach.closed_loop import ClosedLoop
 from coopreach.exceptions import CoopreachError, OptionError, SimulationDiverged
-from coopreach.sim import available, why_not_compiled
+from coopreach.sim import available, simulate_carry, why_not_compiled
+from coopreach.sim.carry_engine import compile_chain, why_not_chain_compiled
 from coopreach.terms import CouplingDamper, CouplingSpring, JointCoulombFriction
 
 pytestmark = pytest.mark.skipif(not available(), reason="the compiled engine was not built")

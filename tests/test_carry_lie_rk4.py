@@ -9,9 +9,9 @@ import pinocchio as pin
 import pytest
 
 from coopreach import carry
-from coopreach.carry.compiled import _fastloop, compile_chain
 from coopreach.carry.lie_rk4 import lie_rk4_step
 from coopreach.sim import available
+from coopreach.sim.carry_engine import _fastloop, compile_chain
 from coopreach.sim.integrators import rk4_step
 
 MASS = 2.0

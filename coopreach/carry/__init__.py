@@ -5,9 +5,12 @@
   constraints, and its constraint dynamics with Baumgarte correction;
 - :mod:`coopreach.carry.control`: the cooperative task-space terms (absolute spring-damper,
   relative hold, squeeze, object gravity compensation, hand orientation) and the loop;
-- :mod:`coopreach.carry.simulate`: the fixed-step run and what it measures;
-- :mod:`coopreach.carry.primitives`, :mod:`coopreach.carry.compiled`: the terms' compiled
-  forms and the run on the compiled engine (the default when every term compiles);
+- :mod:`coopreach.carry.trajectory`: what a run records and measures, and the statics;
+- :mod:`coopreach.carry.lie_rk4`: the fourth-order Lie-group RK4 step of the chain;
+- :mod:`coopreach.carry.primitives`: the carrying terms' compiled forms;
+- the driver is with the others in :mod:`coopreach.sim` (:func:`coopreach.sim.simulate_carry`,
+  its compiled engine :mod:`coopreach.sim.carry_engine`); ``coopreach.carry.simulate_carry``
+  still works, with a deprecation warning;
 - the carrying scenarios are registered with the others, tagged ``"carry"``
   (:mod:`coopreach.scenarios.carry`; ``coopreach.carry.get`` and ``names`` still work, with a
   deprecation warning);
@@ -31,10 +34,9 @@ from .control import (
     carry_loop,
 )
 from .object import CarriedObject
-from .simulate import (
+from .trajectory import (
     CarryTrajectory,
     internal_wrench,
-    simulate_carry,
     static_hand_forces,
     statics_error,
 )
@@ -53,15 +55,15 @@ __all__ = [
     "carry_loop",
     "constraint_api",
     "internal_wrench",
-    "simulate_carry",
     "static_hand_forces",
     "statics_error",
 ]
 
 _MOVED = {name: "coopreach.scenarios.carry" for name in ("CarryScenario", "get", "names",
                                                          "register")}
+_MOVED["simulate_carry"] = "coopreach.sim.carry"
 
 
 def __getattr__(name: str) -> object:
-    """The carrying scenarios' names, which moved to :mod:`coopreach.scenarios.carry`."""
+    """Moved names: the scenarios' (:mod:`coopreach.scenarios.carry`), the driver's (sim)."""
     return moved_attribute(__name__, name, _MOVED)

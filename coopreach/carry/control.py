@@ -21,7 +21,7 @@ Storages: ½ Δx_aᵀ K_a Δx_a, ½ Δx_rᵀ K_r Δx_r, s ‖x_r‖, m gᵀ x_a 
 ½ K_o ‖φ‖². While the grasp holds ‖x_r‖ is the grasp distance, so the squeeze stores nothing
 that can change: an internal force does no work. The sum with the arms' joint damping and
 gravity compensation (:func:`carry_loop`) is a :class:`~coopreach.ClosedLoop` on the arms;
-the chain's storage adds the kinetic energy of arms and object (:mod:`coopreach.carry.simulate`).
+the chain's storage adds the kinetic energy of arms and object (:mod:`coopreach.sim.carry`).
 """
 
 from __future__ import annotations

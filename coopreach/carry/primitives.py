@@ -13,7 +13,7 @@ arms' own terms give:
 - :class:`HandOrientationBlock`: one hand's moment μ = −K_o log(R R_dᵀ) − D_o ω, τ = J_ωᵀ μ.
 
 The engine is ``CarryChain`` (coopreach/_native/carry.cpp), driven by
-:mod:`coopreach.carry.compiled`. These blocks act on hands: the free arms' engine
+:mod:`coopreach.sim.carry_engine`. These blocks act on hands: the free arms' engine
 (``FastLoop``) does not run them, and :func:`coopreach.sim.compiled.why_not_compiled` says so.
 """
 

@@ -14,7 +14,7 @@ import numpy as np
 from ..exceptions import OptionalDependencyError
 from ..files.atomic import atomic_write
 from ..results.run_folder import write_json
-from .simulate import CarryTrajectory
+from .trajectory import CarryTrajectory
 
 PLOTS = ("object_path.png", "internal_force.png", "constraint_forces.png")
 """The plot files of a run folder."""

@@ -7,7 +7,7 @@ They are in the one registry (:func:`coopreach.scenarios.get` builds them,
 :class:`~coopreach.scenarios.Scenario` is two arms, one end-point target and a coupling
 label, while a carrying run has a third body, two constraints and a different state
 (nq ≠ nv), so it has its own record (:class:`CarryScenario`) and run
-(:func:`~coopreach.carry.simulate.simulate_carry`). :data:`SETTABLE` are the parameters it
+(:func:`~coopreach.sim.carry.simulate_carry`). :data:`SETTABLE` are the parameters it
 takes from ``--set``; every other parameter name is refused.
 
 Every scenario **starts grasped**: the hands are closed on the object at rest, and the
@@ -30,9 +30,10 @@ from .._checks import Vector
 from ..carry.chain import BaumgarteGains, ClosedChain
 from ..carry.control import CarryGains, carry_loop
 from ..carry.object import CarriedObject
-from ..carry.simulate import CarryTrajectory, simulate_carry, statics_error
+from ..carry.trajectory import CarryTrajectory, statics_error
 from ..exceptions import ScenarioError
 from ..robots.catalogue import build_dual_arm, get_robot, sign_map
+from ..sim.carry import simulate_carry
 from ..system.arm import load_arm
 from ..system.dual_arm import DualArm, MirrorPlane
 from ..terms import Term
@@ -135,7 +136,7 @@ class CarryScenario:
 
         With the target at the object's centre the chain is at rest (a = 0); each hand must
         carry half the weight plus ± the squeeze along the grasp axis, with no moment.
-        Returns the largest deviation [N, N·m] (:func:`~coopreach.carry.simulate.statics_error`).
+        Returns the largest deviation [N, N·m] (:func:`~coopreach.carry.trajectory.statics_error`).
         """
         chain, q0 = self.chain_and_start
         k = self.system.task_dim

@@ -9,6 +9,7 @@ plant; imported on use).
 """
 
 from .batch import run_batch, simulate_batch
+from .carry import simulate_carry
 from .common import (
     ADAPTIVE_METHODS,
     BLOWUP_LIMIT,
@@ -43,6 +44,7 @@ __all__ = [
     "semi_implicit_euler_step",
     "simulate",
     "simulate_batch",
+    "simulate_carry",
     "simulate_sampled",
     "why_not_compiled",
 ]

@@ -1,7 +1,7 @@
 """The object both hands hold, in the scene: its shape, and its placement over a run.
 
 A carrying run (:mod:`coopreach.carry`) has a third body. :func:`carried_run` turns the
-closed chain and its :class:`~coopreach.carry.simulate.CarryTrajectory` into what the viewer
+closed chain and its :class:`~coopreach.carry.trajectory.CarryTrajectory` into what the viewer
 draws: the arms' configurations (the first ``nq_arms`` columns of the chain's q) and a
 :class:`CarriedBody`, the object's shape, size and world placement at every sample. Every
 way of showing a scene (:func:`~coopreach.visualization.export_html`,

@@ -5,7 +5,7 @@ C++ (the arms' revolute joints, the object's planar or free-flyer joint, the two
 constraints with the same Baumgarte gains and proximal settings) and gives it the
 controller as the sum of its terms' primitives (:mod:`coopreach.carry.primitives` for the
 carrying terms, :mod:`coopreach.terms.primitives` for the arms' own). :func:`run_chain` is
-:func:`~coopreach.carry.simulate.simulate_carry`'s loop in one C++ call: the same Lie-group RK4
+:func:`~coopreach.sim.carry.simulate_carry`'s loop in one C++ call: the same Lie-group RK4
 stages (:func:`~coopreach.carry.lie_rk4.lie_rk4_step`, q moved by ``pinocchio::integrate``
 and ``pinocchio::dDifference``), and at each sample the constraint forces, hand
 points, object centre, drift, constraint power, mechanical energy and the arms' gravity
@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from ..sim import compiled as _engine
-from .primitives import CHAIN_ENGINE_RUNS, combine_chain
+from ..carry.primitives import CHAIN_ENGINE_RUNS, combine_chain
+from . import compiled as _engine
 
 _fastloop = _engine._fastloop  # coopreach.sim.compiled is the one module importing it
 AXES = _engine.AXES
