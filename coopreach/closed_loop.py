@@ -165,7 +165,7 @@ class ClosedLoop:
     def sign_map(self) -> Vector:
         """S of the coupling (ones when uncoupled)."""
         for t in self.terms:
-            S = getattr(t, "sign_map", None)
+            S = t.coupling_sign_map()
             if S is not None:
                 return np.asarray(S, dtype=float)
         return np.ones(self.system.left.nv)
@@ -197,17 +197,17 @@ class ClosedLoop:
         get columns after q and v, zero before t = 0.
         """
         keep = max(p.T_max for p in self.delays) if self.delays else 0.0
-        self._signal_terms = [t for t in self.terms if getattr(t, "signals_size", 0)]
-        extra = sum(t.signals_size for t in self._signal_terms)  # type: ignore[attr-defined]
+        self._signal_terms = [t for t in self.terms if t.signals_size]
+        extra = sum(t.signals_size for t in self._signal_terms)
         self.history = History(np.concatenate([q0, v0, np.zeros(extra)]), order,
                                keep=1.5 * keep + 1e-3)
         off = self.system.nq + self.system.nv
         for t in self._signal_terms:
             self.history.offsets[id(t)] = off
-            off += t.signals_size  # type: ignore[attr-defined]
+            off += t.signals_size
         self._rate_state.history = self.history
         self._live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.terms
-                      if getattr(t, "live_storage", False)}
+                      if t.live_storage}
         return self.history
 
     def record(self, t: float, q: Vector, v: Vector, a: Vector, dense: Any = None) -> None:
@@ -255,7 +255,7 @@ class ClosedLoop:
 
         The engine computes their storage and supply at the samples during a fixed-step run.
         """
-        return [t for t in self.terms if getattr(t, "live_storage", False)
+        return [t for t in self.terms if t.live_storage
                 and any(isinstance(p, WaveBlock) for p in t.primitives(self.system) or ())]
 
     def record_engine_live(self, i0: int, audit: Vector) -> None:

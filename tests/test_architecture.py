@@ -253,3 +253,21 @@ def test_no_module_guards_against_its_own_siblings():
                 if own:
                     offenders.append(f"{p.relative_to(PKG)}:{node.lineno}")
     assert offenders == []
+
+
+ALLOWED_READS = ("getattr(self.inner, name)", "return getattr(term, name)", 'f"x_{side}"')
+"""Reads that are not probes: the channel wrapper delegating to its inner term, the Term
+contract's own read of a field the dataclass declares, and a trajectory's arrays by side."""
+
+
+def test_nothing_probes_a_term_or_a_loop():
+    """The Term contract (terms/base.py) declares what is read of a term: no ``getattr`` or
+    ``hasattr`` of a term, a primitive or a loop with a default (STYLE §11)."""
+    import re
+
+    probe = re.compile(r"\b(getattr|hasattr)\((t|term|p|loop|self\.inner|inner)\b")
+    offenders = [f"{p.relative_to(PKG)}:{k}: {line.strip()}"
+                 for p in PKG.rglob("*.py")
+                 for k, line in enumerate(p.read_text().splitlines(), 1)
+                 if probe.search(line) and not any(a in line for a in ALLOWED_READS)]
+    assert offenders == []

@@ -26,11 +26,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .._checks import Matrix, Vector
-from ..terms.primitives import GravityBlock, LinearJointBlock, TaskSpringBlock
+from ..terms.primitives import Block, GravityBlock, LinearJointBlock, TaskSpringBlock
 
 
 @dataclass(frozen=True, eq=False)
-class HandForceBlock:
+class HandForceBlock(Block):
     """f = c − K x − D ẋ on the stacked hand points x = (x_L, x_R) (2k,), world frame.
 
     Attributes
@@ -50,7 +50,7 @@ class HandForceBlock:
 
 
 @dataclass(frozen=True, eq=False)
-class HandSqueezeBlock:
+class HandSqueezeBlock(Block):
     """f_L = +s û, f_R = −s û with û = x_r / max(‖x_r‖, 1e-9 m), x_r = x_R − x_L.
 
     Attributes
@@ -64,7 +64,7 @@ class HandSqueezeBlock:
 
 
 @dataclass(frozen=True, eq=False)
-class HandOrientationBlock:
+class HandOrientationBlock(Block):
     """μ = −K_o φ − D_o ω on one hand, φ = log(R R_dᵀ), ω world-frame; τ = J_ωᵀ μ.
 
     Attributes

@@ -44,7 +44,7 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
     if tau_run is not None:
         tau = tau_run
     supply_work = None
-    if N and (getattr(loop, "has_delays", False) or getattr(loop, "has_supply", False)):
+    if N and (loop.has_delays or loop.has_supply):
         supply_work = cumulative_work(t, loop.supply_samples(t, Q, Vv, (xl, xr)))
     parts = (loop.storage_samples(t, Q, Vv, (xl, xr), kinetic, potential) if N
              else np.empty((0, 3)))
@@ -85,14 +85,13 @@ def _target(loop: Any, k: int) -> Vector:
 
     Its task spring's, else the end point of its joint spring's q_d (a joint law's target).
     """
-    for term in loop.terms:
-        x_d = getattr(term, "x_d", None)
-        if x_d is not None and getattr(term, "side", None) == 0:
-            return np.asarray(x_d, dtype=float).copy()
+    targets = [tg for tg in (term.target() for term in loop.terms) if tg and tg[0] == 0]
+    for _, name, x_d in targets:
+        if name == "x_d":
+            return x_d.copy()
     system = loop.system
-    for term in loop.terms:
-        q_d = getattr(term, "q_d", None)
-        if q_d is not None and getattr(term, "side", None) == 0 and system.euclidean:
+    for _, name, q_d in targets:
+        if name == "q_d" and system.euclidean:
             q = np.zeros(system.nq)
             q[system.q_slices[0]] = q_d
             return np.asarray(system.end_points(q)[0], dtype=float).copy()

@@ -89,7 +89,7 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
     adaptive = method in COMPILED_ADAPTIVE_METHODS and run_many_adaptive is not None
     # a delayed loop runs alone (coopreach.simulate, still compiled): its engine must start
     # and record its past, which run_many does not
-    compiled = [compile_loop(loop) if (fixed and not getattr(loop, "has_delays", False))
+    compiled = [compile_loop(loop) if (fixed and not loop.has_delays)
                 or (adaptive and _batches_adaptive(loop)) else None for loop in loops]
     kwargs = dict(dt_out=dt_out, method=method, dt=dt, rtol=rtol, atol=atol,
                   max_evaluations=max_evaluations, max_wall_s=max_wall_s)
@@ -128,7 +128,7 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
 
 def _batches_adaptive(loop: Any) -> bool:
     """Whether ``loop`` runs an engine adaptive method in a batch: undelayed, joints that add."""
-    return not getattr(loop, "has_delays", False) and loop.system.euclidean
+    return not loop.has_delays and loop.system.euclidean
 
 
 def _adaptive_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],

@@ -40,7 +40,7 @@ from ..carry.trajectory import (  # noqa: F401  (coopreach.carry.simulate's name
 )
 from ..closed_loop import ClosedLoop
 from ..exceptions import BudgetExceeded, OptionError, SimulationDiverged
-from ..terms.base import Samples
+from ..terms.base import Samples, Term
 from .carry_engine import compile_chain, run_chain, why_not_chain_compiled
 from .common import check_backend, steps_per_sample
 
@@ -50,7 +50,7 @@ class _Evaluator:
 
     def __init__(self, chain: ClosedChain, loop: ClosedLoop) -> None:
         self.chain, self.loop = chain, loop
-        self._dissipative = [t for t in loop.terms if hasattr(t, "dissipation")]
+        self._dissipative = [t for t in loop.terms if type(t).dissipation is not Term.dissipation]
         self._last: tuple[float, int] | None = None
         self._rate = 0.0
 

@@ -51,13 +51,13 @@ def why_not_compiled(loop: Any) -> str | None:
     if slow:
         return f"the terms {slow} have no compiled form"
     chain = [t.describe() for t in loop.terms if any(
-        getattr(p, "closed_chain_only", False) for p in t.primitives(loop.system))]
+        p.closed_chain_only for p in t.primitives(loop.system))]
     if chain:
         return (f"the terms {chain} compile for the closed chain only (both hands holding one "
-                "object: coopreach.carry.simulate_carry)")
+                "object: coopreach.sim.simulate_carry)")
     if loop.has_delays and not hasattr(_fastloop.FastLoop, "start_history"):
         return "this build of the engine has no delayed blocks (rebuild the extension)"
-    if any(getattr(t, "signals_size", 0) for t in loop.terms) and not hasattr(
+    if any(t.signals_size for t in loop.terms) and not hasattr(
             _fastloop.FastLoop, "add_wave"):
         return "this build of the engine has no wave channel (rebuild the extension)"
     model = loop.system.model
@@ -278,7 +278,7 @@ def why_not_sampled(loop: Any, controller: Any, encoders: Any) -> str | None:
     if type(encoders).read is not Encoders.read:
         return f"the encoders {type(encoders).__name__} have their own read"
     visual = getattr(controller, "visual", None)
-    rigs = [t.rig.describe() for t in loop.terms if hasattr(t, "rig")]
+    rigs = [t.camera_rig().describe() for t in loop.terms if t.camera_rig() is not None]
     if visual is not None and any(r != visual.rig.describe() for r in rigs):
         return "the camera pipeline's rig is not the image terms' rig"
     refs = [t.describe() for t in loop.terms for i in (0, 1)

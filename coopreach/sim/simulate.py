@@ -135,7 +135,7 @@ def simulate(
     check_backend(backend)
     budget = RunBudget.create(max_evaluations, max_wall_s)
     t_out = output_times(t_final, dt_out)
-    delayed = bool(getattr(loop, "has_delays", False))
+    delayed = loop.has_delays
     if delayed:
         check_run(loop.delays, t_final)
     fast = _compiled(loop, backend, callback)
@@ -163,7 +163,7 @@ def simulate(
                 "joints (nq = nv); use method='rk4', which moves q with pin.integrate")
         rtol, atol = check_tolerances(rtol, atol)
         settings = dict(rtol=rtol, atol=atol)
-        if delayed and any(getattr(t, "signals_size", 0) for t in loop.terms):
+        if delayed and any(t.signals_size for t in loop.terms):
             raise OptionError(
                 f"method {method!r}: a wave-variable channel runs with the fixed-step methods "
                 "'rk4' or 'euler' (its waves are recorded signals whose interpolation is only "
@@ -185,7 +185,7 @@ def simulate(
         if fast is not None:
             fast.start_history(q0, v0, 1 if method == "euler" else 3)
         if not fixed:
-            unsmoothed = any(getattr(t, "signals_size", 0) for t in loop.terms)
+            unsmoothed = any(t.signals_size for t in loop.terms)
             breaks = breakpoints(loop.delays, t_final,
                                  UNSMOOTHED_DEPTH if unsmoothed else BREAKPOINT_DEPTH)
             settings["breakpoints"] = len(breaks)

@@ -18,6 +18,7 @@ the gravity potential P(q)) plus every term's; see :class:`coopreach.ClosedLoop`
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -208,12 +209,23 @@ class Term:
         True (default) when a coupling term can run across a delayed channel by reading
         the other arm's (q, v) late (:mod:`~.channel_delay`); False for one that reads
         signals the channel does not carry (it is then refused across a delay).
+    signals_size : int
+        Floats of its own the term sends through the channel, which the past of a run
+        carries after q and v (a wave channel's outgoing waves); 0 for every other term.
+    live_storage : bool
+        True when the term's storage is integrated during the run (a delayed damper's
+        window integral over the past), False when it is a function of the samples.
+
+    This class declares everything the loop, the drivers and the engine read of a term:
+    the attributes above and the methods below. Nothing else is probed.
     """
 
     kind: ClassVar[str] = ""
     needs: ClassVar[frozenset[str]] = frozenset()
     plant: ClassVar[bool] = False
     crosses_delay: ClassVar[bool] = True
+    signals_size: ClassVar[int] = 0
+    live_storage: ClassVar[bool] = False
     part: str = "coupling"
 
     # ---- torque ----------------------------------------------------------------------
@@ -311,6 +323,37 @@ class Term:
         """The compiled form, or ``None`` if the term runs on the Python path only."""
         return None
 
+    # ---- what a run records of the term ----------------------------------------------
+    def coupling_sign_map(self) -> Vector | None:
+        """S (n,) of a coupling through e = q_L − S q_R, or ``None``.
+
+        By default the term's ``sign_map`` field: a coupling declares its S as a dataclass
+        field of that name (as the built-in couplings and ``examples/custom_coupling.py``
+        do); a term without one has no sign map.
+        """
+        return _declared_field(self, "sign_map")
+
+    def target(self) -> tuple[int, str, Vector] | None:
+        """``(side, name, value)``: the target of a per-arm law, or ``None``.
+
+        ``name`` is ``"x_d"`` (a task target, world frame [m]) or ``"q_d"`` (a joint target
+        [rad]). By default the term's ``side`` field with its ``x_d`` or ``q_d`` field (the
+        task springs and the joint spring declare them so).
+        """
+        side = _declared_field(self, "side")
+        for name in ("x_d", "q_d"):
+            value = _declared_field(self, name)
+            if side is not None and value is not None:
+                return int(side), name, np.asarray(value, dtype=float)
+        return None
+
+    def camera_rig(self) -> Any | None:
+        """The camera rig the term measures through (an image-space spring's), or ``None``.
+
+        By default the term's ``rig`` field.
+        """
+        return _declared_field(self, "rig")
+
     @classmethod
     def example(cls, system: DualArm) -> Term:
         """A representative instance on ``system`` (used by the contract tests)."""
@@ -319,6 +362,13 @@ class Term:
     def describe(self) -> str:
         """One line for run metadata: the kind and its side or sign map."""
         return f"{self.kind}({self.part})"
+
+
+def _declared_field(term: Term, name: str) -> Any:
+    """The value of ``term``'s dataclass field ``name``, or ``None`` if it declares none."""
+    if dataclasses.is_dataclass(term) and name in {f.name for f in dataclasses.fields(term)}:
+        return getattr(term, name)
+    return None
 
 
 def failed(conditions: Sequence[Condition]) -> list[Condition]:

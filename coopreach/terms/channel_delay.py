@@ -64,7 +64,7 @@ OWN_ARM_PRIMITIVES = (TaskSpringBlock, GravityBlock, JointTanhBlock, JointBarrie
 
 def why_not_across_channel(term: Term) -> str | None:
     """Why ``term`` cannot run across a delayed channel, or ``None`` if it can."""
-    if any(not p.is_zero for p in term.delays()) or getattr(term, "signals_size", 0):
+    if any(not p.is_zero for p in term.delays()) or term.signals_size:
         return "it already crosses a delayed channel of its own"
     if "history" in term.needs:
         return "it reads the run's past itself"
@@ -139,6 +139,18 @@ class ChannelDelayed(Term):
         if name.startswith("__") or name in ("inner", "delay_left", "delay_right"):
             raise AttributeError(name)  # (unpickling: before the fields exist)
         return getattr(self.inner, name)
+
+    def coupling_sign_map(self) -> Vector | None:
+        """The inner term's S."""
+        return self.inner.coupling_sign_map()
+
+    def target(self) -> tuple[int, str, Vector] | None:
+        """The inner term's target (a coupling has none)."""
+        return self.inner.target()
+
+    def camera_rig(self) -> Any | None:
+        """The inner term's rig (a term across the channel reads no camera)."""
+        return self.inner.camera_rig()
 
     @property  # type: ignore[override]
     def kind(self) -> str:

@@ -21,6 +21,7 @@ from ..delays.profiles import DelayProfile
 from ..exceptions import OptionError
 from .base import LoopState, Samples, Term
 from .coupling_base import SignMapCoupling
+from .damping import JointDamping
 
 if TYPE_CHECKING:
     pass
@@ -143,8 +144,8 @@ def smallest_damping(terms: Sequence[Term], side: int) -> float:
     """
     total: Matrix | None = None
     for t in terms:
-        if getattr(t, "kind", "") == "joint_damping" and getattr(t, "side", None) == side:
-            Kd = np.asarray(t.Kd, dtype=float)  # type: ignore[attr-defined]
+        if isinstance(t, JointDamping) and t.side == side:
+            Kd = np.asarray(t.Kd, dtype=float)
             total = Kd if total is None else total + Kd
     if total is None:
         return 0.0

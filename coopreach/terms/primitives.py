@@ -27,15 +27,28 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from .._checks import Matrix, Vector
 
 
+class Block:
+    """What every engine primitive declares to the engine (the classes below derive from it).
+
+    Attributes
+    ----------
+    closed_chain_only : bool
+        True for a block that acts on hands holding one object (the carrying terms'); the
+        free arms' engine refuses such a loop and names the closed chain's run instead.
+    """
+
+    closed_chain_only: ClassVar[bool] = False
+
+
 @dataclass(frozen=True, eq=False)
-class LinearJointBlock:
+class LinearJointBlock(Block):
     """τ = c − A q − B v over the stacked state; dissipation rate vᵀ D v [W].
 
     Attributes
@@ -57,7 +70,7 @@ class LinearJointBlock:
 
 
 @dataclass(frozen=True, eq=False)
-class TaskSpringBlock:
+class TaskSpringBlock(Block):
     """τ_side = −J_sideᵀ K_p (x_side − x_d), J and x at the arm's end frame (world axes).
 
     Attributes
@@ -77,7 +90,7 @@ class TaskSpringBlock:
 
 
 @dataclass(frozen=True, eq=False)
-class JointTanhBlock:
+class JointTanhBlock(Block):
     """τ_j = −f_j tanh(v_j/ε_j) over the stacked joints; dissipation Σ f_j v_j tanh(v_j/ε_j).
 
     Attributes
@@ -93,7 +106,7 @@ class JointTanhBlock:
 
 
 @dataclass(frozen=True, eq=False)
-class JointBarrierBlock:
+class JointBarrierBlock(Block):
     """The joint-limit barrier of :mod:`~coopreach.terms.joint_limit_barrier`, per joint.
 
     Attributes
@@ -113,7 +126,7 @@ class JointBarrierBlock:
 
 
 @dataclass(frozen=True, eq=False)
-class ImageSpringBlock:
+class ImageSpringBlock(Block):
     """τ_side = −J_sideᵀ Ĵ_s(s)ᵀ K_s (s − s_d) for the features s of a camera rig.
 
     Attributes
@@ -135,14 +148,14 @@ class ImageSpringBlock:
 
 
 @dataclass(frozen=True)
-class GravityBlock:
+class GravityBlock(Block):
     """τ_side = g_side(q): gravity compensation of one arm."""
 
     side: int
 
 
 @dataclass(frozen=True, eq=False)
-class DelayedJointBlock:
+class DelayedJointBlock(Block):
     r"""τ_receiver += G ẑ with ẑ = μ z_source(t − T(t)), z = q or v of the source arm.
 
     If ``H`` is given the block also dissipates (a delayed damper's completed square):
@@ -175,7 +188,7 @@ class DelayedJointBlock:
 
 
 @dataclass(frozen=True, eq=False)
-class WaveBlock:
+class WaveBlock(Block):
     r"""The wave channel of :class:`~coopreach.terms.wave_channel.WaveChannel` on the engine.
 
     .. math:: \tau_L = -b\,v_L + \sqrt{2b}\,r_L, \qquad \tau_R = -b\,v_R + \sqrt{2b}\,S\,r_R,

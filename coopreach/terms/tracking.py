@@ -124,7 +124,7 @@ class JointTracking(ArmTerm):
             out.append(Condition(gname, False, f"the tracking storage needs {gname} (the "
                                  "reference does work q̇_dᵀ g otherwise)",
                                  "add GravityCompensation on that arm", gain=False))
-        couplings = [t for t in terms if getattr(t, "sign_map", None) is not None]
+        couplings = [t for t in terms if t.coupling_sign_map() is not None]
         if not couplings:
             return tuple(out)
         name = "q_dL(t) = S q_dR(t) for the coupled tracking laws"
