@@ -13,7 +13,12 @@ refuse settings that today make an integrator spin forever or produce a one-samp
 :class:`~coopreach.exceptions.OptionError`.
 
 While a run goes, :class:`RunBudget` bounds its right-hand-side evaluations and wall time
-(:data:`DEFAULT_MAX_EVALUATIONS`, :data:`DEFAULT_MAX_WALL_S`).
+(:data:`DEFAULT_MAX_EVALUATIONS`, :data:`DEFAULT_MAX_WALL_S`), after every step, accepted or
+rejected; a fixed-step run's evaluations are counted before it starts
+(:func:`check_fixed_evaluations`). :class:`StiffnessWatch` stops an adaptive run within
+seconds when its steps have shrunk so far that it would need many times its evaluation
+budget (a stiff loop: ``K_d = 1e9``), rather than after the whole budget. The long compiled
+runs poll the signals (SIGTERM, SIGINT) every :data:`POLL_S` of wall time.
 """
 
 from __future__ import annotations
@@ -40,6 +45,26 @@ runs as they go (a stiff loop, K_d = 1e9, asks for ~1e10)."""
 DEFAULT_MAX_WALL_S = 600
 """Wall time of one run on the Python-stepped paths [s] (the longest shipped run takes under
 10 s)."""
+POLL_S = 0.05
+"""How often the compiled runs (adaptive and sampled) look for a signal [s of wall time]: a
+SIGTERM or Ctrl-C stops them within ~50 ms (the poll takes the GIL, ~1 µs: 20 a second cost
+nothing)."""
+STIFF_CHECKS = 100
+"""The stiffness watch measures the run's rate of progress (simulated seconds per
+evaluation) over windows of 1/STIFF_CHECKS of the evaluation budget (1e6 evaluations, ~2 s
+on the engine, of the default 1e8) or :data:`STIFF_WINDOW_S`, whichever ends first."""
+STIFF_WINDOW_S = 1.0
+"""Longest window of the stiffness watch [s of wall time] (the Python paths are ~50× slower
+per evaluation than the engine: a window of 1e6 evaluations there would last a minute)."""
+STIFF_FACTOR = 10.0
+"""A window whose rate projects more than STIFF_FACTOR times the evaluation budget for the
+whole run counts against it: a run that only crosses its budget (a long run, a transient)
+is left to the budget itself; a stiff loop at ``K_d = 1e9`` projects ~1e11 (1000×)."""
+STIFF_STRIKES = 2
+"""Windows in a row that must project over :data:`STIFF_FACTOR` × the budget before the run
+stops (one slow window, e.g. a fast transient at the start, does not stop it)."""
+FIXED_STAGES = {"rk4": 4, "euler": 1}
+"""Right-hand-side evaluations per step of the fixed-step methods."""
 ENV_MAX_EVALUATIONS = "COOPREACH_MAX_EVALUATIONS"
 ENV_MAX_WALL_S = "COOPREACH_MAX_WALL_S"
 ENV_MAX_SAMPLES = "COOPREACH_MAX_SAMPLES"
@@ -299,6 +324,94 @@ class RunBudget:
         return None
 
 
+def check_fixed_evaluations(what: str, steps: float, stages: int,
+                            max_evaluations: int) -> float:
+    """Return the evaluations of a fixed-step run (``steps`` × ``stages``), or refuse it.
+
+    Parameters
+    ----------
+    what : str
+        The run, for the message (e.g. ``"rk4 at dt = 1e-06 s over 100 s"``).
+    steps : float
+        Its steps (a float: absurd requests are counted, not overflowed).
+    stages : int
+        Evaluations a step (:data:`FIXED_STAGES`).
+    max_evaluations : int
+        The budget (:attr:`RunBudget.max_evaluations`).
+
+    Raises
+    ------
+    BudgetExceeded
+        If the run needs more evaluations than its budget.
+    """
+    need = float(steps) * stages
+    if need > max_evaluations:
+        shown = f"{need:,.0f}" if need < 1e15 else f"{need:.3g}"
+        raise BudgetExceeded(
+            f"{what} needs {shown} right-hand-side evaluations, over the budget of "
+            f"{max_evaluations:,}; shorten the run, lengthen the step, or raise "
+            f"max_evaluations= (or ${ENV_MAX_EVALUATIONS})")
+    return need
+
+
+class StiffnessWatch:
+    """Stops an adaptive run early when its rate of progress cannot meet its budget.
+
+    Fed after every accepted step, it measures the simulated time per evaluation over
+    windows (:data:`STIFF_CHECKS`, :data:`STIFF_WINDOW_S`) and projects the evaluations the
+    whole run would need; :data:`STIFF_STRIKES` windows in a row over :data:`STIFF_FACTOR`
+    times the budget stop the run. The compiled engine (coopreach/_native/adaptive.cpp)
+    does the same with the same constants.
+
+    Parameters
+    ----------
+    budget : RunBudget
+        The run's budget.
+    t_final : float
+        The run's end [s].
+    method : str
+        The integrator, for the message.
+    """
+
+    def __init__(self, budget: RunBudget, t_final: float, method: str) -> None:
+        self.budget, self.t_final, self.method = budget, float(t_final), method
+        self._evaluations, self._steps, self._t = 0, 0, 0.0
+        self._wall = time.monotonic()
+        self._strikes = 0
+
+    def check(self, evaluations: int, steps: int, t: float) -> str | None:
+        """The message that stops the run (after ``evaluations``, ``steps``, at t), or None."""
+        used = evaluations - self._evaluations
+        now = time.monotonic()
+        if used < self.budget.max_evaluations // STIFF_CHECKS and now - self._wall < \
+                STIFF_WINDOW_S:
+            return None
+        span = t - self._t
+        projected = evaluations + ((self.t_final - t) * max(1, used) / span if span > 0
+                                   else math.inf)
+        h_mean = span / (steps - self._steps) if steps > self._steps else 0.0
+        self._evaluations, self._steps, self._t, self._wall = evaluations, steps, t, now
+        over = projected > STIFF_FACTOR * self.budget.max_evaluations
+        self._strikes = self._strikes + 1 if over else 0
+        if self._strikes < STIFF_STRIKES:
+            return None
+        return stiff_message(self.method, t, h_mean, projected, self.budget.max_evaluations,
+                             self.t_final)
+
+
+def stiff_message(method: str, t: float, h_mean: float, projected: float,
+                  max_evaluations: int, t_final: float) -> str:
+    """The one line of a run stopped by the stiffness watch (both paths say the same)."""
+    need = f"~{projected:.2g}" if math.isfinite(projected) else "more than any budget of"
+    return (f"the system is too stiff for the explicit integrator {method}: by t = {t:.6g} s "
+            f"its steps had shrunk to h ~ {h_mean:.3g} s, so the run to t_final = "
+            f"{t_final:g} s would need {need} right-hand-side evaluations, over "
+            f"{STIFF_FACTOR:g}x its budget of {max_evaluations:,}; lower the gains (e.g. the "
+            f"damping Kd), use an implicit method (method 'Radau'), shorten t_final, or use "
+            f"a fixed-step method with a small step (method 'rk4', dt <= "
+            f"{max(h_mean, 1e-300):.1g} s: its cost is counted before it starts)")
+
+
 __all__ = [
     "DEFAULT_MAX_BYTES",
     "DEFAULT_MAX_EVALUATIONS",
@@ -310,14 +423,23 @@ __all__ = [
     "ENV_MAX_FRAMES",
     "ENV_MAX_SAMPLES",
     "ENV_MAX_WALL_S",
+    "FIXED_STAGES",
+    "POLL_S",
     "RunBudget",
+    "STIFF_CHECKS",
+    "STIFF_FACTOR",
+    "STIFF_STRIKES",
+    "STIFF_WINDOW_S",
+    "StiffnessWatch",
     "RunSize",
     "bytes_per_sample",
     "check_duration",
+    "check_fixed_evaluations",
     "check_frame_count",
     "check_run_size",
     "check_steps",
     "check_tolerances",
     "output_sample_count",
     "resolve_limit",
+    "stiff_message",
 ]

@@ -430,10 +430,15 @@ def scaled_inertias(model: pin.Model, factor: float,
     This is seed 001's "M_L, I_L = 5 M_L, 5 I_L": centres of mass stay where they are.
     ``joints`` (indices) limits the scaling to those joints' bodies; ``None`` means all.
 
+    The scaled model goes through :func:`check_mass_matrix`, as a loaded one does: a factor
+    such as 1e308 overflows M(q), 1e-308 makes it singular (subnormal inertias next to the
+    unscaled arm), and either would give the integrator a non-finite right-hand side.
+
     Raises
     ------
     ModelError
-        If ``factor`` is not a finite number > 0.
+        If ``factor`` is not a finite number > 0, or the scaled model's mass matrix is not
+        finite or singular, or its accelerations under gravity are not finite.
     """
     if not np.isfinite(factor) or factor <= 0:
         raise ModelError(f"mass scale must be a finite number > 0; received {factor!r}")
@@ -442,4 +447,12 @@ def scaled_inertias(model: pin.Model, factor: float,
         inertia = out.inertias[j]
         out.inertias[j] = pin.Inertia(inertia.mass * factor, inertia.lever,
                                       inertia.inertia * factor)
+    if factor != 1.0:
+        try:
+            with np.errstate(all="ignore"):  # the overflow is reported, not warned about
+                check_mass_matrix(out, out.name or "the model")
+        except ModelError as exc:
+            what = str(exc).split(";")[0]
+            raise ModelError(f"mass scale {factor:g} makes the model unusable: {what}; use a "
+                             "factor nearer 1") from None
     return out

@@ -26,6 +26,16 @@ constexpr double SAFETY = 0.9;      // scipy.integrate._ivp.rk
 constexpr double MIN_FACTOR = 0.2;
 constexpr double MAX_FACTOR = 10.0;
 constexpr double SAMPLE_SLACK = 1e-12;  // a sample this close past the step end is the end [s]
+// The run's watch (coopreach/budget.py's STIFF_* and POLL_S, which give the reasons): signals
+// are polled every POLL_S of wall time; the rate of progress is measured at checkpoints every
+// 1/STIFF_CHECKS of the evaluation budget or STIFF_WINDOW_S of wall time, and a run whose
+// projected evaluations exceed STIFF_FACTOR times its budget at STIFF_STRIKES checkpoints in a
+// row stops (status 5: too stiff for an explicit method, or far too long).
+constexpr double POLL_S = 0.05;
+constexpr long STIFF_CHECKS = 100;
+constexpr double STIFF_WINDOW_S = 1.0;
+constexpr double STIFF_FACTOR = 10.0;
+constexpr int STIFF_STRIKES = 2;
 
 double rms(const VectorXd& x) { return x.norm() / std::sqrt(static_cast<double>(x.size())); }
 
@@ -36,8 +46,10 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
                                    double max_step,
                                    const VectorXd& breaks, double blowup, long max_evaluations,
                                    double max_wall_s,
-                                   const std::function<void(double)>& progress) {
+                                   const std::function<void(double)>& progress,
+                                   const std::function<bool()>& interrupted) {
   const auto started = std::chrono::steady_clock::now();
+  auto last_poll = started;
   if (method != "DOP853" && method != "RK45")
     throw std::invalid_argument("adaptive method '" + method + "': the engine runs DOP853, RK45");
   const bool dp5 = method == "RK45";
@@ -81,6 +93,42 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
   };
 
   const double t_final = t_out(N - 1);
+  // Why the run must stop now: 2 over the evaluation budget, 3 over the wall-time budget,
+  // 4 a signal arrived (its Python exception is set), 0 none. Called after every step,
+  // accepted or rejected (a run whose steps are all rejected must stop too).
+  auto watch = [&]() -> int {
+    if (out.evaluations > max_evaluations) return 2;
+    const auto now = std::chrono::steady_clock::now();
+    if (std::chrono::duration<double>(now - started).count() > max_wall_s) return 3;
+    if (interrupted && std::chrono::duration<double>(now - last_poll).count() >= POLL_S) {
+      last_poll = now;
+      if (interrupted()) return 4;
+    }
+    return 0;
+  };
+  // The stiffness watch after accepted steps: true when the run is to stop with status 5
+  // (out.projected: the evaluations it would need at the rate of the last window).
+  long ck_evaluations = 0, ck_steps = 0;
+  double ck_t = 0.0, ck_wall = 0.0;
+  int strikes = 0;
+  auto too_stiff = [&](double t_now) -> bool {
+    const double wall =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const long used = out.evaluations - ck_evaluations;
+    if (used < max_evaluations / STIFF_CHECKS && wall - ck_wall < STIFF_WINDOW_S) return false;
+    const double per_evaluation = (t_now - ck_t) / static_cast<double>(std::max(1L, used));
+    const double projected =
+        static_cast<double>(out.evaluations) + (t_final - t_now) / per_evaluation;  // inf if 0
+    const long steps = out.steps - ck_steps;
+    out.h_mean = steps > 0 ? (t_now - ck_t) / static_cast<double>(steps) : 0.0;
+    ck_evaluations = out.evaluations;
+    ck_steps = out.steps;
+    ck_t = t_now;
+    ck_wall = wall;
+    strikes = projected > STIFF_FACTOR * static_cast<double>(max_evaluations) ? strikes + 1 : 0;
+    out.projected = projected;
+    return strikes >= STIFF_STRIKES;
+  };
   std::vector<double> ends;
   for (int b = 0; b < breaks.size(); ++b)
     if (breaks(b) > 0.0 && breaks(b) < t_final) ends.push_back(breaks(b));
@@ -101,6 +149,13 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
   for (const double t_bound : ends) {
     // the solver's start (scipy's RungeKutta.__init__ and select_initial_step)
     fun(t, y, f);
+    if (!f.allFinite()) {  // a non-finite right-hand side: no step size can help
+      out.status = 1;
+      out.t_bad = t;
+      out.filled = i;
+      out.t_reached = t;
+      return out;
+    }
     double h_abs;
     {
       const double interval = std::abs(t_bound - t);
@@ -126,7 +181,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       bool rejected = false;
       double h, t_new;
       while (true) {
-        if (h_abs < min_step) {  // the step size collapsed: the state is diverging
+        if (!(h_abs >= min_step)) {  // the step collapsed (or is nan): the state diverges
           out.status = 1;
           out.t_bad = t;
           out.filled = i;
@@ -173,6 +228,12 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
         h_abs *= std::max(MIN_FACTOR, SAFETY * std::pow(error_norm, error_exponent));
         rejected = true;
         ++out.rejected;
+        out.status = watch();
+        if (out.status) {
+          out.filled = i;
+          out.t_reached = t;
+          return out;
+        }
       }
       const double t_old = t;
       y_old = y;
@@ -181,7 +242,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       f = K.col(n_stages);
       ++out.steps;
       out.t_reached = t;
-      if (!finite(y)) {
+      if (!finite(y) || !f.allFinite()) {
         out.status = 1;
         out.t_bad = t;
         out.filled = i;
@@ -259,8 +320,8 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       }
       if (progress) progress(t);
       if (i < N) {  // the budget, as coopreach.budget.RunBudget.check
-        const std::chrono::duration<double> wall = std::chrono::steady_clock::now() - started;
-        out.status = out.evaluations > max_evaluations ? 2 : wall.count() > max_wall_s ? 3 : 0;
+        out.status = watch();
+        if (!out.status && too_stiff(t)) out.status = 5;
         if (out.status) {
           out.filled = i;
           return out;
@@ -304,13 +365,15 @@ std::vector<AdaptiveRun> run_many_adaptive(const std::vector<FastLoop*>& loops,
   std::vector<std::exception_ptr> errors(n);
   const VectorXd no_breaks(0);
   const std::function<void(double)> no_progress;
+  const std::function<bool()> no_interrupt;  // threads other than Python's main see no signal
   std::atomic<size_t> next{0};
   auto work = [&]() {
     for (size_t i = next++; i < n; i = next++) {
       try {
         out[i] = loops[i]->run_adaptive(q0s[i], v0s[i], t_out, method, rtol, atol,
                                         std::numeric_limits<double>::infinity(), no_breaks,
-                                        blowup, max_evaluations[i], max_wall_s[i], no_progress);
+                                        blowup, max_evaluations[i], max_wall_s[i], no_progress,
+                                        no_interrupt);
       } catch (...) {
         errors[i] = std::current_exception();
       }

@@ -24,6 +24,14 @@ py::list run_many(std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s
   return out;
 }
 
+// Polled by the long runs with the GIL released: SIGTERM, SIGINT and the other signals'
+// Python handlers run here (in the main thread; elsewhere this is false); a handler that
+// raises leaves its exception set, the run stops and the binding raises it.
+bool python_signals() {
+  py::gil_scoped_acquire acquire;
+  return PyErr_CheckSignals() != 0;
+}
+
 py::dict adaptive_dict(const AdaptiveRun& r) {
   py::dict out;
   out["filled"] = r.filled;
@@ -33,6 +41,8 @@ py::dict adaptive_dict(const AdaptiveRun& r) {
   out["evaluations"] = r.evaluations;
   out["steps"] = r.steps;
   out["rejected"] = r.rejected;
+  out["projected"] = r.projected;
+  out["h_mean"] = r.h_mean;
   out["Q"] = r.Q;
   out["V"] = r.V;
   out["D"] = r.D;
@@ -165,8 +175,9 @@ PYBIND11_MODULE(_fastloop, m) {
         {
           py::gil_scoped_release release;
           r = s.run_adaptive(q0, v0, t_out, method, rtol, atol, max_step, breaks, blowup,
-                             max_evaluations, max_wall_s, report);
+                             max_evaluations, max_wall_s, report, python_signals);
         }
+        if (r.status == 4) throw py::error_already_set();
         return adaptive_dict(r);
       })
       .def("run_fixed", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0, double dt,
@@ -206,8 +217,14 @@ PYBIND11_MODULE(_fastloop, m) {
                          const RowMatrixXd& noise, Eigen::Ref<RowMatrixXd> Q,
                          Eigen::Ref<RowMatrixXd> V, Eigen::Ref<RowMatrixXd> DE,
                          Eigen::Ref<RowMatrixXd> Tau, const RowMatrixXd& frame_noise) {
-        py::gil_scoped_release release;
-        return r.advance(k0, k1, n_samples, noise, Q, V, DE, Tau, frame_noise);
+        long bad;
+        {
+          py::gil_scoped_release release;
+          bad = r.advance(k0, k1, n_samples, noise, Q, V, DE, Tau, frame_noise,
+                          python_signals);
+        }
+        if (bad == -2) throw py::error_already_set();  // SIGTERM, SIGINT: Python's error
+        return bad;
       })
       .def("state", [](const SampledRun& r) {
         const SampledState& s = r.state();

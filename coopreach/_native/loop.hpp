@@ -140,11 +140,14 @@ struct Diagnostics {
 struct AdaptiveRun {
   int filled = 0;          // samples filled
   int status = 0;          // 0 done, 1 diverged (at t_bad), 2 over the evaluation budget,
-                           // 3 over the wall-time budget
+                           // 3 over the wall-time budget, 4 interrupted by a signal (its
+                           // Python exception set), 5 too stiff (projected over budget)
   double t_bad = NAN;      // time of the divergence [s]
   double t_reached = 0.0;  // last accepted step [s]
   long evaluations = 0;    // right-hand-side evaluations
   long steps = 0, rejected = 0;
+  double projected = 0.0;  // status 5: evaluations the run would need at its last rate
+  double h_mean = 0.0;     // status 5: the mean accepted step of the last window [s]
   RowMatrixXd Q, V, Tau;   // samples (N, nv); Tau only for delayed loops
   VectorXd D;              // the dissipation integral at the samples [J]
 };
@@ -218,7 +221,8 @@ class FastLoop {
   AdaptiveRun run_adaptive(const VectorXd& q0, const VectorXd& v0, const VectorXd& t_out,
                            const std::string& method, double rtol, double atol, double max_step, const VectorXd& breaks,
                            double blowup, long max_evaluations, double max_wall_s,
-                           const std::function<void(double)>& progress);
+                           const std::function<void(double)>& progress,
+                           const std::function<bool()>& interrupted = nullptr);
 
   // dynamics.cpp: a = ABA(q, v, tau(t, q, v)); also leaves tau_ set.
   const VectorXd& acceleration(const VectorXd& q, const VectorXd& v);
@@ -346,11 +350,14 @@ class SampledRun {
   // (k < n_samples) integrate over [k T_s, (k + 1) T_s). noise: (rows, nv) sigma * N(0, 1)
   // for sample k at row k - k0 (or empty); frame_noise: one row per frame exposed in
   // [k0, k1) (the left point's pixel noise, then the right's), or empty. Returns -1, or
-  // the k whose period diverged, or the k whose frame missed a point (state().invisible_at).
+  // the k whose period diverged, or the k whose frame missed a point (state().invisible_at),
+  // or -2 when `interrupted` (polled every 50 ms) returned true (a signal: its Python
+  // exception is set).
   long advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
                Eigen::Ref<RowMatrixXd> Q, Eigen::Ref<RowMatrixXd> V,
                Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau,
-               const RowMatrixXd& frame_noise = RowMatrixXd());
+               const RowMatrixXd& frame_noise = RowMatrixXd(),
+               const std::function<bool()>& interrupted = nullptr);
   const SampledState& state() const { return st_; }
 
  private:

@@ -2,6 +2,7 @@
 // the controller of coopreach/sampled/controller.py, the same arithmetic in the same order
 // (encoders, velocity estimate, clip, computation delay, hold; RK4 with the audit).
 // Eigen only: the two FastLoops (controller terms, plant terms) do the Pinocchio work.
+#include <chrono>
 #include <stdexcept>
 
 #include "loop.hpp"
@@ -132,7 +133,14 @@ void SampledRun::stage(double t, const VectorXd& q, const VectorXd& v, VectorXd&
 long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
                          Eigen::Ref<RowMatrixXd> Q, Eigen::Ref<RowMatrixXd> V,
                          Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau,
-                         const RowMatrixXd& frame_noise) {
+                         const RowMatrixXd& frame_noise,
+                         const std::function<bool()>& interrupted) {
+  // signals are polled every POLL_S of wall time (coopreach/budget.py), the clock read every
+  // POLL_EVERY inner steps (a step is 4 right-hand sides, microseconds)
+  constexpr double POLL_S = 0.05;
+  constexpr long POLL_EVERY = 16;
+  auto last_poll = std::chrono::steady_clock::now();
+  long since_poll = 0;
   const int nv = ctrl_->nv();
   const bool camera = s_.frames_every > 0 && !ctrl_->images().empty();
   long frame_row = 0;
@@ -188,6 +196,17 @@ long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& no
       q = tmp;
       st_.dissipated = st_.dissipated + w6 * (r1 + 2.0 * r2 + 2.0 * r3 + r4);
       st_.injected = st_.injected + w6 * (e1 + 2.0 * e2 + 2.0 * e3 + e4);
+      if (interrupted && ++since_poll >= POLL_EVERY) {
+        since_poll = 0;
+        const auto now = std::chrono::steady_clock::now();
+        if (std::chrono::duration<double>(now - last_poll).count() >= POLL_S) {
+          last_poll = now;
+          if (interrupted()) {  // the period is left unfinished: the run ends here
+            st_.q = q; st_.v = v;
+            return -2;
+          }
+        }
+      }
     }
     st_.q = q; st_.v = v;
     if (!q.allFinite() || !v.allFinite() || q.cwiseAbs().maxCoeff() >= s_.blowup ||

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..budget import stiff_message
 from ..terms import combine
 from ..terms.delayed_base import window_rule
 from .common import last_interval
@@ -241,7 +242,9 @@ def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, meth
     ``breaks``, takes steps of at most ``max_step`` and fills ``tau`` (N, nv) at the
     samples. Returns ``(filled, t_bad, why)`` as the drivers of
     :mod:`coopreach.sim.reference` do; the budget (a :class:`~coopreach.budget.RunBudget`)
-    is checked after every step, as there.
+    is checked after every step, accepted or rejected, as there, with the stiffness watch
+    (:class:`~coopreach.budget.StiffnessWatch`); the engine polls the signals every
+    :data:`~coopreach.budget.POLL_S` and raises a SIGTERM's or Ctrl-C's exception.
     """
     wall_left = budget.max_wall_s - (time.monotonic() - budget.start)
     run = fast.run_adaptive(np.asarray(q, dtype=float), np.asarray(v, dtype=float),
@@ -256,6 +259,10 @@ def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, meth
         tau[:filled] = run["tau"][:filled]
     if run["status"] == 1:
         return filled, float(run["t_bad"]), None
+    if run["status"] == 5:  # the engine's stiffness watch (coopreach.budget.StiffnessWatch)
+        return filled, None, stiff_message(method, float(run["t_reached"]),
+                                           float(run["h_mean"]), float(run["projected"]),
+                                           budget.max_evaluations, float(t_out[-1]))
     if run["status"] in (2, 3):
         evaluations = run["evaluations"] if run["status"] == 2 else 0
         why = budget.check(evaluations, float(run["t_reached"]))

@@ -15,7 +15,7 @@ import numpy as np
 from scipy import integrate as sci
 
 from .._checks import Vector
-from ..budget import RunBudget
+from ..budget import RunBudget, StiffnessWatch
 from ..exceptions import DimensionError
 from .common import finite, last_interval
 from .integrators import FIXED_STEP_METHODS
@@ -71,6 +71,19 @@ def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: fl
     return len(t_out), None, None
 
 
+WATCH_EVERY = 64
+"""Evaluations between budget checks inside a scipy step (a check reads the clock: ~0.1 µs
+against the ≳ 20 µs of a right-hand side called from Python)."""
+
+
+class _OverBudget(Exception):
+    """Raised by the right-hand side to leave scipy's step when the budget is spent."""
+
+    def __init__(self, why: str) -> None:
+        super().__init__(why)
+        self.why = why
+
+
 def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, rtol: float,
                  atol: float, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
                  progress: Progress, budget: RunBudget, fast: Any = None,
@@ -89,12 +102,26 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
     f, rate = loop.acceleration, loop.dissipation_rate
     dy = np.empty(nq + nv + 1)
     delayed = loop.has_delays
+    evals0 = loop.n_evaluations
+    calls = [0]
+
+    def watch(t: float) -> None:
+        """Check the budget every :data:`WATCH_EVERY` evaluations, inside scipy's step.
+
+        Its rejection loop would otherwise spin on a nan step size forever.
+        """
+        calls[0] += 1
+        if calls[0] % WATCH_EVERY == 0:
+            why = budget.check(loop.n_evaluations - evals0, t)
+            if why is not None:
+                raise _OverBudget(why)
 
     if fast is not None:
         fast_rhs = fast.rhs
 
         def rhs(t: float, y: Vector) -> Vector:
             loop.n_evaluations += 1
+            watch(t)
             return fast_rhs(t, y)
 
         def record(t: float, y: Vector, dydt: Vector, dense: Any = None) -> None:
@@ -105,6 +132,7 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
             dy[:nq] = v
             dy[nq: nq + nv] = f(t, q, v)
             dy[-1] = rate(t, q, v)
+            watch(t)
             return dy.copy()
 
         def record(t: float, y: Vector, dydt: Vector, dense: Any = None) -> None:
@@ -118,12 +146,20 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
         on_sample(0, 0.0, q0, v0)
     if callback is not None:
         callback(0.0, q0, v0)
-    evals0 = loop.n_evaluations
     i = 1
     t0 = 0.0
+    stiffness = StiffnessWatch(budget, t_final, method)
+    steps = 0
     for t_end in ends:
         kwargs = dict(max_step=max_step) if np.isfinite(max_step) else {}
-        solver = getattr(sci, method)(rhs, t0, y0, t_end, rtol=rtol, atol=atol, **kwargs)
+        try:
+            with np.errstate(all="ignore"):
+                solver = getattr(sci, method)(rhs, t0, y0, t_end, rtol=rtol, atol=atol,
+                                              **kwargs)
+        except _OverBudget as exc:
+            return i, None, exc.why
+        if not np.all(np.isfinite(solver.f)):  # no step size can help: the state diverges
+            return i, t0, None
         if delayed:
             record(t0, y0, solver.f)
         while solver.status == "running":
@@ -133,10 +169,14 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
                     msg = solver.step()
             except (FloatingPointError, ValueError, OverflowError):
                 msg = "failed"
+            except _OverBudget as exc:
+                return i, None, exc.why
             y_now = solver.y
-            ok = msg is None and finite(y_now[:nq], y_now[nq: nq + nv])
+            ok = msg is None and finite(y_now[:nq], y_now[nq: nq + nv]) and bool(
+                np.all(np.isfinite(solver.f)))
             if not ok:
                 return i, float(solver.t if np.isfinite(solver.t) else t_prev), None
+            steps += 1
             # DOP853's interpolant is the past at its own order (its extra stages read only
             # the past before this step)
             interp = solver.dense_output()
@@ -155,6 +195,8 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
             if progress is not None:
                 progress(float(solver.t))
             why = budget.check(loop.n_evaluations - evals0, float(solver.t))
+            if why is None and i < len(t_out):
+                why = stiffness.check(loop.n_evaluations - evals0, steps, float(solver.t))
             if why is not None and i < len(t_out):
                 return i, None, why
         t0, y0 = float(solver.t), solver.y.copy()
