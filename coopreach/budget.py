@@ -346,7 +346,8 @@ def check_fixed_evaluations(what: str, steps: float, stages: int,
     """
     need = float(steps) * stages
     if need > max_evaluations:
-        shown = f"{need:,.0f}" if need < 1e15 else f"{need:.3g}"
+        shown = f"{need:,.0f}" if need < 1e15 else f"{need:.3g}" if math.isfinite(need) \
+            else "more than a float counts of"
         raise BudgetExceeded(
             f"{what} needs {shown} right-hand-side evaluations, over the budget of "
             f"{max_evaluations:,}; shorten the run, lengthen the step, or raise "

@@ -28,6 +28,13 @@ import numpy as np
 from .._checks import Vector, check_positive_float
 from ..closed_loop import ClosedLoop
 from ..exceptions import GainError, OptionError
+from ..sim.common import BLOWUP_LIMIT
+
+MIN_RESOLUTION = 1e-11
+"""Smallest encoder step δ > 0 [rad]: q / δ stays below 2^53 (numpy.round then rounds it
+exactly) for every |q| below the blow-up limit (1e4 rad: 1e4 / 1e-11 = 1e15 < 9.007e15);
+a 32-bit absolute encoder's step is 2π / 2^32 = 1.5e-9 rad. A smaller δ (1e-308) made
+q / δ overflow to inf, a divergence the encoder caused."""
 
 
 class Encoders:
@@ -54,6 +61,12 @@ class Encoders:
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
                 raise OptionError(f"{name} must be a finite number >= 0; received {value!r}; "
                                   "use 0 for an exact reading")
+        if 0 < resolution < MIN_RESOLUTION:
+            raise OptionError(
+                f"encoder resolution δ = {resolution!r} rad is below the smallest step "
+                f"{MIN_RESOLUTION:g} rad that quantises q exactly (q / δ must stay below 2^53 "
+                f"for |q| up to {BLOWUP_LIMIT:g} rad); use 0 for an exact reading, or a real "
+                "encoder's step (a 32-bit encoder: 1.5e-9 rad)")
         self.resolution = float(resolution)
         self.noise = float(noise)
         self.seed = int(seed)

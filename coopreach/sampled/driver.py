@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import Vector, check_positive_float
-from ..budget import check_run_size
+from ..budget import FIXED_STAGES, RunBudget, check_fixed_evaluations, check_run_size
 from ..closed_loop import ClosedLoop
 from ..exceptions import OptionError
 from ..sim.assemble import assemble
@@ -48,6 +48,7 @@ from ..sim.common import (
     diverged,
     finite,
     output_times,
+    over_budget,
     run_metadata,
 )
 from ..sim.compiled import compile_sampled, run_sampled_compiled, why_not_sampled
@@ -58,6 +59,8 @@ INNER_STEP = 1e-4
 """Largest default inner RK4 step [s]: 10 steps a period at 1 kHz. The stiffest built-in
 closed loops (a Panda's wrist under K_d) need h ≲ 1e-3 s; 1e-4 s leaves the plant's
 integration error (∝ h⁴) far below the sampling effects under study."""
+ENGINE_INT_MAX = 2**31 - 1
+"""The engine counts steps per period and periods per output sample in C++ ints."""
 GRID_RTOL = 1e-9
 """Relative tolerance on "T_s divides dt_out" and "h divides T_s" (round-off of 1/rate)."""
 
@@ -148,6 +151,8 @@ def simulate_sampled(
     progress: Callable[[float], Any] | None = None,
     callback: Callable[[float, Vector, Vector], Any] | None = None,
     backend: str = "auto",
+    max_evaluations: int | None = None,
+    max_wall_s: float | None = None,
 ) -> Trajectory:
     """Simulate ``loop`` with its controller terms run by a sampled controller.
 
@@ -178,6 +183,9 @@ def simulate_sampled(
         ``"auto"`` (the compiled engine when the loop compiles and no ``callback`` is given,
         else Python), ``"python"`` or ``"compiled"`` (required; with a ``callback`` it runs
         one output period per call).
+    max_evaluations, max_wall_s : optional
+        The run's budget (:class:`coopreach.budget.RunBudget`): its plant evaluations (4 per
+        inner RK4 step) are counted before it starts, its wall time is checked as it goes.
 
     Returns
     -------
@@ -196,6 +204,9 @@ def simulate_sampled(
         ``"compiled"`` for a loop the engine cannot run.
     SimulationDiverged
         A non-finite or exploding state (with the partial trajectory).
+    BudgetExceeded
+        More evaluations than the budget (before the start), or over the wall-time budget
+        (with the partial trajectory).
     """
     system = loop.system
     q, v = system.check_q(q0), system.check_v(v0, "stacked v0")
@@ -209,6 +220,16 @@ def simulate_sampled(
     inner = inner_steps(T_s, dt)
     h = T_s / inner
     check_run_size(t_final, dt_out, system.nq, system.nv)
+    budget = RunBudget.create(max_evaluations, max_wall_s)
+    check_fixed_evaluations(
+        f"a sampled run at rate_hz = {1 / T_s:g} Hz over {t_final:g} s ({n_samples:.3g} "
+        f"periods of {inner} RK4 steps)", float(n_samples) * inner, FIXED_STAGES["rk4"],
+        budget.max_evaluations)
+    if per_out > ENGINE_INT_MAX or inner > ENGINE_INT_MAX:
+        raise OptionError(
+            f"rate_hz = {1 / T_s:g} Hz gives {per_out:.3g} controller periods per output "
+            f"sample and {inner:.3g} RK4 steps per period; the engine counts at most "
+            f"{ENGINE_INT_MAX:,} of either: lower rate_hz or dt_out, or raise dt")
     encoders = encoders or Encoders()
     encoders.reset()
     controller.reset()
@@ -218,12 +239,14 @@ def simulate_sampled(
     Q, Vv = np.full((N, system.nq), np.nan), np.full((N, system.nv), np.nan)
     DE, tau_out = np.zeros((N, 2)), np.full((N, system.nv), np.nan)
     if fasts is not None:
-        filled, t_bad = run_sampled_compiled(fasts, controller, encoders, q, v, inner,
-                                             per_out, n_samples, t_out, Q, Vv, DE, tau_out,
-                                             progress, callback, BLOWUP_LIMIT)
+        filled, t_bad, why = run_sampled_compiled(fasts, controller, encoders, q, v, inner,
+                                                  per_out, n_samples, t_out, Q, Vv, DE,
+                                                  tau_out, progress, callback, BLOWUP_LIMIT,
+                                                  budget)
     else:
-        filled, t_bad = _run_python(loop, controller, encoders, q, v, T_s, inner, per_out,
-                                    n_samples, Q, Vv, DE, tau_out, progress, callback)
+        filled, t_bad, why = _run_python(loop, controller, encoders, q, v, T_s, inner,
+                                         per_out, n_samples, Q, Vv, DE, tau_out, progress,
+                                         callback, budget)
     meta = run_metadata(loop, "rk4", "python" if fasts is None else "compiled", info, dt=h)
     meta.update(sampled=True, **controller.describe(),
                 encoder_resolution_rad=encoders.resolution, encoder_noise_rad=encoders.noise,
@@ -235,6 +258,8 @@ def simulate_sampled(
     audit(traj, DE[:filled, 1])
     if t_bad is not None:
         raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
+    if why is not None:
+        raise over_budget(why, traj)
     return traj
 
 
@@ -255,8 +280,12 @@ def _compiled(loop: ClosedLoop, controller: SampledController, encoders: Encoder
 def _run_python(loop: ClosedLoop, controller: SampledController, encoders: Encoders,
                 q: Vector, v: Vector, T_s: float, inner: int, per_out: int, n_samples: int,
                 Q: Vector, Vv: Vector, DE: Vector, tau_out: Vector, progress: Any,
-                callback: Any) -> tuple[int, float | None]:
-    """The sampled run in Python: ``(filled, t_bad)``, filling the output arrays."""
+                callback: Any, budget: RunBudget) -> tuple[int, float | None, str | None]:
+    """The sampled run in Python: ``(filled, t_bad, why)``, filling the output arrays.
+
+    ``why``: the budget's message when the wall time ran out (checked every period; the
+    evaluations were counted before the start).
+    """
     system = loop.system
     h = T_s / inner
     plant = ClosedLoop(system, [t for t in loop.terms if t.plant], enforce_theorem=False)
@@ -276,7 +305,8 @@ def _run_python(loop: ClosedLoop, controller: SampledController, encoders: Encod
     z = np.zeros(2)
     N = len(Q)
     integ = system.integrate
-    filled, t_bad = N, None
+    filled, t_bad, why = N, None, None
+    evaluations = 0
     with np.errstate(all="ignore"):
         for k in range(n_samples + 1):
             t = k * T_s
@@ -309,7 +339,12 @@ def _run_python(loop: ClosedLoop, controller: SampledController, encoders: Encod
             if not finite(q, v):
                 filled, t_bad = k // per_out + 1, (k + 1) * T_s
                 break
-    return filled, t_bad
+            evaluations += 4 * inner
+            why = budget.check(evaluations, (k + 1) * T_s)
+            if why is not None:
+                filled = k // per_out + 1
+                break
+    return filled, t_bad, why
 
 
 def audit(traj: Trajectory, injected: Vector) -> None:

@@ -130,6 +130,12 @@ def compile_loop(loop: Any) -> Any:
     return fast
 
 
+SAMPLED_CHUNK_S = 0.1
+"""Wall time of one engine call of a sampled run [s]: the wall-time budget is checked
+between calls (each call is ~10 µs of Python)."""
+SAMPLED_FIRST_CHUNK = 64
+"""Controller periods of the first call, which times the pace (later calls grow at most
+8× a call)."""
 RIG_KINDS = {"top": 0, "fixed": 1, "stereo": 2}
 """The engine's numbers for the camera rigs (coopreach/_native/camera.hpp)."""
 
@@ -309,7 +315,8 @@ def compile_sampled(loop: Any, controller: Any) -> tuple[Any, Any]:
 def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any, q: Any,
                          v: Any, inner: int, per_out: int, n_samples: int, t_out: Any,
                          Q: Any, Vv: Any, DE: Any, tau: Any, progress: Any, callback: Any,
-                         blowup: float) -> tuple[int, float | None]:
+                         blowup: float, budget: Any = None
+                         ) -> tuple[int, float | None, str | None]:
     r"""The sampled run of :func:`coopreach.sampled.simulate_sampled` on the engine.
 
     The engine's ``SampledRun`` (coopreach/_native/sampled.cpp) repeats the Python driver's
@@ -318,7 +325,11 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
     controller's torque, clipping, the computation delay and the hold; between samples RK4
     at T_s / ``inner`` on the plant with the dissipation and injected-work integrals. It
     runs in chunks when ``progress`` or ``callback`` is given (they are called at the
-    output samples), in one call otherwise. Fills ``Q``, ``Vv`` (N, nv), ``DE`` (N, 2)
+    output samples), and in chunks of ~:data:`SAMPLED_CHUNK_S` of wall time in any case,
+    between which the wall-time ``budget`` (a :class:`~coopreach.budget.RunBudget`) is
+    checked (the engine polls the signals itself). The chunks change no number: the engine
+    keeps its state between calls and the noise streams are drawn in order. Fills ``Q``,
+    ``Vv`` (N, nv), ``DE`` (N, 2)
     [J] and ``tau`` (N, nv) [N·m] and leaves ``controller`` in the state the Python calls
     would (held and pending torque, filter, counts).
 
@@ -328,6 +339,8 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
         Output samples filled.
     t_bad : float or None
         End of the period that diverged [s], or ``None``.
+    why : str or None
+        The budget's message when the wall time ran out, or ``None``.
     """
     ctrl, plant = fasts
     nv = len(v)
@@ -347,15 +360,17 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
                                np.asarray(v, dtype=float))
     total = n_samples + 1
     if callback is not None:
-        chunk = per_out
+        most = per_out
     elif progress is not None:
-        chunk = per_out * max(1, (len(t_out) - 1) // 50)
+        most = per_out * max(1, (len(t_out) - 1) // 50)
     else:
-        chunk = total
+        most = total
+    chunk = min(most, SAMPLED_FIRST_CHUNK)
     empty = np.zeros((0, nv))
-    filled, t_bad, k0 = len(t_out), None, 0
+    filled, t_bad, why, k0 = len(t_out), None, None, 0
     while k0 < total:
         k1 = min(k0 + chunk, total)
+        started = time.monotonic()
         noise = encoders.draws(k1 - k0, nv)
         pixels = None
         if visual is not None:
@@ -377,6 +392,14 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
         if bad >= 0:
             filled, t_bad = bad // per_out + 1, (bad + 1) * controller.period
             break
+        if budget is not None and k1 < total:
+            why = budget.check(0, k1 * controller.period)
+            if why is not None:
+                filled = min(-(-k1 // per_out), len(t_out))
+                break
+        # the next chunk: ~SAMPLED_CHUNK_S of wall time at this chunk's pace
+        spent = max(time.monotonic() - started, 1e-6)
+        chunk = int(min(most, max(1, min(8 * chunk, (k1 - k0) * SAMPLED_CHUNK_S / spent))))
         k0 = k1
     state = run.state()
     controller.tau_held, controller._pending = state["held"], state["pending"]
@@ -386,4 +409,4 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
     controller.clipped_samples = int(state["clipped_samples"])
     if visual is not None:
         visual.n_frames = int(state["frames"])
-    return filled, t_bad
+    return filled, t_bad, why
