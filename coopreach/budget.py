@@ -56,6 +56,11 @@ on the engine, of the default 1e8) or :data:`STIFF_WINDOW_S`, whichever ends fir
 STIFF_WINDOW_S = 1.0
 """Longest window of the stiffness watch [s of wall time] (the Python paths are ~50× slower
 per evaluation than the engine: a window of 1e6 evaluations there would last a minute)."""
+STIFF_MIN_EVALUATIONS = 20_000
+"""Fewest evaluations in a window of the stiffness watch: a run must have used two windows
+(40 000 evaluations: ~0.05 s on the engine, ~2 s on the Python paths) before the watch can
+stop it, so that a small budget (a test's 20 000) meets its own limit, and a diverging run
+its blow-up, rather than the watch."""
 STIFF_FACTOR = 10.0
 """A window whose rate projects more than STIFF_FACTOR times the evaluation budget for the
 whole run counts against it: a run that only crosses its budget (a long run, a transient)
@@ -359,7 +364,8 @@ class StiffnessWatch:
     """Stops an adaptive run early when its rate of progress cannot meet its budget.
 
     Fed after every accepted step, it measures the simulated time per evaluation over
-    windows (:data:`STIFF_CHECKS`, :data:`STIFF_WINDOW_S`) and projects the evaluations the
+    windows (:data:`STIFF_CHECKS`, :data:`STIFF_WINDOW_S`, :data:`STIFF_MIN_EVALUATIONS`)
+    and projects the evaluations the
     whole run would need; :data:`STIFF_STRIKES` windows in a row over :data:`STIFF_FACTOR`
     times the budget stop the run. The compiled engine (coopreach/_native/adaptive.cpp)
     does the same with the same constants.
@@ -384,8 +390,8 @@ class StiffnessWatch:
         """The message that stops the run (after ``evaluations``, ``steps``, at t), or None."""
         used = evaluations - self._evaluations
         now = time.monotonic()
-        if used < self.budget.max_evaluations // STIFF_CHECKS and now - self._wall < \
-                STIFF_WINDOW_S:
+        if used < STIFF_MIN_EVALUATIONS or (used < self.budget.max_evaluations // STIFF_CHECKS
+                                            and now - self._wall < STIFF_WINDOW_S):
             return None
         span = t - self._t
         projected = evaluations + ((self.t_final - t) * max(1, used) / span if span > 0
@@ -429,6 +435,7 @@ __all__ = [
     "RunBudget",
     "STIFF_CHECKS",
     "STIFF_FACTOR",
+    "STIFF_MIN_EVALUATIONS",
     "STIFF_STRIKES",
     "STIFF_WINDOW_S",
     "StiffnessWatch",

@@ -28,12 +28,14 @@ constexpr double MAX_FACTOR = 10.0;
 constexpr double SAMPLE_SLACK = 1e-12;  // a sample this close past the step end is the end [s]
 // The run's watch (coopreach/budget.py's STIFF_* and POLL_S, which give the reasons): signals
 // are polled every POLL_S of wall time; the rate of progress is measured at checkpoints every
-// 1/STIFF_CHECKS of the evaluation budget or STIFF_WINDOW_S of wall time, and a run whose
+// 1/STIFF_CHECKS of the evaluation budget or STIFF_WINDOW_S of wall time, whichever ends
+// first, and at least STIFF_MIN_EVALUATIONS apart, and a run whose
 // projected evaluations exceed STIFF_FACTOR times its budget at STIFF_STRIKES checkpoints in a
 // row stops (status 5: too stiff for an explicit method, or far too long).
 constexpr double POLL_S = 0.05;
 constexpr long STIFF_CHECKS = 100;
 constexpr double STIFF_WINDOW_S = 1.0;
+constexpr long STIFF_MIN_EVALUATIONS = 20000;
 constexpr double STIFF_FACTOR = 10.0;
 constexpr int STIFF_STRIKES = 2;
 
@@ -115,7 +117,9 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
     const double wall =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     const long used = out.evaluations - ck_evaluations;
-    if (used < max_evaluations / STIFF_CHECKS && wall - ck_wall < STIFF_WINDOW_S) return false;
+    if (used < STIFF_MIN_EVALUATIONS ||
+        (used < max_evaluations / STIFF_CHECKS && wall - ck_wall < STIFF_WINDOW_S))
+      return false;
     const double per_evaluation = (t_now - ck_t) / static_cast<double>(std::max(1L, used));
     const double projected =
         static_cast<double>(out.evaluations) + (t_final - t_now) / per_evaluation;  // inf if 0
