@@ -26,7 +26,8 @@ kind                           torque                                      compi
 Any coupling term crosses a delayed channel as :class:`ChannelDelayed`
 (:mod:`~coopreach.terms.channel_delay`): the other arm's state arrives late.
 
-A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``).
+A user's own term subclasses :class:`Term` in the user's own file (``examples/custom_coupling.py``),
+or :class:`EnergyTerm` to give only its storage and Rayleigh function (:mod:`~.energy`).
 """
 
 from .base import Condition, LoopState, Samples, Term, enforce
@@ -38,6 +39,7 @@ from .damping import JointDamping
 from .delayed_base import DelayedCoupling
 from .delayed_damper import DelayedDamper
 from .delayed_spring import DelayedSpring
+from .energy import EnergyArgs, EnergyTerm
 from .friction import (
     COULOMB_SMOOTHING,
     JointCoulombFriction,
@@ -81,6 +83,8 @@ __all__ = [
     "DelayedDamper",
     "DelayedJointBlock",
     "DelayedSpring",
+    "EnergyArgs",
+    "EnergyTerm",
     "GravityBlock",
     "GravityCompensation",
     "ImageSpaceSpring",
