@@ -247,7 +247,34 @@ def test_compiled_c_is_cached_under_xdg_cache_home_and_equals_the_interpreter(
     interpreted = HardeningSpring(k1=k1)
     interpreted.built(system)
     assert "CasADi interpreter: COOPREACH_ENERGY_C=0" in interpreted.describe()
+    assert interpreted.built(system).direct is None
     for q, v in states(system, 3):
         s = LoopState(0.0, q, v, system)
-        np.testing.assert_allclose(compiled.torque(s), interpreted.torque(s), rtol=0,
-                                   atol=TORQUE_ATOL)
+        for a, b in ((compiled, interpreted), (interpreted, compiled)):
+            tau = np.zeros(system.nv)
+            a.add_torque(s, tau)
+            np.testing.assert_allclose(tau, b.torque(s), rtol=0, atol=TORQUE_ATOL)
+        assert abs(compiled.storage(s) - interpreted.storage(s)) <= TORQUE_ATOL
+
+
+DELAY_RAD = 1e-7
+"""An energy spring (k3 = 0) across the channel and the built-in delayed spring solve one
+delay-differential equation (DOP853, rtol 1e-10): within the two runs' global errors, 2 × 5e-8
+rad (tests/test_delay_any_term.py measured 4.8e-8 rad against rtol 1e-13 on this pair)."""
+DELAY_SUPPLY_J = 1e-5
+"""The delay's work ∫ supply of the two runs: k_c Δq v ≤ 20 · 1e-7 · 1 W over 2 s, 4e-6 J."""
+
+
+def test_an_energy_spring_across_the_delay_follows_the_delayed_spring():
+    sc = scenarios.get("planar2-shared-base", delay_left=0.03, delay_right=0.05)
+    builtin = sc.closed_loop("mirror")
+    k = float(builtin.coupling.K_c[0, 0])
+    S = sc.checked_sign_map
+    user = sc.closed_loop("none").with_terms(HardeningSpring(tuple(S), k, 0.0))
+    q0, v0 = sc.q0(), np.zeros(sc.system.nv)
+    ref, mine = (simulate(loop, q0, v0, 2.0, sign_map=S) for loop in (builtin, user))
+    assert "across the channel" in mine.info["python_only_terms"][0]
+    np.testing.assert_allclose(mine.q, ref.q, rtol=0, atol=DELAY_RAD)
+    assert abs(mine.info["supply_work_J"] - ref.info["supply_work_J"]) <= DELAY_SUPPLY_J
+    assert abs(ref.info["supply_work_J"]) > 100 * DELAY_SUPPLY_J  # the delay injects work
+    assert set(mine.info["term_delays"]) == {"hardening_spring"}

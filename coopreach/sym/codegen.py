@@ -3,7 +3,8 @@ r"""CasADi functions as compiled C: generated once, compiled at first use, cache
 :func:`evaluator` takes named CasADi functions and returns an :class:`Evaluator` holding
 the same functions loaded from a shared library built from their generated C
 (``Function.generate`` through a :class:`casadi.CodeGenerator`, then the system C compiler,
-``cc -O3 -shared -fPIC``, then :func:`casadi.external`). The library is kept at
+``cc -O3 -shared -fPIC``, then :func:`casadi.external`), and each function also as a
+:class:`DirectCall` (ctypes, no conversions) for the hot path. The library is kept at
 ``$XDG_CACHE_HOME/coopreach/energy/cr_<hash>.so`` (``~/.cache/coopreach`` when
 ``XDG_CACHE_HOME`` is unset), the hash being that of the expressions, CasADi's version and the
 compiler command: a second process, or a second term with the same expressions, loads it
@@ -16,6 +17,7 @@ Without a compiler (none on ``PATH``, ``CC`` naming none, a failed compilation, 
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -26,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 CFLAGS = ("-O3", "-shared", "-fPIC")
 """How the generated C is compiled."""
@@ -70,6 +73,43 @@ class Evaluator:
     note: str
     compile_s: float = 0.0
     path: Path | None = field(default=None)
+    direct: dict[str, DirectCall] = field(default_factory=dict)
+
+
+class DirectCall:
+    """One function of the compiled library, called through ctypes with no conversions.
+
+    ``call(*inputs)`` takes C-contiguous float64 arrays, the inputs' dense column-major data
+    (a matrix input is passed as its transpose's C-order data), and returns the outputs'
+    preallocated dense buffers, overwritten by the next call: copy what must outlive it. About
+    a microsecond of overhead against tens for a :class:`casadi.Function` call.
+    """
+
+    def __init__(self, lib: ctypes.CDLL, symbol: str, f: ca.Function) -> None:
+        fn = getattr(lib, symbol)
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        getattr(lib, f"{symbol}_work")(*(ctypes.byref(c) for c in sizes))
+        n_arg, n_res, n_iw, n_w = (max(int(c.value), 1) for c in sizes)
+        self._arg = (ctypes.c_void_p * max(n_arg, f.n_in()))()
+        self._res = (ctypes.c_void_p * max(n_res, f.n_out()))()
+        self._iw = np.zeros(n_iw, dtype=np.int64)
+        self._w = np.zeros(n_w)
+        self.outputs = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
+        for i, o in enumerate(self.outputs):
+            self._res[i] = o.ctypes.data
+        fn.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
+        fn.restype = ctypes.c_int
+        self._fn, self._lib = fn, lib
+        self._iw_p, self._w_p = self._iw.ctypes.data, self._w.ctypes.data
+
+    def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        """The outputs (shared buffers) at ``inputs`` (each a contiguous float64 array)."""
+        arg = self._arg
+        for i, x in enumerate(inputs):
+            arg[i] = x.ctypes.data
+        if self._fn(arg, self._res, self._iw_p, self._w_p, 0):
+            raise RuntimeError("a compiled energy function reported an error")
+        return self.outputs
 
 
 def expression_hash(functions: dict[str, ca.Function], cc: str | None) -> str:
@@ -136,6 +176,10 @@ def evaluator(functions: dict[str, ca.Function]) -> Evaluator:
             _build(functions, stem, cc, folder)
             compiled_now = True
         loaded = {name: ca.external(f"{stem}_{name}", str(path)) for name in functions}
+        lib = ctypes.CDLL(str(path))
+        if lib[f"{stem}_casadi_int_size"]() != 8:  # DirectCall passes 64-bit work sizes
+            raise OSError(f"{path} was built with a casadi_int of another size")
+        direct = {name: DirectCall(lib, f"{stem}_{name}", f) for name, f in functions.items()}
     except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
         detail = getattr(exc, "stderr", b"") or str(exc).encode()
         first = detail.decode(errors="replace").strip().splitlines()[:1]
@@ -144,6 +188,6 @@ def evaluator(functions: dict[str, ca.Function]) -> Evaluator:
         _LOADED[key] = out
         return out
     spent = time.perf_counter() - t0 if compiled_now else 0.0
-    out = Evaluator(loaded, "C", f"compiled C {path}", spent, path)
+    out = Evaluator(loaded, "C", f"compiled C {path}", spent, path, direct)
     _LOADED[key] = out
     return out

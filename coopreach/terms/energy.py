@@ -87,17 +87,17 @@ class _Built:
 
     ev: Evaluator
     uses_x: bool
-    nv: int
-    k: int
-    torque: Any = None
-    storage: Any = None
-    rate: Any = None
+    sizes: tuple[int, int, int]
     validated: bool = False
 
     def __post_init__(self) -> None:
         f = self.ev.functions
         self.torque, self.storage, self.rate = f["torque"], f["storage"], f["rate"]
-        self.x0 = np.zeros(2 * self.k)
+        self.direct = self.ev.direct or None  # ctypes calls of the compiled C, or None
+        self.total = self.ev.direct.get("total")  # the hot path, compiled only
+        nl, nr, k = self.sizes
+        self.x0 = np.zeros(2 * k)
+        self.J0 = (np.zeros((k, nl)), np.zeros((k, nr)))
 
 
 def _snake(name: str) -> str:
@@ -176,15 +176,15 @@ class EnergyTerm(Term):
         return expr
 
     def _build(self, system: DualArm) -> _Built:
-        import casadi as ca  # imported at first use: `import coopreach` stays light
-
-        from ..sym.codegen import evaluator
-
         nl, nr, k = system.left.nv, system.right.nv, system.task_dim
         cache = self.__dict__.setdefault("_energy_built", {})
         key = (nl, nr, k)
         if key in cache:
             return cache[key]
+        import casadi as ca  # imported at first use: `import coopreach` stays light
+
+        from ..sym.codegen import evaluator
+
         qs, vs = system.q_slices, system.v_slices
         if (system.nq != system.nv or qs[0] != vs[0] or qs[1] != vs[1]
                 or vs[0] != slice(0, nl) or vs[1] != slice(nl, nl + nr)):
@@ -206,16 +206,18 @@ class EnergyTerm(Term):
         uses_x = bool(ca.depends_on(V, x) or ca.depends_on(R, x))
         J_left, J_right = sx("J_left", k, nl), sx("J_right", k, nr)
         dVdq, dVdx, dRdv = ca.gradient(V, q), ca.gradient(V, x), ca.gradient(R, v)
-        cons = -(dVdq + ca.vertcat(J_left.T @ dVdx[:k], J_right.T @ dVdx[k:]))
-        diss = -dRdv
+        cons = ca.densify(-(dVdq + ca.vertcat(J_left.T @ dVdx[:k], J_right.T @ dVdx[k:])))
+        diss = ca.densify(-dRdv)
+        V, rate, R = ca.densify(V), ca.densify(ca.dot(v, dRdv)), ca.densify(R)
         functions = {
+            "total": ca.Function("total", [q, v, x, J_left, J_right], [cons + diss]),
             "torque": ca.Function("torque", [q, v, x, J_left, J_right], [cons, diss],
                                   ["q", "v", "x", "J_left", "J_right"], ["cons", "diss"]),
             "storage": ca.Function("storage", [q, x], [V], ["q", "x"], ["V"]),
-            "rate": ca.Function("rate", [q, v, x], [ca.dot(v, dRdv), R],
+            "rate": ca.Function("rate", [q, v, x], [rate, R],
                                 ["q", "v", "x"], ["rate", "R"]),
         }
-        built = _Built(evaluator(functions), uses_x, nl + nr, k)
+        built = _Built(evaluator(functions), uses_x, key)
         cache[key] = built
         return built
 
@@ -270,13 +272,20 @@ class EnergyTerm(Term):
 
     def _x_J(self, s: LoopState, b: _Built, J: bool = True) -> tuple[Any, Any, Any]:
         if not b.uses_x:
-            return b.x0, 0.0, 0.0
+            return b.x0, b.J0[0], b.J0[1]
         xs = s.x if s.x is not None else s.system.end_points(s.q)
         x = np.concatenate(xs)
         if not J:
-            return x, 0.0, 0.0
+            return x, b.J0[0], b.J0[1]
         Js = s.J if s.J is not None else s.system.jacobians(s.q)
         return x, Js[0], Js[1]
+
+    def _not_finite(self, s: LoopState) -> DimensionError:
+        return DimensionError(
+            f"{type(self).__name__}: its torque is not finite at t = {s.t:.6g} s, "
+            f"q = {np.round(s.q, 6).tolist()}, v = {np.round(s.v, 6).tolist()} (an "
+            "expression not differentiable there, e.g. ‖e‖ at e = 0); smooth it, e.g. "
+            "sym.sqrt(sym.dot(e, e) + eps**2)")
 
     def _torques(self, s: LoopState) -> tuple[Vector, Vector]:
         b = self.built(s.system)
@@ -284,11 +293,7 @@ class EnergyTerm(Term):
         cons, diss = b.torque(s.q, s.v, x, JL, JR)
         cons, diss = cons.full().ravel(), diss.full().ravel()
         if not (np.all(np.isfinite(cons)) and np.all(np.isfinite(diss))):
-            raise DimensionError(
-                f"{type(self).__name__}: its torque is not finite at t = {s.t:.6g} s, "
-                f"q = {np.round(s.q, 6).tolist()}, v = {np.round(s.v, 6).tolist()} (an "
-                "expression not differentiable there, e.g. ‖e‖ at e = 0); smooth it, e.g. "
-                "sym.sqrt(sym.dot(e, e) + eps**2)")
+            raise self._not_finite(s)
         return cons, diss
 
     def conservative(self, s: LoopState) -> Vector:
@@ -305,29 +310,51 @@ class EnergyTerm(Term):
         return cons + diss
 
     def add_torque(self, s: LoopState, tau: Vector) -> None:
-        """In place: one evaluation of the derived function."""
-        cons, diss = self._torques(s)
-        tau += cons
-        tau += diss
+        """In place: one call of the compiled C (or two of the interpreter)."""
+        b = self.built(s.system)
+        if b.total is None:
+            cons, diss = self._torques(s)
+            tau += cons
+            tau += diss
+            return
+        x, JL, JR = self._x_J(s, b)
+        # a matrix input is read column-major: Jᵀ's C-order data is J's
+        out = b.total(np.ascontiguousarray(s.q, dtype=float),
+                      np.ascontiguousarray(s.v, dtype=float), x,
+                      np.ascontiguousarray(JL.T), np.ascontiguousarray(JR.T))[0]
+        if not np.isfinite(out).all():
+            raise self._not_finite(s)
+        tau += out
 
     def storage(self, s: LoopState) -> float:
         """V [J]."""
         b = self.built(s.system)
-        return float(b.storage(s.q, self._x_J(s, b, J=False)[0]))
+        x = self._x_J(s, b, J=False)[0]
+        if b.direct is not None:
+            return float(b.direct["storage"](np.ascontiguousarray(s.q, dtype=float), x)[0][0])
+        return float(b.storage(s.q, x))
 
     def storage_samples(self, samples: Samples) -> Vector:
-        """V at every sample (one mapped evaluation) [J]."""
+        """V at every sample [J]."""
         b = self.built(samples.system)
         N = len(samples.t)
+        X = np.hstack(samples.x) if b.uses_x else np.zeros((N, 2 * b.sizes[2]))
+        if b.direct is not None:
+            f = b.direct["storage"]
+            Q, X = np.ascontiguousarray(samples.q, dtype=float), np.ascontiguousarray(X)
+            return np.array([f(Q[j], X[j])[0][0] for j in range(N)])
         if N == 0:
             return np.zeros(0)
-        X = np.hstack(samples.x) if b.uses_x else np.zeros((N, 2 * b.k))
         return np.asarray(b.storage.map(N)(samples.q.T, X.T)).ravel()
 
     def dissipation(self, s: LoopState) -> float:
         """v·∂R/∂v [W] (≥ 0 on the samples checked at first use)."""
         b = self.built(s.system)
-        return float(b.rate(s.q, s.v, self._x_J(s, b, J=False)[0])[0])
+        x = self._x_J(s, b, J=False)[0]
+        if b.direct is not None:
+            return float(b.direct["rate"](np.ascontiguousarray(s.q, dtype=float),
+                                          np.ascontiguousarray(s.v, dtype=float), x)[0][0])
+        return float(b.rate(s.q, s.v, x)[0])
 
     # ---- theory, compilation, description -----------------------------------------------
     def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
