@@ -14,6 +14,7 @@ SIGTERM and SIGHUP stop a command as Ctrl-C does (``view`` then stops its meshca
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import shutil
 import signal
@@ -63,6 +64,14 @@ def _add_set(parser: argparse.ArgumentParser, when: str = "") -> None:
                              "below)")
 
 
+def _add_term(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--term", action="append", default=[], metavar="FILE.py:CLASS",
+                        dest="terms",
+                        help="add your own term to the scenario's loop (repeatable; also "
+                             "module:CLASS); its fields by --set CLASS.FIELD=VALUE; with "
+                             "--coupling none it is the only coupling")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``coopreach``."""
     p = _Parser(prog="coopreach", description="Cooperative reaching control for dual arms.")
@@ -70,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     lst = sub.add_parser("list", help="list the scenarios (or the settable parameters)")
     lst.add_argument("--parameters", action="store_true",
                      help="list the names --set and sweep files take, with meaning and unit")
+    lst.add_argument("--terms", action="store_true",
+                     help="list the terms (built-in and installed) with their fields")
     run = sub.add_parser("run", help="simulate one scenario and write its results",
                          epilog=_SET_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("name", help="scenario name (see `coopreach list`)")
@@ -80,6 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--dt-out", type=positive_float, default=None, metavar="SECONDS",
                      help="output sampling period (default 0.01 s)")
     _add_set(run)
+    _add_term(run)
     run.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     rep = sub.add_parser("reproduce", help="run every deck experiment and write a report")
@@ -102,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="most frames to replay, duration / speed x 30 fps + 1 (default "
                            "18000, or $COOPREACH_MAX_FRAMES)")
     _add_set(view, " (when TARGET is a scenario)")
+    _add_term(view)
     add_sweep_commands(sub)
     return p
 
@@ -135,6 +148,11 @@ def cmd_list(args: argparse.Namespace) -> int:
 
     The carrying scenarios come last.
     """
+    if getattr(args, "terms", False):
+        from .user_terms import term_lines
+
+        print("\n".join(term_lines()))
+        return 0
     if getattr(args, "parameters", False):
         for title, table in (("parameters (--set NAME=VALUE; sweep [grid], [random], [fixed])",
                               settings.PARAMETERS),
@@ -263,6 +281,7 @@ class _Configured:
     dt_out: float
     options: dict[str, Any]
     given: dict[str, Any]
+    user_terms: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def simulate(self, **kwargs: Any) -> Any:
         """Run it; ``info["settings"]`` records the ``--set`` values.
@@ -271,8 +290,11 @@ class _Configured:
         line: ``--set enforce_theorem=false``.
         """
         try:
+            info: dict[str, Any] = {"settings": self.given}
+            if self.user_terms:
+                info["user_terms"] = self.user_terms
             return self.scenario.simulate(self.coupling, t_final=self.t_final,
-                                          dt_out=self.dt_out, info={"settings": self.given},
+                                          dt_out=self.dt_out, info=info,
                                           **self.options, **kwargs)
         except GainError as exc:
             raise UsageError(str(exc).replace("pass enforce_theorem=False",
@@ -283,8 +305,17 @@ _OPTION_OF = {"coupling": "--coupling", "t_final": "--t-final", "dt_out": "--dt-
 
 
 def _configure(sc: scenarios.Scenario, args: argparse.Namespace) -> _Configured:
-    """Apply ``--set`` (and --coupling, --t-final, --dt-out) to ``sc``; UsageError if bad."""
-    given = _usage(settings.parse_assignments, list(args.settings))
+    """Apply ``--set`` (and --coupling, --t-final, --dt-out, --term) to ``sc``; UsageError if bad.
+
+    ``--term`` classes are loaded first, so that ``--set CLASS.FIELD=VALUE`` is told from a
+    scenario's parameter (:mod:`coopreach.cli.user_terms`).
+    """
+    from .user_terms import build_term, jsonable, load_term_class, split_settings, term_fields
+
+    specs = list(getattr(args, "terms", None) or [])
+    classes = [load_term_class(spec) for spec in specs]
+    texts, term_sets = split_settings(list(args.settings), classes)
+    given = _usage(settings.parse_assignments, texts)
     for name, option in _OPTION_OF.items():
         if name in given and getattr(args, name, None) is not None:
             raise UsageError(f"{option} and --set {name} both set {name}; give one")
@@ -295,7 +326,17 @@ def _configure(sc: scenarios.Scenario, args: argparse.Namespace) -> _Configured:
     configured, label, t_final = settings.configure(sc, params, t_final=args.t_final)
     options = {k: v for k, v in given.items() if k in settings.RUN_SETTINGS and k != "dt_out"}
     dt_out = given.get("dt_out", getattr(args, "dt_out", None) or 0.01)
-    return _Configured(configured, label, t_final, dt_out, options, given)
+    user_terms: dict[str, Any] = {}
+    if classes:
+        from .user_terms import with_terms
+
+        terms = [build_term(cls, configured.system, term_sets[cls.__name__])
+                 for cls in classes]
+        for spec, term in zip(specs, terms, strict=True):
+            user_terms[spec] = {k: jsonable(v) for k, v in term_fields(term).items()}
+        configured = with_terms(configured, terms)
+        _usage(configured.closed_loop, label, False)  # an energy term's checks, before work
+    return _Configured(configured, label, t_final, dt_out, options, given, user_terms)
 
 
 SAMPLED_AUDIT = ("sampled_injected_work_J", "sampled_injected_work_max_J",
