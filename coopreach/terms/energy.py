@@ -50,8 +50,8 @@ if TYPE_CHECKING:
 N_SAMPLES = 24
 """Seeded states on which a new term's V and R are checked (plus the state q = v = 0)."""
 SAMPLE_TOL = 1e-12
-"""R ≥ −tol, |R(q, 0)| ≤ tol and v·∂R/∂v ≥ −tol, relative to max(1, |R|) on the samples:
-round-off of a few products of O(1) numbers is ~1e-15."""
+"""R ≥ −tol, abs(R(q, 0)) ≤ tol and v·∂R/∂v ≥ −tol, tol relative to max(1, abs(R)) on the
+samples: round-off of a few products of O(1) numbers is ~1e-15."""
 
 
 @dataclass(frozen=True)
