@@ -82,7 +82,8 @@ class DirectCall:
     ``call(*inputs)`` takes C-contiguous float64 arrays, the inputs' dense column-major data
     (a matrix input is passed as its transpose's C-order data), and returns the outputs'
     preallocated dense buffers, overwritten by the next call: copy what must outlive it. About
-    a microsecond of overhead against tens for a :class:`casadi.Function` call.
+    a microsecond of overhead against tens for a :class:`casadi.Function` call. Not
+    thread-safe (its buffers are shared): coopreach runs one simulation per process.
     """
 
     def __init__(self, lib: ctypes.CDLL, symbol: str, f: ca.Function) -> None:
