@@ -255,9 +255,11 @@ def test_no_module_guards_against_its_own_siblings():
     assert offenders == []
 
 
-ALLOWED_READS = ("getattr(self.inner, name)", "return getattr(term, name)", 'f"x_{side}"')
-"""Reads that are not probes: the channel wrapper delegating to its inner term, the Term
-contract's own read of a field the dataclass declares, and a trajectory's arrays by side."""
+ALLOWED_READS = ("getattr(self.inner, name)", "return getattr(term, name)", 'f"x_{side}"',
+                 "getattr(term, f.name) for f in dataclasses.fields(term)")
+"""Reads that are not probes: the channel wrapper delegating to its inner term, reads of the
+fields a dataclass term declares (the Term contract's defaults, ``--term``'s record of a
+user's fields), and a trajectory's arrays by side."""
 
 
 def test_nothing_probes_a_term_or_a_loop():

@@ -62,25 +62,40 @@ def out_dir(tmp_path: Path) -> str:
 @pytest.mark.parametrize("setting", ["left_mass_scale=1e308", "right_mass_scale=1e308",
                                      "left_mass_scale=1e-308"])
 def test_a_mass_scale_that_breaks_the_model_is_refused_before_the_run(setting, out_dir):
+    """Two layers refuse it: beyond ±1e12 the input bound of every number (issue 25 D3),
+    inside it (1e-308) the mass-matrix check of the scaled model."""
     proc, wall = cli("run", "planar2-shared-base", "--no-plots", "--t-final", "1", "--out",
                      out_dir, "--set", setting, env={"COOPREACH_MAX_WALL_S": "3"})
     line = one_line(proc)
     assert proc.returncode == 2, line
-    assert "mass scale" in line and "use a factor nearer 1" in line, line
+    assert ("mass scale" in line and "use a factor nearer 1" in line
+            or "must lie within ±1e+12" in line), line
     assert wall < START_S, wall  # measured 0.5 s
 
 
+@pytest.mark.parametrize("scale", [1e308, 1e-308])
+def test_the_scaled_model_is_checked_behind_the_input_bound(scale):
+    """The API path (no --set bound): the scaled model itself is refused."""
+    from coopreach.exceptions import ModelError
+
+    with pytest.raises(ModelError, match="use a factor nearer 1"):
+        scenarios.get("planar2-shared-base", left_mass_scale=scale).system  # noqa: B018
+
+
 @pytest.mark.parametrize("method", ["DOP853", "RK23"])  # the engine's, scipy's stepping
-def test_a_nan_right_hand_side_diverges_at_once(method, out_dir):
-    """K_d = 1e308 × K_d: τ = −K_d v is inf − inf = nan; the nan step looped forever."""
-    proc, wall = cli("run", "planar2-shoulders", "--no-plots", "--t-final", "1", "--out",
-                     out_dir, "--set", "Kd_scale=1e308", "--set", f"method={method}",
-                     env={"COOPREACH_MAX_WALL_S": "3"})
-    # the last line: the gain checks' RuntimeWarnings of an overflowing K_d are D21's
-    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
-    line = proc.stderr.strip().splitlines()[-1]
-    assert proc.returncode == 1 and "simulation diverged at t = 0 s" in line, line
-    assert wall < START_S, wall  # measured 0.47 s for both
+def test_a_nan_right_hand_side_diverges_at_once(method):
+    """K_d = 1e308 × K_d (past the CLI's input bound, so given through the API): τ = −K_d v
+    is inf − inf = nan; the nan step looped forever."""
+    import warnings
+
+    sc = scenarios.get("planar2-shoulders")
+    sc = scenarios.get("planar2-shoulders", Kd=1e308 * np.asarray(sc.Kd, dtype=float))
+    start = time.monotonic()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the overflowing gain checks
+        with pytest.raises(SimulationDiverged, match="diverged at t = 0 s"):
+            sc.simulate(t_final=1.0, method=method, enforce_theorem=False, max_wall_s=3.0)
+    assert time.monotonic() - start < START_S  # measured 0.47 s for both
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,7 +203,10 @@ def test_a_huge_rate_is_refused_with_one_line(rate, out_dir):
     proc, wall = cli("run", "planar2-shared-base", "--no-plots", "--t-final", "1", "--out",
                      out_dir, "--set", f"rate_hz={rate}")
     line = one_line(proc)
-    assert proc.returncode == 2 and "right-hand-side evaluations" in line, line
+    # refused before the run: by the evaluation budget (1e12) or, beyond ±1e12, by the
+    # bound on every number given to a parameter (issue 25 D3); either way one line, exit 2
+    assert proc.returncode == 2 and ("right-hand-side evaluations" in line
+                                     or "must lie within ±1e+12" in line), line
     assert wall < START_S, wall  # measured 0.47 s
 
 

@@ -32,7 +32,7 @@ from ..exceptions import GainError, OptionError
 
 MIN_RESOLUTION = 1e-11
 """Smallest encoder step δ > 0 [rad]: q / δ stays below 2^53 (numpy.round then rounds it
-exactly) for every |q| below the blow-up limit (1e4 rad: 1e4 / 1e-11 = 1e15 < 9.007e15);
+exactly) for every ``|q|`` below the blow-up limit (1e4 rad: 1e4 / 1e-11 = 1e15 < 9.007e15);
 a 32-bit absolute encoder's step is 2π / 2^32 = 1.5e-9 rad. A smaller δ (1e-308) made
 q / δ overflow to inf, a divergence the encoder caused."""
 

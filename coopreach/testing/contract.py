@@ -157,7 +157,7 @@ def check_compiled(system, term, rng):
     on that engine (tests/test_carry_compiled.py), not on the free arms'.
     """
     prims = term.primitives(system)
-    if prims is None or not available() or any(getattr(p, "closed_chain_only", False)
+    if prims is None or not available() or any(p.closed_chain_only
                                                 for p in prims):
         return False
     fast = compile_loop(ClosedLoop(system, [term], enforce_theorem=False))
@@ -256,7 +256,7 @@ def wave_step(loop, q0):
     for i, sl in enumerate(system.v_slices):
         B = sum(t.Kd for t in loop.terms if isinstance(t, JointDamping) and t.side == i)
         B = B + sum((t.K_left, t.K_right)[i] for t in loop.terms
-                    if getattr(t, "signals_size", 0))
+                    if t.signals_size)
         rates.append(np.linalg.eigvals(np.linalg.solve(M[sl, sl], B)).real.max())
     h = min(WAVE_STEP, 0.5 * RK4_STABLE / max(rates))
     return 1e-3 / np.ceil(1e-3 / h)  # divides the samples' 1 ms and 5 ms
@@ -270,7 +270,7 @@ def check_delayed_balance(loop, q0, v0, backend):
     """
     # from rest, as SPEC §6.1 assumes (a wave channel would otherwise start with a step);
     # a wave channel runs fixed-step, 0.25 ms for the redundant arm's light last links
-    waves = any(getattr(t, "signals_size", 0) for t in loop.terms)
+    waves = any(t.signals_size for t in loop.terms)
     kw = dict(method="rk4", dt=wave_step(loop, q0)) if waves else {}
     # an undelayed supply (a camera's skew stiffness on the redundant arm's light links)
     # varies faster: its Simpson quadrature needs 1 ms samples (5 ms: 1e-3 of V, measured)
