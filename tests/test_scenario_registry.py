@@ -85,3 +85,28 @@ def test_carry_takes_t_final_from_set(tmp_path: Path, capsys) -> None:
     assert main(["run", CARRY, "--set", "t_final=0.05", "--t-final", "0.05", "--out",
                  str(tmp_path / "b")]) == 2
     assert "--t-final and --set t_final both set t_final" in capsys.readouterr().err
+
+
+def test_every_scenario_field_is_declared_once() -> None:
+    """A Scenario field is a settable parameter of the one table (copied or translated) or a
+    structural field; nothing is declared twice, nothing is left out of ``--set``."""
+    from dataclasses import fields
+
+    from coopreach.scenarios import settings
+
+    names = [f.name for f in fields(scenarios.Scenario)]
+    params = set(settings.SPECS)
+    structural, translated = set(settings.STRUCTURAL), set(settings.TRANSLATED)
+    assert sorted(n for n in names if n not in params | structural) == []
+    assert structural.isdisjoint(params) and translated <= params & set(names)
+    copied = [n for n in names if n in params and n not in translated]
+    assert list(settings._FIELDS) == [n for n in settings.SPECS if n in copied]
+    assert set(settings.PARAMETERS) == params  # list --parameters shows the same table
+
+
+def test_list_parameters_shows_every_declared_parameter(capsys) -> None:
+    from coopreach.scenarios import settings
+
+    assert main(["list", "--parameters"]) == 0
+    out = capsys.readouterr().out
+    assert all(f"  {name} " in out for name in settings.SPECS)

@@ -26,7 +26,7 @@ import math
 import re
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -421,15 +421,22 @@ def check_together(names: Iterable[str], base: Scenario) -> None:
                           f"{len(base.x_d)}-D target (use x_d_x, x_d_y)")
 
 
-_FIELDS = ("lam", "Lambda", "left_mass_scale", "right_mass_scale", "delay_left",
-           "delay_right", "delay_profile", "delay_amplitude", "delay_omega", "delay_rate_max",
-           "delay_seed", "delay_modulation", "joint_damping", "joint_friction", "rate_hz",
-           "computation_delay", "encoder_resolution_rad", "encoder_noise_rad", "encoder_seed",
-           "velocity_filter_hz", "saturate", "armature", "task_force_max",
-           "joint_limit_barrier", "joint_limit_margin_rad", "camera",
-           "camera_rotation_error_deg", "camera_scale_error", "camera_center_error_px",
-           "camera_rate_hz", "camera_latency_s", "pixel_noise_px", "camera_seed",
-           "camera_prediction")
+TRANSLATED = ("Kp", "Kd", "Kp_right", "Kd_right", "t_final")
+"""Parameters named like a :class:`Scenario` field whose value is translated, not copied:
+the gains become arrays (and ``Kp``/``Kd`` set the right arm's too), ``t_final`` is the
+run's duration (:func:`configure`)."""
+STRUCTURAL = ("name", "description", "source", "arms", "build_system", "x_d", "q0_left",
+              "q0_right", "sign_map", "default_coupling", "robot", "question", "law", "q_d")
+"""The :class:`Scenario` fields that are not settable parameters: what the scenario is (its
+arms, names, law, sign map) and what derived parameters set (``x_d`` by ``x_d_x``…,
+``q0_left``/``q0_right`` by ``q0_perturbation``). Every other field of :class:`Scenario` is
+declared once, in :data:`_TABLE`, from which ``--set``, the sweep files and
+``coopreach list --parameters`` are derived (``tests/test_scenario_registry.py`` keeps the
+two in step)."""
+_SCENARIO_FIELDS = {f.name for f in fields(Scenario)}
+_FIELDS = tuple(p.name for p in _TABLE if p.name in _SCENARIO_FIELDS
+                and p.name not in TRANSLATED)
+"""The parameters copied as they are into the :class:`Scenario` field of their name."""
 
 
 def scenario_overrides(base: Scenario, values: Mapping[str, Any], *, seed: int = 0,
