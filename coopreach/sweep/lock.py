@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import socket
+import stat
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -38,6 +40,59 @@ def _holder(fd: int) -> str:
     return text or "another process, which has not yet written its pid"
 
 
+_LOCK_TEXT = re.compile(r"(process \d+ on .* since .*)?\s*")
+"""What a lock file holds: empty, or the line :func:`folder_lock` writes."""
+MAX_LOCK_BYTES = 4096
+"""A lock file larger than this [bytes] is not one :func:`folder_lock` wrote (its line has
+under 300 characters)."""
+
+
+def _refuse(path: Path, what: str) -> SweepError:
+    return SweepError(f"the lock file {str(path)!r} {what}; it is not a lock file coopreach "
+                      "wrote, and coopreach overwrites only its own: move it away, or pick "
+                      "another --out")
+
+
+def _open_lock_file(path: Path) -> int:
+    """Open (or create) the lock file: never through a link, never a file of someone else.
+
+    ``O_NOFOLLOW`` refuses a symbolic link (its target may be any file of the user's), and
+    ``O_NONBLOCK`` keeps a FIFO from blocking the open; the descriptor must then be a regular
+    file with one name (a hard link would let the write reach another name).
+    """
+    flags = (os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+             | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    try:
+        fd = os.open(path, flags, 0o644)
+    except OSError as exc:
+        if os.path.islink(path):
+            raise _refuse(path, f"is a symbolic link (to {os.readlink(path)!r})") from None
+        raise SweepError(f"cannot open the lock file {str(path)!r} ({exc.strerror}); pass "
+                         "--out with a folder you can write to") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise _refuse(path, "is not a regular file")
+        if st.st_nlink != 1:
+            raise _refuse(path, f"has {st.st_nlink} names (a hard link to another file)")
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def _check_lock_text(fd: int, path: Path) -> None:
+    """Refuse a lock file whose text is not what :func:`folder_lock` writes (or empty)."""
+    size = os.fstat(fd).st_size
+    text = os.pread(fd, MAX_LOCK_BYTES, 0) if size <= MAX_LOCK_BYTES else b""
+    try:
+        ok = size <= MAX_LOCK_BYTES and _LOCK_TEXT.fullmatch(text.decode("utf-8")) is not None
+    except UnicodeDecodeError:
+        ok = False
+    if not ok:
+        raise _refuse(path, f"holds {size} bytes of something else")
+
+
 @contextlib.contextmanager
 def folder_lock(out: str | os.PathLike[str]) -> Iterator[Path]:
     """Hold the lock of results folder ``out`` (which must exist) for the ``with`` block.
@@ -52,11 +107,7 @@ def folder_lock(out: str | os.PathLike[str]) -> Iterator[Path]:
     if fcntl is None:  # pragma: no cover - Windows
         yield path
         return
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise SweepError(f"cannot open the lock file {str(path)!r} ({exc.strerror}); pass "
-                         "--out with a folder you can write to") from None
+    fd = _open_lock_file(path)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -68,8 +119,9 @@ def folder_lock(out: str | os.PathLike[str]) -> Iterator[Path]:
         except OSError as exc:
             raise SweepError(f"cannot lock {str(path)!r} ({exc.strerror}); put the results "
                              "folder on a local file system, or pick another --out") from None
+        _check_lock_text(fd, path)
         stamp = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-        os.ftruncate(fd, 0)
+        os.ftruncate(fd, 0)  # a lock file of this module (just checked), never another file
         os.pwrite(fd, f"process {os.getpid()} on {socket.gethostname()} since {stamp}\n"
                   .encode(), 0)
         _HELD.add(fd)
