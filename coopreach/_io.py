@@ -5,7 +5,10 @@
 file or the new one whole, never a part. A temporary file is named
 ``.NAME.PID-RANDOM.tmp``; one left by a process that was killed (its PID no longer runs) is
 removed by the next successful write of the same path. Folders made here get the umask's
-permissions (0755 under umask 022), like the files (0644).
+permissions (0755 under umask 022), like the files (0644). Only a regular file (or nothing) is
+replaced: a folder, a named pipe, a device or a socket at the path is refused with a
+:class:`NotARegularFileError`, so writing an output never swaps a special file for a regular
+one (``--png /dev/full`` as root, ``--html`` onto a FIFO).
 
 """
 
@@ -16,11 +19,55 @@ import os
 import re
 import secrets
 import shutil
+import stat
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .exceptions import CoopreachError
+
 _TEMP = re.compile(r"\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{12}\.(?:tmp|old)")
+
+
+class NotARegularFileError(CoopreachError, OSError):
+    """An output path names something other than a regular file (a folder, FIFO, device...).
+
+    An ``OSError`` (``errno`` ``EISDIR`` for a folder, else ``EINVAL``) whose ``strerror`` is
+    the whole one-line message, so callers that report ``exc.strerror`` say it.
+    """
+
+    def __str__(self) -> str:
+        return str(self.strerror)
+
+
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def check_output_path(path: str | os.PathLike[str]) -> None:
+    """Refuse an output ``path`` that exists and is not a regular file (links followed).
+
+    Raises
+    ------
+    NotARegularFileError
+        ``path`` (or what a symbolic link there points to) is a folder, a FIFO, a device,
+        a socket or another special file.
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return  # nothing there (or a dangling link, which the rename replaces)
+    except OSError:
+        return  # unreadable: the write itself reports why
+    if stat.S_ISREG(mode):
+        return
+    kind = next((name for test, name in _KINDS if test(mode)), "a special file")
+    code = errno.EISDIR if stat.S_ISDIR(mode) else errno.EINVAL
+    raise NotARegularFileError(
+        code, f"{str(path)!r} is {kind}, not a regular file; coopreach writes its outputs "
+        "as new regular files and replaces only regular files: name a file path (or '-' for "
+        "standard output where the option allows it)", str(path))
 
 
 def temp_sibling(path: Path, kind: str = "tmp") -> Path:
@@ -127,8 +174,15 @@ def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "wb") -> N
     (``tempfile.mkstemp`` would make it private, 0600). On any error the temporary file
     and the folders made for it are removed and ``path`` is left as it was; after success,
     temporary siblings left by killed writers are removed (:func:`remove_stale_temps`).
+
+    Raises
+    ------
+    NotARegularFileError
+        ``path`` is a folder, FIFO, device or socket (checked before writing and again
+        before the rename): only a regular file or a missing path is replaced.
     """
     path = Path(path)
+    check_output_path(path)
     made = make_folders(path.parent)
     tmp = temp_sibling(path)
     try:
@@ -136,6 +190,7 @@ def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "wb") -> N
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
+        check_output_path(path)  # again: the write may have taken a while
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

@@ -99,7 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                           formatter_class=argparse.RawDescriptionHelpFormatter)
     view.add_argument("target", help="scenario name or PATH/trajectory.npz")
     view.add_argument("--html", type=Path, default=None, metavar="FILE",
-                      help="write a self-contained HTML animation instead of serving")
+                      help="write a self-contained HTML animation instead of serving "
+                           "('-': to standard output)")
     view.add_argument("--coupling", default=None)
     view.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS")
     view.add_argument("--speed", type=positive_factor, default=1.0, metavar="FACTOR",
@@ -419,11 +420,21 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _check_html(path: Path) -> None:
-    """Refuse an ``--html`` path that is a folder or cannot be created; create nothing."""
+    """Refuse an ``--html`` path that is a folder or cannot be created; create nothing.
+
+    ``-`` (standard output) is always accepted; a FIFO, device or socket is refused.
+    """
+    from ._io import NotARegularFileError, check_output_path
     from .results import check_writable
 
+    if str(path) == "-":
+        return
     if path.is_dir():
         raise UsageError(f"--html {str(path)!r} is a folder; pass the path of an .html file")
+    try:
+        check_output_path(path)
+    except NotARegularFileError as exc:
+        raise UsageError(f"--html: {exc}") from None
     try:
         check_writable(path.parent, "--html")
     except CoopreachError as exc:
@@ -480,6 +491,12 @@ def _show(system: Any, run: Any, args: argparse.Namespace, camera: Any = None) -
     """
     from . import visualization as viz
 
+    if args.html is not None and str(args.html) == "-":  # the page on standard output
+        text = viz.scene_html(system, run, VIEW_FPS, speed=args.speed,
+                              max_frames=args.max_frames, camera=camera)
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return 0
     if args.html is not None:
         try:
             path = viz.export_html(system, run, args.html, VIEW_FPS, speed=args.speed,
