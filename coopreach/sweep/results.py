@@ -16,6 +16,7 @@ import numpy as np
 
 from ..exceptions import OptionalDependencyError, SweepError
 from . import tables
+from .checksums import check_finished
 from .parameters import PARAMETERS, _unknown
 from .spec import SweepSpec, load_spec
 from .tables import _py, check_run_ids, merge_chunks, read_meta, read_table, results_meta
@@ -178,7 +179,8 @@ def load_results(out: str | os.PathLike[str]) -> SweepResults:
     """Read the rows of the sweep in folder ``out``: ``results.*``, or its finished chunks.
 
     The results table must carry the record of this folder's sweep.toml and hold each run id
-    exactly once; each chunk is checked as :func:`~coopreach.sweep.tables.merge_chunks` does.
+    exactly once; each chunk is checked as :func:`~coopreach.sweep.tables.merge_chunks` does,
+    and its bytes against the SHA-256 recorded when it was written.
 
     Raises
     ------
@@ -198,6 +200,7 @@ def load_results(out: str | os.PathLike[str]) -> SweepResults:
             break
     else:
         final, cols = None, merge_chunks(out, spec)
+        check_finished(out, spec)
     n = len(cols.get("run_id", ()))
     return SweepResults(cols, spec, complete=n == spec.n_runs, path=final)
 

@@ -1,12 +1,14 @@
 """Running (or resuming) a whole sweep into a results folder: :func:`run_sweep`.
 
 The folder is locked for the run (:func:`~coopreach.sweep.lock.folder_lock`). Chunks whose
-table exists and passes its check are not rerun; any other chunk file is set aside and its
-chunk recomputed, with a warning saying why. Each new chunk's table is written as it arrives,
-so an interrupted sweep keeps every finished chunk; at most :data:`MAX_IN_FLIGHT` chunks are
-submitted at a time, and no list of every chunk is ever built, so a huge sweep starts at once.
-A sweep larger than ``max_runs`` (default :data:`DEFAULT_MAX_RUNS`) is refused before
-anything is enumerated or written. A progress bar shows runs/s.
+table exists and passes its check (its bytes included: their SHA-256 is recorded in
+``DIR/checksums/`` as each chunk is written, :mod:`~coopreach.sweep.checksums`) are not rerun;
+any other chunk file is set aside and its chunk recomputed, with a warning saying why. Each
+new chunk's table is written as it arrives, so an interrupted sweep keeps every finished
+chunk; at most :data:`MAX_IN_FLIGHT` chunks are submitted at a time, and no list of every
+chunk is ever built, so a huge sweep starts at once. A sweep larger than ``max_runs``
+(default :data:`DEFAULT_MAX_RUNS`) is refused before anything is enumerated or written. A
+progress bar shows runs/s.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from typing import Any
 from .._io import atomic_write
 from ..exceptions import CoopreachError, SweepError
 from . import tables
+from .checksums import check_finished, checksum_problem, record_checksum
 from .chunk import _one_line, run_chunk, run_chunks
 from .engines import _executor
 from .lock import folder_lock
@@ -34,6 +37,7 @@ from .results import SweepResults
 from .spec import SweepSpec, load_spec
 from .tables import (
     CHUNK_DIR,
+    _reject,
     check_rows,
     chunk_files,
     chunk_meta,
@@ -266,7 +270,7 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
                 scheduler: str | None, progress: bool | None,
                 on_start: Callable[[int], Any] | None) -> SweepResults:
     _prepare(out, spec)
-    done = verified_chunks(out, spec)
+    done = _checksummed(out, verified_chunks(out, spec))
     if on_start is not None:
         on_start(len(done))
     n_todo = spec.n_chunks - len(done)
@@ -297,6 +301,7 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
             bar.close()
     elapsed = time.perf_counter() - t0
     cols = merge_chunks(out, spec, complete=True)  # every run id exactly once, or SweepError
+    check_finished(out, spec)  # and every chunk's bytes as they were written
     final = out / f"results{tables.table_suffix()}"
     write_columns(final, cols, results_meta(spec))
     new = spec.n_runs - initial
@@ -304,6 +309,22 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
     res.timing = {"new_runs": float(new), "elapsed_s": elapsed,
                   "runs_per_s": new / elapsed if new and elapsed > 0 else math.nan}
     return res
+
+
+def _checksummed(out: Path, done: dict[int, Path]) -> dict[int, Path]:
+    """The chunks of ``done`` whose bytes match their recorded SHA-256; the others set aside.
+
+    Each chunk that fails (:func:`~coopreach.sweep.checksums.checksum_problem`) is renamed
+    ``NAME.rejected`` with a warning saying why, and recomputed.
+    """
+    good = {}
+    for c, p in done.items():
+        why = checksum_problem(p)
+        if why:
+            _reject(p, f"chunk {c} ({CHUNK_DIR}/{p.name}) is recomputed: {why}", log.warning)
+        else:
+            good[c] = p
+    return good
 
 
 def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
@@ -324,7 +345,8 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
     def save_rows(rows: Any, chunk: int) -> None:
         nonlocal written
         check_rows(rows, spec, chunk)
-        write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk))
+        path = write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk))
+        record_checksum(path)  # after the table: a chunk without it is recomputed
         written += 1
         if bar is not None:
             bar.update(len(spec.chunk_runs(chunk)))
