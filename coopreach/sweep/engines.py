@@ -33,16 +33,78 @@ from typing import Any
 from ..exceptions import OptionalDependencyError, SchedulerUnreachable, SweepError
 from .lock import close_inherited
 
+HANDSHAKE_MAX_BYTES = 1 << 20
+"""A Dask server's first message (its handshake: versions, compression, pickle protocol) has
+a few hundred bytes; a first frame header announcing more than this [bytes] is not Dask's."""
+
+
+def _fix(scheduler: str) -> str:
+    return (f"start one with `dask scheduler` (and `dask worker ADDRESS`), check the address "
+            f"{scheduler!r}, or leave out --scheduler to use the local process pool")
+
+
+def _probe(scheduler: str, timeout_s: float) -> None:
+    """Refuse, within ``timeout_s``, a ``tcp://`` address where no Dask server speaks first.
+
+    A Dask server sends its handshake as soon as it accepts a connection: an 8-byte frame
+    header (the message's length, native byte order, as ``distributed.comm.tcp`` reads it),
+    then the message. ``distributed.Client`` waits for that handshake without a time limit
+    (a silent service holds it for as long as it keeps the connection open) and trusts the
+    length (an HTTP server's first bytes ask for exabytes: a ``MemoryError``). An address
+    where nothing accepts a connection, and other schemes (``tls://``, ``inproc://``, ...),
+    are left to ``distributed``.
+    """
+    import socket
+    import struct
+    from urllib.parse import urlsplit
+
+    text = scheduler if "://" in scheduler else f"tcp://{scheduler}"
+    try:
+        parts = urlsplit(text)
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        return  # distributed reports a malformed address itself
+    if parts.scheme != "tcp" or not host or port is None:
+        return
+    deadline = time.monotonic() + timeout_s
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            head = b""
+            while len(head) < 8:
+                sock.settimeout(max(deadline - time.monotonic(), 1e-3))
+                got = sock.recv(8 - len(head))
+                if not got:
+                    break
+                head += got
+    except TimeoutError:
+        raise SchedulerUnreachable(
+            f"no Dask scheduler answered at {scheduler!r} within {timeout_s:g} s (something "
+            f"accepted the connection but sent nothing); {_fix(scheduler)}") from None
+    except OSError:
+        return  # nothing listens (yet): distributed retries until its timeout, and says so
+    if len(head) < 8:
+        raise SchedulerUnreachable(
+            f"no Dask scheduler answered at {scheduler!r} (the service there closed the "
+            f"connection after {len(head)} bytes); {_fix(scheduler)}")
+    (length,) = struct.unpack("Q", head)
+    if not 0 < length <= HANDSHAKE_MAX_BYTES:
+        raise SchedulerUnreachable(
+            f"no Dask scheduler answered at {scheduler!r}: the service there is not Dask (it "
+            f"began with {head!r}); {_fix(scheduler)}")
+
 
 def connect(scheduler: str, timeout_s: float = 5.0) -> Any:
     """Connect a ``distributed.Client`` to the Dask scheduler at ``scheduler``.
 
-    ``scheduler`` is an address such as ``tcp://host:8786``.
+    ``scheduler`` is an address such as ``tcp://host:8786``. A ``tcp://`` address is probed
+    first (:func:`_probe`): a service there that is not Dask (or says nothing) is refused
+    within ``timeout_s``.
 
     Raises
     ------
     SchedulerUnreachable
-        If nothing answers within ``timeout_s`` seconds or the address is malformed.
+        If no Dask scheduler answers within ``timeout_s`` seconds (nothing there, or another
+        kind of service), or the address is malformed.
     OptionalDependencyError
         Without dask.distributed (``pip install coopreach[sweep]``).
     """
@@ -51,13 +113,24 @@ def connect(scheduler: str, timeout_s: float = 5.0) -> Any:
     except ImportError:
         raise OptionalDependencyError(
             "a Dask scheduler needs dask.distributed; pip install coopreach[sweep]") from None
+    if not isinstance(scheduler, str):
+        raise SchedulerUnreachable(f"a scheduler address is a str such as 'tcp://host:8786'; "
+                                   f"received {scheduler!r} ({type(scheduler).__name__})")
+    _probe(scheduler, timeout_s)
     try:
         return distributed.Client(scheduler, timeout=f"{timeout_s}s")
     except (OSError, ValueError, TypeError) as exc:
         raise SchedulerUnreachable(
             f"no Dask scheduler answered at {scheduler!r} within {timeout_s:g} s ({exc}); "
-            "start one with `dask scheduler` (and `dask worker ADDRESS`), check the address, "
-            "or leave out --scheduler to use the local process pool"
+            f"{_fix(scheduler)}") from None
+    except MemoryError:
+        raise SchedulerUnreachable(
+            f"no Dask scheduler answered at {scheduler!r} (the service there sent a message "
+            f"header no Dask server sends); {_fix(scheduler)}") from None
+    except Exception as exc:  # noqa: BLE001 - a service that is not Dask: any failure
+        raise SchedulerUnreachable(
+            f"no Dask scheduler answered at {scheduler!r} (the connection failed with "
+            f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]}); {_fix(scheduler)}"
         ) from None
 
 
