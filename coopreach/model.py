@@ -19,7 +19,7 @@ import pinocchio as pin
 from ._checks import Vector
 from .exceptions import CoopreachError, FrameNotFoundError, ModelError, UnknownNameError
 from .planar import PLANAR_ARMS, URDF_DIR, planar_urdf
-from .urdf_guard import UrdfLimits, check_urdf
+from .urdf_guard import UrdfLimits, check_urdf, mimic_joints
 
 _FOREIGN_ERRORS = (ArithmeticError, LookupError, MemoryError, OSError, RuntimeError, TypeError,
                    ValueError, np.linalg.LinAlgError)
@@ -301,6 +301,49 @@ def _lock_values(model: pin.Model, locked_joints: Any,
     return locked
 
 
+def _check_mimics(model: pin.Model, mimics: Mapping[str, str], locked: Mapping[str, Any],
+                  where: str) -> None:
+    """Refuse a ``<mimic>`` joint that could move: coopreach does not model mimic joints.
+
+    Pinocchio's URDF reader (as called here) drops ``<mimic>``, so a mimicking joint would
+    become a free joint. A mimic is harmless when the follower is a fixed joint, or when it
+    and the joint it follows are both locked (a Panda's fingers); any other is refused,
+    naming the joint.
+    """
+    moving = set(list(model.names)[1:])  # fixed joints become frames, not joints
+    for follower, leader in mimics.items():
+        if follower not in moving or (follower in locked and (leader in locked
+                                                              or leader not in moving)):
+            continue
+        free = follower if follower not in locked else leader
+        raise ModelError(
+            f"joint {follower!r} of {where} mimics joint {leader!r} (a <mimic> tag), and "
+            f"{free!r} is not locked; coopreach does not model mimic joints, so "
+            f"{follower!r} would not follow {leader!r}: lock both (locked_joints=, e.g. "
+            "locked_joints=mimic_locks(source), or leave them out of active_joints=) or "
+            "remove the <mimic> from the URDF")
+
+
+def mimic_locks(source: str | os.PathLike[str]) -> dict[str, None]:
+    """Both joints of every ``<mimic>`` pair of ``source``, to lock at the reference posture.
+
+    ``load_robot_model(source, locked_joints=mimic_locks(source))`` loads a robot whose URDF
+    has mimic joints (a Panda's fingers), which :func:`load_robot_model` refuses to leave
+    free. Fixed joints (which do not move) are left out.
+
+    Raises
+    ------
+    ModelError
+        As :func:`coopreach.urdf_guard.check_urdf`.
+    """
+    import xml.etree.ElementTree as ET
+
+    xml = check_urdf(_resolve_source(source)[0])
+    kinds = {j.get("name"): j.get("type") for j in ET.fromstring(xml).findall("joint")}
+    pairs = mimic_joints(xml)
+    return {j: None for pair in pairs.items() for j in pair if kinds.get(j) != "fixed"}
+
+
 def load_robot_model(
     source: str | os.PathLike[str],
     *,
@@ -363,6 +406,7 @@ def load_robot_model(
             if rotor:
                 pin.loadRotorParameters(model, str(srdf), False)
         locked = _lock_values(model, locked_joints, active_joints)
+        _check_mimics(model, mimic_joints(xml), locked, where)
         q_lock = q_ref.copy()
         for j, value in locked.items():
             if value is not None:

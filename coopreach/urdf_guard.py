@@ -278,6 +278,29 @@ def _names(elements: list[ET.Element], tag: str, path: Path) -> list[str]:
     return names
 
 
+def _check_mimics(joints: list[ET.Element], path: Path) -> None:
+    """Every ``<mimic joint=...>`` names another joint of the file."""
+    kinds = {j.get("name"): j.get("type") for j in joints}
+    for joint in joints:
+        for mimic in joint.findall("mimic"):
+            name, leader = joint.get("name"), mimic.get("joint")
+            if leader not in kinds:
+                raise ModelError(
+                    f"joint {name!r} in {path.name} has <mimic joint={leader!r}>, which is not "
+                    f"a <joint> of the file; name the joint it follows (one of "
+                    f"{sorted(k for k in kinds if k)[:20]}) or remove the <mimic>")
+            if leader == name:
+                raise ModelError(f"joint {name!r} in {path.name} has a <mimic> of itself; a "
+                                 "mimic joint follows another joint: fix or remove the <mimic>")
+
+
+def mimic_joints(xml: str) -> dict[str, str]:
+    """``{joint: the joint it mimics}`` of a URDF text checked by :func:`check_urdf`."""
+    root = ET.fromstring(xml)
+    return {str(j.get("name")): str(m.get("joint")) for j in root.findall("joint")
+            for m in j.findall("mimic")}
+
+
 def _tree(root: ET.Element, path: Path, limits: dict[str, int]) -> None:
     """Check that links and joints form one tree; check its depth and its DOFs."""
     links = set(_names(root.findall("link"), "link", path))
@@ -313,6 +336,7 @@ def _tree(root: ET.Element, path: Path, limits: dict[str, int]) -> None:
         parent_of[child] = (parent, name)
         children.setdefault(parent, []).append(child)
         _check_joint_numbers(joint, kind, path)
+    _check_mimics(joints, path)
     roots = sorted(links - set(parent_of))
     # Breadth-first from the roots; links never reached sit on a kinematic loop.
     depth = {r: 0 for r in roots}

@@ -32,7 +32,9 @@ from coopreach.model import (
     example_robot_names,
     frame_id,
     load_robot_model,
+    mimic_locks,
 )
+from coopreach.urdf_guard import check_urdf
 
 NATURAL_BUILTIN = {ModelError: ValueError, DimensionError: ValueError,
                    FrameNotFoundError: LookupError, UnknownNameError: LookupError}
@@ -712,10 +714,11 @@ def test_pinocchio_parses_the_checked_text(tmp_path):
 @pytest.mark.parametrize("name", ["panda", "talos", "planar_4link"])
 def test_checked_text_gives_the_same_model(name):
     """Re-serialising the URDF changes nothing: same joints, frames, inertias, limits as
-    Pinocchio's own parse of the file."""
-    robot = load_robot_model(name)
+    Pinocchio's own parse of the file (mimic joints, which load_robot_model refuses to leave
+    free, are locked there: the checked text is parsed here as load_robot_model parses it)."""
+    robot = load_robot_model(name, locked_joints=mimic_locks(name))
     direct = pin.buildModelFromUrdf(str(robot.urdf_path))
-    model = robot.model
+    model = pin.buildModelFromXML(check_urdf(robot.urdf_path))
     assert list(model.names) == list(direct.names)
     assert [f.name for f in model.frames] == [f.name for f in direct.frames]
     for j in range(direct.njoints):

@@ -16,7 +16,7 @@ import pytest
 from coopreach import robots
 from coopreach.exceptions import FrameNotFoundError, MirrorMapError, UnknownNameError
 from coopreach.mirror import MIRROR_TOLERANCE, check_mirror_map, mirror_residual
-from coopreach.model import load_robot_model
+from coopreach.model import load_robot_model, mimic_locks
 
 NAMES = ["baxter", "panda_pair", "talos"]
 
@@ -127,13 +127,13 @@ def test_shoulders_come_from_the_robot_tree(system, name):
     for side, joints in (("left", spec.left_joints), ("right", spec.right_joints)):
         placed = system.model.jointPlacements[system.model.getJointId(joints[0])]
         if spec.base_poses is None:
-            full = load_robot_model(spec.source)
+            full = load_robot_model(spec.source, locked_joints=mimic_locks(spec.source))
             data = full.model.createData()
             pin.forwardKinematics(full.model, data, full.q_reference)
             jid = full.model.getJointId(joints[0])
             expected = data.oMi[full.model.parents[jid]] * full.model.jointPlacements[jid]
         else:  # the Panda pair: the chosen base pose, then the Panda's own joint-1 origin
-            panda = load_robot_model(spec.source).model
+            panda = load_robot_model(spec.source, locked_joints=mimic_locks(spec.source)).model
             pose = spec.base_poses[0 if side == "left" else 1]
             expected = pose.se3() * panda.jointPlacements[panda.getJointId("panda_joint1")]
         # Two products of the same rigid transforms: round-off ~ eps * 1 m.
