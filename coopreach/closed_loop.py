@@ -25,7 +25,7 @@ from ._checks import Vector
 from .controllers import Law, TaskSpaceReaching
 from .couplings import Coupling, make_coupling, no_coupling
 from .dual_arm import DualArm
-from .exceptions import DimensionError
+from .exceptions import CoopreachError, DimensionError
 from .history import History
 from .terms import LoopState, Samples, Term, WaveBlock, enforce
 
@@ -93,6 +93,9 @@ class ClosedLoop:
         self._frames = system.ee_frame_ids
         self._dissipative = [t for t in self.terms
                              if type(t).dissipation is not Term.dissipation]
+        # terms written outside coopreach: their torque parts' shapes are checked (D22)
+        self._foreign = {id(t) for t in self.terms
+                         if not type(t).__module__.startswith("coopreach.")}
         self._rate_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
         self._hot_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
         self.n_evaluations = 0
@@ -312,7 +315,10 @@ class ClosedLoop:
     def _torques(self, s: LoopState) -> Vector:
         tau = np.zeros(self.system.nv)
         for term in self.terms:
-            term.add_torque(s, tau)
+            if id(term) in self._foreign:
+                _add_checked_torque(term, s, tau)
+            else:
+                term.add_torque(s, tau)
         return tau
 
     def torques(self, t: float, q: Vector, v: Vector,
@@ -402,6 +408,50 @@ class ClosedLoop:
     def end_points(self, q: Vector) -> tuple[Vector, Vector]:
         """(x_L, x_R), each (k,), world frame [m]."""
         return self.system.end_points(q)
+
+
+TORQUE_PARTS = ("conservative", "dissipative", "feedforward", "delayed")
+"""The parts of a term's torque (:class:`~coopreach.terms.Term`), each of shape (nv,)."""
+
+
+def _add_checked_torque(term: Term, s: LoopState, tau: Vector) -> None:
+    """``term.add_torque(s, tau)`` for a user's term, each part's shape checked first.
+
+    Raises
+    ------
+    DimensionError
+        A part (or the whole torque) is not an array of shape (nv,): numpy would broadcast
+        a scalar or a (1,) silently, or fail with a bare broadcast error.
+    """
+    cls = type(term)
+    nv = s.system.nv
+    if cls.add_torque is not Term.add_torque:
+        parts = {}  # its own add_torque: only the result can be checked
+    elif cls.torque is not Term.torque:
+        parts = {"torque": term.torque(s)}
+    else:
+        parts = {name: getattr(term, name)(s) for name in TORQUE_PARTS}
+    for name, part in parts.items():
+        shape = np.shape(part)
+        if shape != (nv,):
+            raise DimensionError(
+                f"term {term.kind or cls.__name__!r} ({cls.__name__}): {name}() returned "
+                f"{type(part).__name__} of shape {shape}; expected an array of shape ({nv},) "
+                f"(nv: both arms' joint velocities, left then right); return one torque [N·m] "
+                "per joint of the stacked state")
+    if not parts:
+        try:
+            term.add_torque(s, tau)
+        except ValueError as exc:  # numpy's broadcast error, from inside the term
+            if isinstance(exc, CoopreachError):
+                raise
+            raise DimensionError(
+                f"term {term.kind or cls.__name__!r} ({cls.__name__}): add_torque() failed "
+                f"on the stacked torque of shape ({nv},): {exc}; add one torque [N·m] per "
+                "joint of the stacked state") from None
+        return
+    for part in parts.values():
+        tau += part
 
 
 def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str = "spring",
