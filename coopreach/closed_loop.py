@@ -25,7 +25,7 @@ from ._checks import Vector
 from .controllers import Law, TaskSpaceReaching
 from .couplings import Coupling, make_coupling, no_coupling
 from .dual_arm import DualArm
-from .exceptions import CoopreachError, DimensionError
+from .exceptions import CoopreachError, DimensionError, WrongTypeError
 from .history import History
 from .terms import LoopState, Samples, Term, WaveBlock, enforce
 
@@ -488,7 +488,17 @@ def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str 
         √(1 − Ṫ) on delayed velocities.
     Kd_semidefinite : bool
         Accept K_d ⪰ 0 (e.g. 0): for a plant with physical joint damping (SPEC §6.2).
+
+    Raises
+    ------
+    WrongTypeError
+        ``system`` is not a :class:`~coopreach.dual_arm.DualArm`.
     """
+    if not isinstance(system, DualArm):
+        raise WrongTypeError(
+            f"reaching_loop needs the two arms as a DualArm (e.g. DualArm.from_arms(left, "
+            f"right), or a scenario's .system); received {repr(system)[:60]} "
+            f"({type(system).__name__})")
     k = system.task_dim
     law_l = TaskSpaceReaching.create(Kp, Kd, x_d, system.left.nv, k,
                                      Kd_semidefinite=Kd_semidefinite)

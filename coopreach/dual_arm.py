@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from ._checks import Vector, check_vector
 from .arm import Arm
-from .exceptions import DimensionError, ModelError
+from .exceptions import DimensionError, ModelError, WrongTypeError
 from .model import RobotModel, frame_id, joint_id, prefixed, scaled_inertias
 
 LEFT_PREFIX = "left/"
@@ -131,7 +131,17 @@ class DualArm:
 
         Joint and frame names get the prefixes ``left/`` and ``right/``, so two copies of the
         same URDF work.
+
+        Raises
+        ------
+        WrongTypeError
+            ``left`` or ``right`` is not an :class:`~coopreach.arm.Arm`.
         """
+        for side, arm in (("left", left), ("right", right)):
+            if not isinstance(arm, Arm):
+                raise WrongTypeError(
+                    f"DualArm.from_arms needs two Arm objects (coopreach.load_arm(...)); the "
+                    f"{side} arm is {repr(arm)[:60]} ({type(arm).__name__})")
         ml, mr = prefixed(left.model, LEFT_PREFIX), prefixed(right.model, RIGHT_PREFIX)
         vl, vr = left.robot.visual_model, right.robot.visual_model
         if vl is not None and vr is not None:

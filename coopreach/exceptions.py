@@ -73,6 +73,14 @@ class CameraError(CoopreachError, ValueError):
     """A camera's parameters are invalid, or a point it must see is behind it or off its image."""
 
 
+class WrongTypeError(CoopreachError, TypeError):
+    """An argument of the public API has the wrong type.
+
+    ``None`` or a str where a ClosedLoop, a number or a path belongs; the message names what
+    was received and what is expected.
+    """
+
+
 class UsageError(CoopreachError, ValueError):
     """Bad command-line input: the command exits with status 2 and one line."""
 
@@ -144,4 +152,5 @@ __all__ = [
     "UnknownNameError",
     "UnreachableTargetError",
     "UsageError",
+    "WrongTypeError",
 ]

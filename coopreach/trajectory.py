@@ -21,6 +21,7 @@ import numpy as np
 
 from ._checks import Vector
 from ._io import atomic_write
+from .exceptions import WrongTypeError
 from .trajectory_file import (  # noqa: F401  (re-exported: the file format's checks)
     ARRAY_FIELDS,
     REQUIRED_FIELDS,
@@ -214,6 +215,11 @@ def load_trajectory(path: str | os.PathLike[str], *, max_samples: int | None = N
         If the file is unreadable or its arrays are missing, misshapen or not finite.
     BudgetExceeded
         If it holds more samples or bytes than the budgets.
+    WrongTypeError
+        If ``path`` is not a str or path.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise WrongTypeError(f"load_trajectory takes the path of a .npz file (str or "
+                             f"pathlib.Path); received {repr(path)[:60]} ({type(path).__name__})")
     found = read_trajectory_file(path, max_samples=max_samples, max_bytes=max_bytes)
     return Trajectory(**found.arrays, info=found.info)

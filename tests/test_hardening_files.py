@@ -328,12 +328,16 @@ def test_sweep_plot_refuses_a_fifo(folder: Path, capsys: pytest.CaptureFixture) 
 # --------------------------------------------------------------------------------------
 PROBE_TIMEOUT_S = 1.0
 """Connection timeout of the tests below [s]; a refusal must come within 5x that."""
+HOLD_S = 8.0
+"""How long the test services hold a connection [s]: a client that waits for them (the
+defect) fails the time bound after this long instead of hanging."""
 
 
 @contextlib.contextmanager
 def tcp_service(reply: bytes | None) -> Iterator[str]:
     """A plain TCP server on 127.0.0.1 (loopback only) that sends ``reply`` to each client
-    and holds the connection for 10 s (``None``: it says nothing); yields its address."""
+    and holds the connection for :data:`HOLD_S` (``None``: it says nothing); yields its
+    address."""
     server = socket.create_server(("127.0.0.1", 0))
     server.settimeout(0.2)
     stop = threading.Event()
@@ -349,6 +353,9 @@ def tcp_service(reply: bytes | None) -> Iterator[str]:
             if reply is not None:
                 with contextlib.suppress(OSError):
                     conn.sendall(reply)
+            timer = threading.Timer(HOLD_S, conn.close)
+            timer.daemon = True
+            timer.start()
 
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()

@@ -26,6 +26,7 @@ the chain's storage adds the kinetic energy of arms and object (:mod:`coopreach.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -36,6 +37,7 @@ import pinocchio as pin
 from .._checks import Matrix, Vector, check_matrix, check_positive_definite
 from ..closed_loop import ClosedLoop
 from ..dual_arm import DualArm
+from ..exceptions import DimensionError, WrongTypeError
 from ..terms import Condition, GravityCompensation, JointDamping, LoopState, Term
 from ..terms.base import Samples, stacked
 from .primitives import HandForceBlock, HandOrientationBlock, HandSqueezeBlock
@@ -436,6 +438,34 @@ class CarryGains:
     Kd: tuple[float, ...]
     Ko: float = 0.0
     Do: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Refuse gains of the wrong type (``Kd="x"``) or non-finite values.
+
+        Raises
+        ------
+        WrongTypeError
+            A scalar gain that is not a real number, or ``Kd`` that is not a sequence of
+            real numbers (one per joint of an arm).
+        DimensionError
+            A gain that is not finite, or an empty or nested ``Kd``.
+        """
+        for name in ("Ka", "Da", "Kr", "Dr", "squeeze", "Ko", "Do"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise WrongTypeError(f"CarryGains.{name} must be a number; received "
+                                     f"{repr(value)[:60]} ({type(value).__name__})")
+            if not np.isfinite(value):
+                raise DimensionError(f"CarryGains.{name} must be finite; received {value!r}")
+        Kd = self.Kd
+        if isinstance(Kd, (str, bytes)) or not isinstance(Kd, (Sequence, np.ndarray)) or any(
+                isinstance(k, bool) or not isinstance(k, numbers.Real) for k in Kd):
+            raise WrongTypeError(f"CarryGains.Kd must be a sequence of numbers (joint damping "
+                                 f"of each arm's joints [N·m·s/rad], e.g. (0.5, 0.2)); received "
+                                 f"{repr(Kd)[:60]} ({type(Kd).__name__})")
+        if len(Kd) == 0 or not np.all(np.isfinite(np.asarray(Kd, dtype=float))):
+            raise DimensionError(f"CarryGains.Kd must hold one finite damping per joint; "
+                                 f"received {tuple(Kd)!r}")
 
 
 def carry_loop(arms: DualArm, gains: CarryGains, x_d: Any, x_r_d: Any, mass: float,

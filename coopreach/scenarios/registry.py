@@ -9,8 +9,9 @@ the package's ``__init__`` imports them.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from typing import Any
 
@@ -26,7 +27,7 @@ from ..controllers import JointRegulation
 from ..couplings import make_coupling
 from ..delays import DelayProfile
 from ..dual_arm import DualArm
-from ..exceptions import OptionError, ScenarioError
+from ..exceptions import OptionError, ScenarioError, WrongTypeError
 from ..mirror import check_mirror_map
 from ..sampled import (
     Encoders,
@@ -106,11 +107,49 @@ def get(name: str, **overrides: Any) -> Scenario:
     ------
     ScenarioError
         Unknown name (a ``LookupError``; the message lists the registered ones).
+    WrongTypeError
+        ``name`` is not a str.
     """
+    if not isinstance(name, str):
+        raise WrongTypeError(f"a scenario name is a str; received {repr(name)[:60]} "
+                             f"({type(name).__name__}); registered: {list(_REGISTRY)}")
     if name not in _REGISTRY:
         raise ScenarioError(f"no scenario {name!r}; registered: {list(_REGISTRY)}")
     sc = _REGISTRY[name]()
     return replace(sc, **overrides) if overrides else sc
+
+
+def _check_field_types(sc: Any) -> None:
+    """Refuse a scalar field of the wrong type (``rate_hz="1000"``) or a negative seed.
+
+    Only the fields annotated ``float``, ``int``, ``bool`` or ``str`` are checked here; their
+    ranges are checked where they are used (and by ``--set``).
+
+    Raises
+    ------
+    WrongTypeError
+        A ``float`` field that is not a real number, an ``int`` field not an integer, a
+        ``bool`` field not a bool, a ``str`` field not a str.
+    OptionError
+        A seed below 0.
+    """
+    for f in fields(sc):
+        kind, value = f.type, getattr(sc, f.name)
+        ok = {"float": lambda v: isinstance(v, numbers.Real) and not isinstance(v, bool),
+              "int": lambda v: isinstance(v, numbers.Integral) and not isinstance(v, bool),
+              "bool": lambda v: isinstance(v, (bool, np.bool_)),
+              "str": lambda v: isinstance(v, str)}.get(str(kind))
+        if ok is None:
+            continue
+        if not ok(value):
+            what = {"float": "a number", "int": "an integer", "bool": "True or False",
+                    "str": "a str"}[str(kind)]
+            raise WrongTypeError(
+                f"Scenario field {f.name} must be {what}; received {repr(value)[:60]} "
+                f"({type(value).__name__}); e.g. {f.name}={f.default!r}")
+        if f.name.endswith("_seed") and value < 0:
+            raise OptionError(f"Scenario field {f.name} must be an integer >= 0 (a random "
+                              f"seed); received {value!r}")
 
 
 def _joint_gain(K: Any, n: int) -> Any:
@@ -295,6 +334,9 @@ class Scenario:
     pixel_noise_px: float = 0.0
     camera_seed: int = 0
     camera_prediction: str = "hold"
+
+    def __post_init__(self) -> None:
+        _check_field_types(self)
 
     @cached_property
     def system(self) -> DualArm:

@@ -26,7 +26,7 @@ import numpy as np
 from .._checks import check_positive_float
 from ..budget import RunBudget, check_run_size, check_tolerances
 from ..delays import BREAKPOINT_DEPTH, UNSMOOTHED_DEPTH, breakpoints, check_run
-from ..exceptions import BudgetExceeded, DimensionError, OptionError
+from ..exceptions import BudgetExceeded, DimensionError, OptionError, WrongTypeError
 from ..trajectory import Trajectory
 from .assemble import assemble
 from .common import (
@@ -118,12 +118,16 @@ def simulate(
 
     Raises
     ------
+    WrongTypeError
+        ``loop`` is not a closed loop, ``callback`` or ``progress`` not callable, ``info``
+        not a mapping.
     SimulationDiverged
         With ``.t``, ``.last_state`` and ``.partial`` (the trajectory up to there).
     BudgetExceeded
         Over the sample or memory budget (before it starts), or over the evaluation or
         wall-time budget, with ``.partial``.
     """
+    sign_map = _check_arguments(loop, callback, progress, info, sign_map)
     system = loop.system
     q0 = system.check_q(q0)
     v0 = system.check_v(v0, "stacked v0")
@@ -212,7 +216,7 @@ def simulate(
     if "breakpoints" in settings:
         meta["delay_breakpoints"] = settings["breakpoints"]
     meta["n_evaluations"] = loop.n_evaluations - evals0
-    S = None if sign_map is None else np.asarray(sign_map, dtype=float)
+    S = sign_map
     traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast, S,
                     None if tau is None else tau[:filled])
     if t_bad is not None:
@@ -220,6 +224,51 @@ def simulate(
     if why is not None:
         raise over_budget(why, traj)
     return traj
+
+
+def _kind(value: Any) -> str:
+    """``value`` and its type, for a message (its repr cut to 60 characters)."""
+    text = repr(value)
+    return f"{text[:60] + '...' if len(text) > 60 else text} ({type(value).__name__})"
+
+
+def _check_arguments(loop: Any, callback: Any, progress: Any, info: Any, sign_map: Any
+                     ) -> Any:
+    """Refuse arguments of :func:`simulate` of the wrong type; ``sign_map`` as floats.
+
+    Raises
+    ------
+    WrongTypeError
+        ``loop`` is not a closed loop (a DualArm, None, ...); ``callback`` or ``progress``
+        is not callable; ``info`` is not a mapping.
+    DimensionError
+        ``sign_map`` is not numbers.
+    """
+    from collections.abc import Mapping
+
+    from ..dual_arm import DualArm
+
+    if not (isinstance(getattr(loop, "system", None), DualArm)
+            and callable(getattr(loop, "acceleration", None))):
+        hint = (" (the arms alone): build the loop with coopreach.reaching_loop(system, x_d, "
+                "Kp, Kd) or Scenario.closed_loop()" if isinstance(loop, DualArm) else "")
+        raise WrongTypeError(f"simulate needs a ClosedLoop (the arms and their controller's "
+                             f"terms) as its first argument; received {_kind(loop)}{hint}")
+    for name, fn in (("callback", callback), ("progress", progress)):
+        if fn is not None and not callable(fn):
+            raise WrongTypeError(f"{name} must be a function or None; received {_kind(fn)}")
+    if info is not None and not isinstance(info, Mapping):
+        raise WrongTypeError(f"info must be a dict of metadata or None; received {_kind(info)}")
+    if sign_map is None:
+        return None
+    try:
+        S = np.asarray(sign_map, dtype=float)
+    except (TypeError, ValueError):
+        raise DimensionError(f"sign_map must be numbers (the diagonal of S, e.g. -1.0 or "
+                             f"[-1, 1]); received {_kind(sign_map)}") from None
+    if not np.all(np.isfinite(S)):
+        raise DimensionError(f"sign_map must be finite numbers; received {_kind(sign_map)}")
+    return S
 
 
 DELAY_METHODS = ("DOP853", "RK45", "RK23")

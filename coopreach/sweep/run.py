@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import atomic_write
-from ..exceptions import CoopreachError, SweepError
+from ..exceptions import CoopreachError, SweepError, WrongTypeError
 from . import tables
 from .checksums import check_finished, checksum_problem, record_checksum
 from .chunk import _one_line, run_chunk, run_chunks
@@ -256,7 +256,10 @@ def run_sweep(
         Nothing answered at ``scheduler``.
     KeyboardInterrupt
         Interrupted: every chunk finished so far is written; rerun to resume.
+    WrongTypeError
+        ``spec``, ``out``, ``executor``, ``scheduler`` or ``on_start`` has the wrong type.
     """
+    _check_types(spec, out, executor, scheduler, on_start)
     spec = SweepSpec.coerce(spec)
     _check_size(spec, max_runs)
     out = Path(out)
@@ -264,6 +267,27 @@ def run_sweep(
     _make_folder(out)
     with folder_lock(out):
         return _run_locked(spec, out, executor, workers, scheduler, progress, on_start)
+
+
+def _check_types(spec: Any, out: Any, executor: Any, scheduler: Any, on_start: Any) -> None:
+    """Refuse arguments of :func:`run_sweep` of the wrong type, before anything is read."""
+    def got(value: Any) -> str:
+        return f"{repr(value)[:60]} ({type(value).__name__})"
+
+    if not isinstance(spec, (SweepSpec, Mapping, str, os.PathLike)):
+        raise WrongTypeError(f"run_sweep's spec is a SweepSpec, a dict or the path of a .toml or "
+                             f".json file; received {got(spec)}")
+    if not isinstance(out, (str, os.PathLike)):
+        raise WrongTypeError(f"run_sweep's out is the path of the results folder (str or "
+                             f"pathlib.Path); received {got(out)}")
+    if executor is not None and not isinstance(executor, cf.Executor):
+        raise WrongTypeError(f"executor must be a concurrent.futures.Executor or None; "
+                             f"received {got(executor)}")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise WrongTypeError(f"scheduler must be an address such as 'tcp://host:8786' or None; "
+                             f"received {got(scheduler)}")
+    if on_start is not None and not callable(on_start):
+        raise WrongTypeError(f"on_start must be a function or None; received {got(on_start)}")
 
 
 def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, workers: int | None,
