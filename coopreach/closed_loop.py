@@ -25,7 +25,7 @@ from ._checks import Vector
 from .controllers import Law, TaskSpaceReaching
 from .couplings import Coupling, make_coupling, no_coupling
 from .delays.history import History
-from .exceptions import DimensionError
+from .exceptions import CoopreachError, DimensionError, WrongTypeError
 from .system.dual_arm import DualArm
 from .terms import LoopState, Samples, Term, WaveBlock, enforce
 
@@ -93,6 +93,9 @@ class ClosedLoop:
         self._frames = system.ee_frame_ids
         self._dissipative = [t for t in self.terms
                              if type(t).dissipation is not Term.dissipation]
+        # terms written outside coopreach: their torque parts' shapes are checked (D22)
+        self._foreign = {id(t) for t in self.terms
+                         if not type(t).__module__.startswith("coopreach.")}
         self._rate_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
         self._hot_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
         self.n_evaluations = 0
@@ -317,7 +320,10 @@ class ClosedLoop:
     def _torques(self, s: LoopState) -> Vector:
         tau = np.zeros(self.system.nv)
         for term in self.terms:
-            term.add_torque(s, tau)
+            if id(term) in self._foreign:
+                _add_checked_torque(term, s, tau)
+            else:
+                term.add_torque(s, tau)
         return tau
 
     def torques(self, t: float, q: Vector, v: Vector,
@@ -409,6 +415,50 @@ class ClosedLoop:
         return self.system.end_points(q)
 
 
+TORQUE_PARTS = ("conservative", "dissipative", "feedforward", "delayed")
+"""The parts of a term's torque (:class:`~coopreach.terms.Term`), each of shape (nv,)."""
+
+
+def _add_checked_torque(term: Term, s: LoopState, tau: Vector) -> None:
+    """``term.add_torque(s, tau)`` for a user's term, each part's shape checked first.
+
+    Raises
+    ------
+    DimensionError
+        A part (or the whole torque) is not an array of shape (nv,): numpy would broadcast
+        a scalar or a (1,) silently, or fail with a bare broadcast error.
+    """
+    cls = type(term)
+    nv = s.system.nv
+    if cls.add_torque is not Term.add_torque:
+        parts = {}  # its own add_torque: only the result can be checked
+    elif cls.torque is not Term.torque:
+        parts = {"torque": term.torque(s)}
+    else:
+        parts = {name: getattr(term, name)(s) for name in TORQUE_PARTS}
+    for name, part in parts.items():
+        shape = np.shape(part)
+        if shape != (nv,):
+            raise DimensionError(
+                f"term {term.kind or cls.__name__!r} ({cls.__name__}): {name}() returned "
+                f"{type(part).__name__} of shape {shape}; expected an array of shape ({nv},) "
+                f"(nv: both arms' joint velocities, left then right); return one torque [N·m] "
+                "per joint of the stacked state")
+    if not parts:
+        try:
+            term.add_torque(s, tau)
+        except ValueError as exc:  # numpy's broadcast error, from inside the term
+            if isinstance(exc, CoopreachError):
+                raise
+            raise DimensionError(
+                f"term {term.kind or cls.__name__!r} ({cls.__name__}): add_torque() failed "
+                f"on the stacked torque of shape ({nv},): {exc}; add one torque [N·m] per "
+                "joint of the stacked state") from None
+        return
+    for part in parts.values():
+        tau += part
+
+
 def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str = "spring",
                   lam: Any = 0.5, lam_RL: Any = None, sign_map: Any = -1.0, Lambda: Any = None,
                   Kp_right: Any = None, Kd_right: Any = None, enforce_theorem: bool = True,
@@ -443,7 +493,17 @@ def reaching_loop(system: DualArm, x_d: Any, Kp: Any, Kd: Any, *, coupling: str 
         √(1 − Ṫ) on delayed velocities.
     Kd_semidefinite : bool
         Accept K_d ⪰ 0 (e.g. 0): for a plant with physical joint damping (SPEC §6.2).
+
+    Raises
+    ------
+    WrongTypeError
+        ``system`` is not a :class:`~coopreach.dual_arm.DualArm`.
     """
+    if not isinstance(system, DualArm):
+        raise WrongTypeError(
+            f"reaching_loop needs the two arms as a DualArm (e.g. DualArm.from_arms(left, "
+            f"right), or a scenario's .system); received {repr(system)[:60]} "
+            f"({type(system).__name__})")
     k = system.task_dim
     law_l = TaskSpaceReaching.create(Kp, Kd, x_d, system.left.nv, k,
                                      Kd_semidefinite=Kd_semidefinite)

@@ -372,11 +372,12 @@ class Case:
 
 def source_files() -> dict[str, Path]:
     """The shipped planar URDFs and example-robot-data's Panda (installed wheel)."""
-    from coopreach.model.robot_model import load_robot_model
+    from coopreach.model.robot_model import load_robot_model, mimic_locks
 
     files = {name: ROOT / "urdf" / f"{name}.urdf"
              for name in ("planar_2link_a", "planar_2link_b", "planar_4link")}
-    files["panda"] = load_robot_model("panda").urdf_path
+    # the fingers' <mimic> pair is refused unless locked (issue 25 D17); only the path is used
+    files["panda"] = load_robot_model("panda", locked_joints=mimic_locks("panda")).urdf_path
     return files
 
 

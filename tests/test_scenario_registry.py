@@ -43,8 +43,8 @@ def test_bad_names_and_tags_are_lookup_errors() -> None:
         scenarios.register("x-test", tags=("boxes",))
     with pytest.raises(ScenarioError, match="registered twice"):
         scenarios.register(CARRY, tags=("carry",))(lambda: None)
-    with pytest.raises(LookupError):
-        scenarios.get(["x"])  # not a name at all: the same lookup error, not a TypeError
+    with pytest.raises(TypeError, match="a scenario name is a str"):
+        scenarios.get(["x"])  # not a name at all: a type error of coopreach's (issue 25 D23)
 
 
 def test_the_old_carry_registry_still_answers() -> None:

@@ -22,6 +22,7 @@ from .robot_model import (  # noqa: F401  (the old module's names)
     frame_id,
     joint_id,
     load_robot_model,
+    mimic_locks,
     prefixed,
     scaled_inertias,
 )
@@ -36,6 +37,7 @@ __all__ = [
     "frame_id",
     "joint_id",
     "load_robot_model",
+    "mimic_locks",
     "prefixed",
     "scaled_inertias",
 ]

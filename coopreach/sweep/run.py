@@ -1,12 +1,14 @@
 """Running (or resuming) a whole sweep into a results folder: :func:`run_sweep`.
 
 The folder is locked for the run (:func:`~coopreach.sweep.lock.folder_lock`). Chunks whose
-table exists and passes its check are not rerun; any other chunk file is set aside and its
-chunk recomputed, with a warning saying why. Each new chunk's table is written as it arrives,
-so an interrupted sweep keeps every finished chunk; at most :data:`MAX_IN_FLIGHT` chunks are
-submitted at a time, and no list of every chunk is ever built, so a huge sweep starts at once.
-A sweep larger than ``max_runs`` (default :data:`DEFAULT_MAX_RUNS`) is refused before
-anything is enumerated or written. A progress bar shows runs/s.
+table exists and passes its check (its bytes included: their SHA-256 is recorded in
+``DIR/checksums/`` as each chunk is written, :mod:`~coopreach.sweep.checksums`) are not rerun;
+any other chunk file is set aside and its chunk recomputed, with a warning saying why. Each
+new chunk's table is written as it arrives, so an interrupted sweep keeps every finished
+chunk; at most :data:`MAX_IN_FLIGHT` chunks are submitted at a time, and no list of every
+chunk is ever built, so a huge sweep starts at once. A sweep larger than ``max_runs``
+(default :data:`DEFAULT_MAX_RUNS`) is refused before anything is enumerated or written. A
+progress bar shows runs/s.
 """
 
 from __future__ import annotations
@@ -24,9 +26,10 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import CoopreachError, SweepError
+from ..exceptions import CoopreachError, SweepError, WrongTypeError
 from ..files.atomic import atomic_write
 from . import tables
+from .checksums import check_finished, checksum_problem, record_checksum
 from .chunk import _one_line, run_chunk, run_chunks
 from .engines import _executor
 from .lock import folder_lock
@@ -35,6 +38,7 @@ from .results import SweepResults
 from .spec import SweepSpec, load_spec
 from .tables import (
     CHUNK_DIR,
+    _reject,
     check_rows,
     chunk_files,
     chunk_meta,
@@ -263,7 +267,10 @@ def run_sweep(
         Nothing answered at ``scheduler``.
     KeyboardInterrupt
         Interrupted: every chunk finished so far is written; rerun to resume.
+    WrongTypeError
+        ``spec``, ``out``, ``executor``, ``scheduler`` or ``on_start`` has the wrong type.
     """
+    _check_types(spec, out, executor, scheduler, on_start)
     spec = SweepSpec.coerce(spec)
     _check_size(spec, max_runs)
     out = Path(out)
@@ -273,11 +280,32 @@ def run_sweep(
         return _run_locked(spec, out, executor, workers, scheduler, progress, on_start)
 
 
+def _check_types(spec: Any, out: Any, executor: Any, scheduler: Any, on_start: Any) -> None:
+    """Refuse arguments of :func:`run_sweep` of the wrong type, before anything is read."""
+    def got(value: Any) -> str:
+        return f"{repr(value)[:60]} ({type(value).__name__})"
+
+    if not isinstance(spec, (SweepSpec, Mapping, str, os.PathLike)):
+        raise WrongTypeError(f"run_sweep's spec is a SweepSpec, a dict or the path of a .toml or "
+                             f".json file; received {got(spec)}")
+    if not isinstance(out, (str, os.PathLike)):
+        raise WrongTypeError(f"run_sweep's out is the path of the results folder (str or "
+                             f"pathlib.Path); received {got(out)}")
+    if executor is not None and not isinstance(executor, cf.Executor):
+        raise WrongTypeError(f"executor must be a concurrent.futures.Executor or None; "
+                             f"received {got(executor)}")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise WrongTypeError(f"scheduler must be an address such as 'tcp://host:8786' or None; "
+                             f"received {got(scheduler)}")
+    if on_start is not None and not callable(on_start):
+        raise WrongTypeError(f"on_start must be a function or None; received {got(on_start)}")
+
+
 def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, workers: int | None,
                 scheduler: str | None, progress: bool | None,
                 on_start: Callable[[int], Any] | None) -> SweepResults:
     _prepare(out, spec)
-    done = verified_chunks(out, spec)
+    done = _checksummed(out, verified_chunks(out, spec))
     if on_start is not None:
         on_start(len(done))
     n_todo = spec.n_chunks - len(done)
@@ -308,6 +336,7 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
             bar.close()
     elapsed = time.perf_counter() - t0
     cols = merge_chunks(out, spec, complete=True)  # every run id exactly once, or SweepError
+    check_finished(out, spec)  # and every chunk's bytes as they were written
     final = out / f"results{tables.table_suffix()}"
     write_columns(final, cols, results_meta(spec))
     new = spec.n_runs - initial
@@ -315,6 +344,22 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
     res.timing = {"new_runs": float(new), "elapsed_s": elapsed,
                   "runs_per_s": new / elapsed if new and elapsed > 0 else math.nan}
     return res
+
+
+def _checksummed(out: Path, done: dict[int, Path]) -> dict[int, Path]:
+    """The chunks of ``done`` whose bytes match their recorded SHA-256; the others set aside.
+
+    Each chunk that fails (:func:`~coopreach.sweep.checksums.checksum_problem`) is renamed
+    ``NAME.rejected`` with a warning saying why, and recomputed.
+    """
+    good = {}
+    for c, p in done.items():
+        why = checksum_problem(p)
+        if why:
+            _reject(p, f"chunk {c} ({CHUNK_DIR}/{p.name}) is recomputed: {why}", log.warning)
+        else:
+            good[c] = p
+    return good
 
 
 def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
@@ -335,7 +380,8 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
     def save_rows(rows: Any, chunk: int) -> None:
         nonlocal written
         check_rows(rows, spec, chunk)
-        write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk))
+        path = write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk))
+        record_checksum(path)  # after the table: a chunk without it is recomputed
         written += 1
         if bar is not None:
             bar.update(len(spec.chunk_runs(chunk)))
