@@ -7,7 +7,8 @@ Build (warnings are errors, as in tests/test_docs.py)::
 Nothing is executed and nothing is fetched: the API pages import coopreach and read its
 docstrings, the notebooks are rendered from the committed ``.ipynb`` files as they are
 (myst-nb, ``nb_execution_mode = "off"``), and MathJax is served from the build folder
-(sphinx-mathjax-offline), not from a CDN.
+(sphinx-mathjax-offline), not from a CDN. The performance page's tables are read from the
+JSON records in ``benchmarks/`` at build time (``docs/_ext/guide_tables.py``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # document this checkout, not whatever coopreach is installed
+sys.path.insert(0, str(Path(__file__).resolve().parent / "_ext"))  # guide_tables
 
 import coopreach  # noqa: E402
 
@@ -33,6 +35,7 @@ extensions = [
     "sphinx-mathjax-offline",
     "numpydoc",
     "myst_nb",
+    "guide_tables",
 ]
 
 exclude_patterns = ["_build", "**/.ipynb_checkpoints"]
@@ -51,19 +54,15 @@ nb_execution_mode = "off"
 nb_merge_streams = True
 
 # ---- HTML ----------------------------------------------------------------------------------
-html_theme = "alabaster"
+# furo: a theme made for reading API docs (search, a page's own table of contents, dark mode).
+# It loads nothing from the network: system fonts, its CSS and JS copied into _static.
+html_theme = "furo"
 html_title = f"coopreach {release}"
 html_static_path: list[str] = []
 html_theme_options = {
-    "description": "Cooperative reaching control for two robot arms, on Pinocchio",
-    "fixed_sidebar": True,
-    "page_width": "1200px",
-    "sidebar_width": "240px",
-    "code_font_size": "0.8em",
-    "show_relbars": True,
+    "navigation_with_keys": True,
+    "top_of_page_buttons": [],  # no "view/edit this page" links to a forge
 }
-html_sidebars = {"**": ["about.html", "navigation.html", "relations.html", "searchbox.html"]}
-
 
 # ---- cross-references to re-exported names -------------------------------------------------
 PUBLIC_NAMESPACES = ("coopreach", "coopreach.exceptions", "coopreach.terms", "coopreach.sim")
