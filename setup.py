@@ -35,7 +35,7 @@ loop) build at -O1 when the others build at -O3: 5 s of CPU less to install (bin
 against 12.3 s, model 11.2 against 8.7 s, measured one at a time on 2026-12-16)."""
 OPT = os.environ.get("COOPREACH_OPT", "-O3")
 """-O3: -O2 built no quicker here (the split units took the same ±10 %, the old single unit
-8 % less CPU) and ran 10-12 % slower per step (README, Performance)."""
+8 % less CPU) and ran 10-12 % slower per step (docs/guide/performance.rst)."""
 
 
 def _extensions():

@@ -1,4 +1,5 @@
-"""The README's Python example runs and prints what the README says it prints."""
+"""The README's Python example runs and prints what the README says it prints; the README
+stays a short front page whose links reach the guide's pages."""
 
 from __future__ import annotations
 
@@ -36,34 +37,15 @@ def test_readme_gives_the_two_commands() -> None:
     assert test_cmd and test_cmd.group(1).strip() in ci, "CI must run the README's test command"
 
 
-def test_readme_shows_the_whole_custom_term_file_and_its_output() -> None:
-    """The "Adding a term" section shows examples/custom_coupling.py whole, and what it prints
-    (the file's own run is tests/test_examples.py; this keeps the README from drifting)."""
-    import subprocess
-    import sys
+MAX_README_LINES = 300
+"""The README is the front page: what it is, the set-up, one example, a map into the guide
+(issue 26). The details live in docs/guide/, whose examples tests/test_guide.py runs."""
 
+
+def test_readme_is_short_and_links_into_the_guide() -> None:
     text = README.read_text()
-    section = re.search(r"## Adding a term\n(.*?)\n## ", text, re.S)
-    assert section, "README must have an 'Adding a term' section"
-    code = re.search(r"```python\n(.*?)```", section.group(1), re.S)
-    out = re.search(r"prints\s+```\n(.*?)```", section.group(1), re.S)
-    example = README.parent / "examples" / "custom_coupling.py"
-    assert code and code.group(1).strip() == example.read_text().strip()
-    proc = subprocess.run([sys.executable, str(example)], capture_output=True, text=True,
-                          timeout=120)
-    assert out and proc.returncode == 0, proc.stderr
-    assert_prints(proc.stdout, out.group(1))
-
-
-def test_readme_carrying_example_prints_what_it_claims() -> None:
-    """The "Carrying together" section's example (a 10 s closed-chain run, ~5 s)."""
-    text = README.read_text()
-    section = re.search(r"## Carrying together\n(.*?)\n## ", text, re.S)
-    assert section, "README must have a 'Carrying together' section"
-    code = re.search(r"```python\n(.*?)```", section.group(1), re.S)
-    out = re.search(r"prints\s+```\n(.*?)```", section.group(1), re.S)
-    assert code and out
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        exec(compile(code.group(1), "README-carrying", "exec"), {})
-    assert_prints(buf.getvalue(), out.group(1))
+    assert len(text.splitlines()) <= MAX_README_LINES
+    linked = set(re.findall(r"\(docs/guide/(\w+)\.rst\)", text))
+    pages = {p.stem for p in (README.parent / "docs" / "guide").glob("*.rst")}
+    # every guide page is reached from the README, and every link has its page
+    assert (sorted(pages - linked), sorted(linked - pages)) == ([], [])

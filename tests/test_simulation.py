@@ -42,7 +42,7 @@ def seed000():
 
 @pytest.fixture(scope="module")
 def accuracy_table(request):
-    """Rows of the accuracy table, printed after the module (the README cites them)."""
+    """Rows of the accuracy table, printed after the module (docs/guide/performance.rst)."""
     rows: list[str] = []
     yield rows
     print_table(request, "test_simulation.py: seed 000, 60 s, max end-point deviation from "

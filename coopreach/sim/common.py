@@ -20,7 +20,7 @@ DEFAULT_METHOD = "DOP853"
 DEFAULT_RTOL = 1e-10
 DEFAULT_ATOL = 1e-12
 """Defaults measured on seed 000's 60 s run: end points within 1e-6 m of a reference run at
-rtol 1e-13 (see tests/test_simulation.py and the README's accuracy table)."""
+rtol 1e-13 (see tests/test_simulation.py and the accuracy table of docs/guide/performance.rst)."""
 ADAPTIVE_METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
 """scipy.integrate's methods, by name."""
 METHODS = (*ADAPTIVE_METHODS, *FIXED_STEP_METHODS)
