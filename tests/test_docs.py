@@ -3,8 +3,9 @@
 The site is built once (a module fixture) into a temporary folder, exactly as CI and the README
 build it (``sphinx-build -W --keep-going -b html docs OUT``); nothing is written under
 ``docs/``. Headless Chromium then opens the pages as file:// URLs: no console errors, the
-expected titles, the architecture picture drawn, MathJax served from the build folder. Skipped
-without the ``docs`` extra (sphinx, numpydoc, myst-nb, sphinx-mathjax-offline), and the browser
+expected titles, the architecture picture drawn, MathJax served from the build folder, every
+page of the user guide (docs/guide/) built and linked from the index. Skipped without the
+``docs`` extra (sphinx, numpydoc, myst-nb, sphinx-mathjax-offline, furo), and the browser
 tests without Chromium, chromedriver or selenium. Everything that needs the built site is marked
 slow (the build takes ~20 s on the project's 2-core machine).
 """
@@ -23,7 +24,7 @@ import pytest
 from chromium import CHROMEDRIVER, CHROMIUM, start_chromium
 from printed import assert_prints
 
-for _name in ("sphinx", "numpydoc", "myst_nb", "sphinx-mathjax-offline"):
+for _name in ("sphinx", "numpydoc", "myst_nb", "sphinx-mathjax-offline", "furo"):
     pytest.importorskip(_name, reason=f"{_name} is not installed (pip install -e '.[docs]')")
 
 import coopreach  # noqa: E402
@@ -31,8 +32,10 @@ import coopreach  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+GUIDE_PAGES = sorted(p.stem for p in (DOCS / "guide").glob("*.rst"))
 SCREENSHOTS = {"index": Path("/tmp/docs_index.png"),
-               "adding_a_term": Path("/tmp/docs_adding_a_term.png")}
+               "adding_a_term": Path("/tmp/docs_adding_a_term.png"),
+               "guide": Path("/tmp/docs_guide_results.png")}
 WINDOW = (1280, 1000)
 BUILD_TIMEOUT_S = 300
 """The build takes 17-20 s on the project's 2-core machine; 300 s only stops a hung build."""
@@ -95,6 +98,16 @@ def test_site_builds_and_links_the_api(site: Path) -> None:
     assert 'id="coopreach.terms.base.Term"' in base
     # a re-exported name in a docstring links to where the object is documented (conf.py)
     assert 'href="../closed_loop.html#coopreach.closed_loop.ClosedLoop"' in base
+
+
+@pytest.mark.slow
+def test_every_guide_page_is_built_and_linked_from_the_index(site: Path) -> None:
+    index = (site / "index.html").read_text()
+    for page in GUIDE_PAGES:
+        assert (site / "guide" / f"{page}.html").is_file(), page
+        assert f'href="guide/{page}.html"' in index, f"index.html does not link guide/{page}"
+    # the performance page's tables are drawn from benchmarks/ (docs/_ext/guide_tables.py)
+    assert "benchmarks/results-2026-12-16-late.json" in _text(site / "guide" / "performance.html")
 
 
 @pytest.mark.slow
@@ -172,9 +185,9 @@ def open_page(driver, page: Path, timeout: float = 15.0) -> list[dict]:
 def test_index_page_in_a_browser(site: Path, browser) -> None:
     severe = open_page(browser, site / "index.html")
     assert not severe, severe
-    assert browser.title == f"coopreach — coopreach {coopreach.__version__}"
+    assert browser.title == f"coopreach {coopreach.__version__}"  # furo: the root page's title
     heading = browser.execute_script("return document.querySelector('h1').textContent")
-    assert heading.rstrip("¶").strip() == "coopreach"
+    assert heading.rstrip("¶#").strip() == "coopreach"
     browser.save_screenshot(str(SCREENSHOTS["index"]))
 
 
@@ -185,6 +198,19 @@ def test_tutorial_page_in_a_browser(site: Path, browser) -> None:
     assert not severe, severe
     assert browser.title.startswith("Adding a term")
     browser.save_screenshot(str(SCREENSHOTS["adding_a_term"]))
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_guide_pages_in_a_browser(site: Path, browser) -> None:
+    """Every guide page loads without a console error, under its own title."""
+    for page in GUIDE_PAGES:
+        severe = open_page(browser, site / "guide" / f"{page}.html")
+        assert not severe, (page, severe)
+        heading = browser.execute_script("return document.querySelector('h1').textContent")
+        assert browser.title.startswith(heading.rstrip("¶#").strip()), (page, browser.title)
+        if page == "results":
+            browser.save_screenshot(str(SCREENSHOTS["guide"]))
 
 
 @pytest.mark.slow
