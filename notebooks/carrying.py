@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -28,8 +30,8 @@
 # %%
 import os
 
-import matplotlib.pyplot as plt
 import numpy as np
+from IPython.display import display
 
 from coopreach import scenarios
 from coopreach.carry import (
@@ -40,6 +42,7 @@ from coopreach.carry import (
     carry_loop,
     simulate_carry,
 )
+from coopreach.plotting import new_figure  # a Figure that shows itself, no pyplot
 
 T_FINAL = float(os.environ.get("COOPREACH_T_FINAL", "10"))
 sc = scenarios.get("planar2-shoulders-carry")  # the arms, their plane and the grasp posture
@@ -70,7 +73,8 @@ print(f"{T_FINAL:g} s, {len(traj.t)} samples, {m['n_evaluations']:.0f} constrain
 # ## The bar's path and the internal force
 
 # %%
-fig, ax = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+fig, axes = new_figure(1, 2, width=10, height=4)
+ax = axes[0]
 ax[0].plot(traj.x_object[:, 1], traj.x_object[:, 2], label="bar centre")
 ax[0].plot(*x_start[1:], "ko", label="start")
 ax[0].plot(*x_d[1:], "r+", markersize=12, label="target")
@@ -81,7 +85,7 @@ ax[1].plot(traj.t, traj.squeeze, label="measured")
 ax[1].axhline(traj.squeeze_command, ls=":", color="k", label="command")
 ax[1].set(xlabel="t [s]", ylabel="internal force [N]", title="squeeze along the bar")
 ax[1].legend()
-plt.show()
+display(fig)
 
 # %% [markdown]
 # ## The checks

@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -25,9 +27,10 @@
 import os
 import tempfile
 
-import matplotlib.pyplot as plt
 import numpy as np
+from IPython.display import display
 
+from coopreach.plotting import new_figure  # a Figure that shows itself, no pyplot
 from coopreach.sweep import SweepSpec, plot_heatmap, run_sweep
 
 T_FINAL = float(os.environ.get("COOPREACH_T_FINAL", "10"))
@@ -63,12 +66,13 @@ assert not res.failed.any(), res["error"][res.failed]
 # symmetric with or without coupling, so both integrals are 0.
 
 # %%
-fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), layout="constrained")
+fig, axes = new_figure(1, 2, width=14, height=4.8)
+axes = axes[0]
 plot_heatmap(res, "sync_error_integral_rad_s", "lam", "left_mass_scale",
              where={"coupling": "velocity"}, ax=axes[0])
 plot_heatmap(res, "sync_error_integral_rad_s", "lam", "left_mass_scale",
              where={"coupling": "velocity"}, baseline={"coupling": "none"}, ax=axes[1])
-plt.show()
+display(fig)
 
 # %% [markdown]
 # ## Where coupling hurts: the lighter arm waits for the heavier one
@@ -77,16 +81,18 @@ plt.show()
 # slower one. The 1 mm settling time of each arm, against the uncoupled run:
 
 # %%
-fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), layout="constrained")
+fig, axes = new_figure(1, 2, width=14, height=4.8)
+axes = axes[0]
 for ax, side in zip(axes, ("left", "right"), strict=True):
     plot_heatmap(res, f"settle_time_1mm_{side}_s", "lam", "left_mass_scale",
                  where={"coupling": "velocity"}, baseline={"coupling": "none"}, ax=ax)
-plt.show()
+display(fig)
 
 # %%
+fig, axes = new_figure(width=7, height=4.8)
 plot_heatmap(res, "peak_torque_left_Nm", "lam", "left_mass_scale",
-             where={"coupling": "velocity"}, baseline={"coupling": "none"})
-plt.show()
+             where={"coupling": "velocity"}, baseline={"coupling": "none"}, ax=axes[0, 0])
+display(fig)
 
 
 # %% [markdown]

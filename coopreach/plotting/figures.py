@@ -2,7 +2,8 @@
 
 Every ``plot_*`` function takes a :class:`~coopreach.trajectory.Trajectory` or a dict
 ``{label: Trajectory}`` and returns a :class:`matplotlib.figure.Figure` built without pyplot,
-so nothing here touches the global backend, opens a window or calls ``plt.show()``. The left
+so nothing here touches the global backend, opens a window or calls ``plt.show()``; in
+Jupyter the returned figure shows itself as a PNG (its ``_repr_png_``). The left
 arm is drawn in blue and the right arm in orange; each label of a comparison has its own line
 style. :func:`save_figures` writes all of them as PNG files, atomically.
 
@@ -61,16 +62,23 @@ Trajs = Trajectory | Mapping[str, Trajectory]
 
 def new_figure(nrows: int = 1, ncols: int = 1, width: float = 9.0, height: float = 4.5,
             layout: str = "constrained", **kw: Any) -> tuple[Any, Any]:
-    """Make a pyplot-free Figure and its axes array, shape (nrows, ncols)."""
+    """Make a pyplot-free Figure and its axes array, shape (nrows, ncols).
+
+    The Figure shows itself as a PNG at :data:`DPI` in Jupyter (its ``_repr_png_``, see
+    ``NotebookFigure`` of ``coopreach/plotting/_figure.py``), so a notebook cell ending in a
+    ``plot_*`` call draws the figure without pyplot.
+    """
     try:
         import matplotlib  # noqa: F401  (fails on a missing or blocked package)
-        from matplotlib.figure import Figure
+
+        from ._figure import NotebookFigure
     except ImportError as exc:
         raise OptionalDependencyError(
             f"coopreach plots need matplotlib, which could not be imported ({exc}); "
             f"install it with: {PLOT_INSTALL}"
         ) from None
-    fig = Figure(figsize=(width, height), layout=layout)
+    fig = NotebookFigure(figsize=(width, height), layout=layout)
+    fig.png_dpi = DPI
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 
