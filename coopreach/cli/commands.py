@@ -98,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS")
     view.add_argument("--speed", type=positive_factor, default=1.0, metavar="FACTOR",
                       help="playback speed, 1 = real time (default 1)")
+    view.add_argument("--frames", action="store_true",
+                      help="draw each arm's base and end-point frame triads (off by default)")
     view.add_argument("--max-frames", type=positive_int, default=None, metavar="N",
                       help="most frames to replay, duration / speed x 30 fps + 1 (default "
                            "18000, or $COOPREACH_MAX_FRAMES)")
@@ -495,16 +497,17 @@ def _show(system: Any, run: Any, args: argparse.Namespace, camera: Any = None) -
     """
     from .. import visualization as viz
 
+    show = viz.PARTS if getattr(args, "frames", False) else viz.WITHOUT_FRAMES
     if args.html is not None:
         try:
             path = viz.export_html(system, run, args.html, VIEW_FPS, speed=args.speed,
-                                   max_frames=args.max_frames, camera=camera)
+                                   max_frames=args.max_frames, camera=camera, show=show)
         except OSError as exc:
             raise UsageError(f"cannot write --html {str(args.html)!r} ({exc.strerror})"
                              ) from None
         print(f"wrote {path}")
         return 0
-    viewer = viz.Viewer(system)
+    viewer = viz.Viewer(system, show=show)
     try:
         print(f"meshcat serves {viewer.url}", flush=True)
         viewer.replay(run, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames,

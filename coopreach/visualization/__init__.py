@@ -31,13 +31,17 @@ One concept per module, dependencies pointing down the list:
 from ._common import PARTS, ViewerInputError
 from ._common import SIDES as SIDES
 from ._common import VIZ_INSTALL as VIZ_INSTALL
+from ._common import WITHOUT_FRAMES as WITHOUT_FRAMES
 from ._common import _meshcat as _meshcat
 from .camera import CAMERA_MARGIN as CAMERA_MARGIN
 from .camera import FIELD_OF_VIEW_DEG as FIELD_OF_VIEW_DEG
 from .camera import VIEW_DIRECTION_3D as VIEW_DIRECTION_3D
 from .camera import CameraPlacement, arm_reach, camera_placement, scene_box
+from .camera import body_points as body_points
+from .camera import robot_view as robot_view
 from .carried import OBJECT_PATH as OBJECT_PATH
 from .carried import CarriedBody, CarriedRun, carried_body, carried_run
+from .drawing import ARM_RGBA as ARM_RGBA
 from .drawing import PATH_COLORS as PATH_COLORS
 from .drawing import TARGET_COLOR as TARGET_COLOR
 from .frames import _kinematics as _kinematics

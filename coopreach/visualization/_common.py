@@ -18,6 +18,9 @@ PARTS = ("robot", "target", "paths", "frames", "object", "camera")
 """What a scene can show: arm geometry, target sphere, end-point paths, base/end triads, the
 object both hands hold (a carrying run only, :mod:`coopreach.visualization.carried`) and the
 scenario's cameras (a run with a camera only, :mod:`coopreach.visualization.frustums`)."""
+WITHOUT_FRAMES = tuple(p for p in PARTS if p != "frames")
+"""Every part but the base and end-point triads: what ``coopreach view`` shows unless given
+``--frames`` (the triads clutter a robot's picture)."""
 _Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
 """Rotation about x by +90°: three.js cylinders lie along y, URDF cylinders along z."""
 

@@ -6,6 +6,7 @@ The page opens offline; :func:`notebook_html` wraps it in an ``<iframe srcdoc=..
 from __future__ import annotations
 
 import base64
+import hashlib
 import html as html_lib
 import os
 from collections.abc import Collection, Mapping
@@ -19,6 +20,7 @@ from ..camera import CameraRig
 from ..files.atomic import atomic_write
 from ..system.dual_arm import DualArm
 from ._common import PARTS, _meshcat
+from .camera import sampled_configurations
 from .carried import OBJECT_PATH
 from .drawing import _draw_scene
 from .frames import _kinematics, frame_transforms
@@ -29,7 +31,11 @@ class _SceneRecorder:
     """A stand-in for meshcat's ``ViewerWindow`` that records the scene instead of sending it.
 
     It keeps the scene tree as meshcat's server does and renders it as meshcat's static
-    page, with ``main.min.js`` inlined.
+    page, with ``main.min.js`` inlined. A triangle mesh sent again (the other arm's copy of
+    the same link) is recorded once: later copies carry an empty geometry and the key of
+    the first (``userData.coopreachMesh``), and the page's script gives them the first
+    one's geometry after loading (:data:`_SHARE_MESHES_JS`), so a pair of identical arms
+    costs one arm's meshes.
     """
 
     def __init__(self) -> None:
@@ -37,12 +43,35 @@ class _SceneRecorder:
 
         self.tree = SceneTree()
         self.animation: bytes | None = None
+        self.meshes: set[str] = set()
+
+    def _share_mesh(self, obj: dict[str, Any]) -> None:
+        """Mark a triangle mesh with its content's key; empty it if that key was seen."""
+        from meshcat.geometry import pack_numpy_array
+
+        geometries = obj.get("geometries") or []
+        inner = obj.get("object") or {}
+        if len(geometries) != 1 or inner.get("type") != "Mesh":
+            return
+        data = geometries[0].get("data") or {}
+        if geometries[0].get("type") != "BufferGeometry" or "index" not in data:
+            return
+        digest = hashlib.sha1(data["attributes"]["position"]["array"].data)
+        digest.update(data["index"]["array"].data)
+        key = digest.hexdigest()[:16]
+        inner["userData"] = {"coopreachMesh": key}
+        if key in self.meshes:
+            empty = np.zeros((3, 0), dtype=np.float32)
+            geometries[0]["data"] = {"attributes": {"position": pack_numpy_array(empty)}}
+        self.meshes.add(key)
 
     def send(self, command: Any) -> None:
         import umsgpack
         from meshcat.servers.tree import SceneTree, find_node
 
         data = command.lower()
+        if data["type"] == "set_object":
+            self._share_mesh(data["object"])
         packed = umsgpack.packb(data)
         if data["type"] == "set_animation":
             self.animation = packed
@@ -72,7 +101,26 @@ class _SceneRecorder:
             blobs.append(self.animation)
         commands = ",\n".join(f'"{base64.b64encode(b).decode("ascii")}"' for b in blobs)
         js = Path(_meshcat().__file__).parent / "viewer" / "dist" / "main.min.js"
-        return _PAGE.format(mainminjs=js.read_text(encoding="utf-8"), commands=commands)
+        return _PAGE.format(mainminjs=js.read_text(encoding="utf-8"), commands=commands,
+                            share_meshes=_SHARE_MESHES_JS)
+
+
+_SHARE_MESHES_JS = """      (function () {
+        var meshes = {};
+        var keyed = [];
+        viewer.scene.traverse(function (o) {
+          var key = o.userData && o.userData.coopreachMesh;
+          if (key === undefined || !o.geometry) return;
+          keyed.push(o);
+          if (o.geometry.attributes.position.count > 0) meshes[key] = o.geometry;
+        });
+        keyed.forEach(function (o) {
+          var shared = meshes[o.userData.coopreachMesh];
+          if (shared && o.geometry !== shared) { o.geometry.dispose(); o.geometry = shared; }
+        });
+        viewer.set_dirty();
+      })();"""
+"""The page's script that gives every emptied mesh copy the geometry of its first copy."""
 
 
 _PAGE = """<!DOCTYPE html>
@@ -89,6 +137,7 @@ _PAGE = """<!DOCTYPE html>
         var bytes = Uint8Array.from(atob(b64), function (c) {{ return c.charCodeAt(0); }});
         viewer.handle_command_bytearray(bytes);
       }});
+{share_meshes}
       window.coopreachSceneLoaded = true;
     </script>
     <style>
@@ -121,7 +170,7 @@ def scene_html(system: DualArm | None, trajectory: Any, fps: float = 30.0, *,
                 paths=(motion.x_left, motion.x_right), colors=colors,
                 points=np.concatenate(points), carried=carried,
                 carried_at=None if carried is None else carried.at(float(motion.t[0])),
-                camera=camera)
+                camera=camera, framed_qs=sampled_configurations(motion.q))
     if {"robot", "frames"} & set(show) or carried is not None:
         kin = _kinematics(system)
         animation = meshcat.animation.Animation(default_framerate=fps)

@@ -7,7 +7,7 @@ is a simulation callback that shows the arms while they are simulated.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any
 
 import numpy as np
@@ -15,9 +15,10 @@ import numpy as np
 from .._checks import Matrix, Vector, check_positive_float
 from ..camera import CameraRig
 from ..system.dual_arm import DualArm
-from ._common import SIDES, _meshcat
+from ._common import PARTS, SIDES, _meshcat
+from .camera import sampled_configurations, scene_box
 from .carried import OBJECT_PATH, CarriedBody
-from .drawing import _draw_paths, _draw_scene
+from .drawing import PATH_TUBE_RADIUS, _draw_paths, _draw_scene
 from .frames import _kinematics, frame_transforms, reference_configuration
 from .frustums import CAMERA_PATH
 from .motion import _pad_z, as_motion
@@ -39,10 +40,14 @@ class Viewer:
         Colour per side, see :func:`~coopreach.visualization.export_html`.
     open : bool
         Open the viewer in the default web browser.
+    show : collection of str
+        Parts of :data:`~coopreach.visualization.PARTS` to draw (as for
+        :func:`~coopreach.visualization.export_html`).
     """
 
     def __init__(self, system: DualArm, *, x_d: Any = None, zmq_url: str | None = None,
-                 colors: Mapping[str, Any] | None = None, open: bool = False) -> None:
+                 colors: Mapping[str, Any] | None = None, open: bool = False,
+                 show: Collection[str] = PARTS) -> None:
         meshcat = _meshcat()
         self.system = system
         self.server = LocalServer() if zmq_url is None else None
@@ -50,6 +55,9 @@ class Viewer:
         self.url: str = self.vis.url()
         self._kin = _kinematics(system)
         self._colors = colors
+        self._show = tuple(show)
+        lo, hi = scene_box(system)
+        self._tube_radius = PATH_TUBE_RADIUS * max(float(np.max(hi - lo)), 0.1)
         self._x_d = None
         self.reset(reference_configuration(system), x_d=x_d)
         if open:
@@ -65,12 +73,15 @@ class Viewer:
         self.close()
 
     def reset(self, q: Any, *, x_d: Any = None, paths: tuple[Any, Any] | None = None,
-              carried: CarriedBody | None = None, camera: CameraRig | None = None) -> None:
+              carried: CarriedBody | None = None, camera: CameraRig | None = None,
+              framed_qs: Any = None) -> None:
         """Redraw the whole scene at ``q`` with a target, end-point paths and a held object.
 
         ``paths`` are (N, 3) world frame [m]; ``carried`` (a carrying run's object) is drawn
         at its first placement; ``camera`` (a scenario's rig) as its frustums, true and as
-        calibrated (:mod:`~coopreach.visualization.frustums`).
+        calibrated (:mod:`~coopreach.visualization.frustums`). Spatial arms are framed as
+        they are at ``framed_qs`` (K, nq) [rad] (default ``q``; :meth:`replay` passes a few
+        configurations of its run).
         """
         self.vis["robot"].delete()
         for side in SIDES:
@@ -85,9 +96,10 @@ class Viewer:
         points = [p for p in (*(paths or ()), None if x_d is None else x_d[None],
                               None if carried is None else carried.centres)
                   if p is not None]
-        _draw_scene(self.vis, self.system, np.asarray(q, dtype=float), x_d=x_d, paths=paths,
+        _draw_scene(self.vis, self.system, np.asarray(q, dtype=float), show=self._show,
+                    x_d=x_d, paths=paths,
                     colors=self._colors, points=np.concatenate(points) if points else None,
-                    carried=carried, camera=camera)
+                    carried=carried, camera=camera, framed_qs=framed_qs)
 
     def display(self, q: Any, carried_at: Any = None) -> dict[str, Matrix]:
         """Move the arms to ``q`` [rad] (and the held object to ``carried_at``); return frames.
@@ -104,7 +116,8 @@ class Viewer:
 
     def show_paths(self, x_left: Any, x_right: Any) -> None:
         """Draw the end-point paths, each (N, 3) world frame [m]."""
-        _draw_paths(self.vis, x_left, x_right)
+        if "paths" in self._show:
+            _draw_paths(self.vis, x_left, x_right, tube_radius=self._tube_radius)
 
     def replay(self, trajectory: Any, speed: float = 1.0, fps: float = 30.0,
                max_frames: int | None = None, camera: CameraRig | None = None) -> None:
@@ -119,7 +132,8 @@ class Viewer:
         motion.frame_count(fps, speed, max_frames)
         carried = motion.carried
         self.reset(motion.q[0], x_d=motion.x_d, paths=(motion.x_left, motion.x_right),
-                   carried=carried, camera=camera)
+                   carried=carried, camera=camera,
+                   framed_qs=sampled_configurations(motion.q))
         start = time.perf_counter()
         for tau, q in motion.frames(self.system.model, fps, speed, max_frames):
             delay = start + tau - time.perf_counter()
