@@ -70,13 +70,14 @@ def new_figure(nrows: int = 1, ncols: int = 1, width: float = 9.0, height: float
     """
     try:
         import matplotlib  # noqa: F401  (fails on a missing or blocked package)
-
-        from ._figure import NotebookFigure
+        import matplotlib.backends.backend_agg  # noqa: F401  (what _figure imports)
     except ImportError as exc:
         raise OptionalDependencyError(
             f"coopreach plots need matplotlib, which could not be imported ({exc}); "
             f"install it with: {PLOT_INSTALL}"
         ) from None
+    from ._figure import NotebookFigure
+
     fig = NotebookFigure(figsize=(width, height), layout=layout)
     fig.png_dpi = DPI
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
