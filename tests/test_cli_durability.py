@@ -197,7 +197,7 @@ def test_a_failed_reproduce_removes_what_it_wrote_and_keeps_what_was_there(tmp_p
         raise SimulationDiverged("simulation diverged at t = 0.1 s", 0.1, None)
 
     monkeypatch.setattr(report, "save_plots", boom)
-    assert main(["reproduce", "--t-final", "0.1", "--out", str(out)]) == 1
+    assert main(["reproduce", "--t-final", "0.1", "--out", str(out), "--quiet"]) == 1
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "planar2-shoulders"]
     assert {p.name: p.read_bytes() for p in earlier.iterdir()} == earlier_files

@@ -14,6 +14,7 @@ SIGTERM and SIGHUP stop a command as Ctrl-C does (``view`` then stops its meshca
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import signal
@@ -63,6 +64,12 @@ def _add_set(parser: argparse.ArgumentParser, when: str = "") -> None:
                              "below)")
 
 
+_QUIET_HELP = ("print no progress (by default: a bar on a terminal, else a line per step with "
+               "the time elapsed and an estimate of the time left)")
+RUN_PROGRESS_LINES = 10
+"""Lines ``run`` prints over a run when its output is not a terminal (every 10 %)."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``coopreach``."""
     p = _Parser(prog="coopreach", description="Cooperative reaching control for dual arms.")
@@ -82,12 +89,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(run)
     run.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     rep = sub.add_parser("reproduce", help="run every deck experiment and write a report")
     rep.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     rep.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS",
                      help="override every run's duration (quick check)")
     rep.add_argument("--no-plots", action="store_true",
                      help="skip the PNG figures (the report keeps its tables)")
+    rep.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     view = sub.add_parser("view", help="show a scenario or a trajectory.npz in meshcat",
                           epilog=_SET_EPILOG,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -325,13 +334,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     _usage(check_writable, args.out)
     _usage(check_run_folder, folder)
     _check_run(run.scenario, t_final, run.dt_out)
-    bar = _progress_bar(t_final, f"{sc.name} [{label}]")
+    from .progress import LineProgress, progress_mode
+
+    mode = progress_mode(getattr(args, "quiet", False))
+    bar = _progress_bar(t_final, f"{sc.name} [{label}]") if mode == "bar" else None
+    lines = (LineProgress(f"run {sc.name} [{label}]", total=t_final, unit="s simulated")
+             if mode == "lines" else None)
     last = [0.0]
+    mark = [t_final / RUN_PROGRESS_LINES]
 
     def progress(t: float) -> None:
         if bar is not None:
             bar.update(round(t - last[0], 3))
             last[0] = t
+        if lines is not None and t >= mark[0] * (1 - 1e-9):
+            lines.step(f"{100 * t / t_final:.0f} % simulated", done=round(t, 6))
+            mark[0] = (math.floor(t / t_final * RUN_PROGRESS_LINES + 1e-9) + 1) * (
+                t_final / RUN_PROGRESS_LINES)
 
     try:
         traj = run.simulate(progress=progress)
@@ -399,18 +418,25 @@ def cmd_run_carry(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run every experiment and write the report."""
     from ..results.run_folder import check_writable, run_folder_name
-    from ..studies.report import planned_carries, planned_experiments, reproduce
+    from ..studies.report import planned_carries, planned_experiments, planned_steps, reproduce
+    from .progress import LineProgress, progress_mode
 
     _usage(check_writable, args.out)
     if args.t_final is not None:  # the scenarios' own durations are all >= 10 ms
         from ..studies.report import DT_OUT
 
         _check_duration(args.t_final, DT_OUT)
-    tty = sys.stderr.isatty()
+    mode = progress_mode(args.quiet)
+    lines = (LineProgress("reproduce", total=planned_steps(t_final=args.t_final), unit="steps")
+             if mode == "lines" else None)
+    started = [0]
 
     def progress(what: str) -> None:
-        if tty:
+        if mode == "bar":
             print(f"running {what} ...", file=sys.stderr)
+        elif lines is not None:  # the steps before this one are done
+            lines.step(f"running {what}", done=started[0])
+        started[0] += 1
 
     outputs = [args.out / name for name in ("report.md", "report.json")]
     for exp in planned_experiments():

@@ -44,6 +44,9 @@ def add_commands(sub: Any) -> None:
     bar.add_argument("--progress", dest="progress", action="store_true", default=None,
                      help="always show the progress bar (default: only on a terminal)")
     bar.add_argument("--no-progress", dest="progress", action="store_false")
+    bar.add_argument("--quiet", dest="progress", action="store_false",
+                     help="no progress at all (as --no-progress); by default a line per chunk "
+                          "with the time elapsed and left when the output is not a terminal")
     run.set_defaults(handler=cmd_sweep)
 
     plot = sub.add_parser("sweep-plot", help="heat map of one metric over two swept parameters")
@@ -116,6 +119,25 @@ def _warnings_to_stderr() -> Iterator[None]:
         logger.propagate = propagate
 
 
+def _sweep_progress(flag: bool | None) -> Any:
+    """``--progress``/``--no-progress``/``--quiet`` as given; unset: lines when not a terminal.
+
+    A terminal gets tqdm's bar (``None``: the sweep's own choice); redirected stderr gets a
+    :class:`~coopreach.cli.progress.LineProgress`, one line per finished chunk.
+    """
+    from .progress import LineProgress
+
+    if flag is not None or sys.stderr.isatty():
+        return flag
+
+    def lines(total: int, initial: int, desc: str) -> LineProgress:
+        bar = LineProgress(desc, total=total, unit="runs")
+        bar.resume_from(initial)
+        return bar
+
+    return lines
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run or resume a sweep; print where its rows went."""
     from ..exceptions import CoopreachError, UsageError
@@ -140,7 +162,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 print(dask_summary(client))
                 executor = client.get_executor(pure=False)
             res = run_sweep(spec, out, executor=executor, workers=args.workers,
-                            progress=args.progress, max_runs=args.max_runs, on_start=started)
+                            progress=_sweep_progress(args.progress), max_runs=args.max_runs,
+                            on_start=started)
     except CoopreachError:  # SchedulerUnreachable is a ConnectionError, an OSError too
         raise
     except OSError as exc:  # what the folder checks could not foresee (a disk full, ...)

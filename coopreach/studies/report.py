@@ -267,6 +267,32 @@ def carry_section(out: Path, names: list[str], t_final: float | None = None,
     return lines, summaries
 
 
+def planned_steps(t_final: float | None = None,
+                  experiments: tuple[Experiment, ...] | None = None,
+                  carrying: tuple[str, ...] | None = None) -> int:
+    """Count the calls :func:`reproduce` (same arguments) makes to its ``progress``.
+
+    One per run or per step of a study, for the command line's estimate of the time left:
+    the reaching runs (one per experiment and coupling), the humanlike-motion runs (each
+    deck scenario with every coupling), and, in the full report, the delay study's two
+    steps, the robots' runs (ideal and at each robot rate) and the camera study's steps
+    (the bound, a map row per Δφ, a noise level per σ, the latency), then the carrying runs.
+    """
+    from .natural_motion import deck_scenarios
+
+    exps = planned_experiments(experiments)
+    steps = sum(len(exp.couplings) for exp in exps)
+    steps += len(deck_scenarios([e.scenario for e in exps])) * len(scenarios.COUPLINGS)
+    if t_final is None and experiments is None:
+        from .camera import REPORT_DPHI, REPORT_SIGMAS
+        from .robots import RATE_HZ, ROBOTS, SLOW_RATE_HZ
+
+        steps += 2  # delays: the stability map; the tolerated delay and velocity tables
+        steps += len(ROBOTS) * (1 + len((RATE_HZ, SLOW_RATE_HZ)))
+        steps += 1 + len(REPORT_DPHI) + len(REPORT_SIGMAS) + 1
+    return steps + len(planned_carries(experiments, carrying))
+
+
 def reproduce(out: Path, t_final: float | None = None,
               progress: Callable[[str], Any] | None = None,
               experiments: tuple[Experiment, ...] | None = None,

@@ -126,7 +126,10 @@ def _deferring_stops() -> Iterator[None]:
     _check_stop()  # a stop that came as the last chunk finished
 
 
-def _progress(total: int, initial: int, desc: str, enabled: bool | None) -> Any:
+def _progress(total: int, initial: int, desc: str,
+              enabled: bool | None | Callable[[int, int, str], Any]) -> Any:
+    if callable(enabled):  # the caller's own bar: update(n), write(text), close()
+        return enabled(total, initial, desc)
     if enabled is None:
         enabled = sys.stderr.isatty()
     if not enabled:
@@ -223,7 +226,7 @@ def run_sweep(
     executor: cf.Executor | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
-    progress: bool | None = None,
+    progress: bool | None | Callable[[int, int, str], Any] = None,
     max_runs: int | None = None,
     on_start: Callable[[int], Any] | None = None,
 ) -> SweepResults:
@@ -244,8 +247,11 @@ def run_sweep(
         Processes of the local pool; None: one per core.
     scheduler : str, optional
         Address of a Dask scheduler (``tcp://host:8786``); its dashboard link is shown.
-    progress : bool, optional
-        Show a progress bar over runs (runs/s); None: only on a terminal.
+    progress : bool or callable, optional
+        Show a progress bar over runs (runs/s); None: only on a terminal. A callable
+        ``progress(total_runs, runs_done_before, description)`` makes the bar instead: an
+        object with tqdm's ``update(n)`` (n runs more, after each chunk), ``write(text)``
+        and ``close()`` (the command line's one line per chunk when not on a terminal).
     max_runs : int, optional
         Refuse a sweep of more runs than this; None: :data:`DEFAULT_MAX_RUNS` (10^7).
     on_start : callable, optional
@@ -274,7 +280,7 @@ def run_sweep(
 
 
 def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, workers: int | None,
-                scheduler: str | None, progress: bool | None,
+                scheduler: str | None, progress: bool | None | Callable[[int, int, str], Any],
                 on_start: Callable[[int], Any] | None) -> SweepResults:
     _prepare(out, spec)
     done = verified_chunks(out, spec)
