@@ -20,7 +20,7 @@ import shutil
 import signal
 import sys
 import textwrap
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -371,6 +371,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     metrics, notes = run_metrics(traj, run.scenario.system)
     for key, value in metrics.items():
         print(f"  {key:40s} {value:.6g}")
+        if key == "power_balance_residual_max_J" and "supply_work_J" in traj.info:
+            _print_supply(traj.info)
     for key, note in notes.items():
         print(f"  {key:40s} {note}")
     if traj.info.get("sampled"):  # the energy audit of a digital controller (SPEC §6.2)
@@ -386,6 +388,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"  note: the stability proof does not apply: {traj.info.get('proof_note')}")
     print(f"wrote {folder}/")
     return 0
+
+
+SUPPLY_AUDIT = ("supply_work_J", "supply_work_max_abs_J", "power_balance_with_supply_max_J")
+"""What accounts for the power-balance residual of a delayed run, printed next to it."""
+
+
+def _print_supply(info: Mapping[str, Any]) -> None:
+    """The supply of a delayed run: V + dissipation - V(0) = ∫ supply (SPEC §6.1)."""
+    print("  (delayed: the residual is the work of the delayed cross terms, ∫ supply:)")
+    for key in SUPPLY_AUDIT:
+        if key in info:
+            print(f"  {key:40s} {info[key]:.6g}")
 
 
 def cmd_run_carry(args: argparse.Namespace) -> int:

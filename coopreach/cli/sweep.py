@@ -138,6 +138,16 @@ def _sweep_progress(flag: bool | None) -> Any:
     return lines
 
 
+FAILURE_MESSAGE_CHARS = 400
+"""A failure's message is cut to this many characters on the summary line (the whole message
+is in the results' ``error`` column)."""
+
+
+def _one_line(text: str) -> str:
+    line = " ".join(text.split())
+    return line if len(line) <= FAILURE_MESSAGE_CHARS else line[:FAILURE_MESSAGE_CHARS - 1] + "…"
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run or resume a sweep; print where its rows went."""
     from ..exceptions import CoopreachError, UsageError
@@ -184,12 +194,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             client.close()
     failed = Counter(str(e) for e, bad in zip(res["error_type"], res.failed, strict=True)
                      if bad)
+    first: dict[str, str] = {}  # the first message of each kind of failure, by run id
+    for kind, message, bad in zip(res["error_type"], res["error"], res.failed, strict=True):
+        if bad:
+            first.setdefault(str(kind), str(message))
     rate = res.timing.get("runs_per_s", float("nan"))
     new = int(res.timing.get("new_runs", 0))
     print(f"{len(res)} runs ({new} new"
           + (f", {rate:.2f} runs/s" if new else "") + ")"
           + (f"; {sum(failed.values())} failed: "
              + ", ".join(f"{k} x{v}" for k, v in failed.items()) if failed else "; none failed"))
+    for kind, message in first.items():
+        message = message.removeprefix(f"{kind}: ")  # the error column repeats the kind
+        print(f"  {kind} (first of {failed[kind]}): {_one_line(message)}")
     print(f"wrote {res.path}")
     return 0
 
