@@ -44,6 +44,11 @@ STORAGE_WIDTHS = {"V": 2.0, "V_L": ARM_WIDTHS["left"], "V_R": ARM_WIDTHS["right"
 STORAGE_NAMES = {"V": "V (total)", "V_L": "V_L (left arm)", "V_R": "V_R (right arm)",
                  "V_c": "V_c (coupling)", "diss": "∫₀ᵗ dissipation"}
 SYNC_COLOR = "tab:purple"
+"""The synchronisation error's colour when one trajectory is drawn."""
+LABEL_COLORS = ("tab:purple", "tab:green", "tab:brown", "tab:pink", "tab:gray", "tab:olive",
+                "tab:cyan")
+"""One colour per label where a figure shows one line per label (the synchronisation
+errors), in the dict's order (cycled): none is an arm's blue or orange."""
 TARGET_COLOR = "tab:red"
 LINE_STYLES = ("-", "--", ":", "-.")
 """One line style per label of a comparison, in the dict's order (cycled)."""
@@ -53,7 +58,8 @@ STORAGE_LOG_DECADES = 14
 REACH_ERROR_FLOOR_M = 1e-10
 """Lower limit of the reach-error axis [m]: below it the curves are integration noise."""
 FIGURE_NAMES = ("paths", "reach_error", "sync_error", "storage", "joints", "speed")
-"""The figures of :func:`save_figures`; ``speed`` needs the arms (``system``)."""
+"""The figures of :func:`save_figures`; ``speed`` needs the arms (``system``); spatial
+trajectories get ``paths_side`` too (:func:`plot_side_paths`), after ``paths``."""
 SPEED_TAIL = 1.5
 """The speed plot's time axis ends at this many times the latest movement offset t_off."""
 
@@ -135,7 +141,7 @@ def _instants(traj: Trajectory, instants: int | Sequence[float]) -> np.ndarray:
         return np.unique([int(np.argmin(np.abs(traj.t - t))) for t in instants])
     if instants <= 0:
         return np.zeros(0, dtype=int)
-    step = sum(np.linalg.norm(np.diff(x[:, :2], axis=0), axis=1)
+    step = sum(np.linalg.norm(np.diff(x, axis=0), axis=1)
                for x in (traj.x_left, traj.x_right))
     s = np.concatenate([[0.0], np.cumsum(step)])
     if s[-1] <= 0.0:
@@ -168,12 +174,40 @@ def plot_paths(trajs: Trajs, system: Any = None, instants: int | Sequence[float]
     DimensionError
         If the arms of ``system`` do not match the trajectories' joint count.
     """
+    return _paths_figure(trajs, system, instants, (0, 1))
+
+
+def plot_side_paths(trajs: Trajs, system: Any = None,
+                    instants: int | Sequence[float] = 4) -> Any:
+    """End-point paths of spatial arms seen from the side: the world x-z plane.
+
+    What :func:`plot_paths` shows in the x-y plane, for the height z it cannot show (a
+    robot's reach is in 3-D): the same paths, target and stick figures, x against z.
+
+    Raises
+    ------
+    DimensionError
+        For planar trajectories (k = 2: there is no z), or arms that do not match.
+    """
     d = _as_dict(trajs)
     k = next(iter(d.values())).x_left.shape[1]
-    sticks = {label: _sticks(traj, system, instants) for label, traj in d.items()}
-    pts = [getattr(t, f"x_{side}")[:, :2] for t in d.values() for side in SIDES]
+    if k != 3:
+        raise DimensionError(f"a side view needs spatial end points (k = 3); the trajectories "
+                             f"have k = {k}: use plot_paths for planar arms")
+    return _paths_figure(d, system, instants, (0, 2))
+
+
+def _paths_figure(trajs: Trajs, system: Any, instants: int | Sequence[float],
+                  dims: tuple[int, int]) -> Any:
+    """The paths figure in the world plane of coordinates ``dims`` ((0, 1): x-y)."""
+    d = _as_dict(trajs)
+    k = next(iter(d.values())).x_left.shape[1]
+    ix = list(dims)
+    names = ["x", "y", "z"]
+    sticks = {label: _sticks(traj, system, instants, ix) for label, traj in d.items()}
+    pts = [getattr(t, f"x_{side}")[:, ix] for t in d.values() for side in SIDES]
     pts += [p for _, figs in sticks.values() for _, _, p in figs]
-    pts += [t.x_d[None, :2] for t in d.values() if np.all(np.isfinite(t.x_d))]
+    pts += [t.x_d[None, ix] for t in d.values() if np.all(np.isfinite(t.x_d))]
     allp = np.vstack(pts)
     lo, hi = np.nanmin(allp, axis=0), np.nanmax(allp, axis=0)
     pad = 0.06 * max(float(np.max(hi - lo)), 1e-3)
@@ -185,11 +219,12 @@ def plot_paths(trajs: Trajs, system: Any = None, instants: int | Sequence[float]
     for ax, (label, traj) in zip(axes[0], d.items(), strict=True):
         for side in SIDES:
             x = getattr(traj, f"x_{side}")
-            ax.plot(x[:, 0], x[:, 1], color=ARM_COLORS[side], lw=ARM_WIDTHS[side] + 0.3,
+            ax.plot(x[:, ix[0]], x[:, ix[1]], color=ARM_COLORS[side], lw=ARM_WIDTHS[side] + 0.3,
                     gid=f"path-{side}", label=f"{side} end-point path", zorder=2)
         if np.all(np.isfinite(traj.x_d)):
-            ax.plot([traj.x_d[0]], [traj.x_d[1]], ls="none", marker="*", ms=14, mfc=TARGET_COLOR,
-                    mec="black", zorder=5, gid="target", label=f"target x_d = {_xy(traj.x_d)} m")
+            ax.plot([traj.x_d[ix[0]]], [traj.x_d[ix[1]]], ls="none", marker="*", ms=14,
+                    mfc=TARGET_COLOR, mec="black", zorder=5, gid="target",
+                    label=f"target x_d = {_xy(traj.x_d)} m")
         idx, figs = sticks[label]
         for side, alpha, p in figs:
             ax.plot(p[:, 0], p[:, 1], color=ARM_COLORS[side], alpha=alpha, lw=3.0, marker="o",
@@ -203,8 +238,8 @@ def plot_paths(trajs: Trajs, system: Any = None, instants: int | Sequence[float]
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+        ax.set_xlabel(f"{names[ix[0]]} [m]")
+        ax.set_ylabel(f"{names[ix[1]]} [m]")
         _grid(ax)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     if any(figs for _, figs in sticks.values()):
@@ -212,14 +247,16 @@ def plot_paths(trajs: Trajs, system: Any = None, instants: int | Sequence[float]
         labels.append("arm postures, light → dark in time (■ shoulder)")
     fig.legend(handles, labels, loc="outside lower center", ncols=2,
                fontsize="small")
-    what = "End-point paths in the x-y plane" if k == 2 else \
-        "End-point paths, x-y projection of the 3-D motion"
+    what = ("End-point paths in the x-y plane" if k == 2 else
+            "End-point paths, x-y projection of the 3-D motion (paths_side: x-z)"
+            if dims == (0, 1) else "End-point paths seen from the side, x-z projection")
     fig.suptitle(_title(what, d))
     fig.draw_without_rendering()  # settle the fixed-aspect layout once (else labels clip)
     return fig
 
 
-def _sticks(traj: Trajectory, system: Any, instants: int | Sequence[float]
+def _sticks(traj: Trajectory, system: Any, instants: int | Sequence[float],
+            dims: Sequence[int] = (0, 1)
             ) -> tuple[np.ndarray, list[tuple[str, float, np.ndarray]]]:
     """Sample indices and ``(side, alpha, points)`` of the stick figures of ``traj``."""
     if system is None:
@@ -235,7 +272,7 @@ def _sticks(traj: Trajectory, system: Any, instants: int | Sequence[float]
                 f"`system` has nq = {arm.nq}; pass the system that produced the trajectory")
         for n, i in enumerate(idx):
             alpha = 0.25 + 0.75 * n / max(len(idx) - 1, 1)
-            out.append((side, alpha, arm.joint_positions(q[i])[:, :2]))
+            out.append((side, alpha, arm.joint_positions(q[i])[:, list(dims)]))
     return idx, out
 
 
@@ -246,7 +283,8 @@ def _proxy(**kw: Any) -> Any:
 
 
 def _xy(x: Any) -> str:
-    return "(" + ", ".join(f"{v:.3g}" for v in np.asarray(x)[:2]) + ")"
+    """Every coordinate of a point: a spatial target's z too (it is not in the x-y view)."""
+    return "(" + ", ".join(f"{v:.3g}" for v in np.asarray(x)) + ")"
 
 
 # ---- time series -----------------------------------------------------------------------
@@ -284,24 +322,41 @@ def plot_reach_errors(trajs: Trajs) -> Any:
 
 
 def plot_sync_errors(trajs: Trajs) -> Any:
-    """‖q_L − S q_R‖ (top) and ‖v_L − S v_R‖ (bottom) against time, S from each trajectory."""
+    """‖q_L − S q_R‖ (top) and ‖v_L − S v_R‖ (bottom) against time, S from each trajectory.
+
+    One colour and line style per label (:data:`LABEL_COLORS`, :data:`LINE_STYLES`), the
+    legend naming the labels. S is the scenario's sign map, what the error measures, and is
+    stated once in the title when every trajectory shares it (the joint coupling of a mirror
+    scenario couples with S = +I but is measured against the mirror map, like the others);
+    otherwise each legend entry gives its own S.
+    """
     d = _as_dict(trajs)
     st = _styles(d)
     fig, axes = new_figure(2, 1, height=6.0, sharex=True)
-    for label, traj in d.items():
-        S = "diag(" + ", ".join(f"{v:g}" for v in np.asarray(traj.sign_map).ravel()) + ")"
-        axes[0, 0].plot(traj.t, traj.sync_error(), color=SYNC_COLOR, ls=st[label],
-                        gid="sync-q", label=f"S = {S}{_tag(label, d)}")
-        axes[1, 0].plot(traj.t, traj.sync_velocity_error(), color=SYNC_COLOR, ls=st[label],
-                        gid="sync-v", label=f"S = {S}{_tag(label, d)}")
+    maps = {label: _sign_map(traj) for label, traj in d.items()}
+    shared = len(set(maps.values())) == 1
+    for i, (label, traj) in enumerate(d.items()):
+        color = SYNC_COLOR if len(d) == 1 else LABEL_COLORS[i % len(LABEL_COLORS)]
+        name = label if shared else f"{label}, S = {maps[label]}"
+        axes[0, 0].plot(traj.t, traj.sync_error(), color=color, ls=st[label],
+                        gid="sync-q", label=name)
+        axes[1, 0].plot(traj.t, traj.sync_velocity_error(), color=color, ls=st[label],
+                        gid="sync-v", label=name)
     axes[0, 0].set_ylabel("‖q_L − S q_R‖ [rad]")
     axes[1, 0].set_ylabel("‖v_L − S v_R‖ [rad/s]")
     axes[1, 0].set_xlabel("t [s]")
     for ax in axes[:, 0]:
         _grid(ax)
         _legend(ax, loc="upper right")
-    fig.suptitle(_title("Synchronisation errors of joint positions and velocities", d))
+    what = "Synchronisation errors of joint positions and velocities"
+    if shared:
+        what += f"\nmeasured with S = {next(iter(maps.values()))}, the scenario's sign map"
+    fig.suptitle(_title(what, d))
     return fig
+
+
+def _sign_map(traj: Trajectory) -> str:
+    return "diag(" + ", ".join(f"{v:g}" for v in np.asarray(traj.sign_map).ravel()) + ")"
 
 
 def plot_storage(trajs: Trajs) -> Any:
@@ -453,14 +508,18 @@ def save_figures(trajs: Trajs, directory: str | os.PathLike[str], system: Any = 
     directory = Path(directory)
     makers: dict[str, Callable[[], Any]] = {
         "paths": lambda: plot_paths(trajs, system=system),
+        "paths_side": lambda: plot_side_paths(trajs, system=system),
         "reach_error": lambda: plot_reach_errors(trajs),
         "sync_error": lambda: plot_sync_errors(trajs),
         "storage": lambda: plot_storage(trajs),
         "joints": lambda: plot_joints(trajs),
         "speed": lambda: plot_speed(trajs, system),
     }
+    spatial = next(iter(_as_dict(trajs).values())).x_left.shape[1] == 3
+    names = [n for name in FIGURE_NAMES
+             for n in ((name, "paths_side") if name == "paths" and spatial else (name,))]
     out = []
-    for name in FIGURE_NAMES:
+    for name in names:
         if name == "speed" and system is None:
             continue
         fig = makers[name]()
@@ -494,5 +553,5 @@ def atomic_savefig(fig: Any, path: Path) -> None:
     atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=DPI))
 
 
-__all__ = ["plot_joints", "plot_paths", "plot_reach_errors", "plot_speed", "plot_storage",
-           "plot_sync_errors", "save_figure", "save_figures"]
+__all__ = ["plot_joints", "plot_paths", "plot_reach_errors", "plot_side_paths", "plot_speed",
+           "plot_storage", "plot_sync_errors", "save_figure", "save_figures"]

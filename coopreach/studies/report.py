@@ -111,6 +111,25 @@ def table(rows: list[tuple[str, dict[str, float]]]) -> str:
     return "\n".join(lines)
 
 
+def _change_words(before: float, after: float, what: str) -> str:
+    """``lowers WHAT by 35 %``, ``raises WHAT by 40 %``, past doubling ``multiplies WHAT by 200``.
+
+    A rise of 19934 % reads better as a factor (200); a fall is at most 100 %.
+    """
+    if after >= 2.0 * before:
+        return f"multiplies {what} by {after / before:.3g}"
+    change = 100.0 * (after - before) / before
+    return f"{'lowers' if change < 0 else 'raises'} {what} by {abs(change):.0f} %"
+
+
+def _maximum_words(base: dict[str, float], m: dict[str, float]) -> str:
+    """The maximum's change, or that it is unchanged to the 4 decimals shown."""
+    a, b = f"{base['sync_error_max_rad']:.4f}", f"{m['sync_error_max_rad']:.4f}"
+    if a == b:
+        return f"its maximum unchanged at {a} rad"
+    return f"its maximum from {a} to {b} rad"
+
+
 def verdict(exp: Experiment, rows: dict[str, dict[str, float]], default: str) -> list[str]:
     """Sentences answering the experiment's question from the measured numbers."""
     out = []
@@ -120,12 +139,9 @@ def verdict(exp: Experiment, rows: dict[str, dict[str, float]], default: str) ->
             continue
         b_int, c_int = base["sync_error_integral_rad_s"], m["sync_error_integral_rad_s"]
         if b_int > 1e-9:
-            change = 100.0 * (c_int - b_int) / b_int
-            word = "lowers" if change < 0 else "raises"
             out.append(
-                f"- `{label}` {word} the synchronisation-error integral by {abs(change):.0f} % "
-                f"({b_int:.4f} → {c_int:.4f} rad·s) and its maximum from "
-                f"{base['sync_error_max_rad']:.4f} to {m['sync_error_max_rad']:.4f} rad; "
+                f"- `{label}` {_change_words(b_int, c_int, 'the synchronisation-error integral')} "
+                f"({b_int:.4f} → {c_int:.4f} rad·s), {_maximum_words(base, m)}; "
                 f"final reaching errors {m['final_error_left_m']:.1e} / "
                 f"{m['final_error_right_m']:.1e} m (without: {base['final_error_left_m']:.1e} / "
                 f"{base['final_error_right_m']:.1e} m); settling to 1 mm "
