@@ -66,7 +66,7 @@ def _add_set(parser: argparse.ArgumentParser, when: str = "") -> None:
 
 _QUIET_HELP = ("print no progress (by default: a bar on a terminal, else a line per step with "
                "the time elapsed and an estimate of the time left)")
-RUN_PROGRESS_LINES = 10
+_RUN_PROGRESS_LINES = 10
 """Lines ``run`` prints over a run when its output is not a terminal (every 10 %)."""
 
 
@@ -341,7 +341,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     lines = (LineProgress(f"run {sc.name} [{label}]", total=t_final, unit="s simulated")
              if mode == "lines" else None)
     last = [0.0]
-    mark = [t_final / RUN_PROGRESS_LINES]
+    mark = [t_final / _RUN_PROGRESS_LINES]
 
     def progress(t: float) -> None:
         if bar is not None:
@@ -349,8 +349,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             last[0] = t
         if lines is not None and t >= mark[0] * (1 - 1e-9):
             lines.step(f"{100 * t / t_final:.0f} % simulated", done=round(t, 6))
-            mark[0] = (math.floor(t / t_final * RUN_PROGRESS_LINES + 1e-9) + 1) * (
-                t_final / RUN_PROGRESS_LINES)
+            mark[0] = (math.floor(t / t_final * _RUN_PROGRESS_LINES + 1e-9) + 1) * (
+                t_final / _RUN_PROGRESS_LINES)
 
     try:
         traj = run.simulate(progress=progress)
@@ -390,14 +390,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-SUPPLY_AUDIT = ("supply_work_J", "supply_work_max_abs_J", "power_balance_with_supply_max_J")
+_SUPPLY_AUDIT = ("supply_work_J", "supply_work_max_abs_J", "power_balance_with_supply_max_J")
 """What accounts for the power-balance residual of a delayed run, printed next to it."""
 
 
 def _print_supply(info: Mapping[str, Any]) -> None:
     """The supply of a delayed run: V + dissipation - V(0) = ∫ supply (SPEC §6.1)."""
     print("  (delayed: the residual is the work of the delayed cross terms, ∫ supply:)")
-    for key in SUPPLY_AUDIT:
+    for key in _SUPPLY_AUDIT:
         if key in info:
             print(f"  {key:40s} {info[key]:.6g}")
 

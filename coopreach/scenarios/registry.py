@@ -171,8 +171,7 @@ def get(name: str, **overrides: Any) -> Any:
         return sc
     from dataclasses import fields
 
-    from . import settings
-
+    settings = _SETTINGS[0]
     names = [f.name for f in fields(sc)]
     settable = [p for p in settings.PARAMETERS if p not in names] if isinstance(
         sc, Scenario) else []
@@ -194,6 +193,16 @@ def get(name: str, **overrides: Any) -> Any:
                             sc)
     sc, coupling, _ = settings.configure(sc, checked)
     return replace(sc, default_coupling=coupling) if "coupling" in checked else sc
+
+
+_SETTINGS: list[Any] = []
+"""The module :mod:`coopreach.scenarios.settings`, which hands itself over on import through
+:func:`_use_settings` (it imports this module, so this one cannot import it back)."""
+
+
+def _use_settings(module: Any) -> None:
+    """Called once by :mod:`~coopreach.scenarios.settings`: :func:`get` checks with it."""
+    _SETTINGS[:] = [module]
 
 
 def _plain(value: Any) -> Any:

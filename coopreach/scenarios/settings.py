@@ -24,6 +24,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
+import sys
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -37,7 +38,7 @@ from ..camera.rig import RIGS
 from ..exceptions import OptionError, UnknownNameError
 from ..files.strict_json import MAX_DEPTH, MAX_SHOWN, cut, shown, text_depth
 from ..sim.common import METHODS
-from .registry import COUPLINGS, DELAYED_COUPLINGS, SATURATIONS, Scenario
+from .registry import COUPLINGS, DELAYED_COUPLINGS, SATURATIONS, Scenario, _use_settings
 
 DELAY_PROFILES = ("constant", "sine", "jitter")
 """Delay profiles of the coupling signal: T₀, T₀ + a sin ωt, or seeded jitter."""
@@ -553,3 +554,6 @@ def parse_assignments(texts: Sequence[str], option: str = "--set") -> dict[str, 
                      else check_run_setting(name, value, option))
         texts_of[name] = text
     return out
+
+
+_use_settings(sys.modules[__name__])  # scenarios.get checks the --set names with this module
