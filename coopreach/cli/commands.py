@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import shutil
 import signal
 import sys
 import textwrap
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +65,12 @@ def _add_set(parser: argparse.ArgumentParser, when: str = "") -> None:
                              "below)")
 
 
+_QUIET_HELP = ("print no progress (by default: a bar on a terminal, else a line per step with "
+               "the time elapsed and an estimate of the time left)")
+_RUN_PROGRESS_LINES = 10
+"""Lines ``run`` prints over a run when its output is not a terminal (every 10 %)."""
+
+
 def _add_term(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--term", action="append", default=[], metavar="FILE.py:CLASS",
                         dest="terms",
@@ -94,12 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_term(run)
     run.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     rep = sub.add_parser("reproduce", help="run every deck experiment and write a report")
     rep.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     rep.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS",
                      help="override every run's duration (quick check)")
     rep.add_argument("--no-plots", action="store_true",
                      help="skip the PNG figures (the report keeps its tables)")
+    rep.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     view = sub.add_parser("view", help="show a scenario or a trajectory.npz in meshcat",
                           epilog=_SET_EPILOG,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -111,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--t-final", type=positive_float, default=None, metavar="SECONDS")
     view.add_argument("--speed", type=positive_factor, default=1.0, metavar="FACTOR",
                       help="playback speed, 1 = real time (default 1)")
+    view.add_argument("--frames", action="store_true",
+                      help="draw each arm's base and end-point frame triads (off by default)")
     view.add_argument("--max-frames", type=positive_int, default=None, metavar="N",
                       help="most frames to replay, duration / speed x 30 fps + 1 (default "
                            "18000, or $COOPREACH_MAX_FRAMES)")
@@ -365,13 +376,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     _usage(check_writable, args.out)
     _usage(check_run_folder, folder)
     _check_run(run.scenario, t_final, run.dt_out)
-    bar = _progress_bar(t_final, f"{sc.name} [{label}]")
+    from .progress import LineProgress, progress_mode
+
+    mode = progress_mode(getattr(args, "quiet", False))
+    bar = _progress_bar(t_final, f"{sc.name} [{label}]") if mode == "bar" else None
+    lines = (LineProgress(f"run {sc.name} [{label}]", total=t_final, unit="s simulated")
+             if mode == "lines" else None)
     last = [0.0]
+    mark = [t_final / _RUN_PROGRESS_LINES]
 
     def progress(t: float) -> None:
         if bar is not None:
             bar.update(round(t - last[0], 3))
             last[0] = t
+        if lines is not None and t >= mark[0] * (1 - 1e-9):
+            lines.step(f"{100 * t / t_final:.0f} % simulated", done=round(t, 6))
+            mark[0] = (math.floor(t / t_final * _RUN_PROGRESS_LINES + 1e-9) + 1) * (
+                t_final / _RUN_PROGRESS_LINES)
 
     try:
         traj = run.simulate(progress=progress)
@@ -392,6 +413,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     metrics, notes = run_metrics(traj, run.scenario.system)
     for key, value in metrics.items():
         print(f"  {key:40s} {value:.6g}")
+        if key == "power_balance_residual_max_J" and "supply_work_J" in traj.info:
+            _print_supply(traj.info)
     for key, note in notes.items():
         print(f"  {key:40s} {note}")
     if traj.info.get("sampled"):  # the energy audit of a digital controller (SPEC §6.2)
@@ -407,6 +430,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"  note: the stability proof does not apply: {traj.info.get('proof_note')}")
     print(f"wrote {folder}/")
     return 0
+
+
+_SUPPLY_AUDIT = ("supply_work_J", "supply_work_max_abs_J", "power_balance_with_supply_max_J")
+"""What accounts for the power-balance residual of a delayed run, printed next to it."""
+
+
+def _print_supply(info: Mapping[str, Any]) -> None:
+    """The supply of a delayed run: V + dissipation - V(0) = ∫ supply (SPEC §6.1)."""
+    print("  (delayed: the residual is the work of the delayed cross terms, ∫ supply:)")
+    for key in _SUPPLY_AUDIT:
+        if key in info:
+            print(f"  {key:40s} {info[key]:.6g}")
 
 
 def cmd_run_carry(args: argparse.Namespace) -> int:
@@ -439,18 +474,25 @@ def cmd_run_carry(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run every experiment and write the report."""
     from ..results.run_folder import check_writable, run_folder_name
-    from ..studies.report import planned_carries, planned_experiments, reproduce
+    from ..studies.report import planned_carries, planned_experiments, planned_steps, reproduce
+    from .progress import LineProgress, progress_mode
 
     _usage(check_writable, args.out)
     if args.t_final is not None:  # the scenarios' own durations are all >= 10 ms
         from ..studies.report import DT_OUT
 
         _check_duration(args.t_final, DT_OUT)
-    tty = sys.stderr.isatty()
+    mode = progress_mode(args.quiet)
+    lines = (LineProgress("reproduce", total=planned_steps(t_final=args.t_final), unit="steps")
+             if mode == "lines" else None)
+    started = [0]
 
     def progress(what: str) -> None:
-        if tty:
+        if mode == "bar":
             print(f"running {what} ...", file=sys.stderr)
+        elif lines is not None:  # the steps before this one are done
+            lines.step(f"running {what}", done=started[0])
+        started[0] += 1
 
     outputs = [args.out / name for name in ("report.md", "report.json")]
     for exp in planned_experiments():
@@ -547,22 +589,23 @@ def _show(system: Any, run: Any, args: argparse.Namespace, camera: Any = None) -
     """
     from .. import visualization as viz
 
+    show = viz.PARTS if getattr(args, "frames", False) else viz.WITHOUT_FRAMES
     if args.html is not None and str(args.html) == "-":  # the page on standard output
         text = viz.scene_html(system, run, VIEW_FPS, speed=args.speed,
-                              max_frames=args.max_frames, camera=camera)
+                              max_frames=args.max_frames, camera=camera, show=show)
         sys.stdout.write(text)
         sys.stdout.flush()
         return 0
     if args.html is not None:
         try:
             path = viz.export_html(system, run, args.html, VIEW_FPS, speed=args.speed,
-                                   max_frames=args.max_frames, camera=camera)
+                                   max_frames=args.max_frames, camera=camera, show=show)
         except OSError as exc:
             raise UsageError(f"cannot write --html {str(args.html)!r} ({exc.strerror})"
                              ) from None
         print(f"wrote {path}")
         return 0
-    viewer = viz.Viewer(system)
+    viewer = viz.Viewer(system, show=show)
     try:
         print(f"meshcat serves {viewer.url}", flush=True)
         viewer.replay(run, speed=args.speed, fps=VIEW_FPS, max_frames=args.max_frames,
