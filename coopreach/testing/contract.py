@@ -45,7 +45,13 @@ RUN_T = 0.5
 
 
 def random_state(system, rng, t=0.7):
-    """A random (t, q, v) within joint bounds, q clipped to ±1.2 rad plus noise."""
+    """A random (t, q, v) within joint bounds, q clipped to ±1.2 rad plus noise.
+
+    Pinocchio's random configuration draws from a generator of its own, shared by every
+    caller: it is seeded from ``rng`` first, so a check's states depend on its seed only (not
+    on which tests ran before it in the process).
+    """
+    pin.seed(int(rng.integers(0, 2**31 - 1)))
     q = pin.randomConfiguration(system.model, -np.ones(system.nq), np.ones(system.nq))
     q = np.clip(q, -1.2, 1.2) + 0.1 * rng.standard_normal(system.nq)
     v = rng.uniform(-1.0, 1.0, system.nv)
