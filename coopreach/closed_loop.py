@@ -101,6 +101,7 @@ class ClosedLoop:
         self.n_evaluations = 0
         self.delays = tuple(p for term in self.terms for p in term.delays() if not p.is_zero)
         self.history: History | None = None
+        self._live: dict[int, tuple[Vector, Vector]] = {}  # a run's live storages, by term
 
     @classmethod
     def from_laws(cls, system: DualArm, law_left: Law, law_right: Law,
@@ -276,7 +277,7 @@ class ClosedLoop:
         """Σ over the terms' supply (N,) [W] along samples (the delays' cross terms)."""
         samples = Samples(t, Q, Vv, X, self.system, lambda j: self.state(float(t[j]), Q[j],
                                                                              Vv[j], True))
-        live = getattr(self, "_live", {})
+        live = self._live
         return sum((live[id(term)][1][:len(t)] if id(term) in live
                     else term.supply_samples(samples) for term in self.terms),
                    np.zeros(len(t)))
@@ -384,7 +385,7 @@ class ClosedLoop:
         parts = np.zeros((N, 3))
         parts[:, :2] = potential
         index = {"left": 0, "right": 1, "coupling": 2}
-        live = getattr(self, "_live", {})
+        live = self._live
         for term in self.terms:
             if id(term) in live:
                 parts[:, index[term.part]] += live[id(term)][0][:N]
