@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from .. import scenarios
@@ -15,6 +16,15 @@ from ..budget import check_duration
 from ..exceptions import CoopreachError, SweepError
 from ..files.strict_json import MAX_DEPTH, nesting_depth, shown
 from ..scenarios.settings import MAX_SEED
+from ..scenarios.user_terms import (
+    check_field,
+    default_term,
+    is_file_spec,
+    jsonable,
+    load_term_class,
+    typed_field,
+)
+from ..terms import Term
 from .parameters import (
     _RUN_DEFAULTS,
     _RUN_KEYS,
@@ -29,11 +39,15 @@ from .parameters import (
 )
 
 
-def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenario]:
+def normalise(raw: Mapping[str, Any], root: Path | None = None
+              ) -> tuple[dict[str, Any], scenarios.Scenario]:
     """Check a description given as nested dicts; return its normalised tables and base scenario.
 
     See :meth:`SweepSpec.from_dict <coopreach.sweep.spec.SweepSpec.from_dict>`, which wraps
-    the result, for what is checked and raised.
+    the result, for what is checked and raised. ``root`` is the folder relative paths of
+    ``[sweep] terms`` are read from (the description file's; default the working folder);
+    the normalised tables hold them as absolute paths, so that a results folder's
+    ``sweep.toml`` names the same files.
     """
     if not isinstance(raw, Mapping):
         raise SweepError(f"a sweep description is a table of tables; received {shown(raw)}")
@@ -66,8 +80,21 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
             or not 1 <= samples <= MAX_SEED:
         raise SweepError(f"[sweep] samples must be an integer >= 1 and <= 2**63 - 1 (the number of "
                          f"random draws); received {shown(samples)}")
+    term_specs, defaults = _load_terms(head.get("terms", []), root, base)
+
+    def term_value(current: Any, value: Any, where: str) -> Any:
+        return jsonable(typed_field(current, value, where, SweepError))
+
     grid = {}
     for name, values in raw.get("grid", {}).items():
+        if "." in name:
+            current = _term_field(name, "[grid]", defaults)
+            values = values if isinstance(values, list) else [values]
+            if not values:
+                raise SweepError(f"the grid is empty: [grid] {name} = [] has no values; give "
+                                 "at least one")
+            grid[name] = [term_value(current, v, f"[grid] {name}") for v in values]
+            continue
         if name not in PARAMETERS:
             raise _unknown("sweep parameter", name, list(PARAMETERS), "[grid]")
         if not isinstance(values, list):
@@ -78,11 +105,21 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
         grid[name] = [_check_value(name, v, f"[grid] {name}") for v in values]
     rand = {}
     for name, dist in raw.get("random", {}).items():
+        if "." in name:
+            current = _term_field(name, "[random]", defaults)
+            rand[name] = _check_distribution(
+                name, dist, lambda v, w, c=current: term_value(c, v, w),
+                choices_only=not isinstance(current, float))
+            continue
         if name not in PARAMETERS:
             raise _unknown("sweep parameter", name, list(PARAMETERS), "[random]")
         rand[name] = _check_distribution(name, dist)
     fixed = {}
     for name, value in raw.get("fixed", {}).items():
+        if "." in name:
+            current = _term_field(name, "[fixed]", defaults)
+            fixed[name] = term_value(current, value, f"[fixed] {name}")
+            continue
         if name not in PARAMETERS:
             raise _unknown("sweep parameter", name, list(PARAMETERS), "[fixed]")
         fixed[name] = _check_value(name, value, f"[fixed] {name}")
@@ -93,7 +130,7 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
                 raise SweepError(f"parameter {name!r} is given in both [{seen[name]}] and "
                                  f"[{table}]; keep one")
             seen[name] = table
-    _check_together(list(seen), base)
+    _check_together([n for n in seen if "." not in n], base)
     if mode == "grid":
         if rand:
             raise SweepError("mode 'grid' takes no [random] table; set [sweep] mode = "
@@ -123,11 +160,57 @@ def normalise(raw: Mapping[str, Any]) -> tuple[dict[str, Any], scenarios.Scenari
         raise SweepError(f"[run] chunk_size must be an integer >= 1 and <= 2**63 - 1; received "
                          f"{shown(run['chunk_size'])}")
     head_out = {"scenario": base.name, "mode": mode, "seed": seed, "samples": samples}
+    if term_specs:  # only when given: the hash of a sweep without terms is unchanged
+        head_out["terms"] = term_specs
     if "description" in head:
         head_out["description"] = str(head["description"])
     data = {"sweep": head_out, "grid": grid, "random": rand, "fixed": fixed,
             "run": {k: run[k] for k in _RUN_KEYS if k in run}}
     return data, base
+
+
+TERMS_WHERE = "[sweep] terms"
+
+
+def _load_terms(specs: Any, root: Path | None, base: scenarios.Scenario
+                ) -> tuple[list[str], dict[str, Term]]:
+    """``[sweep] terms``: the normalised specs, and each class's term built for ``base``.
+
+    A file path becomes absolute (relative to ``root``). The built terms (``example(system)``
+    or ``CLASS()`` on the base scenario's system) give each field's current value, by which
+    the sweep's values are typed and checked.
+    """
+    if not isinstance(specs, list) or not all(isinstance(s, str) for s in specs):
+        raise SweepError(f"{TERMS_WHERE} must be a list of \"FILE.py:CLASS\" or "
+                         f"\"module:CLASS\" strings; received {shown(specs)}")
+    out: list[str] = []
+    defaults: dict[str, Term] = {}
+    for spec in specs:
+        cls = load_term_class(spec, TERMS_WHERE, SweepError, root)
+        name = cls.__name__
+        if name in defaults:
+            raise SweepError(f"{TERMS_WHERE} names two classes {name!r}; a CLASS.FIELD name "
+                             "must say which, so give each class once")
+        module_of, _, cls_name = spec.rpartition(":")
+        if is_file_spec(module_of):
+            path = Path(module_of).expanduser()
+            if root is not None and not path.is_absolute():
+                path = root / path
+            spec = f"{path.resolve()}:{cls_name}"
+        out.append(spec)
+        defaults[name] = default_term(cls, base.system, TERMS_WHERE, SweepError)
+    return out, defaults
+
+
+def _term_field(name: str, table: str, defaults: Mapping[str, Term]) -> Any:
+    """The current value of the user term's field ``CLASS.FIELD``; SweepError if unknown."""
+    owner, _, field = name.partition(".")
+    where = f"{table} {name}"
+    if owner not in defaults:
+        raise SweepError(f"{where}: {owner!r} is not a class of {TERMS_WHERE} (given: "
+                         f"{', '.join(defaults) or 'none'}); add \"FILE.py:{owner}\" to "
+                         f"{TERMS_WHERE}")
+    return check_field(defaults[owner], field, where, SweepError)
 
 
 def _check_durations(run: dict[str, Any], grid: Mapping[str, Any], rand: Mapping[str, Any],

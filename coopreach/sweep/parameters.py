@@ -25,7 +25,7 @@ __all__ = ["PARAMETERS"]
 _MATRIX_PARAMS = tuple(name for name, p in SPECS.items() if p.kind in ("gain", "friction"))
 _TEXT_PARAMS = tuple(name for name, p in SPECS.items() if p.kind == "choice")
 _TABLES = ("sweep", "grid", "random", "fixed", "run")
-_SWEEP_KEYS = ("scenario", "mode", "seed", "samples", "description")
+_SWEEP_KEYS = ("scenario", "mode", "seed", "samples", "terms", "description")
 _RUN_DEFAULTS: dict[str, Any] = {"dt_out": 0.01, "chunk_size": 16, "method": "DOP853",
                                  "enforce_theorem": True}
 _RUN_KEYS = ("t_final", "dt_out", "chunk_size", "method", "rtol", "atol", "enforce_theorem")
@@ -67,8 +67,19 @@ def _check_together(names: Sequence[str], base: Any) -> None:
     _sweep_error(settings.check_together, names, base)
 
 
-def _check_distribution(name: str, dist: Any) -> dict[str, Any]:
+def _check_distribution(name: str, dist: Any,
+                        check: Callable[[Any, str], Any] | None = None,
+                        choices_only: bool = False) -> dict[str, Any]:
+    """A ``[random]`` distribution of ``name``, checked and normalised.
+
+    ``check(value, where)`` checks one value (default: the parameter's own check); with
+    ``choices_only`` only ``{choices = [...]}`` is accepted (a user term's field that is not
+    a number).
+    """
     where = f"[random] {name}"
+    if check is None:
+        def check(value: Any, where: str) -> Any:
+            return _check_value(name, value, where)
     if not isinstance(dist, Mapping):
         raise SweepError(f"{where} must be a distribution, {_DISTRIBUTIONS}; received "
                          f"{dist!r} (put one value for every run in [fixed])")
@@ -77,11 +88,11 @@ def _check_distribution(name: str, dist: Any) -> dict[str, Any]:
         choices = dist["choices"]
         if not isinstance(choices, list) or not choices:
             raise SweepError(f"{where}: choices must be a non-empty list; received {choices!r}")
-        return {"choices": [_check_value(name, c, where) for c in choices]}
-    if name in SPECS and SPECS[name].kind in ("choice", "int", "bool"):
+        return {"choices": [check(c, where) for c in choices]}
+    if choices_only or name in SPECS and SPECS[name].kind in ("choice", "int", "bool"):
         raise SweepError(f"{where}: {name} takes {{choices = [...]}} only")
     if keys in ({"low", "high"}, {"low", "high", "log"}):
-        low, high = (_check_value(name, dist[k], where) for k in ("low", "high"))
+        low, high = (check(dist[k], where) for k in ("low", "high"))
         if isinstance(low, list) or isinstance(high, list):
             raise SweepError(f"{where}: low and high must be numbers")
         if high < low:

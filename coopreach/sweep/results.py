@@ -68,7 +68,8 @@ class SweepResults:
     @property
     def metric_names(self) -> list[str]:
         """Metric columns (SPEC §5)."""
-        skip = {"run_id", "sample", "error", "error_type", "elapsed_s", *PARAMETERS}
+        skip = {"run_id", "sample", "error", "error_type", "elapsed_s", *PARAMETERS,
+                *(self.spec.parameter_names if self.spec is not None else ())}
         return [n for n in self.columns if n not in skip]
 
     @property

@@ -29,7 +29,15 @@ from ..scenarios.settings import (
     random_stream,
     text_depth,
 )
-from .normalise import normalise
+from ..scenarios.user_terms import (
+    check_field,
+    default_term,
+    load_term_class,
+    replace_fields,
+    typed_field,
+    with_terms,
+)
+from .normalise import TERMS_WHERE, normalise
 from .parameters import _MATRIX_PARAMS, _TABLES, _TEXT_PARAMS, _draw
 
 
@@ -49,18 +57,25 @@ class SweepSpec:
 
     # ---- construction ------------------------------------------------------------------
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> SweepSpec:
+    def from_dict(cls, raw: Mapping[str, Any], root: str | os.PathLike[str] | None = None
+                  ) -> SweepSpec:
         """Check and normalise a description given as nested dicts (TOML/JSON layout).
+
+        ``root`` is the folder the relative paths of ``[sweep] terms`` are read from
+        (:func:`load_spec` passes the file's folder; default the working folder).
 
         Raises
         ------
         SweepError
             Unknown table, key or parameter (the message lists the valid ones), an empty
             grid, a value out of range (e.g. a mass scale <= 0), a malformed distribution.
+            A ``[sweep] terms`` file that is missing or raises on import, a class that is not
+            a :class:`~coopreach.terms.Term`, an unknown ``CLASS.FIELD`` (the message lists
+            the fields) or a value of the wrong type for it.
         ScenarioError
             Unknown scenario name.
         """
-        data, base = normalise(raw)
+        data, base = normalise(raw, None if root is None else Path(root))
         return cls(data, base)
 
     @classmethod
@@ -133,7 +148,7 @@ class SweepSpec:
         """
         given = {*self.data["grid"], *self.data["random"], *self.data["fixed"]}
         out = ["coupling", *(n for n in _TEXT_PARAMS if n != "coupling" and n in given)]
-        for name in _MATRIX_PARAMS:
+        for name in (*_MATRIX_PARAMS, *(n for n in given if "." in n)):  # CLASS.FIELD too
             values = [*self.data["grid"].get(name, []),
                       *self.data["random"].get(name, {}).get("choices", [])]
             if name in self.data["fixed"]:
@@ -166,15 +181,41 @@ class SweepSpec:
         out.setdefault("coupling", self.base.default_coupling)
         return out
 
+    @property
+    def term_specs(self) -> list[str]:
+        """``[sweep] terms``: the user's terms, ``/absolute/FILE.py:CLASS`` or ``module:CLASS``."""
+        return list(self.data["sweep"].get("terms", []))
+
     def setup(self, run_id: int) -> tuple[scenarios.Scenario, str, float]:
         """``(scenario, coupling, t_final)`` of run ``run_id``, ready to simulate.
 
         :func:`coopreach.scenarios.settings.configure` of the run's parameters, as
         ``coopreach run --set`` does; ``q0_perturbation`` draws from the stream of the
-        sweep's seed and the run's sample.
+        sweep's seed and the run's sample. The ``[sweep] terms`` are built for the run's
+        system (``example(system)`` or ``CLASS()``), their ``CLASS.FIELD`` values replaced,
+        and added to its loop, as ``coopreach run --term FILE.py:CLASS --set CLASS.FIELD=V``
+        does; each class is imported here, in the process that runs the sweep's chunk.
         """
-        return configure(self.base, self.parameters(run_id), t_final=self.data["run"]["t_final"],
-                         seed=self.data["sweep"]["seed"], sample=run_id % self.samples)
+        params = self.parameters(run_id)
+        sc, label, t_final = configure(
+            self.base, {k: v for k, v in params.items() if "." not in k},
+            t_final=self.data["run"]["t_final"], seed=self.data["sweep"]["seed"],
+            sample=run_id % self.samples)
+        if not self.term_specs:
+            return sc, label, t_final
+        terms = []
+        for spec in self.term_specs:
+            cls = load_term_class(spec, TERMS_WHERE, SweepError)
+            term = default_term(cls, sc.system, TERMS_WHERE, SweepError)
+            replaced = {}
+            for name, value in params.items():
+                owner, _, field = name.partition(".")
+                if owner == cls.__name__:
+                    where = f"{name} = {cut(repr(value))}"
+                    current = check_field(term, field, where, SweepError)
+                    replaced[field] = typed_field(current, value, where, SweepError)
+            terms.append(replace_fields(term, replaced, TERMS_WHERE, SweepError))
+        return with_terms(sc, terms), label, t_final
 
     def simulate_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :meth:`Scenario.simulate` shared by every run."""
@@ -207,8 +248,14 @@ class SweepSpec:
             if not body:
                 continue
             lines.append(f"\n[{table}]")
-            lines.extend(f"{key} = {_toml(value)}" for key, value in body.items())
+            lines.extend(f"{_key(key)} = {_toml(value)}" for key, value in body.items())
         return "\n".join(lines) + "\n"
+
+
+def _key(name: str) -> str:
+    """A TOML key: bare if it can be, else quoted (``"SpringK.k"``: a dot would nest)."""
+    return name if name and all(c.isascii() and (c.isalnum() or c in "_-")
+                                for c in name) else json.dumps(name)
 
 
 def _toml(value: Any) -> str:
@@ -223,7 +270,7 @@ def _toml(value: Any) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml(v) for v in value) + "]"
     if isinstance(value, Mapping):
-        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
+        return "{" + ", ".join(f"{_key(k)} = {_toml(v)}" for k, v in value.items()) + "}"
     raise SweepError(f"cannot write {value!r} to TOML")
 
 
@@ -263,4 +310,4 @@ def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
     except RecursionError:
         raise SweepError(f"cannot parse {name!r}: it nests lists or tables too deeply"
                          ) from None
-    return SweepSpec.from_dict(raw)
+    return SweepSpec.from_dict(raw, path.resolve().parent)
