@@ -4,8 +4,9 @@
 runs or resumes a sweep (SIGTERM and SIGHUP stop it as Ctrl-C does: finished chunks are kept,
 the workers end, the exit status is 128 + the signal number);
 ``coopreach sweep-plot DIR --metric NAME --x PARAM --y PARAM`` draws a heat map of one metric
-over two swept parameters into ``DIR``. :func:`add_commands` is called by
-:func:`coopreach.cli.build_parser`.
+over two swept parameters into ``DIR``; without ``--y``, ``--metric NAME --x PARAM [--hue
+PARAM]`` draws the metric against one parameter, a line per value of the ``--hue`` one.
+:func:`add_commands` is called by :func:`coopreach.cli.build_parser`.
 """
 
 from __future__ import annotations
@@ -49,12 +50,17 @@ def add_commands(sub: Any) -> None:
                           "with the time elapsed and left when the output is not a terminal")
     run.set_defaults(handler=cmd_sweep)
 
-    plot = sub.add_parser("sweep-plot", help="heat map of one metric over two swept parameters")
+    plot = sub.add_parser("sweep-plot", help="heat map of one metric over two swept parameters, "
+                                             "or (without --y) the metric against one")
     plot.add_argument("out", type=Path, metavar="DIR", help="results folder of a sweep")
     plot.add_argument("--metric", required=True, metavar="NAME",
                       help="metric column, e.g. sync_error_integral_rad_s")
     plot.add_argument("--x", required=True, metavar="PARAM", help="parameter on the x axis")
-    plot.add_argument("--y", required=True, metavar="PARAM", help="parameter on the y axis")
+    plot.add_argument("--y", default=None, metavar="PARAM",
+                      help="parameter on the y axis of a heat map; without it, a line plot of "
+                           "the metric against --x")
+    plot.add_argument("--hue", default=None, metavar="PARAM",
+                      help="line plot: one line per value of this parameter, e.g. coupling")
     plot.add_argument("--where", action="append", default=None, metavar="PARAM=VALUE",
                       help="keep only these runs (repeatable), e.g. coupling=velocity")
     plot.add_argument("--baseline", action="append", default=None, metavar="PARAM=VALUE",
@@ -62,7 +68,8 @@ def add_commands(sub: Any) -> None:
     plot.add_argument("--reduce", default="mean", choices=("mean", "median", "min", "max"),
                       help="how runs sharing a cell combine (default: mean)")
     plot.add_argument("--png", type=Path, default=None, metavar="FILE",
-                      help="output file (default: DIR/heatmap-METRIC-X-Y.png)")
+                      help="output file (default: DIR/heatmap-METRIC-X-Y.png, or "
+                           "DIR/lines-METRIC-X[-HUE].png)")
     plot.set_defaults(handler=cmd_sweep_plot)
 
 
@@ -212,9 +219,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep_plot(args: argparse.Namespace) -> int:
-    """Draw a heat map of a finished (or partial) sweep into its folder."""
+    """Draw a heat map (or, without ``--y``, a line plot) of a finished or partial sweep."""
     from ..exceptions import CoopreachError, SweepError, UsageError
-    from ..sweep import load_results, save_heatmap
+    from ..sweep import load_results, save_heatmap, save_lineplot
+
+    if args.y is not None and args.hue is not None:
+        raise UsageError("--hue draws lines against --x; --y draws a heat map: give one of "
+                         "them")
+    if args.y is None and args.baseline:
+        raise UsageError("--baseline compares heat-map cells; give --y, or filter the line "
+                         "plot with --where")
 
     try:
         found = args.out.is_dir()
@@ -238,12 +252,16 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
         print(f"note: the sweep is incomplete ({len(res)} of {res.spec.n_runs} runs); "
               "plotting the finished ones", file=sys.stderr)
     try:
-        path = save_heatmap(args.out, args.metric, args.x, args.y, where=args.where,
-                            baseline=args.baseline, reduce=args.reduce, path=args.png)
+        if args.y is None:
+            path = save_lineplot(args.out, args.metric, args.x, args.hue, where=args.where,
+                                 reduce=args.reduce, path=args.png)
+        else:
+            path = save_heatmap(args.out, args.metric, args.x, args.y, where=args.where,
+                                baseline=args.baseline, reduce=args.reduce, path=args.png)
     except CoopreachError:
         raise
     except OSError as exc:
-        raise UsageError(f"cannot write the heat map {str(args.png or args.out)[:60]!r} "
+        raise UsageError(f"cannot write the plot {str(args.png or args.out)[:60]!r} "
                          f"({exc.strerror}); pass --png with a file in a folder you can write "
                          "to") from None
     print(f"wrote {path}")

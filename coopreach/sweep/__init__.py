@@ -84,6 +84,7 @@ from .engines import BLAS_THREAD_VARIABLES as BLAS_THREAD_VARIABLES
 from .engines import _start_method as _start_method
 from .engines import connect, dask_summary
 from .heatmap import plot_heatmap, save_heatmap
+from .lineplot import plot_lines, save_lineplot
 from .lock import folder_lock as folder_lock
 from .parameters import PARAMETERS
 from .results import Pivot, SweepResults, load_results
@@ -108,10 +109,12 @@ __all__ = [
     "load_results",
     "load_spec",
     "plot_heatmap",
+    "plot_lines",
     "read_table",
     "run_chunk",
     "run_sweep",
     "save_heatmap",
+    "save_lineplot",
     "table_suffix",
     "write_table",
 ]
