@@ -19,6 +19,10 @@ SYSTEMS = ("planar2-shared-base", "planar4-shoulders", "panda-pair")
 
 @pytest.fixture(scope="module")
 def example():
+    # loaded once per process: its terms register their kinds, and a kind registered twice
+    # is an error (tests/test_term_declarations.py loads the same file)
+    if "custom_coupling" in sys.modules:
+        return sys.modules["custom_coupling"]
     spec = importlib.util.spec_from_file_location("custom_coupling", EXAMPLE)
     module = importlib.util.module_from_spec(spec)
     sys.modules["custom_coupling"] = module  # dataclasses resolve their module by name

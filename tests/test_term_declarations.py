@@ -56,10 +56,12 @@ def test_built_in_terms_declare_their_targets_and_sign_maps(pair) -> None:
 
 def test_a_term_of_the_earlier_api_keeps_its_sign_map(pair) -> None:
     """examples/custom_coupling.py declares ``sign_map`` as a field and nothing else."""
-    spec = importlib.util.spec_from_file_location("custom_coupling_declarations", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
+    module = sys.modules.get("custom_coupling")  # loaded once per process (its kinds
+    if module is None:                          # register, and twice is an error)
+        spec = importlib.util.spec_from_file_location("custom_coupling", EXAMPLE)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # dataclasses look their module up there
+        spec.loader.exec_module(module)
     term = module.SpringDamperCoupling.example(pair)
     assert "coupling_sign_map" not in type(term).__dict__
     assert np.array_equal(term.coupling_sign_map(), term.sign_map)
@@ -97,3 +99,30 @@ def test_every_engine_block_declares_whether_it_needs_the_closed_chain() -> None
     assert all(issubclass(c, term_primitives.Block) for c in free + chain)
     assert [c.closed_chain_only for c in free] == [False] * len(free)
     assert [c.closed_chain_only for c in chain] == [True] * len(chain)
+
+
+def test_the_same_file_imported_twice_registers_its_kinds_once(tmp_path) -> None:
+    """A user's file imported by ``--term`` and by their own script (two module names, one
+    file) is one definition; another class under a taken kind is still refused."""
+    from coopreach.exceptions import CoopreachError
+    from coopreach.terms import term_class
+
+    path = tmp_path / "twice.py"
+    path.write_text("from dataclasses import dataclass\nfrom coopreach.terms import Term, "
+                    "register_term\n\n@register_term\n@dataclass(frozen=True)\nclass Twice(Term):"
+                    "\n    kind = 'twice_test'\n")
+    classes = []
+    for name in ("twice_a", "twice_b"):
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        classes.append(module.Twice)
+    assert term_class("twice_test") is classes[1]
+    other = tmp_path / "other.py"
+    other.write_text(path.read_text())
+    spec = importlib.util.spec_from_file_location("twice_c", other)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["twice_c"] = module
+    with pytest.raises(CoopreachError, match="registered twice"):
+        spec.loader.exec_module(module)
