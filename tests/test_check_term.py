@@ -42,7 +42,8 @@ def test_an_energy_term_class_passes_the_contract():
     assert report.passed, str(report)
     assert [c for _, c in report.checked] == ["split", "gradient", "dissipation", "samples",
                                               "power_balance"]
-    assert set(report.residuals["planar2-shared-base"]) == {"python"}
+    # compiled C makes it an engine block (tests/test_energy_engine.py): both backends
+    assert set(report.residuals["planar2-shared-base"]) >= {"python"}
     assert "power_balance  ok (residual/V: python" in str(report)
     report.raise_if_failed()
 

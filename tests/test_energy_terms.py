@@ -18,6 +18,7 @@ from term_contract import check_term
 
 from coopreach import ClosedLoop, scenarios, simulate, sym
 from coopreach.exceptions import CoopreachError, DimensionError, GainError
+from coopreach.sim.compiled import available
 from coopreach.sym import codegen
 from coopreach.terms import EnergyTerm, LoopState, Term
 
@@ -139,7 +140,9 @@ def test_energy_terms_keep_the_contract(pair):
     for term in (HardeningSpring.example(system), TanhCoupling.example(system),
                  EndPointSpring()):
         residuals = check_term(system, term)
-        assert set(residuals) == {"python"}  # no compiled form: the Python path only
+        # compiled C is an engine block (tests/test_energy_engine.py): both paths checked
+        both = codegen.compiler() is not None and available()
+        assert set(residuals) == ({"python", "compiled"} if both else {"python"})
 
 
 def test_energy_terms_equal_the_numpy_law(pair):

@@ -95,6 +95,8 @@ PYBIND11_MODULE(_fastloop, m) {
       .def("set_coulomb", &FastLoop::set_coulomb)
       .def("set_barrier", &FastLoop::set_barrier)
       .def("set_spring_saturation", &FastLoop::set_spring_saturation)
+      .def("add_energy", &FastLoop::add_energy, py::arg("fn"), py::arg("sz_arg"),
+           py::arg("sz_res"), py::arg("sz_iw"), py::arg("sz_w"), py::arg("uses_x"))
       .def("add_image", [](FastLoop& s, int side, int kind, int k, const std::vector<double>& sc,
                            const std::vector<Eigen::Vector2d>& c,
                            const std::vector<Eigen::Vector2d>& size,

@@ -6,6 +6,7 @@
 //         - b v_i + sqrt(2b) S_i r_i        wave channels (wave.cpp)
 //         - f tanh(v / eps)                 smoothed Coulomb friction (plant)
 //         - dP/dq                           joint-limit barrier
+//         + tau_e(q, v, x, J)               energy terms' generated C (EnergyBlock)
 //     (a task spring may be saturated: f = Kp dx min(1, r0 / r), r = |dx|_Kp)
 //     a   = ABA(q, v, tau)
 //
@@ -70,7 +71,12 @@ void FastLoop::integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out)
   pin::integrate(pin_->model, q, dq, q_out);
 }
 
-bool FastLoop::needs_kinematics() const { return !spring_arms_.empty() || !images_.empty(); }
+bool FastLoop::needs_kinematics() const {
+  if (!spring_arms_.empty() || !images_.empty()) return true;
+  for (const auto& e : energies_)
+    if (e.uses_x) return true;
+  return false;
+}
 
 const VectorXd& FastLoop::acceleration(const VectorXd& q, const VectorXd& v) {
   aba_forward_kinematics(q, v);
@@ -162,7 +168,55 @@ const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const Vecto
     tau_.segment(v_starts_[b.receiver], v_sizes_[b.receiver]).noalias() += b.G * b.zhat;
   }
   if (!waves_.empty()) wave_torques(v);  // wave.cpp
+  if (!energies_.empty()) energy_torques(q, v);
   return tau_;
+}
+
+// tau += each energy block's generated torque at (q, v) and, when it reads them, the end
+// points and Jacobians from the kinematics in the data; its rate is kept for rate(v). A
+// function that reports an error leaves a NaN torque: the run stops there as diverged.
+void FastLoop::energy_torques(const VectorXd& q, const VectorXd& v) {
+  const Model& model = pin_->model;
+  Data& data = pin_->data;
+  for (auto& e : energies_) {
+    if (e.uses_x)
+      for (int i = 0; i < 2; ++i) {
+        const pin::SE3& oMf = pin::updateFramePlacement(model, data, pin_->frames[i]);
+        e.x.segment(i * k_, k_) = oMf.translation().head(k_);
+        pin_->J.setZero();
+        pin::getFrameJacobian(model, data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED, pin_->J);
+        e.J[i] = pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]);
+      }
+    e.arg[0] = q.data();
+    e.arg[1] = v.data();
+    e.arg[2] = e.x.data();
+    e.arg[3] = e.J[0].data();
+    e.arg[4] = e.J[1].data();
+    e.res[0] = e.out.data();
+    e.res[1] = &e.rate;
+    if (e.fn(e.arg.data(), e.res.data(), e.iw.data(), e.w.data(), 0) != 0) {
+      e.out.setConstant(NAN);
+      e.rate = NAN;
+    }
+    tau_ += e.out;
+  }
+}
+
+void FastLoop::add_energy(std::uintptr_t fn, long sz_arg, long sz_res, long sz_iw, long sz_w,
+                          bool uses_x) {
+  if (fn == 0 || v_sizes_.size() != 2)
+    throw std::invalid_argument("energy block: a function address and two arms");
+  EnergyBlock e;
+  e.fn = reinterpret_cast<CasadiFn>(fn);
+  e.uses_x = uses_x;
+  e.arg.assign(std::max<long>(sz_arg, 5), nullptr);
+  e.res.assign(std::max<long>(sz_res, 2), nullptr);
+  e.iw.assign(std::max<long>(sz_iw, 1), 0);
+  e.w.assign(std::max<long>(sz_w, 1), 0.0);
+  e.x = VectorXd::Zero(2 * k_);
+  e.out = VectorXd::Zero(nv_);
+  for (int i = 0; i < 2; ++i) e.J[i] = MatrixXd::Zero(k_, v_sizes_[i]);
+  energies_.push_back(std::move(e));
 }
 
 void FastLoop::set_coulomb(const VectorXd& f, const VectorXd& eps) {

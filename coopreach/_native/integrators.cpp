@@ -57,6 +57,7 @@ double FastLoop::rate(const VectorXd& v) {
     if (b.dissipates)
       r += -v.segment(v_starts_[b.receiver], v_sizes_[b.receiver]).dot(b.G * b.zhat) +
            0.5 * b.zhat.dot(b.H * b.zhat);
+  for (const auto& e : energies_) r += e.rate;  // v . dR/dv at the last torque evaluation
   return r;
 }
 

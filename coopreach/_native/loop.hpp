@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <cstdint>
 #include <cmath>
 #include <deque>
 #include <functional>
@@ -67,6 +68,26 @@ struct WaveBlock {
   int offset = 0;
   VectorXd nodes, weights;  // Gauss-Legendre nodes on [-1, 1] of the window storage
   VectorXd r_l, r_r;
+};
+
+// A generated CasADi function, called by its C convention (casadi_int = long long: checked
+// in coopreach/sym/codegen.py), with the work sizes of its `f_work`.
+using CasadiFn = int (*)(const double** arg, double** res, long long* iw, double* w, int mem);
+
+// An energy term's compiled form (coopreach/terms/primitives.py EnergyBlock; dynamics.cpp):
+// fn(q, v, x, J_left, J_right) -> (tau (nv), rate (1)), x the end points (2k) and J the
+// end frames' translational Jacobians (k, n_i; column-major), zero when uses_x is false.
+// The rate of the last torque evaluation joins FastLoop::rate.
+struct EnergyBlock {
+  CasadiFn fn = nullptr;
+  bool uses_x = false;
+  std::vector<const double*> arg;
+  std::vector<double*> res;
+  std::vector<long long> iw;
+  std::vector<double> w;
+  VectorXd x, out;
+  MatrixXd J[2];
+  double rate = 0.0;
 };
 
 // Step points (t, y = [q, v], dy = [v, a]) with linear or cubic Hermite interpolation
@@ -185,6 +206,9 @@ class FastLoop {
                    const VectorXd& margin);
   // task spring s saturated: f = Kp dx min(1, r0 / r), r = sqrt(dx^T Kp dx)
   void set_spring_saturation(int s, double r0);
+  // an energy term's generated function (EnergyBlock), at address fn, with its f_work sizes
+  void add_energy(std::uintptr_t fn, long sz_arg, long sz_res, long sz_iw, long sz_w,
+                  bool uses_x);
   // an image-space spring (camera.hpp); the sampled run sets its held frame
   void add_image(const ImageBlock& b);
   std::vector<ImageBlock>& images() { return images_; }
@@ -263,6 +287,8 @@ class FastLoop {
   VectorXd coulomb_f_, coulomb_eps_;                               // empty: none
   VectorXd bar_lo_, bar_hi_, bar_k_, bar_margin_;                  // empty: none
   std::vector<ImageBlock> images_;
+  std::vector<EnergyBlock> energies_;
+  void energy_torques(const VectorXd& q, const VectorXd& v);  // dynamics.cpp
   std::vector<int> v_starts_, v_sizes_;
   MatrixXd A_, B_;
   VectorXd c_;

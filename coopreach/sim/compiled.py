@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..budget import stiff_message
-from ..terms import combine
+from ..terms import EnergyBlock, combine
 from ..terms.delayed_base import window_rule
 from .common import last_interval
 
@@ -61,6 +61,11 @@ def why_not_compiled(loop: Any) -> str | None:
     if any(t.signals_size for t in loop.terms) and not hasattr(
             _fastloop.FastLoop, "add_wave"):
         return "this build of the engine has no wave channel (rebuild the extension)"
+    energy = [t.describe() for t in loop.terms if any(
+        isinstance(p, EnergyBlock) for p in t.primitives(loop.system))]
+    if energy and not hasattr(_fastloop.FastLoop, "add_energy"):
+        return (f"this build of the engine has no energy blocks, which the terms {energy} "
+                "need (rebuild the extension)")
     model = loop.system.model
     bad = sorted({model.joints[j].shortname() for j in range(1, model.njoints)
                   if model.joints[j].shortname() not in AXES})
@@ -118,6 +123,8 @@ def compile_loop(loop: Any) -> Any:
                                                                  b.margin)))
     for img in form.images:
         _add_image(fast, img, system.task_dim)
+    for e in form.energies:  # the generated C, called by address (kept alive by e.keep)
+        fast.add_energy(int(e.address), *(int(n) for n in e.work), bool(e.uses_x))
     nodes, weights = window_rule() if form.waves else (None, None)
     for w in form.waves:
         fast.add_wave(np.asarray(w.b, dtype=float), np.asarray(w.sign_map, dtype=float),

@@ -8,7 +8,10 @@ the same functions loaded from a shared library built from their generated C
 ``$XDG_CACHE_HOME/coopreach/energy/cr_<hash>.so`` (``~/.cache/coopreach`` when
 ``XDG_CACHE_HOME`` is unset), the hash being that of the expressions, CasADi's version and the
 compiler command: a second process, or a second term with the same expressions, loads it
-without compiling.
+without compiling. Each function ``f`` also gets ``f_rows`` in the library (:data:`ROWS_C`):
+``f`` over many rows in one call (:meth:`DirectCall.rows`, a run's storage at its samples),
+and its address and work sizes (:attr:`DirectCall.address`, :attr:`DirectCall.work`) let
+the compiled engine call it (:class:`~coopreach.terms.primitives.EnergyBlock`).
 
 Without a compiler (none on ``PATH``, ``CC`` naming none, a failed compilation, or
 ``COOPREACH_ENERGY_C=0``) the evaluator keeps CasADi's interpreted functions and says why in
@@ -35,6 +38,27 @@ CFLAGS = ("-O3", "-shared", "-fPIC")
 COMPILE_TIMEOUT_S = 120.0
 """Longest compilation before falling back to the interpreter [s]."""
 _LOADED: dict[str, Evaluator] = {}
+ROWS_C = """
+#include <stdlib.h>
+/* coopreach: {f} over n rows; input i of row j at arg[i] + j * (its size), outputs alike */
+int {f}_rows(casadi_int n, const casadi_real** arg, casadi_real** res) {{
+  const casadi_real* a[{sz_arg}];
+  casadi_real* r[{sz_res}];
+  casadi_int* iw = (casadi_int*)malloc(sizeof(casadi_int) * {sz_iw});
+  casadi_real* w = (casadi_real*)malloc(sizeof(casadi_real) * {sz_w});
+  casadi_int j;
+  int flag = iw == 0 || w == 0;
+  for (j = 0; j < n && !flag; ++j) {{
+{point}    flag = {f}(a, r, iw, w, 0);
+  }}
+  free(iw);
+  free(w);
+  return flag;
+}}
+"""
+"""The C appended to the generated file for each function (``f_rows``)."""
+ROWS_VERSION = "rows1"
+"""Part of the hash: a library without the ``f_rows`` functions is never reused."""
 
 
 def cache_root() -> Path:
@@ -101,6 +125,16 @@ class DirectCall:
         fn.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
         fn.restype = ctypes.c_int
         self._fn, self._lib = fn, lib
+        self.address = int(ctypes.cast(fn, ctypes.c_void_p).value or 0)
+        """The function's address (what the compiled engine calls)."""
+        self.work = (n_arg, n_res, n_iw, n_w)
+        """``(sz_arg, sz_res, sz_iw, sz_w)`` of the generated ``f_work`` (each ≥ 1)."""
+        rows = getattr(lib, f"{symbol}_rows")
+        rows.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p]
+        rows.restype = ctypes.c_int
+        self._rows = rows
+        self._sizes_in = [f.numel_in(i) for i in range(f.n_in())]
+        self._sizes_out = [f.numel_out(i) for i in range(f.n_out())]
         self._iw_p, self._w_p = self._iw.ctypes.data, self._w.ctypes.data
 
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
@@ -112,10 +146,28 @@ class DirectCall:
             raise RuntimeError("a compiled energy function reported an error")
         return self.outputs
 
+    def rows(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        """The outputs (new arrays, (N, size_i)) at N rows of inputs, in one C call.
+
+        Each input is an (N, size_i) array (converted to C-contiguous float64): row j holds
+        that input's dense column-major data at point j.
+        """
+        X = [np.ascontiguousarray(np.reshape(x, (len(x), -1)), dtype=float) for x in inputs]
+        N = len(X[0]) if X else 0
+        if [x.shape for x in X] != [(N, s) for s in self._sizes_in]:
+            raise ValueError(f"rows: inputs of shapes {[x.shape for x in X]}; expected "
+                             f"(N, size) with sizes {self._sizes_in}")
+        out = [np.zeros((N, s)) for s in self._sizes_out]
+        arg = (ctypes.c_void_p * max(1, len(X)))(*(x.ctypes.data for x in X))
+        res = (ctypes.c_void_p * max(1, len(out)))(*(o.ctypes.data for o in out))
+        if N and self._rows(N, arg, res):
+            raise RuntimeError("a compiled energy function reported an error")
+        return out
+
 
 def expression_hash(functions: dict[str, ca.Function], cc: str | None) -> str:
     """A hash of the functions' expressions, CasADi's version and the compiler command."""
-    h = hashlib.sha256(f"{ca.__version__}|{cc}|{' '.join(CFLAGS)}".encode())
+    h = hashlib.sha256(f"{ca.__version__}|{cc}|{' '.join(CFLAGS)}|{ROWS_VERSION}".encode())
     for name in sorted(functions):
         h.update(name.encode())
         h.update(functions[name].serialize().encode())
@@ -128,6 +180,16 @@ def _renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
+def _rows_c(symbol: str, f: ca.Function) -> str:
+    """The C of ``symbol_rows`` (:data:`ROWS_C`) for the generated ``symbol`` of ``f``."""
+    point = "".join(f"    a[{i}] = arg[{i}] + j * {f.numel_in(i)};\n" for i in range(f.n_in()))
+    point += "".join(f"    r[{i}] = res[{i}] + j * {f.numel_out(i)};\n"
+                     for i in range(f.n_out()))
+    return ROWS_C.format(f=symbol, sz_arg=max(1, f.sz_arg(), f.n_in()),
+                         sz_res=max(1, f.sz_res(), f.n_out()), sz_iw=max(1, f.sz_iw()),
+                         sz_w=max(1, f.sz_w()), point=point)
+
+
 def _build(functions: dict[str, ca.Function], stem: str, cc: str, folder: Path) -> Path:
     """Generate and compile the C of ``functions`` into ``folder/stem.so`` (atomically)."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -137,6 +199,9 @@ def _build(functions: dict[str, ca.Function], stem: str, cc: str, folder: Path) 
         for name, f in functions.items():
             gen.add(_renamed(f, f"{stem}_{name}"))
         gen.generate(tmp + os.sep)
+        with open(Path(tmp) / f"{stem}.c", "a") as c_file:
+            for name, f in functions.items():
+                c_file.write(_rows_c(f"{stem}_{name}", f))
         so = Path(tmp) / f"{stem}.so"
         subprocess.run([cc, *CFLAGS, "-o", str(so), str(Path(tmp) / f"{stem}.c")],
                        check=True, capture_output=True, timeout=COMPILE_TIMEOUT_S)

@@ -55,6 +55,7 @@ from .output_coupling import OutputCoupling
 from .primitives import (
     CompiledForm,
     DelayedJointBlock,
+    EnergyBlock,
     GravityBlock,
     ImageSpringBlock,
     JointBarrierBlock,
@@ -83,6 +84,7 @@ __all__ = [
     "DelayedDamper",
     "DelayedJointBlock",
     "DelayedSpring",
+    "EnergyBlock",
     "EnergyArgs",
     "EnergyTerm",
     "GravityBlock",

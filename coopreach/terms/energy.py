@@ -21,7 +21,10 @@ V, and the term is passive whenever v·∂R/∂v ≥ 0 (true for R ≥ 0 convex 
 The derivatives are built once per term and arm size, then evaluated numerically through
 compiled C (:mod:`coopreach.sym.codegen`, cached on disk) or, without a C compiler, CasADi's
 interpreter; :meth:`EnergyTerm.describe` (and so the run's ``info["terms"]``) says which.
-The term runs on the Python reference path (its :meth:`~EnergyTerm.primitives` are ``None``).
+Compiled, the term is an engine primitive (:class:`~coopreach.terms.primitives.EnergyBlock`:
+the engine calls the generated ``engine`` function, torque and dissipation rate, by its
+address, with the end points and Jacobians of its own kinematics); interpreted, its
+:meth:`~EnergyTerm.primitives` are ``None`` and it runs on the Python reference path.
 
 Checked when a loop is built with the term (:meth:`EnergyTerm.conditions`) on
 :data:`N_SAMPLES` seeded states: V and R are scalars, V reads no velocity, R ≥ 0,
@@ -42,6 +45,7 @@ import numpy as np
 from .._checks import Vector
 from ..exceptions import CoopreachError, DimensionError, GainError
 from .base import Condition, LoopState, Samples, Term
+from .primitives import EnergyBlock
 
 if TYPE_CHECKING:
     from ..sym.codegen import Evaluator
@@ -211,6 +215,7 @@ class EnergyTerm(Term):
         V, rate, R = ca.densify(V), ca.densify(ca.dot(v, dRdv)), ca.densify(R)
         functions = {
             "total": ca.Function("total", [q, v, x, J_left, J_right], [cons + diss]),
+            "engine": ca.Function("engine", [q, v, x, J_left, J_right], [cons + diss, rate]),
             "torque": ca.Function("torque", [q, v, x, J_left, J_right], [cons, diss],
                                   ["q", "v", "x", "J_left", "J_right"], ["cons", "diss"]),
             "storage": ca.Function("storage", [q, x], [V], ["q", "x"], ["V"]),
@@ -339,10 +344,8 @@ class EnergyTerm(Term):
         b = self.built(samples.system)
         N = len(samples.t)
         X = np.hstack(samples.x) if b.uses_x else np.zeros((N, 2 * b.sizes[2]))
-        if b.direct is not None:
-            f = b.direct["storage"]
-            Q, X = np.ascontiguousarray(samples.q, dtype=float), np.ascontiguousarray(X)
-            return np.array([f(Q[j], X[j])[0][0] for j in range(N)])
+        if b.direct is not None:  # every sample in one C call
+            return b.direct["storage"].rows(samples.q, X)[0][:, 0]
         if N == 0:
             return np.zeros(0)
         return np.asarray(b.storage.map(N)(samples.q.T, X.T)).ravel()
@@ -357,6 +360,14 @@ class EnergyTerm(Term):
         return float(b.rate(s.q, s.v, x)[0])
 
     # ---- theory, compilation, description -----------------------------------------------
+    def primitives(self, system: DualArm) -> tuple[EnergyBlock] | None:
+        """The engine's block calling the compiled C, or ``None`` when it is interpreted."""
+        b = self.built(system)
+        call = (b.direct or {}).get("engine")
+        if call is None:
+            return None
+        return (EnergyBlock(call.address, call.work, b.uses_x, call),)
+
     def conditions(self, terms: Sequence[Term] = (), system: DualArm | None = None
                    ) -> tuple[Condition, ...]:
         """None: V and R are checked (raising) when ``system`` is given, see the module."""

@@ -12,6 +12,8 @@ A term compiles when it can be written with these (``Term.primitives``):
 - :class:`JointBarrierBlock`: the joint-limit barrier's −∂P/∂q_j (conservative);
 - :class:`ImageSpringBlock`: τ_i = −J_iᵀ Ĵ_sᵀ K_s (s − s_d), the image-space spring on what a
   camera rig measures (coopreach/_native/camera.cpp repeats coopreach/camera/'s formulas).
+- :class:`EnergyBlock`: an energy term's torque and dissipation rate from its generated C
+  (:mod:`coopreach.terms.energy`), called by the engine through the function's address;
 - :class:`WaveBlock`: the wave-variable channel, τ_i = −b v_i + √(2b) S_i r_i with its
   outgoing waves recorded in the engine's past and its energy in transit computed during the
   run (coopreach/_native/wave.cpp repeats coopreach/terms/wave_channel.py's formulas).
@@ -215,8 +217,37 @@ class WaveBlock(Block):
     delay_right: Any
 
 
+@dataclass(frozen=True, eq=False)
+class EnergyBlock(Block):
+    r"""An energy term on the engine: its generated C function, called by address.
+
+    The function (CasADi's C calling convention, ``casadi_int`` of 64 bits) maps
+    (q, v, x, J_left, J_right) to (τ (nv,), the dissipation rate v·∂R/∂v (1,)): x the end
+    points (2k,) [m] and J each end frame's translational Jacobian (k, n_i), column-major,
+    LOCAL_WORLD_ALIGNED, which the engine fills from its kinematics when ``uses_x`` (else
+    zeros). The engine adds τ to the torque and the rate to the loop's dissipation rate
+    (coopreach/_native/dynamics.cpp, ``FastLoop::energy_torques``).
+
+    Attributes
+    ----------
+    address : int
+        The function's address in its loaded library.
+    work : tuple of int
+        ``(sz_arg, sz_res, sz_iw, sz_w)`` from the generated ``f_work``.
+    uses_x : bool
+        The term reads the end points (and so the engine its Jacobians).
+    keep : object
+        What owns the loaded library (kept alive as long as the block).
+    """
+
+    address: int
+    work: tuple[int, int, int, int]
+    uses_x: bool
+    keep: Any = None
+
+
 Primitive = (LinearJointBlock | TaskSpringBlock | GravityBlock | DelayedJointBlock
-             | JointTanhBlock | JointBarrierBlock | ImageSpringBlock | WaveBlock)
+             | JointTanhBlock | JointBarrierBlock | ImageSpringBlock | WaveBlock | EnergyBlock)
 
 
 @dataclass(eq=False)
@@ -234,6 +265,7 @@ class CompiledForm:
     barrier: JointBarrierBlock | None = None
     images: list[ImageSpringBlock] = field(default_factory=list)
     waves: list[WaveBlock] = field(default_factory=list)
+    energies: list[EnergyBlock] = field(default_factory=list)
 
 
 def _merge_joints(old: Any, new: Any, names: tuple[str, ...], what: str) -> Any:
@@ -274,6 +306,8 @@ def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
             form.images.append(p)
         elif isinstance(p, WaveBlock):
             form.waves.append(p)
+        elif isinstance(p, EnergyBlock):
+            form.energies.append(p)
         elif isinstance(p, JointBarrierBlock):
             form.barrier = _merge_joints(form.barrier, p, ("k", "lower", "upper", "margin"),
                                          "joint-limit barriers")
@@ -281,7 +315,7 @@ def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
             raise TypeError(f"not a compiled primitive: {p!r}; primitives are "
                             "LinearJointBlock, TaskSpringBlock, GravityBlock, "
                             "DelayedJointBlock, JointTanhBlock, JointBarrierBlock, "
-                            "ImageSpringBlock and WaveBlock")
+                            "ImageSpringBlock, WaveBlock and EnergyBlock")
     return form
 
 
