@@ -9,6 +9,10 @@ Workloads (10 s simulated at 1 ms steps):
   W1-delay  the W1 pair with 20 ms delays each way (issues 13, 17): the delayed spring and
       damper against their undelayed couplings, and the wave channel (compiled and Python,
       RK4 and Euler) against the undelayed mirror spring.
+  W1-energy  the W1 pair with its coupling written as an energy term (issue 27: a hardening
+      spring with k3 = 0, i.e. the built-in spring's law) on the compiled engine and on the
+      Python path, against the built-in coupling spring of the same stiffness on the engine
+      (DOP853, warm: the generated C compiled and loaded before timing; goal ≤ 1.5x).
   W1-sampled, W2-sampled  a digital controller at 1 kHz (coopreach.sampled) on the compiled
       engine against the continuous compiled run of the same scenario, per simulated
       second (``us/step`` per 0.1 ms simulated: the sampled run's RK4 inner step).
@@ -39,7 +43,7 @@ Every option runs in this same process, interleaved with the baseline, repeated,
 median is reported with its ratio to the baseline of the same workload and integrator.
 
 Usage: python benchmarks/run.py [--json PATH] [--repeats N] [--quick] [--skip-sweep]
-                                [--only sampled|camera|sweep|delay]
+                                [--only sampled|camera|sweep|delay|energy]
 """
 
 from __future__ import annotations
@@ -410,6 +414,43 @@ FLOOR_REPS = 20000
 """Right-hand sides the C++ floor is timed over (~25-100 ms)."""
 
 
+def bench_energy(t_sim: float, repeats: int) -> list[tuple[str, str, str, float, int, float,
+                                                             float]]:
+    """W1-energy: the coupling spring as an energy term, compiled and Python, against the
+    built-in spring on the engine (DOP853, same gains); ``us/step`` per 1 ms simulated."""
+    from dataclasses import dataclass
+
+    from coopreach import simulate, sym
+    from coopreach.terms import CouplingSpring, EnergyTerm
+
+    @dataclass(frozen=True)
+    class HardeningSpring(EnergyTerm):
+        k1: float = 20.0
+        k3: float = 0.0
+
+        def potential(self, a: Any) -> Any:
+            e = a.q_left + a.q_right  # S = −I, the W1 pair's mirror map
+            r2 = sym.dot(e, e)
+            return 0.5 * self.k1 * r2 + 0.25 * self.k3 * r2**2
+
+    sc = scenarios.get("planar2-shared-base")
+    n = sc.system.left.nv
+    S, K = -np.ones(n), 20.0 * np.eye(n)
+    base = sc.closed_loop("none")
+    energy, spring = base.with_terms(HardeningSpring()), base.with_terms(CouplingSpring(S, K, K))
+    q0, v0 = sc.q0(), np.zeros(sc.system.nv)
+    names = ("built-in spring (baseline)", "energy spring, compiled", "energy spring, python")
+    opts = {names[0]: lambda: simulate(spring, q0, v0, t_sim, backend="compiled"),
+            names[1]: lambda: simulate(energy, q0, v0, t_sim, backend="compiled"),
+            names[2]: lambda: simulate(energy, q0, v0, t_sim, backend="python")}
+    for fn in opts.values():
+        fn()  # warm: built, compiled and loaded
+    res = interleaved(opts, repeats)
+    steps = int(round(t_sim / DT))
+    b = res[names[0]][0] / steps * 1e6
+    return [("W1-energy", opt, "DOP853", el, steps, peak, b) for opt, (el, peak) in res.items()]
+
+
 def cxx_floor(sc: Any, stages: int) -> float | None:
     """µs per step of the C++ floor: ``stages`` × (Pinocchio's joint Jacobians, both end
     frames' placements and LOCAL_WORLD_ALIGNED Jacobians, ABA), timed in C++; ``None``
@@ -463,7 +504,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="1 s workloads, 1 repeat (smoke test)")
     ap.add_argument("--skip-sweep", action="store_true")
-    ap.add_argument("--only", choices=("sampled", "camera", "sweep", "delay"), default=None,
+    ap.add_argument("--only", choices=("sampled", "camera", "sweep", "delay", "energy"),
+                    default=None,
                     help="run one section only")
     args = ap.parse_args(argv)
     t_sim = 1.0 if args.quick else T_SIM
@@ -561,9 +603,14 @@ def main(argv: list[str] | None = None) -> int:
                   f"{res[fast][0] / res[slow][0]:.4f}x the Python path "
                   f"({res[slow][0] / steps * 1e6:.1f} us/step)")
 
+    def energy_section() -> None:  # issue 27: an energy term on the engine, at most 1.5x
+        for rec in bench_energy(t_sim, repeats):
+            record(*rec)
+
     if args.only is not None:
         {"sampled": sampled_section, "camera": camera_section,
-         "sweep": sweep_section, "delay": delay_section}[args.only]()
+         "sweep": sweep_section, "delay": delay_section,
+         "energy": energy_section}[args.only]()
         print(f"finished in {time.perf_counter() - started:.0f} s")
         if args.json:
             args.json.write_text(json.dumps(records, indent=2))
@@ -682,6 +729,7 @@ def main(argv: list[str] | None = None) -> int:
     # ---- delayed couplings (issue 13): 20 ms each way against the undelayed coupling -------
     # goal: at most 1.3x the undelayed run per simulated second, fixed-step and adaptive
     delay_section()
+    energy_section()
 
     # ---- carrying together (issue 16): closed chain against the free pair -----------------
     for rec in bench_carry(0.2 if args.quick else CARRY_T_SIM, repeats):
