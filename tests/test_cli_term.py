@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -144,3 +145,37 @@ def test_view_takes_a_term(term_file, tmp_path, capsys):
                "--t-final", "0.2", "--html", str(html)])
     assert rc == 0, capsys.readouterr().err
     assert html.stat().st_size > 0
+
+
+def test_a_gain_matrix_field_follows_the_set_convention() -> None:
+    """``--set CLASS.K_c=5`` on an (n, n) field is 5 I, as ``--set Kp=40`` is 40 I (a number
+    filling every entry would couple every joint with every other: a different law)."""
+    import numpy as np
+
+    from coopreach.exceptions import UsageError
+    from coopreach.scenarios.user_terms import typed_field
+
+    current = np.eye(2)
+    assert np.array_equal(typed_field(current, 5.0, "--set K.K_c=5"), 5.0 * np.eye(2))
+    assert np.array_equal(typed_field(current, [1.0, 2.0], "w"), np.diag([1.0, 2.0]))
+    assert np.array_equal(typed_field(current, [[1, 2], [3, 4]], "w"),
+                          np.array([[1.0, 2.0], [3.0, 4.0]]))
+    with pytest.raises(UsageError, match=r"is an \(2, 2\) matrix: give a number k"):
+        typed_field(current, [1.0, 2.0, 3.0], "--set K.K_c=[1,2,3]")
+    assert np.array_equal(typed_field(np.ones(2), -1.0, "w"), -np.ones(2))  # a vector: filled
+
+
+def test_a_run_with_a_users_term_is_named_by_it(tmp_path: Path) -> None:
+    """Reports, plots and the folder name a user's coupling as they name a built-in one (and
+    a run with a term no longer writes over the same run without it)."""
+    import json
+
+    from coopreach.cli import main
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "custom_coupling.py"
+    assert main(["run", "planar2-shared-base", "--coupling", "none", "--term",
+                 f"{example}:SpringDamperCoupling", "--t-final", "0.2", "--no-plots",
+                 "--quiet", "--out", str(tmp_path)]) == 0
+    folder = tmp_path / "planar2-shared-base-none+spring_damper_coupling"
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["coupling"] == "none+spring_damper_coupling"

@@ -372,6 +372,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_coupling(args.coupling)
     run = _configure(sc, args)
     label, t_final = run.coupling, run.t_final
+    from ..scenarios.user_terms import ScenarioWithTerms
+
+    if isinstance(run.scenario, ScenarioWithTerms) and run.scenario.extra_terms:
+        label = run.scenario.label(run.coupling)  # --term: named like a built-in coupling
     folder = args.out / run_folder_name(sc.name, label, sc.default_coupling)
     _usage(check_writable, args.out)
     _usage(check_run_folder, folder)

@@ -139,8 +139,10 @@ def typed_field(current: Any, value: Any, where: str,
     """``value`` (as TOML read it) typed like the field's ``current`` value.
 
     A bool, an integer, a number, a string, or an array, tuple or list of numbers (one number
-    fills every entry); any other field takes ``value`` as it is. ``where`` names the
-    setting in the message (``--set K.k=x``, ``[grid] K.k``).
+    fills every entry); a square matrix field (n, n) follows the gains' convention of
+    ``--set Kp=…``: a number k is k I, n numbers are the diagonal, n² numbers the whole
+    matrix. Any other field takes ``value`` as it is. ``where`` names the setting in the
+    message (``--set K.k=x``, ``[grid] K.k``).
     """
     if isinstance(current, bool):
         if not isinstance(value, bool):
@@ -156,6 +158,24 @@ def typed_field(current: Any, value: Any, where: str,
         if not isinstance(value, str):
             raise error(f"{where} must be a string; received {shown(value)}")
         return value
+    shape = np.shape(current) if isinstance(current, np.ndarray | tuple | list) else ()
+    if len(shape) == 2 and shape[0] == shape[1] > 1:  # a gain matrix: k I, a diagonal, or all
+        flat = value if isinstance(value, list) else [value]
+        numbers = np.array([_number(v, where, error)
+                            for v in np.ravel(np.array(flat, dtype=object))])
+        n = shape[0]
+        if numbers.size == 1:
+            matrix = numbers[0] * np.eye(n)
+        elif numbers.size == n:
+            matrix = np.diag(numbers)
+        elif numbers.size == n * n:
+            matrix = numbers.reshape(n, n)
+        else:
+            raise error(f"{where} is an ({n}, {n}) matrix: give a number k (k I), {n} numbers "
+                        f"(the diagonal) or {n * n} (the matrix); received {numbers.size}")
+        if isinstance(current, np.ndarray):
+            return matrix
+        return type(current)(matrix.tolist())
     if isinstance(current, np.ndarray | tuple | list):
         size = int(np.size(current))
         flat = value if isinstance(value, list) else [value]
@@ -235,6 +255,18 @@ class ScenarioWithTerms(Scenario):
         if not self.extra_terms:
             return loop
         return loop.with_terms(*self.extra_terms, enforce_theorem=enforce_theorem)
+
+    def label(self, coupling: str | None = None) -> str:
+        """The run's coupling label with the user's terms (``none+spring_damper_coupling``).
+
+        Reports, plots and the run folder name them as they name a built-in coupling.
+        """
+        base = coupling or self.default_coupling
+        return "+".join([base, *(t.kind or type(t).__name__ for t in self.extra_terms)])
+
+    def run_info(self, coupling: str | None = None) -> dict[str, Any]:
+        """:meth:`Scenario.run_info` with the label naming the user's terms."""
+        return {**super().run_info(coupling), "coupling_label": self.label(coupling)}
 
 
 def with_terms(sc: Scenario, terms: Sequence[Term]) -> ScenarioWithTerms:
