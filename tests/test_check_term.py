@@ -38,10 +38,11 @@ class WrongGradient(Term):
 
 
 def test_an_energy_term_class_passes_the_contract():
-    report = check_term(HardeningSpring)
+    report = check_term(HardeningSpring)  # the default: the three systems of the issue
     assert report.passed, str(report)
-    assert [c for _, c in report.checked] == ["split", "gradient", "dissipation", "samples",
-                                              "power_balance"]
+    checks = ["split", "gradient", "dissipation", "samples", "power_balance"]
+    assert report.checked == [(s, c) for s in ("planar2-shared-base", "planar4-shoulders",
+                                                "panda-pair") for c in checks]
     # compiled C makes it an engine block (tests/test_energy_engine.py): both backends
     assert set(report.residuals["planar2-shared-base"]) >= {"python"}
     assert "power_balance  ok (residual/V: python" in str(report)

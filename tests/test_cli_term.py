@@ -179,3 +179,15 @@ def test_a_run_with_a_users_term_is_named_by_it(tmp_path: Path) -> None:
     folder = tmp_path / "planar2-shared-base-none+spring_damper_coupling"
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["coupling"] == "none+spring_damper_coupling"
+
+
+def test_list_terms_shows_each_fields_unit(capsys) -> None:
+    """Units come from the term's numpy docstring; an entry stating two units gives none."""
+    from coopreach.cli import main
+
+    assert main(["list", "--terms"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()[1:]
+             if line.startswith("  ")}
+    assert "JointDamping(side, Kd [N·m·s/rad])" in lines["joint_damping"]
+    assert "TaskSpring(side, Kp [N/m], x_d [m])" in lines["task_spring"]
+    assert "CouplingDamper(sign_map, K_left, K_right" in lines["coupling_damper"]

@@ -20,6 +20,7 @@ import dataclasses
 import hashlib
 import importlib
 import importlib.util
+import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -288,13 +289,50 @@ def jsonable(value: Any) -> Any:
 
 
 def term_fields_of_class(cls: type) -> list[str]:
-    """The init fields of a term class with their defaults (``k1=20.0``), in order."""
+    """The init fields of a term class with their units and defaults, in order.
+
+    ``Kd [N·m·s/rad]``, ``k1 [N·m/rad]=20.0``: the unit is the ``[…]`` of the field's entry
+    in the class's (or a base class's) numpy docstring, where it states exactly one.
+    """
     if not dataclasses.is_dataclass(cls):
         return []
+    units = field_units(cls)
     out = []
     for f in dataclasses.fields(cls):
         if not f.init:
             continue
+        name = f"{f.name} [{units[f.name]}]" if f.name in units else f.name
         default = f.default if f.default is not dataclasses.MISSING else None
-        out.append(f.name if default is None else f"{f.name}={default!r}")
+        out.append(name if default is None else f"{name}={default!r}")
     return out
+
+
+_ENTRY = re.compile(r"^(\s*)([A-Za-z_][\w, ]*?)\s:\s.*$")
+_UNIT = re.compile(r"\[([^\]]+)\]")
+
+
+def field_units(cls: type) -> dict[str, str]:
+    """Field name -> unit, read from the numpy docstrings of ``cls`` and its bases.
+
+    An entry ``K_left, K_right : ndarray`` followed by its indented description; the unit
+    is its one bracketed text (an entry stating two units, or none, gives none).
+    """
+    units: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        lines = (klass.__doc__ or "").splitlines()
+        for k, line in enumerate(lines):
+            m = _ENTRY.match(line)
+            if not m:
+                continue
+            indent = len(m.group(1))
+            text = [line]
+            for nxt in lines[k + 1:]:
+                if nxt.strip() and len(nxt) - len(nxt.lstrip()) <= indent:
+                    break
+                text.append(nxt)
+            found = set(_UNIT.findall(" ".join(text)))
+            if len(found) == 1:  # two units in one entry ("[N·m/rad] or [N·m·s/rad]"): none
+                unit = found.pop()
+                for name in m.group(2).split(","):
+                    units[name.strip()] = unit
+    return units

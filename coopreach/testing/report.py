@@ -23,10 +23,11 @@ CHECKS = (("split", check_split), ("gradient", check_gradient),
           ("dissipation", check_dissipation), ("samples", check_samples),
           ("power_balance", check_power_balance))
 """The contract's checks, in order, by name."""
-DEFAULT_SYSTEMS = ("planar2-shared-base",)
-"""The planar pair on one base (seed 000): a check of a few seconds. Pass
-``systems=("planar2-shared-base", "planar4-shoulders", "panda-pair")`` for the redundant pair
-and the Pandas under gravity, as the project's tests do."""
+DEFAULT_SYSTEMS = ("planar2-shared-base", "planar4-shoulders", "panda-pair")
+"""The planar pair on one base (seed 000), the redundant planar pair (seed 001's 4-link arms)
+and the Panda pair under gravity: the systems the project's own tests check every term on
+(1.4 s for an energy spring here, caches warm). Pass ``systems=("planar2-shared-base",)``
+for a check of a fraction of that."""
 
 
 @dataclass
