@@ -63,3 +63,19 @@ def test_report_words_a_large_rise_as_a_factor():
     assert _change_words(1.0, 1.4, what) == f"raises {what} by 40 %"
     assert _maximum_words({"sync_error_max_rad": 0.41212}, {"sync_error_max_rad": 0.41209}) \
         == "its maximum unchanged at 0.4121 rad"  # was "from 0.4121 to 0.4121"
+
+
+def test_paths_state_which_side_of_y_each_arm_works_on():
+    """Left is −y on the decks' planar pairs and +y on the robots: every x-y paths figure
+    says which (issue 26, item 7)."""
+    from coopreach import scenarios
+    from coopreach.plotting import plot_paths
+
+    for name, left in (("planar2-shared-base", "−y"), ("panda-pair", "+y")):
+        sc = scenarios.get(name)
+        traj = sc.simulate(t_final=0.2)
+        fig = plot_paths(traj)
+        labels = {ln.get_gid(): ln.get_label() for ax in fig.axes for ln in ax.get_lines()}
+        assert labels["path-left"] == f"left end-point path ({left} side)", labels
+        other = "+y" if left == "−y" else "−y"
+        assert labels["path-right"] == f"right end-point path ({other} side)", labels

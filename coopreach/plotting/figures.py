@@ -197,6 +197,19 @@ def plot_side_paths(trajs: Trajs, system: Any = None,
     return _paths_figure(d, system, instants, (0, 2))
 
 
+def _sides_in_y(traj: Any) -> dict[str, str]:
+    """``{"left": "−y", "right": "+y"}``: the world side each arm works on, from its path.
+
+    The decks' planar pairs put the left arm at −y, the robots' (Panda, Baxter, Talos) at
+    +y (their own left); every paths figure states which, so no reader has to guess. Empty
+    when both paths share the same mean y (a mirror about another plane).
+    """
+    yl, yr = float(np.nanmean(traj.x_left[:, 1])), float(np.nanmean(traj.x_right[:, 1]))
+    if not np.isfinite(yl - yr) or abs(yl - yr) < 1e-6:
+        return {}
+    return {"left": "−y", "right": "+y"} if yl < yr else {"left": "+y", "right": "−y"}
+
+
 def _paths_figure(trajs: Trajs, system: Any, instants: int | Sequence[float],
                   dims: tuple[int, int]) -> Any:
     """The paths figure in the world plane of coordinates ``dims`` ((0, 1): x-y)."""
@@ -217,10 +230,12 @@ def _paths_figure(trajs: Trajs, system: Any, instants: int | Sequence[float],
     fig, axes = new_figure(1, len(d), width=max(panel_w * len(d), 6.2), height=panel_h + 1.6,
                         layout="compressed")
     for ax, (label, traj) in zip(axes[0], d.items(), strict=True):
+        where = _sides_in_y(traj) if ix[1] == 1 else {}
         for side in SIDES:
             x = getattr(traj, f"x_{side}")
+            name = f"{side} end-point path" + (f" ({where[side]} side)" if where else "")
             ax.plot(x[:, ix[0]], x[:, ix[1]], color=ARM_COLORS[side], lw=ARM_WIDTHS[side] + 0.3,
-                    gid=f"path-{side}", label=f"{side} end-point path", zorder=2)
+                    gid=f"path-{side}", label=name, zorder=2)
         if np.all(np.isfinite(traj.x_d)):
             ax.plot([traj.x_d[ix[0]]], [traj.x_d[ix[1]]], ls="none", marker="*", ms=14,
                     mfc=TARGET_COLOR, mec="black", zorder=5, gid="target",
