@@ -188,3 +188,21 @@ def test_the_arms_fill_the_picture(browser, panda_run, tmp_path):
     for name, edge in (("top", changed[0]), ("bottom", changed[-1]), ("left", changed[:, 0]),
                        ("right", changed[:, -1])):  # framed: the arms are not cut off
         assert edge.mean() < 0.05, f"the arms cover {100 * edge.mean():.0f} % of the {name} edge"
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("name", ["talos-arms", "baxter-arms"])
+def test_the_arms_of_the_other_robots_fill_the_picture(browser, tmp_path, name):
+    """Same for Talos and Baxter (issue 26): the view frames what moves, so the fixed torso,
+    pedestal or head may leave the picture (measured 21.5 % and 26.6 %, 15 s runs; framed by
+    the whole robot it was 16.4 % and 14.4 %)."""
+    pytest.importorskip("PIL")
+    sc = scenarios.get(name)
+    system, traj = sc.viewer_system(), sc.simulate(t_final=5.0)
+    arms = viz.export_html(system, traj, tmp_path / "arms.html", show=("robot",), speed=15.0)
+    empty = viz.export_html(system, traj, tmp_path / "empty.html", show=(), speed=15.0)
+    shown, _ = screenshot(browser, arms)
+    blank, _ = screenshot(browser, empty)
+    coverage = float((np.abs(shown - blank).sum(axis=-1) > COLOUR_CHANGE).mean())
+    print(f"{name}: the robot fills {100 * coverage:.1f} % of the picture")
+    assert coverage >= MIN_ARM_COVERAGE

@@ -65,22 +65,28 @@ def _local_corners(geometry: Any) -> Matrix:
 
 
 def body_points(system: DualArm, qs: Any) -> Matrix:
-    """Points (M, 3) bounding both arms' visual geometry at every configuration of ``qs``.
+    """Points (M, 3) bounding both arms' moving visual geometry at every configuration of ``qs``.
 
     Each geometry's bounding box (its 8 corners, :func:`_local_corners`) is placed where the
-    configuration puts it; without a visual model the arms' base and end frames stand in.
+    configuration puts it; geometry fixed to the world (a robot's torso, pedestal or head) is
+    left out, so the view frames the arms; their base and end frames are always in (and stand
+    in for the geometry without a visual model).
     ``qs`` is (K, nq) [rad]; the result is in the world frame [m].
     """
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
     kin = _kinematics(system)
     if system not in _BOXES:
         objs = system.visual_model.geometryObjects if system.visual_model is not None else []
-        _BOXES[system] = [_local_corners(g.geometry) for g in objs]
+        # what moves: geometry fixed to the world (a torso, a pedestal, a head) is left out
+        _BOXES[system] = [_local_corners(g.geometry) if g.parentJoint != 0 else None
+                          for g in objs]
     boxes = _BOXES[system]
     out = []
     for q in qs:
         frames = frame_transforms(system, q)
         for path, corners in zip(kin.geometry_paths, boxes, strict=True):
+            if corners is None:
+                continue
             T = frames[path]
             out.append(corners @ T[:3, :3].T + T[:3, 3])
         out.append(np.array([frames[f"{side}/{name}"][:3, 3] for side in SIDES
