@@ -14,8 +14,9 @@ potential (cancelled by a gravity-compensation term's storage −P_i).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -46,6 +47,41 @@ class StorageParts:
         return self.left + self.right + self.coupling
 
 
+@dataclass(eq=False)
+class RunState:
+    """The mutable state of one run of a :class:`ClosedLoop` (the loop is its model).
+
+    Made by :meth:`ClosedLoop.start_run` for each run (the drivers of :mod:`coopreach.sim`
+    do) and passed to the loop's evaluation methods (``run=``), so that one loop can serve
+    several runs, one after the other or in threads, without either seeing the other's
+    counters, past or Pinocchio workspace (as Crocoddyl keeps a model and its data apart).
+
+    Attributes
+    ----------
+    data : pinocchio.Data
+        The run's own Pinocchio workspace.
+    hot_state, rate_state : LoopState
+        The states the right-hand side and the dissipation rate fill in place.
+    n_evaluations : int
+        Right-hand-side evaluations of this run.
+    history : History or None
+        The run's past (a loop with delays, after :meth:`ClosedLoop.start_history`).
+    signal_terms : list of Term
+        Terms that record signals of their own in the past (``signals_size``).
+    live : dict
+        Storage [J] and supply [W] at the samples of terms computed live
+        (``live_storage``), by ``id(term)``.
+    """
+
+    data: Any
+    hot_state: LoopState
+    rate_state: LoopState
+    n_evaluations: int = 0
+    history: History | None = None
+    signal_terms: list[Term] = field(default_factory=list)
+    live: dict[int, tuple[Vector, Vector]] = field(default_factory=dict)
+
+
 class ClosedLoop:
     """Two arms and the terms of their controller.
 
@@ -67,6 +103,12 @@ class ClosedLoop:
     -----
     States are stacked in the combined model's order: q (nq,), v (nv,); see
     :meth:`DualArm.split`.
+
+    The loop is not changed by a run: a run's counters, past and live storages are a
+    :class:`RunState` (:meth:`start_run`) passed as ``run=``. Calls without ``run=`` use
+    the loop's own scratch run (``_scratch``: its Pinocchio workspace, and the past that
+    :meth:`start_history` starts when called without ``run=``), for evaluations outside a
+    run.
     """
 
     def __init__(self, system: DualArm, terms: Sequence[Term], *, enforce_theorem: bool = True,
@@ -82,7 +124,7 @@ class ClosedLoop:
         self.coupling = coupling if coupling is not None else no_coupling(system.left.nv)
         conditions = [c for term in self.terms for c in term.conditions(self.terms, system)]
         self._proof_notes = [*notes, *enforce(conditions, enforce_theorem)]
-        self._model, self._data = system.model, system.model.createData()
+        self._model = system.model
         needs = set().union(*(term.needs for term in self.terms))
         self._need_J = "J" in needs
         self._need_x = "x" in needs or self._need_J
@@ -96,12 +138,9 @@ class ClosedLoop:
         # terms written outside coopreach: their torque parts' shapes are checked (D22)
         self._foreign = {id(t) for t in self.terms
                          if not type(t).__module__.startswith("coopreach.")}
-        self._rate_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
-        self._hot_state = LoopState(0.0, np.zeros(system.nq), np.zeros(system.nv), system)
-        self.n_evaluations = 0
         self.delays = tuple(p for term in self.terms for p in term.delays() if not p.is_zero)
-        self.history: History | None = None
-        self._live: dict[int, tuple[Vector, Vector]] = {}  # a run's live storages, by term
+        # the scratch run of calls made without run= (evaluations outside a run)
+        self._scratch = self._run_state(self._model.createData())
 
     @classmethod
     def from_laws(cls, system: DualArm, law_left: Law, law_right: Law,
@@ -178,6 +217,44 @@ class ClosedLoop:
         """The terms that have no compiled form (they keep the run on the Python path)."""
         return [t.describe() for t in self.terms if t.primitives(self.system) is None]
 
+    # ---- a run's state ---------------------------------------------------------------------
+    def _run_state(self, data: Any) -> RunState:
+        nq, nv = self.system.nq, self.system.nv
+        return RunState(data, LoopState(0.0, np.zeros(nq), np.zeros(nv), self.system),
+                        LoopState(0.0, np.zeros(nq), np.zeros(nv), self.system))
+
+    def start_run(self, q0: Vector | None = None, v0: Vector | None = None, order: int = 3
+                  ) -> RunState:
+        """A fresh :class:`RunState` for one run: no evaluations, its own Pinocchio data.
+
+        With (q0, v0), a loop with delays also starts the run's past
+        (:meth:`start_history`, interpolation ``order``).
+        """
+        run = self._run_state(self._model.createData())
+        if q0 is not None and v0 is not None and self.has_delays:
+            self.start_history(q0, v0, order, run=run)
+        return run
+
+    def _run(self, run: RunState | None) -> RunState:
+        return self._scratch if run is None else run
+
+    @property
+    def n_evaluations(self) -> int:
+        """Evaluations made without ``run=`` (deprecated: a run counts its own).
+
+        A run's count is ``Trajectory.info["n_evaluations"]`` (or its
+        :attr:`RunState.n_evaluations`); the loop no longer counts the runs it serves.
+        """
+        warnings.warn("ClosedLoop.n_evaluations counts only the evaluations made outside a "
+                      "run (a run's own count is Trajectory.info['n_evaluations'] or "
+                      "RunState.n_evaluations)", DeprecationWarning, stacklevel=2)
+        return self._scratch.n_evaluations
+
+    @property
+    def history(self) -> History | None:
+        """The past started by :meth:`start_history` without ``run=`` (else ``None``)."""
+        return self._scratch.history
+
     # ---- the past of a run (delayed terms) ------------------------------------------------
     @property
     def has_supply(self) -> bool:
@@ -194,63 +271,70 @@ class ClosedLoop:
         """min T(t) over the loop's delays [s] (inf when none): the step bound of a run."""
         return min((p.T_min for p in self.delays), default=np.inf)
 
-    def start_history(self, q0: Vector, v0: Vector, order: int = 3) -> History:
+    def start_history(self, q0: Vector, v0: Vector, order: int = 3,
+                      run: RunState | None = None) -> History:
         """A fresh past for a run from (q0, v0): interpolation ``order`` 1 or 3.
 
         Terms with signals of their own (a wave channel's outgoing waves, ``signals_size``)
-        get columns after q and v, zero before t = 0.
+        get columns after q and v, zero before t = 0. The past is ``run``'s (the loop's
+        scratch run when ``None``).
         """
+        r = self._run(run)
         keep = max(p.T_max for p in self.delays) if self.delays else 0.0
-        self._signal_terms = [t for t in self.terms if t.signals_size]
-        extra = sum(t.signals_size for t in self._signal_terms)
-        self.history = History(np.concatenate([q0, v0, np.zeros(extra)]), order,
-                               keep=1.5 * keep + 1e-3)
+        r.signal_terms = [t for t in self.terms if t.signals_size]
+        extra = sum(t.signals_size for t in r.signal_terms)
+        history = History(np.concatenate([q0, v0, np.zeros(extra)]), order,
+                          keep=1.5 * keep + 1e-3)
         off = self.system.nq + self.system.nv
-        for t in self._signal_terms:
-            self.history.offsets[id(t)] = off
+        for t in r.signal_terms:
+            history.offsets[id(t)] = off
             off += t.signals_size
-        self._rate_state.history = self.history
-        self._live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.terms
-                      if t.live_storage}
-        return self.history
+        r.history = history
+        r.rate_state.history = history
+        r.live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.terms if t.live_storage}
+        return history
 
-    def record(self, t: float, q: Vector, v: Vector, a: Vector, dense: Any = None) -> None:
+    def record(self, t: float, q: Vector, v: Vector, a: Vector, dense: Any = None,
+               run: RunState | None = None) -> None:
         """Record an accepted step point (t, q, v) with its acceleration a.
 
         ``dense`` is the step's own interpolant (DOP853's dense output), if kept. A no-op for
         a loop without delays.
         """
-        h = self.history
+        r = self._run(run)
+        h = r.history
         if h is None:
             return
         y, dy = [q, v], [v, a]
-        for term in self._signal_terms:
+        for term in r.signal_terms:
             o, do = term.signals(t, q, v, a, h, self.system)  # type: ignore[attr-defined]
             y.append(o)
             dy.append(do)
         h.record(t, np.concatenate(y), np.concatenate(dy), dense)
 
-    def sample_hook(self, tau: Vector, n_samples: int, fast: Any = None) -> Any:
+    def sample_hook(self, tau: Vector, n_samples: int, fast: Any = None,
+                    run: RunState | None = None) -> Any:
         """The ``on_sample(i, t, q, v)`` hook of a delayed run.
 
         It fills ``tau[i]`` (N, nv) [N·m] and the storage and supply of terms computed live
         (``live_storage``: on the Python path they read the run's past; on the compiled path
-        they come from the samples).
+        they come from the samples), kept in ``run`` (the scratch run when ``None``).
         """
+        r = self._run(run)
         if fast is not None:  # the engine computes the wave channels' (engine_live_terms)
-            self._live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.engine_live_terms()}
-        live = [t for t in self.terms if id(t) in self._live]
+            r.live = {id(t): (np.zeros(0), np.zeros(0)) for t in self.engine_live_terms()}
+        live = [t for t in self.terms if id(t) in r.live]
         for t in live:
-            self._live[id(t)] = (np.zeros(n_samples), np.zeros(n_samples))
+            r.live[id(t)] = (np.zeros(n_samples), np.zeros(n_samples))
 
         def on_sample(i: int, t: float, q: Vector, v: Vector) -> None:
             if fast is not None:
                 tau[i] = fast.torques_at(t, q, v)
             else:
-                s = self.state(t, q, v)
+                s = self.state(t, q, v, run=r)
                 tau[i] = self._torques(s)
                 for term in live:
-                    V, W = self._live[id(term)]
+                    V, W = r.live[id(term)]
                     V[i], W[i] = term.storage(s), term.supply(s)
         return on_sample
 
@@ -262,40 +346,45 @@ class ClosedLoop:
         return [t for t in self.terms if t.live_storage
                 and any(isinstance(p, WaveBlock) for p in t.primitives(self.system) or ())]
 
-    def record_engine_live(self, i0: int, audit: Vector) -> None:
-        """Samples i0, i0 + 1, … of the engine's live storage [J] and supply [W].
+    def record_engine_live(self, i0: int, audit: Vector, run: RunState | None = None
+                           ) -> None:
+        """Samples i0, i0 + 1, … of the engine's live storage [J] and supply [W] in ``run``.
 
         ``audit`` (N, 2 per wave block): each block's storage, then its supply.
         """
+        r = self._run(run)
         for j, term in enumerate(self.engine_live_terms()):
-            V, W = self._live[id(term)]
+            V, W = r.live[id(term)]
             V[i0: i0 + len(audit)] = audit[:, 2 * j]
             W[i0: i0 + len(audit)] = audit[:, 2 * j + 1]
 
-    def supply_samples(self, t: Vector, Q: Vector, Vv: Vector, X: tuple[Vector, Vector]
-                       ) -> Vector:
+    def supply_samples(self, t: Vector, Q: Vector, Vv: Vector, X: tuple[Vector, Vector],
+                       run: RunState | None = None) -> Vector:
         """Σ over the terms' supply (N,) [W] along samples (the delays' cross terms)."""
-        samples = Samples(t, Q, Vv, X, self.system, lambda j: self.state(float(t[j]), Q[j],
-                                                                             Vv[j], True))
-        live = self._live
+        r = self._run(run)
+        samples = Samples(t, Q, Vv, X, self.system, lambda j: self.state(
+            float(t[j]), Q[j], Vv[j], True, run=r))
+        live = r.live
         return sum((live[id(term)][1][:len(t)] if id(term) in live
                     else term.supply_samples(samples) for term in self.terms),
                    np.zeros(len(t)))
 
     # ---- the hot path --------------------------------------------------------------------
     def state(self, t: float, q: Vector, v: Vector, everything: bool = False,
-              into: LoopState | None = None) -> LoopState:
+              into: LoopState | None = None, run: RunState | None = None) -> LoopState:
         """The state the terms read, with what they need (or everything) computed.
 
-        ``into`` is a state to fill in place (the hot path reuses one).
+        ``into`` is a state to fill in place (the hot path reuses one); ``run`` the run
+        whose past and Pinocchio workspace it uses (the scratch run when ``None``).
         """
-        model, data, k = self._model, self._data, self._k
+        r = self._scratch if run is None else run
+        model, data, k = self._model, r.data, self._k
         need_J = self._need_J or everything
         if into is None:
-            s = LoopState(t, q, v, self.system, history=self.history)
+            s = LoopState(t, q, v, self.system, history=r.history)
         else:
             s = into
-            s.t, s.q, s.v, s.history, s.features = t, q, v, self.history, None
+            s.t, s.q, s.v, s.history, s.features = t, q, v, r.history, None
         if need_J:
             pin.computeJointJacobians(model, data, q)
         elif self._need_x:
@@ -328,21 +417,27 @@ class ClosedLoop:
         return tau
 
     def torques(self, t: float, q: Vector, v: Vector,
-                features: tuple[Vector, Vector] | None = None) -> Vector:
+                features: tuple[Vector, Vector] | None = None, run: RunState | None = None
+                ) -> Vector:
         """Stacked τ = Σ τ_term (nv,) [N·m] at time t [s] and state (q, v).
 
         ``features`` are camera measurements of the end points (left, right) for image
         terms (see :attr:`LoopState.features`); ``None`` for ideal cameras.
         """
-        s = self.state(t, q, v)
+        s = self.state(t, q, v, run=run)
         s.features = features
         return self._torques(s)
 
-    def acceleration(self, t: float, q: Vector, v: Vector) -> Vector:
-        """a (nv,) [rad/s²] of the closed loop (one ABA call for both arms)."""
-        self.n_evaluations += 1
-        tau = self._torques(self.state(t, q, v, into=self._hot_state))
-        return pin.aba(self._model, self._data, q, v, tau)
+    def acceleration(self, t: float, q: Vector, v: Vector, run: RunState | None = None
+                     ) -> Vector:
+        """a (nv,) [rad/s²] of the closed loop (one ABA call for both arms).
+
+        Counted in ``run.n_evaluations`` (the scratch run's when ``None``).
+        """
+        r = self._scratch if run is None else run
+        r.n_evaluations += 1
+        tau = self._torques(self.state(t, q, v, into=r.hot_state, run=r))
+        return pin.aba(self._model, r.data, q, v, tau)
 
     # ---- storage -------------------------------------------------------------------------
     def _kinetic_velocity(self, side: int, t: float, v_side: Vector) -> Vector:
@@ -352,9 +447,10 @@ class ClosedLoop:
                 return v_side - v_ref
         return v_side
 
-    def storage(self, t: float, q: Vector, v: Vector) -> StorageParts:
+    def storage(self, t: float, q: Vector, v: Vector, run: RunState | None = None
+                ) -> StorageParts:
         """V_L, V_R (plant and arm terms) and the coupling storage at (q, v) [J]."""
-        s = self.state(t, q, v, everything=True)
+        s = self.state(t, q, v, everything=True, run=run)
         parts = dict(zip(("left", "right"), self.system.gravity_potentials(q), strict=True))
         parts["coupling"] = 0.0
         for term in self.terms:
@@ -366,8 +462,8 @@ class ClosedLoop:
         return StorageParts(parts["left"], parts["right"], parts["coupling"])
 
     def storage_samples(self, t: Vector, Q: Vector, Vv: Vector, X: tuple[Vector, Vector],
-                        kinetic: Vector | None = None, potential: Vector | None = None
-                        ) -> Vector:
+                        kinetic: Vector | None = None, potential: Vector | None = None,
+                        run: RunState | None = None) -> Vector:
         """Storage parts (N, 3) [J] (left, right, coupling) along samples.
 
         ``kinetic`` (N, 2) gives each arm's ½ vᵀ M v and ``potential`` (N, 2) each arm's
@@ -379,13 +475,15 @@ class ClosedLoop:
             potential = np.zeros((N, 2))  # gravity ⟂ the plane: constant, taken as 0
         elif potential is None:
             potential = np.array([self.system.gravity_potentials(q) for q in Q])
+        r = self._run(run)
         samples = Samples(t, Q, Vv, X, self.system,
-                          lambda j: self.state(float(t[j]), Q[j], Vv[j], everything=True),
+                          lambda j: self.state(float(t[j]), Q[j], Vv[j], everything=True,
+                                               run=r),
                           potential)
         parts = np.zeros((N, 3))
         parts[:, :2] = potential
         index = {"left": 0, "right": 1, "coupling": 2}
-        live = self._live
+        live = r.live
         for term in self.terms:
             if id(term) in live:
                 parts[:, index[term.part]] += live[id(term)][0][:N]
@@ -402,12 +500,13 @@ class ClosedLoop:
         parts[:, :2] += kinetic
         return parts
 
-    def dissipation_rate(self, t: float, q: Vector, v: Vector) -> float:
+    def dissipation_rate(self, t: float, q: Vector, v: Vector, run: RunState | None = None
+                         ) -> float:
         """−dV/dt predicted by the theorem: Σ over the terms' dissipation [W].
 
         Dissipation rates read t, q and v only (no kinematics), so this stays cheap.
         """
-        s = self._rate_state
+        s = (self._scratch if run is None else run).rate_state
         s.t, s.q, s.v = t, q, v
         return float(sum(term.dissipation(s) for term in self._dissipative))
 

@@ -174,6 +174,31 @@ class SampledController:
         if getattr(self, "visual", None) is not None:
             self.visual.reset()
 
+    def restore(self, *, held: Vector, pending: Vector, v_estimate: Vector, n_steps: int,
+                q_prev: Vector | None, clipped: Vector, clipped_samples: int) -> None:
+        """Take the state that :meth:`step` calls would have left (a compiled run's).
+
+        Parameters
+        ----------
+        held, pending : ndarray, shape (nv,)
+            The torque held now and the one computed for the next period [N·m].
+        v_estimate : ndarray, shape (nv,)
+            The filtered velocity estimate [rad/s].
+        n_steps : int
+            Calls of :meth:`step`.
+        q_prev : ndarray, shape (nq,), or None
+            The last encoder reading [rad] (``None``: no reading yet).
+        clipped : ndarray of int, shape (nv,)
+            Calls that clipped each joint.
+        clipped_samples : int
+            Calls that clipped at least one joint.
+        """
+        self.tau_held, self._pending = held, pending
+        self.v_estimate, self.n_steps = v_estimate, int(n_steps)
+        self._q_prev = q_prev
+        self.clipped = np.asarray(clipped, dtype=int)
+        self.clipped_samples = int(clipped_samples)
+
     def velocity(self, q_measured: Vector, v_measured: Vector | None) -> Vector:
         """The velocity the law reads [rad/s] (and the filter's update when it estimates)."""
         if self.velocity_filter_hz is None:

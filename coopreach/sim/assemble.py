@@ -16,8 +16,8 @@ from ..trajectory import Trajectory
 
 
 def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[str, Any],
-             fast: Any = None, sign_map: Vector | None = None, tau_run: Vector | None = None
-             ) -> Trajectory:
+             fast: Any = None, sign_map: Vector | None = None, tau_run: Vector | None = None,
+             run: Any = None) -> Trajectory:
     """The trajectory of ``loop`` at samples (t, Q, V) with dissipation integral D.
 
     Parameters
@@ -26,7 +26,10 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
         S of the synchronisation error the trajectory reports (default: the loop's).
     tau_run : ndarray, shape (N, nv), optional
         Torques at the samples, computed during the run (a delayed loop's need the past).
+    run : RunState, optional
+        The run's state (its past and live storages; a fresh one when ``None``).
     """
+    run = loop.start_run() if run is None else run
     system = loop.system
     N, k = len(t), system.task_dim
     tau = np.empty((N, system.nv))
@@ -40,13 +43,13 @@ def assemble(loop: Any, t: Vector, Q: Vector, Vv: Vector, D: Vector, meta: dict[
         for j in range(N):
             xl[j], xr[j] = loop.end_points(Q[j])
             if tau_run is None:
-                tau[j] = loop.torques(float(t[j]), Q[j], Vv[j])
+                tau[j] = loop.torques(float(t[j]), Q[j], Vv[j], run=run)
     if tau_run is not None:
         tau = tau_run
     supply_work = None
     if N and (loop.has_delays or loop.has_supply):
-        supply_work = cumulative_work(t, loop.supply_samples(t, Q, Vv, (xl, xr)))
-    parts = (loop.storage_samples(t, Q, Vv, (xl, xr), kinetic, potential) if N
+        supply_work = cumulative_work(t, loop.supply_samples(t, Q, Vv, (xl, xr), run=run))
+    parts = (loop.storage_samples(t, Q, Vv, (xl, xr), kinetic, potential, run=run) if N
              else np.empty((0, 3)))
     ql, qr = system.split(Q, "q")
     vl, vr = system.split(Vv, "v")

@@ -120,7 +120,7 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
             meta["n_evaluations"] = per_step * every * (filled - 1)
             S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
             traj = assemble(loops[i], t_out[:filled], Q[:filled], V[:filled], D[:filled],
-                            meta, compiled[i], S)
+                            meta, compiled[i], S, run=loops[i].start_run())
             results[i] = traj if filled == len(t_out) else diverged(
                 float(t_out[filled]), Q[filled - 1], V[filled - 1], traj)
     return results  # type: ignore[return-value]
@@ -159,12 +159,11 @@ def _adaptive_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any]
                              [budget.max_wall_s] * len(todo), threads or os.cpu_count() or 1)
     for i, run in zip(todo, runs, strict=True):
         loop, filled = loops[i], run["filled"]
-        loop.n_evaluations += run["evaluations"]
         meta = run_metadata(loop, method, "compiled", infos[i], rtol=rtol, atol=atol)
         meta["n_evaluations"] = run["evaluations"]
         S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
         traj = assemble(loop, t_out[:filled], run["Q"][:filled], run["V"][:filled],
-                        run["D"][:filled], meta, compiled[i], S)
+                        run["D"][:filled], meta, compiled[i], S, run=loop.start_run())
         if run["status"] == 1:
             results[i] = diverged(float(run["t_bad"]), run["Q"][filled - 1],
                                   run["V"][filled - 1], traj)

@@ -194,15 +194,19 @@ run_many_adaptive = (_run_many_adaptive if _fastloop is not None
 
 def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: int,
                        dt: float, method: str, Q: Any, Vv: Any, D: Any, progress: Any,
-                       blowup: float, tau: Any = None) -> tuple[int, float | None, str | None]:
+                       blowup: float, tau: Any = None, run: Any = None
+                       ) -> tuple[int, float | None, str | None]:
     """The fixed-step run in C++, in chunks when progress is reported.
 
     Returns ``(filled, t_bad, None)`` as the drivers of :mod:`coopreach.sim.reference` do
     (the evaluation budget of a fixed-step run is checked before it starts). A delayed
     loop's engine records its own past and fills ``tau`` (N, nv) at the samples, and its
     wave channels' storage and supply (:meth:`ClosedLoop.record_engine_live
-    <coopreach.closed_loop.ClosedLoop.record_engine_live>`).
+    <coopreach.closed_loop.ClosedLoop.record_engine_live>`), in ``run`` (the run's
+    :class:`~coopreach.closed_loop.RunState`, which counts the evaluations; a fresh one when
+    ``None``).
     """
+    run = loop.start_run() if run is None else run
     last_steps, last_dt = last_interval(t_out, every, dt)
     n_out = len(t_out)
     chunk = max(1, (n_out - 1) // 50) if progress is not None else n_out - 1
@@ -220,10 +224,10 @@ def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: 
                 float(t_out[i0]), *args, np.asarray(t_out[i0: i1 + 1], dtype=float))
             tau[i0: i0 + filled] = Tc[:filled]
             if Wc.shape[1]:  # the wave channels' storage and supply at the samples
-                loop.record_engine_live(i0, Wc[:filled])
+                loop.record_engine_live(i0, Wc[:filled], run=run)
         else:
             filled, Qc, Vc, Dc = fast.run_fixed(*args)
-        loop.n_evaluations += (4 if method == "rk4" else 1) * every * (filled - 1)
+        run.n_evaluations += (4 if method == "rk4" else 1) * every * (filled - 1)
         Q[i0 + 1: i0 + filled], Vv[i0 + 1: i0 + filled] = Qc[1:filled], Vc[1:filled]
         D[i0 + 1: i0 + filled] = d0 + Dc[1:filled]
         if filled < i1 - i0 + 1:
@@ -243,7 +247,7 @@ def runs_adaptive(fast: Any, method: str) -> bool:
 def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, method: str,
                           rtol: float, atol: float, Q: Any, Vv: Any, D: Any, progress: Any,
                           budget: Any, blowup: float, breaks: Any = (),
-                          max_step: float = np.inf, tau: Any = None
+                          max_step: float = np.inf, tau: Any = None, run: Any = None
                           ) -> tuple[int, float | None, str | None]:
     """An adaptive run (``method`` in :data:`COMPILED_ADAPTIVE_METHODS`) in one C++ call.
 
@@ -257,15 +261,18 @@ def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, meth
     :mod:`coopreach.sim.reference` do; the budget (a :class:`~coopreach.budget.RunBudget`)
     is checked after every step, accepted or rejected, as there, with the stiffness watch
     (:class:`~coopreach.budget.StiffnessWatch`); the engine polls the signals every
-    :data:`~coopreach.budget.POLL_S` and raises a SIGTERM's or Ctrl-C's exception.
+    :data:`~coopreach.budget.POLL_S` and raises a SIGTERM's or Ctrl-C's exception. The
+    evaluations are counted in ``run`` (a :class:`~coopreach.closed_loop.RunState`; a fresh
+    one when ``None``).
     """
+    state = loop.start_run() if run is None else run
     wall_left = budget.max_wall_s - (time.monotonic() - budget.start)
     run = fast.run_adaptive(np.asarray(q, dtype=float), np.asarray(v, dtype=float),
                             np.asarray(t_out, dtype=float), method, rtol, atol,
                             float(max_step),
                             np.asarray(breaks, dtype=float), blowup,
                             int(budget.max_evaluations), float(wall_left), progress)
-    loop.n_evaluations += run["evaluations"]
+    state.n_evaluations += run["evaluations"]
     filled = run["filled"]
     Q[:filled], Vv[:filled], D[:filled] = run["Q"][:filled], run["V"][:filled], run["D"][:filled]
     if tau is not None:
@@ -409,11 +416,10 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
         chunk = int(min(most, max(1, min(8 * chunk, (k1 - k0) * SAMPLED_CHUNK_S / spent))))
         k0 = k1
     state = run.state()
-    controller.tau_held, controller._pending = state["held"], state["pending"]
-    controller.v_estimate, controller.n_steps = state["v_estimate"], int(state["steps"])
-    controller._q_prev = state["q_prev"] if state["has_prev"] else None
-    controller.clipped = np.asarray(state["clipped"], dtype=int)
-    controller.clipped_samples = int(state["clipped_samples"])
+    controller.restore(held=state["held"], pending=state["pending"],
+                       v_estimate=state["v_estimate"], n_steps=int(state["steps"]),
+                       q_prev=state["q_prev"] if state["has_prev"] else None,
+                       clipped=state["clipped"], clipped_samples=int(state["clipped_samples"]))
     if visual is not None:
         visual.n_frames = int(state["frames"])
     return filled, t_bad, why

@@ -465,13 +465,14 @@ def simulate_mujoco(
     encoders.reset()
     controller.reset()
     refs = [(i, t) for t in loop.terms for i in (0, 1) if t.reference_velocity(i, 0.0) is not None]
+    run = loop.start_run()  # the loop's rate state, this run's own
 
     def rates(t: float, q: Vector, v: Vector, tau: Vector) -> tuple[float, float]:
         w = v.copy()
         for i, term in refs:
             w[system.v_slices[i]] -= term.reference_velocity(i, t)
         inj = float(w @ (tau - controller.continuous_torque(t, q, v)))
-        return loop.dissipation_rate(t, q, v), inj
+        return loop.dissipation_rate(t, q, v, run=run), inj
 
     t_out = output_times(t_final, dt_out)
     N, k = len(t_out), system.task_dim

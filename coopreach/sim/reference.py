@@ -9,6 +9,7 @@ samples are valid, the time of a divergence (or ``None``), and a budget message 
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -29,22 +30,27 @@ SampleHook = Callable[[int, float, Vector, Vector], Any] | None
 
 def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: float,
               method: str, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
-              progress: Progress, budget: RunBudget, on_sample: SampleHook = None) -> Outcome:
+              progress: Progress, budget: RunBudget, on_sample: SampleHook = None,
+              run: Any = None) -> Outcome:
     """Fixed-step RK4 or semi-implicit Euler with the Python loop, ``every`` steps a sample.
 
     A loop with delays records every step point in its history; ``on_sample(i, t, q, v)``,
     if given, is called at each sample while the past is at hand (torques, live storages).
+    ``run`` is the run's :class:`~coopreach.closed_loop.RunState` (a fresh one when
+    ``None``): its evaluations are counted there.
     """
+    run = loop.start_run() if run is None else run
     step = FIXED_STEP_METHODS[method]
-    f, rate, integ = loop.acceleration, loop.dissipation_rate, loop.system.integrate
-    record = loop.record if loop.has_delays else None
+    f, rate = partial(loop.acceleration, run=run), partial(loop.dissipation_rate, run=run)
+    integ = loop.system.integrate
+    record = partial(loop.record, run=run) if loop.has_delays else None
     Q[0], Vv[0] = q, v
     if on_sample is not None:
         on_sample(0, 0.0, q, v)
     if callback is not None:
         callback(0.0, q, v)
     d, t = 0.0, 0.0
-    evals0 = loop.n_evaluations
+    evals0 = run.n_evaluations
     last_steps, last_dt = last_interval(t_out, every, dt)
     for i in range(1, len(t_out)):
         n_steps, h = (every, dt) if i < len(t_out) - 1 else (last_steps, last_dt)
@@ -65,7 +71,7 @@ def run_fixed(loop: Any, q: Vector, v: Vector, t_out: Vector, every: int, dt: fl
             callback(t, q, v)
         if progress is not None:
             progress(t)
-        why = budget.check(loop.n_evaluations - evals0, t)
+        why = budget.check(run.n_evaluations - evals0, t)
         if why is not None and i < len(t_out) - 1:
             return i + 1, None, why
     return len(t_out), None, None
@@ -87,22 +93,23 @@ class _OverBudget(Exception):
 def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, rtol: float,
                  atol: float, Q: Vector, Vv: Vector, D: Vector, callback: Callback | None,
                  progress: Progress, budget: RunBudget, fast: Any = None,
-                 on_sample: SampleHook = None, breaks: Vector = (), max_step: float = np.inf
-                 ) -> Outcome:
+                 on_sample: SampleHook = None, breaks: Vector = (), max_step: float = np.inf,
+                 run: Any = None) -> Outcome:
     """A scipy method stepped one step at a time, sampled through its dense output.
 
     The state y = (q, v, D) is integrated in coordinates (joints that add: nq = nv). The
     right-hand side is the compiled engine's when ``fast`` is given, else the Python loop's.
     A loop with delays restarts the method at the ``breaks`` (the delays' breakpoints),
     takes steps of at most ``max_step`` (the smallest delay: the past then always comes
-    from accepted steps) and records every accepted step point; ``on_sample`` as in
-    :func:`run_fixed`.
+    from accepted steps) and records every accepted step point; ``on_sample`` and ``run``
+    as in :func:`run_fixed`.
     """
+    run = loop.start_run() if run is None else run
     nq, nv = loop.system.nq, loop.system.nv
-    f, rate = loop.acceleration, loop.dissipation_rate
+    f, rate = partial(loop.acceleration, run=run), partial(loop.dissipation_rate, run=run)
     dy = np.empty(nq + nv + 1)
     delayed = loop.has_delays
-    evals0 = loop.n_evaluations
+    evals0 = run.n_evaluations
     calls = [0]
 
     def watch(t: float) -> None:
@@ -112,7 +119,7 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
         """
         calls[0] += 1
         if calls[0] % WATCH_EVERY == 0:
-            why = budget.check(loop.n_evaluations - evals0, t)
+            why = budget.check(run.n_evaluations - evals0, t)
             if why is not None:
                 raise _OverBudget(why)
 
@@ -120,7 +127,7 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
         fast_rhs = fast.rhs
 
         def rhs(t: float, y: Vector) -> Vector:
-            loop.n_evaluations += 1
+            run.n_evaluations += 1
             watch(t)
             return fast_rhs(t, y)
 
@@ -136,7 +143,7 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
             return dy.copy()
 
         def record(t: float, y: Vector, dydt: Vector, dense: Any = None) -> None:
-            loop.record(t, y[:nq], y[nq: nq + nv], dydt[nq: nq + nv], dense)
+            loop.record(t, y[:nq], y[nq: nq + nv], dydt[nq: nq + nv], dense, run=run)
 
     t_final = float(t_out[-1])
     ends = [float(b) for b in breaks if 0.0 < b < t_final] + [t_final]
@@ -194,9 +201,9 @@ def run_adaptive(loop: Any, q0: Vector, v0: Vector, t_out: Vector, method: str, 
                 i += 1
             if progress is not None:
                 progress(float(solver.t))
-            why = budget.check(loop.n_evaluations - evals0, float(solver.t))
+            why = budget.check(run.n_evaluations - evals0, float(solver.t))
             if why is None and i < len(t_out):
-                why = stiffness.check(loop.n_evaluations - evals0, steps, float(solver.t))
+                why = stiffness.check(run.n_evaluations - evals0, steps, float(solver.t))
             if why is not None and i < len(t_out):
                 return i, None, why
         t0, y0 = float(solver.t), solver.y.copy()

@@ -290,6 +290,7 @@ def _run_python(loop: ClosedLoop, controller: SampledController, encoders: Encod
     h = T_s / inner
     plant = ClosedLoop(system, [t for t in loop.terms if t.plant], enforce_theorem=False)
     refs = [(i, t) for t in loop.terms for i in (0, 1) if t.reference_velocity(i, 0.0) is not None]
+    run = loop.start_run()  # the loop's rate state, this run's own
 
     def storage_velocity(t: float, v: Vector) -> Vector:
         w = v.copy()
@@ -300,7 +301,7 @@ def _run_python(loop: ClosedLoop, controller: SampledController, encoders: Encod
     def rates(t: float, q: Vector, v: Vector, tau: Vector) -> tuple[Vector, Vector]:
         a = system.forward_dynamics(q, v, tau + plant.torques(t, q, v))
         inj = float(storage_velocity(t, v) @ (tau - controller.continuous_torque(t, q, v)))
-        return a, np.array([loop.dissipation_rate(t, q, v), inj])
+        return a, np.array([loop.dissipation_rate(t, q, v, run=run), inj])
 
     z = np.zeros(2)
     N = len(Q)

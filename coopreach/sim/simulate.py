@@ -184,8 +184,9 @@ def simulate(
     tau = np.full((len(t_out), system.nv), np.nan) if delayed else None
     breaks: Any = ()
     on_sample = None
+    run = loop.start_run()  # this run's counters, past and live storages
     if delayed:
-        loop.start_history(q0, v0, order=1 if method == "euler" else 3)
+        loop.start_history(q0, v0, order=1 if method == "euler" else 3, run=run)
         if fast is not None:
             fast.start_history(q0, v0, 1 if method == "euler" else 3)
         if not fixed:
@@ -193,32 +194,31 @@ def simulate(
             breaks = breakpoints(loop.delays, t_final,
                                  UNSMOOTHED_DEPTH if unsmoothed else BREAKPOINT_DEPTH)
             settings["breakpoints"] = len(breaks)
-        on_sample = loop.sample_hook(tau, len(t_out), fast)
-    evals0 = loop.n_evaluations
+        on_sample = loop.sample_hook(tau, len(t_out), fast, run=run)
     if fixed and fast is not None:
         filled, t_bad, why = run_fixed_compiled(fast, loop, q0, v0, t_out, every, dt, method,
-                                                Q, Vv, D, progress, BLOWUP_LIMIT, tau)
+                                                Q, Vv, D, progress, BLOWUP_LIMIT, tau, run)
     elif fixed:
         filled, t_bad, why = run_fixed(loop, q0, v0, t_out, every, dt, method, Q, Vv, D,
-                                       callback, progress, budget, on_sample)
+                                       callback, progress, budget, on_sample, run)
     elif fast is not None and callback is None and runs_adaptive(fast, method):
         filled, t_bad, why = run_adaptive_compiled(
             fast, loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,
             progress, budget, BLOWUP_LIMIT, breaks, loop.smallest_delay if delayed else np.inf,
-            tau)
+            tau, run)
     else:
         filled, t_bad, why = run_adaptive(
             loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,
             callback, progress, budget, fast, on_sample, breaks,
-            loop.smallest_delay if delayed else np.inf)
+            loop.smallest_delay if delayed else np.inf, run)
     meta = run_metadata(loop, method, backend_used, info,
                         **{k: v for k, v in settings.items() if k != "breakpoints"})
     if "breakpoints" in settings:
         meta["delay_breakpoints"] = settings["breakpoints"]
-    meta["n_evaluations"] = loop.n_evaluations - evals0
+    meta["n_evaluations"] = run.n_evaluations
     S = sign_map
     traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast, S,
-                    None if tau is None else tau[:filled])
+                    None if tau is None else tau[:filled], run)
     if t_bad is not None:
         raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
     if why is not None:
