@@ -8,6 +8,7 @@ name."""
 from __future__ import annotations
 
 import ast
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -23,11 +24,12 @@ def _modules() -> dict[str, Path]:
     return mods
 
 
-def _imports(name: str, path: Path, mods: dict[str, Path]) -> set[str]:
-    """Package modules that ``name`` imports anywhere in its file."""
+def _imported(name: str, path: Path) -> Iterator[tuple[ast.stmt, str, list[str]]]:
+    """Each import statement of module ``name`` (file ``path``), anywhere in its file:
+    ``(node, root, names)`` with relative imports made absolute (``from ..x import a`` in
+    ``coopreach.sim.y`` gives root ``coopreach.x``, names ``["a"]``)."""
     parts = name.split(".")
     is_pkg = path.name == "__init__.py"
-    out: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom):
             if node.level:
@@ -35,12 +37,21 @@ def _imports(name: str, path: Path, mods: dict[str, Path]) -> set[str]:
                 root = ".".join(base + ([node.module] if node.module else []))
             else:
                 root = node.module or ""
-            cands = [root] + [f"{root}.{a.name}" for a in node.names]
+            yield node, root, [a.name for a in node.names]
         elif isinstance(node, ast.Import):
-            cands = [a.name for a in node.names]
-        else:
-            continue
-        out |= {c for c in cands if c in mods and c != name}
+            for a in node.names:
+                yield node, a.name, []
+
+
+def _candidates(root: str, names: list[str]) -> list[str]:
+    """The module names an import may mean: its root and each ``root.name``."""
+    return [root] + [f"{root}.{n}" for n in names]
+
+
+def _imports(name: str, path: Path, mods: dict[str, Path]) -> set[str]:
+    """Package modules that ``name`` imports anywhere in its file."""
+    out = {c for _, root, names in _imported(name, path) for c in _candidates(root, names)
+           if c in mods and c != name}
     # a package and its own submodules are one unit for this purpose
     return {d for d in out if not name.startswith(d + ".") and not d.startswith(name + ".")}
 
@@ -109,30 +120,20 @@ def test_top_level_is_short():
 
 
 def _private_imports_across_packages() -> list[str]:
-    mods = _modules()
     offenders = []
-    for name, path in mods.items():
-        parts = name.split(".")
-        is_pkg = path.name == "__init__.py"
-        for node in ast.walk(ast.parse(path.read_text())):
-            if not isinstance(node, ast.ImportFrom):
+    for name, path in _modules().items():
+        for node, root, names in _imported(name, path):
+            if not isinstance(node, ast.ImportFrom) or not root.startswith("coopreach"):
                 continue
-            if node.level:
-                base = parts[: len(parts) - node.level + (1 if is_pkg else 0)]
-                root = ".".join(base + ([node.module] if node.module else []))
-            else:
-                root = node.module or ""
-            if not root.startswith("coopreach"):
-                continue
-            for alias in node.names:
-                full = f"{root}.{alias.name}".split(".")
+            for alias in names:
+                full = f"{root}.{alias}".split(".")
                 private = [x for x in full[1:] if x.startswith("_")]
                 # the root package's own private modules serve every family (shape checks,
                 # old names, the extension, which only sim/compiled.py imports)
                 shared = full[1] in ("_checks", "_compat", "_fastloop")
                 if private and not shared and _unit(root) != _unit(name):
                     offenders.append(f"{path.relative_to(PKG)}:{node.lineno}: "
-                                     f"{root} import {alias.name}")
+                                     f"{root} import {alias}")
     return offenders
 
 
@@ -152,20 +153,8 @@ def test_no_module_imports_an_old_path():
             continue
         rel = p.relative_to(PKG.parent)
         name = ".".join(rel.with_suffix("").parts).removesuffix(".__init__")
-        parts = name.split(".")
-        for node in ast.walk(ast.parse(p.read_text())):
-            if isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base = parts[: len(parts) - node.level + (1 if p.name == "__init__.py" else 0)]
-                    root = ".".join(base + ([node.module] if node.module else []))
-                else:
-                    root = node.module or ""
-                found = [root] + [f"{root}.{a.name}" for a in node.names]
-            elif isinstance(node, ast.Import):
-                found = [a.name for a in node.names]
-            else:
-                continue
-            offenders += [f"{rel}:{node.lineno}: {f}" for f in found if f in MOVED]
+        offenders += [f"{rel}:{node.lineno}: {c}" for node, root, names in _imported(name, p)
+                      for c in _candidates(root, names) if c in MOVED]
     assert offenders == []
 
 
