@@ -125,6 +125,29 @@ def _why_blank(piv: Pivot, j: int, i: int, Z0: np.ndarray | None) -> str:
     return "baseline 0" if Z0 is not None else "n/a"
 
 
+def _file_pyplot(what: str) -> Any:
+    """pyplot for drawing into a file (the Agg backend unless pyplot is already in use)."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise OptionalDependencyError(f"{what} need matplotlib; pip install "
+                                      "coopreach[plot]") from None
+    if "matplotlib.pyplot" not in sys.modules:
+        matplotlib.use("Agg")  # a file, not a window
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _write_png(plt: Any, fig: Any, path: Path) -> Path:
+    """``fig`` as PNG at ``path``, written atomically; the figure is closed."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=130)
+    plt.close(fig)
+    atomic_write(path, lambda fh: fh.write(buf.getvalue()))
+    return path
+
+
 def _fmt(v: Any) -> str:
     return f"{v:.3g}" if isinstance(v, float) else str(v)
 
@@ -141,24 +164,11 @@ def save_heatmap(out: str | os.PathLike[str], metric: str, x: str, y: str,
 
     The default file is ``out/heatmap-METRIC-X-Y[-FILTERS].png``.
     """
-    try:
-        import matplotlib
-    except ImportError:
-        raise OptionalDependencyError("heat maps need matplotlib; pip install "
-                                      "coopreach[plot]") from None
-    if "matplotlib.pyplot" not in sys.modules:
-        matplotlib.use("Agg")  # a file, not a window
-    import matplotlib.pyplot as plt
-
+    plt = _file_pyplot("heat maps")
     fig = plot_heatmap(out, metric, x, y, where, baseline, reduce)
     if path is None:
         tags = [f"{k}={v}" for k, v in _parse_where(where).items()]
         tags += [f"vs-{k}={v}" for k, v in _parse_where(baseline).items()]
         stem = "-".join(["heatmap", metric, x, y, *tags])
         path = Path(out) / f"{stem}.png"
-    path = Path(path)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=130)
-    plt.close(fig)
-    atomic_write(path, lambda fh: fh.write(buf.getvalue()))
-    return path
+    return _write_png(plt, fig, Path(path))

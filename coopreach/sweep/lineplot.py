@@ -7,9 +7,7 @@ One metric against one swept parameter ``x``, one line per value of another para
 
 from __future__ import annotations
 
-import io
 import os
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -17,8 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import OptionalDependencyError, SweepError
-from ..files.atomic import atomic_write
-from .heatmap import _fmt, _fmt_cond, _parse_where, _typed
+from .heatmap import _file_pyplot, _fmt, _fmt_cond, _parse_where, _typed, _write_png
 from .parameters import PARAMETERS, _unknown
 from .results import SweepResults, _levels, load_results
 
@@ -126,23 +123,10 @@ def save_lineplot(out: str | os.PathLike[str], metric: str, x: str, hue: str | N
 
     The default file is ``out/lines-METRIC-X[-HUE][-FILTERS].png``.
     """
-    try:
-        import matplotlib
-    except ImportError:
-        raise OptionalDependencyError("line plots need matplotlib; pip install "
-                                      "coopreach[plot]") from None
-    if "matplotlib.pyplot" not in sys.modules:
-        matplotlib.use("Agg")  # a file, not a window
-    import matplotlib.pyplot as plt
-
+    plt = _file_pyplot("line plots")
     fig = plot_lines(out, metric, x, hue, where, reduce)
     if path is None:
         tags = [f"{k}={v}" for k, v in _parse_where(where).items()]
         stem = "-".join(["lines", metric, x, *([hue] if hue else []), *tags])
         path = Path(out) / f"{stem}.png"
-    path = Path(path)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=130)
-    plt.close(fig)
-    atomic_write(path, lambda fh: fh.write(buf.getvalue()))
-    return path
+    return _write_png(plt, fig, Path(path))
