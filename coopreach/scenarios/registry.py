@@ -137,9 +137,14 @@ def tags(name: str) -> tuple[str, ...]:
 
 
 def _check_name(name: Any) -> None:
-    if not isinstance(name, str) or name not in _REGISTRY:
-        every = [n for tag in TAGS for n in names(tag)]  # free-arm ones first, as listed
-        raise ScenarioError(f"no scenario {name!r}; registered: {every}")
+    """Refuse a name that is not a str (WrongTypeError) or not registered (ScenarioError)."""
+    if isinstance(name, str) and name in _REGISTRY:
+        return
+    every = [n for tag in TAGS for n in names(tag)]  # free-arm ones first, as listed
+    if not isinstance(name, str):
+        raise WrongTypeError(f"a scenario name is a str; received {repr(name)[:60]} "
+                             f"({type(name).__name__}); registered: {every}")
+    raise ScenarioError(f"no scenario {name!r}; registered: {every}")
 
 
 def get(name: str, **overrides: Any) -> Any:
@@ -168,9 +173,6 @@ def get(name: str, **overrides: Any) -> Any:
     OptionError
         A ``--set`` name with a bad value, or two that exclude each other.
     """
-    if not isinstance(name, str):
-        raise WrongTypeError(f"a scenario name is a str; received {repr(name)[:60]} "
-                             f"({type(name).__name__}); registered: {list(_REGISTRY)}")
     _check_name(name)
     sc = _REGISTRY[name]()
     if not overrides:
