@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from test_energy_terms import HardeningSpring, TanhCoupling  # the same laws
 
 from coopreach import scenarios, simulate, sym
 from coopreach.sim import simulate_batch
@@ -52,33 +53,6 @@ BALANCE_RTOL = 1e-8
 V exactly and the engine integrates the dissipation rate v·∂R/∂v with the state, so the
 residual is the integrator's error (~rtol per unit of storage); 1e-8 leaves a factor 100.
 Measured (2026-12-24): 1.1e-11 J on V(0) = 26 J (4e-13)."""
-
-
-@dataclass(frozen=True)
-class HardeningSpring(EnergyTerm):
-    """V = ½ k1 ‖e‖² + ¼ k3 ‖e‖⁴, e = q_L − S q_R [J]; k1 [N·m/rad], k3 [N·m/rad³]."""
-
-    sign_map: tuple[float, ...] = (-1.0, -1.0)
-    k1: float = 20.0
-    k3: float = 50.0
-
-    def potential(self, a):
-        e = a.q_left - np.array(self.sign_map) * a.q_right
-        r2 = sym.dot(e, e)
-        return 0.5 * self.k1 * r2 + 0.25 * self.k3 * r2**2
-
-
-@dataclass(frozen=True)
-class TanhCoupling(EnergyTerm):
-    """R = c ε² Σ log cosh(ė/ε), ė = v_L − S v_R; c [N·m·s/rad], ε [rad/s]."""
-
-    sign_map: tuple[float, ...] = (-1.0, -1.0)
-    c: float = 3.0
-    eps: float = 0.2
-
-    def rayleigh(self, a):
-        de = a.v_left - np.array(self.sign_map) * a.v_right
-        return self.c * self.eps**2 * sym.sum(sym.log(sym.cosh(de / self.eps)))
 
 
 @dataclass(frozen=True)
