@@ -150,17 +150,8 @@ def _check_name(name: Any) -> None:
 def get(name: str, **overrides: Any) -> Any:
     """Build the scenario ``name`` (of any tag); keyword arguments replace its fields.
 
-    A keyword is a field of the scenario (``lam=0.3``, ``delay_left=0.05``, ``x_d=[...]``:
-    the value replaces the field as given) or one of the ``--set`` names that are not
-    fields (``delay``, ``Kd_scale``, ``x_d_x``/``x_d_y``/``x_d_z``, ``q0_perturbation``,
-    ``coupling``): those are checked and translated exactly as ``coopreach run --set`` does
-    (:func:`coopreach.scenarios.settings.configure`), e.g. ``delay=0.05`` sets both delays
-    and ``coupling="velocity"`` the default coupling.
-
-    Returns
-    -------
-    Scenario or CarryScenario
-        By the scenario's tag (:func:`tags`).
+    The registry's own lookup: ``coopreach.scenarios.get`` (:func:`.settings.get`) also
+    takes the ``--set`` names that are not fields (``delay=0.05``, ``Kd_scale=2``).
 
     Raises
     ------
@@ -169,9 +160,7 @@ def get(name: str, **overrides: Any) -> Any:
     WrongTypeError
         ``name`` is not a str.
     UnknownNameError
-        A keyword that is neither a field nor a ``--set`` name (the message lists both).
-    OptionError
-        A ``--set`` name with a bad value, or two that exclude each other.
+        A keyword that is not a field of the scenario (the message lists them).
     """
     _check_name(name)
     sc = _REGISTRY[name]()
@@ -179,43 +168,14 @@ def get(name: str, **overrides: Any) -> Any:
         return sc
     from dataclasses import fields
 
-    settings = _SETTINGS[0]
     names = [f.name for f in fields(sc)]
-    settable = [p for p in settings.PARAMETERS if p not in names] if isinstance(
-        sc, Scenario) else []
-    unknown = [k for k in overrides if k not in names and k not in settable]
+    unknown = [k for k in overrides if k not in names]
     if unknown:
         from ..exceptions import UnknownNameError
 
-        raise UnknownNameError(
-            f"scenario {name!r} has no field or --set name {unknown[0]!r}"
-            f"{settings.did_you_mean(unknown[0], names + settable)}; --set names: "
-            f"{', '.join(settable) or 'none'}; fields: {', '.join(names)}")
-    sc = replace(sc, **{k: v for k, v in overrides.items() if k in names})
-    given = {k: _plain(v) for k, v in overrides.items() if k in settable}
-    if not given:
-        return sc
-    where = f"scenarios.get({name!r})"
-    checked = {k: settings.check_value(k, v, f"{where} {k}") for k, v in given.items()}
-    settings.check_together([*checked, *(k for k in overrides if k in settings.PARAMETERS)],
-                            sc)
-    sc, coupling, _ = settings.configure(sc, checked)
-    return replace(sc, default_coupling=coupling) if "coupling" in checked else sc
-
-
-_SETTINGS: list[Any] = []
-"""The module :mod:`coopreach.scenarios.settings`, which hands itself over on import through
-:func:`_use_settings` (it imports this module, so this one cannot import it back)."""
-
-
-def _use_settings(module: Any) -> None:
-    """Called once by :mod:`~coopreach.scenarios.settings`: :func:`get` checks with it."""
-    _SETTINGS[:] = [module]
-
-
-def _plain(value: Any) -> Any:
-    """numpy arrays and scalars as the lists and numbers ``--set`` values are."""
-    return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else value
+        raise UnknownNameError(f"scenario {name!r} has no field {unknown[0]!r}; fields: "
+                               f"{', '.join(names)}")
+    return replace(sc, **overrides)
 
 
 def _check_field_types(sc: Any) -> None:

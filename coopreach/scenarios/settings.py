@@ -24,7 +24,6 @@ from __future__ import annotations
 import difflib
 import math
 import re
-import sys
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
@@ -38,7 +37,8 @@ from ..camera.rig import RIGS
 from ..exceptions import OptionError, UnknownNameError
 from ..files.strict_json import MAX_DEPTH, MAX_SHOWN, cut, shown, text_depth
 from ..sim.common import METHODS
-from .registry import COUPLINGS, DELAYED_COUPLINGS, SATURATIONS, Scenario, _use_settings
+from . import registry
+from .registry import COUPLINGS, DELAYED_COUPLINGS, SATURATIONS, Scenario
 
 DELAY_PROFILES = ("constant", "sine", "jitter")
 """Delay profiles of the coupling signal: T₀, T₀ + a sin ωt, or seeded jitter."""
@@ -563,4 +563,55 @@ def parse_assignments(texts: Sequence[str], option: str = "--set") -> dict[str, 
     return out
 
 
-_use_settings(sys.modules[__name__])  # scenarios.get checks the --set names with this module
+def get(name: str, **overrides: Any) -> Any:
+    """``coopreach.scenarios.get``: build the scenario ``name``; keywords set what it runs.
+
+    A keyword is a field of the scenario (``lam=0.3``, ``delay_left=0.05``, ``x_d=[...]``:
+    the value replaces the field as given) or one of the ``--set`` names that are not
+    fields (``delay``, ``Kd_scale``, ``x_d_x``/``x_d_y``/``x_d_z``, ``q0_perturbation``,
+    ``coupling``): those are checked and translated exactly as ``coopreach run --set`` does
+    (:func:`coopreach.scenarios.settings.configure`), e.g. ``delay=0.05`` sets both delays
+    and ``coupling="velocity"`` the default coupling.
+
+    Returns
+    -------
+    Scenario or CarryScenario
+        By the scenario's tag (:func:`~.registry.tags`).
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name (a ``LookupError``; the message lists the registered ones).
+    WrongTypeError
+        ``name`` is not a str.
+    UnknownNameError
+        A keyword that is neither a field nor a ``--set`` name (the message lists both).
+    OptionError
+        A ``--set`` name with a bad value, or two that exclude each other.
+    """
+    sc = registry.get(name)
+    if not overrides:
+        return sc
+    names = [f.name for f in fields(sc)]
+    settable = [p for p in PARAMETERS if p not in names] if isinstance(
+        sc, Scenario) else []
+    unknown = [k for k in overrides if k not in names and k not in settable]
+    if unknown:
+        raise UnknownNameError(
+            f"scenario {name!r} has no field or --set name {unknown[0]!r}"
+            f"{did_you_mean(unknown[0], names + settable)}; --set names: "
+            f"{', '.join(settable) or 'none'}; fields: {', '.join(names)}")
+    sc = replace(sc, **{k: v for k, v in overrides.items() if k in names})
+    given = {k: _plain(v) for k, v in overrides.items() if k in settable}
+    if not given:
+        return sc
+    where = f"scenarios.get({name!r})"
+    checked = {k: check_value(k, v, f"{where} {k}") for k, v in given.items()}
+    check_together([*checked, *(k for k in overrides if k in PARAMETERS)], sc)
+    sc, coupling, _ = configure(sc, checked)
+    return replace(sc, default_coupling=coupling) if "coupling" in checked else sc
+
+
+def _plain(value: Any) -> Any:
+    """numpy arrays and scalars as the lists and numbers ``--set`` values are."""
+    return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else value
