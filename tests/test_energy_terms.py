@@ -281,3 +281,35 @@ def test_an_energy_spring_across_the_delay_follows_the_delayed_spring():
     assert abs(mine.info["supply_work_J"] - ref.info["supply_work_J"]) <= DELAY_SUPPLY_J
     assert abs(ref.info["supply_work_J"]) > 100 * DELAY_SUPPLY_J  # the delay injects work
     assert set(mine.info["term_delays"]) == {"hardening_spring"}
+
+
+def test_a_damaged_cached_library_is_rebuilt(tmp_path):
+    """A cached .so that no longer loads (truncated by a full disk, a killed copy) is set
+    aside and compiled again, not a permanent fall-back to the interpreter. Each build and
+    load happens in a fresh process: a library already mapped here must not be damaged."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler here: nothing is cached")
+    script = ("import sys; sys.path.insert(0, sys.argv[1])\n"
+              "from test_energy_terms import HardeningSpring\n"
+              "from coopreach import scenarios\n"
+              "t = HardeningSpring(k1=21.25); t.built(scenarios.get('planar2-shared-base')"
+              ".system); print(t.evaluation())\n")
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path)}
+    tests = str(Path(__file__).resolve().parent)
+
+    def run() -> str:
+        proc = subprocess.run([sys.executable, "-c", script, tests], env=env,
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout.strip()
+
+    assert run().startswith("compiled C")
+    (so,) = (tmp_path / "coopreach" / "energy").glob("cr_*.so")
+    so.write_bytes(so.read_bytes()[:100])  # truncated
+    assert run().startswith("compiled C")  # rebuilt, not the interpreter
+    assert so.stat().st_size > 100

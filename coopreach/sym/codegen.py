@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
@@ -29,9 +30,12 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 CFLAGS = ("-O3", "-shared", "-fPIC")
 """How the generated C is compiled."""
@@ -209,6 +213,16 @@ def _build(functions: dict[str, ca.Function], stem: str, cc: str, folder: Path) 
     return target
 
 
+def _load(functions: dict[str, ca.Function], stem: str, path: Path
+          ) -> tuple[dict[str, Any], ctypes.CDLL]:
+    """The compiled functions of the library at ``path`` (CasADi's and ctypes' handles)."""
+    loaded = {name: ca.external(f"{stem}_{name}", str(path)) for name in functions}
+    lib = ctypes.CDLL(str(path))
+    if lib[f"{stem}_casadi_int_size"]() != 8:  # DirectCall passes 64-bit work sizes
+        raise OSError(f"{path} was built with a casadi_int of another size")
+    return loaded, lib
+
+
 def evaluator(functions: dict[str, ca.Function]) -> Evaluator:
     """The ``functions`` compiled to C (cached by the hash of their expressions), or interpreted.
 
@@ -238,13 +252,22 @@ def evaluator(functions: dict[str, ca.Function]) -> Evaluator:
     t0 = time.perf_counter()
     compiled_now = False
     try:
-        if not path.exists():
+        try:
+            if not path.exists():
+                _build(functions, stem, cc, folder)
+                compiled_now = True
+            loaded, lib = _load(functions, stem, path)
+        except (OSError, RuntimeError) as exc:
+            if compiled_now:
+                raise
+            # a cached library that does not load (truncated, damaged, another build):
+            # set it aside and build it again, once
+            log.warning("energy-term cache %s does not load (%s); rebuilding it", path,
+                        str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            path.unlink(missing_ok=True)
             _build(functions, stem, cc, folder)
             compiled_now = True
-        loaded = {name: ca.external(f"{stem}_{name}", str(path)) for name in functions}
-        lib = ctypes.CDLL(str(path))
-        if lib[f"{stem}_casadi_int_size"]() != 8:  # DirectCall passes 64-bit work sizes
-            raise OSError(f"{path} was built with a casadi_int of another size")
+            loaded, lib = _load(functions, stem, path)
         direct = {name: DirectCall(lib, f"{stem}_{name}", f) for name, f in functions.items()}
     except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
         detail = getattr(exc, "stderr", b"") or str(exc).encode()
