@@ -150,19 +150,10 @@ def test_the_engine_is_simulate_carrys_loop():
     the compiled run bit for bit: the C++ loop takes the same stages, integrate and dDifference
     calls and dissipation sums (so every difference from the Python run is the torques'
     round-off; tests/test_carry_lie_rk4.py covers the boxes)."""
-    from coopreach.carry.lie_rk4 import lie_rk4_step
+    from test_carry_lie_rk4 import engine_and_python_steps
 
-    bar = scenarios.get("planar2-shoulders-carry")
-    chain, q0 = bar.chain_and_start
-    loop = bar.closed_loop()
-    run = compile_chain(chain, loop).run(q0, np.zeros(chain.nv), 1e-3, 10, 11)
-    fast = compile_chain(chain, loop)
-    q, v, D, t = q0.copy(), np.zeros(chain.nv), 0.0, 0.0
-    for j in range(1, 11):
-        for _ in range(10):
-            q, v, D = lie_rk4_step(lambda t, q, v: fast.acceleration(q, v)[0],
-                                   lambda t, q, v: fast.rate(), chain.model, t, q, v, D, 1e-3)
-            t += 1e-3
+    run, steps = engine_and_python_steps(scenarios.get("planar2-shoulders-carry"))
+    for j, q, v, D in steps:
         np.testing.assert_array_equal(run["Q"][j], q)
         np.testing.assert_array_equal(run["V"][j], v)
         assert run["D"][j] == D

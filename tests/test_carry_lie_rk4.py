@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from coopreach import carry
+from coopreach import scenarios
 from coopreach.carry.lie_rk4 import lie_rk4_step
 from coopreach.sim import available
 from coopreach.sim.carry_engine import _fastloop, compile_chain
@@ -133,28 +133,38 @@ def test_compiled_step_is_fourth_order_and_the_python_step(free_body, reference)
 
 @pytest.mark.parametrize("backend", ["python", pytest.param("compiled", marks=needs_engine)])
 def test_bar_drift_at_1ms(backend):
-    bar = carry.get("planar2-shoulders-carry")
+    bar = scenarios.get("planar2-shoulders-carry")
     t_final = DRIFT_T_PYTHON if backend == "python" else None
     traj = bar.simulate(t_final=t_final, dt=1e-3, backend=backend)
     assert traj.info["backend"] == backend
     assert traj.metrics()["constraint_drift_max_m"] <= DRIFT_MAX
 
 
-@needs_engine
-@pytest.mark.parametrize("name", carry.names())
-def test_the_engine_takes_the_python_steps(name):
-    """Python's lie_rk4_step on the engine's acceleration and rate gives the engine's run."""
-    sc = carry.get(name)
+def engine_and_python_steps(sc, samples=10, per_sample=10, dt=1e-3):
+    """The engine's run of carrying scenario ``sc`` (``samples`` samples of ``per_sample``
+    steps of ``dt`` [s]) and, sample by sample, ``(j, q, v, D)`` of Python's lie_rk4_step on
+    the engine's own acceleration and dissipation rate from the same start."""
     chain, q0 = sc.chain_and_start
     loop = sc.closed_loop()
-    run = compile_chain(chain, loop).run(q0, np.zeros(chain.nv), 1e-3, 10, 11)
+    run = compile_chain(chain, loop).run(q0, np.zeros(chain.nv), dt, per_sample, samples + 1)
     fast = compile_chain(chain, loop)
     q, v, D, t = q0.copy(), np.zeros(chain.nv), 0.0, 0.0
-    for j in range(1, 11):
-        for _ in range(10):
+    steps = []
+    for j in range(1, samples + 1):
+        for _ in range(per_sample):
             q, v, D = lie_rk4_step(lambda t, q, v: fast.acceleration(q, v)[0],
-                                   lambda t, q, v: fast.rate(), chain.model, t, q, v, D, 1e-3)
-            t += 1e-3
+                                   lambda t, q, v: fast.rate(), chain.model, t, q, v, D, dt)
+            t += dt
+        steps.append((j, q, v, D))
+    return run, steps
+
+
+@needs_engine
+@pytest.mark.parametrize("name", scenarios.names("carry"))
+def test_the_engine_takes_the_python_steps(name):
+    """Python's lie_rk4_step on the engine's acceleration and rate gives the engine's run."""
+    run, steps = engine_and_python_steps(scenarios.get(name))
+    for j, q, v, D in steps:
         if name == "planar2-shoulders-carry":
             np.testing.assert_array_equal(run["Q"][j], q)
             np.testing.assert_array_equal(run["V"][j], v)
