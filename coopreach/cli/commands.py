@@ -684,16 +684,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             with _stop_on_signals():
                 return int(handler(args))
         return int(handler(args))
-    except UsageError as exc:
-        print(f"coopreach {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except BudgetExceeded as exc:
-        print(f"coopreach {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except SimulationDiverged as exc:
         print(f"coopreach {args.command}: {exc}", file=sys.stderr)
         return 1
-    except CoopreachError as exc:
+    except CoopreachError as exc:  # bad input (UsageError), a budget, any of ours: exit 2
         print(f"coopreach {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except MemoryError:
