@@ -149,16 +149,17 @@ def test_an_interrupted_sweep_resumes_without_duplicates_or_recomputation(tmp_pa
 @pytest.mark.slow
 def test_ctrl_c_on_the_command_line_then_rerun_finishes_the_sweep(tmp_path: Path) -> None:
     spec = tmp_path / "s.toml"
-    # ~40 ms per chunk of one 40 s run (the compiled engine: ~1 ms per simulated second
-    # here), 4 s of work in all: the interrupt after the third chunk must come while most are
-    # still to run. (At 2 s a run, ~3 ms a chunk, a loaded CI machine computed every chunk
-    # while the main process was still writing and fsyncing the first three; the interrupt
-    # then rightly kept all 100 finished chunks.)
-    n_runs = 25 * 4
+    # Each chunk is one 3 s run on scipy's RK23 (the Python path, ~0.3 s a run here), so the
+    # 21 chunks left after the third take ~6 s: far longer than anything the main process does
+    # between seeing the third chunk and the interrupt (importing pyarrow and fsyncing take
+    # ~1 s). The compiled engine could not hold this: at ~5 ms a run, a loaded CI machine
+    # computed all 100 chunks of an earlier version while the main process wrote the first
+    # three, and the interrupt then rightly kept them all.
+    n_runs = 6 * 4
     spec.write_text('[sweep]\nscenario = "planar2-shoulders"\n[grid]\n'
-                    f'lam = {[round(0.04 * i, 2) for i in range(25)]}\n'
+                    'lam = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]\n'
                     'left_mass_scale = [1.0, 2.0, 3.0, 4.0]\n'
-                    '[run]\nt_final = 40.0\nchunk_size = 1\n')
+                    '[run]\nt_final = 3.0\nchunk_size = 1\nmethod = "RK23"\n')
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "coopreach", "sweep", str(spec), "--out",
                              str(out), "--workers", "1"], stdout=subprocess.PIPE,
