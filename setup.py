@@ -19,7 +19,7 @@ from setuptools.command.build_ext import build_ext
 
 NATIVE = Path("coopreach") / "_native"
 UNITS = ["carry.cpp", "dynamics.cpp", "diagnostics.cpp", "bindings.cpp", "model.cpp",
-         "integration.cpp"]
+         "integration.cpp", "generated.cpp"]
 """The translation units, slowest first (the parallel build starts them in this order), CPU
 seconds each on 2026-12-16: the closed chain (its own joint collection with Pinocchio's
 constraint dynamics; 44), the Pinocchio algorithms (ABA, Jacobians, gravity; 19), the
@@ -28,7 +28,7 @@ then ``integration.cpp``, which compiles the Eigen-only sources (``EIGEN_ONLY``)
 unit (10 against 14.8 for the five apart: Eigen and loop.hpp are parsed once)."""
 EIGEN_ONLY = ["adaptive.cpp", "integrators.cpp", "wave.cpp", "sampled.cpp", "camera.cpp"]
 HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp", "rk45.hpp", "camera.hpp", "carry.hpp",
-           "carry_bindings.hpp"]
+           "carry_bindings.hpp", "generated.hpp"]
 GLUE_OPT = {"bindings.cpp": "-O1", "model.cpp": "-O1"}
 """Units that run no per-step arithmetic (the pybind11 glue, the model builder, once per
 loop) build at -O1 when the others build at -O3: 5 s of CPU less to install (bindings 15.0

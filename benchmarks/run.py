@@ -42,8 +42,14 @@ aba and numpy glue, semi-implicit Euler or RK4 with the controller evaluated at 
 Every option runs in this same process, interleaved with the baseline, repeated, and the
 median is reported with its ratio to the baseline of the same workload and integrator.
 
+W1-dynamics, W2-dynamics  (issue 28) a 60 s DOP853 run of seed 000 and of the Panda pair
+  with the engine's generated dynamics (coopreach.codegen, the default) against the same run
+  with dynamics="pinocchio" (native Pinocchio), interleaved; goals ≤ 0.30x and ≤ 0.45x, the
+  end points equal to 1e-9 m. Every record carries ``dynamics``: the engine's dynamics it
+  ran on (the default's, "generated" where a C compiler is present, unless the record says).
+
 Usage: python benchmarks/run.py [--json PATH] [--repeats N] [--quick] [--skip-sweep]
-                                [--only sampled|camera|sweep|delay|energy]
+                                [--only sampled|camera|sweep|delay|energy|dynamics]
 """
 
 from __future__ import annotations
@@ -65,6 +71,7 @@ import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from coopreach import scenarios  # noqa: E402
+from coopreach.codegen import current_dynamics, use_dynamics  # noqa: E402
 from coopreach.sim import available, simulate_batch  # noqa: E402
 
 DT = 1e-3
@@ -504,7 +511,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="1 s workloads, 1 repeat (smoke test)")
     ap.add_argument("--skip-sweep", action="store_true")
-    ap.add_argument("--only", choices=("sampled", "camera", "sweep", "delay", "energy"),
+    ap.add_argument("--only", choices=("sampled", "camera", "sweep", "delay", "energy",
+                                       "dynamics"),
                     default=None,
                     help="run one section only")
     args = ap.parse_args(argv)
@@ -526,7 +534,7 @@ def main(argv: list[str] | None = None) -> int:
         ratio = us / base if base else 1.0
         records.append(dict(workload=workload, option=option, integrator=integrator,
                             us_per_step=us, whole_run_s=whole, peak_mib=peak,
-                            ratio_to_baseline=ratio))
+                            ratio_to_baseline=ratio, dynamics=current_dynamics()))
         print(f"{workload:9s} {option:34s} {integrator:6s} {us:9.2f} {whole:8.3f} {peak:9.2f} "
               f"{ratio:7.3f}")
 
@@ -607,10 +615,46 @@ def main(argv: list[str] | None = None) -> int:
         for rec in bench_energy(t_sim, repeats):
             record(*rec)
 
+    def dynamics_section() -> None:  # issue 28: generated dynamics against Pinocchio's
+        t_dyn = 6.0 if args.quick else 60.0
+        for workload, name, goal in (("W1-dynamics", "planar2-shared-base", 0.30),
+                                     ("W2-dynamics", "panda-pair", 0.45)):
+            sc = scenarios.get(name)
+            runs = {}
+
+            def one(dyn: str, sc: Any = sc, runs: dict = runs) -> None:
+                with use_dynamics(dyn):
+                    runs[dyn] = sc.simulate(t_final=t_dyn, method="DOP853",
+                                            backend="compiled")
+
+            one("generated")  # warm: generated (or loaded from the cache) and compiled
+            one("pinocchio")
+            if not runs["generated"].info.get("n_evaluations"):
+                print(f"  {workload}: no run")
+                continue
+            res = interleaved({"pinocchio (baseline)": lambda: one("pinocchio"),
+                               "generated": lambda: one("generated")}, max(repeats, 5))
+            n_eval = runs["pinocchio"].info["n_evaluations"]
+            b = res["pinocchio (baseline)"][0] / n_eval * 1e6
+            for opt, (el, peak) in res.items():  # us/step: per evaluation of the baseline
+                record(workload, f"dynamics {opt}", "DOP853", el, n_eval, peak, b)
+                records[-1]["dynamics"] = "pinocchio" if opt.startswith("pinocchio") else (
+                    "generated")
+                records[-1]["n_evaluations"] = runs[records[-1]["dynamics"]].info[
+                    "n_evaluations"]
+            a, g = runs["pinocchio"], runs["generated"]
+            gap = max(np.abs(a.x_left - g.x_left).max(), np.abs(a.x_right - g.x_right).max())
+            ratio = res["generated"][0] / res["pinocchio (baseline)"][0]
+            records[-1]["path_gap_m"] = float(gap)
+            print(f"  {'':9s} {name} {t_dyn:g} s: generated / pinocchio = {ratio:.3f} "
+                  f"(goal <= {goal:.2f}: {'met' if ratio <= goal else 'NOT met'}); end points "
+                  f"equal to {gap:.1e} m (goal 1e-9); pinocchio {b:.2f} us per evaluation "
+                  f"of the whole run")
+
     if args.only is not None:
         {"sampled": sampled_section, "camera": camera_section,
          "sweep": sweep_section, "delay": delay_section,
-         "energy": energy_section}[args.only]()
+         "energy": energy_section, "dynamics": dynamics_section}[args.only]()
         print(f"finished in {time.perf_counter() - started:.0f} s")
         if args.json:
             args.json.write_text(json.dumps(records, indent=2))
@@ -725,6 +769,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {n_mem} trajectories of {samples} samples: peak traced memory {peak:.0f} MiB "
           f"({peak / n_mem * 1024:.0f} KiB per run; every internal step would be "
           f"{steps / (samples - 1):.0f}x more)")
+
+    # ---- generated dynamics (issue 28): against native Pinocchio, 60 s DOP853 runs --------
+    dynamics_section()
 
     # ---- delayed couplings (issue 13): 20 ms each way against the undelayed coupling -------
     # goal: at most 1.3x the undelayed run per simulated second, fixed-step and adaptive

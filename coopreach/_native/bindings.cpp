@@ -90,6 +90,9 @@ PYBIND11_MODULE(_fastloop, m) {
         return VectorXd(s.torques(q, v));
       })
       .def("rate", &FastLoop::rate)
+      .def("set_generated", &FastLoop::set_generated)  // generated.cpp (coopreach/codegen)
+      .def("clear_generated", &FastLoop::clear_generated)
+      .def("generated", &FastLoop::generated)
       .def("rhs", [](FastLoop& s, double t, const VectorXd& y) { return s.rhs(t, y); })
       .def("add_delayed", &FastLoop::add_delayed)
       .def("set_coulomb", &FastLoop::set_coulomb)

@@ -32,7 +32,10 @@ Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
     q = Q.row(j).transpose();
     v = V.row(j).transpose();
     // the kinematics (data.oMi and the joint Jacobians), once for the torque and the frames
-    pin::computeJointJacobians(model, data, q);
+    if (!gen_.on)
+      pin::computeJointJacobians(model, data, q);
+    else if (!needs_kinematics())  // else torques_from_kinematics calls it (generated.cpp)
+      gen_kinematics(q);
     out.T.row(j) = torques_from_kinematics(q, v).transpose();
     for (size_t i = 0; i < pin_->frames.size(); ++i) {
       out.X.row(j).segment(i * k_, k_) =
@@ -42,6 +45,10 @@ Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
       out.Xdot.row(j).segment(i * k_, k_) =
           (pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]) *
            v.segment(v_starts_[i], v_sizes_[i])).transpose();
+    }
+    if (gen_.on) {  // generated.cpp: K and P of both arms
+      gen_energies(q, v, out.K.row(j).data(), out.P.row(j).data());
+      continue;
     }
     // gravity potential of each arm's bodies: P_i = -sum m g . c (DualArm.gravity_potentials)
     for (int jj = 1; jj < model.njoints; ++jj) {

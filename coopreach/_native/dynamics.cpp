@@ -79,6 +79,7 @@ bool FastLoop::needs_kinematics() const {
 }
 
 const VectorXd& FastLoop::acceleration(const VectorXd& q, const VectorXd& v) {
+  if (gen_.on) return gen_aba(q, v, torques_from_kinematics(q, v));  // generated.cpp
   aba_forward_kinematics(q, v);
   torques_from_kinematics(q, v);
   return aba_finish(pin_->model, pin_->data, tau_);
@@ -87,6 +88,11 @@ const VectorXd& FastLoop::acceleration(const VectorXd& q, const VectorXd& v) {
 const VectorXd& FastLoop::acceleration_with(double t, const VectorXd& q, const VectorXd& v,
                                             const VectorXd& extra) {
   t_ = t;
+  if (gen_.on) {  // generated.cpp
+    torques_from_kinematics(q, v);
+    tau_ += extra;
+    return gen_aba(q, v, tau_);
+  }
   aba_forward_kinematics(q, v);
   torques_from_kinematics(q, v);
   tau_ += extra;
@@ -94,13 +100,14 @@ const VectorXd& FastLoop::acceleration_with(double t, const VectorXd& q, const V
 }
 
 const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
-  if (needs_kinematics()) pin::computeJointJacobians(pin_->model, pin_->data, q);
+  if (needs_kinematics() && !gen_.on) pin::computeJointJacobians(pin_->model, pin_->data, q);
   return torques_from_kinematics(q, v);
 }
 
 const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;
+  if (gen_.on && needs_kinematics()) gen_kinematics(q);  // data.oMi, data.J (generated.cpp)
   tau_.noalias() = c_;
   tau_.noalias() -= A_ * q;
   tau_.noalias() -= B_ * v;
@@ -132,7 +139,8 @@ const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const Vecto
     }
   }
   if (gravity_arms_[0] || gravity_arms_[1]) {
-    const VectorXd& g = pin::computeGeneralizedGravity(model, data, q);
+    const VectorXd& g =
+        gen_.on ? gen_gravity(q) : pin::computeGeneralizedGravity(model, data, q);
     for (size_t i = 0; i < v_starts_.size(); ++i)
       if (gravity_arms_[i]) tau_.segment(v_starts_[i], v_sizes_[i]) += g.segment(v_starts_[i], v_sizes_[i]);
   }

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "camera.hpp"
+#include "generated.hpp"
 
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
@@ -270,6 +271,16 @@ class FastLoop {
   const VectorXd& acceleration_with(double t, const VectorXd& q, const VectorXd& v,
                                     const VectorXd& extra);
 
+  // generated.cpp: the arm's kinematics, gravity and ABA from generated C (generated.hpp;
+  // coopreach/codegen), by address with their f_work sizes, in place of Pinocchio's
+  void set_generated(std::uintptr_t kinematics, const std::vector<long>& kin_work,
+                     std::uintptr_t gravity, const std::vector<long>& grav_work,
+                     std::uintptr_t aba, const std::vector<long>& aba_work,
+                     std::uintptr_t energies, const std::vector<long>& energies_work,
+                     const std::vector<int>& frame_joints);
+  void clear_generated();
+  bool generated() const { return gen_.on; }
+
   // dynamics.cpp: q_out = q (+) dq on the configuration manifold (pinocchio::integrate).
   void integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const;
 
@@ -278,6 +289,11 @@ class FastLoop {
 
  private:
   std::unique_ptr<PinModel> pin_;
+  GeneratedDynamics gen_;                                  // generated.cpp
+  void gen_kinematics(const VectorXd& q);
+  const VectorXd& gen_gravity(const VectorXd& q);
+  const VectorXd& gen_aba(const VectorXd& q, const VectorXd& v, const VectorXd& tau);
+  void gen_energies(const VectorXd& q, const VectorXd& v, double* K, double* P);
   int k_, nv_ = 0;
   std::vector<int> spring_arms_;
   std::vector<MatrixXd> spring_Kp_;

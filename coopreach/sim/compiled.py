@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..budget import stiff_message
+from ..codegen.generated import attach as attach_dynamics
 from ..terms import EnergyBlock, combine
 from ..terms.delayed_base import window_rule
 from .common import last_interval
@@ -90,10 +91,12 @@ def joint_specs(model: Any, stop: int) -> list[Any]:
     return specs
 
 
-def compile_loop(loop: Any) -> Any:
+def compile_loop(loop: Any, dynamics: str | None = None) -> Any:
     """The compiled twin of ``loop`` (a ``FastLoop``), or ``None`` when it cannot be compiled.
 
-    See :func:`why_not_compiled` for the reason.
+    See :func:`why_not_compiled` for the reason. ``dynamics`` (``"generated"`` or
+    ``"pinocchio"``; ``None``: :func:`coopreach.codegen.current_dynamics`) chooses how the
+    engine evaluates the arms' kinematics, gravity and ABA (:mod:`coopreach.codegen`).
     """
     if why_not_compiled(loop) is not None:
         return None
@@ -111,6 +114,8 @@ def compile_loop(loop: Any) -> Any:
         [np.asarray(s.Kp, dtype=float) for s in form.springs],
         [np.asarray(s.x_d, dtype=float) for s in form.springs],
         form.A, form.B, form.c, form.D, [int(g) for g in form.gravity])
+    attach_dynamics(fast, model, [int(f.parentJoint) for f in frames],
+                    list(zip(starts, sizes, strict=True)), dynamics)
     for i, spring in enumerate(form.springs):
         if np.isfinite(spring.r0):
             fast.set_spring_saturation(i, float(spring.r0))

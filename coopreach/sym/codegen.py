@@ -223,13 +223,16 @@ def _load(functions: dict[str, ca.Function], stem: str, path: Path
     return loaded, lib
 
 
-def evaluator(functions: dict[str, ca.Function]) -> Evaluator:
+def evaluator(functions: dict[str, ca.Function], folder: str = "energy") -> Evaluator:
     """The ``functions`` compiled to C (cached by the hash of their expressions), or interpreted.
 
     Parameters
     ----------
     functions : dict of str to casadi.Function
         SX functions (names: identifiers).
+    folder : str, optional
+        The cache's sub-folder under :func:`cache_root` (``"energy"``: the energy terms';
+        ``"dynamics"``: :mod:`coopreach.codegen`'s).
 
     Returns
     -------
@@ -247,14 +250,14 @@ def evaluator(functions: dict[str, ca.Function]) -> Evaluator:
         _LOADED[key] = out
         return out
     stem = f"cr_{key}"
-    folder = cache_root() / "energy"
-    path = folder / f"{stem}.so"
+    where = cache_root() / folder
+    path = where / f"{stem}.so"
     t0 = time.perf_counter()
     compiled_now = False
     try:
         try:
             if not path.exists():
-                _build(functions, stem, cc, folder)
+                _build(functions, stem, cc, where)
                 compiled_now = True
             loaded, lib = _load(functions, stem, path)
         except (OSError, RuntimeError) as exc:
@@ -265,7 +268,7 @@ def evaluator(functions: dict[str, ca.Function]) -> Evaluator:
             log.warning("energy-term cache %s does not load (%s); rebuilding it", path,
                         str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
             path.unlink(missing_ok=True)
-            _build(functions, stem, cc, folder)
+            _build(functions, stem, cc, where)
             compiled_now = True
             loaded, lib = _load(functions, stem, path)
         direct = {name: DirectCall(lib, f"{stem}_{name}", f) for name, f in functions.items()}

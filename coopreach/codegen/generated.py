@@ -1,0 +1,207 @@
+r"""Generated dynamics for the compiled engine: choose, build, cache and hand over.
+
+The engine evaluates, at every right-hand side, each arm's kinematics (the end frames'
+placements and Jacobians), the gravity when a term compensates it, and ABA. With
+``dynamics="generated"`` (the default where a C compiler is present) these come from C
+generated from :mod:`coopreach.codegen.symbolic` (CasADi SX over the model's numbers),
+compiled at first use with ``cc -O3`` (no ``-march``: the cache may be shared by
+machines of one architecture) and cached on disk by the hash of the expressions
+(:func:`coopreach.sym.codegen.evaluator`, under ``$XDG_CACHE_HOME/coopreach/dynamics``);
+the engine calls the three functions by address (``FastLoop.set_generated``). With
+``dynamics="pinocchio"`` the engine runs native Pinocchio, the reference the tests compare
+against. The choice comes from, first to last: :func:`use_dynamics` (a context manager), the
+environment variable ``COOPREACH_DYNAMICS``, the default ``"generated"``.
+
+A machine without a compiler (or ``COOPREACH_ENERGY_C=0``), or an engine built before the
+hook, falls back to native Pinocchio with one notice (a :mod:`logging` warning, once per
+process and reason).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import hashlib
+import logging
+import os
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import OptionError
+from ..sym import codegen
+from .symbolic import SUPPORTED, dynamics_functions
+
+log = logging.getLogger(__name__)
+
+DYNAMICS = ("generated", "pinocchio")
+"""The engine's dynamics: generated C, or native Pinocchio."""
+FOLDER = "dynamics"
+"""The cache's sub-folder (under :func:`coopreach.sym.codegen.cache_root`)."""
+_CHOICE: contextvars.ContextVar[str | None] = contextvars.ContextVar("dynamics", default=None)
+_BUILT: dict[str, GeneratedDynamics | None] = {}
+_NOTED: set[str] = set()
+
+
+def check_dynamics(name: Any) -> str:
+    """``name`` if it is one of :data:`DYNAMICS`, else an :class:`OptionError`."""
+    if name not in DYNAMICS:
+        raise OptionError(f"dynamics is {name!r}; expected one of {list(DYNAMICS)} "
+                          "(generated C, or native Pinocchio)")
+    return str(name)
+
+
+def current_dynamics() -> str:
+    """The dynamics the engine uses now.
+
+    From :func:`use_dynamics`, else ``COOPREACH_DYNAMICS``, else ``"generated"``.
+    """
+    chosen = _CHOICE.get()
+    if chosen is not None:
+        return chosen
+    env = os.environ.get("COOPREACH_DYNAMICS")
+    if env:
+        try:
+            return check_dynamics(env)
+        except OptionError as exc:
+            raise OptionError(f"COOPREACH_DYNAMICS: {exc}") from None
+    return "generated"
+
+
+@contextlib.contextmanager
+def use_dynamics(name: str) -> Iterator[None]:
+    """Within the block, the engines compiled use the dynamics ``name`` (:data:`DYNAMICS`).
+
+    Examples
+    --------
+    >>> from coopreach.codegen import use_dynamics
+    >>> with use_dynamics("pinocchio"):
+    ...     pass  # sc.simulate(...) here runs native Pinocchio
+    """
+    token = _CHOICE.set(check_dynamics(name))
+    try:
+        yield
+    finally:
+        _CHOICE.reset(token)
+
+
+@dataclass
+class GeneratedDynamics:
+    """A model's three compiled functions (:mod:`coopreach.codegen.symbolic`).
+
+    Attributes
+    ----------
+    evaluator : coopreach.sym.codegen.Evaluator
+        The loaded library (kept alive as long as an engine calls it: the engine holds this
+        object).
+    frame_joints : list of int
+        The end frames' parent joints.
+    """
+
+    evaluator: codegen.Evaluator
+    frame_joints: list[int]
+
+    def address(self, name: str) -> tuple[int, list[int]]:
+        """The function ``name``'s address and its four work sizes."""
+        d = self.evaluator.direct[name]
+        return d.address, [int(n) for n in d.work]
+
+
+def model_key(model: Any, frame_joints: list[int], arms: list[tuple[int, int]]) -> str:
+    """A hash of what the generated dynamics of ``model`` read.
+
+    The joints, placements, inertias, armature and gravity, the end frames' parent joints
+    and the arms' velocity ranges.
+    """
+    h = hashlib.sha256(repr((frame_joints, arms)).encode())
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        h.update(jm.shortname().encode())
+        if jm.shortname() in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"):
+            h.update(np.asarray(jm.extract().axis, dtype=float).tobytes())
+        h.update(f"{model.parents[j]}|{jm.idx_q}|{jm.idx_v}".encode())
+        h.update(np.asarray(model.jointPlacements[j].homogeneous).tobytes())
+        h.update(np.asarray(model.inertias[j].matrix()).tobytes())
+    h.update(np.asarray(model.armature, dtype=float).tobytes())
+    h.update(np.asarray(model.gravity.linear, dtype=float).tobytes())
+    return h.hexdigest()[:20]
+
+
+def why_not_generated(model: Any) -> str | None:
+    """Why ``model`` has no generated dynamics, or ``None`` when it can have them."""
+    bad = sorted({model.joints[j].shortname() for j in range(1, model.njoints)
+                  if model.joints[j].shortname() not in SUPPORTED})
+    if bad:
+        return f"its joints {bad} are not revolute or prismatic"
+    if codegen.compiler() is None:
+        why = ("COOPREACH_ENERGY_C=0" if os.environ.get("COOPREACH_ENERGY_C") == "0"
+               else f"no C compiler ({os.environ.get('CC') or 'cc'} is not on PATH)")
+        return why
+    return None
+
+
+def _notice(why: str) -> None:
+    if why not in _NOTED:
+        _NOTED.add(why)
+        log.warning("coopreach: native Pinocchio dynamics, not generated C: %s", why)
+
+
+def generated_dynamics(model: Any, frame_joints: list[int], arms: list[tuple[int, int]]
+                       ) -> GeneratedDynamics | None:
+    """The compiled dynamics of ``model`` (built, or loaded from the caches), or ``None``.
+
+    ``frame_joints``: the end frames' parent joints; ``arms``: each arm's ``(start, size)``
+    of velocity indices (:func:`coopreach.codegen.symbolic.dynamics_functions`).
+
+    ``None`` (with one notice per reason) when :func:`why_not_generated` gives a reason or
+    the compilation fails. The first build of a model prints one progress line to stderr.
+    """
+    frame_joints = [int(j) for j in frame_joints]
+    arms = [(int(a), int(b)) for a, b in arms]
+    key = model_key(model, frame_joints, arms)
+    if key in _BUILT:
+        return _BUILT[key]
+    why = why_not_generated(model)
+    if why is not None:
+        _notice(why)
+        return None  # not remembered: a compiler may appear (CC, PATH) in this process
+    functions = dynamics_functions(model, frame_joints, arms)
+    cc = codegen.compiler()
+    stem = f"cr_{codegen.expression_hash(functions, cc)}"
+    if not (codegen.cache_root() / FOLDER / f"{stem}.so").exists():
+        print(f"coopreach: compiling the generated dynamics of a {model.nv}-joint model "
+              f"(once; cached in {codegen.cache_root() / FOLDER})", file=sys.stderr,
+              flush=True)
+    ev = codegen.evaluator(functions, folder=FOLDER)
+    if ev.backend != "C":
+        _notice(ev.note)
+        out = None
+    else:
+        out = GeneratedDynamics(ev, frame_joints)
+    _BUILT[key] = out
+    return out
+
+
+def attach(fast: Any, model: Any, frame_joints: list[int], arms: list[tuple[int, int]],
+           dynamics: str | None = None) -> GeneratedDynamics | None:
+    """Give the engine ``fast`` the generated dynamics of ``model`` when they are chosen.
+
+    Returns the :class:`GeneratedDynamics` attached (keep it as long as ``fast`` runs), or
+    ``None`` when the engine runs native Pinocchio (``dynamics="pinocchio"``, or the
+    fall-back with its notice).
+    """
+    chosen = check_dynamics(dynamics) if dynamics is not None else current_dynamics()
+    if chosen == "pinocchio":
+        return None
+    if not hasattr(fast, "set_generated"):
+        _notice("this build of the engine has no generated dynamics (rebuild the extension)")
+        return None
+    gen = generated_dynamics(model, frame_joints, arms)
+    if gen is None:
+        return None
+    fast.set_generated(*gen.address("kinematics"), *gen.address("gravity"),
+                       *gen.address("aba"), *gen.address("energies"), gen.frame_joints)
+    return gen
