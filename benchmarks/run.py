@@ -632,8 +632,20 @@ def main(argv: list[str] | None = None) -> int:
             if not runs["generated"].info.get("n_evaluations"):
                 print(f"  {workload}: no run")
                 continue
-            res = interleaved({"pinocchio (baseline)": lambda: one("pinocchio"),
-                               "generated": lambda: one("generated")}, max(repeats, 5))
+            # wall time (interleaved, median) and this process's CPU time (median): on a
+            # shared machine the CPU time is the steadier of the two
+            cpu: dict[str, list[float]] = {"pinocchio (baseline)": [], "generated": []}
+
+            def timed(dyn: str, key: str) -> Callable[[], None]:
+                def run() -> None:
+                    c0 = time.process_time()
+                    one(dyn)
+                    cpu[key].append(time.process_time() - c0)
+                return run
+
+            res = interleaved({"pinocchio (baseline)": timed("pinocchio", "pinocchio (baseline)"),
+                               "generated": timed("generated", "generated")}, max(repeats, 7))
+            cpu_med = {k: statistics.median(v) for k, v in cpu.items()}
             n_eval = runs["pinocchio"].info["n_evaluations"]
             b = res["pinocchio (baseline)"][0] / n_eval * 1e6
             for opt, (el, peak) in res.items():  # us/step: per evaluation of the baseline
@@ -642,14 +654,18 @@ def main(argv: list[str] | None = None) -> int:
                     "generated")
                 records[-1]["n_evaluations"] = runs[records[-1]["dynamics"]].info[
                     "n_evaluations"]
+                records[-1]["cpu_s"] = cpu_med[opt]
+                records[-1]["cpu_ratio_to_baseline"] = cpu_med[opt] / cpu_med[
+                    "pinocchio (baseline)"]
             a, g = runs["pinocchio"], runs["generated"]
             gap = max(np.abs(a.x_left - g.x_left).max(), np.abs(a.x_right - g.x_right).max())
             ratio = res["generated"][0] / res["pinocchio (baseline)"][0]
             records[-1]["path_gap_m"] = float(gap)
-            print(f"  {'':9s} {name} {t_dyn:g} s: generated / pinocchio = {ratio:.3f} "
-                  f"(goal <= {goal:.2f}: {'met' if ratio <= goal else 'NOT met'}); end points "
-                  f"equal to {gap:.1e} m (goal 1e-9); pinocchio {b:.2f} us per evaluation "
-                  f"of the whole run")
+            cpu_ratio = cpu_med["generated"] / cpu_med["pinocchio (baseline)"]
+            print(f"  {'':9s} {name} {t_dyn:g} s: generated / pinocchio = {ratio:.3f} wall, "
+                  f"{cpu_ratio:.3f} CPU (goal <= {goal:.2f}: "
+                  f"{'met' if ratio <= goal else 'NOT met'}); end points equal to {gap:.1e} m "
+                  f"(goal 1e-9); pinocchio {b:.2f} us per evaluation of the whole run")
 
     if args.only is not None:
         {"sampled": sampled_section, "camera": camera_section,

@@ -60,9 +60,10 @@ def test_runs_agree_with_pinocchio(name: str, t_final: float, method: str) -> No
     sc = scenarios.get(name)
     runs = {}
     for dyn in ("pinocchio", "generated"):
-        with use_dynamics(dyn):
-            kw = {"dt": 1e-3} if method == "rk4" else {}
-            runs[dyn] = sc.simulate(t_final=t_final, method=method, backend="compiled", **kw)
+        kw = {"dt": 1e-3} if method == "rk4" else {}
+        runs[dyn] = sc.simulate(t_final=t_final, method=method, backend="compiled",
+                                dynamics=dyn, **kw)
+        assert runs[dyn].info["dynamics"] == dyn
     a, b = runs["pinocchio"], runs["generated"]
     assert a.x_left.shape == b.x_left.shape
     assert np.abs(a.x_left - b.x_left).max() < PATH_M
@@ -91,6 +92,11 @@ def test_the_choice_of_dynamics() -> None:
     with pytest.raises(OptionError, match="dynamics is 'fast'.*'generated', 'pinocchio'"):
         with use_dynamics("fast"):
             pass
+    with pytest.raises(OptionError, match="dynamics is 'native'"):
+        scenarios.get("planar2-shared-base").simulate(t_final=0.1, dynamics="native")
+    with use_dynamics("pinocchio"):  # the context's choice reaches simulate
+        assert scenarios.get("planar2-shared-base").simulate(
+            t_final=0.1, backend="compiled").info["dynamics"] == "pinocchio"
 
 
 def test_the_environment_variable_chooses(monkeypatch: pytest.MonkeyPatch) -> None:

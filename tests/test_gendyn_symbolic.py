@@ -1,9 +1,9 @@
 """The generated dynamics' expressions (coopreach.codegen.symbolic) against native Pinocchio.
 
 Each robot's ``kinematics``, ``gravity`` and ``aba`` (CasADi SX functions, evaluated here by
-CasADi's interpreter: the compiled C is the same expressions) agree with ``pin.aba``,
-``pin.computeJointJacobians`` (``data.oMi``, ``data.J``) and
-``pin.computeGeneralizedGravity``, and each arm's energies with CRBA's block of M and
+CasADi's interpreter: the compiled C is the same expressions) agree with ``pin.aba``, the
+end frames' placements and ``LOCAL_WORLD_ALIGNED`` Jacobians (``updateFramePlacements``,
+``getFrameJacobian``) and ``pin.computeGeneralizedGravity``, and each arm's energies with CRBA's block of M and
 the bodies' potential (as the engine's diagnostics take them), at random states to 1e-12
 relative: the two evaluate the same algorithms in a different order of floating-point
 operations, and on these models the round-off measured is ~1e-15 relative; 1e-12 leaves
@@ -43,11 +43,11 @@ def _energies(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
     return np.array(K + P)
 
 
-def _agree(model: pin.Model, frame_joints: list[int], n_states: int = 4,
+def _agree(model: pin.Model, frames: list[int], n_states: int = 4,
            arms: list[tuple[int, int]] | None = None) -> float:
-    """The worst relative disagreement over random states (accelerations, oMi, J, g, K, P)."""
+    """The worst relative disagreement over random states (accelerations, x, J, g, K, P)."""
     arms = [(0, model.nv)] if arms is None else arms
-    F = dynamics_functions(model, frame_joints, arms)
+    F = dynamics_functions(model, frames, arms)
     data = model.createData()
     rng = np.random.default_rng(7)
     worst = 0.0
@@ -56,17 +56,19 @@ def _agree(model: pin.Model, frame_joints: list[int], n_states: int = 4,
         v = rng.uniform(-2.0, 2.0, model.nv)
         tau = rng.uniform(-5.0, 5.0, model.nv)
         a = pin.aba(model, data, q, v, tau)
-        a_gen = np.asarray(F["aba"](q, v, tau)).ravel()
+        x, J, cs = (np.asarray(o) for o in F["kinematics"](q))
+        a_gen = np.asarray(F["aba"](q, v, tau, cs)).ravel()
         pin.computeJointJacobians(model, data, q)
-        oMi, J = (np.asarray(x) for x in F["kinematics"](q))
-        ref = np.concatenate([np.concatenate([data.oMi[j].rotation.ravel(order="F"),
-                                              data.oMi[j].translation]) for j in frame_joints])
+        pin.updateFramePlacements(model, data)
+        x_ref = np.concatenate([data.oMf[f].translation for f in frames])
+        J_ref = np.hstack([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3]
+                           for f in frames])
         g = pin.computeGeneralizedGravity(model, data, q)
-        g_gen = np.asarray(F["gravity"](q)).ravel()
-        KP = np.concatenate([np.asarray(x).ravel() for x in F["energies"](q, v)])
+        g_gen = np.asarray(F["gravity"](q, cs)).ravel()
+        KP = np.concatenate([np.asarray(o).ravel() for o in F["energies"](q, v, cs)])
         KP_ref = _energies(model, data, q, v, arms)
-        for mine, theirs in ((a_gen, a), (oMi.ravel(), ref), (J, data.J), (g_gen, g),
-                             (KP, KP_ref)):
+        for mine, theirs in ((a_gen, a), (x.ravel(), x_ref), (J, J_ref), (g_gen, g),
+                             (KP, KP_ref), (cs.ravel(), np.r_[np.cos(q), np.sin(q)])):
             scale = max(1.0, float(np.abs(theirs).max()))
             worst = max(worst, float(np.abs(mine - theirs).max()) / scale)
     return worst
@@ -74,8 +76,7 @@ def _agree(model: pin.Model, frame_joints: list[int], n_states: int = 4,
 
 def _pair(system: object) -> dict:
     model = system.model  # type: ignore[attr-defined]
-    return dict(model=model, frame_joints=[int(model.frames[f].parentJoint)
-                                           for f in system.ee_frame_ids],  # type: ignore
+    return dict(model=model, frames=[int(f) for f in system.ee_frame_ids],  # type: ignore
                 arms=[(sl.start, sl.stop - sl.start)
                       for sl in system.v_slices])  # type: ignore[attr-defined]
 
@@ -93,8 +94,7 @@ def test_catalogue_robots_agree_with_pinocchio(robot: str) -> None:
 def test_a_users_urdf_agrees_with_pinocchio() -> None:
     model = pin.buildModelFromUrdf(str(ROOT / "urdf" / "planar_4link.urdf"))
     model.armature[:] = 0.01
-    frame = model.getFrameId("end_point")
-    assert _agree(model, [int(model.frames[frame].parentJoint)]) < REL
+    assert _agree(model, [model.getFrameId("end_point"), model.getFrameId("link2")]) < REL
 
 
 def _tree() -> pin.Model:
@@ -114,11 +114,16 @@ def _tree() -> pin.Model:
                                                  rng.normal(size=3) * 0.1,
                                                  A @ A.T + np.eye(3) * 0.1), pin.SE3.Identity())
     model.armature[:] = rng.uniform(0.0, 0.2, model.nv)
+    for j in (3, 5, 6):  # frames at a random placement on three of the joints
+        M = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.2)
+        model.addFrame(pin.Frame(f"tip{j}", j, M, pin.FrameType.OP_FRAME))
     return model
 
 
 def test_prismatic_and_unaligned_joints_on_a_tree_agree_with_pinocchio() -> None:
-    assert _agree(_tree(), [3, 5, 6], arms=[(0, 2), (2, 4)]) < REL
+    model = _tree()
+    tips = [model.getFrameId(f"tip{j}") for j in (3, 5, 6)]
+    assert _agree(model, tips, arms=[(0, 2), (2, 4)]) < REL
 
 
 def test_the_check_fails_on_a_wrong_model() -> None:
@@ -126,14 +131,15 @@ def test_the_check_fails_on_a_wrong_model() -> None:
     model = _tree()
     other = _tree()
     other.armature[:] += 0.05
-    F = dynamics_functions(other, [3])
+    F = dynamics_functions(other, [other.getFrameId("tip3")])
     q, v, tau = np.full(model.nq, 0.3), np.full(model.nv, 0.2), np.ones(model.nv)
     a = pin.aba(model, model.createData(), q, v, tau)
-    assert np.abs(np.asarray(F["aba"](q, v, tau)).ravel() - a).max() > 1e3 * REL
+    cs = F["kinematics"](q)[2]
+    assert np.abs(np.asarray(F["aba"](q, v, tau, cs)).ravel() - a).max() > 1e3 * REL
 
 
 def test_an_unsupported_joint_is_a_model_error() -> None:
     model = pin.Model()
     model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
     with pytest.raises(ModelError, match="JointModelSpherical.*dynamics='pinocchio'"):
-        dynamics_functions(model, [1])
+        dynamics_functions(model, [0])

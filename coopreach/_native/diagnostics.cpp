@@ -32,18 +32,14 @@ Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
     q = Q.row(j).transpose();
     v = V.row(j).transpose();
     // the kinematics (data.oMi and the joint Jacobians), once for the torque and the frames
-    if (!gen_.on)
-      pin::computeJointJacobians(model, data, q);
-    else if (!needs_kinematics())  // else torques_from_kinematics calls it (generated.cpp)
-      gen_kinematics(q);
+    // (generated: torques_from_kinematics computes the end frames, generated.cpp)
+    if (!gen_.on) pin::computeJointJacobians(model, data, q);
     out.T.row(j) = torques_from_kinematics(q, v).transpose();
     for (size_t i = 0; i < pin_->frames.size(); ++i) {
-      out.X.row(j).segment(i * k_, k_) =
-          pin::updateFramePlacement(model, data, pin_->frames[i]).translation().head(k_).transpose();
-      pin_->J.setZero();
-      pin::getFrameJacobian(model, data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED, pin_->J);
+      const FrameView fr = end_frame(static_cast<int>(i));
+      out.X.row(j).segment(i * k_, k_) = fr.x.head(k_).transpose();
       out.Xdot.row(j).segment(i * k_, k_) =
-          (pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]) *
+          (fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]) *
            v.segment(v_starts_[i], v_sizes_[i])).transpose();
     }
     if (gen_.on) {  // generated.cpp: K and P of both arms

@@ -71,6 +71,21 @@ void FastLoop::integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out)
   pin::integrate(pin_->model, q, dq, q_out);
 }
 
+// End frame i at the last kinematics: the generated outputs (generated.cpp) or Pinocchio's
+// data (after computeJointJacobians or ABA's first pass at the same q).
+FrameView FastLoop::end_frame(int i) {
+  if (gen_.on)
+    return FrameView{Eigen::Map<const Eigen::Vector3d>(gen_.x.data() + 3 * i),
+                     {gen_.J.data() + 3 * static_cast<long>(nv_) * i, 3, nv_,
+                      Eigen::OuterStride<>(3)}};
+  const pin::SE3& oMf = pin::updateFramePlacement(pin_->model, pin_->data, pin_->frames[i]);
+  pin_->J.setZero();
+  pin::getFrameJacobian(pin_->model, pin_->data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED,
+                        pin_->J);
+  return FrameView{Eigen::Map<const Eigen::Vector3d>(oMf.translation().data()),
+                   {pin_->J.data(), 6, nv_, Eigen::OuterStride<>(6)}};
+}
+
 bool FastLoop::needs_kinematics() const {
   if (!spring_arms_.empty() || !images_.empty()) return true;
   for (const auto& e : energies_)
@@ -107,35 +122,31 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
 const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;
-  if (gen_.on && needs_kinematics()) gen_kinematics(q);  // data.oMi, data.J (generated.cpp)
+  if (gen_.on) gen_kinematics(q);  // the end frames, cos q and sin q (generated.cpp)
   tau_.noalias() = c_;
   tau_.noalias() -= A_ * q;
   tau_.noalias() -= B_ * v;
   if (!spring_arms_.empty()) {
     for (size_t s = 0; s < spring_arms_.size(); ++s) {
       const int i = spring_arms_[s];
-      const pin::SE3& oMf = pin::updateFramePlacement(model, data, pin_->frames[i]);
-      pin_->J.setZero();
-      pin::getFrameJacobian(model, data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED, pin_->J);
-      dx_ = oMf.translation().head(k_) - spring_xd_[s];
+      const FrameView fr = end_frame(i);  // generated.cpp
+      dx_ = fr.x.head(k_) - spring_xd_[s];
       f_.noalias() = spring_Kp_[s] * dx_;
       if (std::isfinite(spring_r0_[s])) {
         const double r = std::sqrt(std::max(dx_.dot(f_), 0.0));
         if (r > spring_r0_[s]) f_ *= spring_r0_[s] / r;
       }
       tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
-          pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * f_;
+          fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * f_;
     }
   }
   if (!images_.empty()) {
     for (const auto& b : images_) {
       const int i = b.side;
-      const pin::SE3& oMf = pin::updateFramePlacement(model, data, pin_->frames[i]);
-      pin_->J.setZero();
-      pin::getFrameJacobian(model, data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED, pin_->J);
-      const VectorXd x = oMf.translation().head(k_);
+      const FrameView fr = end_frame(i);  // generated.cpp
+      const VectorXd x = fr.x.head(k_);
       tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
-          pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * b.force(x);
+          fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * b.force(x);
     }
   }
   if (gravity_arms_[0] || gravity_arms_[1]) {
@@ -184,16 +195,12 @@ const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const Vecto
 // points and Jacobians from the kinematics in the data; its rate is kept for rate(v). A
 // function that reports an error leaves a NaN torque: the run stops there as diverged.
 void FastLoop::energy_torques(const VectorXd& q, const VectorXd& v) {
-  const Model& model = pin_->model;
-  Data& data = pin_->data;
   for (auto& e : energies_) {
     if (e.uses_x)
       for (int i = 0; i < 2; ++i) {
-        const pin::SE3& oMf = pin::updateFramePlacement(model, data, pin_->frames[i]);
-        e.x.segment(i * k_, k_) = oMf.translation().head(k_);
-        pin_->J.setZero();
-        pin::getFrameJacobian(model, data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED, pin_->J);
-        e.J[i] = pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]);
+        const FrameView fr = end_frame(i);  // generated.cpp
+        e.x.segment(i * k_, k_) = fr.x.head(k_);
+        e.J[i] = fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]);
       }
     e.arg[0] = q.data();
     e.arg[1] = v.data();

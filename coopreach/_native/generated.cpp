@@ -1,7 +1,5 @@
-// The engine's generated dynamics (generated.hpp): Pinocchio's data filled from the
-// generated kinematics, so that the torque terms' updateFramePlacement and getFrameJacobian
-// (dynamics.cpp) read the same placements and joint Jacobians as after
-// computeJointJacobians; the generated gravity and ABA in place of Pinocchio's.
+// The engine's generated dynamics (generated.hpp): the end frames' points and Jacobians,
+// the gravity, ABA and the diagnostics' energies from generated C in place of Pinocchio's.
 #include <stdexcept>
 
 #include "pin_model.hpp"
@@ -10,8 +8,8 @@ void GeneratedFn::setup(std::uintptr_t address, const std::vector<long>& work) {
   if (address == 0 || work.size() != 4)
     throw std::invalid_argument("generated function: an address and its four work sizes");
   fn = reinterpret_cast<decltype(fn)>(address);
-  arg.assign(std::max<long>(work[0], 3), nullptr);
-  res.assign(std::max<long>(work[1], 2), nullptr);
+  arg.assign(std::max<long>(work[0], 4), nullptr);
+  res.assign(std::max<long>(work[1], 3), nullptr);
   iw.assign(std::max<long>(work[2], 1), 0);
   w.assign(std::max<long>(work[3], 1), 0.0);
 }
@@ -20,21 +18,17 @@ void FastLoop::set_generated(std::uintptr_t kinematics, const std::vector<long>&
                              std::uintptr_t gravity, const std::vector<long>& grav_work,
                              std::uintptr_t aba, const std::vector<long>& aba_work,
                              std::uintptr_t energies, const std::vector<long>& energies_work,
-                             const std::vector<int>& frame_joints) {
-  const Model& model = pin_->model;
-  if (frame_joints.size() != pin_->frames.size() || v_starts_.size() != 2)
-    throw std::invalid_argument("generated dynamics: two arms, one parent joint per end frame");
-  for (size_t i = 0; i < frame_joints.size(); ++i)
-    if (frame_joints[i] != static_cast<int>(model.frames[pin_->frames[i]].parentJoint))
-      throw std::invalid_argument("generated dynamics: the end frames' parent joints differ");
+                             int n_frames) {
+  if (n_frames != static_cast<int>(pin_->frames.size()) || v_starts_.size() != 2)
+    throw std::invalid_argument("generated dynamics: two arms and their end frames");
   GeneratedDynamics& gd = gen_;
   gd.kinematics.setup(kinematics, kin_work);
   gd.gravity.setup(gravity, grav_work);
   gd.aba.setup(aba, aba_work);
   gd.energies.setup(energies, energies_work);
-  gd.frame_joints = frame_joints;
-  gd.oMi = VectorXd::Zero(12 * static_cast<long>(frame_joints.size()));
-  gd.J = MatrixXd::Zero(6, nv_);
+  gd.x = VectorXd::Zero(3 * n_frames);
+  gd.J = MatrixXd::Zero(3, static_cast<long>(nv_) * n_frames);
+  gd.cs = VectorXd::Zero(2 * nv_);
   gd.g = VectorXd::Zero(nv_);
   gd.a = VectorXd::Zero(nv_);
   gd.on = true;
@@ -42,48 +36,48 @@ void FastLoop::set_generated(std::uintptr_t kinematics, const std::vector<long>&
 
 void FastLoop::clear_generated() { gen_.on = false; }
 
-// data.oMi of the end frames' parents and data.J at q (as computeJointJacobians)
+// the end frames' points and Jacobians, cos q and sin q, at q
 void FastLoop::gen_kinematics(const VectorXd& q) {
   GeneratedDynamics& gd = gen_;
   gd.kinematics.arg[0] = q.data();
-  gd.kinematics.res[0] = gd.oMi.data();
+  gd.kinematics.res[0] = gd.x.data();
   gd.kinematics.res[1] = gd.J.data();
-  Data& data = pin_->data;
+  gd.kinematics.res[2] = gd.cs.data();
   if (!gd.kinematics.call()) {
-    gd.oMi.setConstant(NAN);
+    gd.x.setConstant(NAN);
     gd.J.setConstant(NAN);
+    gd.cs.setConstant(NAN);
   }
-  for (size_t i = 0; i < gd.frame_joints.size(); ++i) {
-    pin::SE3& M = data.oMi[gd.frame_joints[i]];
-    M.rotation() = Eigen::Map<const Eigen::Matrix3d>(gd.oMi.data() + 12 * i);
-    M.translation() = Eigen::Map<const Eigen::Vector3d>(gd.oMi.data() + 12 * i + 9);
-  }
-  data.J = gd.J;
 }
 
+// after gen_kinematics at the same q
 const VectorXd& FastLoop::gen_gravity(const VectorXd& q) {
   GeneratedDynamics& gd = gen_;
   gd.gravity.arg[0] = q.data();
+  gd.gravity.arg[1] = gd.cs.data();
   gd.gravity.res[0] = gd.g.data();
   if (!gd.gravity.call()) gd.g.setConstant(NAN);
   return gd.g;
 }
 
+// after gen_kinematics at the same q
 const VectorXd& FastLoop::gen_aba(const VectorXd& q, const VectorXd& v, const VectorXd& tau) {
   GeneratedDynamics& gd = gen_;
   gd.aba.arg[0] = q.data();
   gd.aba.arg[1] = v.data();
   gd.aba.arg[2] = tau.data();
+  gd.aba.arg[3] = gd.cs.data();
   gd.aba.res[0] = gd.a.data();
   if (!gd.aba.call()) gd.a.setConstant(NAN);
   return gd.a;
 }
 
-// each arm's kinetic energy K[i] and gravity potential P[i] at (q, v)
+// each arm's kinetic energy K[i] and gravity potential P[i] at (q, v), after gen_kinematics
 void FastLoop::gen_energies(const VectorXd& q, const VectorXd& v, double* K, double* P) {
   GeneratedDynamics& gd = gen_;
   gd.energies.arg[0] = q.data();
   gd.energies.arg[1] = v.data();
+  gd.energies.arg[2] = gd.cs.data();
   gd.energies.res[0] = K;
   gd.energies.res[1] = P;
   if (!gd.energies.call()) K[0] = K[1] = P[0] = P[1] = NAN;

@@ -277,7 +277,7 @@ class FastLoop {
                      std::uintptr_t gravity, const std::vector<long>& grav_work,
                      std::uintptr_t aba, const std::vector<long>& aba_work,
                      std::uintptr_t energies, const std::vector<long>& energies_work,
-                     const std::vector<int>& frame_joints);
+                     int n_frames);
   void clear_generated();
   bool generated() const { return gen_.on; }
 
@@ -291,6 +291,7 @@ class FastLoop {
   std::unique_ptr<PinModel> pin_;
   GeneratedDynamics gen_;                                  // generated.cpp
   void gen_kinematics(const VectorXd& q);
+  FrameView end_frame(int i);  // end frame i at the last kinematics (generated or Pinocchio's)
   const VectorXd& gen_gravity(const VectorXd& q);
   const VectorXd& gen_aba(const VectorXd& q, const VectorXd& v, const VectorXd& tau);
   void gen_energies(const VectorXd& q, const VectorXd& v, double* K, double* P);

@@ -97,12 +97,12 @@ class GeneratedDynamics:
     evaluator : coopreach.sym.codegen.Evaluator
         The loaded library (kept alive as long as an engine calls it: the engine holds this
         object).
-    frame_joints : list of int
-        The end frames' parent joints.
+    frames : list of int
+        The end frames (ids in the model's frames).
     """
 
     evaluator: codegen.Evaluator
-    frame_joints: list[int]
+    frames: list[int]
 
     def address(self, name: str) -> tuple[int, list[int]]:
         """The function ``name``'s address and its four work sizes."""
@@ -110,13 +110,16 @@ class GeneratedDynamics:
         return d.address, [int(n) for n in d.work]
 
 
-def model_key(model: Any, frame_joints: list[int], arms: list[tuple[int, int]]) -> str:
+def model_key(model: Any, frames: list[int], arms: list[tuple[int, int]]) -> str:
     """A hash of what the generated dynamics of ``model`` read.
 
-    The joints, placements, inertias, armature and gravity, the end frames' parent joints
-    and the arms' velocity ranges.
+    The joints, placements, inertias, armature and gravity, the end frames (parents and
+    placements) and the arms' velocity ranges.
     """
-    h = hashlib.sha256(repr((frame_joints, arms)).encode())
+    h = hashlib.sha256(repr(arms).encode())
+    for f in frames:
+        h.update(f"{model.frames[f].parentJoint}".encode())
+        h.update(np.asarray(model.frames[f].placement.homogeneous).tobytes())
     for j in range(1, model.njoints):
         jm = model.joints[j]
         h.update(jm.shortname().encode())
@@ -149,26 +152,27 @@ def _notice(why: str) -> None:
         log.warning("coopreach: native Pinocchio dynamics, not generated C: %s", why)
 
 
-def generated_dynamics(model: Any, frame_joints: list[int], arms: list[tuple[int, int]]
+def generated_dynamics(model: Any, frames: list[int], arms: list[tuple[int, int]]
                        ) -> GeneratedDynamics | None:
     """The compiled dynamics of ``model`` (built, or loaded from the caches), or ``None``.
 
-    ``frame_joints``: the end frames' parent joints; ``arms``: each arm's ``(start, size)``
-    of velocity indices (:func:`coopreach.codegen.symbolic.dynamics_functions`).
+    ``frames``: the end frames (ids in ``model.frames``); ``arms``: each arm's
+    ``(start, size)`` of velocity indices
+    (:func:`coopreach.codegen.symbolic.dynamics_functions`).
 
     ``None`` (with one notice per reason) when :func:`why_not_generated` gives a reason or
     the compilation fails. The first build of a model prints one progress line to stderr.
     """
-    frame_joints = [int(j) for j in frame_joints]
+    frames = [int(f) for f in frames]
     arms = [(int(a), int(b)) for a, b in arms]
-    key = model_key(model, frame_joints, arms)
+    key = model_key(model, frames, arms)
     if key in _BUILT:
         return _BUILT[key]
     why = why_not_generated(model)
     if why is not None:
         _notice(why)
         return None  # not remembered: a compiler may appear (CC, PATH) in this process
-    functions = dynamics_functions(model, frame_joints, arms)
+    functions = dynamics_functions(model, frames, arms)
     cc = codegen.compiler()
     stem = f"cr_{codegen.expression_hash(functions, cc)}"
     if not (codegen.cache_root() / FOLDER / f"{stem}.so").exists():
@@ -180,12 +184,12 @@ def generated_dynamics(model: Any, frame_joints: list[int], arms: list[tuple[int
         _notice(ev.note)
         out = None
     else:
-        out = GeneratedDynamics(ev, frame_joints)
+        out = GeneratedDynamics(ev, frames)
     _BUILT[key] = out
     return out
 
 
-def attach(fast: Any, model: Any, frame_joints: list[int], arms: list[tuple[int, int]],
+def attach(fast: Any, model: Any, frames: list[int], arms: list[tuple[int, int]],
            dynamics: str | None = None) -> GeneratedDynamics | None:
     """Give the engine ``fast`` the generated dynamics of ``model`` when they are chosen.
 
@@ -199,9 +203,9 @@ def attach(fast: Any, model: Any, frame_joints: list[int], arms: list[tuple[int,
     if not hasattr(fast, "set_generated"):
         _notice("this build of the engine has no generated dynamics (rebuild the extension)")
         return None
-    gen = generated_dynamics(model, frame_joints, arms)
+    gen = generated_dynamics(model, frames, arms)
     if gen is None:
         return None
     fast.set_generated(*gen.address("kinematics"), *gen.address("gravity"),
-                       *gen.address("aba"), *gen.address("energies"), gen.frame_joints)
+                       *gen.address("aba"), *gen.address("energies"), len(gen.frames))
     return gen

@@ -1,21 +1,19 @@
 r"""A robot's rigid-body dynamics as CasADi SX expressions, written over the model's numbers.
 
 :func:`dynamics_functions` takes a :class:`pinocchio.Model` (joints revolute or prismatic,
-about a coordinate axis or any unit axis) and returns the three functions the compiled
-engine evaluates at every right-hand side (:mod:`coopreach.codegen.generated`):
+about a coordinate axis or any unit axis) and returns the functions the compiled engine
+evaluates (:mod:`coopreach.codegen.generated`):
 
-``kinematics(q) -> (oMi, J)``
-    ``oMi`` (12 per frame): the placement in the world of each requested frame's parent
-    joint, rotation (column-major 3 × 3) then translation, as Pinocchio's ``data.oMi``;
-    ``J`` (6, nv): the joint Jacobian in the world frame at the world origin, as
-    Pinocchio's ``data.J`` after ``computeJointJacobians`` (linear rows first). The engine
-    writes both into Pinocchio's data and lets ``updateFramePlacement`` and
-    ``getFrameJacobian`` do the last shift to each frame.
-``gravity(q) -> g``
+``kinematics(q) -> (x, J, cs)``
+    ``x`` (3 per frame): each end frame's point in the world (``data.oMf[f].translation``);
+    ``J`` (3 × nv per frame): its translational Jacobian, ``LOCAL_WORLD_ALIGNED``
+    (``getFrameJacobian``'s top rows); ``cs``: ``cos q`` and ``sin q``, which the other
+    functions take instead of computing them again.
+``gravity(q, cs) -> g``
     The generalized gravity (``pinocchio.computeGeneralizedGravity``), nv.
-``aba(q, v, tau) -> a``
+``aba(q, v, tau, cs) -> a``
     Featherstone's articulated-body algorithm (``pinocchio.aba``, armature included), nv.
-``energies(q, v) -> (K, P)``
+``energies(q, v, cs) -> (K, P)``
     Each arm's kinetic energy and gravity potential (the engine's diagnostics at the samples).
 
 The arithmetic is written once over Python lists whose entries are floats (the model's
@@ -55,6 +53,27 @@ def _clean(x: Any) -> Scalar:
     """A float for a numeric entry, exact zeros and ones kept exact."""
     if isinstance(x, (int, float, np.floating, np.integer)):
         return float(x)
+    return x
+
+
+SNAP = 4 * float(np.finfo(float).eps)
+"""Round-off in a placement that is snapped to the exact number (:func:`_snapped`)."""
+
+
+def _snapped(x: Any, ones: bool) -> float:
+    """A placement's entry with its round-off removed: within :data:`SNAP` of 0 (or, for a
+    rotation's entry, of ±1), exactly that.
+
+    URDF angles such as π/2 leave entries like 6e-17 in the rotations; kept, they multiply
+    along the chain into subnormal numbers, on which the generated code runs some hundred
+    times slower (measured: the Panda pair's ABA 8.8 µs against ~0.3 µs), and into
+    products that are no physics. Snapping changes the model by at most 1e-15 relative.
+    """
+    x = float(x)
+    if abs(x) <= SNAP:
+        return 0.0
+    if ones and abs(abs(x) - 1.0) <= SNAP:
+        return 1.0 if x > 0 else -1.0
     return x
 
 
@@ -261,18 +280,21 @@ class _Joint:
         self.parent = int(model.parents[j])
         self.iq, self.iv = int(jm.idx_q), int(jm.idx_v)
         M = model.jointPlacements[j]
-        self.R0 = [[_clean(x) for x in row] for row in np.asarray(M.rotation)]
-        self.p0 = [_clean(x) for x in np.asarray(M.translation)]
+        self.R0 = [[_snapped(x, True) for x in row] for row in np.asarray(M.rotation)]
+        self.p0 = [_snapped(x, False) for x in np.asarray(M.translation)]
         I6 = np.asarray(model.inertias[j].matrix())
         self.I6 = [[_clean(x) for x in row] for row in I6]
         self.armature = float(model.armature[self.iv])
 
-    def placement(self, q: Any) -> tuple[Mat3, Vec3]:
-        """``liMi(q)``: the joint's placement in its parent at its coordinate ``q``."""
+    def placement(self, q: Any, cs: Any = None) -> tuple[Mat3, Vec3]:
+        """``liMi(q)``: the joint's placement in its parent at its coordinate ``q``.
+
+        ``cs``: the cosines and sines of ``q`` (two lists), or ``None``: computed here.
+        """
         qi = q[self.iq]
         if self.kind == "prismatic":
             return self.R0, _vadd(self.p0, _mv(self.R0, _vscale(self.axis, qi)))
-        c, s = ca.cos(qi), ca.sin(qi)
+        c, s = (ca.cos(qi), ca.sin(qi)) if cs is None else (cs[0][self.iq], cs[1][self.iq])
         u = self.axis
         if u in ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]):
             a = u.index(1.0)
@@ -306,39 +328,53 @@ def _joints(model: Any) -> list[_Joint]:
 
 # ---- the algorithms -----------------------------------------------------------------------
 
-def _world_placements(joints: list[_Joint], q: Any) -> list[tuple[Mat3, Vec3]]:
+def _world_placements(joints: list[_Joint], q: Any, cs: Any = None
+                      ) -> list[tuple[Mat3, Vec3]]:
     eye: Mat3 = [[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)]
     oM: list[tuple[Mat3, Vec3]] = [(eye, [0.0, 0.0, 0.0])]
     for jt in joints:
-        R, p = jt.placement(q)
+        R, p = jt.placement(q, cs)
         oM.append(_compose(*oM[jt.parent], R, p))
     return oM
 
 
-def kinematics(model: Any, q: Any, frame_joints: Sequence[int]) -> tuple[list, list]:
-    """``(oMi, J)`` at the SX vector ``q``: see the module's docstring."""
+def kinematics(model: Any, q: Any, frames: Sequence[int], cs: Any = None
+               ) -> tuple[list, list]:
+    """``(x, J)`` at the SX vector ``q``: see the module's docstring.
+
+    ``x``: each frame's translation in the world (3 per frame); ``J``: each frame's
+    translational Jacobian, ``LOCAL_WORLD_ALIGNED`` (3 rows of nv per frame).
+    """
     joints = _joints(model)
-    oM = _world_placements(joints, q)
-    oMi: list = []
-    for j in frame_joints:
-        R, p = oM[j]
-        oMi += [R[r][c] for c in range(3) for r in range(3)] + list(p)
-    J: list = [[0.0] * model.nv for _ in range(6)]
-    for idx, jt in enumerate(joints, start=1):
-        R, p = oM[idx]
-        lin, ang = jt.S()
-        w = _mv(R, ang)
-        v = _vadd(_mv(R, lin), _cross(p, w))
-        for r in range(3):
-            J[r][jt.iv] = v[r]
-            J[r + 3][jt.iv] = w[r]
-    return oMi, J
+    oM = _world_placements(joints, q, cs)
+    x: list = []
+    J: list = []
+    for f in frames:
+        frame = model.frames[int(f)]
+        parent = int(frame.parentJoint)
+        R, p = oM[parent]
+        pf = _vadd(_mv(R, [_snapped(t, False)
+                           for t in np.asarray(frame.placement.translation)]), p)
+        x += pf
+        Jf: list = [[0.0] * model.nv for _ in range(3)]
+        j = parent
+        while j > 0:
+            jt = joints[j - 1]
+            Rj, pj = oM[j]
+            lin, ang = jt.S()
+            col = (_mv(Rj, lin) if jt.kind == "prismatic"
+                   else _cross(_mv(Rj, ang), _vsub(pf, pj)))
+            for r in range(3):
+                Jf[r][jt.iv] = col[r]
+            j = jt.parent
+        J.append(Jf)
+    return x, J
 
 
-def gravity(model: Any, q: Any) -> list:
+def gravity(model: Any, q: Any, cs: Any = None) -> list:
     """``g(q) = ∂V/∂q`` (``computeGeneralizedGravity``) at the SX vector ``q``."""
     joints = _joints(model)
-    oM = _world_placements(joints, q)
+    oM = _world_placements(joints, q, cs)
     gvec = [_clean(x) for x in np.asarray(model.gravity.linear)]
     # each joint's subtree: its mass and the world moment of its weight about the origin
     mass = [0.0] * (len(joints) + 1)
@@ -367,11 +403,11 @@ def gravity(model: Any, q: Any) -> list:
     return g
 
 
-def aba(model: Any, q: Any, v: Any, tau: Any) -> list:
+def aba(model: Any, q: Any, v: Any, tau: Any, cs: Any = None) -> list:
     """``q̈ = ABA(q, v, τ)`` (Featherstone, local frames; armature included)."""
     joints = _joints(model)
     n = len(joints)
-    lM = [jt.placement(q) for jt in joints]
+    lM = [jt.placement(q, cs) for jt in joints]
     zero = [0.0, 0.0, 0.0]
     vel: list = [(zero, zero)] + [None] * n
     c: list = [None] * (n + 1)
@@ -428,7 +464,8 @@ def aba(model: Any, q: Any, v: Any, tau: Any) -> list:
     return qdd
 
 
-def energies(model: Any, q: Any, v: Any, arms: Sequence[tuple[int, int]]) -> tuple[list, list]:
+def energies(model: Any, q: Any, v: Any, arms: Sequence[tuple[int, int]], cs: Any = None
+             ) -> tuple[list, list]:
     """Each arm's kinetic energy ``½ v_iᵀ M_ii v_i`` and gravity potential ``−Σ m g·c``.
 
     ``arms``: each arm's ``(start, size)`` of velocity indices. The kinetic energy of arm i
@@ -437,7 +474,7 @@ def energies(model: Any, q: Any, v: Any, arms: Sequence[tuple[int, int]]) -> tup
     take it from CRBA). The potential sums the bodies of the joints of arm i.
     """
     joints = _joints(model)
-    oM = _world_placements(joints, q)
+    oM = _world_placements(joints, q, cs)
     gvec = [_clean(x) for x in np.asarray(model.gravity.linear)]
     zero = [0.0, 0.0, 0.0]
     K: list = []
@@ -448,7 +485,7 @@ def energies(model: Any, q: Any, v: Any, arms: Sequence[tuple[int, int]]) -> tup
         k: Scalar = 0.0
         pot: Scalar = 0.0
         for i, jt in enumerate(joints, start=1):
-            R, p = jt.placement(q)
+            R, p = jt.placement(q, cs)
             vp, wp = _act_inv_motion(R, p, *vel[jt.parent])
             qd = v[jt.iv] if jt.iv in mine else 0.0
             sl, sa = jt.S()
@@ -474,17 +511,18 @@ def _sx(entries: Sequence[Scalar]) -> ca.SX:
     return out
 
 
-def dynamics_functions(model: Any, frame_joints: Sequence[int],
+def dynamics_functions(model: Any, frames: Sequence[int],
                        arms: Sequence[tuple[int, int]] | None = None
                        ) -> dict[str, ca.Function]:
-    """The model's ``kinematics``, ``gravity`` and ``aba`` as CasADi SX functions.
+    """The model's ``kinematics``, ``gravity``, ``aba`` and ``energies`` as SX functions.
 
     Parameters
     ----------
     model : pinocchio.Model
         Joints revolute or prismatic (:data:`SUPPORTED`), ``nq = nv``.
-    frame_joints : sequence of int
-        The joints whose world placements ``kinematics`` returns (the end frames' parents).
+    frames : sequence of int
+        The frames (ids in ``model.frames``) whose points and Jacobians ``kinematics``
+        returns (the end frames).
     arms : sequence of (int, int), optional
         Each arm's ``(start, size)`` of velocity indices (default: one arm of all of them),
         for ``energies``.
@@ -492,9 +530,10 @@ def dynamics_functions(model: Any, frame_joints: Sequence[int],
     Returns
     -------
     dict of str to casadi.Function
-        ``kinematics(q) -> (oMi (12 per joint), J (6 × nv, column-major))``,
-        ``gravity(q) -> g (nv)``, ``aba(q, v, tau) -> a (nv)``,
-        ``energies(q, v) -> (K, P)`` (one per arm: :func:`energies`).
+        ``kinematics(q) -> (x (3 per frame), J (3 × nv per frame, column-major, side by
+        side), cs (cos q, sin q))``, ``gravity(q, cs) -> g``,
+        ``aba(q, v, tau, cs) -> a``, ``energies(q, v, cs) -> (K, P)``: ``cs`` is
+        ``kinematics``' third output at the same ``q`` (each sine and cosine computed once).
 
     Raises
     ------
@@ -503,23 +542,28 @@ def dynamics_functions(model: Any, frame_joints: Sequence[int],
     """
     nv = model.nv
     q, v, tau = ca.SX.sym("q", nv), ca.SX.sym("v", nv), ca.SX.sym("tau", nv)
+    cs = ca.SX.sym("cs", 2 * nv)
     qs = [q[i] for i in range(nv)]
     vs = [v[i] for i in range(nv)]
     ts = [tau[i] for i in range(nv)]
-    oMi, J = kinematics(model, qs, [int(j) for j in frame_joints])
-    Jm = ca.SX.zeros(6, nv)
-    for r in range(6):
-        for col in range(nv):
-            Jm[r, col] = J[r][col]
+    trig = ([cs[i] for i in range(nv)], [cs[nv + i] for i in range(nv)])
+    x, J = kinematics(model, qs, [int(f) for f in frames])
+    Jm = ca.SX.zeros(3, nv * len(J))
+    for k, Jf in enumerate(J):
+        for r in range(3):
+            for col in range(nv):
+                Jm[r, k * nv + col] = Jf[r][col]
     arm_list = [(0, nv)] if arms is None else [(int(a), int(b)) for a, b in arms]
-    K, P = energies(model, qs, vs, arm_list)
+    K, P = energies(model, qs, vs, arm_list, trig)
     opts = {"cse": True}
     return {
-        "kinematics": ca.Function("kinematics", [q], [_sx(oMi), Jm], ["q"], ["oMi", "J"],
-                                  opts),
-        "gravity": ca.Function("gravity", [q], [_sx(gravity(model, qs))], ["q"], ["g"], opts),
-        "aba": ca.Function("aba", [q, v, tau], [_sx(aba(model, qs, vs, ts))],
-                           ["q", "v", "tau"], ["a"], opts),
-        "energies": ca.Function("energies", [q, v], [_sx(K), _sx(P)], ["q", "v"], ["K", "P"],
-                                opts),
+        "kinematics": ca.Function("kinematics", [q], [_sx(x), Jm, ca.vertcat(ca.cos(q),
+                                                                         ca.sin(q))],
+                                  ["q"], ["x", "J", "cs"], opts),
+        "gravity": ca.Function("gravity", [q, cs], [_sx(gravity(model, qs, trig))],
+                               ["q", "cs"], ["g"], opts),
+        "aba": ca.Function("aba", [q, v, tau, cs], [_sx(aba(model, qs, vs, ts, trig))],
+                           ["q", "v", "tau", "cs"], ["a"], opts),
+        "energies": ca.Function("energies", [q, v, cs], [_sx(K), _sx(P)],
+                                ["q", "v", "cs"], ["K", "P"], opts),
     }

@@ -114,7 +114,7 @@ def compile_loop(loop: Any, dynamics: str | None = None) -> Any:
         [np.asarray(s.Kp, dtype=float) for s in form.springs],
         [np.asarray(s.x_d, dtype=float) for s in form.springs],
         form.A, form.B, form.c, form.D, [int(g) for g in form.gravity])
-    attach_dynamics(fast, model, [int(f.parentJoint) for f in frames],
+    attach_dynamics(fast, model, [int(f) for f in system.ee_frame_ids],
                     list(zip(starts, sizes, strict=True)), dynamics)
     for i, spring in enumerate(form.springs):
         if np.isfinite(spring.r0):

@@ -25,6 +25,7 @@ import numpy as np
 
 from .._checks import check_positive_float
 from ..budget import RunBudget, check_run_size, check_tolerances
+from ..codegen.generated import check_dynamics
 from ..delays.profiles import BREAKPOINT_DEPTH, UNSMOOTHED_DEPTH, breakpoints, check_run
 from ..exceptions import BudgetExceeded, DimensionError, OptionError, WrongTypeError
 from ..trajectory import Trajectory
@@ -73,6 +74,7 @@ def simulate(
     max_wall_s: float | None = None,
     max_samples: int | None = None,
     max_bytes: int | None = None,
+    dynamics: str | None = None,
 ) -> Trajectory:
     """Simulate the closed loop from (q0, v0) for ``t_final`` seconds.
 
@@ -111,6 +113,10 @@ def simulate(
     max_samples, max_bytes : optional
         The budget of output samples and of the trajectory's memory [bytes], checked before
         the run starts (see :func:`coopreach.budget.check_run_size`).
+    dynamics : str, optional
+        The compiled engine's arm dynamics: ``"generated"`` (generated C,
+        :mod:`coopreach.codegen`) or ``"pinocchio"`` (native Pinocchio); ``None``:
+        :func:`coopreach.codegen.current_dynamics`. ``info["dynamics"]`` says which ran.
 
     Returns
     -------
@@ -142,7 +148,7 @@ def simulate(
     delayed = loop.has_delays
     if delayed:
         check_run(loop.delays, t_final)
-    fast = _compiled(loop, backend, callback)
+    fast = _compiled(loop, backend, callback, dynamics)
     backend_used = "compiled" if fast is not None else "python"
     fixed = method in FIXED_STEP_METHODS
     if fixed:
@@ -216,6 +222,8 @@ def simulate(
     if "breakpoints" in settings:
         meta["delay_breakpoints"] = settings["breakpoints"]
     meta["n_evaluations"] = run.n_evaluations
+    if fast is not None:
+        meta["dynamics"] = "generated" if getattr(fast, "generated", bool)() else "pinocchio"
     S = sign_map
     traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast, S,
                     None if tau is None else tau[:filled], run)
@@ -276,11 +284,14 @@ DELAY_METHODS = ("DOP853", "RK45", "RK23")
 each accepted step, which the past's Hermite interpolation uses)."""
 
 
-def _compiled(loop: Any, backend: str, callback: Callback | None) -> Any:
+def _compiled(loop: Any, backend: str, callback: Callback | None,
+              dynamics: str | None = None) -> Any:
     """The compiled engine for ``backend``, or ``None`` for the Python path."""
+    if dynamics is not None:
+        check_dynamics(dynamics)
     if backend == "python" or (backend == "auto" and callback is not None):
         return None
-    fast = compile_loop(loop)
+    fast = compile_loop(loop, dynamics)
     if fast is None and backend == "compiled":
         raise OptionError(f"the compiled engine cannot run this simulation: "
                           f"{why_not_compiled(loop)}; use backend='python'")

@@ -12,12 +12,23 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..codegen import use_dynamics
 from ..results.run_folder import run_metrics
 from ..sim import run_batch
 from .spec import SweepSpec
 
 
 def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> tuple[list[Any], list[Any]]:
+    """Simulate runs (:func:`_simulate_chunk`) on the ``[run] dynamics`` when it is given."""
+    kw = spec.simulate_kwargs()
+    if "dynamics" not in kw:
+        return _simulate_chunk(spec, run_ids, kw)
+    with use_dynamics(kw.pop("dynamics")):
+        return _simulate_chunk(spec, run_ids, kw)
+
+
+def _simulate_chunk(spec: SweepSpec, run_ids: Sequence[int], kw: dict[str, Any]
+                    ) -> tuple[list[Any], list[Any]]:
     """Simulate runs: each run's setup, and a Trajectory or the exception that stopped it.
 
     The setups are ``(scenario, coupling, t_final)`` or the exception that stopped it; the
@@ -34,7 +45,6 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> tuple[list[Any], l
             setups.append(spec.setup(r))
         except Exception as exc:  # noqa: BLE001 - recorded in the run's row
             setups.append(exc)
-    kw = spec.simulate_kwargs()
     ok = [s for s in setups if not isinstance(s, Exception)]
     batch = run_batch
     tolerances = {k: kw[k] for k in ("rtol", "atol") if k in kw}

@@ -28,7 +28,8 @@ _TABLES = ("sweep", "grid", "random", "fixed", "run")
 _SWEEP_KEYS = ("scenario", "mode", "seed", "samples", "terms", "description")
 _RUN_DEFAULTS: dict[str, Any] = {"dt_out": 0.01, "chunk_size": 16, "method": "DOP853",
                                  "enforce_theorem": True}
-_RUN_KEYS = ("t_final", "dt_out", "chunk_size", "method", "rtol", "atol", "enforce_theorem")
+_RUN_KEYS = ("t_final", "dt_out", "chunk_size", "method", "rtol", "atol", "enforce_theorem",
+             "dynamics")
 _DISTRIBUTIONS = "{low, high} (uniform; log = true for log-uniform), {mean, std} or {choices}"
 
 _T = TypeVar("_T")

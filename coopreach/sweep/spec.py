@@ -220,8 +220,8 @@ class SweepSpec:
     def simulate_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :meth:`Scenario.simulate` shared by every run."""
         run = self.data["run"]
-        kw = {k: run[k] for k in ("dt_out", "method", "rtol", "atol", "enforce_theorem")
-              if k in run}
+        kw = {k: run[k] for k in ("dt_out", "method", "rtol", "atol", "enforce_theorem",
+                                  "dynamics") if k in run}
         return kw
 
     def summary(self) -> str:
