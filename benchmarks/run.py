@@ -636,7 +636,7 @@ def main(argv: list[str] | None = None) -> int:
             # shared machine the CPU time is the steadier of the two
             cpu: dict[str, list[float]] = {"pinocchio (baseline)": [], "generated": []}
 
-            def timed(dyn: str, key: str) -> Callable[[], None]:
+            def timed(dyn: str, key: str, cpu: dict = cpu) -> Callable[[], None]:
                 def run() -> None:
                     c0 = time.process_time()
                     one(dyn)

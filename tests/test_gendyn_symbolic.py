@@ -3,11 +3,12 @@
 Each robot's ``kinematics``, ``gravity`` and ``aba`` (CasADi SX functions, evaluated here by
 CasADi's interpreter: the compiled C is the same expressions) agree with ``pin.aba``, the
 end frames' placements and ``LOCAL_WORLD_ALIGNED`` Jacobians (``updateFramePlacements``,
-``getFrameJacobian``) and ``pin.computeGeneralizedGravity``, and each arm's energies with CRBA's block of M and
-the bodies' potential (as the engine's diagnostics take them), at random states to 1e-12
-relative: the two evaluate the same algorithms in a different order of floating-point
-operations, and on these models the round-off measured is ~1e-15 relative; 1e-12 leaves
-three decades for other machines and still fails on any wrong term (a missing armature, a
+``getFrameJacobian``) and ``pin.computeGeneralizedGravity``, and each arm's energies with
+CRBA's block of M and the bodies' potential (as the engine's diagnostics take them), at
+random states to 1e-12 relative: the two evaluate the same algorithms in a different order
+of floating-point operations (and the generated code snaps placements' round-off, ≤ 1e-15),
+and on these models the round-off measured is ~1e-15 relative; 1e-12 leaves three decades
+for other machines and still fails on any wrong term (a missing armature, a
 mis-transformed inertia are errors of 1e-3 or more).
 """
 

@@ -61,13 +61,13 @@ SNAP = 4 * float(np.finfo(float).eps)
 
 
 def _snapped(x: Any, ones: bool) -> float:
-    """A placement's entry with its round-off removed: within :data:`SNAP` of 0 (or, for a
-    rotation's entry, of ±1), exactly that.
+    """A placement's entry with its round-off removed.
 
-    URDF angles such as π/2 leave entries like 6e-17 in the rotations; kept, they multiply
-    along the chain into subnormal numbers, on which the generated code runs some hundred
-    times slower (measured: the Panda pair's ABA 8.8 µs against ~0.3 µs), and into
-    products that are no physics. Snapping changes the model by at most 1e-15 relative.
+    Within :data:`SNAP` of 0 (or, for a rotation's entry, of ±1) it is exactly that. URDF
+    angles such as π/2 leave entries like 6e-17 in the rotations; kept, each is a product
+    that an exact zero drops (the Panda pair's ABA: 5098 operations kept, 3753 snapped; its
+    compiled C 1.4 µs against 0.8 µs of CPU per call, measured here). Snapping changes the
+    model by at most 1e-15 relative.
     """
     x = float(x)
     if abs(x) <= SNAP:
