@@ -57,7 +57,8 @@ def _agree(model: pin.Model, frames: list[int], n_states: int = 4,
         v = rng.uniform(-2.0, 2.0, model.nv)
         tau = rng.uniform(-5.0, 5.0, model.nv)
         a = pin.aba(model, data, q, v, tau)
-        x, J, cs = (np.asarray(o) for o in F["kinematics"](q))
+        cs = np.r_[np.cos(q), np.sin(q)]
+        x, J = (np.asarray(o) for o in F["kinematics"](q, cs))
         a_gen = np.asarray(F["aba"](q, v, tau, cs)).ravel()
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
@@ -69,7 +70,7 @@ def _agree(model: pin.Model, frames: list[int], n_states: int = 4,
         KP = np.concatenate([np.asarray(o).ravel() for o in F["energies"](q, v, cs)])
         KP_ref = _energies(model, data, q, v, arms)
         for mine, theirs in ((a_gen, a), (x.ravel(), x_ref), (J, J_ref), (g_gen, g),
-                             (KP, KP_ref), (cs.ravel(), np.r_[np.cos(q), np.sin(q)])):
+                             (KP, KP_ref)):
             scale = max(1.0, float(np.abs(theirs).max()))
             worst = max(worst, float(np.abs(mine - theirs).max()) / scale)
     return worst
@@ -135,7 +136,7 @@ def test_the_check_fails_on_a_wrong_model() -> None:
     F = dynamics_functions(other, [other.getFrameId("tip3")])
     q, v, tau = np.full(model.nq, 0.3), np.full(model.nv, 0.2), np.ones(model.nv)
     a = pin.aba(model, model.createData(), q, v, tau)
-    cs = F["kinematics"](q)[2]
+    cs = np.r_[np.cos(q), np.sin(q)]
     assert np.abs(np.asarray(F["aba"](q, v, tau, cs)).ravel() - a).max() > 1e3 * REL
 
 

@@ -70,6 +70,8 @@ py::list run_many_adaptive_py(std::vector<FastLoop*> loops, const std::vector<Ve
 
 PYBIND11_MODULE(_fastloop, m) {
   m.doc() = "coopreach's compiled closed loop (Pinocchio, header-only).";
+  // the generated functions' signatures set_generated calls (coopreach/codegen/generated.py)
+  m.attr("GENERATED_DYNAMICS_ABI") = 2;
   py::class_<JointSpec>(m, "JointSpec")
       .def(py::init([](int parent, const std::string& axis, const Eigen::Matrix4d& placement,
                        double mass, const Eigen::Vector3d& lever, const Eigen::Matrix3d& inertia,

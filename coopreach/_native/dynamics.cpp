@@ -129,7 +129,7 @@ const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const Vecto
   if (!spring_arms_.empty()) {
     for (size_t s = 0; s < spring_arms_.size(); ++s) {
       const int i = spring_arms_[s];
-      const FrameView fr = end_frame(i);  // generated.cpp
+      const FrameView fr = end_frame(i);
       dx_ = fr.x.head(k_) - spring_xd_[s];
       f_.noalias() = spring_Kp_[s] * dx_;
       if (std::isfinite(spring_r0_[s])) {
@@ -143,7 +143,7 @@ const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const Vecto
   if (!images_.empty()) {
     for (const auto& b : images_) {
       const int i = b.side;
-      const FrameView fr = end_frame(i);  // generated.cpp
+      const FrameView fr = end_frame(i);
       const VectorXd x = fr.x.head(k_);
       tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
           fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * b.force(x);
@@ -198,7 +198,7 @@ void FastLoop::energy_torques(const VectorXd& q, const VectorXd& v) {
   for (auto& e : energies_) {
     if (e.uses_x)
       for (int i = 0; i < 2; ++i) {
-        const FrameView fr = end_frame(i);  // generated.cpp
+        const FrameView fr = end_frame(i);
         e.x.segment(i * k_, k_) = fr.x.head(k_);
         e.J[i] = fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]);
       }

@@ -1,5 +1,6 @@
 // The engine's generated dynamics (generated.hpp): the end frames' points and Jacobians,
 // the gravity, ABA and the diagnostics' energies from generated C in place of Pinocchio's.
+#include <cmath>
 #include <stdexcept>
 
 #include "pin_model.hpp"
@@ -36,17 +37,17 @@ void FastLoop::set_generated(std::uintptr_t kinematics, const std::vector<long>&
 
 void FastLoop::clear_generated() { gen_.on = false; }
 
-// the end frames' points and Jacobians, cos q and sin q, at q
+// cos q and sin q (one sincos each), then the end frames' points and Jacobians at q
 void FastLoop::gen_kinematics(const VectorXd& q) {
   GeneratedDynamics& gd = gen_;
+  for (int j = 0; j < nv_; ++j) ::sincos(q(j), &gd.cs(nv_ + j), &gd.cs(j));
   gd.kinematics.arg[0] = q.data();
+  gd.kinematics.arg[1] = gd.cs.data();
   gd.kinematics.res[0] = gd.x.data();
   gd.kinematics.res[1] = gd.J.data();
-  gd.kinematics.res[2] = gd.cs.data();
   if (!gd.kinematics.call()) {
     gd.x.setConstant(NAN);
     gd.J.setConstant(NAN);
-    gd.cs.setConstant(NAN);
   }
 }
 

@@ -21,8 +21,9 @@ struct GeneratedFn {
   bool call() { return fn(arg.data(), res.data(), iw.data(), w.data(), 0) == 0; }
 };
 
-// kinematics(q) -> (x: each end frame's point (3), J: its LOCAL_WORLD_ALIGNED translational
-// Jacobian (3, nv), side by side, cs: cos q, sin q); gravity(q, cs) -> g (nv);
+// cs = [cos q; sin q] (the engine's, once per state); kinematics(q, cs) -> (x: each end
+// frame's point (3), J: its LOCAL_WORLD_ALIGNED translational Jacobian (3, nv), side by
+// side); gravity(q, cs) -> g (nv);
 // aba(q, v, tau, cs) -> a (nv); energies(q, v, cs) -> (K, P): each arm's kinetic energy
 // 1/2 v_i^T M_ii v_i and gravity potential (the diagnostics').
 struct GeneratedDynamics {

@@ -39,6 +39,9 @@ log = logging.getLogger(__name__)
 
 DYNAMICS = ("generated", "pinocchio")
 """The engine's dynamics: generated C, or native Pinocchio."""
+ABI = 2
+"""The generated functions' signatures (:mod:`.symbolic`) the engine must call
+(``_fastloop.GENERATED_DYNAMICS_ABI``)."""
 FOLDER = "dynamics"
 """The cache's sub-folder (under :func:`coopreach.sym.codegen.cache_root`)."""
 _CHOICE: contextvars.ContextVar[str | None] = contextvars.ContextVar("dynamics", default=None)
@@ -200,8 +203,9 @@ def attach(fast: Any, model: Any, frames: list[int], arms: list[tuple[int, int]]
     chosen = check_dynamics(dynamics) if dynamics is not None else current_dynamics()
     if chosen == "pinocchio":
         return None
-    if not hasattr(fast, "set_generated"):
-        _notice("this build of the engine has no generated dynamics (rebuild the extension)")
+    if getattr(sys.modules.get(type(fast).__module__), "GENERATED_DYNAMICS_ABI", None) != ABI:
+        _notice(f"this build of the engine has no generated dynamics of version {ABI} "
+                "(rebuild the extension)")
         return None
     gen = generated_dynamics(model, frames, arms)
     if gen is None:

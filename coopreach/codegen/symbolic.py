@@ -4,11 +4,11 @@ r"""A robot's rigid-body dynamics as CasADi SX expressions, written over the mod
 about a coordinate axis or any unit axis) and returns the functions the compiled engine
 evaluates (:mod:`coopreach.codegen.generated`):
 
-``kinematics(q) -> (x, J, cs)``
+``kinematics(q, cs) -> (x, J)``
     ``x`` (3 per frame): each end frame's point in the world (``data.oMf[f].translation``);
     ``J`` (3 × nv per frame): its translational Jacobian, ``LOCAL_WORLD_ALIGNED``
-    (``getFrameJacobian``'s top rows); ``cs``: ``cos q`` and ``sin q``, which the other
-    functions take instead of computing them again.
+    (``getFrameJacobian``'s top rows). Every function takes ``cs = [cos q; sin q]``
+    instead of computing them (the engine computes them once per state).
 ``gravity(q, cs) -> g``
     The generalized gravity (``pinocchio.computeGeneralizedGravity``), nv.
 ``aba(q, v, tau, cs) -> a``
@@ -530,10 +530,10 @@ def dynamics_functions(model: Any, frames: Sequence[int],
     Returns
     -------
     dict of str to casadi.Function
-        ``kinematics(q) -> (x (3 per frame), J (3 × nv per frame, column-major, side by
-        side), cs (cos q, sin q))``, ``gravity(q, cs) -> g``,
-        ``aba(q, v, tau, cs) -> a``, ``energies(q, v, cs) -> (K, P)``: ``cs`` is
-        ``kinematics``' third output at the same ``q`` (each sine and cosine computed once).
+        ``kinematics(q, cs) -> (x (3 per frame), J (3 × nv per frame, column-major, side by
+        side))``, ``gravity(q, cs) -> g``, ``aba(q, v, tau, cs) -> a``,
+        ``energies(q, v, cs) -> (K, P)``; ``cs = [cos q; sin q]`` (2 nv), which the caller
+        computes once per state (the engine with ``sincos``).
 
     Raises
     ------
@@ -547,7 +547,7 @@ def dynamics_functions(model: Any, frames: Sequence[int],
     vs = [v[i] for i in range(nv)]
     ts = [tau[i] for i in range(nv)]
     trig = ([cs[i] for i in range(nv)], [cs[nv + i] for i in range(nv)])
-    x, J = kinematics(model, qs, [int(f) for f in frames])
+    x, J = kinematics(model, qs, [int(f) for f in frames], trig)
     Jm = ca.SX.zeros(3, nv * len(J))
     for k, Jf in enumerate(J):
         for r in range(3):
@@ -557,9 +557,8 @@ def dynamics_functions(model: Any, frames: Sequence[int],
     K, P = energies(model, qs, vs, arm_list, trig)
     opts = {"cse": True}
     return {
-        "kinematics": ca.Function("kinematics", [q], [_sx(x), Jm, ca.vertcat(ca.cos(q),
-                                                                         ca.sin(q))],
-                                  ["q"], ["x", "J", "cs"], opts),
+        "kinematics": ca.Function("kinematics", [q, cs], [_sx(x), Jm], ["q", "cs"],
+                                  ["x", "J"], opts),
         "gravity": ca.Function("gravity", [q, cs], [_sx(gravity(model, qs, trig))],
                                ["q", "cs"], ["g"], opts),
         "aba": ca.Function("aba", [q, v, tau, cs], [_sx(aba(model, qs, vs, ts, trig))],

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from typing import Any
@@ -23,6 +24,7 @@ from ..camera import CameraRig
 from ..camera.feedback import VisualFeedback
 from ..camera.placement import feature_stiffness, scenario_rig
 from ..closed_loop import ClosedLoop, reaching_loop
+from ..codegen import use_dynamics
 from ..controllers import JointRegulation
 from ..couplings import make_coupling
 from ..delays.profiles import DelayProfile
@@ -647,15 +649,18 @@ class Scenario:
             info["sampled_ignored"] = ignored
         encoders = Encoders(self.encoder_resolution_rad, self.encoder_noise_rad,
                             self.encoder_seed)
-        keep = ("dt_out", "dt", "progress", "callback", "backend")
+        keep = ("dt_out", "dt", "progress", "callback", "backend", "dynamics")
         extra = sorted(set(kwargs) - set(keep))
         if extra:
             raise OptionError(f"a sampled run does not take {', '.join(extra)}; it takes "
                               f"{', '.join(keep)}")
-        return simulate_sampled(loop, self.q0(), np.zeros(self.system.nv),
-                                self.t_final if t_final is None else t_final,
-                                controller=self.sampled_controller(loop), encoders=encoders,
-                                info=info, sign_map=self.checked_sign_map, **kwargs)
+        dynamics = kwargs.pop("dynamics", None)  # the engine's (coopreach.codegen)
+        with use_dynamics(dynamics) if dynamics is not None else nullcontext():
+            return simulate_sampled(loop, self.q0(), np.zeros(self.system.nv),
+                                    self.t_final if t_final is None else t_final,
+                                    controller=self.sampled_controller(loop),
+                                    encoders=encoders, info=info,
+                                    sign_map=self.checked_sign_map, **kwargs)
 
     def delay_profiles(self) -> tuple[DelayProfile, DelayProfile]:
         """(T_RL, T_LR): the delays of the signals the left and the right arm receive."""

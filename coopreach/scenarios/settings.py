@@ -34,6 +34,7 @@ import tomllib
 
 from ..camera.feedback import PREDICTIONS
 from ..camera.rig import RIGS
+from ..codegen.generated import DYNAMICS
 from ..exceptions import OptionError, UnknownNameError
 from ..files.strict_json import MAX_DEPTH, MAX_SHOWN, cut, shown, text_depth
 from ..sim.common import METHODS
@@ -185,6 +186,8 @@ RUN_SETTINGS: dict[str, str] = {
     "rtol": "relative tolerance > 0 of the adaptive methods [-]",
     "atol": "absolute tolerance > 0 of the adaptive methods [-]",
     "dt_out": "output sampling period > 0 [s]",
+    "dynamics": "the compiled engine's arm dynamics: generated (generated C, the default) or "
+                "pinocchio (native Pinocchio)",
 }
 """Options of :meth:`Scenario.simulate`: ``--set`` names, and a sweep's ``[run]`` keys."""
 EXCLUSIVE = (("Kd", "Kd_scale", "Kd_scale multiplies the scenario's Kd"),
@@ -370,7 +373,8 @@ def check_run_setting(name: str, value: Any, where: str) -> Any:
     UnknownNameError
         ``name`` is not a run setting.
     OptionError
-        ``enforce_theorem`` not a bool, an unknown method, a tolerance or period <= 0.
+        ``enforce_theorem`` not a bool, an unknown method or dynamics, a tolerance or
+        period <= 0.
     """
     if name not in RUN_SETTINGS:
         raise UnknownNameError(f"unknown run setting {shown(name)} in {where}"
@@ -381,6 +385,11 @@ def check_run_setting(name: str, value: Any, where: str) -> Any:
         if not isinstance(value, bool):
             raise OptionError(f"{where} enforce_theorem must be true or false; received "
                               f"{shown(value)}")
+        return value
+    if name == "dynamics":
+        if not isinstance(value, str) or value not in DYNAMICS:
+            raise OptionError(f"{where} dynamics must be one of {', '.join(DYNAMICS)}; "
+                              f"received {shown(value)}")
         return value
     if name == "method":
         if not isinstance(value, str) or value not in METHODS:

@@ -13,7 +13,6 @@ from typing import Any
 
 from .. import scenarios
 from ..budget import check_duration
-from ..codegen.generated import check_dynamics
 from ..exceptions import CoopreachError, SweepError
 from ..files.strict_json import MAX_DEPTH, nesting_depth, shown
 from ..scenarios.settings import MAX_SEED
@@ -36,7 +35,6 @@ from .parameters import (
     _check_run_setting,
     _check_together,
     _check_value,
-    _sweep_error,
     _unknown,
 )
 
@@ -153,11 +151,9 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
             raise _unknown("key", key, _RUN_KEYS, "[run]")
         run[key] = value
     run["t_final"] = _check_value("t_final", run["t_final"], "[run] t_final")
-    for key in ("dt_out", "rtol", "atol", "method", "enforce_theorem"):
+    for key in ("dt_out", "rtol", "atol", "method", "enforce_theorem", "dynamics"):
         if key in run:
             run[key] = _check_run_setting(key, run[key])
-    if "dynamics" in run:  # the engine's arm dynamics (coopreach.codegen)
-        run["dynamics"] = _sweep_error(check_dynamics, run["dynamics"])
     _check_durations(run, grid, rand, fixed)
     if isinstance(run["chunk_size"], bool) or not isinstance(run["chunk_size"], int) \
             or not 1 <= run["chunk_size"] <= MAX_SEED:
