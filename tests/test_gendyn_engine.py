@@ -118,3 +118,19 @@ def test_without_a_compiler_the_engine_falls_back_with_one_notice(
     assert not any(f.generated() for f in fasts)
     notes = [r.getMessage() for r in caplog.records if "native Pinocchio" in r.getMessage()]
     assert len(notes) == 1 and "COOPREACH_ENERGY_C=0" in notes[0]
+
+
+def test_a_model_changed_in_place_gets_new_dynamics() -> None:
+    """The armature (and gravity) of a model object are checked again at each compile."""
+    loop = scenarios.get("planar2-shared-base").closed_loop()
+    compile_loop(loop, "generated")  # remembered by identity
+    model = loop.system.model  # the scenario's (cached): restored below
+    before = np.array(model.armature)
+    try:
+        model.armature[:] = 0.05  # in place, on the same object
+        gen, nat = compile_loop(loop, "generated"), compile_loop(loop, "pinocchio")
+    finally:
+        model.armature[:] = before
+    q, v = np.full(loop.system.nv, 0.4), np.full(loop.system.nv, 0.3)
+    ref = nat.acceleration(q, v)
+    assert np.abs(gen.acceleration(q, v) - ref).max() <= REL * max(1.0, np.abs(ref).max())

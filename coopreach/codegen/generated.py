@@ -47,6 +47,13 @@ FOLDER = "dynamics"
 _CHOICE: contextvars.ContextVar[str | None] = contextvars.ContextVar("dynamics", default=None)
 _BUILT: dict[str, GeneratedDynamics | None] = {}
 _NOTED: set[str] = set()
+_RECENT: dict[int, tuple[Any, tuple[Any, ...], str]] = {}
+RECENT_MODELS = 16
+"""Model objects whose :func:`model_key` is remembered, by identity (the object is kept, so
+its id is not reused) and with its armature and gravity: hashing all of a model's numbers
+costs ~0.2 ms, 3 % of a 60 s run of seed 000. coopreach copies a model before changing its
+joints or inertias (``scale_mass``, ``with_armature``); a model whose placements or inertias
+are changed in place keeps, in this process, the dynamics of its first run."""
 
 
 def check_dynamics(name: Any) -> str:
@@ -168,7 +175,16 @@ def generated_dynamics(model: Any, frames: list[int], arms: list[tuple[int, int]
     """
     frames = [int(f) for f in frames]
     arms = [(int(a), int(b)) for a, b in arms]
-    key = model_key(model, frames, arms)
+    probe = (frames, arms, np.asarray(model.armature).tobytes(),
+             np.asarray(model.gravity.linear).tobytes())
+    recent = _RECENT.get(id(model))
+    if recent is not None and recent[0] is model and recent[1] == probe:
+        key = recent[2]  # the same model object as a recent call (a sweep's, a batch's)
+    else:
+        key = model_key(model, frames, arms)
+        if len(_RECENT) >= RECENT_MODELS:
+            _RECENT.pop(next(iter(_RECENT)))
+        _RECENT[id(model)] = (model, probe, key)
     if key in _BUILT:
         return _BUILT[key]
     why = why_not_generated(model)
