@@ -39,7 +39,8 @@ def _twins(name: str) -> tuple:
     return loop, gen, nat
 
 
-@pytest.mark.parametrize("name", ["planar2-shared-base", "panda-pair"])
+@pytest.mark.parametrize("name", ["planar2-shared-base", "panda-pair", "talos-arms",
+                                  "baxter-arms"])
 def test_accelerations_and_torques_agree_with_pinocchio(name: str) -> None:
     loop, gen, nat = _twins(name)
     rng = np.random.default_rng(11)
@@ -134,3 +135,13 @@ def test_a_model_changed_in_place_gets_new_dynamics() -> None:
     q, v = np.full(loop.system.nv, 0.4), np.full(loop.system.nv, 0.3)
     ref = nat.acceleration(q, v)
     assert np.abs(gen.acceleration(q, v) - ref).max() <= REL * max(1.0, np.abs(ref).max())
+
+
+def test_importing_the_package_does_not_import_casadi() -> None:
+    """CasADi (~0.15 s) is imported at the first generation, not by ``import coopreach``."""
+    import subprocess
+    import sys
+
+    code = ("import sys, coopreach, coopreach.sim, coopreach.scenarios, coopreach.codegen; "
+            "assert 'casadi' not in sys.modules, 'casadi imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

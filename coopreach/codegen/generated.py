@@ -27,13 +27,15 @@ import os
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..exceptions import OptionError
-from ..sym import codegen
-from .symbolic import SUPPORTED, dynamics_functions
+from .joints import SUPPORTED
+
+if TYPE_CHECKING:  # CasADi is imported at the first generation only: `import coopreach`
+    from ..sym.codegen import Evaluator  # stays light
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +113,7 @@ class GeneratedDynamics:
         The end frames (ids in the model's frames).
     """
 
-    evaluator: codegen.Evaluator
+    evaluator: Evaluator
     frames: list[int]
 
     def address(self, name: str) -> tuple[int, list[int]]:
@@ -149,6 +151,8 @@ def why_not_generated(model: Any) -> str | None:
                   if model.joints[j].shortname() not in SUPPORTED})
     if bad:
         return f"its joints {bad} are not revolute or prismatic"
+    from ..sym import codegen
+
     if codegen.compiler() is None:
         why = ("COOPREACH_ENERGY_C=0" if os.environ.get("COOPREACH_ENERGY_C") == "0"
                else f"no C compiler ({os.environ.get('CC') or 'cc'} is not on PATH)")
@@ -191,6 +195,9 @@ def generated_dynamics(model: Any, frames: list[int], arms: list[tuple[int, int]
     if why is not None:
         _notice(why)
         return None  # not remembered: a compiler may appear (CC, PATH) in this process
+    from ..sym import codegen
+    from .symbolic import dynamics_functions
+
     functions = dynamics_functions(model, frames, arms)
     cc = codegen.compiler()
     stem = f"cr_{codegen.expression_hash(functions, cc)}"

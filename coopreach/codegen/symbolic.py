@@ -32,19 +32,12 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import ModelError
+from .joints import PRISMATIC, REVOLUTE, SUPPORTED, UNALIGNED
 
 Scalar = Any  # float or casadi.SX (1 × 1)
 Vec3 = list  # three Scalars
 Mat3 = list  # three rows of three Scalars
 
-REVOLUTE = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
-            "JointModelRZ": (0.0, 0.0, 1.0)}
-PRISMATIC = {"JointModelPX": (1.0, 0.0, 0.0), "JointModelPY": (0.0, 1.0, 0.0),
-             "JointModelPZ": (0.0, 0.0, 1.0)}
-UNALIGNED = {"JointModelRevoluteUnaligned": "revolute",
-             "JointModelPrismaticUnaligned": "prismatic"}
-SUPPORTED = (*REVOLUTE, *PRISMATIC, *UNALIGNED)
-"""Pinocchio joint types the generated dynamics handle."""
 
 
 # ---- 3-vectors and 3 × 3 matrices of Scalars ---------------------------------------------
