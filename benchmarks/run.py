@@ -667,6 +667,42 @@ def main(argv: list[str] | None = None) -> int:
                   f"{'met' if ratio <= goal else 'NOT met'}); end points equal to {gap:.1e} m "
                   f"(goal 1e-9); pinocchio {b:.2f} us per evaluation of the whole run")
 
+        # a 400-run sweep of 10 s seed 000 runs on 2 workers (local pool), per dynamics
+        try:
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            import tempfile
+
+            from sweep_bench import DT_OUT, SCENARIO, WORKERS, _timed
+
+            from coopreach.sweep import SweepSpec
+        except ImportError as exc:
+            print(f"  dynamics sweep skipped ({exc})")
+            return
+        n_sweep = 40 if args.quick else 400
+        rates: dict[str, list[float]] = {"pinocchio": [], "generated": []}
+        with tempfile.TemporaryDirectory(prefix="coopreach-dyn-") as tmp:
+            for rep in range(1 if args.quick else 3):
+                for dyn in rates:
+                    spec = SweepSpec.from_dict({
+                        "sweep": {"scenario": SCENARIO, "mode": "random", "seed": 0,
+                                  "samples": n_sweep},
+                        "random": {"lam": {"low": 0.25, "high": 1.0}},
+                        "fixed": {"q0_perturbation": 0.02},
+                        "run": {"t_final": 10.0, "dt_out": DT_OUT, "chunk_size": 16,
+                                "dynamics": dyn}})
+                    wall = _timed(spec, Path(tmp) / f"{dyn}-{rep}", workers=WORKERS)[0]
+                    rates[dyn].append(n_sweep / wall)
+        for dyn, r in rates.items():
+            rps = statistics.median(r)
+            records.append(dict(workload="W1-dynamics-sweep", option=f"sweep, {dyn}",
+                                integrator="DOP853", us_per_step=0.0, whole_run_s=n_sweep / rps,
+                                peak_mib=0.0, ratio_to_baseline=statistics.median(rates[
+                                    "pinocchio"]) / rps, dynamics=dyn, runs_per_s=rps))
+            print(f"W1-dynamics-sweep {n_sweep} runs of 10 s, {WORKERS} workers, {dyn}: "
+                  f"{rps:.1f} runs/s")
+        ratio = statistics.median(rates["generated"]) / statistics.median(rates["pinocchio"])
+        print(f"  {'':9s} sweep runs/s generated / pinocchio = {ratio:.2f} (goal >= 4)")
+
     if args.only is not None:
         {"sampled": sampled_section, "camera": camera_section,
          "sweep": sweep_section, "delay": delay_section,

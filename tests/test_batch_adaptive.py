@@ -17,6 +17,7 @@ import pytest
 
 from coopreach import scenarios
 from coopreach.closed_loop import ClosedLoop
+from coopreach.codegen import use_dynamics
 from coopreach.exceptions import BudgetExceeded, CoopreachError, SimulationDiverged
 from coopreach.sim import available, simulate, simulate_batch
 from coopreach.sim.compiled import run_many_adaptive
@@ -126,13 +127,17 @@ def test_a_run_over_its_wall_budget_stops_alone() -> None:
     stiff = scenarios.get("planar2-shared-base", Kp=np.diag([4e6, 4e6]))  # ~10^6 evaluations
     loops = [ok.closed_loop("mirror"), stiff.closed_loop("mirror")]
     t0 = time.perf_counter()
-    res = simulate_batch(loops, [ok.q0(), stiff.q0()], [np.zeros(4)] * 2, T_FINAL,
-                         threads=2, max_wall_s=0.2)
+    # native Pinocchio: ~1.5 s of work here (the generated dynamics, ~4x quicker, could finish
+    # the stiff run inside the budget on a fast machine)
+    with use_dynamics("pinocchio"):
+        res = simulate_batch(loops, [ok.q0(), stiff.q0()], [np.zeros(4)] * 2, T_FINAL,
+                             threads=2, max_wall_s=0.2)
     # the stiff run stops at its 0.2 s budget, not after its ~1.5 s of work (margin for load)
     assert time.perf_counter() - t0 < 1.0
     assert isinstance(res[1], BudgetExceeded) and "wall-time budget of 0.2 s" in str(res[1])
     assert res[1].partial.t[-1] < T_FINAL
-    single = simulate(loops[0], ok.q0(), np.zeros(4), T_FINAL, backend="compiled")
+    single = simulate(loops[0], ok.q0(), np.zeros(4), T_FINAL, backend="compiled",
+                      dynamics="pinocchio")
     assert _gap(res[0], single) <= SAME_TOL
 
 

@@ -36,7 +36,13 @@ from .common import (
     run_metadata,
     steps_per_sample,
 )
-from .compiled import COMPILED_ADAPTIVE_METHODS, compile_loop, run_many, run_many_adaptive
+from .compiled import (
+    COMPILED_ADAPTIVE_METHODS,
+    compile_loop,
+    dynamics_of,
+    run_many,
+    run_many_adaptive,
+)
 from .integrators import FIXED_STEP_METHODS
 from .simulate import simulate
 
@@ -118,6 +124,7 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
         for i, (filled, Q, V, D) in zip(todo, runs, strict=True):
             meta = run_metadata(loops[i], method, "compiled", infos[i], dt=dt)
             meta["n_evaluations"] = per_step * every * (filled - 1)
+            meta["dynamics"] = dynamics_of(compiled[i])
             S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
             traj = assemble(loops[i], t_out[:filled], Q[:filled], V[:filled], D[:filled],
                             meta, compiled[i], S, run=loops[i].start_run())
@@ -161,6 +168,7 @@ def _adaptive_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any]
         loop, filled = loops[i], run["filled"]
         meta = run_metadata(loop, method, "compiled", infos[i], rtol=rtol, atol=atol)
         meta["n_evaluations"] = run["evaluations"]
+        meta["dynamics"] = dynamics_of(compiled[i])
         S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
         traj = assemble(loop, t_out[:filled], run["Q"][:filled], run["V"][:filled],
                         run["D"][:filled], meta, compiled[i], S, run=loop.start_run())

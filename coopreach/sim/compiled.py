@@ -75,6 +75,11 @@ def why_not_compiled(loop: Any) -> str | None:
     return None
 
 
+def dynamics_of(fast: Any) -> str:
+    """The arm dynamics the engine ``fast`` evaluates: ``"generated"`` or ``"pinocchio"``."""
+    return "generated" if getattr(fast, "generated", bool)() else "pinocchio"
+
+
 def joint_specs(model: Any, stop: int) -> list[Any]:
     """The engine's description of joints 1 … ``stop − 1`` of the pin.Model ``model``.
 

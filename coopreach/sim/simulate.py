@@ -45,6 +45,7 @@ from .common import (
 )
 from .compiled import (
     compile_loop,
+    dynamics_of,
     run_adaptive_compiled,
     run_fixed_compiled,
     runs_adaptive,
@@ -223,7 +224,7 @@ def simulate(
         meta["delay_breakpoints"] = settings["breakpoints"]
     meta["n_evaluations"] = run.n_evaluations
     if fast is not None:
-        meta["dynamics"] = "generated" if getattr(fast, "generated", bool)() else "pinocchio"
+        meta["dynamics"] = dynamics_of(fast)
     S = sign_map
     traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast, S,
                     None if tau is None else tau[:filled], run)
