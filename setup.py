@@ -19,14 +19,15 @@ from setuptools.command.build_ext import build_ext
 
 NATIVE = Path("coopreach") / "_native"
 UNITS = ["carry.cpp", "dynamics.cpp", "diagnostics.cpp", "bindings.cpp", "model.cpp",
-         "integration.cpp", "generated.cpp"]
+         "integration.cpp"]
 """The translation units, slowest first (the parallel build starts them in this order), CPU
 seconds each on 2026-12-16: the closed chain (its own joint collection with Pinocchio's
 constraint dynamics; 44), the Pinocchio algorithms (ABA, Jacobians, gravity; 19), the
 diagnostics (kinematics, CRBA; 12), the pybind11 bindings (12) and the model builder (9),
 then ``integration.cpp``, which compiles the Eigen-only sources (``EIGEN_ONLY``) as one
 unit (10 against 14.8 for the five apart: Eigen and loop.hpp are parsed once)."""
-EIGEN_ONLY = ["adaptive.cpp", "integrators.cpp", "wave.cpp", "sampled.cpp", "camera.cpp"]
+EIGEN_ONLY = ["adaptive.cpp", "integrators.cpp", "wave.cpp", "sampled.cpp", "camera.cpp",
+              "generated.cpp"]
 HEADERS = ["loop.hpp", "pin_model.hpp", "dop853.hpp", "rk45.hpp", "camera.hpp", "carry.hpp",
            "carry_bindings.hpp", "generated.hpp"]
 GLUE_OPT = {"bindings.cpp": "-O1", "model.cpp": "-O1"}

@@ -1,9 +1,10 @@
 // The engine's generated dynamics (generated.hpp): the end frames' points and Jacobians,
 // the gravity, ABA and the diagnostics' energies from generated C in place of Pinocchio's.
+// Eigen only: compiled within integration.cpp (setup.py, EIGEN_ONLY).
 #include <cmath>
 #include <stdexcept>
 
-#include "pin_model.hpp"
+#include "loop.hpp"
 
 void GeneratedFn::setup(std::uintptr_t address, const std::vector<long>& work) {
   if (address == 0 || work.size() != 4)
@@ -20,7 +21,7 @@ void FastLoop::set_generated(std::uintptr_t kinematics, const std::vector<long>&
                              std::uintptr_t aba, const std::vector<long>& aba_work,
                              std::uintptr_t energies, const std::vector<long>& energies_work,
                              int n_frames) {
-  if (n_frames != static_cast<int>(pin_->frames.size()) || v_starts_.size() != 2)
+  if (n_frames != 2 || v_starts_.size() != 2)
     throw std::invalid_argument("generated dynamics: two arms and their end frames");
   GeneratedDynamics& gd = gen_;
   gd.kinematics.setup(kinematics, kin_work);

@@ -1,5 +1,6 @@
 // The engine's Eigen-only sources in one translation unit (a unity build): the adaptive and
-// fixed-step integrators, the wave channel, the sampled-data run and the camera pipeline.
+// fixed-step integrators, the wave channel, the sampled-data run, the camera pipeline and the
+// generated dynamics' calls (generated.cpp).
 // Each stays its own file and concept; compiled together they parse Eigen and loop.hpp once
 // instead of five times (setup.py, UNITS). None includes Pinocchio.
 #include "adaptive.cpp"
@@ -7,3 +8,4 @@
 #include "wave.cpp"
 #include "sampled.cpp"
 #include "camera.cpp"
+#include "generated.cpp"
