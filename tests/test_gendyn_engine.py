@@ -44,11 +44,16 @@ def _twins(name: str) -> tuple:
 def test_accelerations_and_torques_agree_with_pinocchio(name: str) -> None:
     loop, gen, nat = _twins(name)
     rng = np.random.default_rng(11)
-    for _ in range(5):
-        q, v = rng.uniform(-1.5, 1.5, loop.system.nv), rng.uniform(-1.0, 1.0, loop.system.nv)
+    nv = loop.system.nv
+    # q over [-4, 4] meets the four quadrants of the engine's sin_cos (generated.cpp); the
+    # last states its large-angle branch (the C library's sincos beyond 1e6 rad)
+    states = [rng.uniform(-4.0, 4.0, nv) for _ in range(6)] + [np.full(nv, 2.0e6 + 0.3),
+                                                                 np.full(nv, -1e12)]
+    for q in states:
+        v = rng.uniform(-1.0, 1.0, nv)
         for f in ("acceleration", "torques"):
             mine, ref = getattr(gen, f)(q, v), getattr(nat, f)(q, v)
-            assert np.abs(mine - ref).max() <= REL * max(1.0, np.abs(ref).max()), f
+            assert np.abs(mine - ref).max() <= REL * max(1.0, np.abs(ref).max()), (f, q[0])
 
 
 @pytest.mark.parametrize("name, t_final, method", [
