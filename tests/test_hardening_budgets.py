@@ -231,6 +231,41 @@ def test_an_encoder_step_below_the_exact_bound_is_refused(out_dir):
 
 # --- signals ---------------------------------------------------------------------------------
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU time [s] of process ``pid`` (Linux ``/proc/PID/stat``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _catches_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a handler for SIGTERM (bit 15 of ``SigCgt``)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    return False
+
+
+def _wait_until_in_the_engine(proc: subprocess.Popen) -> None:
+    """Return once ``proc`` is inside its (endless) engine call, however loaded the machine.
+
+    Wall-clock sleeps fail on a loaded machine (a 1.5 s sleep once came before the CLI had
+    installed its SIGTERM handler, so the signal killed Python outright). CPU time does not
+    depend on the load: the CLI installs its SIGTERM handler before it builds the run, and what
+    it does between that and the engine takes ~0.3 s of CPU here, so 1.5 s of CPU after the
+    handler is in place is in the engine.
+    """
+    deadline = time.monotonic() + HANG
+    while not _catches_sigterm(proc.pid):
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert time.monotonic() < deadline, "the CLI never installed its SIGTERM handler"
+        time.sleep(0.01)
+    start = _cpu_s(proc.pid)
+    while _cpu_s(proc.pid) - start < 1.5:
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert time.monotonic() < deadline, "the run never reached the engine"
+        time.sleep(0.02)
+
+
 @pytest.mark.parametrize("sig, extra", [
     (signal.SIGTERM, ["--t-final", "1", "--set", "Kd=1e9"]),        # compiled adaptive
     (signal.SIGINT, ["--t-final", "100", "--set", "rate_hz=1e6"]),  # compiled sampled
@@ -246,8 +281,7 @@ def test_a_signal_stops_a_long_compiled_run_within_a_second(sig, extra, out_dir)
                              "--no-plots", "--out", out_dir, *extra], env=env, cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(1.5)  # the start takes ~0.5 s: the run is in the engine by now
-        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        _wait_until_in_the_engine(proc)
         t0 = time.monotonic()
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=HANG)
