@@ -133,6 +133,10 @@ class SchedulerUnreachable(CoopreachError, ConnectionError):
     """No Dask scheduler answered at the given address."""
 
 
+class PeerTimeout(CoopreachError, TimeoutError):
+    """The other end of a link (a ROS 2 node) did not answer within the time allowed."""
+
+
 __all__ = [
     "BudgetExceeded",
     "CameraError",
@@ -145,6 +149,7 @@ __all__ = [
     "ModelError",
     "OptionError",
     "OptionalDependencyError",
+    "PeerTimeout",
     "ScenarioError",
     "SchedulerUnreachable",
     "SimulationDiverged",

@@ -31,6 +31,7 @@ from .. import scenarios
 from ..exceptions import BudgetExceeded, CoopreachError, GainError, SimulationDiverged, UsageError
 from ..scenarios import settings
 from .argtypes import positive_factor, positive_float, positive_int
+from .ros import add_commands as add_ros_commands
 from .sweep import add_commands as add_sweep_commands
 
 VIEW_FPS = 30.0
@@ -128,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(view, " (when TARGET is a scenario)")
     _add_term(view)
     add_sweep_commands(sub)
+    for ros in add_ros_commands(sub, _add_set):
+        ros.set_defaults(handler=cmd_ros)
     return p
 
 
@@ -434,6 +437,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"  note: the stability proof does not apply: {traj.info.get('proof_note')}")
     print(f"wrote {folder}/")
     return 0
+
+
+def cmd_ros(args: argparse.Namespace) -> int:
+    """``coopreach ros plant|controller``: the extra checked, ``--set`` applied, then run."""
+    from .ros import check_extra, run_ros
+
+    check_extra()
+    sc = _scenario(args.name)
+    _check_coupling(args.coupling)
+    run = _configure(sc, args)
+    _check_run(run.scenario, run.t_final, run.dt_out)
+    return run_ros(args, run)
 
 
 _SUPPLY_AUDIT = ("supply_work_J", "supply_work_max_abs_J", "power_balance_with_supply_max_J")
