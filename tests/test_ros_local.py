@@ -148,3 +148,14 @@ def test_ros_commands_without_the_extra_exit_2_in_one_line(monkeypatch, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and 'pip install "coopreach[ros]"' in err
+
+
+def test_bag_without_rosbags_exits_2_before_any_work(monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(sys.modules, "rosbags", None)
+    monkeypatch.setitem(sys.modules, "rosbags.rosbag2", None)
+    argv = ["run", "planar2-shared-base", "--t-final", "0.1", "--out", str(tmp_path / "out"),
+            "--bag", str(tmp_path / "bag"), "--no-plots", "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and 'pip install "coopreach[ros]"' in err
+    assert list(tmp_path.iterdir()) == []

@@ -102,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_term(run)
     run.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--bag", type=Path, default=None, metavar="DIR",
+                     help="also record the run as a ROS 2 bag in the new folder DIR "
+                          "(/joint_states; needs pip install \"coopreach[ros]\")")
     run.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     rep = sub.add_parser("reproduce", help="run every deck experiment and write a report")
     rep.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
@@ -369,11 +372,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         write_run,
     )
 
+    bag = getattr(args, "bag", None)
     if args.name in carry_names():
+        if bag is not None:
+            raise UsageError("--bag records the free arms' joint states; a carrying scenario "
+                             "is a closed chain: leave out --bag")
         return cmd_run_carry(args)
     sc = _scenario(args.name)
     _check_coupling(args.coupling)
     run = _configure(sc, args)
+    if bag is not None:
+        from ..ros.bag import check_bag_path
+
+        check_bag_path(bag)
     label, t_final = run.coupling, run.t_final
     from ..scenarios.user_terms import ScenarioWithTerms
 
@@ -414,6 +425,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"cannot write the run folder {str(folder)!r} ({exc.strerror}: "
                          f"{exc.filename!s}); pass --out with a folder you can write to"
                          ) from None
+    if bag is not None:
+        _write_bag(bag, traj, run, sc.name, label)
     print(f"{sc.name} with coupling {label!r} ({sc.source}), {t_final:g} s:")
     if run.given:
         print("  set: " + ", ".join(f"{k}={v}" for k, v in run.given.items()))
@@ -436,7 +449,24 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not traj.info.get("proof_applies", True):
         print(f"  note: the stability proof does not apply: {traj.info.get('proof_note')}")
     print(f"wrote {folder}/")
+    if bag is not None:
+        print(f"wrote the ROS 2 bag {bag}/")
     return 0
+
+
+def _write_bag(bag: Path, traj: Any, run: _Configured, name: str, label: str) -> None:
+    """Record ``traj`` as a ROS 2 bag at ``bag`` (:mod:`coopreach.ros.bag`); all or nothing."""
+    from ..ros.bag import write_bag
+
+    try:
+        write_bag(bag, traj, run.scenario.system,
+                  dict(scenario=name, coupling=label, settings=run.given))
+    except BaseException as exc:
+        shutil.rmtree(bag, ignore_errors=True)
+        if isinstance(exc, OSError):
+            raise UsageError(f"cannot write the bag {str(bag)!r} ({exc.strerror}); pass "
+                             "--bag with a new folder you can write to") from None
+        raise
 
 
 def cmd_ros(args: argparse.Namespace) -> int:
@@ -568,7 +598,11 @@ def cmd_view(args: argparse.Namespace) -> int:
     if args.target in carry_names():
         return cmd_view_carry(args)
     target = Path(args.target)
-    if target.suffix == ".npz" or os.path.lexists(target):
+    from ..ros.bag import is_bag
+
+    if is_bag(target):
+        traj, sc = _bag_target(target, args)
+    elif target.suffix == ".npz" or os.path.lexists(target):
         if args.settings:
             raise UsageError(f"--set applies to a scenario run; {str(target)!r} is a "
                              "trajectory file, replayed as it was computed")
@@ -598,6 +632,25 @@ def cmd_view(args: argparse.Namespace) -> int:
     _, motion = _usage(viz.as_motion, system, traj)
     motion.frame_count(VIEW_FPS, args.speed, args.max_frames)  # before drawing anything
     return _show(system, traj, args, camera=_usage(sc.camera_rig))
+
+
+def _bag_target(target: Path, args: argparse.Namespace) -> tuple[Any, scenarios.Scenario]:
+    """(t, q) of a ROS 2 bag written by ``run --bag``, and its scenario as it was set."""
+    from types import SimpleNamespace
+
+    from ..ros.bag import read_bag
+
+    if args.settings:
+        raise UsageError(f"--set applies to a scenario run; {str(target)!r} is a ROS 2 bag, "
+                         "replayed as it was recorded")
+    found = _usage(read_bag, target)
+    sc = _scenario(str(found.info["scenario"]))
+    recorded = _usage(settings.check_recorded, found.info.get("settings") or {},
+                      f"bag {str(target)[:60]!r}")
+    if recorded.get("camera", "none") != "none":  # the run's cameras, as for a .npz file
+        _usage(settings.check_together, list(recorded), sc)
+        sc = _usage(settings.configure, sc, recorded)[0]
+    return SimpleNamespace(t=found.t, q=found.q), sc
 
 
 def _show(system: Any, run: Any, args: argparse.Namespace, camera: Any = None) -> int:
