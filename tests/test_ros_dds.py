@@ -127,3 +127,25 @@ def test_real_time_over_dds_reports_rate_and_latency(tmp_path, record_property):
     assert 0 < info["ros_latency_median_s"] <= info["ros_latency_p99_s"] < 0.5
     warnings = [line for line in done.stderr.splitlines() if "warning" in line]
     assert len(warnings) == 1 and "commanded zero effort" in warnings[0]
+
+
+@pytest.mark.slow
+def test_a_plant_without_controller_exits_2_in_one_line(tmp_path):
+    """Discovery finds no controller within --wait: one line, status 2, no run folder."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID="77",
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_LOG_DIR=str(tmp_path / "log"))
+    script = (f"ip link set lo up && exec {sys.executable} -m coopreach ros plant "
+              "planar2-shared-base --set rate_hz=100 --t-final 0.1 --wait 1 --out out")
+    proc = subprocess.Popen(["unshare", "-n", "bash", "-c", script], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=RUN_TIMEOUT_S)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert proc.returncode == 2
+    assert err.count("\n") == 1 and "no controller within 1 s" in err
+    assert not (tmp_path / "out").exists()

@@ -1,7 +1,8 @@
-"""The ``coopreach`` command line: ``list``, ``run``, ``reproduce``, ``view``, ``sweep``.
+"""The ``coopreach`` command line: ``list``, ``run``, ``reproduce``, ``view``, ``sweep``, ``ros``.
 
 Modules: :mod:`~.commands` (the parser and every command but the sweeps), :mod:`~.sweep`
-(``coopreach sweep`` and ``coopreach sweep-plot``), :mod:`~.argtypes` (argparse types with
+(``coopreach sweep`` and ``coopreach sweep-plot``), :mod:`~.ros` (``coopreach ros plant`` and
+``coopreach ros controller``), :mod:`~.argtypes` (argparse types with
 one-line messages).
 """
 
