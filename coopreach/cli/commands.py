@@ -739,7 +739,8 @@ def _stop_on_signals() -> Iterator[None]:
             signal.signal(getattr(signal, n), handler)
 
 
-COMMANDS = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "view": cmd_view}
+COMMANDS = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "view": cmd_view,
+            "ros": cmd_ros}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
