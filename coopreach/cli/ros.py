@@ -115,8 +115,7 @@ def _plant(args: argparse.Namespace, run: Any) -> int:
     mode = "lockstep" if args.lockstep else "real time"
     print(f"{sc.name} as ROS 2 hardware ({mode}, {sc.rate_hz:g} Hz), {run.t_final:g} s:")
     metrics, _ = run_metrics(traj, sc.system)
-    for key in ("sync_error_integral_rad_s", "final_distance_left_m",
-                "final_distance_right_m"):
+    for key in ("final_error_left_m", "final_error_right_m", "sync_error_integral_rad_s"):
         if key in metrics:
             print(f"  {key:40s} {metrics[key]:.6g}")
     for key, value in traj.info.items():
