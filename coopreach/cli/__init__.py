@@ -1,7 +1,8 @@
-"""The ``coopreach`` command line: ``list``, ``run``, ``reproduce``, ``view``, ``sweep``.
+"""The ``coopreach`` command line: ``list``, ``run``, ``reproduce``, ``view``, ``sweep``, ``ros``.
 
 Modules: :mod:`~.commands` (the parser and every command but the sweeps), :mod:`~.sweep`
-(``coopreach sweep`` and ``coopreach sweep-plot``), :mod:`~.argtypes` (argparse types with
+(``coopreach sweep`` and ``coopreach sweep-plot``), :mod:`~.ros` (``coopreach ros plant`` and
+``coopreach ros controller``), :mod:`~.argtypes` (argparse types with
 one-line messages).
 """
 
@@ -20,6 +21,7 @@ from .commands import (  # noqa: F401  (the old module's names)
     carry_names,
     cmd_list,
     cmd_reproduce,
+    cmd_ros,
     cmd_run,
     cmd_run_carry,
     cmd_view,
@@ -36,6 +38,7 @@ __all__ = [
     "carry_names",
     "cmd_list",
     "cmd_reproduce",
+    "cmd_ros",
     "cmd_run",
     "cmd_run_carry",
     "cmd_view",
