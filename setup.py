@@ -52,7 +52,7 @@ def _extensions():
             "coopreach._fastloop",
             [str(NATIVE / u) for u in UNITS],
             depends=[str(NATIVE / h) for h in [*HEADERS, *EIGEN_ONLY]],
-            include_dirs=[str(include), str(include / "eigen3"),
+            include_dirs=[str(include), str(_eigen(prefix)),
                           str(include / "pinocchio" / "deprecated")],
             define_macros=[("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
                            ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
@@ -63,6 +63,21 @@ def _extensions():
             cxx_std=17,
         )
     ]
+
+
+def _eigen(prefix):
+    """Eigen's include folder: beside Pinocchio's headers, or in another cmeel prefix.
+
+    The other prefixes are those on ``sys.path``. A second ``pip install -e .`` into an
+    environment that already has ``pin`` imports that environment's pinocchio, not the isolated
+    build's: the environment's ``cmeel.pth`` put its prefix on ``sys.path`` before pip's build
+    isolation took the environment's site-packages off, and ``cmeel-eigen`` (a build
+    requirement only) is not installed there. Without this search that build failed on
+    ``Eigen/Core`` and left the previous ``_fastloop`` in place.
+    """
+    found = [p / "include" / "eigen3" for p in
+             [prefix, *(Path(e) / "cmeel.prefix" for e in sys.path if e)]]
+    return next((d for d in found if (d / "Eigen" / "Core").is_file()), found[0])
 
 
 class OptionalBuildExt(build_ext):
@@ -117,18 +132,24 @@ def _log(line):
 
 
 JOBS_ENV = "COOPREACH_BUILD_JOBS"
-try:
-    from pybind11.setup_helpers import ParallelCompile
-except ImportError:  # pragma: no cover - the build requirements are missing
-    pass
-else:
-    def _stale(obj, src):
-        """Recompile when the source, a shared header or (integration.cpp) one of the
-        sources it includes is newer than the object."""
-        built = os.path.getmtime(obj)
-        deps = [*HEADERS, *(EIGEN_ONLY if Path(src).name == "integration.cpp" else [])]
-        return any(os.path.getmtime(p) > built for p in [src, *(NATIVE / h for h in deps)])
 
-    ParallelCompile(JOBS_ENV, default=0, needs_recompile=_stale).install()  # 0: one per CPU
 
-setup(ext_modules=_extensions(), cmdclass={"build_ext": OptionalBuildExt})
+def _stale(obj, src):
+    """Recompile when the source or a header it includes is newer than the object.
+
+    The headers: the shared ones, and for ``integration.cpp`` the sources it includes.
+    """
+    built = os.path.getmtime(obj)
+    deps = [*HEADERS, *(EIGEN_ONLY if Path(src).name == "integration.cpp" else [])]
+    return any(os.path.getmtime(p) > built for p in [src, *(NATIVE / h for h in deps)])
+
+
+if __name__ == "__main__":  # how builds run this file (setuptools.build_meta, setup.py build_ext)
+    try:
+        from pybind11.setup_helpers import ParallelCompile
+    except ImportError:  # pragma: no cover - the build requirements are missing
+        pass
+    else:
+        ParallelCompile(JOBS_ENV, default=0, needs_recompile=_stale).install()  # 0: one per CPU
+
+    setup(ext_modules=_extensions(), cmdclass={"build_ext": OptionalBuildExt})
