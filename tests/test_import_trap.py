@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import site
 import subprocess
 import sys
 import zipfile
@@ -37,8 +38,17 @@ def _env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
 
 
-def _probe(cwd: Path, prefix: str = "") -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", prefix + PROBE], cwd=cwd, env=_env(),
+def _probe(cwd: Path, site_dir: Path | None = None) -> subprocess.CompletedProcess:
+    """Run ``PROBE`` in ``cwd``; with ``site_dir``, that site folder goes on ``sys.path`` before
+    the environment's own site folders (``-S``, then each added in that order), so that the
+    wheel under test, not the environment's install of coopreach, answers ``import coopreach``
+    (the dependencies still come from the environment)."""
+    flags, prefix = [], ""
+    if site_dir is not None:
+        flags = ["-S"]
+        dirs = [str(site_dir), *site.getsitepackages()]
+        prefix = f"import site; [site.addsitedir(d) for d in {dirs!r}]; "
+    return subprocess.run([sys.executable, *flags, "-c", prefix + PROBE], cwd=cwd, env=_env(),
                           capture_output=True, text=True, timeout=60)
 
 
@@ -66,9 +76,9 @@ def test_editable_install_is_found_from_the_folder_above(tmp_path: Path) -> None
     """The editable wheel that ``pip install -e .`` builds, installed into a site folder: from
     the folder above the clone, ``import coopreach`` is the clone's package."""
     _editable_builds()
-    parent, site, wheels = tmp_path / "parent", tmp_path / "site", tmp_path / "wheels"
+    parent, site_dir, wheels = tmp_path / "parent", tmp_path / "site", tmp_path / "wheels"
     clone = parent / "coopreach"
-    for d in (clone, site, wheels):
+    for d in (clone, site_dir, wheels):
         d.mkdir(parents=True)
     _copy_checkout(clone)
     # pybind11 made unimportable: setup.py then declares no extension (its documented fallback
@@ -80,16 +90,16 @@ def test_editable_install_is_found_from_the_folder_above(tmp_path: Path) -> None
     assert build.returncode == 0, build.stderr[-2000:]
     wheel = wheels / build.stdout.split()[-1]
     with zipfile.ZipFile(wheel) as zf:
-        zf.extractall(site)
+        zf.extractall(site_dir)
         pth = [n for n in zf.namelist() if n.endswith(".pth")]
     assert len(pth) == 1, zipfile.ZipFile(wheel).namelist()
-    out = _probe(parent, f"import site; site.addsitedir({str(site)!r}); ")
+    out = _probe(parent, site_dir)
     assert out.returncode == 0, out.stderr[-2000:]
     file, module = out.stdout.split()
     assert Path(file) == clone.resolve() / "coopreach" / "__init__.py"
     assert module.startswith("coopreach.")
     # the .pth is one path entry, the clone's root, and no import hook
-    assert (site / pth[0]).read_text().split() == [str(clone.resolve())]
+    assert (site_dir / pth[0]).read_text().split() == [str(clone.resolve())]
 
 
 HOOKS = ("import sys; print([getattr(f, '__module__', '') for f in sys.meta_path "
