@@ -351,13 +351,17 @@ def check_fixed_evaluations(what: str, steps: float, stages: int,
     """
     need = float(steps) * stages
     if need > max_evaluations:
-        shown = f"{need:,.0f}" if need < 1e15 else f"{need:.3g}" if math.isfinite(need) \
-            else "more than a float counts of"
-        raise BudgetExceeded(
-            f"{what} needs {shown} right-hand-side evaluations, over the budget of "
+        raise BudgetExceeded(fixed_evaluations_message(what, need, max_evaluations))
+    return need
+
+
+def fixed_evaluations_message(what: str, need: float, max_evaluations: int) -> str:
+    """The message refusing a fixed-step run of ``need`` evaluations over ``max_evaluations``."""
+    shown = f"{need:,.0f}" if need < 1e15 else f"{need:.3g}" if math.isfinite(need) \
+        else "more than a float counts of"
+    return (f"{what} needs {shown} right-hand-side evaluations, over the budget of "
             f"{max_evaluations:,}; shorten the run, lengthen the step, or raise "
             f"max_evaluations= (or ${ENV_MAX_EVALUATIONS})")
-    return need
 
 
 class StiffnessWatch:
@@ -447,6 +451,7 @@ __all__ = [
     "check_run_size",
     "check_steps",
     "check_tolerances",
+    "fixed_evaluations_message",
     "output_sample_count",
     "resolve_limit",
     "stiff_message",

@@ -23,7 +23,7 @@ True
 """
 
 from .._compat import moved_attribute
-from .chain import BaumgarteGains, ClosedChain, constraint_api
+from .chain import BaumgarteGains, ChainRun, ClosedChain, constraint_api
 from .control import (
     AbsoluteSpringDamper,
     CarryGains,
@@ -47,6 +47,7 @@ __all__ = [
     "CarriedObject",
     "CarryGains",
     "CarryTrajectory",
+    "ChainRun",
     "ClosedChain",
     "HandOrientation",
     "ObjectGravityCompensation",

@@ -31,6 +31,7 @@ the installed Pinocchio has; nothing else assumes a version.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -132,6 +133,23 @@ def _gains_of(cm: Any) -> tuple[float, float]:
     return float(np.min(bp.Kp)), float(np.min(bp.Kd))
 
 
+@dataclass(eq=False)
+class ChainRun:
+    """The mutable state of one run of a :class:`ClosedChain` (the chain is its model).
+
+    Made by :meth:`ClosedChain.start_run` for each run (:func:`coopreach.sim.simulate_carry`
+    does) and passed to :meth:`ClosedChain.acceleration` (``run=``), as
+    :class:`~coopreach.closed_loop.RunState` is for a :class:`~coopreach.ClosedLoop`.
+
+    Attributes
+    ----------
+    n_evaluations : int
+        Constraint-dynamics evaluations of this run.
+    """
+
+    n_evaluations: int = 0
+
+
 class ClosedChain:
     """Two arms and the object they hold, as one Pinocchio model closed by two constraints.
 
@@ -208,12 +226,34 @@ class ClosedChain:
         self.prox = pin.ProximalSettings(PROXIMAL_ACCURACY, PROXIMAL_MU, PROXIMAL_MAX_ITER)
         self.gravity = np.array(model.gravity.linear)
         self.lam = np.zeros(2 * self.constraint_dim)
-        self.n_evaluations = 0
+        self._scratch = ChainRun()  # the count of evaluations made outside a run
 
     def __repr__(self) -> str:
         return (f"ClosedChain({self.model.name!r}, {'pinned bar' if self.planar else 'welded box'}"
                 f", nq={self.nq}, nv={self.nv}, Baumgarte Kp={self.gains.Kp:g}, "
                 f"Kd={self.gains.Kd:g})")
+
+    def start_run(self) -> ChainRun:
+        """A fresh :class:`ChainRun` for one run (no evaluations yet)."""
+        return ChainRun()
+
+    @property
+    def n_evaluations(self) -> int:
+        """Evaluations made without ``run=`` (deprecated: a run counts its own).
+
+        A run's count is ``CarryTrajectory.info["n_evaluations"]`` (or its
+        :attr:`ChainRun.n_evaluations`); the chain no longer counts the runs it serves.
+        """
+        warnings.warn("ClosedChain.n_evaluations counts only the evaluations made outside a "
+                      "run (a run's own count is CarryTrajectory.info['n_evaluations'] or "
+                      "ChainRun.n_evaluations)", DeprecationWarning, stacklevel=2)
+        return self._scratch.n_evaluations
+
+    @n_evaluations.setter
+    def n_evaluations(self, value: int) -> None:
+        warnings.warn("ClosedChain.n_evaluations is deprecated (a run counts its own "
+                      "evaluations: ChainRun.n_evaluations)", DeprecationWarning, stacklevel=2)
+        self._scratch.n_evaluations = int(value)
 
     @property
     def baumgarte_gains_set(self) -> tuple[tuple[float, float], ...]:
@@ -308,14 +348,16 @@ class ClosedChain:
         return pin.integrate(self.model, q, dq)
 
     # ---- dynamics -----------------------------------------------------------------------
-    def acceleration(self, q: Vector, v: Vector, tau_arms: Vector) -> Vector:
+    def acceleration(self, q: Vector, v: Vector, tau_arms: Vector, run: ChainRun | None = None
+                     ) -> Vector:
         """a (nv,) of the closed chain under arm torques ``tau_arms`` (nv_arms,) [N·m].
 
         The constraint forces λ are left in :attr:`lam` (2 × constraint_dim,): the force
         (planar: N, world axes) or wrench (weld: N and N·m, hand frame) of the object on the
-        left hand, then on the right hand.
+        left hand, then on the right hand. Counted in ``run.n_evaluations`` (the chain's own
+        count of evaluations outside a run when ``None``).
         """
-        self.n_evaluations += 1
+        (self._scratch if run is None else run).n_evaluations += 1
         tau = np.zeros(self.nv)
         tau[: self.nv_arms] = tau_arms
         a = pin.constraintDynamics(self.model, self.data, q, v, tau, self.constraint_models,

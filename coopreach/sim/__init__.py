@@ -1,5 +1,8 @@
 """Simulation drivers: :func:`simulate` one closed loop, :func:`simulate_batch` many.
 
+Every driver hands its run to the one pipeline, :mod:`~.pipeline` (budget → prepare → run
+→ assemble → errors, in one place, for every plant and engine).
+
 Modules: :mod:`~.common` (defaults, sample times, budgets, metadata, errors),
 :mod:`~.integrators` (fixed steps on the manifold), :mod:`~.reference` (the Python drivers),
 :mod:`~.compiled` (the compiled engine: the only module importing the extension),

@@ -19,25 +19,29 @@ from typing import Any
 import numpy as np
 
 from .._checks import check_positive_float
-from ..budget import RunBudget, check_run_size, check_tolerances
+from ..budget import RunBudget, check_tolerances
 from ..exceptions import CoopreachError, DimensionError
 from ..trajectory import Trajectory
-from .assemble import assemble
 from .common import (
     BLOWUP_LIMIT,
     DEFAULT_ATOL,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
     check_method,
-    diverged,
     last_interval,
     output_times,
-    over_budget,
     run_metadata,
     steps_per_sample,
 )
-from .compiled import COMPILED_ADAPTIVE_METHODS, compile_loop, run_many, run_many_adaptive
+from .compiled import (
+    COMPILED_ADAPTIVE_METHODS,
+    compile_loop,
+    run_many,
+    run_many_adaptive,
+    why_not_compiled,
+)
 from .integrators import FIXED_STEP_METHODS
+from .pipeline import Outcome, RunPlan, outcome_error, run, sign_map_of, trajectory_of
 from .simulate import simulate
 
 Result = Trajectory | CoopreachError
@@ -89,40 +93,34 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
     adaptive = method in COMPILED_ADAPTIVE_METHODS and run_many_adaptive is not None
     # a delayed loop runs alone (coopreach.simulate, still compiled): its engine must start
     # and record its past, which run_many does not
-    compiled = [compile_loop(loop) if (fixed and not loop.has_delays)
-                or (adaptive and _batches_adaptive(loop)) else None for loop in loops]
+    batched = [((fixed and not loop.has_delays) or (adaptive and _batches_adaptive(loop)))
+               and why_not_compiled(loop) is None for loop in loops]
     kwargs = dict(dt_out=dt_out, method=method, dt=dt, rtol=rtol, atol=atol,
                   max_evaluations=max_evaluations, max_wall_s=max_wall_s)
     for i, loop in enumerate(loops):
-        if compiled[i] is None:
+        if not batched[i]:
             results[i] = _one(loop, q0s[i], v0s[i], t_final, infos[i], signs[i], kwargs)
-    todo = [i for i in range(n) if compiled[i] is not None]
-    if todo and not fixed:
-        _adaptive_batch(loops, q0s, v0s, t_final, dt_out, method, rtol, atol, threads,
-                        infos, signs, max_evaluations, max_wall_s, compiled, todo, results)
-    elif todo:
-        t_final = check_positive_float(t_final, "t_final [s]")
-        dt_out = check_positive_float(dt_out, "dt_out [s]")
+    todo = [i for i in range(n) if batched[i]]
+    if not todo:
+        return results  # type: ignore[return-value]
+    t_final = check_positive_float(t_final, "t_final [s]")
+    dt_out = check_positive_float(dt_out, "dt_out [s]")
+    members = [loops[i] for i in todo]
+    if fixed:
         dt = check_positive_float(dt, "dt [s]")
-        nq, nv = max(loops[i].system.nq for i in todo), max(loops[i].system.nv for i in todo)
-        check_run_size(t_final, dt_out, nq, nv)
-        every = steps_per_sample(dt_out, dt)
-        t_out = output_times(t_final, dt_out)
-        last_steps, last_dt = last_interval(t_out, every, dt)
-        starts = [(loops[i].system.check_q(q0s[i]), loops[i].system.check_v(v0s[i]))
-                  for i in todo]
-        runs = run_many([compiled[i] for i in todo], [s[0] for s in starts],
-                        [s[1] for s in starts], dt, every, len(t_out), last_dt, last_steps,
-                        method == "rk4", BLOWUP_LIMIT, threads or os.cpu_count() or 1)
-        per_step = 4 if method == "rk4" else 1
-        for i, (filled, Q, V, D) in zip(todo, runs, strict=True):
-            meta = run_metadata(loops[i], method, "compiled", infos[i], dt=dt)
-            meta["n_evaluations"] = per_step * every * (filled - 1)
-            S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
-            traj = assemble(loops[i], t_out[:filled], Q[:filled], V[:filled], D[:filled],
-                            meta, compiled[i], S, run=loops[i].start_run())
-            results[i] = traj if filled == len(t_out) else diverged(
-                float(t_out[filled]), Q[filled - 1], V[filled - 1], traj)
+        sizes = [(max(m.system.nq for m in members), max(m.system.nv for m in members))]
+        settings: dict[str, Any] = dict(dt=dt)
+    else:
+        rtol, atol = check_tolerances(rtol, atol)
+        sizes = [(m.system.nq, m.system.nv) for m in members]
+        settings = dict(rtol=rtol, atol=atol)
+    engine = Batch(members, [q0s[i] for i in todo], [v0s[i] for i in todo], method, settings,
+                   threads, [infos[i] for i in todo], [signs[i] for i in todo])
+    for i, result in zip(todo, run(RunPlan("simulate_batch", t_final, dt_out, engine,
+                                           sizes=sizes, max_evaluations=max_evaluations,
+                                           max_wall_s=max_wall_s, budgeted=not fixed)),
+                         strict=True):
+        results[i] = result
     return results  # type: ignore[return-value]
 
 
@@ -131,51 +129,80 @@ def _batches_adaptive(loop: Any) -> bool:
     return not loop.has_delays and loop.system.euclidean
 
 
-def _adaptive_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
-                    t_final: float, dt_out: float, method: str, rtol: float, atol: float,
-                    threads: int | None, infos: list[dict[str, Any]], signs: list[Any],
-                    max_evaluations: int | None, max_wall_s: float | None,
-                    compiled: list[Any], todo: list[int], results: list[Result | None]
-                    ) -> None:
-    """The runs ``todo`` by the engine's ``run_many_adaptive``, as :func:`simulate` runs each.
+class Batch:
+    """The pipeline's engine of :func:`simulate_batch`: compiled loops side by side in C++.
 
-    The checks, the budget, the metadata and the trajectory are :func:`simulate`'s; the run
-    itself is the engine's ``run_adaptive`` (called once per loop in C++), so each result
-    equals the single compiled run's.
+    Fixed-step methods run in the engine's ``run_many``, its adaptive methods in
+    ``run_many_adaptive`` (each run its own ``run_adaptive``, with its own budget); each
+    result is assembled as :func:`simulate` assembles it, and its error returned, not raised.
     """
-    t_final = check_positive_float(t_final, "t_final [s]")
-    dt_out = check_positive_float(dt_out, "dt_out [s]")
-    rtol, atol = check_tolerances(rtol, atol)
-    starts = []
-    for i in todo:
-        system = loops[i].system
-        check_run_size(t_final, dt_out, system.nq, system.nv)
-        starts.append((system.check_q(q0s[i]), system.check_v(v0s[i], "stacked v0")))
-    budget = RunBudget.create(max_evaluations, max_wall_s)
-    t_out = output_times(t_final, dt_out)
-    runs = run_many_adaptive([compiled[i] for i in todo], [s[0] for s in starts],
-                             [s[1] for s in starts], t_out, method, rtol, atol, BLOWUP_LIMIT,
-                             [budget.max_evaluations] * len(todo),
-                             [budget.max_wall_s] * len(todo), threads or os.cpu_count() or 1)
-    for i, run in zip(todo, runs, strict=True):
-        loop, filled = loops[i], run["filled"]
-        meta = run_metadata(loop, method, "compiled", infos[i], rtol=rtol, atol=atol)
-        meta["n_evaluations"] = run["evaluations"]
-        S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
-        traj = assemble(loop, t_out[:filled], run["Q"][:filled], run["V"][:filled],
-                        run["D"][:filled], meta, compiled[i], S, run=loop.start_run())
-        if run["status"] == 1:
-            results[i] = diverged(float(run["t_bad"]), run["Q"][filled - 1],
-                                  run["V"][filled - 1], traj)
-        elif run["status"] == 2:
-            results[i] = over_budget(budget.check(run["evaluations"], float(run["t_reached"]))
-                                     or "over the evaluation budget", traj)
-        elif run["status"] == 3:
-            results[i] = over_budget(f"the run went over its wall-time budget of "
-                                     f"{budget.max_wall_s:g} s by t = {run['t_reached']:.6g} s",
-                                     traj)
+
+    def __init__(self, loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
+                 method: str, settings: dict[str, Any], threads: int | None,
+                 infos: list[dict[str, Any]], signs: list[Any]) -> None:
+        self.loops, self.q0s, self.v0s, self.method = loops, q0s, v0s, method
+        self.settings, self.infos, self.signs = settings, infos, signs
+        self.threads = threads or os.cpu_count() or 1
+        self.fixed = method in FIXED_STEP_METHODS
+
+    def prepare(self, plan: RunPlan, budget: RunBudget | None) -> None:
+        """The engines, the sample times and the start states (checked)."""
+        self.fasts = [compile_loop(loop) for loop in self.loops]
+        if self.fixed:
+            self.every = steps_per_sample(plan.dt_out, self.settings["dt"])
+        self.t_out = output_times(plan.t_final, plan.dt_out)
+        check_v = ((lambda s, v: s.check_v(v)) if self.fixed
+                   else (lambda s, v: s.check_v(v, "stacked v0")))
+        self.starts = [(loop.system.check_q(q), check_v(loop.system, v))
+                       for loop, q, v in zip(self.loops, self.q0s, self.v0s, strict=True)]
+
+    def execute(self, plan: RunPlan, budget: RunBudget | None) -> Outcome:
+        """Every run, in C++ threads (the GIL released)."""
+        t_out, method, settings = self.t_out, self.method, self.settings
+        q0s, v0s = [s[0] for s in self.starts], [s[1] for s in self.starts]
+        if self.fixed:
+            dt = settings["dt"]
+            last_steps, last_dt = last_interval(t_out, self.every, dt)
+            runs = run_many(self.fasts, q0s, v0s, dt, self.every, len(t_out), last_dt,
+                            last_steps, method == "rk4", BLOWUP_LIMIT, self.threads)
+            self.runs = [dict(filled=filled, Q=Q, V=V, D=D) for filled, Q, V, D in runs]
         else:
-            results[i] = traj
+            assert budget is not None
+            self.runs = run_many_adaptive(
+                self.fasts, q0s, v0s, t_out, method, settings["rtol"], settings["atol"],
+                BLOWUP_LIMIT, [budget.max_evaluations] * len(self.loops),
+                [budget.max_wall_s] * len(self.loops), self.threads)
+        self.budget = budget
+        return Outcome(len(self.runs))
+
+    def assemble(self, plan: RunPlan, outcome: Outcome) -> list[Result]:
+        """Per run, its trajectory, or the error (with the trajectory) of a run cut short."""
+        return [self._result(k, r) for k, r in enumerate(self.runs)]
+
+    def _result(self, k: int, run: dict[str, Any]) -> Result:
+        loop, filled, t_out = self.loops[k], run["filled"], self.t_out
+        meta = run_metadata(loop, self.method, "compiled", self.infos[k], **self.settings)
+        if self.fixed:
+            per_step = 4 if self.method == "rk4" else 1
+            meta["n_evaluations"] = per_step * self.every * (filled - 1)
+            status = 0 if filled == len(t_out) else 1
+            t_bad = float(t_out[filled]) if status else None
+        else:
+            meta["n_evaluations"] = run["evaluations"]
+            status = run["status"]
+            t_bad = float(run["t_bad"]) if status == 1 else None
+        mine = Outcome(filled, t_bad)
+        traj = trajectory_of(loop, t_out, run["Q"], run["V"], run["D"], mine, meta,
+                             self.fasts[k], sign_map_of(self.signs[k]), run=loop.start_run())
+        if status == 2:
+            assert self.budget is not None
+            mine.why = (self.budget.check(run["evaluations"], float(run["t_reached"]))
+                        or "over the evaluation budget")
+        elif status == 3:
+            assert self.budget is not None
+            mine.why = (f"the run went over its wall-time budget of "
+                        f"{self.budget.max_wall_s:g} s by t = {run['t_reached']:.6g} s")
+        return outcome_error(mine, traj) or traj
 
 
 def _one(loop: Any, q0: Any, v0: Any, t_final: float, info: dict[str, Any], sign_map: Any,

@@ -19,13 +19,14 @@ the same stages and records in C++, the terms' storages added from the samples h
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
 
 from .._checks import Vector, check_positive_float
-from ..budget import ENV_MAX_EVALUATIONS, RunBudget, check_run_size
-from ..carry.chain import ClosedChain
+from ..budget import ENV_MAX_EVALUATIONS, RunBudget
+from ..carry.chain import ChainRun, ClosedChain
 from ..carry.control import AbsoluteSpringDamper, Squeeze
 from ..carry.lie_rk4 import lie_rk4_step
 from ..carry.trajectory import (  # noqa: F401  (coopreach.carry.simulate's names, kept)
@@ -43,13 +44,16 @@ from ..exceptions import BudgetExceeded, OptionError, SimulationDiverged
 from ..terms.base import Samples, Term
 from .carry_engine import compile_chain, run_chain, why_not_chain_compiled
 from .common import check_backend, steps_per_sample
+from .pipeline import Cost, Outcome, RunPlan, run
 
 
 class _Evaluator:
     """(t, q, v) -> a and the dissipation rate, one controller state per evaluation."""
 
-    def __init__(self, chain: ClosedChain, loop: ClosedLoop) -> None:
+    def __init__(self, chain: ClosedChain, loop: ClosedLoop, run: ChainRun | None = None
+                 ) -> None:
         self.chain, self.loop = chain, loop
+        self.run = chain.start_run() if run is None else run
         self._dissipative = [t for t in loop.terms if type(t).dissipation is not Term.dissipation]
         self._last: tuple[float, int] | None = None
         self._rate = 0.0
@@ -62,7 +66,7 @@ class _Evaluator:
             term.add_torque(s, tau)
         self._rate = float(sum(term.dissipation(s) for term in self._dissipative))
         self._last = (t, id(v))
-        return self.chain.acceleration(q, v, tau)
+        return self.chain.acceleration(q, v, tau, run=self.run)
 
     def rate(self, t: float, q: Vector, v: Vector) -> float:
         if self._last != (t, id(v)):
@@ -121,28 +125,93 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
     t_final = check_positive_float(t_final, "t_final [s]")
     dt = check_positive_float(dt, "dt [s]")
     every = steps_per_sample(check_positive_float(dt_out, "dt_out [s]"), dt)
-    check_run_size(t_final, every * dt, chain.nq, chain.nv)
-    budget = RunBudget.create(max_evaluations, max_wall_s)
-    n_out = int(round(t_final / (every * dt))) + 1
-    evals = 4 * every * (n_out - 1)
-    if evals > budget.max_evaluations:
-        raise BudgetExceeded(
-            f"RK4 at dt = {dt:g} s over {t_final:g} s needs {evals} evaluations of the closed "
-            f"chain, over the budget of {budget.max_evaluations}; raise max_evaluations= (or "
-            f"${ENV_MAX_EVALUATIONS}), shorten the run or lengthen dt")
-    why = None if check_backend(backend) == "python" else why_not_chain_compiled(chain, loop)
-    if backend == "compiled" and why is not None:
-        raise OptionError(f"the compiled engine cannot run this closed chain: {why}; use "
-                          "backend='python'")
-    if why is None and backend != "python":
-        def guarded(t: float) -> None:  # between the engine's chunks: the wall-time budget
-            if progress is not None:
-                progress(t)
-            if (why_stop := budget.check(0, t)) is not None:
-                raise BudgetExceeded(why_stop)
+    engine = ChainEngine(chain, loop, q, v, dt, every, progress, info, backend)
+    return run(RunPlan("simulate_carry", t_final, every * dt, engine,
+                       sizes=[(chain.nq, chain.nv)], max_evaluations=max_evaluations,
+                       max_wall_s=max_wall_s, cost=partial(_chain_cost, dt, t_final, every)))
 
-        return _simulate_compiled(chain, loop, q, v, dt, every, n_out, guarded, info)
-    ev = _Evaluator(chain, loop)
+
+def _samples(t_final: float, every: int, dt: float) -> int:
+    """Output samples of a chain run of ``t_final`` s sampled every ``every`` steps of dt."""
+    return int(round(t_final / (every * dt))) + 1
+
+
+def _chain_cost(dt: float, t_final: float, every: int) -> Cost:
+    """The RK4 evaluations of the closed chain, with the message refusing them."""
+    evals = 4 * every * (_samples(t_final, every, dt) - 1)
+
+    def refusal(limit: int) -> str:
+        return (f"RK4 at dt = {dt:g} s over {t_final:g} s needs {evals} evaluations of the "
+                f"closed chain, over the budget of {limit}; raise max_evaluations= (or "
+                f"${ENV_MAX_EVALUATIONS}), shorten the run or lengthen dt")
+
+    return Cost(evals, refusal)
+
+
+class ChainEngine:
+    """The pipeline's engine of :func:`simulate_carry`: the closed chain, Python or compiled.
+
+    Its errors are its own (a divergence without a partial trajectory, the wall-time budget
+    raised between samples), raised as the run goes; :meth:`execute` returns the finished
+    trajectory.
+    """
+
+    def __init__(self, chain: ClosedChain, loop: ClosedLoop, q: Vector, v: Vector, dt: float,
+                 every: int, progress: Callable[[float], Any] | None,
+                 info: dict[str, Any] | None, backend: str) -> None:
+        self.chain, self.loop, self.q, self.v = chain, loop, q, v
+        self.dt, self.every = dt, every
+        self.progress, self.info, self.backend = progress, info, backend
+
+    def prepare(self, plan: RunPlan, budget: RunBudget | None) -> None:
+        """Which engine runs the chain, and the run's state.
+
+        Raises
+        ------
+        OptionError
+            An unknown ``backend``, or ``"compiled"`` for a loop that does not compile.
+        """
+        backend = self.backend
+        why = None if check_backend(backend) == "python" else why_not_chain_compiled(
+            self.chain, self.loop)
+        if backend == "compiled" and why is not None:
+            raise OptionError(f"the compiled engine cannot run this closed chain: {why}; use "
+                              "backend='python'")
+        self.why, self.compiled = why, why is None and backend != "python"
+        self.run = self.chain.start_run()
+        self.n_out = _samples(plan.t_final, self.every, self.dt)
+
+    def execute(self, plan: RunPlan, budget: RunBudget | None) -> Outcome:
+        """The run (its trajectory kept for :meth:`assemble`)."""
+        assert budget is not None
+        progress = self.progress
+        if self.compiled:
+            def guarded(t: float) -> None:  # between the engine's chunks: the wall budget
+                if progress is not None:
+                    progress(t)
+                if (why_stop := budget.check(0, t)) is not None:
+                    raise BudgetExceeded(why_stop)
+
+            self.traj = _simulate_compiled(self.chain, self.loop, self.q, self.v, self.dt,
+                                           self.every, self.n_out, guarded, self.info,
+                                           self.run)
+        else:
+            self.traj = _simulate_python(self.chain, self.loop, self.q, self.v, self.dt,
+                                         self.every, self.n_out, progress, self.info, budget,
+                                         self.why, self.run)
+        return Outcome(self.n_out)
+
+    def assemble(self, plan: RunPlan, outcome: Outcome) -> CarryTrajectory:
+        """The trajectory the run recorded."""
+        return self.traj
+
+
+def _simulate_python(chain: ClosedChain, loop: ClosedLoop, q: Vector, v: Vector, dt: float,
+                     every: int, n_out: int, progress: Callable[[float], Any] | None,
+                     info: dict[str, Any] | None, budget: RunBudget, why: str | None,
+                     run: ChainRun) -> CarryTrajectory:
+    """:func:`simulate_carry` in Python: Lie-group RK4 steps, the records at each sample."""
+    ev = _Evaluator(chain, loop, run)
     x_d3 = np.zeros(3)
     target = next((t for t in loop.terms if isinstance(t, AbsoluteSpringDamper)), None)
     squeeze_cmd = sum(t.force for t in loop.terms if isinstance(t, Squeeze))
@@ -188,7 +257,7 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
         cols["s"].append(squeeze_of(forces, x_hands, centre, weld))  # type: ignore[arg-type]
     meta = dict(dt_s=dt, dt_out_s=every * dt, t_final_s=t, object_mass_kg=chain.object.mass,
                 baumgarte_Kp_per_s2=chain.gains.Kp, baumgarte_Kd_per_s=chain.gains.Kd,
-                n_evaluations=chain.n_evaluations, backend="python")
+                n_evaluations=run.n_evaluations, backend="python")
     if why is not None:
         meta["compiled_fallback"] = why
     meta.update(info or {})
@@ -200,11 +269,11 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
 
 def _simulate_compiled(chain: ClosedChain, loop: ClosedLoop, q: Vector, v: Vector, dt: float,
                        every: int, n_out: int, progress: Callable[[float], Any] | None,
-                       info: dict[str, Any] | None) -> CarryTrajectory:
+                       info: dict[str, Any] | None, state: ChainRun) -> CarryTrajectory:
     """:func:`simulate_carry` on the compiled engine (same stages, same records)."""
     fast = compile_chain(chain, loop)
     run = run_chain(fast, q, v, dt, every, n_out, progress)
-    chain.n_evaluations += int(fast.evaluations)
+    state.n_evaluations += int(fast.evaluations)
     N = run["filled"]
     # the sample times as the Python loop accumulates them (t += dt per step)
     t = np.concatenate([[0.0], np.cumsum(np.full((n_out - 1) * every, dt))[every - 1::every]])
@@ -235,7 +304,7 @@ def _simulate_compiled(chain: ClosedChain, loop: ClosedLoop, q: Vector, v: Vecto
     squeeze_cmd = sum(t.force for t in loop.terms if isinstance(t, Squeeze))
     meta = dict(dt_s=dt, dt_out_s=every * dt, t_final_s=float(t[-1]),
                 object_mass_kg=chain.object.mass, baumgarte_Kp_per_s2=chain.gains.Kp,
-                baumgarte_Kd_per_s=chain.gains.Kd, n_evaluations=chain.n_evaluations,
+                baumgarte_Kd_per_s=chain.gains.Kd, n_evaluations=state.n_evaluations,
                 backend="compiled")
     meta.update(info or {})
     return CarryTrajectory(t, Q.copy(), Vv.copy(), F.copy(), run["Xo"].copy(), x_d3, V,

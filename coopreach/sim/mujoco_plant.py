@@ -43,7 +43,7 @@ import pinocchio as pin
 from scipy.integrate import simpson
 
 from .._checks import Vector, check_positive_float
-from ..budget import check_run_size
+from ..budget import RunBudget
 from ..closed_loop import ClosedLoop
 from ..exceptions import GainError, ModelError, OptionalDependencyError, OptionError
 from ..model.robot_model import RobotModel, load_robot_model
@@ -53,9 +53,9 @@ from ..sampled.controller import Encoders, SampledController
 from ..system.dual_arm import LEFT_PREFIX, RIGHT_PREFIX, DualArm
 from ..terms import JointViscousFriction
 from ..trajectory import Trajectory
-from .assemble import assemble
-from .common import diverged, finite, output_times, run_metadata
-from .sampled import audit, check_rate, controller_of, inner_steps
+from .common import finite, output_times, run_metadata
+from .pipeline import Outcome, RunPlan, run, sign_map_of, trajectory_of
+from .sampled import audit, check_rate, controller_of, inner_steps, sampled_cost
 
 MUJOCO_INSTALL = 'pip install "coopreach[mujoco]"'
 ROOT_LINK = "coopreach_world"
@@ -417,13 +417,18 @@ def simulate_mujoco(
     info: dict[str, Any] | None = None,
     sign_map: Any = None,
     plant: MujocoPlant | None = None,
+    max_evaluations: int | None = None,
+    max_wall_s: float | None = None,
 ) -> Trajectory:
     """Simulate ``loop``'s sampled controller on the MuJoCo model of ``robot``.
 
     The arguments are :func:`coopreach.sampled.simulate_sampled`'s, plus ``robot`` (the
     record whose URDF MuJoCo compiles) or ``plant`` (a ready :class:`MujocoPlant` of
     ``loop``'s system; default :meth:`MujocoPlant.for_loop` of ``robot``). ``dt`` is
-    MuJoCo's RK4 timestep h, dividing T_s.
+    MuJoCo's RK4 timestep h, dividing T_s. ``max_evaluations`` and ``max_wall_s`` are the
+    run's budget, as for :func:`~coopreach.sampled.simulate_sampled`: MuJoCo's RK4 stages
+    (4 per step) are counted before the run starts and its wall time is checked at every
+    output sample.
 
     Returns
     -------
@@ -440,6 +445,9 @@ def simulate_mujoco(
         plant term MuJoCo cannot represent.
     SimulationDiverged
         A non-finite or exploding state, or MuJoCo's bad-acceleration warning.
+    BudgetExceeded
+        More samples or evaluations than the budget (before the start), or over the
+        wall-time budget (with the partial trajectory).
     """
     system = loop.system
     q, v = system.check_q(q0), system.check_v(v0, "stacked v0")
@@ -452,72 +460,120 @@ def simulate_mujoco(
     T_s = controller.period
     per_out, n_samples = check_rate(T_s, dt_out, t_final)
     inner = inner_steps(T_s, dt)
-    h = T_s / inner
-    check_run_size(t_final, dt_out, system.nq, system.nv)
-    if plant is None:
-        if robot is None:
-            raise OptionError("give the robot whose URDF MuJoCo compiles (robot='panda_pair', "
-                              "...) or a ready MujocoPlant (plant=...)")
-        plant = MujocoPlant.for_loop(loop, robot)
-    plant.model.opt.timestep = h
-    plant.set_state(q, v)
-    encoders = encoders or Encoders()
-    encoders.reset()
-    controller.reset()
-    refs = [(i, t) for t in loop.terms for i in (0, 1) if t.reference_velocity(i, 0.0) is not None]
-    run = loop.start_run()  # the loop's rate state, this run's own
+    engine = MujocoRun(loop, controller, encoders, q, v, inner, per_out, n_samples, info,
+                       sign_map, robot, plant)
+    return run(RunPlan("simulate_mujoco", t_final, dt_out, engine,
+                       sizes=[(system.nq, system.nv)], max_evaluations=max_evaluations,
+                       max_wall_s=max_wall_s, cost=sampled_cost(T_s, t_final, n_samples, inner)))
 
-    def rates(t: float, q: Vector, v: Vector, tau: Vector) -> tuple[float, float]:
-        w = v.copy()
-        for i, term in refs:
-            w[system.v_slices[i]] -= term.reference_velocity(i, t)
-        inj = float(w @ (tau - controller.continuous_torque(t, q, v)))
-        return loop.dissipation_rate(t, q, v, run=run), inj
 
-    t_out = output_times(t_final, dt_out)
-    N, k = len(t_out), system.task_dim
-    Q, Vv = np.full((N, system.nq), np.nan), np.full((N, system.nv), np.nan)
-    DE, tau_out = np.zeros((N, 2)), np.full((N, system.nv), np.nan)
-    X = np.full((N, 2, k), np.nan)
-    z = np.zeros(2)
-    filled, t_bad = N, None
-    bad_qacc = plant.mujoco.mjtWarning.mjWARN_BADQACC
-    with np.errstate(all="ignore"):
-        for n in range(n_samples + 1):
-            t = n * T_s
-            q, v = plant.state()
-            tau = controller.step(t, *encoders.read(q, v))
-            if n % per_out == 0:
-                i = n // per_out
-                plant.mujoco.mj_forward(plant.model, plant.data)
-                Q[i], Vv[i], DE[i], X[i] = q, v, z, plant.end_points()
-                tau_out[i] = tau + plant.passive()
-            if n == n_samples:
-                break
-            plant.apply(tau)
-            r = np.empty((inner + 1, 2))
-            r[0] = rates(t, q, v, tau)
-            for j in range(1, inner + 1):
-                plant.step()
-                r[j] = rates(t + j * h, *plant.state(), tau)
-            z = z + simpson(r, dx=h, axis=0)
-            q, v = plant.state()
-            if not finite(q, v) or plant.data.warning[bad_qacc].number:
-                filled, t_bad = n // per_out + 1, (n + 1) * T_s
-                break
-    meta = run_metadata(loop, "rk4", "mujoco", info, dt=h)
-    meta.update(sampled=True, plant="mujoco", mujoco_version=plant.mujoco.__version__,
-                **controller.describe(), encoder_resolution_rad=encoders.resolution,
-                encoder_noise_rad=encoders.noise, encoder_seed=encoders.seed,
-                controller_steps=controller.n_steps)
-    S = None if sign_map is None else np.asarray(sign_map, dtype=float)
-    traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], DE[:filled, 0], meta, None,
-                    S, tau_out[:filled])
-    traj.x_left, traj.x_right = X[:filled, 0].copy(), X[:filled, 1].copy()
-    audit(traj, DE[:filled, 1])
-    if t_bad is not None:
-        raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
-    return traj
+class MujocoRun:
+    """The pipeline's engine of :func:`simulate_mujoco`: the sampled loop, MuJoCo the plant."""
+
+    def __init__(self, loop: ClosedLoop, controller: SampledController,
+                 encoders: Encoders | None, q: Vector, v: Vector, inner: int, per_out: int,
+                 n_samples: int, info: dict[str, Any] | None, sign_map: Any,
+                 robot: str | BimanualRobot | None, plant: MujocoPlant | None) -> None:
+        self.loop, self.controller, self.encoders, self.q, self.v = (loop, controller,
+                                                                     encoders, q, v)
+        self.inner, self.per_out, self.n_samples = inner, per_out, n_samples
+        self.info, self.sign_map, self.robot, self.plant = info, sign_map, robot, plant
+
+    def prepare(self, plan: RunPlan, budget: RunBudget | None) -> None:
+        """The MuJoCo plant at the start state, the sensors and controller reset, the arrays.
+
+        Raises
+        ------
+        OptionError
+            Neither ``robot`` nor ``plant``; a plant term MuJoCo cannot represent.
+        """
+        plant, system = self.plant, self.loop.system
+        if plant is None:
+            if self.robot is None:
+                raise OptionError("give the robot whose URDF MuJoCo compiles (robot="
+                                  "'panda_pair', ...) or a ready MujocoPlant (plant=...)")
+            plant = self.plant = MujocoPlant.for_loop(self.loop, self.robot)
+        plant.model.opt.timestep = self.controller.period / self.inner
+        plant.set_state(self.q, self.v)
+        self.encoders = self.encoders or Encoders()
+        self.encoders.reset()
+        self.controller.reset()
+        self.t_out = output_times(plan.t_final, plan.dt_out)
+        N, k = len(self.t_out), system.task_dim
+        self.Q, self.Vv = np.full((N, system.nq), np.nan), np.full((N, system.nv), np.nan)
+        self.DE, self.tau_out = np.zeros((N, 2)), np.full((N, system.nv), np.nan)
+        self.X = np.full((N, 2, k), np.nan)
+
+    def execute(self, plan: RunPlan, budget: RunBudget | None) -> Outcome:
+        """Each period: read MuJoCo, step the controller, hold τ over T_s/h MuJoCo steps."""
+        loop, controller, encoders, plant = self.loop, self.controller, self.encoders, \
+            self.plant
+        assert plant is not None and encoders is not None
+        system = loop.system
+        T_s, inner, per_out, n_samples = controller.period, self.inner, self.per_out, \
+            self.n_samples
+        h = T_s / inner
+        refs = [(i, t) for t in loop.terms for i in (0, 1)
+                if t.reference_velocity(i, 0.0) is not None]
+        run_state = loop.start_run()  # the loop's rate state, this run's own
+
+        def rates(t: float, q: Vector, v: Vector, tau: Vector) -> tuple[float, float]:
+            w = v.copy()
+            for i, term in refs:
+                w[system.v_slices[i]] -= term.reference_velocity(i, t)
+            inj = float(w @ (tau - controller.continuous_torque(t, q, v)))
+            return loop.dissipation_rate(t, q, v, run=run_state), inj
+
+        Q, Vv, DE, tau_out, X = self.Q, self.Vv, self.DE, self.tau_out, self.X
+        z = np.zeros(2)
+        filled, t_bad, why = len(self.t_out), None, None
+        bad_qacc = plant.mujoco.mjtWarning.mjWARN_BADQACC
+        with np.errstate(all="ignore"):
+            for n in range(n_samples + 1):
+                t = n * T_s
+                q, v = plant.state()
+                tau = controller.step(t, *encoders.read(q, v))
+                if n % per_out == 0:
+                    i = n // per_out
+                    plant.mujoco.mj_forward(plant.model, plant.data)
+                    Q[i], Vv[i], DE[i], X[i] = q, v, z, plant.end_points()
+                    tau_out[i] = tau + plant.passive()
+                    if budget is not None and n < n_samples:
+                        why = budget.check(0, t)
+                        if why is not None:
+                            filled = i + 1
+                            break
+                if n == n_samples:
+                    break
+                plant.apply(tau)
+                r = np.empty((inner + 1, 2))
+                r[0] = rates(t, q, v, tau)
+                for j in range(1, inner + 1):
+                    plant.step()
+                    r[j] = rates(t + j * h, *plant.state(), tau)
+                z = z + simpson(r, dx=h, axis=0)
+                q, v = plant.state()
+                if not finite(q, v) or plant.data.warning[bad_qacc].number:
+                    filled, t_bad = n // per_out + 1, (n + 1) * T_s
+                    break
+        return Outcome(filled, t_bad, why)
+
+    def assemble(self, plan: RunPlan, outcome: Outcome) -> Trajectory:
+        """The trajectory: MuJoCo's states and hands, coopreach's storage and audit."""
+        controller, encoders, plant = self.controller, self.encoders, self.plant
+        assert plant is not None and encoders is not None
+        meta = run_metadata(self.loop, "rk4", "mujoco", self.info,
+                            dt=controller.period / self.inner)
+        meta.update(sampled=True, plant="mujoco", mujoco_version=plant.mujoco.__version__,
+                    **controller.describe(), encoder_resolution_rad=encoders.resolution,
+                    encoder_noise_rad=encoders.noise, encoder_seed=encoders.seed,
+                    controller_steps=controller.n_steps)
+        n = outcome.filled
+        traj = trajectory_of(self.loop, self.t_out, self.Q, self.Vv, self.DE[:, 0], outcome,
+                             meta, None, sign_map_of(self.sign_map), self.tau_out)
+        traj.x_left, traj.x_right = self.X[:n, 0].copy(), self.X[:n, 1].copy()
+        audit(traj, self.DE[:n, 1])
+        return traj
 
 
 def simulate_scenario(scenario: Any, coupling: str | None = None, t_final: float | None = None,

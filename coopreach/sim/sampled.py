@@ -38,22 +38,14 @@ from typing import Any
 import numpy as np
 
 from .._checks import Vector, check_positive_float
-from ..budget import FIXED_STAGES, RunBudget, check_fixed_evaluations, check_run_size
+from ..budget import FIXED_STAGES, RunBudget, fixed_evaluations_message
 from ..closed_loop import ClosedLoop
 from ..exceptions import OptionError
 from ..sampled.controller import Encoders, SampledController
 from ..trajectory import Trajectory
-from .assemble import assemble
-from .common import (
-    BLOWUP_LIMIT,
-    check_backend,
-    diverged,
-    finite,
-    output_times,
-    over_budget,
-    run_metadata,
-)
+from .common import BLOWUP_LIMIT, check_backend, finite, output_times, run_metadata
 from .compiled import compile_sampled, run_sampled_compiled, why_not_sampled
+from .pipeline import Cost, Outcome, RunPlan, run, sign_map_of, trajectory_of
 
 INNER_STEP = 1e-4
 """Largest default inner RK4 step [s]: 10 steps a period at 1 kHz. The stiffest built-in
@@ -218,49 +210,94 @@ def simulate_sampled(
     T_s = controller.period
     per_out, n_samples = check_rate(T_s, dt_out, t_final)
     inner = inner_steps(T_s, dt)
-    h = T_s / inner
-    check_run_size(t_final, dt_out, system.nq, system.nv)
-    budget = RunBudget.create(max_evaluations, max_wall_s)
-    check_fixed_evaluations(
-        f"a sampled run at rate_hz = {1 / T_s:g} Hz over {t_final:g} s ({n_samples:.3g} "
-        f"periods of {inner} RK4 steps)", float(n_samples) * inner, FIXED_STAGES["rk4"],
-        budget.max_evaluations)
-    if per_out > ENGINE_INT_MAX or inner > ENGINE_INT_MAX:
-        raise OptionError(
-            f"rate_hz = {1 / T_s:g} Hz gives {per_out:.3g} controller periods per output "
-            f"sample and {inner:.3g} RK4 steps per period; the engine counts at most "
-            f"{ENGINE_INT_MAX:,} of either: lower rate_hz or dt_out, or raise dt")
-    encoders = encoders or Encoders()
-    encoders.reset()
-    controller.reset()
-    fasts = _compiled(loop, controller, encoders, backend, callback)
-    t_out = output_times(t_final, dt_out)
-    N = len(t_out)
-    Q, Vv = np.full((N, system.nq), np.nan), np.full((N, system.nv), np.nan)
-    DE, tau_out = np.zeros((N, 2)), np.full((N, system.nv), np.nan)
-    if fasts is not None:
-        filled, t_bad, why = run_sampled_compiled(fasts, controller, encoders, q, v, inner,
-                                                  per_out, n_samples, t_out, Q, Vv, DE,
-                                                  tau_out, progress, callback, BLOWUP_LIMIT,
-                                                  budget)
-    else:
-        filled, t_bad, why = _run_python(loop, controller, encoders, q, v, T_s, inner,
-                                         per_out, n_samples, Q, Vv, DE, tau_out, progress,
-                                         callback, budget)
-    meta = run_metadata(loop, "rk4", "python" if fasts is None else "compiled", info, dt=h)
-    meta.update(sampled=True, **controller.describe(),
-                encoder_resolution_rad=encoders.resolution, encoder_noise_rad=encoders.noise,
-                encoder_seed=encoders.seed, controller_steps=controller.n_steps,
-                **controller.clipping())
-    S = None if sign_map is None else np.asarray(sign_map, dtype=float)
-    traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], DE[:filled, 0], meta,
-                    None if fasts is None else fasts[0], S, tau_out[:filled])
-    audit(traj, DE[:filled, 1])
-    if t_bad is not None:
-        raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
-    if why is not None:
-        raise over_budget(why, traj)
-    return traj
+    engine = SampledFreeArms(loop, controller, encoders, q, v, inner, per_out, n_samples,
+                             info, sign_map, progress, callback, backend)
+    return run(RunPlan("simulate_sampled", t_final, dt_out, engine,
+                       sizes=[(system.nq, system.nv)], max_evaluations=max_evaluations,
+                       max_wall_s=max_wall_s, cost=sampled_cost(T_s, t_final, n_samples, inner)))
+
+
+def sampled_cost(period: float, t_final: float, n_samples: int, inner: int) -> Cost:
+    """The plant evaluations of a sampled run (4 per inner RK4 step), counted before it starts."""
+    what = (f"a sampled run at rate_hz = {1 / period:g} Hz over {t_final:g} s ({n_samples:.3g} "
+            f"periods of {inner} RK4 steps)")
+    need = float(n_samples) * inner * FIXED_STAGES["rk4"]
+    return Cost(need, lambda limit: fixed_evaluations_message(what, need, limit))
+
+
+class SampledFreeArms:
+    """The pipeline's engine of :func:`simulate_sampled`: the sampled loop on the free arms.
+
+    The controller at each sample, the plant by RK4 between samples: in Python
+    (:func:`_run_python`) or on the engine (:func:`~coopreach.sim.compiled.run_sampled_compiled`).
+    """
+
+    def __init__(self, loop: ClosedLoop, controller: SampledController,
+                 encoders: Encoders | None, q: Vector, v: Vector, inner: int, per_out: int,
+                 n_samples: int, info: dict[str, Any] | None, sign_map: Any, progress: Any,
+                 callback: Any, backend: str) -> None:
+        self.loop, self.controller, self.encoders, self.q, self.v = (loop, controller,
+                                                                     encoders, q, v)
+        self.inner, self.per_out, self.n_samples = inner, per_out, n_samples
+        self.info, self.sign_map, self.progress, self.callback = (info, sign_map, progress,
+                                                                  callback)
+        self.backend = backend
+
+    def prepare(self, plan: RunPlan, budget: RunBudget | None) -> None:
+        """The engine's counters' range, the sensors and controller reset, the arrays.
+
+        Raises
+        ------
+        OptionError
+            More periods per sample or steps per period than the engine counts; an engine
+            required that cannot run the loop.
+        """
+        T_s, per_out, inner = self.controller.period, self.per_out, self.inner
+        if per_out > ENGINE_INT_MAX or inner > ENGINE_INT_MAX:
+            raise OptionError(
+                f"rate_hz = {1 / T_s:g} Hz gives {per_out:.3g} controller periods per output "
+                f"sample and {inner:.3g} RK4 steps per period; the engine counts at most "
+                f"{ENGINE_INT_MAX:,} of either: lower rate_hz or dt_out, or raise dt")
+        self.encoders = encoders = self.encoders or Encoders()
+        encoders.reset()
+        self.controller.reset()
+        self.fasts = _compiled(self.loop, self.controller, encoders, self.backend,
+                               self.callback)
+        system = self.loop.system
+        self.t_out = output_times(plan.t_final, plan.dt_out)
+        N = len(self.t_out)
+        self.Q, self.Vv = np.full((N, system.nq), np.nan), np.full((N, system.nv), np.nan)
+        self.DE, self.tau_out = np.zeros((N, 2)), np.full((N, system.nv), np.nan)
+
+    def execute(self, plan: RunPlan, budget: RunBudget | None) -> Outcome:
+        """The run, on the engine or in Python."""
+        if self.fasts is not None:
+            filled, t_bad, why = run_sampled_compiled(
+                self.fasts, self.controller, self.encoders, self.q, self.v, self.inner,
+                self.per_out, self.n_samples, self.t_out, self.Q, self.Vv, self.DE,
+                self.tau_out, self.progress, self.callback, BLOWUP_LIMIT, budget)
+        else:
+            filled, t_bad, why = _run_python(
+                self.loop, self.controller, self.encoders, self.q, self.v,
+                self.controller.period, self.inner, self.per_out, self.n_samples, self.Q,
+                self.Vv, self.DE, self.tau_out, self.progress, self.callback, budget)
+        return Outcome(filled, t_bad, why)
+
+    def assemble(self, plan: RunPlan, outcome: Outcome) -> Trajectory:
+        """The trajectory with the controller's settings and the energy audit in its info."""
+        controller, encoders, fasts = self.controller, self.encoders, self.fasts
+        h = controller.period / self.inner
+        meta = run_metadata(self.loop, "rk4", "python" if fasts is None else "compiled",
+                            self.info, dt=h)
+        meta.update(sampled=True, **controller.describe(),
+                    encoder_resolution_rad=encoders.resolution,
+                    encoder_noise_rad=encoders.noise, encoder_seed=encoders.seed,
+                    controller_steps=controller.n_steps, **controller.clipping())
+        traj = trajectory_of(self.loop, self.t_out, self.Q, self.Vv, self.DE[:, 0], outcome,
+                             meta, None if fasts is None else fasts[0],
+                             sign_map_of(self.sign_map), self.tau_out)
+        audit(traj, self.DE[:outcome.filled, 1])
+        return traj
 
 
 def _compiled(loop: ClosedLoop, controller: SampledController, encoders: Encoders,

@@ -19,16 +19,16 @@ computed up to there.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
 
-from .._checks import check_positive_float
-from ..budget import RunBudget, check_run_size, check_tolerances
+from .._checks import Vector, check_positive_float
+from ..budget import RunBudget, check_tolerances
 from ..delays.profiles import BREAKPOINT_DEPTH, UNSMOOTHED_DEPTH, breakpoints, check_run
-from ..exceptions import BudgetExceeded, DimensionError, OptionError, WrongTypeError
+from ..exceptions import DimensionError, OptionError, WrongTypeError
 from ..trajectory import Trajectory
-from .assemble import assemble
 from .common import (
     BLOWUP_LIMIT,
     DEFAULT_ATOL,
@@ -36,9 +36,7 @@ from .common import (
     DEFAULT_RTOL,
     check_backend,
     check_method,
-    diverged,
     output_times,
-    over_budget,
     run_metadata,
     steps_per_sample,
 )
@@ -50,6 +48,7 @@ from .compiled import (
     why_not_compiled,
 )
 from .integrators import FIXED_STEP_METHODS
+from .pipeline import Cost, Outcome, RunPlan, run, trajectory_of
 from .reference import Callback, run_adaptive, run_fixed
 
 
@@ -133,18 +132,13 @@ def simulate(
     v0 = system.check_v(v0, "stacked v0")
     t_final = check_positive_float(t_final, "t_final [s]")
     dt_out = check_positive_float(dt_out, "dt_out [s]")
-    check_run_size(t_final, dt_out, system.nq, system.nv, max_samples=max_samples,
-                   max_bytes=max_bytes)
     check_method(method)
     check_backend(backend)
-    budget = RunBudget.create(max_evaluations, max_wall_s)
-    t_out = output_times(t_final, dt_out)
     delayed = loop.has_delays
     if delayed:
         check_run(loop.delays, t_final)
-    fast = _compiled(loop, backend, callback)
-    backend_used = "compiled" if fast is not None else "python"
     fixed = method in FIXED_STEP_METHODS
+    every, cost = 0, None
     if fixed:
         dt = check_positive_float(dt, "dt [s]")
         every = steps_per_sample(dt_out, dt)
@@ -154,12 +148,7 @@ def simulate(
                 f"dt = {dt:g} s is longer than the smallest delay T_min = "
                 f"{loop.smallest_delay:g} s: a step would need the past it has not computed "
                 f"yet; use dt <= {loop.smallest_delay:g} s")
-        evals = (4 if method == "rk4" else 1) * int(np.ceil(t_final / dt))
-        if evals > budget.max_evaluations:
-            raise BudgetExceeded(
-                f"{method} at dt = {dt:g} s over {t_final:g} s needs {evals} evaluations, over "
-                f"the budget of {budget.max_evaluations}; raise max_evaluations= (or "
-                "$COOPREACH_MAX_EVALUATIONS), shorten the run or lengthen dt")
+        cost = partial(_fixed_cost, method, dt, t_final)
     else:
         if not system.euclidean:
             raise DimensionError(
@@ -178,52 +167,101 @@ def simulate(
                 f"method {method!r} cannot integrate a delayed coupling; use one of "
                 f"{', '.join(DELAY_METHODS)} (explicit Runge-Kutta with dense output), 'rk4' "
                 "or 'euler'")
-    Q = np.full((len(t_out), system.nq), np.nan)
-    Vv = np.full((len(t_out), system.nv), np.nan)
-    D = np.zeros(len(t_out))
-    tau = np.full((len(t_out), system.nv), np.nan) if delayed else None
-    breaks: Any = ()
-    on_sample = None
-    run = loop.start_run()  # this run's counters, past and live storages
-    if delayed:
-        loop.start_history(q0, v0, order=1 if method == "euler" else 3, run=run)
-        if fast is not None:
-            fast.start_history(q0, v0, 1 if method == "euler" else 3)
-        if not fixed:
-            unsmoothed = any(t.signals_size for t in loop.terms)
-            breaks = breakpoints(loop.delays, t_final,
-                                 UNSMOOTHED_DEPTH if unsmoothed else BREAKPOINT_DEPTH)
-            settings["breakpoints"] = len(breaks)
-        on_sample = loop.sample_hook(tau, len(t_out), fast, run=run)
-    if fixed and fast is not None:
-        filled, t_bad, why = run_fixed_compiled(fast, loop, q0, v0, t_out, every, dt, method,
-                                                Q, Vv, D, progress, BLOWUP_LIMIT, tau, run)
-    elif fixed:
-        filled, t_bad, why = run_fixed(loop, q0, v0, t_out, every, dt, method, Q, Vv, D,
-                                       callback, progress, budget, on_sample, run)
-    elif fast is not None and callback is None and runs_adaptive(fast, method):
-        filled, t_bad, why = run_adaptive_compiled(
-            fast, loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,
-            progress, budget, BLOWUP_LIMIT, breaks, loop.smallest_delay if delayed else np.inf,
-            tau, run)
-    else:
-        filled, t_bad, why = run_adaptive(
-            loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,
-            callback, progress, budget, fast, on_sample, breaks,
-            loop.smallest_delay if delayed else np.inf, run)
-    meta = run_metadata(loop, method, backend_used, info,
-                        **{k: v for k, v in settings.items() if k != "breakpoints"})
-    if "breakpoints" in settings:
-        meta["delay_breakpoints"] = settings["breakpoints"]
-    meta["n_evaluations"] = run.n_evaluations
-    S = sign_map
-    traj = assemble(loop, t_out[:filled], Q[:filled], Vv[:filled], D[:filled], meta, fast, S,
-                    None if tau is None else tau[:filled], run)
-    if t_bad is not None:
-        raise diverged(t_bad, Q[filled - 1], Vv[filled - 1], traj)
-    if why is not None:
-        raise over_budget(why, traj)
-    return traj
+    engine = FreeArms(loop, q0, v0, method, every, settings, callback, progress, info,
+                      backend, sign_map)
+    return run(RunPlan("simulate", t_final, dt_out, engine, sizes=[(system.nq, system.nv)],
+                       max_samples=max_samples, max_bytes=max_bytes,
+                       max_evaluations=max_evaluations, max_wall_s=max_wall_s, cost=cost))
+
+
+def _fixed_cost(method: str, dt: float, t_final: float) -> Cost:
+    """The evaluations of a fixed-step run, with the message refusing them."""
+    evals = (4 if method == "rk4" else 1) * int(np.ceil(t_final / dt))
+
+    def refusal(limit: int) -> str:
+        return (f"{method} at dt = {dt:g} s over {t_final:g} s needs {evals} evaluations, over "
+                f"the budget of {limit}; raise max_evaluations= (or "
+                "$COOPREACH_MAX_EVALUATIONS), shorten the run or lengthen dt")
+
+    return Cost(evals, refusal)
+
+
+class FreeArms:
+    """The pipeline's engine of :func:`simulate`: the free arms, Python or compiled.
+
+    Fixed-step or adaptive, delayed or not: :mod:`coopreach.sim.reference` on the Python
+    loop, :mod:`coopreach.sim.compiled` on the engine.
+    """
+
+    def __init__(self, loop: Any, q0: Vector, v0: Vector, method: str, every: int,
+                 settings: dict[str, Any], callback: Callback | None,
+                 progress: Callable[[float], Any] | None, info: dict[str, Any] | None,
+                 backend: str, sign_map: Vector | None) -> None:
+        self.loop, self.q0, self.v0, self.method, self.every = loop, q0, v0, method, every
+        self.settings, self.callback, self.progress, self.info = settings, callback, progress, info
+        self.backend, self.sign_map = backend, sign_map
+        self.fixed = method in FIXED_STEP_METHODS
+
+    def prepare(self, plan: RunPlan, budget: RunBudget | None) -> None:
+        """Compile (for ``backend``), the sample arrays, the run's state and past."""
+        loop, system, method = self.loop, self.loop.system, self.method
+        self.fast = fast = _compiled(loop, self.backend, self.callback)
+        self.t_out = t_out = output_times(plan.t_final, plan.dt_out)
+        delayed = loop.has_delays
+        self.Q = np.full((len(t_out), system.nq), np.nan)
+        self.Vv = np.full((len(t_out), system.nv), np.nan)
+        self.D = np.zeros(len(t_out))
+        self.tau = np.full((len(t_out), system.nv), np.nan) if delayed else None
+        self.breaks: Any = ()
+        self.on_sample = None
+        self.run = run = loop.start_run()  # this run's counters, past and live storages
+        if delayed:
+            loop.start_history(self.q0, self.v0, order=1 if method == "euler" else 3, run=run)
+            if fast is not None:
+                fast.start_history(self.q0, self.v0, 1 if method == "euler" else 3)
+            if not self.fixed:
+                unsmoothed = any(t.signals_size for t in loop.terms)
+                self.breaks = breakpoints(loop.delays, plan.t_final,
+                                          UNSMOOTHED_DEPTH if unsmoothed else BREAKPOINT_DEPTH)
+                self.settings["breakpoints"] = len(self.breaks)
+            self.on_sample = loop.sample_hook(self.tau, len(t_out), fast, run=run)
+
+    def execute(self, plan: RunPlan, budget: RunBudget | None) -> Outcome:
+        """The run on the path its method and engine take."""
+        loop, fast, method, settings = self.loop, self.fast, self.method, self.settings
+        q0, v0, t_out, Q, Vv, D = self.q0, self.v0, self.t_out, self.Q, self.Vv, self.D
+        max_step = loop.smallest_delay if loop.has_delays else np.inf
+        if self.fixed and fast is not None:
+            filled, t_bad, why = run_fixed_compiled(
+                fast, loop, q0, v0, t_out, self.every, settings["dt"], method, Q, Vv, D,
+                self.progress, BLOWUP_LIMIT, self.tau, self.run)
+        elif self.fixed:
+            filled, t_bad, why = run_fixed(loop, q0, v0, t_out, self.every, settings["dt"],
+                                           method, Q, Vv, D, self.callback, self.progress,
+                                           budget, self.on_sample, self.run)
+        elif fast is not None and self.callback is None and runs_adaptive(fast, method):
+            filled, t_bad, why = run_adaptive_compiled(
+                fast, loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv,
+                D, self.progress, budget, BLOWUP_LIMIT, self.breaks, max_step, self.tau,
+                self.run)
+        else:
+            filled, t_bad, why = run_adaptive(
+                loop, q0, v0, t_out, method, settings["rtol"], settings["atol"], Q, Vv, D,
+                self.callback, self.progress, budget, fast, self.on_sample, self.breaks,
+                max_step, self.run)
+        return Outcome(filled, t_bad, why)
+
+    def assemble(self, plan: RunPlan, outcome: Outcome) -> Trajectory:
+        """The trajectory, its info the run's settings, proof status and evaluations."""
+        settings = self.settings
+        meta = run_metadata(self.loop, self.method, "python" if self.fast is None else
+                            "compiled", self.info,
+                            **{k: v for k, v in settings.items() if k != "breakpoints"})
+        if "breakpoints" in settings:
+            meta["delay_breakpoints"] = settings["breakpoints"]
+        meta["n_evaluations"] = self.run.n_evaluations
+        return trajectory_of(self.loop, self.t_out, self.Q, self.Vv, self.D, outcome, meta,
+                             self.fast, self.sign_map, self.tau, self.run)
 
 
 def _kind(value: Any) -> str:
