@@ -134,3 +134,31 @@ def test_a_chain_run_counts_its_own_evaluations():
     run = chain.start_run()
     chain.acceleration(cq, np.zeros(chain.nv), np.zeros(chain.nv_arms), run=run)
     assert run.n_evaluations == 1
+
+
+CARRY_KINDS = ("carry_absolute", "carry_relative", "carry_squeeze", "carry_object_gravity",
+               "carry_hand_orientation")
+
+
+def test_the_carrying_terms_are_registered_term_kinds():
+    from coopreach.carry import (
+        AbsoluteSpringDamper,
+        HandOrientation,
+        ObjectGravityCompensation,
+        RelativeSpringDamper,
+        Squeeze,
+    )
+    from coopreach.cli.user_terms import term_lines
+    from coopreach.scenarios.user_terms import term_fields_of_class
+    from coopreach.terms import term_class, term_kinds
+
+    classes = (AbsoluteSpringDamper, RelativeSpringDamper, Squeeze, ObjectGravityCompensation,
+               HandOrientation)
+    assert set(CARRY_KINDS) <= set(term_kinds())
+    assert tuple(term_class(k) for k in CARRY_KINDS) == classes
+    listed = "\n".join(term_lines())
+    for kind in CARRY_KINDS:
+        assert kind in listed
+    # the orientation term's Pinocchio workspace is not a field a user sets
+    assert [f.split(" ")[0] for f in term_fields_of_class(HandOrientation)] == [
+        "side", "Ko", "Do", "R_d"]

@@ -5,7 +5,11 @@ position x_a = ½ (x_L + x_R) and the relative position x_r = x_R − x_L of the
 grasp points symmetric about the object's centre of mass (:mod:`coopreach.carry.object`), x_a is the
 centre of mass whenever the grasp holds. Each term acts on the arms only (the object has no
 actuator) and keeps the :class:`~coopreach.terms.Term` contract: torque split into a
-conservative part (−∂V/∂q) and a dissipative part, with its storage and dissipation.
+conservative part (−∂V/∂q) and a dissipative part, with its storage and dissipation. Each is
+a registered term kind (:func:`~coopreach.terms.register_term`: ``coopreach list --terms``
+lists them, ``--term coopreach.carry.control:Squeeze`` adds one to a run, and the term
+contract's tests run each on the free arms as on any term); their compiled form runs on the
+closed chain's engine only (:mod:`coopreach.carry.primitives`).
 
 ==================================  ====================================================
 term                                hand forces f_i on the object, torque τ_i = J_iᵀ f_i
@@ -38,7 +42,7 @@ from .._checks import Matrix, Vector, check_matrix, check_positive_definite
 from ..closed_loop import ClosedLoop
 from ..exceptions import DimensionError, WrongTypeError
 from ..system.dual_arm import DualArm
-from ..terms import Condition, GravityCompensation, JointDamping, LoopState, Term
+from ..terms import Condition, GravityCompensation, JointDamping, LoopState, Term, register_term
 from ..terms.base import Samples, stacked
 from .primitives import HandForceBlock, HandOrientationBlock, HandSqueezeBlock
 
@@ -75,6 +79,7 @@ def _psd(K: Matrix, name: str) -> Condition:
                      f"use a symmetric non-negative {name}")
 
 
+@register_term
 @dataclass(frozen=True, eq=False)
 class AbsoluteSpringDamper(Term):
     r"""Spring-damper on the absolute position: f_L = f_R = −½ (K_a Δx_a + D_a ẋ_a).
@@ -150,6 +155,7 @@ class AbsoluteSpringDamper(Term):
         return cls.create(k, np.diag(np.linspace(40.0, 60.0, k)), 3.0, 0.45 * (xl + xr))
 
 
+@register_term
 @dataclass(frozen=True, eq=False)
 class RelativeSpringDamper(Term):
     r"""Spring-damper holding the relative position: f_L = +F, f_R = −F, F = K_r Δx_r + D_r ẋ_r.
@@ -222,6 +228,7 @@ class RelativeSpringDamper(Term):
         return cls.create(system.task_dim, 30.0, 2.0, xr - xl)
 
 
+@register_term
 @dataclass(frozen=True, eq=False)
 class Squeeze(Term):
     r"""A commanded internal force: f_L = +s û, f_R = −s û, û = x_r/‖x_r‖ (s > 0 squeezes).
@@ -262,6 +269,7 @@ class Squeeze(Term):
         return cls(5.0)
 
 
+@register_term
 @dataclass(frozen=True, eq=False)
 class ObjectGravityCompensation(Term):
     r"""The object's weight carried half by each hand: f_L = f_R = −½ m g.
@@ -310,6 +318,7 @@ class ObjectGravityCompensation(Term):
         return cls(0.5, np.array([1.0, -9.81, -2.0])[: system.task_dim])
 
 
+@register_term
 @dataclass(frozen=True, eq=False)
 class HandOrientation(Term):
     r"""Spring-damper on one hand's orientation: moment μ = −K_o φ − D_o ω, φ = log(R R_dᵀ).
@@ -335,7 +344,7 @@ class HandOrientation(Term):
     Do: float
     R_d: Matrix
     kind: ClassVar[str] = "carry_hand_orientation"
-    _data: Any = field(default=None, repr=False)
+    _data: Any = field(default=None, repr=False, init=False, compare=False)
 
     def __post_init__(self) -> None:
         """Name the term's side."""
