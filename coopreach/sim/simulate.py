@@ -214,9 +214,10 @@ class FreeArms:
         self.tau = np.full((len(t_out), system.nv), np.nan) if delayed else None
         self.breaks: Any = ()
         self.on_sample = None
-        self.run = run = loop.start_run()  # this run's counters, past and live storages
+        self.run = state = loop.start_run()  # this run's counters, past and live storages
         if delayed:
-            loop.start_history(self.q0, self.v0, order=1 if method == "euler" else 3, run=run)
+            loop.start_history(self.q0, self.v0, order=1 if method == "euler" else 3,
+                               run=state)
             if fast is not None:
                 fast.start_history(self.q0, self.v0, 1 if method == "euler" else 3)
             if not self.fixed:
@@ -224,7 +225,7 @@ class FreeArms:
                 self.breaks = breakpoints(loop.delays, plan.t_final,
                                           UNSMOOTHED_DEPTH if unsmoothed else BREAKPOINT_DEPTH)
                 self.settings["breakpoints"] = len(self.breaks)
-            self.on_sample = loop.sample_hook(self.tau, len(t_out), fast, run=run)
+            self.on_sample = loop.sample_hook(self.tau, len(t_out), fast, run=state)
 
     def execute(self, plan: RunPlan, budget: RunBudget | None) -> Outcome:
         """The run on the path its method and engine take."""
