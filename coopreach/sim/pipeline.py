@@ -14,8 +14,10 @@ this one place:
    evaluations counted before the start (:class:`Cost`), all before any engine is compiled
    or called;
 2. ``engine.prepare``: the checks that belong to the engine, compiling it, the arrays;
-3. ``engine.execute``: the run itself (the budget's wall time is checked as it goes and the
-   compiled runs poll the signals, SIGTERM and Ctrl-C, between or inside their calls);
+3. ``engine.execute``: the run itself, its wall time checked as it goes. A signal (SIGTERM,
+   Ctrl-C) reaches the Python loops between steps, the closed chain's engine between its
+   chunks, and the engine's adaptive and sampled runs inside their calls (they poll it); a
+   compiled fixed-step run, one C++ call bounded by its counted evaluations, does not poll;
 4. ``engine.assemble``: the trajectory and its diagnostics (:func:`trajectory_of` for the
    free arms, whatever the plant);
 5. :func:`finish`: a diverged run raises :class:`~coopreach.exceptions.SimulationDiverged`,
