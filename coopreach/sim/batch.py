@@ -55,6 +55,9 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
                    max_wall_s: float | None = None) -> list[Result]:
     """Simulate every loop from its start state; return a Trajectory or the error per loop.
 
+    The run goes through the one pipeline (:func:`coopreach.sim.pipeline.run`): its budget
+    is checked before any engine is compiled or called.
+
     Parameters
     ----------
     loops : sequence of ClosedLoop

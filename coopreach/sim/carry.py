@@ -90,7 +90,9 @@ def simulate_carry(chain: ClosedChain, loop: ClosedLoop, q0: Any, v0: Any, t_fin
 
     The run is the compiled engine's (:mod:`coopreach.sim.carry_engine`) when every term of
     ``loop`` compiles, else the Python loop below; both take the same RK4 stages and record
-    the same quantities, and agree to round-off (``tests/test_carry_compiled.py``).
+    the same quantities, and agree to round-off (``tests/test_carry_compiled.py``). The run goes
+    through the one pipeline (:func:`coopreach.sim.pipeline.run`): its budget is checked
+    before any engine is compiled or called.
 
     Parameters
     ----------

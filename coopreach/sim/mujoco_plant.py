@@ -428,7 +428,9 @@ def simulate_mujoco(
     MuJoCo's RK4 timestep h, dividing T_s. ``max_evaluations`` and ``max_wall_s`` are the
     run's budget, as for :func:`~coopreach.sampled.simulate_sampled`: MuJoCo's RK4 stages
     (4 per step) are counted before the run starts and its wall time is checked at every
-    output sample.
+    output sample. The run goes through the one pipeline
+    (:func:`coopreach.sim.pipeline.run`): its budget is checked before MuJoCo compiles the
+    robot.
 
     Returns
     -------

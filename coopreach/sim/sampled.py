@@ -148,6 +148,9 @@ def simulate_sampled(
 ) -> Trajectory:
     """Simulate ``loop`` with its controller terms run by a sampled controller.
 
+    The run goes through the one pipeline (:func:`coopreach.sim.pipeline.run`): its budget
+    is checked before any engine is compiled or called.
+
     Parameters
     ----------
     loop : ClosedLoop

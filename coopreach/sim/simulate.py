@@ -75,6 +75,9 @@ def simulate(
 ) -> Trajectory:
     """Simulate the closed loop from (q0, v0) for ``t_final`` seconds.
 
+    The run goes through the one pipeline (:func:`coopreach.sim.pipeline.run`): its budget
+    is checked before any engine is compiled or called.
+
     Parameters
     ----------
     loop : ClosedLoop
