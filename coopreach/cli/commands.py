@@ -182,6 +182,10 @@ def cmd_list(args: argparse.Namespace) -> int:
         cs = scenarios.get(name)
         print(f"{name:30s} {cs.arms:28s} carrying (closed chain)    "
               f"[{cs.source.split(' (')[0]}] {cs.description}")
+    for name in scenarios.names("team"):
+        ts = scenarios.get(name)
+        print(f"{name:30s} {ts.arms:28s} team ({ts.graph} graph)       "
+              f"[{ts.source.split(' (')[0]}] {ts.description}")
     return 0
 
 
@@ -368,6 +372,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     if args.name in carry_names():
         return cmd_run_carry(args)
+    from .team import cmd_run_team, team_names
+
+    if args.name in team_names():
+        return cmd_run_team(args)
     sc = _scenario(args.name)
     _check_coupling(args.coupling)
     run = _configure(sc, args)

@@ -15,7 +15,7 @@ themselves. :mod:`.settings` is the table of the parameters a user sets (sweep f
 >>> traj = sc.simulate(t_final=1.0)
 """
 
-from . import carry, decks, oracle, robot_arms, settings  # noqa: F401  (modules register)
+from . import carry, decks, oracle, robot_arms, settings, team  # noqa: F401  (modules register)
 from .registry import (
     COUPLING_OF_LABEL,
     COUPLINGS,

@@ -73,7 +73,8 @@ Gain = npt.ArrayLike
 _REGISTRY: dict[str, Callable[[], Any]] = {}
 _TAGS: dict[str, tuple[str, ...]] = {}
 TAGS = {"free": "two free arms: reaching or regulation, with a coupling (a Scenario)",
-        "carry": "both hands hold one object, a closed chain (a CarryScenario)"}
+        "carry": "both hands hold one object, a closed chain (a CarryScenario)",
+        "team": "N arms on a coupling graph, with delays per edge (a TeamScenario)"}
 """The kinds of scenario the one registry holds, by tag."""
 _SYSTEMS: dict[tuple[Any, ...], DualArm] = {}
 _SYSTEM_CACHE_SIZE = 64

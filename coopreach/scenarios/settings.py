@@ -173,6 +173,11 @@ _TABLE = (
     Parameter("camera_seed", "seed (integer >= 0) of the pixel noise", "int"),
     Parameter("camera_prediction", "between frames: hold the last frame, or predict it from "
                                    "the encoders", "choice", choices=PREDICTIONS),
+    Parameter("n_arms", "number N of arms of a team scenario (tag team; linear-1dof-ring: "
+                        "3 <= N <= 12)", "int"),
+    Parameter("Kc", "gain k_c of every edge's coupling of a team scenario (tag team): "
+                    "stiffness [N·m/rad] of a spring edge", bound="> 0",
+              why="a coupling stiffness"),
 )
 SPECS: dict[str, Parameter] = {p.name: p for p in _TABLE}
 """Every settable parameter by name, with its check (:class:`Parameter`)."""
@@ -192,6 +197,8 @@ EXCLUSIVE = (("Kd", "Kd_scale", "Kd_scale multiplies the scenario's Kd"),
              ("delay", "delay_left", "delay sets delay_left and delay_right"),
              ("delay", "delay_right", "delay sets delay_left and delay_right"))
 """Pairs of parameters that cannot be given together, and why."""
+TEAM_ONLY = ("n_arms", "Kc")
+"""Parameters that only a team scenario (tag ``"team"``) takes."""
 
 
 def did_you_mean(name: str, valid: Sequence[str]) -> str:
@@ -404,6 +411,11 @@ def check_together(names: Iterable[str], base: Scenario) -> None:
         controller (:data:`SAMPLED`) without ``rate_hz``.
     """
     given = set(names)
+    team_only = sorted(n for n in given if n in TEAM_ONLY)
+    if team_only:
+        raise OptionError(f"{', '.join(team_only)} set a team of arms (scenarios tagged team: "
+                          f"{', '.join(registry.names('team'))}); scenario {base.name!r} is a "
+                          "pair")
     for a, b, why in EXCLUSIVE:
         if a in given and b in given:
             raise OptionError(f"give {a} or {b}, not both ({why})")

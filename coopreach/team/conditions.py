@@ -46,6 +46,7 @@ from scipy.interpolate import CubicSpline
 
 from .._checks import Vector
 from ..terms import Condition, DelayedSpring, JointDamping, Term
+from .coupling import OnArms
 from .graph import CouplingGraph
 
 
@@ -53,9 +54,9 @@ def smallest_damping(terms: Sequence[Any], arm: int) -> float:
     """b_i: the smallest eigenvalue of arm ``arm``'s summed joint damping [N·m·s/rad]."""
     total = None
     for t in terms:
-        inner = getattr(t, "inner", None)
-        if isinstance(inner, JointDamping) and t.edge is None and t.arm == arm:
-            Kd = np.asarray(inner.Kd, dtype=float)
+        if isinstance(t, OnArms) and isinstance(t.inner, JointDamping) and t.edge is None \
+                and t.arm == arm:
+            Kd = np.asarray(t.inner.Kd, dtype=float)
             total = Kd if total is None else total + Kd
     if total is None:
         return 0.0
@@ -64,7 +65,7 @@ def smallest_damping(terms: Sequence[Any], arm: int) -> float:
 
 def delayed_springs(terms: Sequence[Any]) -> list[Any]:
     """The edge terms that are delayed springs (P+d)."""
-    return [t for t in terms if getattr(t, "edge", None) is not None
+    return [t for t in terms if isinstance(t, OnArms) and t.edge is not None
             and isinstance(t.inner, DelayedSpring)]
 
 

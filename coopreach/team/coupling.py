@@ -43,6 +43,7 @@ from ..terms import (
     LoopState,
     OutputCoupling,
     Samples,
+    SignMapCoupling,
     TaskSpring,
     Term,
 )
@@ -177,9 +178,9 @@ class OnArms(Term):
         A team's delay condition is the graph's (:mod:`coopreach.team.conditions`).
         """
         skip = {PAIR_DELAY_CONDITION}
-        names = getattr(self.inner, "names", None)
-        if self.edge is not None and self.edge.directed and names is not None:
-            skip.add(f"{names[0]} = {names[1]}")  # a directed edge has no gain on arm j
+        base = self.inner.inner if isinstance(self.inner, ChannelDelayed) else self.inner
+        if self.edge is not None and self.edge.directed and isinstance(base, SignMapCoupling):
+            skip.add(f"{base.names[0]} = {base.names[1]}")  # a directed edge: no gain on j
         return tuple(c for c in self.inner.conditions((), None) if c.name not in skip)
 
 

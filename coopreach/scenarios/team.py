@@ -1,0 +1,218 @@
+r"""Named team scenarios (N arms on a coupling graph), registered with the tag ``"team"``.
+
+- ``linear-1dof-ring`` (SPEC §9): N unit-inertia 1-DOF arms (``urdf/linear_1dof.urdf``,
+  turning about world z, g = 0) on a ring with unit weights; no reaching or regulation term;
+  each arm damped by K_d, each edge a P+d spring of gain K_c whose far end is seen ``delay``
+  late (own state current). Its exact delay margin is :func:`coopreach.team.ring_delay_margin`.
+- ``planar2-three-ring``: three of seed 000's planar 2-link arms around one target, bases
+  120° apart facing it, on a ring with seed 000's gains (K_p = 40 I N/m, K_d = diag(4, 1),
+  K_c = k_p λ = 20 I N·m/rad); the rotation that carries one base onto the next carries one
+  arm's motion onto the next arm's with the same joint angles, so S_ij = +I.
+
+A team scenario is a :class:`TeamScenario`; :data:`SETTABLE` are the parameters of
+:data:`coopreach.scenarios.settings.PARAMETERS` it takes from ``--set`` (each declared once
+there), :data:`SETTABLE_RUN` the run settings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from .._checks import Vector
+from ..exceptions import OptionError
+from ..model.planar import URDF_DIR
+from ..system.arm import load_arm
+from ..team import CouplingGraph, Team, TeamLoop, TeamTrajectory, simulate_team, team_loop
+from .registry import register as _register_any
+
+SETTABLE = ("n_arms", "delay", "Kd", "Kc", "t_final")
+"""The parameters of :data:`~coopreach.scenarios.settings.PARAMETERS` a team scenario takes."""
+SETTABLE_RUN = ("dt_out", "method", "rtol", "atol", "enforce_theorem")
+"""The run settings it takes."""
+RING_START_6 = (0.1, -0.05, 0.02, 0.0, 0.03, -0.08)
+"""The ring's start for N = 6 [rad]; for other N arm i starts at ``RING_START_6[i % 6]``."""
+
+
+def _ring_start(n: int) -> Vector:
+    return np.array([RING_START_6[i % len(RING_START_6)] for i in range(n)])
+
+
+@dataclass(frozen=True, eq=False)
+class TeamScenario:
+    """N arms, their coupling graph, gains and start.
+
+    Attributes
+    ----------
+    name, description, source, arms : str
+    build_team : callable
+        ``(n_arms) -> Team``.
+    n_arms : int
+        N.
+    n_arms_range : tuple of int
+        The N the scenario is defined for (inclusive).
+    graph : str
+        A named graph (:data:`coopreach.team.GRAPHS`).
+    coupling : str
+        The edges' kind (:data:`coopreach.team.EDGE_KINDS`).
+    Kc : float or list
+        Edge gain (stiffness [N·m/rad] or damping [N·m·s/rad]).
+    Kd : float or list
+        Every arm's joint damping [N·m·s/rad].
+    delay : float
+        T [s]: every arm sees its neighbours' signals this late (own state current).
+    law : str
+        ``"none"``, ``"reaching"`` or ``"joint"``.
+    Kp, x_d : optional
+        The reaching law's stiffness [N/m] and target (world frame [m]).
+    start : callable
+        ``(n_arms) -> q0`` (stacked) [rad]; at rest, constant past.
+    sign_map : float or list
+        S of every edge.
+    t_final : float
+        Default duration [s].
+    """
+
+    name: str
+    description: str
+    source: str
+    arms: str
+    build_team: Callable[[int], Team]
+    n_arms: int
+    n_arms_range: tuple[int, int]
+    graph: str
+    coupling: str
+    Kc: Any
+    Kd: Any
+    delay: float
+    start: Callable[[int], Vector]
+    law: str = "none"
+    Kp: Any = None
+    x_d: Any = None
+    sign_map: Any = 1.0
+    Lambda: Any = None
+    t_final: float = 10.0
+    settable: tuple[str, ...] = field(default=SETTABLE)
+
+    def __post_init__(self) -> None:
+        lo, hi = self.n_arms_range
+        n = self.n_arms
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not lo <= n <= hi:
+            raise OptionError(f"scenario {self.name!r} takes n_arms from {lo} to {hi}; received "
+                              f"{n!r}")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, (int, float)) or not (
+                np.isfinite(self.delay) and self.delay >= 0):
+            raise OptionError(f"scenario {self.name!r}: delay must be a number of seconds >= 0; "
+                              f"received {self.delay!r}")
+
+    @cached_property
+    def system(self) -> Team:
+        """The team of N arms."""
+        return self.build_team(int(self.n_arms))
+
+    def coupling_graph(self) -> CouplingGraph:
+        """The graph, with the scenario's sign map on every edge."""
+        n = self.system.arms[0].nv
+        S = np.broadcast_to(np.asarray(self.sign_map, dtype=float), (n,)).copy()
+        return CouplingGraph.named(self.graph, int(self.n_arms), sign_map=S)
+
+    def closed_loop(self, enforce_theorem: bool = True) -> TeamLoop:
+        """The team's loop: damping and law on every arm, the coupling on every edge."""
+        return team_loop(self.system, self.coupling_graph(), self.coupling, self.Kc, self.Kd,
+                         law=self.law, Kp=self.Kp, x_d=self.x_d, Lambda=self.Lambda,
+                         delay=float(self.delay), enforce_theorem=enforce_theorem)
+
+    def q0(self) -> Vector:
+        """The stacked start [rad] (at rest)."""
+        return np.asarray(self.start(int(self.n_arms)), dtype=float)
+
+    def simulate(self, t_final: float | None = None, *, enforce_theorem: bool = True,
+                 **kwargs: Any) -> TeamTrajectory:
+        """Run it from rest; keyword arguments go to :func:`coopreach.team.simulate_team`."""
+        loop = self.closed_loop(enforce_theorem)
+        info = dict(kwargs.pop("info", None) or {})
+        info.setdefault("scenario", self.name)
+        return simulate_team(loop, self.q0(), np.zeros(self.system.nv),
+                             self.t_final if t_final is None else t_final, info=info, **kwargs)
+
+
+def register(name: str) -> Callable[[Callable[[], TeamScenario]], Callable[[], TeamScenario]]:
+    """Decorator registering a team scenario factory under ``name`` (once), tag ``team``."""
+    return _register_any(name, tags=("team",))
+
+
+# ---- the linear ring ---------------------------------------------------------------------
+def _one_dof_team(n: int) -> Team:
+    path = URDF_DIR / "linear_1dof.urdf"
+    return Team.from_arms([load_arm(path, "end_point", name=f"arm{i}") for i in range(n)])
+
+
+@register("linear-1dof-ring")
+def linear_1dof_ring() -> TeamScenario:
+    """SPEC §9: N unit inertias on a ring of delayed P+d springs, whose margin is exact."""
+    return TeamScenario(
+        name="linear-1dof-ring",
+        description="N 1-DOF unit inertias on a ring of P+d springs, far ends delayed (the "
+                    "exact oracle of delays on a graph)",
+        source="Nuño, Ortega, Basañez & Hill 2011 (P+d on a graph), SPEC §9",
+        arms="N x 1-DOF unit inertia",
+        build_team=_one_dof_team,
+        n_arms=6,
+        n_arms_range=(3, 12),
+        graph="ring",
+        coupling="spring",
+        Kc=1.0,
+        Kd=1.0,
+        delay=0.0,
+        start=_ring_start,
+        t_final=120.0,
+    )
+
+
+# ---- three planar arms around one target ---------------------------------------------------
+THREE_RADIUS = 0.3
+"""Distance of each base from the common target [m] (seed 000: target 0.3 m from the base)."""
+THREE_START = ((-np.pi / 2, 0.0), (80 * np.pi / 180, 0.0), (np.pi / 6, np.pi / 3))
+"""Start postures [rad]: seed 000's left (−90°, 0°) and right (80°, 0°), and (30°, 60°)."""
+
+
+def _three_planar_team(n: int) -> Team:
+    import pinocchio as pin
+
+    arms = []
+    for i in range(n):
+        phi = 2.0 * np.pi * i / n
+        base = pin.SE3(pin.utils.rotate("z", phi + np.pi),
+                       np.array([THREE_RADIUS * np.cos(phi), THREE_RADIUS * np.sin(phi), 0.0]))
+        arms.append(load_arm("planar_2link_a", "end_point", name=f"arm{i}",
+                             base_placement=base))
+    return Team.from_arms(arms)
+
+
+@register("planar2-three-ring")
+def planar2_three_ring() -> TeamScenario:
+    """Three seed 000 arms around one target, bases 120° apart, on a ring (S = +I)."""
+    return TeamScenario(
+        name="planar2-three-ring",
+        description="three planar 2-link arms around one target, bases 120° apart, ring "
+                    "spring coupling with seed 000's gains",
+        source="seed 000 (000-eq7, eq9) on a ring of three",
+        arms="3 x planar 2-link A",
+        build_team=_three_planar_team,
+        n_arms=3,
+        n_arms_range=(3, 3),
+        graph="ring",
+        coupling="spring",
+        Kc=20.0,
+        Kd=[4.0, 1.0],
+        delay=0.0,
+        start=lambda n: np.concatenate([np.asarray(q) for q in THREE_START[:n]]),
+        law="reaching",
+        Kp=40.0,
+        x_d=np.zeros(2),
+        t_final=60.0,
+    )
