@@ -25,7 +25,8 @@ CARRY = "planar2-shoulders-carry"
 def test_one_registry_holds_every_scenario_with_its_tag() -> None:
     every = scenarios.names(None)
     assert scenarios.names() == scenarios.names("free")  # names() lists what it always did
-    assert set(every) == set(scenarios.names("free")) | set(scenarios.names("carry"))
+    assert set(every) == (set(scenarios.names("free")) | set(scenarios.names("carry"))
+                          | set(scenarios.names("team")))
     assert not set(scenarios.names("free")) & set(scenarios.names("carry"))
     assert CARRY in scenarios.names("carry")
     assert scenarios.tags(CARRY) == ("carry",)

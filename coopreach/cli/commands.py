@@ -560,6 +560,9 @@ def cmd_view(args: argparse.Namespace) -> int:
         _check_html(args.html)
     if args.target in carry_names():
         return cmd_view_carry(args)
+    if args.target in scenarios.names("team"):
+        raise UsageError(f"{args.target!r} is a team scenario, which the viewer does not draw "
+                         f"yet; run it with `coopreach run {args.target}` (team.png)")
     target = Path(args.target)
     if target.suffix == ".npz" or os.path.lexists(target):
         if args.settings:

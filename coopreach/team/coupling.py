@@ -32,7 +32,7 @@ import numpy as np
 
 from .._checks import Matrix, Vector, check_matrix, check_positive_definite
 from ..delays.profiles import DelayProfile
-from ..exceptions import OptionError
+from ..exceptions import CoopreachError, OptionError
 from ..terms import (
     ChannelDelayed,
     CouplingDamper,
@@ -209,23 +209,33 @@ def _check_arm(team: Team, i: Any) -> None:
                           f"{team.n_arms - 1}")
 
 
+def _for_arm(i: int, make: Any) -> Any:
+    """``make()``, its messages naming arm i (the pair's builders say "the left arm")."""
+    try:
+        return make()
+    except CoopreachError as exc:
+        raise type(exc)(str(exc).replace("of the left arm", f"of arm {i}")) from None
+
+
 def arm_damping(team: Team, i: int, Kd: Any) -> OnArms:
     """Joint damping −K_d v_i on arm i (K_d: a number, a diagonal or an (n, n) matrix)."""
     _check_arm(team, i)
-    return on_arm(JointDamping.create(team.view((i, i)), 0, Kd), team, i)  # type: ignore
+    return on_arm(_for_arm(i, lambda: JointDamping.create(team.view((i, i)), 0, Kd)),  # type: ignore
+                  team, i)
 
 
 def arm_task_spring(team: Team, i: int, Kp: Any, x_d: Any, check_reach: bool = True) -> OnArms:
     """Arimoto's task spring −J_iᵀ K_p (x_i − x_d) on arm i."""
     _check_arm(team, i)
-    return on_arm(TaskSpring.create(team.view((i, i)), 0, Kp, x_d, check_reach),  # type: ignore
-                  team, i)
+    return on_arm(_for_arm(i, lambda: TaskSpring.create(  # type: ignore[arg-type]
+        team.view((i, i)), 0, Kp, x_d, check_reach)), team, i)
 
 
 def arm_joint_spring(team: Team, i: int, Kp: Any, q_d: Any) -> OnArms:
     """Joint regulation −K_p (q_i − q_d) on arm i."""
     _check_arm(team, i)
-    return on_arm(JointSpring.create(team.view((i, i)), 0, Kp, q_d), team, i)  # type: ignore
+    return on_arm(_for_arm(i, lambda: JointSpring.create(  # type: ignore[arg-type]
+        team.view((i, i)), 0, Kp, q_d)), team, i)
 
 
 def _profile(value: Any, where: str) -> DelayProfile:

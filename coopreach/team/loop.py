@@ -257,7 +257,9 @@ def team_loop(team: Team, graph: CouplingGraph, coupling: str, gain: Any, Kd: An
     gain :
         The edge gain K_c or D_c (a weight a_ij multiplies it).
     Kd :
-        Joint damping of every arm [N·m·s/rad], or a list with one per arm.
+        Joint damping of every arm [N·m·s/rad], or a list with one per arm (a list of n
+        numbers for arms of n joints is one diagonal: give per-arm diagonals as a list of
+        lists).
     law : str
         ``"none"`` (damping only), ``"reaching"`` (Arimoto's task spring to ``x_d``, K_p
         [N/m]) or ``"joint"`` (joint spring to ``q_d``, K_p [N·m/rad]); ``Kp``, ``x_d`` and
@@ -271,8 +273,10 @@ def team_loop(team: Team, graph: CouplingGraph, coupling: str, gain: Any, Kd: An
     N = team.n_arms
 
     def each(value: Any, name: str) -> list[Any]:
-        if isinstance(value, (list, tuple)) and len(value) == N and not all(
-                isinstance(v, (int, float)) for v in value):
+        """One value per arm: a list of N values, unless it reads as one diagonal."""
+        diagonal = isinstance(value, (list, tuple)) and all(
+            isinstance(v, (int, float)) for v in value) and len(value) == team.arms[0].nv
+        if isinstance(value, (list, tuple)) and len(value) == N and not diagonal:
             return list(value)
         if value is None and law != "none" and name != "Kd":
             raise OptionError(f"the {law} law needs {name}")

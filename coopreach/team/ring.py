@@ -12,13 +12,24 @@ imaginary axis, s = iω, when |k_c d − m ω² + i b ω| = k_c |μ_k|, i.e. x =
 
 .. math:: m^2 x^2 + (b^2 - 2 m k_c d)\, x + k_c^2 (d^2 - \mu_k^2) = 0,
 
-and then e^{−iωT} = (k_c d − m ω² + i b ω)/(k_c μ_k) fixes T modulo 2π/ω. The smallest such
-T > 0 over the modes is the margin T*: stable for T < T*, a root in the right half plane just
-above (the first crossing of a stable mode always destabilises it; the sign of d Re s/dT at the
-crossing is that of the quadratic's slope, positive at its larger root, Cooke & van den
-Driessche 1986). For b = k_c = w = m = 1 and even N the alternating mode (μ = −2) crosses
-first at ω = √3, T* = π/(3√3) ≈ 0.6046 s; for N = 3 only the consensus mode crosses, at
-T* = 4π/(3√3) ≈ 2.418 s (the arms stay in agreement and oscillate together, growing).
+and then e^{−iωT} = (k_c d − m ω² + i b ω)/(k_c μ_k) fixes T modulo 2π/ω. The first crossing
+of a stable mode always destabilises it (the sign of d Re s/dT at a crossing is that of the
+quadratic's slope, positive at its larger root; Cooke & van den Driessche 1986).
+
+Two margins follow, and the physics tells them apart:
+
+- **T_sync**, the smallest crossing over the disagreement modes k ≠ 0: below it the arms
+  synchronise, above it their disagreement grows. For b = k_c = w = m = 1 and even N the
+  alternating mode (μ = −2) crosses first, at ω = √3 and T_sync = π/(3√3) ≈ 0.6046 s; for
+  N = 3 no disagreement mode ever crosses (μ = −1: the quadratic has no real root), so the
+  three arms synchronise for every delay (T_sync = ∞).
+- **T_consensus**, the consensus mode's crossing (μ₀ = d: for unit gains ω = √3,
+  T = 4π/(3√3) ≈ 2.418 s): above it the arms, in agreement, oscillate together with growing
+  amplitude. From a constant past at rest, as the scenarios start, the consensus mode is at
+  rest at its mean (a constant solves its equation exactly), so this instability needs a
+  disturbance of the mean (a common velocity kick) to show.
+
+T* (``T_star``) is the smaller of the two: the delay margin of the delay-differential equation.
 """
 
 from __future__ import annotations
@@ -59,22 +70,31 @@ class ModeCrossing:
 
 @dataclass(frozen=True)
 class RingMargin:
-    """The delay margin of the ring and every mode's first crossing.
+    """The delay margins of the ring and every mode's first crossing.
 
     Attributes
     ----------
     T_star : float
-        The margin [s]: the smallest crossing delay over the modes.
+        The margin [s]: the smallest crossing delay over every mode.
     omega : float
         The frequency of that crossing [rad/s].
     mode : int
         The mode that crosses first.
+    T_sync : float
+        The smallest crossing over the disagreement modes k ≠ 0 [s] (inf: none crosses).
+    sync_mode : int
+        That mode (-1 when none crosses).
+    T_consensus : float
+        The consensus mode's crossing [s].
     modes : tuple of ModeCrossing
     """
 
     T_star: float
     omega: float
     mode: int
+    T_sync: float
+    sync_mode: int
+    T_consensus: float
     modes: tuple[ModeCrossing, ...]
 
 
@@ -131,7 +151,9 @@ def ring_delay_margin(n_arms: int, Kd: float = 1.0, Kc: float = 1.0, weight: flo
         w, T = mode_crossing(float(mu), 2.0 * weight, Kd, Kc, inertia)
         modes.append(ModeCrossing(k, float(mu), w, T))
     first = min(modes, key=lambda m: m.T)
-    return RingMargin(first.T, first.omega, first.k, tuple(modes))
+    sync = min(modes[1:], key=lambda m: m.T)
+    return RingMargin(first.T, first.omega, first.k, sync.T,
+                      sync.k if np.isfinite(sync.T) else -1, modes[0].T, tuple(modes))
 
 
 def mode_root(mu: float, T: float, s0: complex, degree: float = 2.0, Kd: float = 1.0,
