@@ -4,6 +4,11 @@ r"""Named team scenarios (N arms on a coupling graph), registered with the tag `
   turning about world z, g = 0) on a ring with unit weights; no reaching or regulation term;
   each arm damped by K_d, each edge a P+d spring of gain K_c whose far end is seen ``delay``
   late (own state current). Its exact delay margin is :func:`coopreach.team.ring_delay_margin`.
+- ``panda4-table-ring``: four Pandas around a table, bases 0.55 m from its centre and 90°
+  apart, each facing the centre, reach one point above it (0, 0, 0.4) m under gravity
+  (g(q) compensated), on a ring whose every edge carries the mirror map about the bisector of
+  its two bases (derived and checked: (−, +, −, +, −, +, −), the Panda pair's); the Panda
+  pair's gains (K_p = 60 I N/m, K_d = diag(5, 5, 3, 3, 0.6, 0.6, 0.3), K_c = k_p λ = 6 I).
 - ``planar2-three-ring``: three of seed 000's planar 2-link arms around one target, bases
   120° apart facing it, on a ring with seed 000's gains (K_p = 40 I N/m, K_d = diag(4, 1),
   K_c = k_p λ = 20 I N·m/rad); the rotation that carries one base onto the next carries one
@@ -28,6 +33,7 @@ from ..exceptions import OptionError
 from ..model.planar import URDF_DIR
 from ..system.arm import load_arm
 from ..team import CouplingGraph, Team, TeamLoop, TeamTrajectory, simulate_team, team_loop
+from ..team.mirror import with_mirror_maps
 from .registry import register as _register_any
 
 SETTABLE = ("n_arms", "delay", "Kd", "Kc", "t_final")
@@ -71,8 +77,8 @@ class TeamScenario:
         The reaching law's stiffness [N/m] and target (world frame [m]).
     start : callable
         ``(n_arms) -> q0`` (stacked) [rad]; at rest, constant past.
-    sign_map : float or list
-        S of every edge.
+    sign_map : float, list or "mirror"
+        S of every edge, or ``"mirror"``: each edge's mirror map, derived from the arms.
     t_final : float
         Default duration [s].
     """
@@ -115,7 +121,14 @@ class TeamScenario:
         return self.build_team(int(self.n_arms))
 
     def coupling_graph(self) -> CouplingGraph:
-        """The graph, with the scenario's sign map on every edge."""
+        """The graph, with the scenario's sign map on every edge.
+
+        ``"mirror"``: each edge's map derived from the arms' geometry
+        (:mod:`coopreach.team.mirror`).
+        """
+        if isinstance(self.sign_map, str):
+            return with_mirror_maps(self.system, CouplingGraph.named(self.graph,
+                                                                     int(self.n_arms)))
         n = self.system.arms[0].nv
         S = np.broadcast_to(np.asarray(self.sign_map, dtype=float), (n,)).copy()
         return CouplingGraph.named(self.graph, int(self.n_arms), sign_map=S)
@@ -215,4 +228,56 @@ def planar2_three_ring() -> TeamScenario:
         Kp=40.0,
         x_d=np.zeros(2),
         t_final=60.0,
+    )
+
+
+# ---- four Pandas around a table -----------------------------------------------------------
+TABLE_RADIUS = 0.55
+"""Distance of each Panda's base from the table's centre [m] (the Panda pair's target is
+0.58 m from each base)."""
+PANDA_LOCKED = {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+PANDA_STARTS = ((0.20, -0.60, -0.10, -2.20, 0.10, 1.70, -0.60),
+                (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398),
+                (-0.15, -0.90, 0.10, -2.50, -0.10, 1.45, 0.50),
+                (0.10, -0.70, 0.20, -2.00, 0.20, 1.90, -0.30))
+"""Start postures [rad], inside the limits: the Panda pair's two, and two more; none is the
+mirror of its neighbour, so synchronisation has work to do."""
+
+
+def _panda_table_team(n: int) -> Team:
+    import pinocchio as pin
+
+    arms = []
+    for i in range(n):
+        phi = 2.0 * np.pi * i / n
+        base = pin.SE3(pin.utils.rotate("z", phi + np.pi),
+                       np.array([TABLE_RADIUS * np.cos(phi), TABLE_RADIUS * np.sin(phi), 0.0]))
+        arms.append(load_arm("panda", "panda_hand", name=f"panda{i}", base_placement=base,
+                             locked_joints=PANDA_LOCKED))
+    return Team.from_arms(arms)
+
+
+@register("panda4-table-ring")
+def panda4_table_ring() -> TeamScenario:
+    """Four Pandas around a table reach one point, mirror maps per edge, on a ring."""
+    return TeamScenario(
+        name="panda4-table-ring",
+        description="four 7-DOF Pandas around a table reach one point in 3-D under gravity, "
+                    "ring of mirror springs (maps derived per edge)",
+        source="beyond the decks (a multi-arm cell), Panda pair's gains",
+        arms="4 x 7-DOF Panda",
+        build_team=_panda_table_team,
+        n_arms=4,
+        n_arms_range=(4, 4),
+        graph="ring",
+        coupling="spring",
+        Kc=6.0,
+        Kd=[5.0, 5.0, 3.0, 3.0, 0.6, 0.6, 0.3],
+        delay=0.0,
+        start=lambda n: np.concatenate([np.asarray(q) for q in PANDA_STARTS[:n]]),
+        law="reaching",
+        Kp=60.0,
+        x_d=np.array([0.0, 0.0, 0.4]),
+        sign_map="mirror",
+        t_final=15.0,
     )

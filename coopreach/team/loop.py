@@ -22,9 +22,17 @@ from .._checks import Vector
 from ..closed_loop import RunState
 from ..delays.history import History
 from ..exceptions import GainError, OptionError, WrongTypeError
-from ..terms import LoopState, Samples, enforce
+from ..terms import GravityCompensation, LoopState, Samples, enforce
 from .conditions import graph_delay_condition
-from .coupling import OnArms, arm_damping, arm_joint_spring, arm_task_spring, edge_terms
+from .coupling import (
+    EDGE_KINDS,
+    OnArms,
+    arm_damping,
+    arm_joint_spring,
+    arm_task_spring,
+    edge_terms,
+    on_arm,
+)
 from .graph import CouplingGraph
 from .system import Team
 
@@ -216,10 +224,14 @@ class TeamLoop:
     # ---- storage along samples -------------------------------------------------------------
     def samples(self, t: Vector, Q: Vector, Vv: Vector, X: tuple[Vector, ...],
                 run: RunState | None = None) -> Samples:
-        """The run's samples as the terms read them."""
+        """The run's samples as the terms read them, with each arm's gravity potential."""
         r = self._run(run)
-        return Samples(t, Q, Vv, X, self.system,  # type: ignore[arg-type]
-                       lambda j: self.state(float(t[j]), Q[j], Vv[j], True, run=r))
+        team = self.system
+        potential = (np.zeros((len(t), team.n_arms)) if team.planar
+                     else np.array([team.gravity_potentials(q) for q in Q]).reshape(
+                         len(t), team.n_arms))
+        return Samples(t, Q, Vv, X, team,  # type: ignore[arg-type]
+                       lambda j: self.state(float(t[j]), Q[j], Vv[j], True, run=r), potential)
 
     def storage_samples(self, samples: Samples) -> Vector:
         """Storage parts (N, n_arms + 1) [J] along the samples.
@@ -233,8 +245,11 @@ class TeamLoop:
             for i, sl in enumerate(team.v_slices):
                 w = samples.v[j, sl]
                 parts[j, i] = 0.5 * float(w @ M[sl, sl] @ w)
-            if not team.planar:
-                parts[j, :team.n_arms] += team.gravity_potentials(samples.q[j])
+
+        if samples.potential is not None:
+            parts[:, :team.n_arms] += samples.potential
+        else:
+            parts[:, :team.n_arms] += np.array([team.gravity_potentials(q) for q in samples.q])
         for term in self.terms:
             col = team.n_arms if term.edge is not None else term.arm
             parts[:, col] += term.storage_samples(samples)
@@ -253,7 +268,8 @@ def team_loop(team: Team, graph: CouplingGraph, coupling: str, gain: Any, Kd: An
     Parameters
     ----------
     coupling : str
-        The edges' kind (:data:`~coopreach.team.coupling.EDGE_KINDS`).
+        The edges' kind (:data:`~coopreach.team.coupling.EDGE_KINDS`), or ``"none"`` (no
+        edge terms: the arms run on their own).
     gain :
         The edge gain K_c or D_c (a weight a_ij multiplies it).
     Kd :
@@ -263,11 +279,15 @@ def team_loop(team: Team, graph: CouplingGraph, coupling: str, gain: Any, Kd: An
     law : str
         ``"none"`` (damping only), ``"reaching"`` (Arimoto's task spring to ``x_d``, K_p
         [N/m]) or ``"joint"`` (joint spring to ``q_d``, K_p [N·m/rad]); ``Kp``, ``x_d`` and
-        ``q_d`` may be lists with one entry per arm.
+        ``q_d`` may be lists with one entry per arm. A law on arms that move against gravity
+        adds the exact compensation g_i(q), as the pair's laws do.
     Lambda, delay :
         As :func:`~coopreach.team.coupling.edge_terms`.
     """
     laws = ("none", "reaching", "joint")
+    if coupling != "none" and coupling not in EDGE_KINDS:
+        raise OptionError(f"no edge coupling {coupling!r}; edge couplings: none, "
+                          f"{', '.join(EDGE_KINDS)}")
     if law not in laws:
         raise OptionError(f"no team law {law!r}; laws: {', '.join(laws)}")
     N = team.n_arms
@@ -286,10 +306,13 @@ def team_loop(team: Team, graph: CouplingGraph, coupling: str, gain: Any, Kd: An
     Kds, Kps = each(Kd, "Kd"), each(Kp, "Kp")
     targets = each(x_d if law == "reaching" else q_d, "x_d" if law == "reaching" else "q_d")
     for i in range(N):
+        if law != "none" and not team.planar:  # u = g(q) − …: exact gravity compensation
+            terms.append(on_arm(GravityCompensation(0), team, i))
         terms.append(arm_damping(team, i, Kds[i]))
         if law == "reaching":
             terms.append(arm_task_spring(team, i, Kps[i], targets[i]))
         elif law == "joint":
             terms.append(arm_joint_spring(team, i, Kps[i], targets[i]))
-    terms += edge_terms(team, graph, coupling, gain, Lambda=Lambda, delay=delay)
+    if coupling != "none":
+        terms += edge_terms(team, graph, coupling, gain, Lambda=Lambda, delay=delay)
     return TeamLoop(team, graph, terms, enforce_theorem=enforce_theorem, coupling_kind=coupling)

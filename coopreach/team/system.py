@@ -229,3 +229,7 @@ class ArmsView:
     def gravity(self, q: Any) -> Vector:
         """The team's g(q) [N·m]."""
         return self.team.gravity(q)
+
+    def gravity_potentials(self, q: Any) -> tuple[float, ...]:
+        """The chosen arms' gravity potentials [J]."""
+        return self.pick(self.team.gravity_potentials(q))
