@@ -46,7 +46,7 @@ def test_run_writes_the_team_plot(tmp_path) -> None:
     (["--set", "lam=0.3"], "lam does not apply to the team scenario 'linear-1dof-ring'"),
     (["--set", "delay=-1"], "delay must be >= 0"),
     (["--set", "Kc=0"], "Kc must be > 0"),
-    (["--coupling", "mirror"], "takes no --coupling"),
+    (["--coupling", "mirror"], "--coupling is one of its edge kinds none, spring, damper"),
     (["--set", "delay=0.6"], "--set enforce_theorem=false"),
 ])
 def test_bad_team_runs_exit_2(tmp_path, capsys, argv, message) -> None:

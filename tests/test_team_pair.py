@@ -51,3 +51,20 @@ def test_two_arm_team_reproduces_the_pair(label: str, delay: float) -> None:
     if delay:
         assert tt.info["power_balance_with_supply_max_J"] == pytest.approx(
             tp.info["power_balance_with_supply_max_J"], rel=1e-6)
+
+
+def test_two_pandas_under_gravity_reproduce_the_panda_pair() -> None:
+    """In 3-D under gravity: the team adds g(q) as the pair's law does, and its storage has
+    the same gravity potentials (7 joints per arm, the mirror map (−, +, −, +, −, +, −))."""
+    sc = scenarios.get("panda-pair")
+    pair = sc.closed_loop("mirror")
+    edge = pair.coupling.terms[0]
+    q0, v0 = np.concatenate([sc.q0_left, sc.q0_right]), np.zeros(14)
+    tp = simulate(pair, q0, v0, 0.3, backend="python")
+    team = Team.from_arms([sc.system.left, sc.system.right])
+    loop = team_loop(team, CouplingGraph.named("path", 2, sign_map=edge.sign_map), "spring",
+                     edge.K_left, sc.Kd, law="reaching", Kp=sc.Kp, x_d=sc.x_d)
+    tt = simulate_team(loop, q0, v0, 0.3)
+    assert np.abs(tt.q - tp.q).max() <= AGREE_RAD
+    np.testing.assert_allclose(tt.storage, tp.storage, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(tt.x[0], tp.x_left, rtol=0, atol=1e-12)  # m

@@ -16,6 +16,7 @@ from typing import Any
 from .. import scenarios
 from ..exceptions import CoopreachError, GainError, UsageError
 from ..scenarios import settings
+from ..team import EDGE_KINDS
 
 PRINTED = ("disagreement_max_rad", "disagreement_final_rad", "storage_largest_rise_J",
            "lyapunov_krasovskii_largest_rise_J", "power_balance_with_supply_max_J",
@@ -45,9 +46,11 @@ def configure_team(name: str, args: argparse.Namespace) -> tuple[Any, dict[str, 
     """``(scenario, run settings, given)`` of a team run from ``--set`` and the options."""
     from ..scenarios.team import SETTABLE, SETTABLE_RUN
 
-    if getattr(args, "coupling", None) is not None:
-        raise UsageError(f"{name!r} is a team scenario: its coupling is its graph's; it takes "
-                         "no --coupling")
+    kinds = ("none", *EDGE_KINDS)
+    coupling = getattr(args, "coupling", None)
+    if coupling is not None and coupling not in kinds:
+        raise UsageError(f"{name!r} is a team scenario: --coupling is one of its edge kinds "
+                         f"{', '.join(kinds)}; received {coupling!r}")
     if getattr(args, "terms", None):
         raise UsageError(f"{name!r} is a team scenario: it takes no --term")
     given = _checked(lambda: settings.parse_assignments(list(args.settings)))
@@ -59,6 +62,8 @@ def configure_team(name: str, args: argparse.Namespace) -> tuple[Any, dict[str, 
         if key in given and getattr(args, key, None) is not None:
             raise UsageError(f"{option} and --set {key} both set {key}; give one")
     fields = {k: v for k, v in given.items() if k in SETTABLE and k != "t_final"}
+    if coupling is not None:
+        fields["coupling"] = coupling
     sc = _checked(lambda: scenarios.get(name, **fields))
     run = {k: v for k, v in given.items() if k in SETTABLE_RUN}
     run["t_final"] = float(given.get("t_final", getattr(args, "t_final", None) or sc.t_final))
@@ -69,11 +74,12 @@ def configure_team(name: str, args: argparse.Namespace) -> tuple[Any, dict[str, 
 def cmd_run_team(args: argparse.Namespace) -> int:
     """Simulate one team scenario, print its summary, write its folder."""
     from ..budget import check_duration
-    from ..results.run_folder import check_run_folder, check_writable
+    from ..results.run_folder import check_run_folder, check_writable, run_folder_name
     from ..team.results import write_team_run
 
     sc, run, given = configure_team(args.name, args)
-    folder = args.out / sc.name
+    default = scenarios.get(args.name).coupling
+    folder = args.out / run_folder_name(sc.name, sc.coupling, default)
     _checked(lambda: check_writable(args.out))
     _checked(lambda: check_run_folder(folder))
     _checked(lambda: check_duration(run["t_final"], run["dt_out"]))
@@ -88,7 +94,7 @@ def cmd_run_team(args: argparse.Namespace) -> int:
                          "pass --out with a folder you can write to") from None
     summary = traj.summary()
     print(f"{sc.name} ({sc.source}), {sc.n_arms} arms on a {traj.info['graph']} graph, "
-          f"{t_final:g} s (Python path):")
+          f"coupling {sc.coupling!r}, {t_final:g} s (Python path):")
     if given:
         print("  set: " + ", ".join(f"{k}={v}" for k, v in given.items()))
     for key in PRINTED:

@@ -14,6 +14,11 @@ r"""Named team scenarios (N arms on a coupling graph), registered with the tag `
   K_c = k_p λ = 20 I N·m/rad); the rotation that carries one base onto the next carries one
   arm's motion onto the next arm's with the same joint angles, so S_ij = +I.
 
+Every team scenario runs with every edge kind (``coopreach run NAME --coupling KIND``, KIND
+one of ``none``, ``spring``, ``damper``, ``output``): a spring's gain is ``Kc``, a damper's
+and an output coupling's ``Dc`` = K_d λ (λ the decks' 0.5, the Panda pair's 0.1), with
+``Lambda``.
+
 A team scenario is a :class:`TeamScenario`; :data:`SETTABLE` are the parameters of
 :data:`coopreach.scenarios.settings.PARAMETERS` it takes from ``--set`` (each declared once
 there), :data:`SETTABLE_RUN` the run settings.
@@ -66,7 +71,9 @@ class TeamScenario:
     coupling : str
         The edges' kind (:data:`coopreach.team.EDGE_KINDS`).
     Kc : float or list
-        Edge gain (stiffness [N·m/rad] or damping [N·m·s/rad]).
+        Stiffness of a spring edge [N·m/rad].
+    Dc : float or list
+        Damping of a damper or output edge [N·m·s/rad] (``Lambda`` [1/s] the output's Λ).
     Kd : float or list
         Every arm's joint damping [N·m·s/rad].
     delay : float
@@ -100,6 +107,7 @@ class TeamScenario:
     Kp: Any = None
     x_d: Any = None
     sign_map: Any = 1.0
+    Dc: Any = None
     Lambda: Any = None
     t_final: float = 10.0
     settable: tuple[str, ...] = field(default=SETTABLE)
@@ -135,7 +143,11 @@ class TeamScenario:
 
     def closed_loop(self, enforce_theorem: bool = True) -> TeamLoop:
         """The team's loop: damping and law on every arm, the coupling on every edge."""
-        return team_loop(self.system, self.coupling_graph(), self.coupling, self.Kc, self.Kd,
+        gain = self.Kc if self.coupling == "spring" else self.Dc
+        if self.coupling in ("damper", "output") and gain is None:
+            raise OptionError(f"scenario {self.name!r} gives no damping gain Dc for its "
+                              f"{self.coupling} edges")
+        return team_loop(self.system, self.coupling_graph(), self.coupling, gain, self.Kd,
                          law=self.law, Kp=self.Kp, x_d=self.x_d, Lambda=self.Lambda,
                          delay=float(self.delay), enforce_theorem=enforce_theorem)
 
@@ -180,6 +192,8 @@ def linear_1dof_ring() -> TeamScenario:
         coupling="spring",
         Kc=1.0,
         Kd=1.0,
+        Dc=1.0,
+        Lambda=1.0,
         delay=0.0,
         start=_ring_start,
         t_final=120.0,
@@ -222,6 +236,8 @@ def planar2_three_ring() -> TeamScenario:
         coupling="spring",
         Kc=20.0,
         Kd=[4.0, 1.0],
+        Dc=[2.0, 0.5],
+        Lambda=5.0,
         delay=0.0,
         start=lambda n: np.concatenate([np.asarray(q) for q in THREE_START[:n]]),
         law="reaching",
@@ -273,6 +289,8 @@ def panda4_table_ring() -> TeamScenario:
         coupling="spring",
         Kc=6.0,
         Kd=[5.0, 5.0, 3.0, 3.0, 0.6, 0.6, 0.3],
+        Dc=[0.5, 0.5, 0.3, 0.3, 0.06, 0.06, 0.03],
+        Lambda=5.0,
         delay=0.0,
         start=lambda n: np.concatenate([np.asarray(q) for q in PANDA_STARTS[:n]]),
         law="reaching",
