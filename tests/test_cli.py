@@ -20,7 +20,8 @@ def test_list_names_every_scenario_with_its_source(capsys: pytest.CaptureFixture
     out = capsys.readouterr().out.splitlines()
     from coopreach.scenarios.carry import names as carry_names
 
-    assert len(out) == len(scenarios.names()) + len(carry_names())  # carrying ones last
+    assert len(out) == (len(scenarios.names()) + len(carry_names())  # carrying ones, then
+                        + len(scenarios.names("team")))  # the teams last
     for name, line in zip(scenarios.names(), out, strict=False):
         source = scenarios.get(name).source.split(" (")[0]
         assert line.startswith(name) and f"[{source}]" in line

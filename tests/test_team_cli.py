@@ -66,3 +66,12 @@ def test_team_parameters_are_refused_by_a_pair(tmp_path, capsys) -> None:
         scenarios.get("linear-1dof-ring", n_arms=20)
     assert "linear-1dof-ring" in scenarios.names("team")
     assert scenarios.tags("linear-1dof-ring") == ("team",)
+
+
+def test_a_sweep_of_a_team_is_refused_not_run_as_a_pair() -> None:
+    from coopreach.exceptions import SweepError
+    from coopreach.sweep import SweepSpec
+
+    with pytest.raises(SweepError, match="team of arms.*sweeps do not run yet"):
+        SweepSpec.from_dict({"sweep": {"scenario": "linear-1dof-ring"},
+                             "grid": {"delay": [0.1, 0.2]}})

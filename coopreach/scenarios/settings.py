@@ -119,6 +119,11 @@ _TABLE = (
     Parameter("delay_seed", "seed (integer >= 0) of the jitter profile", "int"),
     Parameter("delay_modulation", "scale the delayed velocity received by √(1 − Ṫ), true or "
                                   "false", "bool"),
+    Parameter("n_arms", "number N of arms of a team scenario (tag team; linear-1dof-ring: "
+                        "3 <= N <= 12)", "int"),
+    Parameter("Kc", "gain k_c of every edge's coupling of a team scenario (tag team): "
+                    "stiffness [N·m/rad] of a spring edge", bound="> 0",
+              why="a coupling stiffness"),
     Parameter("joint_damping", "viscous joint friction b of the plant [N·m·s/rad]: \"urdf\" "
                                "(its <dynamics damping>), a number, or a list of n (each joint) "
                                "or 2n (left, right) numbers >= 0", "friction"),
@@ -173,11 +178,6 @@ _TABLE = (
     Parameter("camera_seed", "seed (integer >= 0) of the pixel noise", "int"),
     Parameter("camera_prediction", "between frames: hold the last frame, or predict it from "
                                    "the encoders", "choice", choices=PREDICTIONS),
-    Parameter("n_arms", "number N of arms of a team scenario (tag team; linear-1dof-ring: "
-                        "3 <= N <= 12)", "int"),
-    Parameter("Kc", "gain k_c of every edge's coupling of a team scenario (tag team): "
-                    "stiffness [N·m/rad] of a spring edge", bound="> 0",
-              why="a coupling stiffness"),
 )
 SPECS: dict[str, Parameter] = {p.name: p for p in _TABLE}
 """Every settable parameter by name, with its check (:class:`Parameter`)."""

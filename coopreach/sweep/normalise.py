@@ -68,6 +68,10 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
         raise SweepError("[sweep] needs scenario = NAME; registered: "
                          f"{', '.join(scenarios.names())}")
     base = scenarios.get(str(head["scenario"]))
+    if "team" in scenarios.tags(str(head["scenario"])):
+        raise SweepError(f"[sweep] scenario {shown(head['scenario'])} is a team of arms (tag "
+                         "team), which sweeps do not run yet; run it with coopreach run "
+                         "--set n_arms=N --set delay=T, or sweep a scenario of two arms")
     mode = head.get("mode", "grid")
     if mode not in ("grid", "random"):
         raise SweepError(f"[sweep] mode must be 'grid' or 'random'; received {shown(mode)}")
