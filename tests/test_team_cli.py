@@ -30,6 +30,10 @@ def test_run_linear_ring_writes_each_arms_arrays(tmp_path, capsys) -> None:
     assert summary["disagreement_max_rad"] == pytest.approx(0.15)  # |0.1 − (−0.05)|, at t = 0
     assert summary["reach_error_final_m"] == [None] * 4  # no task target
     assert summary["lyapunov_krasovskii_largest_rise_J"] <= 1e-9  # b = 1 > 2 · 0.3
+    oracle = summary["oracle"]  # the exact margin beside the run, and the condition's bound
+    assert oracle["delay_margin_sync_s"] == pytest.approx(np.pi / (3 * np.sqrt(3)), rel=1e-12)
+    assert oracle["delay_condition_bound_s"] == 0.5 and oracle["delay_s"] == 0.3
+    assert "delay_margin_sync_s" in text
 
 
 def test_run_writes_the_team_plot(tmp_path) -> None:

@@ -133,3 +133,13 @@ def test_a_delay_is_given_per_direction() -> None:
     T = [(t.inner.delay_left.T0, t.inner.delay_right.T0) for t in terms]
     assert T == [(0.2, 0.0), (0.0, 0.05)]  # (T_ij, T_ji) of edges 0-1 and 1-2
     assert Edge(0, 1).describe() == "0-1" and Edge(0, 1, directed=True).describe() == "0<-1"
+
+
+def test_a_directed_graph_runs_without_the_proof() -> None:
+    team = one_dof_team(3)
+    g = CouplingGraph.from_edges(3, [(0, 1), (1, 2), (2, 0)], directed=True)
+    loop = TeamLoop(team, g, [arm_damping(team, i, 1.0) for i in range(3)]
+                    + edge_terms(team, g, "spring", 1.0))
+    assert not loop.proof_applies and "directed edges" in loop.proof_note
+    undirected = CouplingGraph.named("ring", 3)
+    assert TeamLoop(team, undirected, edge_terms(team, undirected, "spring", 1.0)).proof_applies

@@ -104,6 +104,8 @@ def cmd_run_team(args: argparse.Namespace) -> int:
     if reach:
         print(f"  {'reach_error_final_m (each arm)':40s} "
               + ", ".join(f"{e:.3g}" for e in reach))
+    for key, value in summary["oracle"].items():
+        print(f"  {key:40s} {value:.6g}")
     if not summary["proof_applies"]:
         print(f"  note: the stability proof does not apply: {summary['proof_note']}")
     print(f"wrote {folder}/")

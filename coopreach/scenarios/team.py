@@ -37,7 +37,15 @@ from .._checks import Vector
 from ..exceptions import OptionError
 from ..model.planar import URDF_DIR
 from ..system.arm import load_arm
-from ..team import CouplingGraph, Team, TeamLoop, TeamTrajectory, simulate_team, team_loop
+from ..team import (
+    CouplingGraph,
+    Team,
+    TeamLoop,
+    TeamTrajectory,
+    ring_delay_margin,
+    simulate_team,
+    team_loop,
+)
 from ..team.mirror import with_mirror_maps
 from .registry import register as _register_any
 
@@ -111,6 +119,8 @@ class TeamScenario:
     Lambda: Any = None
     t_final: float = 10.0
     settable: tuple[str, ...] = field(default=SETTABLE)
+    oracle: Callable[[TeamScenario], dict[str, float]] | None = None
+    """What theory predicts for this run (summary entries), or ``None``."""
 
     def __post_init__(self) -> None:
         lo, hi = self.n_arms_range
@@ -161,6 +171,8 @@ class TeamScenario:
         loop = self.closed_loop(enforce_theorem)
         info = dict(kwargs.pop("info", None) or {})
         info.setdefault("scenario", self.name)
+        if self.oracle is not None:
+            info["oracle"] = self.oracle(self)
         return simulate_team(loop, self.q0(), np.zeros(self.system.nv),
                              self.t_final if t_final is None else t_final, info=info, **kwargs)
 
@@ -174,6 +186,21 @@ def register(name: str) -> Callable[[Callable[[], TeamScenario]], Callable[[], T
 def _one_dof_team(n: int) -> Team:
     path = URDF_DIR / "linear_1dof.urdf"
     return Team.from_arms([load_arm(path, "end_point", name=f"arm{i}") for i in range(n)])
+
+
+def _ring_oracle(sc: TeamScenario) -> dict[str, float]:
+    """The exact margins of the ring and the graph condition's bound on the delay [s].
+
+    Nothing when the gains are not one number each (the closed form is for equal arms).
+    """
+    Kd, Kc = np.asarray(sc.Kd, dtype=float), np.asarray(sc.Kc, dtype=float)
+    if Kd.size != 1 or Kc.size != 1:
+        return {}
+    b, k = float(Kd.ravel()[0]), float(Kc.ravel()[0])
+    m = ring_delay_margin(int(sc.n_arms), Kd=b, Kc=k)
+    return {"delay_s": float(sc.delay), "delay_margin_sync_s": m.T_sync,
+            "delay_margin_consensus_s": m.T_consensus,
+            "delay_condition_bound_s": b / (2.0 * k)}
 
 
 @register("linear-1dof-ring")
@@ -197,6 +224,7 @@ def linear_1dof_ring() -> TeamScenario:
         delay=0.0,
         start=_ring_start,
         t_final=120.0,
+        oracle=_ring_oracle,
     )
 
 

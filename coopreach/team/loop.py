@@ -22,7 +22,7 @@ from .._checks import Vector
 from ..closed_loop import RunState
 from ..delays.history import History
 from ..exceptions import GainError, OptionError, WrongTypeError
-from ..terms import GravityCompensation, LoopState, Samples, enforce
+from ..terms import Condition, GravityCompensation, LoopState, Samples, enforce
 from .conditions import graph_delay_condition
 from .coupling import (
     EDGE_KINDS,
@@ -80,6 +80,12 @@ class TeamLoop:
         self.coupling_kind = coupling_kind
         conditions = [c for t in self.terms for c in t.conditions()]
         conditions += list(graph_delay_condition(self.terms, graph))
+        if not graph.undirected and any(t.edge is not None for t in self.terms):
+            conditions.append(Condition(
+                "an undirected graph", False,
+                "the coupling graph has directed edges: the storage Σ ½ eᵀ a_ij K e is no "
+                "longer a Lyapunov function (the theorems here are for undirected graphs)",
+                "make every edge undirected for the proof", gain=False))
         try:
             self._proof_notes = enforce(conditions, enforce_theorem)
         except GainError as exc:

@@ -117,6 +117,7 @@ class TeamTrajectory:
             "power_balance_with_supply_max_J": self.info.get("power_balance_with_supply_max_J"),
             "supply_work_J": self.info.get("supply_work_J"),
             "q_max_abs_rad": float(np.abs(self.q).max()),
+            "oracle": self.info.get("oracle", {}),
             "proof_applies": bool(self.info.get("proof_applies", True)),
             "proof_note": self.info.get("proof_note", ""),
         }
