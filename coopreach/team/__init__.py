@@ -2,12 +2,15 @@
 
 Modules: :mod:`~.graph` (the coupling graph, its adjacency and Laplacian), :mod:`~.system`
 (:class:`Team`: N arms in one world, the stacked state), :mod:`~.coupling` (pair terms on one
-arm or one edge, delays per edge and direction), :mod:`~.conditions` (the graph's P+d
-condition and its Krasovskii storage), :mod:`~.loop` (:class:`TeamLoop`), :mod:`~.simulate`
-(:func:`simulate_team`, Python path), :mod:`~.trajectory` (:class:`TeamTrajectory`), and
-:mod:`~.ring` (the exact delay margin of the linear ring).
+arm or one edge, delays per edge and direction), :mod:`~.compact` (energy and user terms on an
+edge's pair-shaped state), :mod:`~.mirror` (mirror maps per edge), :mod:`~.conditions` (the
+graph's P+d condition and its Krasovskii storage), :mod:`~.loop` (:class:`TeamLoop`),
+:mod:`~.simulate` (:func:`simulate_team`, Python path), :mod:`~.trajectory`
+(:class:`TeamTrajectory`), :mod:`~.results` (the run folder and plot) and :mod:`~.ring` (the
+exact delay margin of the linear ring).
 """
 
+from .compact import OnPairCompact, on_edge_compact
 from .conditions import graph_delay_condition, krasovskii_samples
 from .coupling import (
     EDGE_KINDS,
@@ -34,6 +37,7 @@ __all__ = [
     "CouplingGraph",
     "Edge",
     "OnArms",
+    "OnPairCompact",
     "RingMargin",
     "Team",
     "TeamLoop",
@@ -46,6 +50,7 @@ __all__ = [
     "krasovskii_samples",
     "on_arm",
     "on_edge",
+    "on_edge_compact",
     "reception_delays",
     "ring_delay_margin",
     "ring_mode_eigenvalues",

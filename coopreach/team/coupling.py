@@ -192,18 +192,19 @@ def on_arm(term: Term, team: Team, i: int) -> OnArms:
     :class:`~coopreach.terms.JointDamping`, :class:`~coopreach.terms.TaskSpring`, …) acts
     on arm i unchanged.
     """
-    _check_arm(team, i)
+    check_arm(team, i)
     return OnArms(term, team.view((i, i)))
 
 
 def on_edge(term: Term, team: Team, edge: Edge) -> OnArms:
     """A pair coupling term (left = arm i, right = arm j) acting on the edge (i, j)."""
-    _check_arm(team, edge.i)
-    _check_arm(team, edge.j)
+    check_arm(team, edge.i)
+    check_arm(team, edge.j)
     return OnArms(term, team.view((edge.i, edge.j)), edge)
 
 
-def _check_arm(team: Team, i: Any) -> None:
+def check_arm(team: Team, i: Any) -> None:
+    """Refuse an arm index that is not one of the team's (OptionError)."""
     if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < team.n_arms:
         raise OptionError(f"arm index {i!r} is not an arm of the team: expected 0 … "
                           f"{team.n_arms - 1}")
@@ -219,21 +220,21 @@ def _for_arm(i: int, make: Any) -> Any:
 
 def arm_damping(team: Team, i: int, Kd: Any) -> OnArms:
     """Joint damping −K_d v_i on arm i (K_d: a number, a diagonal or an (n, n) matrix)."""
-    _check_arm(team, i)
+    check_arm(team, i)
     return on_arm(_for_arm(i, lambda: JointDamping.create(team.view((i, i)), 0, Kd)),  # type: ignore
                   team, i)
 
 
 def arm_task_spring(team: Team, i: int, Kp: Any, x_d: Any, check_reach: bool = True) -> OnArms:
     """Arimoto's task spring −J_iᵀ K_p (x_i − x_d) on arm i."""
-    _check_arm(team, i)
+    check_arm(team, i)
     return on_arm(_for_arm(i, lambda: TaskSpring.create(  # type: ignore[arg-type]
         team.view((i, i)), 0, Kp, x_d, check_reach)), team, i)
 
 
 def arm_joint_spring(team: Team, i: int, Kp: Any, q_d: Any) -> OnArms:
     """Joint regulation −K_p (q_i − q_d) on arm i."""
-    _check_arm(team, i)
+    check_arm(team, i)
     return on_arm(_for_arm(i, lambda: JointSpring.create(  # type: ignore[arg-type]
         team.view((i, i)), 0, Kp, q_d)), team, i)
 
