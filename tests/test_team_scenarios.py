@@ -40,3 +40,21 @@ def test_four_pandas_mirror_maps_are_derived_per_edge() -> None:
     assert all(tr.q_arm(i).shape == (31, 7) for i in range(4))
     start = tr.disagreement()[0]
     assert tr.disagreement()[-1] < start  # on its way: 1.32 rad at 0 s
+
+
+def test_each_arm_has_its_own_law() -> None:
+    """Per-arm gains and targets: four 1-DOF arms regulated to their own q_d (no coupling),
+    then the same with a ring of springs, which pulls them towards each other."""
+    from coopreach.team import simulate_team, team_loop
+
+    sc = scenarios.get("linear-1dof-ring", n_arms=4)
+    q_d = [[0.2], [-0.1], [0.05], [0.0]]
+    alone = team_loop(sc.system, sc.coupling_graph(), "none", None, [2.0, 3.0, 2.5, 4.0],
+                      law="joint", Kp=[10.0, 20.0, 15.0, 30.0], q_d=q_d)
+    tr = simulate_team(alone, sc.q0(), np.zeros(4), 10.0)
+    # rad: the slowest arm (K_d 2, K_p 10, Re s = −1) decays as e^{−t}; measured 7.9e-7
+    np.testing.assert_allclose(tr.q[-1], np.ravel(q_d), rtol=0, atol=2e-6)
+    coupled = team_loop(sc.system, sc.coupling_graph(), "spring", 5.0, [2.0, 3.0, 2.5, 4.0],
+                        law="joint", Kp=[10.0, 20.0, 15.0, 30.0], q_d=q_d)
+    tc = simulate_team(coupled, sc.q0(), np.zeros(4), 10.0)
+    assert np.ptp(tc.q[-1]) < 0.5 * np.ptp(np.ravel(q_d))  # narrower spread: 0.14 vs 0.30

@@ -13,7 +13,7 @@ import pytest
 
 from coopreach import scenarios
 from coopreach.exceptions import GainError
-from coopreach.team import CouplingGraph, graph_delay_condition, team_loop
+from coopreach.team import CouplingGraph, graph_delay_condition, simulate_team, team_loop
 from coopreach.team.conditions import largest_rise
 
 RISE_J = 1e-9
@@ -72,9 +72,26 @@ def test_undelayed_output_coupling_on_three_arms_is_passive() -> None:
     sc = scenarios.get("planar2-three-ring")
     loop = team_loop(sc.system, sc.coupling_graph(), "output", 2.0, sc.Kd, law="reaching",
                      Kp=sc.Kp, x_d=sc.x_d, Lambda=5.0)
-    from coopreach.team import simulate_team
-
     tr = simulate_team(loop, sc.q0(), np.zeros(6), 3.0)
     V = tr.storage
     assert largest_rise(V) <= RISE_J
     assert np.abs(V + tr.dissipation - V[0]).max() <= 1e-6 * V[0]  # rtol 1e-10 run
+
+
+def test_time_varying_delays_per_direction_keep_the_storage_bounded() -> None:
+    """Sine and seeded jitter delays, a different profile each direction of every edge, on
+    fixed-step RK4: the condition uses T̄ (0.30 s and 0.25 s: b = 1 > 2 · 0.3), and W with
+    windows of length T̄ still never increases (the bound holds for any T(t) ≤ T̄)."""
+    from coopreach.delays import DelayProfile
+
+    sc = scenarios.get("linear-1dof-ring", n_arms=6)
+    graph = sc.coupling_graph()
+    delays = {(i, j): DelayProfile.sine(0.25, 0.05, 2.0) if k % 2 == 0
+              else DelayProfile.jitter(0.2, 0.05, 0.3, seed=k)
+              for k, (i, j, _, _) in enumerate(graph.receptions())}
+    loop = team_loop(sc.system, graph, "spring", 1.0, 1.0, delay=delays)
+    assert loop.proof_applies and len(loop.delays) == 12  # every direction, none dropped
+    tr = simulate_team(loop, sc.q0(), np.zeros(6), 10.0, method="rk4", dt=0.01)
+    assert largest_rise(tr.lyapunov_krasovskii) <= RISE_J  # measured 0.0
+    assert tr.info["power_balance_with_supply_max_J"] <= BALANCE_J  # measured 1.2e-9 J
+    assert tr.summary()["disagreement_final_rad"] < 0.02  # rad, from 0.18; measured 7.5e-3
