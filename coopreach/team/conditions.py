@@ -12,7 +12,7 @@ and has joint damping of smallest eigenvalue b_i. With the storage of the presen
 
 each reception adds the cross term −a_ij v_iᵀ K S_ij ∫_{t−T_ij}^{t} v_j to dV/dt (the
 delayed spring's supply). Young's inequality with α = T̄_ij and Jensen's,
-|∫_{t−T}^{t} y|² ≤ T ∫_{t−T}^{t} |y|², bound it by
+‖∫_{t−T}^{t} y‖² ≤ T ∫_{t−T}^{t} ‖y‖², bound it by
 
 .. math::
 
@@ -24,7 +24,7 @@ and the Krasovskii functional of each reception
 .. math:: W_{ij}(t) = \tfrac12 \int_{t-\bar T_{ij}}^{t} (\sigma - t + \bar T_{ij})\,
     v_j(\sigma)^T a_{ij} S_{ij} K S_{ij} v_j(\sigma)\, d\sigma \;\ge 0
 
-has dW_ij/dt = ½ T̄_ij |v_j|² − ½ ∫_{t−T̄_ij}^{t} |v_j|², which cancels the integral. So
+has dW_ij/dt = ½ T̄_ij ‖v_j‖² − ½ ∫_{t−T̄_ij}^{t} ‖v_j‖², which cancels the integral. So
 W = V + Σ W_ij satisfies dW/dt ≤ −Σ_i v_iᵀ (K_d,i − c_i I) v_i with
 
 .. math:: c_i = \tfrac{k_c}{2} \sum_j \big(a_{ij} \bar T_{ij} + a_{ji} \bar T_{ji}\big),

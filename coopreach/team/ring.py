@@ -8,7 +8,7 @@ eigenvectors the Fourier modes and eigenvalues μ_k = 2w cos(2πk/N), k = 0 … 
 
 At T = 0 every mode but the consensus mode (μ₀ = d, a root s = 0 for every T: the arms agree
 on a common value) is stable: m s² + b s + k_c (d − μ_k), d − μ_k > 0. A root reaches the
-imaginary axis, s = iω, when |k_c d − m ω² + i b ω| = k_c |μ_k|, i.e. x = ω² solves
+imaginary axis, s = iω, when abs(k_c d − m ω² + i b ω) = k_c abs(μ_k), i.e. x = ω² solves
 
 .. math:: m^2 x^2 + (b^2 - 2 m k_c d)\, x + k_c^2 (d^2 - \mu_k^2) = 0,
 
