@@ -605,7 +605,7 @@ def get(name: str, **overrides: Any) -> Any:
     if not overrides:
         return sc
     names = [f.name for f in fields(sc)]
-    settable = [p for p in PARAMETERS if p not in names] if isinstance(
+    settable = [p for p in PARAMETERS if p not in names and p not in TEAM_ONLY] if isinstance(
         sc, Scenario) else []
     unknown = [k for k in overrides if k not in names and k not in settable]
     if unknown:
