@@ -79,3 +79,17 @@ def test_a_sweep_of_a_team_is_refused_not_run_as_a_pair() -> None:
     with pytest.raises(SweepError, match="team of arms.*sweeps do not run yet"):
         SweepSpec.from_dict({"sweep": {"scenario": "linear-1dof-ring"},
                              "grid": {"delay": [0.1, 0.2]}})
+
+
+def test_a_team_run_replaces_its_folder_whole_and_refuses_a_foreign_one(tmp_path, capsys):
+    out = tmp_path / "o"
+    argv = ["run", "linear-1dof-ring", "--t-final", "0.5", "--out", str(out), "--no-plots",
+            "--quiet"]
+    assert main(argv) == 0 and main(argv) == 0  # the second run replaces the first
+    assert sorted(p.name for p in (out / "linear-1dof-ring").iterdir()) == [
+        "summary.json", "trajectory.npz"]
+    assert [p.name for p in out.iterdir()] == ["linear-1dof-ring"]  # no temporary left
+    (out / "linear-1dof-ring" / "notes.txt").write_text("mine")
+    assert main(argv) == 2
+    assert "notes.txt" in capsys.readouterr().err
+    assert (out / "linear-1dof-ring" / "notes.txt").read_text() == "mine"

@@ -9,6 +9,8 @@ time (:func:`plot_team`, when matplotlib is installed).
 
 from __future__ import annotations
 
+import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +18,14 @@ import numpy as np
 
 from ..exceptions import OptionalDependencyError
 from ..files import strict_json
-from ..files.atomic import atomic_write, make_folders
+from ..files.atomic import (
+    atomic_write,
+    fsync_dir,
+    make_folders,
+    remove_folders,
+    remove_stale_temps,
+    temp_sibling,
+)
 from ..results.run_folder import check_run_folder
 from .trajectory import TeamTrajectory
 
@@ -62,6 +71,10 @@ def plot_team(traj: TeamTrajectory) -> Any:
 def write_team_run(directory: str | Path, traj: TeamTrajectory, plots: bool = True) -> Path:
     """Write ``trajectory.npz``, ``summary.json`` (and ``team.png``) into ``directory``.
 
+    As a pair's run folder (:func:`coopreach.results.run_folder.write_run`), the folder
+    appears complete or not at all: built in a hidden sibling, renamed into place; an
+    existing run folder is replaced whole.
+
     Raises
     ------
     CoopreachError
@@ -70,22 +83,46 @@ def write_team_run(directory: str | Path, traj: TeamTrajectory, plots: bool = Tr
     """
     directory = Path(directory)
     check_run_folder(directory)
-    make_folders(directory)
+    made = make_folders(directory.parent)
+    tmp = temp_sibling(directory)
+    old = None
+    try:
+        os.mkdir(tmp)
+        _write_files(tmp, traj, plots)
+        fsync_dir(tmp)
+        if os.path.lexists(directory):
+            old = temp_sibling(directory, "old")
+            os.replace(directory, old)
+        os.replace(tmp, directory)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and not os.path.lexists(directory):
+            os.replace(old, directory)  # put the previous run back
+            old = None
+        remove_folders(made)
+        raise
+    fsync_dir(directory.parent)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    remove_stale_temps(directory)
+    return directory
+
+
+def _write_files(folder: Path, traj: TeamTrajectory, plots: bool) -> None:
     arrays = traj.arrays()
     info = strict_json.dumps(traj.info, sort_keys=False)
-    atomic_write(directory / "trajectory.npz",
+    atomic_write(folder / "trajectory.npz",
                  lambda fh: np.savez(fh, info_json=np.array(info), **arrays))
     summary = {"scenario": traj.info.get("scenario"), "graph": traj.info.get("graph"),
                "coupling": traj.info.get("coupling"), "method": traj.info.get("method"),
                "backend": traj.info.get("backend"), "settings": traj.info.get("settings", {}),
                **traj.summary()}
     text = strict_json.dumps(summary, indent=2, sort_keys=False)
-    atomic_write(directory / "summary.json", lambda fh: fh.write(text), mode="w")
+    atomic_write(folder / "summary.json", lambda fh: fh.write(text), mode="w")
     if plots:
         try:
             from ..plotting.figures import save_figure
 
-            save_figure(plot_team(traj), directory / PLOT_NAME)
+            save_figure(plot_team(traj), folder / PLOT_NAME)
         except OptionalDependencyError:
             pass
-    return directory
