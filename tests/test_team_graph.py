@@ -143,3 +143,18 @@ def test_a_directed_graph_runs_without_the_proof() -> None:
     assert not loop.proof_applies and "directed edges" in loop.proof_note
     undirected = CouplingGraph.named("ring", 3)
     assert TeamLoop(team, undirected, edge_terms(team, undirected, "spring", 1.0)).proof_applies
+
+
+def test_an_edge_between_arms_of_unequal_joints_is_refused() -> None:
+    arms = [load_arm("planar_2link_a", "end_point", name="two"),
+            load_arm("planar_4link", "end_point", name="four", base_placement=[1.0, 0, 0])]
+    team = Team.from_arms(arms)
+    with pytest.raises(DimensionError, match="arm 0 \\(2 joints\\) and arm 1 \\(4 joints\\)"):
+        edge_terms(team, CouplingGraph.named("path", 2), "spring", 1.0)
+    seen = []
+    loop = TeamLoop(team, CouplingGraph.named("path", 2),
+                    [arm_damping(team, 0, [1.0, 1.0]), arm_damping(team, 1, 0.5)])
+    from coopreach.team import simulate_team
+
+    simulate_team(loop, np.full(6, 0.1), np.zeros(6), 0.2, progress=seen.append)
+    assert seen and seen[-1] == pytest.approx(0.2)  # s: the run reported its progress

@@ -8,6 +8,7 @@ engine does not run teams yet: a ``backend`` other than ``"python"`` is refused.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -39,10 +40,12 @@ def simulate_team(loop: TeamLoop, q0: Any, v0: Any, t_final: float, *, dt_out: f
                   method: str = DEFAULT_METHOD, rtol: float = DEFAULT_RTOL,
                   atol: float = DEFAULT_ATOL, dt: float = 1e-3, backend: str = "python",
                   info: dict[str, Any] | None = None, max_evaluations: int | None = None,
-                  max_wall_s: float | None = None) -> TeamTrajectory:
+                  max_wall_s: float | None = None,
+                  progress: Callable[[float], Any] | None = None) -> TeamTrajectory:
     """Simulate the team from (q0, v0) (stacked, arm order) for ``t_final`` seconds.
 
-    Parameters are those of :func:`coopreach.simulate`; ``backend`` must be ``"python"``.
+    Parameters are those of :func:`coopreach.simulate` (``progress`` is called with the
+    simulated time reached [s]); ``backend`` must be ``"python"``.
 
     Raises
     ------
@@ -87,7 +90,7 @@ def simulate_team(loop: TeamLoop, q0: Any, v0: Any, t_final: float, *, dt_out: f
                               f"{loop.smallest_delay:g} s; use dt <= {loop.smallest_delay:g} s")
         settings = dict(dt=dt)
         filled, t_bad, why = run_fixed(loop, q0, v0, t_out, steps_per_sample(dt_out, dt), dt,
-                                       method, Q, Vv, D, None, None, budget, on_sample, run)
+                                       method, Q, Vv, D, None, progress, budget, on_sample, run)
     else:
         if not team.euclidean:
             raise DimensionError(f"method {method!r} integrates q in coordinates and needs "
@@ -99,7 +102,7 @@ def simulate_team(loop: TeamLoop, q0: Any, v0: Any, t_final: float, *, dt_out: f
                               f"of {', '.join(DELAY_METHODS)}, 'rk4' or 'euler'")
         breaks = breakpoints(loop.delays, t_final, BREAKPOINT_DEPTH) if delayed else ()
         filled, t_bad, why = run_adaptive(
-            loop, q0, v0, t_out, method, rtol, atol, Q, Vv, D, None, None, budget, None,
+            loop, q0, v0, t_out, method, rtol, atol, Q, Vv, D, None, progress, budget, None,
             on_sample, breaks, loop.smallest_delay if delayed else np.inf, run)
     meta = dict(info or {})
     meta.update(method=method, backend="python", **settings, proof_applies=loop.proof_applies,
