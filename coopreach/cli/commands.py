@@ -188,6 +188,10 @@ def cmd_list(args: argparse.Namespace) -> int:
         cs = scenarios.get(name)
         print(f"{name:30s} {cs.arms:28s} carrying (closed chain)    "
               f"[{cs.source.split(' (')[0]}] {cs.description}")
+    for name in scenarios.names("team"):
+        ts = scenarios.get(name)
+        print(f"{name:30s} {ts.arms:28s} team ({ts.graph} graph)       "
+              f"[{ts.source.split(' (')[0]}] {ts.description}")
     return 0
 
 
@@ -378,6 +382,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError("--bag records the free arms' joint states; a carrying scenario "
                              "is a closed chain: leave out --bag")
         return cmd_run_carry(args)
+    from .team import cmd_run_team, team_names
+
+    if args.name in team_names():
+        return cmd_run_team(args)
     sc = _scenario(args.name)
     _check_coupling(args.coupling)
     run = _configure(sc, args)
@@ -597,6 +605,9 @@ def cmd_view(args: argparse.Namespace) -> int:
         _check_html(args.html)
     if args.target in carry_names():
         return cmd_view_carry(args)
+    if args.target in scenarios.names("team"):
+        raise UsageError(f"{args.target!r} is a team scenario, which the viewer does not draw "
+                         f"yet; run it with `coopreach run {args.target}` (team.png)")
     target = Path(args.target)
     from ..ros.bag import is_bag
 
