@@ -120,6 +120,11 @@ _TABLE = (
     Parameter("delay_seed", "seed (integer >= 0) of the jitter profile", "int"),
     Parameter("delay_modulation", "scale the delayed velocity received by √(1 − Ṫ), true or "
                                   "false", "bool"),
+    Parameter("n_arms", "number N of arms of a team scenario (tag team; linear-1dof-ring: "
+                        "3 <= N <= 12)", "int"),
+    Parameter("Kc", "gain k_c of every edge's coupling of a team scenario (tag team): "
+                    "stiffness [N·m/rad] of a spring edge", bound="> 0",
+              why="a coupling stiffness"),
     Parameter("joint_damping", "viscous joint friction b of the plant [N·m·s/rad]: \"urdf\" "
                                "(its <dynamics damping>), a number, or a list of n (each joint) "
                                "or 2n (left, right) numbers >= 0", "friction"),
@@ -195,6 +200,8 @@ EXCLUSIVE = (("Kd", "Kd_scale", "Kd_scale multiplies the scenario's Kd"),
              ("delay", "delay_left", "delay sets delay_left and delay_right"),
              ("delay", "delay_right", "delay sets delay_left and delay_right"))
 """Pairs of parameters that cannot be given together, and why."""
+TEAM_ONLY = ("n_arms", "Kc")
+"""Parameters that only a team scenario (tag ``"team"``) takes."""
 
 
 def did_you_mean(name: str, valid: Sequence[str]) -> str:
@@ -413,6 +420,11 @@ def check_together(names: Iterable[str], base: Scenario) -> None:
         controller (:data:`SAMPLED`) without ``rate_hz``.
     """
     given = set(names)
+    team_only = sorted(n for n in given if n in TEAM_ONLY)
+    if team_only:
+        raise OptionError(f"{', '.join(team_only)} set a team of arms (scenarios tagged team: "
+                          f"{', '.join(registry.names('team'))}); scenario {base.name!r} is a "
+                          "pair")
     for a, b, why in EXCLUSIVE:
         if a in given and b in given:
             raise OptionError(f"give {a} or {b}, not both ({why})")
@@ -602,7 +614,7 @@ def get(name: str, **overrides: Any) -> Any:
     if not overrides:
         return sc
     names = [f.name for f in fields(sc)]
-    settable = [p for p in PARAMETERS if p not in names] if isinstance(
+    settable = [p for p in PARAMETERS if p not in names and p not in TEAM_ONLY] if isinstance(
         sc, Scenario) else []
     unknown = [k for k in overrides if k not in names and k not in settable]
     if unknown:
