@@ -72,13 +72,14 @@ def test_team_parameters_are_refused_by_a_pair(tmp_path, capsys) -> None:
     assert scenarios.tags("linear-1dof-ring") == ("team",)
 
 
-def test_a_sweep_of_a_team_is_refused_not_run_as_a_pair() -> None:
-    from coopreach.exceptions import SweepError
+def test_a_sweep_of_a_team_runs_it_as_a_team_not_as_a_pair() -> None:
+    from coopreach.scenarios.team import TeamScenario
     from coopreach.sweep import SweepSpec
 
-    with pytest.raises(SweepError, match="team of arms.*sweeps do not run yet"):
-        SweepSpec.from_dict({"sweep": {"scenario": "linear-1dof-ring"},
-                             "grid": {"delay": [0.1, 0.2]}})
+    spec = SweepSpec.from_dict({"sweep": {"scenario": "linear-1dof-ring"},
+                                "grid": {"delay": [0.1, 0.2]}})
+    sc, coupling, _ = spec.setup(1)  # tests/test_team_sweep.py runs team sweeps
+    assert isinstance(sc, TeamScenario) and sc.delay == 0.2 and coupling == "spring"
 
 
 def test_a_team_run_replaces_its_folder_whole_and_refuses_a_foreign_one(tmp_path, capsys):

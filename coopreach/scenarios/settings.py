@@ -37,6 +37,7 @@ from ..camera.rig import RIGS
 from ..exceptions import OptionError, UnknownNameError
 from ..files.strict_json import MAX_DEPTH, MAX_SHOWN, cut, shown, text_depth
 from ..sim.common import METHODS
+from ..team.graph import GRAPHS
 from . import registry
 from .registry import COUPLINGS, DELAYED_COUPLINGS, SATURATIONS, Scenario
 
@@ -124,6 +125,8 @@ _TABLE = (
     Parameter("Kc", "gain k_c of every edge's coupling of a team scenario (tag team): "
                     "stiffness [N·m/rad] of a spring edge", bound="> 0",
               why="a coupling stiffness"),
+    Parameter("graph", f"coupling graph of a team scenario (tag team), one of "
+                       f"{', '.join(GRAPHS)}", "choice", choices=GRAPHS),
     Parameter("joint_damping", "viscous joint friction b of the plant [N·m·s/rad]: \"urdf\" "
                                "(its <dynamics damping>), a number, or a list of n (each joint) "
                                "or 2n (left, right) numbers >= 0", "friction"),
@@ -197,7 +200,7 @@ EXCLUSIVE = (("Kd", "Kd_scale", "Kd_scale multiplies the scenario's Kd"),
              ("delay", "delay_left", "delay sets delay_left and delay_right"),
              ("delay", "delay_right", "delay sets delay_left and delay_right"))
 """Pairs of parameters that cannot be given together, and why."""
-TEAM_ONLY = ("n_arms", "Kc")
+TEAM_ONLY = ("n_arms", "Kc", "graph")
 """Parameters that only a team scenario (tag ``"team"``) takes."""
 
 
@@ -277,7 +280,8 @@ def check_value(name: str, value: Any, where: str) -> Any:
     if p.kind == "choice":
         if not isinstance(value, str) or value not in p.choices:
             plural = {"coupling": "couplings", "saturate": "saturations",
-                      "camera": "cameras", "camera_prediction": "choices"}.get(name, "profiles")
+                      "camera": "cameras", "camera_prediction": "choices",
+                      "graph": "graphs"}.get(name, "profiles")
             raise OptionError(f"{name} {shown(value)} in {where} is unknown; {plural}: "
                               f"{', '.join(p.choices)}")
         return value

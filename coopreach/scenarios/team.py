@@ -27,7 +27,7 @@ there), :data:`SETTABLE_RUN` the run settings.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -38,6 +38,7 @@ from ..exceptions import OptionError
 from ..model.planar import URDF_DIR
 from ..system.arm import load_arm
 from ..team import (
+    EDGE_KINDS,
     CouplingGraph,
     Team,
     TeamLoop,
@@ -49,10 +50,12 @@ from ..team import (
 from ..team.mirror import with_mirror_maps
 from .registry import register as _register_any
 
-SETTABLE = ("n_arms", "delay", "Kd", "Kc", "t_final")
+SETTABLE = ("n_arms", "graph", "delay", "Kd", "Kc", "t_final")
 """The parameters of :data:`~coopreach.scenarios.settings.PARAMETERS` a team scenario takes."""
 SETTABLE_RUN = ("dt_out", "method", "rtol", "atol", "enforce_theorem")
 """The run settings it takes."""
+TEAM_COUPLINGS = ("none", *EDGE_KINDS)
+"""The edge kinds a team scenario's ``coupling`` takes."""
 RING_START_6 = (0.1, -0.05, 0.02, 0.0, 0.03, -0.08)
 """The ring's start for N = 6 [rad]; for other N arm i starts at ``RING_START_6[i % 6]``."""
 
@@ -177,6 +180,30 @@ class TeamScenario:
                              self.t_final if t_final is None else t_final, info=info, **kwargs)
 
 
+def configure_team(base: TeamScenario, values: dict[str, Any], *,
+                   t_final: float | None = None) -> tuple[TeamScenario, str, float]:
+    """``(scenario, coupling, t_final)`` of ``base`` with the checked parameter ``values``.
+
+    The team's counterpart of :func:`coopreach.scenarios.settings.configure`, used by a
+    sweep's runs: the :data:`SETTABLE` names (``n_arms``, ``graph``, ``delay``, ``Kd``,
+    ``Kc``) replace the scenario's fields of that name, ``coupling`` its edge kind; the
+    duration [s] is ``values``' ``t_final``, then ``t_final``, then the scenario's.
+
+    Raises
+    ------
+    OptionError
+        An ``n_arms`` outside the scenario's range, a coupling that is not an edge kind.
+    """
+    coupling = values.get("coupling", base.coupling)
+    if coupling not in TEAM_COUPLINGS:
+        raise OptionError(f"scenario {base.name!r} is a team: its coupling is one of "
+                          f"{', '.join(TEAM_COUPLINGS)}; received {coupling!r}")
+    fields_ = {k: v for k, v in values.items() if k in SETTABLE and k != "t_final"}
+    sc = replace(base, coupling=coupling, **fields_)
+    duration = values.get("t_final", base.t_final if t_final is None else t_final)
+    return sc, coupling, float(duration)
+
+
 def register(name: str) -> Callable[[Callable[[], TeamScenario]], Callable[[], TeamScenario]]:
     """Decorator registering a team scenario factory under ``name`` (once), tag ``team``."""
     return _register_any(name, tags=("team",))
@@ -191,8 +218,12 @@ def _one_dof_team(n: int) -> Team:
 def _ring_oracle(sc: TeamScenario) -> dict[str, float]:
     """The exact margins of the ring and the graph condition's bound on the delay [s].
 
-    Nothing when the gains are not one number each (the closed form is for equal arms).
+    Nothing when the gains are not one number each (the closed form is for equal arms), or
+    on another graph than the ring or another coupling than the spring (the closed form is
+    the ring's P+d).
     """
+    if sc.graph != "ring" or sc.coupling != "spring":
+        return {}
     Kd, Kc = np.asarray(sc.Kd, dtype=float), np.asarray(sc.Kc, dtype=float)
     if Kd.size != 1 or Kc.size != 1:
         return {}

@@ -35,6 +35,9 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> tuple[list[Any], l
         except Exception as exc:  # noqa: BLE001 - recorded in the run's row
             setups.append(exc)
     kw = spec.simulate_kwargs()
+    if spec.is_team:  # a team runs on the Python path, one run at a time
+        return setups, [s if isinstance(s, Exception) else _simulate_team(s, kw)
+                        for s in setups]
     ok = [s for s in setups if not isinstance(s, Exception)]
     batch = run_batch
     tolerances = {k: kw[k] for k in ("rtol", "atol") if k in kw}
@@ -61,6 +64,15 @@ def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> tuple[list[Any], l
         except Exception as exc:  # noqa: BLE001 - recorded in the run's row
             out.append(exc)
     return setups, out
+
+
+def _simulate_team(setup: Any, kw: dict[str, Any]) -> Any:
+    """A team run's :class:`~coopreach.team.TeamTrajectory`, or the exception it raised."""
+    sc, _, t_final = setup
+    try:
+        return sc.simulate(t_final, **kw)
+    except Exception as exc:  # noqa: BLE001 - recorded in the run's row
+        return exc
 
 
 ERROR_TEXT_LIMIT = 2000
@@ -110,7 +122,7 @@ def run_chunk(spec_data: Mapping[str, Any], run_ids: Sequence[int]) -> list[dict
             row.update(error=_one_line(f"{type(res).__name__}: {res}"),
                        error_type=type(res).__name__)
         else:
-            row.update(run_metrics(res, setup[0].system)[0])
+            row.update(res.metrics() if spec.is_team else run_metrics(res, setup[0].system)[0])
             row.update(error="", error_type="")
         row["elapsed_s"] = elapsed
         rows.append(row)

@@ -68,10 +68,11 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
         raise SweepError("[sweep] needs scenario = NAME; registered: "
                          f"{', '.join(scenarios.names())}")
     base = scenarios.get(str(head["scenario"]))
-    if "team" in scenarios.tags(str(head["scenario"])):
+    team = "team" in scenarios.tags(str(head["scenario"]))
+    if team and head.get("terms"):
         raise SweepError(f"[sweep] scenario {shown(head['scenario'])} is a team of arms (tag "
-                         "team), which sweeps do not run yet; run it with coopreach run "
-                         "--set n_arms=N --set delay=T, or sweep a scenario of two arms")
+                         "team), which takes no [sweep] terms; leave out terms, or sweep a "
+                         "scenario of two arms")
     mode = head.get("mode", "grid")
     if mode not in ("grid", "random"):
         raise SweepError(f"[sweep] mode must be 'grid' or 'random'; received {shown(mode)}")
@@ -85,6 +86,7 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
         raise SweepError(f"[sweep] samples must be an integer >= 1 and <= 2**63 - 1 (the number of "
                          f"random draws); received {shown(samples)}")
     term_specs, defaults = _load_terms(head.get("terms", []), root, base)
+    check_value = _check_team_value(base) if team else _check_value
 
     def term_value(current: Any, value: Any, where: str) -> Any:
         return jsonable(typed_field(current, value, where, SweepError))
@@ -101,12 +103,14 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
             continue
         if name not in PARAMETERS:
             raise _unknown("sweep parameter", name, list(PARAMETERS), "[grid]")
+        if team:
+            _check_team_name(name, base, "[grid]")
         if not isinstance(values, list):
             values = [values]
         if not values:
             raise SweepError(f"the grid is empty: [grid] {name} = [] has no values; give "
                              f"at least one, e.g. {name} = [{_example(name)}]")
-        grid[name] = [_check_value(name, v, f"[grid] {name}") for v in values]
+        grid[name] = [check_value(name, v, f"[grid] {name}") for v in values]
     rand = {}
     for name, dist in raw.get("random", {}).items():
         if "." in name:
@@ -117,7 +121,10 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
             continue
         if name not in PARAMETERS:
             raise _unknown("sweep parameter", name, list(PARAMETERS), "[random]")
-        rand[name] = _check_distribution(name, dist)
+        if team:
+            _check_team_name(name, base, "[random]")
+        rand[name] = _check_distribution(name, dist, (lambda v, w, n=name: check_value(n, v, w))
+                                         if team else None)
     fixed = {}
     for name, value in raw.get("fixed", {}).items():
         if "." in name:
@@ -126,7 +133,9 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
             continue
         if name not in PARAMETERS:
             raise _unknown("sweep parameter", name, list(PARAMETERS), "[fixed]")
-        fixed[name] = _check_value(name, value, f"[fixed] {name}")
+        if team:
+            _check_team_name(name, base, "[fixed]")
+        fixed[name] = check_value(name, value, f"[fixed] {name}")
     seen: dict[str, str] = {}
     for table, names in (("grid", grid), ("random", rand), ("fixed", fixed)):
         for name in names:
@@ -134,7 +143,8 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
                 raise SweepError(f"parameter {name!r} is given in both [{seen[name]}] and "
                                  f"[{table}]; keep one")
             seen[name] = table
-    _check_together([n for n in seen if "." not in n], base)
+    if not team:
+        _check_together([n for n in seen if "." not in n], base)
     if mode == "grid":
         if rand:
             raise SweepError("mode 'grid' takes no [random] table; set [sweep] mode = "
@@ -174,6 +184,42 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
 
 
 TERMS_WHERE = "[sweep] terms"
+
+
+def _check_team_name(name: str, base: Any, table: str) -> None:
+    """Refuse a parameter a team scenario does not take (the message lists those it does)."""
+    from ..scenarios.team import SETTABLE
+
+    takes = (*SETTABLE, "coupling")
+    if name not in takes:
+        raise SweepError(f"{table} {name} does not apply to the team scenario {base.name!r}; "
+                         f"a team sweep takes {', '.join(takes)}")
+
+
+def _check_team_value(base: Any) -> Any:
+    """The value check of a team scenario's parameters: ``check(name, value, where)``.
+
+    ``coupling`` is one of the team's edge kinds; every value is also tried on the scenario
+    (:func:`coopreach.scenarios.team.configure_team`), so that an ``n_arms`` outside its
+    range is refused here and not in every run's row.
+    """
+    from ..scenarios.team import TEAM_COUPLINGS, configure_team
+
+    def check(name: str, value: Any, where: str) -> Any:
+        if name == "coupling":
+            if not isinstance(value, str) or value not in TEAM_COUPLINGS:
+                raise SweepError(f"coupling {shown(value)} in {where} is not an edge kind of "
+                                 f"the team scenario {base.name!r}; couplings: "
+                                 f"{', '.join(TEAM_COUPLINGS)}")
+            return value
+        value = _check_value(name, value, where)
+        try:
+            configure_team(base, {name: value})
+        except CoopreachError as exc:
+            raise SweepError(f"{where}: {exc}") from None
+        return value
+
+    return check
 
 
 def _load_terms(specs: Any, root: Path | None, base: scenarios.Scenario

@@ -178,8 +178,14 @@ class SweepSpec:
         for name, dist in self.data["random"].items():
             out[name] = _draw(dist, random_stream(seed, sample, name))
         out.update(self.data["fixed"])
-        out.setdefault("coupling", self.base.default_coupling)
+        out.setdefault("coupling", self.base.coupling if self.is_team
+                       else self.base.default_coupling)
         return out
+
+    @property
+    def is_team(self) -> bool:
+        """Whether the base scenario is a team of arms (tag ``"team"``)."""
+        return "team" in scenarios.tags(self.scenario)
 
     @property
     def term_specs(self) -> list[str]:
@@ -197,6 +203,10 @@ class SweepSpec:
         does; each class is imported here, in the process that runs the sweep's chunk.
         """
         params = self.parameters(run_id)
+        if self.is_team:
+            from ..scenarios.team import configure_team
+
+            return configure_team(self.base, params, t_final=self.data["run"]["t_final"])
         sc, label, t_final = configure(
             self.base, {k: v for k, v in params.items() if "." not in k},
             t_final=self.data["run"]["t_final"], seed=self.data["sweep"]["seed"],

@@ -122,6 +122,38 @@ class TeamTrajectory:
             "proof_note": self.info.get("proof_note", ""),
         }
 
+    def metrics(self) -> dict[str, float]:
+        """One sweep row's figures (numbers only, the same columns for every N) [SI].
+
+        :meth:`summary`'s numbers, each arm's final reach error reduced to its largest and
+        mean (NaN for a team without task targets), and the largest final ‖q_i‖ [rad]. The
+        columns do not depend on N, so one sweep table holds runs of different ``n_arms``.
+        """
+        s = self.summary()
+        reach = self.reach_errors()[-1]
+        has = ~np.isnan(reach)
+        final = max(float(np.linalg.norm(self.q_arm(i)[-1])) for i in range(self.n_arms))
+
+        def number(value: Any) -> float:
+            return float("nan") if value is None else float(value)
+
+        return {
+            "disagreement_max_rad": s["disagreement_max_rad"],
+            "disagreement_final_rad": s["disagreement_final_rad"],
+            "reach_error_final_max_m": float(reach[has].max()) if has.any() else float("nan"),
+            "reach_error_final_mean_m": float(reach[has].mean()) if has.any()
+            else float("nan"),
+            "q_arm_final_max_norm_rad": final,
+            "q_max_abs_rad": s["q_max_abs_rad"],
+            "storage_initial_J": s["storage_initial_J"],
+            "storage_final_J": s["storage_final_J"],
+            "storage_largest_rise_J": s["storage_largest_rise_J"],
+            "lyapunov_krasovskii_largest_rise_J": s["lyapunov_krasovskii_largest_rise_J"],
+            "power_balance_with_supply_max_J": number(s["power_balance_with_supply_max_J"]),
+            "supply_work_J": number(s["supply_work_J"]),
+            "proof_applies": float(s["proof_applies"]),
+        }
+
     def arrays(self) -> dict[str, Vector]:
         """The arrays of ``trajectory.npz``: stacked, per arm, and the pair's names for N = 2."""
         out: dict[str, Vector] = {"t": self.t, "q": self.q, "v": self.v, "tau": self.tau,
