@@ -5,12 +5,15 @@
 ``atol``, ``enforce_theorem``), each checked as every ``--set`` value is; any other known
 parameter exits 2 naming the ones a team takes (never silently ignored). The run is on the
 Python path; its folder holds ``trajectory.npz`` (``q_arm0`` …), ``summary.json`` and
-``team.png``.
+``team.png``. Progress goes to stderr as a pair's run reports it (a bar on a terminal, a
+line per tenth of the run when redirected, nothing with ``--quiet``).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+from collections.abc import Callable
 from typing import Any
 
 from .. import scenarios
@@ -71,6 +74,40 @@ def configure_team(name: str, args: argparse.Namespace) -> tuple[Any, dict[str, 
     return sc, run, given
 
 
+def _run_progress(args: argparse.Namespace, name: str, coupling: str, t_final: float
+                  ) -> tuple[Callable[[float], None], Callable[[], None]]:
+    """``(progress(t), close())`` of a team run, as a pair's run reports its progress.
+
+    On a terminal a tqdm bar over simulated seconds; when stderr is redirected a line per
+    tenth of the run (:class:`~coopreach.cli.progress.LineProgress`, unit ``s simulated``);
+    with ``--quiet`` nothing.
+    """
+    from .commands import _RUN_PROGRESS_LINES, _progress_bar
+    from .progress import LineProgress, progress_mode
+
+    desc = f"{name} [{coupling}]"
+    mode = progress_mode(getattr(args, "quiet", False))
+    bar = _progress_bar(t_final, desc) if mode == "bar" else None
+    lines = (LineProgress(f"run {desc}", total=t_final, unit="s simulated")
+             if mode == "lines" else None)
+    last, mark = [0.0], [t_final / _RUN_PROGRESS_LINES]
+
+    def progress(t: float) -> None:
+        if bar is not None:
+            bar.update(round(t - last[0], 3))
+            last[0] = t
+        if lines is not None and t >= mark[0] * (1 - 1e-9):
+            lines.step(f"{100 * t / t_final:.0f} % simulated", done=round(t, 6))
+            mark[0] = (math.floor(t / t_final * _RUN_PROGRESS_LINES + 1e-9) + 1) * (
+                t_final / _RUN_PROGRESS_LINES)
+
+    def close() -> None:
+        if bar is not None:
+            bar.close()
+
+    return progress, close
+
+
 def cmd_run_team(args: argparse.Namespace) -> int:
     """Simulate one team scenario, print its summary, write its folder."""
     from ..budget import check_duration
@@ -85,8 +122,13 @@ def cmd_run_team(args: argparse.Namespace) -> int:
     _checked(lambda: check_duration(run["t_final"], run["dt_out"]))
     enforce = run.pop("enforce_theorem", True)
     t_final = run.pop("t_final")
-    traj = _checked(lambda: sc.simulate(t_final, enforce_theorem=enforce,
-                                        info={"settings": given, "source": sc.source}, **run))
+    progress, close = _run_progress(args, sc.name, sc.coupling, t_final)
+    try:
+        traj = _checked(lambda: sc.simulate(t_final, enforce_theorem=enforce,
+                                            info={"settings": given, "source": sc.source},
+                                            progress=progress, **run))
+    finally:
+        close()
     try:
         write_team_run(folder, traj, plots=not args.no_plots)
     except OSError as exc:
