@@ -31,6 +31,8 @@ from .. import scenarios
 from ..exceptions import BudgetExceeded, CoopreachError, GainError, SimulationDiverged, UsageError
 from ..scenarios import settings
 from .argtypes import positive_factor, positive_float, positive_int
+from .progress import RUN_PROGRESS_LINES
+from .progress import progress_bar as _progress_bar
 from .ros import add_commands as add_ros_commands
 from .sweep import add_commands as add_sweep_commands
 
@@ -68,8 +70,7 @@ def _add_set(parser: argparse.ArgumentParser, when: str = "") -> None:
 
 _QUIET_HELP = ("print no progress (by default: a bar on a terminal, else a line per step with "
                "the time elapsed and an estimate of the time left)")
-_RUN_PROGRESS_LINES = 10
-"""Lines ``run`` prints over a run when its output is not a terminal (every 10 %)."""
+_RUN_PROGRESS_LINES = RUN_PROGRESS_LINES
 
 
 def _add_term(parser: argparse.ArgumentParser) -> None:
@@ -135,17 +136,6 @@ def build_parser() -> argparse.ArgumentParser:
     for ros in add_ros_commands(sub, _add_set):
         ros.set_defaults(handler=cmd_ros)
     return p
-
-
-def _progress_bar(total: float, desc: str) -> Any:
-    """A tqdm bar over simulated seconds on a terminal; ``None`` when not a terminal."""
-    if not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=round(total, 3), desc=desc, unit="s(sim)", leave=False,
-                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s "
-                           "[{elapsed}<{remaining}]")
 
 
 def _scenario(name: str) -> scenarios.Scenario:
@@ -606,8 +596,9 @@ def cmd_view(args: argparse.Namespace) -> int:
     if args.target in carry_names():
         return cmd_view_carry(args)
     if args.target in scenarios.names("team"):
-        raise UsageError(f"{args.target!r} is a team scenario, which the viewer does not draw "
-                         f"yet; run it with `coopreach run {args.target}` (team.png)")
+        from .team import cmd_view_team
+
+        return cmd_view_team(args, VIEW_FPS)
     target = Path(args.target)
     from ..ros.bag import is_bag
 

@@ -8,9 +8,14 @@ of the time left (from the mean time per unit of work so far). ``--quiet`` silen
 
 from __future__ import annotations
 
+import math
 import sys
 import time
+from collections.abc import Callable
 from typing import Any, TextIO
+
+RUN_PROGRESS_LINES = 10
+"""Lines ``run`` prints over a run when its output is not a terminal (every 10 %)."""
 
 
 def clock(seconds: float) -> str:
@@ -84,3 +89,45 @@ def progress_mode(quiet: bool, stream: Any = None) -> str:
     if quiet:
         return "quiet"
     return "bar" if (stream or sys.stderr).isatty() else "lines"
+
+
+def progress_bar(total: float, desc: str) -> Any:
+    """A tqdm bar over simulated seconds on a terminal; ``None`` when not a terminal."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=round(total, 3), desc=desc, unit="s(sim)", leave=False,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s "
+                           "[{elapsed}<{remaining}]")
+
+
+def simulated_time_progress(quiet: bool, t_final: float, desc: str
+                            ) -> tuple[Callable[[float], None], Callable[[], None]]:
+    """``(progress(t), close())`` of one run over ``t_final`` simulated seconds.
+
+    As ``coopreach run`` reports a pair's run: on a terminal a tqdm bar
+    (:func:`progress_bar`); when stderr is redirected a line per tenth of the run
+    (:class:`LineProgress` ``run DESC``, unit ``s simulated``, :data:`RUN_PROGRESS_LINES`);
+    with ``quiet`` nothing. ``close()`` clears the bar.
+    """
+    mode = progress_mode(quiet)
+    bar = progress_bar(t_final, desc) if mode == "bar" else None
+    lines = (LineProgress(f"run {desc}", total=t_final, unit="s simulated")
+             if mode == "lines" else None)
+    last, mark = [0.0], [t_final / RUN_PROGRESS_LINES]
+
+    def progress(t: float) -> None:
+        if bar is not None:
+            bar.update(round(t - last[0], 3))
+            last[0] = t
+        if lines is not None and t >= mark[0] * (1 - 1e-9):
+            lines.step(f"{100 * t / t_final:.0f} % simulated", done=round(t, 6))
+            mark[0] = (math.floor(t / t_final * RUN_PROGRESS_LINES + 1e-9) + 1) * (
+                t_final / RUN_PROGRESS_LINES)
+
+    def close() -> None:
+        if bar is not None:
+            bar.close()
+
+    return progress, close

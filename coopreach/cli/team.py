@@ -12,14 +12,14 @@ line per tenth of the run when redirected, nothing with ``--quiet``).
 from __future__ import annotations
 
 import argparse
-import math
-from collections.abc import Callable
+import time
 from typing import Any
 
 from .. import scenarios
 from ..exceptions import CoopreachError, GainError, UsageError
 from ..scenarios import settings
 from ..team import EDGE_KINDS
+from .progress import simulated_time_progress
 
 PRINTED = ("disagreement_max_rad", "disagreement_final_rad", "storage_largest_rise_J",
            "lyapunov_krasovskii_largest_rise_J", "power_balance_with_supply_max_J",
@@ -74,40 +74,6 @@ def configure_team(name: str, args: argparse.Namespace) -> tuple[Any, dict[str, 
     return sc, run, given
 
 
-def _run_progress(args: argparse.Namespace, name: str, coupling: str, t_final: float
-                  ) -> tuple[Callable[[float], None], Callable[[], None]]:
-    """``(progress(t), close())`` of a team run, as a pair's run reports its progress.
-
-    On a terminal a tqdm bar over simulated seconds; when stderr is redirected a line per
-    tenth of the run (:class:`~coopreach.cli.progress.LineProgress`, unit ``s simulated``);
-    with ``--quiet`` nothing.
-    """
-    from .commands import _RUN_PROGRESS_LINES, _progress_bar
-    from .progress import LineProgress, progress_mode
-
-    desc = f"{name} [{coupling}]"
-    mode = progress_mode(getattr(args, "quiet", False))
-    bar = _progress_bar(t_final, desc) if mode == "bar" else None
-    lines = (LineProgress(f"run {desc}", total=t_final, unit="s simulated")
-             if mode == "lines" else None)
-    last, mark = [0.0], [t_final / _RUN_PROGRESS_LINES]
-
-    def progress(t: float) -> None:
-        if bar is not None:
-            bar.update(round(t - last[0], 3))
-            last[0] = t
-        if lines is not None and t >= mark[0] * (1 - 1e-9):
-            lines.step(f"{100 * t / t_final:.0f} % simulated", done=round(t, 6))
-            mark[0] = (math.floor(t / t_final * _RUN_PROGRESS_LINES + 1e-9) + 1) * (
-                t_final / _RUN_PROGRESS_LINES)
-
-    def close() -> None:
-        if bar is not None:
-            bar.close()
-
-    return progress, close
-
-
 def cmd_run_team(args: argparse.Namespace) -> int:
     """Simulate one team scenario, print its summary, write its folder."""
     from ..budget import check_duration
@@ -122,7 +88,8 @@ def cmd_run_team(args: argparse.Namespace) -> int:
     _checked(lambda: check_duration(run["t_final"], run["dt_out"]))
     enforce = run.pop("enforce_theorem", True)
     t_final = run.pop("t_final")
-    progress, close = _run_progress(args, sc.name, sc.coupling, t_final)
+    progress, close = simulated_time_progress(getattr(args, "quiet", False), t_final,
+                                              f"{sc.name} [{sc.coupling}]")
     try:
         traj = _checked(lambda: sc.simulate(t_final, enforce_theorem=enforce,
                                             info={"settings": given, "source": sc.source},
@@ -152,3 +119,69 @@ def cmd_run_team(args: argparse.Namespace) -> int:
         print(f"  note: the stability proof does not apply: {summary['proof_note']}")
     print(f"wrote {folder}/")
     return 0
+
+
+def cmd_view_team(args: argparse.Namespace, fps: float) -> int:
+    """Run a team scenario and show it, every arm in its own colour, or write it as HTML.
+
+    ``--set`` and ``--coupling`` as for ``coopreach run``; ``--html FILE`` (``-``: standard
+    output) writes the static page (:func:`coopreach.visualization.team_scene_html`),
+    otherwise a local meshcat server replays it until Ctrl-C, at ``fps`` frames per second
+    of playback. ``--frames`` is refused (a team's scene has no triads yet).
+    """
+    import sys
+
+    from .. import visualization as viz
+    from ..budget import check_duration, check_frame_count
+
+    if getattr(args, "frames", False):
+        raise UsageError(f"{args.target!r} is a team scenario: its scene has no frame triads; "
+                         "leave out --frames")
+    args.name = args.target
+    sc, run, _ = configure_team(args.target, args)
+    _checked(lambda: check_duration(run["t_final"], run["dt_out"]))
+    _checked(lambda: check_frame_count(run["t_final"], fps, args.speed, args.max_frames))
+    enforce = run.pop("enforce_theorem", True)
+    t_final = run.pop("t_final")
+    traj = _checked(lambda: sc.simulate(t_final, enforce_theorem=enforce, **run))
+    team = sc.viewer_system()
+    if args.html is not None:
+        text = _checked(lambda: viz.team_scene_html(team, traj, fps, speed=args.speed,
+                                                    max_frames=args.max_frames))
+        if str(args.html) == "-":
+            sys.stdout.write(text)
+            sys.stdout.flush()
+            return 0
+        try:
+            from ..files.atomic import atomic_write
+
+            atomic_write(args.html, lambda fh: fh.write(text.encode("utf-8")))
+        except OSError as exc:
+            raise UsageError(f"cannot write --html {str(args.html)!r} ({exc.strerror})"
+                             ) from None
+        print(f"wrote {args.html}")
+        return 0
+    return _serve_team(team, traj, args, fps)
+
+
+def _serve_team(team: Any, traj: Any, args: argparse.Namespace, fps: float) -> int:
+    """Replay the team in meshcat on a local server until Ctrl-C; the server always closes.
+
+    SIGTERM and SIGHUP arrive as a ``KeyboardInterrupt`` with a ``signum`` (the command
+    line's ``Terminated``) and are raised on, as the pair's viewer does.
+    """
+    from .. import visualization as viz
+
+    server, url = _checked(lambda: viz.serve_team(team, traj, fps, speed=args.speed,
+                                                  max_frames=args.max_frames))
+    try:
+        print(f"meshcat serves {url}", flush=True)
+        print("replayed in meshcat; press Ctrl-C to stop the server", flush=True)
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt as exc:  # Ctrl-C is how the viewer is meant to end
+        if getattr(exc, "signum", None) is not None:
+            raise
+        return 0
+    finally:
+        server.close()

@@ -72,7 +72,8 @@ class TeamScenario:
     ----------
     name, description, source, arms : str
     build_team : callable
-        ``(n_arms) -> Team``.
+        ``(n_arms, with_visuals=False) -> Team``; with visuals for the viewer
+        (:meth:`viewer_system`).
     n_arms : int
         N.
     n_arms_range : tuple of int
@@ -105,7 +106,7 @@ class TeamScenario:
     description: str
     source: str
     arms: str
-    build_team: Callable[[int], Team]
+    build_team: Callable[..., Team]
     n_arms: int
     n_arms_range: tuple[int, int]
     graph: str
@@ -140,6 +141,10 @@ class TeamScenario:
     def system(self) -> Team:
         """The team of N arms."""
         return self.build_team(int(self.n_arms))
+
+    def viewer_system(self) -> Team:
+        """The team with its arms' visual geometry loaded (for the meshcat viewer)."""
+        return self.build_team(int(self.n_arms), True)
 
     def coupling_graph(self) -> CouplingGraph:
         """The graph, with the scenario's sign map on every edge.
@@ -210,9 +215,27 @@ def register(name: str) -> Callable[[Callable[[], TeamScenario]], Callable[[], T
 
 
 # ---- the linear ring ---------------------------------------------------------------------
-def _one_dof_team(n: int) -> Team:
+VIEW_RING_RADIUS = 0.6
+"""Where the viewer draws the 1-DOF arms [m]: arm i's hub at this distance from the centre,
+at the angle 2πi/N, its bar pointing outwards at q = 0. The model puts every hub at the
+origin (their dynamics, about z with g = 0, do not depend on where it is), where they would
+hide each other."""
+
+
+def _one_dof_team(n: int, with_visuals: bool = False) -> Team:
+    import pinocchio as pin
+
     path = URDF_DIR / "linear_1dof.urdf"
-    return Team.from_arms([load_arm(path, "end_point", name=f"arm{i}") for i in range(n)])
+    arms = []
+    for i in range(n):
+        base = None
+        if with_visuals:  # spread on a ring for the viewer (VIEW_RING_RADIUS)
+            phi = 2.0 * np.pi * i / n
+            base = pin.SE3(pin.utils.rotate("z", phi), VIEW_RING_RADIUS * np.array(
+                [np.cos(phi), np.sin(phi), 0.0]))
+        arms.append(load_arm(path, "end_point", name=f"arm{i}", base_placement=base,
+                             with_visuals=with_visuals))
+    return Team.from_arms(arms)
 
 
 def _ring_oracle(sc: TeamScenario) -> dict[str, float]:
@@ -266,7 +289,7 @@ THREE_START = ((-np.pi / 2, 0.0), (80 * np.pi / 180, 0.0), (np.pi / 6, np.pi / 3
 """Start postures [rad]: seed 000's left (−90°, 0°) and right (80°, 0°), and (30°, 60°)."""
 
 
-def _three_planar_team(n: int) -> Team:
+def _three_planar_team(n: int, with_visuals: bool = False) -> Team:
     import pinocchio as pin
 
     arms = []
@@ -275,7 +298,7 @@ def _three_planar_team(n: int) -> Team:
         base = pin.SE3(pin.utils.rotate("z", phi + np.pi),
                        np.array([THREE_RADIUS * np.cos(phi), THREE_RADIUS * np.sin(phi), 0.0]))
         arms.append(load_arm("planar_2link_a", "end_point", name=f"arm{i}",
-                             base_placement=base))
+                             base_placement=base, with_visuals=with_visuals))
     return Team.from_arms(arms)
 
 
@@ -319,7 +342,7 @@ PANDA_STARTS = ((0.20, -0.60, -0.10, -2.20, 0.10, 1.70, -0.60),
 mirror of its neighbour, so synchronisation has work to do."""
 
 
-def _panda_table_team(n: int) -> Team:
+def _panda_table_team(n: int, with_visuals: bool = False) -> Team:
     import pinocchio as pin
 
     arms = []
@@ -328,7 +351,7 @@ def _panda_table_team(n: int) -> Team:
         base = pin.SE3(pin.utils.rotate("z", phi + np.pi),
                        np.array([TABLE_RADIUS * np.cos(phi), TABLE_RADIUS * np.sin(phi), 0.0]))
         arms.append(load_arm("panda", "panda_hand", name=f"panda{i}", base_placement=base,
-                             locked_joints=PANDA_LOCKED))
+                             locked_joints=PANDA_LOCKED, with_visuals=with_visuals))
     return Team.from_arms(arms)
 
 

@@ -31,6 +31,15 @@ from .trajectory import TeamTrajectory
 
 PLOT_NAME = "team.png"
 """The plot of a team's run."""
+ARM_PALETTE = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2,
+               0x7F7F7F, 0xBCBD22, 0x17BECF, 0x000080, 0xFFD700)
+"""Arm i's colour (0xRRGGBB) in the team's plot and in the viewer: matplotlib's C0 … C9
+(tableau), then navy and gold, so that the 12 arms of the largest ring are 12 colours."""
+
+
+def arm_color(i: int) -> str:
+    """``"#RRGGBB"`` of arm i (:data:`ARM_PALETTE`, cycled past its length)."""
+    return f"#{ARM_PALETTE[i % len(ARM_PALETTE)]:06x}"
 
 
 def plot_team(traj: TeamTrajectory) -> Any:
@@ -59,7 +68,7 @@ def plot_team(traj: TeamTrajectory) -> Any:
     for i in range(traj.n_arms):
         err = reach[:, i] if has_target else np.linalg.norm(traj.q_arm(i), axis=1)
         bottom.semilogy(traj.t, np.maximum(err, floor), label=f"arm {i}",
-                        color=f"C{i % 10}")
+                        color=arm_color(i))
     bottom.set_ylabel("reach error [m]" if has_target else "‖q_i‖ [rad]")
     bottom.set_xlabel("t [s]")
     bottom.legend(loc="upper right", fontsize="small", ncol=min(traj.n_arms, 6))

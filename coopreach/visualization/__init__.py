@@ -24,6 +24,8 @@ One concept per module, dependencies pointing down the list:
 - ``html``: :func:`scene_html`, :func:`export_html`, :func:`notebook_html`
 - ``server``: :class:`LocalServer`
 - ``live``: :class:`Viewer`, :func:`replay`, :class:`LiveView`
+- ``team``: a team of N arms, each in its own colour: :func:`team_scene_html`,
+  :func:`export_team_html`, :func:`draw_team`
 """
 
 # ``X as X``: also reachable as before but outside __all__: the constants, and two private
@@ -53,6 +55,17 @@ from .live import LiveView, Viewer, replay
 from .motion import Motion, as_motion, resolve_system
 from .server import LOCALHOST as LOCALHOST
 from .server import LocalServer
+from .team import TEAM_PARTS as TEAM_PARTS
+from .team import (
+    TeamMotion,
+    draw_team,
+    export_team_html,
+    serve_team,
+    team_colors,
+    team_frame_transforms,
+    team_motion,
+    team_scene_html,
+)
 
 __all__ = [
     "PARTS",
@@ -62,6 +75,7 @@ __all__ = [
     "LiveView",
     "LocalServer",
     "Motion",
+    "TeamMotion",
     "Viewer",
     "ViewerInputError",
     "arm_reach",
@@ -70,7 +84,9 @@ __all__ = [
     "carried_body",
     "carried_run",
     "draw_frustums",
+    "draw_team",
     "export_html",
+    "export_team_html",
     "frame_transforms",
     "notebook_html",
     "reference_configuration",
@@ -78,4 +94,9 @@ __all__ = [
     "resolve_system",
     "scene_box",
     "scene_html",
+    "serve_team",
+    "team_colors",
+    "team_frame_transforms",
+    "team_motion",
+    "team_scene_html",
 ]
