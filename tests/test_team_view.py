@@ -106,7 +106,7 @@ def test_four_pandas_are_four_colours_and_their_meshes_are_sent_once(tmp_path: P
     groups = arm_groups(page_commands(text))
     assert sorted(groups) == [0, 1, 2, 3]
     assert [next(iter(groups[i])) for i in range(4)] == list(ARM_PALETTE[:4])
-    # identical arms: one copy of the meshes (4.7 MB measured; four copies would be ~4x)
+    # identical arms: one copy of the meshes (4.3 MB measured; four copies would be ~4x)
     assert len(text) < 8_000_000
 
 

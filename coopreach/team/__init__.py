@@ -11,7 +11,7 @@ exact delay margin of the linear ring).
 """
 
 from .compact import OnPairCompact, on_edge_compact
-from .conditions import graph_delay_condition, krasovskii_samples
+from .conditions import directed_graph_condition, graph_delay_condition, krasovskii_samples
 from .coupling import (
     EDGE_KINDS,
     OnArms,
@@ -45,6 +45,7 @@ __all__ = [
     "arm_damping",
     "arm_joint_spring",
     "arm_task_spring",
+    "directed_graph_condition",
     "edge_terms",
     "graph_delay_condition",
     "krasovskii_samples",

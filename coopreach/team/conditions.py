@@ -45,7 +45,7 @@ from scipy.integrate import cumulative_simpson
 from scipy.interpolate import CubicSpline
 
 from .._checks import Vector
-from ..terms import Condition, DelayedSpring, JointDamping, Term
+from ..terms import ChannelDelayed, Condition, CouplingDamper, DelayedSpring, JointDamping, Term
 from .coupling import OnArms
 from .graph import CouplingGraph
 
@@ -103,6 +103,64 @@ def graph_delay_condition(terms: Sequence[Term], graph: CouplingGraph) -> tuple[
            "edge gains or weights, or shorten the delays (the condition is sufficient: the "
            "exact margin of a linear ring is coopreach.team.ring_delay_margin)")
     return (Condition(name, not bad, msg, fix),)
+
+
+PASSIVE_OUTPUT_GRAPH = ("a balanced, strongly connected graph for the velocity (passive "
+                        "output) coupling (Chopra & Spong 2006)")
+"""The name of the directed graph's condition of damper edges."""
+
+
+def directed_graph_condition(terms: Sequence[Any], graph: CouplingGraph) -> Condition:
+    r"""The hypothesis a directed graph needs, recorded (never raised) as the pair's are.
+
+    **Damper edges** couple the arms' passive outputs y_i = q̇_i (each arm, damped, is
+    passive from τ_i to q̇_i with its energy E_i as storage): τ_i = −D Σ_j a_ij (q̇_i − S q̇_j).
+    Chopra & Spong (output synchronisation of passive systems, 2006): with
+    d/dt Σ E_i ≤ −Σ_i q̇_iᵀ D Σ_j a_ij (q̇_i − S q̇_j) and a **balanced** graph (every arm's
+    in-weight equals its out-weight) the sum is −½ Σ a_ij |q̇_i − S q̇_j|²_D ≤ 0, so Σ E_i never
+    increases; **strongly connected**, the outputs synchronise (q̇_i − S q̇_j → 0). Their
+    theorem holds for any constant delays on the edges, with the windows
+    Σ a_ij ∫_{t−T}^{t} |q̇_j|²_D added to the storage; coopreach does not audit those windows
+    yet, so a delayed damper edge still records its channel's own condition (the proof is
+    not claimed for it). On an unbalanced directed graph nothing bounds the cross terms: the
+    storage may rise (a directed path of four 1-DOF arms: +0.11 J,
+    ``tests/test_team_graph_conditions.py``), so the condition fails.
+
+    **Every other edge kind** (springs, the output coupling q̇ + Λq, whose Λ part is a
+    one-way spring) has no storage on a directed graph: the condition is an undirected
+    graph, as before (a directed ring of P springs with K_d = 0.1 diverges).
+    """
+    edges = [t.inner for t in terms if isinstance(t, OnArms) and t.edge is not None]
+    passive = bool(edges) and all(type(_undelayed(t)) is CouplingDamper for t in edges)
+    if not passive:
+        return Condition(
+            "an undirected graph", False,
+            "the coupling graph has directed edges: the storage Σ ½ eᵀ a_ij K e is no "
+            "longer a Lyapunov function (the theorems here are for undirected graphs)",
+            "make every edge undirected for the proof", gain=False)
+    balanced, connected = graph.balanced, graph.strongly_connected
+    why = []
+    if not balanced:
+        A = graph.adjacency()
+        bad = [i for i in range(graph.n_arms)
+               if not np.isclose(A[i].sum(), A[:, i].sum())]
+        why.append("it is not balanced (" + "; ".join(
+            f"arm {i} receives weight {A[i].sum():g}, sends {A[:, i].sum():g}"
+            for i in bad) + "): Σ E_i may rise")
+    if not connected:
+        why.append("it is not strongly connected: some arm's velocity never reaches another, "
+                   "so the outputs need not synchronise")
+    return Condition(PASSIVE_OUTPUT_GRAPH, not why,
+                     "" if not why else "the directed graph of damper edges: "
+                     + "; ".join(why),
+                     "give every arm equal in- and out-weights (e.g. a directed ring) with "
+                     "every arm reachable from every other, or make every edge undirected",
+                     gain=False)
+
+
+def _undelayed(term: Any) -> Any:
+    """The coupling inside a delayed channel, or the term itself."""
+    return term.inner if isinstance(term, ChannelDelayed) else term
 
 
 def krasovskii_samples(terms: Sequence[Any], t: Vector, V: Vector) -> Vector:

@@ -253,6 +253,23 @@ class CouplingGraph:
         return bool(np.allclose(A.sum(axis=0), A.sum(axis=1)))
 
     @property
+    def strongly_connected(self) -> bool:
+        """True when every arm's signal reaches every other arm along the receptions."""
+        A = self.adjacency() > 0  # A[i, j]: arm i receives arm j
+
+        def reached(M: Any) -> set[int]:
+            seen, todo = {0}, [0]
+            while todo:
+                k = todo.pop()
+                for m in np.flatnonzero(M[:, k]):  # the arms that receive arm k
+                    if int(m) not in seen:
+                        seen.add(int(m))
+                        todo.append(int(m))
+            return seen
+
+        return len(reached(A)) == len(reached(A.T)) == self.n_arms
+
+    @property
     def undirected(self) -> bool:
         """True when no edge is directed."""
         return not any(e.directed for e in self.edges)

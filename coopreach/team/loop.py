@@ -22,8 +22,8 @@ from .._checks import Vector
 from ..closed_loop import RunState
 from ..delays.history import History
 from ..exceptions import GainError, OptionError, WrongTypeError
-from ..terms import Condition, GravityCompensation, LoopState, Samples, enforce
-from .conditions import graph_delay_condition
+from ..terms import GravityCompensation, LoopState, Samples, enforce
+from .conditions import directed_graph_condition, graph_delay_condition
 from .coupling import (
     EDGE_KINDS,
     OnArms,
@@ -81,11 +81,7 @@ class TeamLoop:
         conditions = [c for t in self.terms for c in t.conditions()]
         conditions += list(graph_delay_condition(self.terms, graph))
         if not graph.undirected and any(t.edge is not None for t in self.terms):
-            conditions.append(Condition(
-                "an undirected graph", False,
-                "the coupling graph has directed edges: the storage Σ ½ eᵀ a_ij K e is no "
-                "longer a Lyapunov function (the theorems here are for undirected graphs)",
-                "make every edge undirected for the proof", gain=False))
+            conditions.append(directed_graph_condition(self.terms, graph))
         try:
             self._proof_notes = enforce(conditions, enforce_theorem)
         except GainError as exc:
