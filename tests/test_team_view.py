@@ -133,6 +133,49 @@ def test_view_frame_budget_is_checked_before_simulating(tmp_path: Path, capsys) 
     assert "frames" in capsys.readouterr().err and not out.exists()
 
 
+def test_a_team_run_folder_replays_as_it_was_computed(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "runs"
+    assert main(["run", "linear-1dof-ring", "--set", "n_arms=4", "--set", "graph=path",
+                 "--t-final", "0.5", "--no-plots", "--out", str(out), "--quiet"]) == 0
+    npz = out / "linear-1dof-ring" / "trajectory.npz"
+    page = tmp_path / "replay.html"
+    capsys.readouterr()
+    assert main(["view", str(npz), "--html", str(page)]) == 0
+    commands = page_commands(page.read_text(encoding="utf-8"))
+    assert sorted(arm_groups(commands)) == [0, 1, 2, 3]  # the recorded n_arms, not 6
+    team = scenarios.get("linear-1dof-ring", n_arms=4).viewer_system()
+    q = np.load(npz)["q"]
+    sent = {c["path"]: np.array(c["matrix"]).reshape(4, 4).T for c in commands
+            if c["type"] == "set_transform" and c["path"].startswith("/meshcat/robot/")}
+    for path, T in viz.team_frame_transforms(team, q[0]).items():
+        if path.startswith("robot/"):
+            np.testing.assert_allclose(sent[f"/meshcat/{path}"], T, atol=FK_ATOL, rtol=0)
+    # a file whose recorded settings do not fit its q: one line, exit 2, nothing written
+    import json
+
+    with np.load(npz) as data:
+        arrays = dict(data)
+    info = json.loads(str(arrays["info_json"]))
+    info["settings"]["n_arms"] = 5
+    arrays["info_json"] = np.array(json.dumps(info))
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays)
+    assert main(["view", str(bad), "--html", str(tmp_path / "bad.html")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "(N, 5)" in err, err
+    assert not (tmp_path / "bad.html").exists()
+
+
+def test_the_live_team_viewer_serves_on_localhost_and_closes() -> None:
+    sc = scenarios.get("linear-1dof-ring", n_arms=3)
+    server, url = viz.serve_team(sc.viewer_system(), sc.simulate(0.2), fps=FPS)
+    try:
+        assert url.startswith("http://127.0.0.1:") and server.process.poll() is None
+    finally:
+        server.close()
+    assert server.process.poll() is not None
+
+
 # ---- in a browser -------------------------------------------------------------------------
 COLOUR_TOLERANCE = 40
 """A pixel is arm i's when its R+G+B is within this (of 765) of arm i's colour: the flat

@@ -609,6 +609,10 @@ def cmd_view(args: argparse.Namespace) -> int:
             raise UsageError(f"--set applies to a scenario run; {str(target)!r} is a "
                              "trajectory file, replayed as it was computed")
         found = _usage(read_trajectory_file, target, ("t",))
+        if found.scenario in scenarios.names("team"):
+            from .team import cmd_view_team_file
+
+            return cmd_view_team_file(found, args, VIEW_FPS)
         traj: Any = SimpleNamespace(**found.arrays)
         if not found.scenario:
             raise UsageError(f"trajectory file {str(target)!r} names no scenario (its "

@@ -129,9 +129,6 @@ def cmd_view_team(args: argparse.Namespace, fps: float) -> int:
     otherwise a local meshcat server replays it until Ctrl-C, at ``fps`` frames per second
     of playback. ``--frames`` is refused (a team's scene has no triads yet).
     """
-    import sys
-
-    from .. import visualization as viz
     from ..budget import check_duration, check_frame_count
 
     if getattr(args, "frames", False):
@@ -144,7 +141,47 @@ def cmd_view_team(args: argparse.Namespace, fps: float) -> int:
     enforce = run.pop("enforce_theorem", True)
     t_final = run.pop("t_final")
     traj = _checked(lambda: sc.simulate(t_final, enforce_theorem=enforce, **run))
-    team = sc.viewer_system()
+    return _write_or_serve(sc.viewer_system(), traj, args, fps)
+
+
+def cmd_view_team_file(found: Any, args: argparse.Namespace, fps: float) -> int:
+    """Replay a team's ``trajectory.npz`` (written by ``coopreach run``) as it was computed.
+
+    The team is rebuilt from the file's scenario, its recorded ``--set`` values (``n_arms``,
+    ``graph``, …, checked as ``--set`` checks them) and its coupling; its stacked ``q`` must
+    fit that team. The arms' target is the scenario's (reaching law).
+    """
+    from types import SimpleNamespace
+
+    from ..budget import check_frame_count
+    from ..scenarios.team import SETTABLE, TEAM_COUPLINGS
+    from ..scenarios.team import configure_team as configure_scenario
+
+    where = f"trajectory file {str(args.target)[:60]!r}"
+    if getattr(args, "frames", False):
+        raise UsageError(f"{where} is a team's run: its scene has no frame triads; leave out "
+                         "--frames")
+    recorded = _checked(lambda: settings.check_recorded(found.info.get("settings") or {},
+                                                        where))
+    values = {k: v for k, v in recorded.items() if k in SETTABLE and k != "t_final"}
+    if found.info.get("coupling") in TEAM_COUPLINGS:
+        values["coupling"] = found.info["coupling"]
+    sc, _, _ = _checked(lambda: configure_scenario(scenarios.get(found.scenario), values))
+    t = found.arrays["t"]
+    if "q" not in found.arrays:
+        raise UsageError(f"{where} holds no stacked q; write it again with coopreach run")
+    traj = SimpleNamespace(t=t, q=found.arrays["q"],
+                           x_d=[sc.x_d] * sc.n_arms if sc.law == "reaching" else [])
+    _checked(lambda: check_frame_count(float(t[-1] - t[0]), fps, args.speed, args.max_frames))
+    return _write_or_serve(sc.viewer_system(), traj, args, fps)
+
+
+def _write_or_serve(team: Any, traj: Any, args: argparse.Namespace, fps: float) -> int:
+    """``--html FILE`` (``-``: standard output) writes the page; else a live replay."""
+    import sys
+
+    from .. import visualization as viz
+
     if args.html is not None:
         text = _checked(lambda: viz.team_scene_html(team, traj, fps, speed=args.speed,
                                                     max_frames=args.max_frames))
