@@ -117,10 +117,10 @@ def directed_graph_condition(terms: Sequence[Any], graph: CouplingGraph) -> Cond
     passive from τ_i to q̇_i with its energy E_i as storage): τ_i = −D Σ_j a_ij (q̇_i − S q̇_j).
     Chopra & Spong (output synchronisation of passive systems, 2006): with
     d/dt Σ E_i ≤ −Σ_i q̇_iᵀ D Σ_j a_ij (q̇_i − S q̇_j) and a **balanced** graph (every arm's
-    in-weight equals its out-weight) the sum is −½ Σ a_ij |q̇_i − S q̇_j|²_D ≤ 0, so Σ E_i never
+    in-weight equals its out-weight) the sum is −½ Σ a_ij ‖q̇_i − S q̇_j‖²_D ≤ 0, so Σ E_i never
     increases; **strongly connected**, the outputs synchronise (q̇_i − S q̇_j → 0). Their
     theorem holds for any constant delays on the edges, with the windows
-    Σ a_ij ∫_{t−T}^{t} |q̇_j|²_D added to the storage; coopreach does not audit those windows
+    Σ a_ij ∫_{t−T}^{t} ‖q̇_j‖²_D added to the storage; coopreach does not audit those windows
     yet, so a delayed damper edge still records its channel's own condition (the proof is
     not claimed for it). On an unbalanced directed graph nothing bounds the cross terms: the
     storage may rise (a directed path of four 1-DOF arms: +0.11 J,
