@@ -133,3 +133,19 @@ def test_cli_sweep_runs_a_team_and_resumes(tmp_path: Path, capsys: pytest.Captur
     assert res["n_arms"].tolist() == [3, 3, 4, 4] and not res.failed.any()
     assert main(["sweep", str(out / "sweep.toml"), "--workers", "1", "--quiet"]) == 0
     assert load_results(out)["run_id"].tolist() == [0, 1, 2, 3]
+
+
+def test_damper_gains_and_lambda_are_sweep_parameters(tmp_path: Path) -> None:
+    raw = {"sweep": {"scenario": "linear-1dof-ring"},
+           "grid": {"Dc": [0.5, 2.0], "Lambda": [1.0, 3.0]},
+           "fixed": {"n_arms": 3, "coupling": "output"},
+           "run": {"t_final": 0.5, "chunk_size": 4}}
+    res = run_sweep(raw, tmp_path, executor=InlineExecutor(), progress=False)
+    assert not res.failed.any(), res["error"]
+    rows = res.rows()
+    for row in rows:
+        sc = scenarios.get("linear-1dof-ring", n_arms=3, coupling="output", Dc=row["Dc"],
+                           Lambda=row["Lambda"])
+        assert row["disagreement_final_rad"] == sc.simulate(0.5).metrics()[
+            "disagreement_final_rad"]
+    assert len({r["disagreement_final_rad"] for r in rows}) == 4  # each gain changes the run

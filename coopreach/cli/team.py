@@ -1,12 +1,14 @@
 """``coopreach run`` for a team scenario (tag ``"team"``): N arms on a coupling graph.
 
 ``--set`` takes the team's parameters (:data:`coopreach.scenarios.team.SETTABLE`: ``n_arms``,
-``delay``, ``Kd``, ``Kc``, ``t_final``) and run settings (``dt_out``, ``method``, ``rtol``,
-``atol``, ``enforce_theorem``), each checked as every ``--set`` value is; any other known
-parameter exits 2 naming the ones a team takes (never silently ignored). The run is on the
-Python path; its folder holds ``trajectory.npz`` (``q_arm0`` …), ``summary.json`` and
-``team.png``. Progress goes to stderr as a pair's run reports it (a bar on a terminal, a
-line per tenth of the run when redirected, nothing with ``--quiet``).
+``graph``, ``delay``, ``Kd``, ``Kc``, ``Dc``, ``Lambda``, ``t_final``) and run settings
+(``dt_out``, ``method``, ``rtol``, ``atol``, ``enforce_theorem``), each checked as every
+``--set`` value is; any other known parameter exits 2 naming the ones a team takes (never
+silently ignored). The run is on the Python path; its folder holds ``trajectory.npz``
+(``q_arm0`` …), ``summary.json`` and ``team.png``. Progress goes to stderr as a pair's run
+reports it (a bar on a terminal, a line per tenth of the run when redirected, nothing with
+``--quiet``). ``coopreach view`` of a team is :func:`cmd_view_team` (a scenario) and
+:func:`cmd_view_team_file` (a run folder's ``trajectory.npz``).
 """
 
 from __future__ import annotations

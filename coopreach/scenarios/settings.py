@@ -125,6 +125,8 @@ _TABLE = (
     Parameter("Kc", "gain k_c of every edge's coupling of a team scenario (tag team): "
                     "stiffness [N·m/rad] of a spring edge", bound="> 0",
               why="a coupling stiffness"),
+    Parameter("Dc", "gain D_c of every damper or output edge of a team scenario (tag team) "
+                    f"[N·m·s/rad], {_GAIN_NOTE}", "gain"),
     Parameter("graph", f"coupling graph of a team scenario (tag team), one of "
                        f"{', '.join(GRAPHS)}", "choice", choices=GRAPHS),
     Parameter("joint_damping", "viscous joint friction b of the plant [N·m·s/rad]: \"urdf\" "
@@ -200,7 +202,7 @@ EXCLUSIVE = (("Kd", "Kd_scale", "Kd_scale multiplies the scenario's Kd"),
              ("delay", "delay_left", "delay sets delay_left and delay_right"),
              ("delay", "delay_right", "delay sets delay_left and delay_right"))
 """Pairs of parameters that cannot be given together, and why."""
-TEAM_ONLY = ("n_arms", "Kc", "graph")
+TEAM_ONLY = ("n_arms", "Kc", "Dc", "graph")
 """Parameters that only a team scenario (tag ``"team"``) takes."""
 
 

@@ -50,7 +50,7 @@ from ..team import (
 from ..team.mirror import with_mirror_maps
 from .registry import register as _register_any
 
-SETTABLE = ("n_arms", "graph", "delay", "Kd", "Kc", "t_final")
+SETTABLE = ("n_arms", "graph", "delay", "Kd", "Kc", "Dc", "Lambda", "t_final")
 """The parameters of :data:`~coopreach.scenarios.settings.PARAMETERS` a team scenario takes."""
 SETTABLE_RUN = ("dt_out", "method", "rtol", "atol", "enforce_theorem")
 """The run settings it takes."""
@@ -191,8 +191,9 @@ def configure_team(base: TeamScenario, values: dict[str, Any], *,
 
     The team's counterpart of :func:`coopreach.scenarios.settings.configure`, used by a
     sweep's runs: the :data:`SETTABLE` names (``n_arms``, ``graph``, ``delay``, ``Kd``,
-    ``Kc``) replace the scenario's fields of that name, ``coupling`` its edge kind; the
-    duration [s] is ``values``' ``t_final``, then ``t_final``, then the scenario's.
+    ``Kc``, ``Dc``, ``Lambda``) replace the scenario's fields of that name, ``coupling`` its
+    edge kind; the duration [s] is ``values``' ``t_final``, then ``t_final``, then the
+    scenario's.
 
     Raises
     ------
