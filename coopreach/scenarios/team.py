@@ -27,7 +27,7 @@ there), :data:`SETTABLE_RUN` the run settings.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -38,6 +38,7 @@ from ..exceptions import OptionError
 from ..model.planar import URDF_DIR
 from ..system.arm import load_arm
 from ..team import (
+    EDGE_KINDS,
     CouplingGraph,
     Team,
     TeamLoop,
@@ -49,10 +50,12 @@ from ..team import (
 from ..team.mirror import with_mirror_maps
 from .registry import register as _register_any
 
-SETTABLE = ("n_arms", "delay", "Kd", "Kc", "t_final")
+SETTABLE = ("n_arms", "graph", "delay", "Kd", "Kc", "Dc", "Lambda", "t_final")
 """The parameters of :data:`~coopreach.scenarios.settings.PARAMETERS` a team scenario takes."""
 SETTABLE_RUN = ("dt_out", "method", "rtol", "atol", "enforce_theorem")
 """The run settings it takes."""
+TEAM_COUPLINGS = ("none", *EDGE_KINDS)
+"""The edge kinds a team scenario's ``coupling`` takes."""
 RING_START_6 = (0.1, -0.05, 0.02, 0.0, 0.03, -0.08)
 """The ring's start for N = 6 [rad]; for other N arm i starts at ``RING_START_6[i % 6]``."""
 
@@ -69,7 +72,8 @@ class TeamScenario:
     ----------
     name, description, source, arms : str
     build_team : callable
-        ``(n_arms) -> Team``.
+        ``(n_arms, with_visuals=False) -> Team``; with visuals for the viewer
+        (:meth:`viewer_system`).
     n_arms : int
         N.
     n_arms_range : tuple of int
@@ -102,7 +106,7 @@ class TeamScenario:
     description: str
     source: str
     arms: str
-    build_team: Callable[[int], Team]
+    build_team: Callable[..., Team]
     n_arms: int
     n_arms_range: tuple[int, int]
     graph: str
@@ -137,6 +141,10 @@ class TeamScenario:
     def system(self) -> Team:
         """The team of N arms."""
         return self.build_team(int(self.n_arms))
+
+    def viewer_system(self) -> Team:
+        """The team with its arms' visual geometry loaded (for the meshcat viewer)."""
+        return self.build_team(int(self.n_arms), True)
 
     def coupling_graph(self) -> CouplingGraph:
         """The graph, with the scenario's sign map on every edge.
@@ -177,22 +185,69 @@ class TeamScenario:
                              self.t_final if t_final is None else t_final, info=info, **kwargs)
 
 
+def configure_team(base: TeamScenario, values: dict[str, Any], *,
+                   t_final: float | None = None) -> tuple[TeamScenario, str, float]:
+    """``(scenario, coupling, t_final)`` of ``base`` with the checked parameter ``values``.
+
+    The team's counterpart of :func:`coopreach.scenarios.settings.configure`, used by a
+    sweep's runs: the :data:`SETTABLE` names (``n_arms``, ``graph``, ``delay``, ``Kd``,
+    ``Kc``, ``Dc``, ``Lambda``) replace the scenario's fields of that name, ``coupling`` its
+    edge kind; the duration [s] is ``values``' ``t_final``, then ``t_final``, then the
+    scenario's.
+
+    Raises
+    ------
+    OptionError
+        An ``n_arms`` outside the scenario's range, a coupling that is not an edge kind.
+    """
+    coupling = values.get("coupling", base.coupling)
+    if coupling not in TEAM_COUPLINGS:
+        raise OptionError(f"scenario {base.name!r} is a team: its coupling is one of "
+                          f"{', '.join(TEAM_COUPLINGS)}; received {coupling!r}")
+    fields_ = {k: v for k, v in values.items() if k in SETTABLE and k != "t_final"}
+    sc = replace(base, coupling=coupling, **fields_)
+    duration = values.get("t_final", base.t_final if t_final is None else t_final)
+    return sc, coupling, float(duration)
+
+
 def register(name: str) -> Callable[[Callable[[], TeamScenario]], Callable[[], TeamScenario]]:
     """Decorator registering a team scenario factory under ``name`` (once), tag ``team``."""
     return _register_any(name, tags=("team",))
 
 
 # ---- the linear ring ---------------------------------------------------------------------
-def _one_dof_team(n: int) -> Team:
+VIEW_RING_RADIUS = 0.6
+"""Where the viewer draws the 1-DOF arms [m]: arm i's hub at this distance from the centre,
+at the angle 2πi/N, its bar pointing outwards at q = 0. The model puts every hub at the
+origin (their dynamics, about z with g = 0, do not depend on where it is), where they would
+hide each other."""
+
+
+def _one_dof_team(n: int, with_visuals: bool = False) -> Team:
+    import pinocchio as pin
+
     path = URDF_DIR / "linear_1dof.urdf"
-    return Team.from_arms([load_arm(path, "end_point", name=f"arm{i}") for i in range(n)])
+    arms = []
+    for i in range(n):
+        base = None
+        if with_visuals:  # spread on a ring for the viewer (VIEW_RING_RADIUS)
+            phi = 2.0 * np.pi * i / n
+            base = pin.SE3(pin.utils.rotate("z", phi), VIEW_RING_RADIUS * np.array(
+                [np.cos(phi), np.sin(phi), 0.0]))
+        arms.append(load_arm(path, "end_point", name=f"arm{i}", base_placement=base,
+                             with_visuals=with_visuals))
+    return Team.from_arms(arms)
 
 
 def _ring_oracle(sc: TeamScenario) -> dict[str, float]:
     """The exact margins of the ring and the graph condition's bound on the delay [s].
 
-    Nothing when the gains are not one number each (the closed form is for equal arms).
+    Nothing when the gains are not one number each (the closed form is for equal arms), or
+    on another graph than the ring or another coupling than the spring (the closed form is
+    the ring's P+d).
     """
+    if sc.graph != "ring" or sc.coupling != "spring":
+        return {}
     Kd, Kc = np.asarray(sc.Kd, dtype=float), np.asarray(sc.Kc, dtype=float)
     if Kd.size != 1 or Kc.size != 1:
         return {}
@@ -235,7 +290,7 @@ THREE_START = ((-np.pi / 2, 0.0), (80 * np.pi / 180, 0.0), (np.pi / 6, np.pi / 3
 """Start postures [rad]: seed 000's left (−90°, 0°) and right (80°, 0°), and (30°, 60°)."""
 
 
-def _three_planar_team(n: int) -> Team:
+def _three_planar_team(n: int, with_visuals: bool = False) -> Team:
     import pinocchio as pin
 
     arms = []
@@ -244,7 +299,7 @@ def _three_planar_team(n: int) -> Team:
         base = pin.SE3(pin.utils.rotate("z", phi + np.pi),
                        np.array([THREE_RADIUS * np.cos(phi), THREE_RADIUS * np.sin(phi), 0.0]))
         arms.append(load_arm("planar_2link_a", "end_point", name=f"arm{i}",
-                             base_placement=base))
+                             base_placement=base, with_visuals=with_visuals))
     return Team.from_arms(arms)
 
 
@@ -288,7 +343,7 @@ PANDA_STARTS = ((0.20, -0.60, -0.10, -2.20, 0.10, 1.70, -0.60),
 mirror of its neighbour, so synchronisation has work to do."""
 
 
-def _panda_table_team(n: int) -> Team:
+def _panda_table_team(n: int, with_visuals: bool = False) -> Team:
     import pinocchio as pin
 
     arms = []
@@ -297,7 +352,7 @@ def _panda_table_team(n: int) -> Team:
         base = pin.SE3(pin.utils.rotate("z", phi + np.pi),
                        np.array([TABLE_RADIUS * np.cos(phi), TABLE_RADIUS * np.sin(phi), 0.0]))
         arms.append(load_arm("panda", "panda_hand", name=f"panda{i}", base_placement=base,
-                             locked_joints=PANDA_LOCKED))
+                             locked_joints=PANDA_LOCKED, with_visuals=with_visuals))
     return Team.from_arms(arms)
 
 
