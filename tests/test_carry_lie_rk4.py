@@ -11,7 +11,7 @@ import pytest
 from coopreach import scenarios
 from coopreach.carry.lie_rk4 import lie_rk4_step
 from coopreach.sim import available
-from coopreach.sim.carry_engine import _fastloop, compile_chain
+from coopreach.sim.carry_engine import _fastloop, compile_chain, run_chain
 from coopreach.sim.integrators import rk4_step
 
 MASS = 2.0
@@ -146,7 +146,8 @@ def engine_and_python_steps(sc, samples=10, per_sample=10, dt=1e-3):
     the engine's own acceleration and dissipation rate from the same start."""
     chain, q0 = sc.chain_and_start
     loop = sc.closed_loop()
-    run = compile_chain(chain, loop).run(q0, np.zeros(chain.nv), dt, per_sample, samples + 1)
+    run = run_chain(compile_chain(chain, loop), q0, np.zeros(chain.nv), dt, per_sample,
+                    samples + 1)
     fast = compile_chain(chain, loop)
     q, v, D, t = q0.copy(), np.zeros(chain.nv), 0.0, 0.0
     steps = []

@@ -31,7 +31,7 @@ constexpr double SAMPLE_SLACK = 1e-12;  // a sample this close past the step end
 // 1/STIFF_CHECKS of the evaluation budget or STIFF_WINDOW_S of wall time, whichever ends
 // first, and at least STIFF_MIN_EVALUATIONS apart, and a run whose
 // projected evaluations exceed STIFF_FACTOR times its budget at STIFF_STRIKES checkpoints in a
-// row stops (status 5: too stiff for an explicit method, or far too long).
+// row stops (Status::stiff: too stiff for an explicit method, or far too long).
 constexpr double POLL_S = 0.05;
 constexpr long STIFF_CHECKS = 100;
 constexpr double STIFF_WINDOW_S = 1.0;
@@ -98,17 +98,18 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
   // Why the run must stop now: 2 over the evaluation budget, 3 over the wall-time budget,
   // 4 a signal arrived (its Python exception is set), 0 none. Called after every step,
   // accepted or rejected (a run whose steps are all rejected must stop too).
-  auto watch = [&]() -> int {
-    if (out.evaluations > max_evaluations) return 2;
+  auto watch = [&]() -> Status {
+    if (out.evaluations > max_evaluations) return Status::over_evaluations;
     const auto now = std::chrono::steady_clock::now();
-    if (std::chrono::duration<double>(now - started).count() > max_wall_s) return 3;
+    if (std::chrono::duration<double>(now - started).count() > max_wall_s)
+      return Status::over_wall_time;
     if (interrupted && std::chrono::duration<double>(now - last_poll).count() >= POLL_S) {
       last_poll = now;
-      if (interrupted()) return 4;
+      if (interrupted()) return Status::interrupted;
     }
-    return 0;
+    return Status::ok;
   };
-  // The stiffness watch after accepted steps: true when the run is to stop with status 5
+  // The stiffness watch after accepted steps: true when the run is to stop as stiff
   // (out.projected: the evaluations it would need at the rate of the last window).
   long ck_evaluations = 0, ck_steps = 0;
   double ck_t = 0.0, ck_wall = 0.0;
@@ -154,7 +155,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
     // the solver's start (scipy's RungeKutta.__init__ and select_initial_step)
     fun(t, y, f);
     if (!f.allFinite()) {  // a non-finite right-hand side: no step size can help
-      out.status = 1;
+      out.status = Status::diverged;
       out.t_bad = t;
       out.filled = i;
       out.t_reached = t;
@@ -186,7 +187,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       double h, t_new;
       while (true) {
         if (!(h_abs >= min_step)) {  // the step collapsed (or is nan): the state diverges
-          out.status = 1;
+          out.status = Status::diverged;
           out.t_bad = t;
           out.filled = i;
           out.t_reached = t;
@@ -233,7 +234,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
         rejected = true;
         ++out.rejected;
         out.status = watch();
-        if (out.status) {
+        if (out.status != Status::ok) {
           out.filled = i;
           out.t_reached = t;
           return out;
@@ -247,7 +248,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       ++out.steps;
       out.t_reached = t;
       if (!finite(y) || !f.allFinite()) {
-        out.status = 1;
+        out.status = Status::diverged;
         out.t_bad = t;
         out.filled = i;
         return out;
@@ -313,7 +314,7 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
             ys = y;
           }
           if (!finite(ys)) {
-            out.status = 1;
+            out.status = Status::diverged;
             out.t_bad = t_out(i);
             out.filled = i;
             return out;
@@ -325,8 +326,8 @@ AdaptiveRun FastLoop::run_adaptive(const VectorXd& q0, const VectorXd& v0, const
       if (progress) progress(t);
       if (i < N) {  // the budget, as coopreach.budget.RunBudget.check
         out.status = watch();
-        if (!out.status && too_stiff(t)) out.status = 5;
-        if (out.status) {
+        if (out.status == Status::ok && too_stiff(t)) out.status = Status::stiff;
+        if (out.status != Status::ok) {
           out.filled = i;
           return out;
         }

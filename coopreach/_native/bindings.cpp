@@ -1,5 +1,6 @@
 // coopreach._fastloop: the Python bindings of the compiled closed loop (pybind11, Eigen).
 #include <pybind11/eigen.h>
+#include <pybind11/native_enum.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
@@ -10,18 +11,19 @@ namespace py = pybind11;
 
 namespace {
 
-py::list run_many(std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s,
-                   const std::vector<VectorXd>& v0s, double dt, int every, int n_out,
-                   double last_dt, int last_steps, bool rk4, double blowup, int threads) {
-  std::vector<FixedRun> runs;
-  {
-    py::gil_scoped_release release;
-    runs = run_many_fixed(loops, q0s, v0s, dt, every, n_out, last_dt, last_steps, rk4, blowup,
-                          threads);
-  }
-  py::list out;
-  for (auto& r : runs) out.append(py::make_tuple(r.filled, r.Q, r.V, r.D));
-  return out;
+// A result's array as a writable NumPy view into the result object (which it keeps alive).
+template <class C, class M>
+auto view(M C::*pm) {
+  return [pm](C& c) -> Eigen::Ref<M> { return c.*pm; };
+}
+
+std::vector<FixedRun> run_many(std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s,
+                               const std::vector<VectorXd>& v0s, double dt, int every,
+                               int n_out, double last_dt, int last_steps, bool rk4,
+                               double blowup, int threads) {
+  py::gil_scoped_release release;
+  return run_many_fixed(loops, q0s, v0s, dt, every, n_out, last_dt, last_steps, rk4, blowup,
+                        threads);
 }
 
 // Polled by the long runs with the GIL released: SIGTERM, SIGINT and the other signals'
@@ -32,57 +34,179 @@ bool python_signals() {
   return PyErr_CheckSignals() != 0;
 }
 
-py::dict adaptive_dict(const AdaptiveRun& r) {
-  py::dict out;
-  out["filled"] = r.filled;
-  out["status"] = r.status;
-  out["t_bad"] = r.t_bad;
-  out["t_reached"] = r.t_reached;
-  out["evaluations"] = r.evaluations;
-  out["steps"] = r.steps;
-  out["rejected"] = r.rejected;
-  out["projected"] = r.projected;
-  out["h_mean"] = r.h_mean;
-  out["Q"] = r.Q;
-  out["V"] = r.V;
-  out["D"] = r.D;
-  out["tau"] = r.Tau;
-  return out;
+std::vector<AdaptiveRun> run_many_adaptive_py(
+    std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s,
+    const std::vector<VectorXd>& v0s, const VectorXd& t_out, const std::string& method,
+    double rtol, double atol, double blowup, const std::vector<long>& max_evaluations,
+    const std::vector<double>& max_wall_s, int threads) {
+  py::gil_scoped_release release;
+  return run_many_adaptive(loops, q0s, v0s, t_out, method, rtol, atol, blowup,
+                           max_evaluations, max_wall_s, threads);
 }
 
-py::list run_many_adaptive_py(std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s,
-                              const std::vector<VectorXd>& v0s, const VectorXd& t_out,
-                              const std::string& method, double rtol, double atol,
-                              double blowup, const std::vector<long>& max_evaluations,
-                              const std::vector<double>& max_wall_s, int threads) {
-  std::vector<AdaptiveRun> runs;
+// A fixed-step run of s into a fresh FixedRun (Tau and Live with `delayed`).
+FixedRun fixed_run(FastLoop& s, double t0, const VectorXd& q0, const VectorXd& v0, double dt,
+                   int every, int n_out, double last_dt, int last_steps, bool rk4,
+                   double blowup, bool delayed, const VectorXd& times) {
+  FixedRun r;
+  r.Q = RowMatrixXd::Constant(n_out, s.nv(), NAN);
+  r.V = r.Q;
+  r.D = VectorXd::Zero(n_out);
+  if (delayed) r.Tau = r.Q;
   {
     py::gil_scoped_release release;
-    runs = run_many_adaptive(loops, q0s, v0s, t_out, method, rtol, atol, blowup,
-                             max_evaluations, max_wall_s, threads);
+    r.filled = s.run_fixed(q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup, r.Q,
+                           r.V, r.D, t0, delayed ? &r.Tau : nullptr,
+                           delayed ? &r.Live : nullptr,
+                           delayed && times.size() ? &times : nullptr);
   }
-  py::list out;
-  for (const auto& r : runs) out.append(adaptive_dict(r));
-  return out;
+  r.status = r.filled < n_out ? Status::diverged : Status::ok;
+  return r;
 }
+
+void bind_results(py::module_& m) {
+  py::native_enum<Status>(m, "Status", "enum.Enum",
+                          "What a run of the engine ended with (every result's status).")
+      .value("ok", Status::ok, "done: every sample filled")
+      .value("diverged", Status::diverged, "a non-finite or blown-up state (at t_bad)")
+      .value("over_evaluations", Status::over_evaluations, "over the evaluation budget")
+      .value("over_wall_time", Status::over_wall_time, "over the wall-time budget")
+      .value("interrupted", Status::interrupted,
+             "a signal (SIGINT, SIGTERM) stopped it: the binding raises its exception")
+      .value("stiff", Status::stiff,
+             "too stiff: the evaluations projected at its pace are over the budget")
+      .value("invisible", Status::invisible,
+             "sampled run: a camera frame missed an end point")
+      .finalize();
+  py::class_<AdaptiveRun>(m, "AdaptiveRun", "An adaptive run's result (run_adaptive).")
+      .def_readonly("filled", &AdaptiveRun::filled, "samples filled")
+      .def_readonly("status", &AdaptiveRun::status, "Status: ok, diverged, over_evaluations, "
+                    "over_wall_time or stiff")
+      .def_readonly("t_bad", &AdaptiveRun::t_bad, "time of the divergence [s] (else NaN)")
+      .def_readonly("t_reached", &AdaptiveRun::t_reached, "the last accepted step's time [s]")
+      .def_readonly("evaluations", &AdaptiveRun::evaluations, "right-hand-side evaluations")
+      .def_readonly("steps", &AdaptiveRun::steps, "accepted steps")
+      .def_readonly("rejected", &AdaptiveRun::rejected, "rejected steps")
+      .def_readonly("projected", &AdaptiveRun::projected,
+                    "stiff: the evaluations the run would need at its last pace")
+      .def_readonly("h_mean", &AdaptiveRun::h_mean,
+                    "stiff: the mean accepted step of the last window [s]")
+      .def_property_readonly("Q", view(&AdaptiveRun::Q), "(N, nv) q at the samples [rad]")
+      .def_property_readonly("V", view(&AdaptiveRun::V), "(N, nv) v at the samples [rad/s]")
+      .def_property_readonly("D", view(&AdaptiveRun::D),
+                             "(N,) the dissipation integral at the samples [J]")
+      .def_property_readonly("tau", view(&AdaptiveRun::Tau),
+                             "(N, nv) the torque at the samples [N m]; delayed loops only");
+  py::class_<FixedRun>(m, "FixedRun", "A fixed-step run's result (run_fixed, run_many).")
+      .def_readonly("filled", &FixedRun::filled, "samples filled")
+      .def_readonly("status", &FixedRun::status, "Status: ok or diverged")
+      .def_property_readonly("Q", view(&FixedRun::Q), "(N, nv) q at the samples [rad]")
+      .def_property_readonly("V", view(&FixedRun::V), "(N, nv) v at the samples [rad/s]")
+      .def_property_readonly("D", view(&FixedRun::D),
+                             "(N,) the dissipation integral at the samples [J]")
+      .def_property_readonly("tau", view(&FixedRun::Tau),
+                             "(N, nv) the torque at the samples [N m] (run_fixed_at only)")
+      .def_property_readonly("live", view(&FixedRun::Live),
+                             "(N, 2 waves) each wave channel's storage [J] and supply [W] "
+                             "(run_fixed_at only)");
+  py::class_<SampledAdvance>(m, "SampledAdvance", "What SampledRun.advance stopped at.")
+      .def_readonly("status", &SampledAdvance::status, "Status: ok, diverged or invisible")
+      .def_readonly("sample", &SampledAdvance::sample,
+                    "the sample k whose period diverged or whose frame missed a point; -1");
+  py::class_<SampledState>(m, "SampledState", "A sampled run's state between calls.")
+      .def_property_readonly("q", view(&SampledState::q), "(nv,) the plant's q [rad]")
+      .def_property_readonly("v", view(&SampledState::v), "(nv,) the plant's v [rad/s]")
+      .def_property_readonly("held", view(&SampledState::held),
+                             "(nv,) the held torque [N m]")
+      .def_property_readonly("pending", view(&SampledState::pending),
+                    "(nv,) the torque computed, applied next period [N m]")
+      .def_property_readonly("v_estimate", view(&SampledState::v_est),
+                             "(nv,) the velocity estimate [rad/s]")
+      .def_property_readonly("q_prev", view(&SampledState::q_prev),
+                             "(nv,) the last encoder reading [rad]")
+      .def_readonly("has_prev", &SampledState::has_prev, "whether q_prev was read")
+      .def_readonly("dissipated", &SampledState::dissipated, "the dissipated energy [J]")
+      .def_readonly("injected", &SampledState::injected, "the injected work [J]")
+      .def_readonly("steps", &SampledState::steps, "controller calls")
+      .def_readonly("clipped_samples", &SampledState::clipped_samples,
+                    "calls with any joint clipped")
+      .def_property_readonly("clipped", view(&SampledState::clipped),
+                             "(nv,) calls clipped, per joint")
+      .def_readonly("frames", &SampledState::n_frames, "camera frames exposed")
+      .def_readonly("invisible_at", &SampledState::invisible_at,
+                    "the sample whose frame missed a point, or -1");
+}
+
+#define FIELD(name, doc) .def_readwrite(#name, &EngineSpec::name, doc)
+
+void bind_spec(py::module_& m) {
+  py::class_<JointSpec>(m, "JointSpec", "One revolute joint of the engine's model.")
+      .def(py::init<>())
+      .def(py::init([](int parent, const std::string& axis, const Eigen::Matrix4d& placement,
+                       double mass, const Eigen::Vector3d& lever,
+                       const Eigen::Matrix3d& inertia, const std::string& name) {
+             if (axis.size() != 1)
+               throw std::invalid_argument("JointSpec.axis: 'x', 'y' or 'z'");
+             return JointSpec{parent, axis[0], placement, mass, lever, inertia, name};
+           }),
+           py::kw_only(), py::arg("parent"), py::arg("axis"), py::arg("placement"),
+           py::arg("mass"), py::arg("lever"), py::arg("inertia"), py::arg("name"))
+      .def_readwrite("parent", &JointSpec::parent,
+                     "int: the parent joint's index (0: the world), before this joint")
+      .def_property("axis", [](const JointSpec& j) { return std::string(1, j.axis); },
+                    [](JointSpec& j, const std::string& a) {
+                      if (a.size() != 1)
+                        throw std::invalid_argument("JointSpec.axis: 'x', 'y' or 'z'");
+                      j.axis = a[0];
+                    }, "str: the revolute axis, 'x', 'y' or 'z'")
+      .def_readwrite("placement", &JointSpec::placement,
+                     "(4, 4): the joint's placement in its parent's frame [m]")
+      .def_readwrite("mass", &JointSpec::mass, "float: the body's mass [kg]")
+      .def_readwrite("lever", &JointSpec::lever, "(3,): the body's centre of mass [m]")
+      .def_readwrite("inertia", &JointSpec::inertia,
+                     "(3, 3): the body's rotational inertia at its centre [kg m^2]")
+      .def_readwrite("name", &JointSpec::name, "str: the joint's name");
+  py::class_<EngineSpec> spec(m, "EngineSpec",
+                              "The engine's description of a closed loop, by name "
+                              "(FastLoop(spec)). n: arms, nv: joints, k: task_dim.");
+  spec.def(py::init<>())
+      FIELD(joints, "list of JointSpec (nv): the model's joints, each after its parent")
+      FIELD(gravity, "(3,): gravity, world frame [m/s^2]")
+      FIELD(armature, "(nv,): the rotor inertias [kg m^2]")
+      FIELD(ee_parents, "list of int (n): each arm's end frame's parent joint")
+      FIELD(ee_placements, "list of (4, 4) (n): each end frame in its parent joint's frame [m]")
+      FIELD(v_starts, "list of int (n): each arm's first velocity index")
+      FIELD(v_sizes, "list of int (n): each arm's number of velocities")
+      FIELD(task_dim, "int: k, the task dimension: 2 (planar) or 3")
+      FIELD(spring_arms, "list of int (s): each task spring's arm")
+      FIELD(spring_Kp, "list of (k, k) (s): each task spring's stiffness [N/m]")
+      FIELD(spring_xd, "list of (k,) (s): each task spring's rest point [m]")
+      FIELD(A, "(nv, nv): the linear joint block's stiffness, tau = c - A q - B v [N m/rad]")
+      FIELD(B, "(nv, nv): the linear joint block's damping [N m s/rad]")
+      FIELD(c, "(nv,): the linear joint block's constant torque [N m]")
+      FIELD(D, "(nv, nv): the dissipation matrix, rate v^T D v [N m s/rad]")
+      FIELD(gravity_arms, "list of int (n): 1 where the arm's gravity is compensated");
+  spec.attr("FIELDS") = py::make_tuple(
+      "joints", "gravity", "armature", "ee_parents", "ee_placements", "v_starts", "v_sizes",
+      "task_dim", "spring_arms", "spring_Kp", "spring_xd", "A", "B", "c", "D", "gravity_arms");
+  m.def("check_spec", &check_spec, py::arg("spec"),
+        "Raise ValueError naming the first field of spec missing or of the wrong shape.");
+}
+
+#undef FIELD
 
 }  // namespace
 
 PYBIND11_MODULE(_fastloop, m) {
   m.doc() = "coopreach's compiled closed loop (Pinocchio, header-only).";
-  py::class_<JointSpec>(m, "JointSpec")
-      .def(py::init([](int parent, const std::string& axis, const Eigen::Matrix4d& placement,
-                       double mass, const Eigen::Vector3d& lever, const Eigen::Matrix3d& inertia,
-                       const std::string& name) {
-        return JointSpec{parent, axis.at(0), placement, mass, lever, inertia, name};
-      }));
+  bind_results(m);
+  bind_spec(m);
   py::class_<FastLoop>(m, "FastLoop")
-      .def(py::init<const std::vector<JointSpec>&, const Eigen::Vector3d&, const VectorXd&,
-                    const std::vector<int>&, const std::vector<Eigen::Matrix4d>&,
-                    const std::vector<int>&, const std::vector<int>&, int,
-                    const std::vector<int>&, const std::vector<MatrixXd>&,
-                    const std::vector<VectorXd>&, const MatrixXd&, const MatrixXd&,
-                    const VectorXd&, const MatrixXd&, const std::vector<int>&>())
+      .def(py::init<const EngineSpec&>(), py::arg("spec"))
+      .def("aba", &FastLoop::aba, py::arg("q"), py::arg("v"), py::arg("tau"),
+           "a = ABA(q, v, tau), the rigid-body dynamics alone (the engine's vendored passes)")
+      .def("end_jacobian", &FastLoop::end_jacobian, py::arg("i"), py::arg("q"), py::arg("v"),
+           "end frame i's 6 x nv LOCAL_WORLD_ALIGNED Jacobian from ABA's first pass at (q, v)")
       .def("acceleration", [](FastLoop& s, const VectorXd& q, const VectorXd& v) {
         return VectorXd(s.acceleration(q, v));
       })
@@ -147,15 +271,8 @@ PYBIND11_MODULE(_fastloop, m) {
       .def("run_fixed_at", [](FastLoop& s, double t0, const VectorXd& q0, const VectorXd& v0,
                               double dt, int every, int n_out, double last_dt, int last_steps,
                               bool rk4, double blowup, const VectorXd& times) {
-        RowMatrixXd Q = RowMatrixXd::Constant(n_out, s.nv(), NAN), V = Q, T = Q, W;
-        VectorXd D = VectorXd::Zero(n_out);
-        int filled;
-        {
-          py::gil_scoped_release release;
-          filled = s.run_fixed(q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup, Q, V,
-                               D, t0, &T, &W, times.size() ? &times : nullptr);
-        }
-        return py::make_tuple(filled, Q, V, D, T, W);  // W: each wave's storage, supply
+        return fixed_run(s, t0, q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup,
+                         true, times);
       }, py::arg("t0"), py::arg("q0"), py::arg("v0"), py::arg("dt"), py::arg("every"),
          py::arg("n_out"), py::arg("last_dt"), py::arg("last_steps"), py::arg("rk4"),
          py::arg("blowup"), py::arg("times") = VectorXd())
@@ -179,20 +296,14 @@ PYBIND11_MODULE(_fastloop, m) {
           r = s.run_adaptive(q0, v0, t_out, method, rtol, atol, max_step, breaks, blowup,
                              max_evaluations, max_wall_s, report, python_signals);
         }
-        if (r.status == 4) throw py::error_already_set();
-        return adaptive_dict(r);
+        if (r.status == Status::interrupted) throw py::error_already_set();
+        return r;
       })
       .def("run_fixed", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0, double dt,
                            int every, int n_out, double last_dt, int last_steps, bool rk4,
                            double blowup) {
-        RowMatrixXd Q = RowMatrixXd::Constant(n_out, s.nv(), NAN), V = Q;
-        VectorXd D = VectorXd::Zero(n_out);
-        int filled;
-        {
-          py::gil_scoped_release release;
-          filled = s.run_fixed(q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup, Q, V, D);
-        }
-        return py::make_tuple(filled, Q, V, D);
+        return fixed_run(s, 0.0, q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup,
+                         false, VectorXd());
       });
   m.def("run_many", &run_many);
   bind_carry(m);  // the closed chain (carry.hpp)
@@ -219,32 +330,15 @@ PYBIND11_MODULE(_fastloop, m) {
                          const RowMatrixXd& noise, Eigen::Ref<RowMatrixXd> Q,
                          Eigen::Ref<RowMatrixXd> V, Eigen::Ref<RowMatrixXd> DE,
                          Eigen::Ref<RowMatrixXd> Tau, const RowMatrixXd& frame_noise) {
-        long bad;
+        SampledAdvance out;
         {
           py::gil_scoped_release release;
-          bad = r.advance(k0, k1, n_samples, noise, Q, V, DE, Tau, frame_noise,
+          out = r.advance(k0, k1, n_samples, noise, Q, V, DE, Tau, frame_noise,
                           python_signals);
         }
-        if (bad == -2) throw py::error_already_set();  // SIGTERM, SIGINT: Python's error
-        return bad;
-      })
-      .def("state", [](const SampledRun& r) {
-        const SampledState& s = r.state();
-        py::dict out;
-        out["q"] = s.q;
-        out["v"] = s.v;
-        out["held"] = s.held;
-        out["pending"] = s.pending;
-        out["v_estimate"] = s.v_est;
-        out["q_prev"] = s.q_prev;
-        out["has_prev"] = s.has_prev;
-        out["dissipated"] = s.dissipated;
-        out["injected"] = s.injected;
-        out["steps"] = s.steps;
-        out["clipped_samples"] = s.clipped_samples;
-        out["clipped"] = s.clipped;
-        out["frames"] = s.n_frames;
-        out["invisible_at"] = s.invisible_at;
+        if (out.status == Status::interrupted)  // SIGTERM, SIGINT: Python's error
+          throw py::error_already_set();
         return out;
-      });
+      })
+      .def("state", [](const SampledRun& r) { return SampledState(r.state()); });
 }

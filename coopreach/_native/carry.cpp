@@ -125,28 +125,78 @@ struct CarryPin {
   Data::MatrixXs Jc;  // the constraints' Jacobian (2 d, nv)
 };
 
-CarryChain::CarryChain(const std::vector<JointSpec>& arms, bool planar,
-                       const Eigen::Matrix4d& object_placement, double object_mass,
-                       const Eigen::Vector3d& object_lever,
-                       const Eigen::Matrix3d& object_inertia, const Eigen::Vector3d& gravity,
-                       const VectorXd& armature, const std::vector<int>& hand_parents,
-                       const std::vector<Eigen::Matrix4d>& hand_placements,
-                       const std::vector<Eigen::Matrix4d>& grasp_placements,
-                       const std::vector<int>& arm_roots, double baumgarte_Kp,
-                       double baumgarte_Kd, double accuracy, double mu, int max_iter,
-                       const std::vector<int>& v_starts, const std::vector<int>& v_sizes, int k)
-    : pin_(new CarryPin), planar_(planar), v_starts_(v_starts), v_sizes_(v_sizes),
-      arm_roots_(arm_roots), k_(k), cdim_(planar ? 3 : 6) {
-  if (hand_parents.size() != 2 || hand_placements.size() != 2 || grasp_placements.size() != 2 ||
-      v_starts.size() != 2 || v_sizes.size() != 2 || arm_roots.size() != 2)
-    throw std::invalid_argument("closed chain: two hands, two grasps, two arms");
-  if (k < 1 || k > 3) throw std::invalid_argument("closed chain: task dimension 1-3");
-  if (!(max_iter >= 1) || !(mu >= 0) || !(accuracy >= 0))
-    throw std::invalid_argument("closed chain: proximal settings");
+namespace {
+
+[[noreturn]] void bad_chain(const std::string& field, const std::string& received,
+                            const std::string& expected) {
+  throw std::invalid_argument("ChainSpec." + field + ": received " + received +
+                              ", expected " + expected + " (set spec." + field + ")");
+}
+
+}  // namespace
+
+// The fields of the spec that the constructor does not check against the model it builds:
+// named when missing (left at the default) or out of range.
+void check_chain_spec(const ChainSpec& s) {
+  if (s.arms.empty()) bad_chain("arms", "no joints", "one JointSpec per arm joint");
+  if (s.object_joint != "planar" && s.object_joint != "free_flyer")
+    bad_chain("object_joint", "'" + s.object_joint + "'", "'planar' or 'free_flyer'");
+  if (!s.object_placement.allFinite() || !std::isfinite(s.object_mass) ||
+      !s.object_lever.allFinite() || !s.object_inertia.allFinite())
+    bad_chain("object_placement, object_mass, object_lever, object_inertia",
+              "a non-finite (or no) value",
+              "the object joint's placement (4, 4), the object's mass [kg], centre (3,) [m] "
+              "and inertia (3, 3) [kg m^2]");
+  if (!s.gravity.allFinite()) bad_chain("gravity", "a non-finite (or no) value", "(3,) [m/s^2]");
+  const auto two = [](size_t n, const char* field) {
+    if (n != 2) bad_chain(field, std::to_string(n) + " entries", "2 (one per arm)");
+  };
+  two(s.hand_parents.size(), "hand_parents");
+  two(s.hand_placements.size(), "hand_placements");
+  two(s.grasp_placements.size(), "grasp_placements");
+  two(s.arm_roots.size(), "arm_roots");
+  two(s.v_starts.size(), "v_starts");
+  two(s.v_sizes.size(), "v_sizes");
+  if (s.task_dim < 1 || s.task_dim > 3)
+    bad_chain("task_dim", std::to_string(s.task_dim), "the task dimension, 1 to 3");
+  if (!std::isfinite(s.baumgarte_Kp) || !std::isfinite(s.baumgarte_Kd))
+    bad_chain("baumgarte_Kp, baumgarte_Kd", "a non-finite (or no) value",
+              "the constraints' Baumgarte gains");
+  if (!(s.max_iter >= 1) || !(s.mu >= 0) || !(s.accuracy >= 0))
+    bad_chain("accuracy, mu, max_iter",
+              std::to_string(s.accuracy) + ", " + std::to_string(s.mu) + ", " +
+                  std::to_string(s.max_iter),
+              "the proximal settings: accuracy >= 0, mu >= 0, max_iter >= 1");
+}
+
+CarryChain::CarryChain(const ChainSpec& spec)
+    : pin_(new CarryPin), planar_(spec.object_joint == "planar"), v_starts_(spec.v_starts),
+      v_sizes_(spec.v_sizes), arm_roots_(spec.arm_roots), k_(spec.task_dim),
+      cdim_(planar_ ? 3 : 6) {
+  check_chain_spec(spec);
+  const std::vector<JointSpec>& arms = spec.arms;
+  const bool planar = planar_;
+  const Eigen::Matrix4d& object_placement = spec.object_placement;
+  const double object_mass = spec.object_mass;
+  const Eigen::Vector3d& object_lever = spec.object_lever;
+  const Eigen::Matrix3d& object_inertia = spec.object_inertia;
+  const Eigen::Vector3d& gravity = spec.gravity;
+  const VectorXd& armature = spec.armature;
+  const std::vector<int>& hand_parents = spec.hand_parents;
+  const std::vector<Eigen::Matrix4d>& hand_placements = spec.hand_placements;
+  const std::vector<Eigen::Matrix4d>& grasp_placements = spec.grasp_placements;
+  const std::vector<int>& arm_roots = spec.arm_roots;
+  const std::vector<int>& v_starts = spec.v_starts;
+  const std::vector<int>& v_sizes = spec.v_sizes;
+  const double baumgarte_Kp = spec.baumgarte_Kp, baumgarte_Kd = spec.baumgarte_Kd;
+  const double accuracy = spec.accuracy, mu = spec.mu;
+  const int max_iter = spec.max_iter;
   Model& model = pin_->model;
   for (const auto& j : arms) {
     if (j.parent < 0 || j.parent >= static_cast<int>(model.njoints))
-      throw std::invalid_argument("closed chain: joint " + j.name + " has no parent yet");
+      bad_chain("arms[" + std::to_string(model.njoints - 1) + "].parent",
+                std::to_string(j.parent) + " (joint " + j.name + ")",
+                "a joint before it, 0 (the world) to " + std::to_string(model.njoints - 1));
     pin::JointIndex id;
     if (j.axis == 'x')
       id = model.addJoint(j.parent, pin::JointModelRX(), se3(j.placement), j.name);
@@ -155,7 +205,8 @@ CarryChain::CarryChain(const std::vector<JointSpec>& arms, bool planar,
     else if (j.axis == 'z')
       id = model.addJoint(j.parent, pin::JointModelRZ(), se3(j.placement), j.name);
     else
-      throw std::invalid_argument("closed chain: arm joints turn about x, y or z");
+      bad_chain("arms[" + std::to_string(model.njoints - 1) + "].axis",
+                std::string("'") + j.axis + "'", "'x', 'y' or 'z'");
     model.appendBodyToJoint(id, pin::Inertia(j.mass, j.lever, j.inertia), pin::SE3::Identity());
   }
   nq_arms_ = model.nq;
@@ -164,7 +215,12 @@ CarryChain::CarryChain(const std::vector<JointSpec>& arms, bool planar,
     if (v_starts[i] < 0 || v_sizes[i] < 1 || v_starts[i] + v_sizes[i] > nv_arms_ ||
         arm_roots[i] < 1 || arm_roots[i] >= static_cast<int>(model.njoints) ||
         hand_parents[i] < 1 || hand_parents[i] >= static_cast<int>(model.njoints))
-      throw std::invalid_argument("closed chain: arm slices, roots or hand joints");
+      bad_chain("v_starts, v_sizes, arm_roots, hand_parents",
+                "arm " + std::to_string(i) + ": slice " + std::to_string(v_starts[i]) + " + " +
+                    std::to_string(v_sizes[i]) + ", root " + std::to_string(arm_roots[i]) +
+                    ", hand joint " + std::to_string(hand_parents[i]),
+                "a slice within the arms' nv = " + std::to_string(nv_arms_) +
+                    " velocities and joints 1 to " + std::to_string(model.njoints - 1));
   const pin::SE3 Mo = se3(object_placement);
   if (planar)
     pin_->object_joint = model.addJoint(0, pin::JointModelPlanar(), Mo, "object");
@@ -173,7 +229,9 @@ CarryChain::CarryChain(const std::vector<JointSpec>& arms, bool planar,
   model.appendBodyToJoint(pin_->object_joint,
                           pin::Inertia(object_mass, object_lever, object_inertia),
                           pin::SE3::Identity());
-  if (armature.size() != model.nv) throw std::invalid_argument("closed chain: armature size");
+  if (armature.size() != model.nv)
+    bad_chain("armature", std::to_string(armature.size()) + " entries",
+              "(nv,) = (" + std::to_string(model.nv) + ",), the arms' and the object's [kg m^2]");
   model.armature = armature;
   model.gravity.linear(gravity);
   for (int i = 0; i < 2; ++i)
@@ -415,6 +473,7 @@ CarryRun CarryChain::run(const VectorXd& q0, const VectorXd& v0, double dt, int 
       }
       if (!q.allFinite() || !v.allFinite()) {
         out.filled = j;
+        out.status = Status::diverged;
         return out;
       }
     }

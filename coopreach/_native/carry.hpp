@@ -10,6 +10,7 @@
 #pragma once
 
 #include <memory>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -18,6 +19,7 @@
 // What a run records at each output sample (rows), besides Q, V and the dissipation D.
 struct CarryRun {
   int filled = 0;        // samples filled (stops at a non-finite state)
+  Status status = Status::ok;  // ok, or diverged (a non-finite state)
   RowMatrixXd Q, V;      // (N, nq), (N, nv)
   VectorXd D;            // dissipated energy [J]
   RowMatrixXd Lam;       // (N, 2 d) lambda at the sample (object on each hand, constraint frame)
@@ -30,6 +32,32 @@ struct CarryRun {
   VectorXd Power;        // (N,) lambda^T J_c v [W]
 };
 
+// The engine's description of a closed chain (CarryChain's constructor), filled by name
+// (coopreach/sim/carry_engine.py chain_spec). A field left at its default is missing:
+// check_chain_spec (carry.cpp) names it. The chain holds two arms; nv: the arms' joints.
+struct ChainSpec {
+  std::vector<JointSpec> arms;  // the arms' revolute joints (nv), each after its parent
+  std::string object_joint;     // "planar" (a pinned bar) or "free_flyer" (a welded box)
+  Eigen::Matrix4d object_placement = Eigen::Matrix4d::Constant(NAN);  // its joint, in the world
+  double object_mass = NAN;                                          // [kg]
+  Eigen::Vector3d object_lever = Eigen::Vector3d::Constant(NAN);     // its centre [m]
+  Eigen::Matrix3d object_inertia = Eigen::Matrix3d::Constant(NAN);   // at the centre [kg m^2]
+  Eigen::Vector3d gravity = Eigen::Vector3d::Constant(NAN);          // [m/s^2], world frame
+  VectorXd armature;                          // (nv of the chain: arms and object) [kg m^2]
+  std::vector<int> hand_parents;              // (2,) each hand frame's parent joint
+  std::vector<Eigen::Matrix4d> hand_placements;   // (2,) each hand frame in its parent
+  std::vector<Eigen::Matrix4d> grasp_placements;  // (2,) each grasp frame on the object
+  std::vector<int> arm_roots;                 // (2,) each arm's first joint
+  double baumgarte_Kp = NAN, baumgarte_Kd = NAN;  // the constraints' correction [1/s^2], [1/s]
+  double accuracy = NAN, mu = NAN;            // the proximal solver's accuracy and mu
+  int max_iter = 0;                           // its iterations at most
+  std::vector<int> v_starts, v_sizes;         // (2,) each arm's velocity slice
+  int task_dim = 0;                           // k: 2 (planar) or 3
+};
+
+// carry.cpp: throws std::invalid_argument naming the first field missing or out of range.
+void check_chain_spec(const ChainSpec& spec);
+
 struct CarryPin;  // carry.cpp: Pinocchio's model, data, constraints and work arrays
 
 class CarryChain {
@@ -37,16 +65,7 @@ class CarryChain {
   // arms: the arms' revolute joints (as FastLoop's); the object joint is appended under the
   // world at object_placement; hands: each arm's end frame (parent joint, placement); grasps:
   // the grasp frames on the object; arm_roots: each arm's first joint (its potential).
-  CarryChain(const std::vector<JointSpec>& arms, bool planar,
-             const Eigen::Matrix4d& object_placement, double object_mass,
-             const Eigen::Vector3d& object_lever, const Eigen::Matrix3d& object_inertia,
-             const Eigen::Vector3d& gravity, const VectorXd& armature,
-             const std::vector<int>& hand_parents,
-             const std::vector<Eigen::Matrix4d>& hand_placements,
-             const std::vector<Eigen::Matrix4d>& grasp_placements,
-             const std::vector<int>& arm_roots, double baumgarte_Kp, double baumgarte_Kd,
-             double accuracy, double mu, int max_iter, const std::vector<int>& v_starts,
-             const std::vector<int>& v_sizes, int k);
+  explicit CarryChain(const ChainSpec& spec);
   ~CarryChain();
   CarryChain(const CarryChain&) = delete;
   CarryChain& operator=(const CarryChain&) = delete;

@@ -13,13 +13,64 @@ inline void bind_carry(pybind11::module_& m) {
         py::arg("inertia"), py::arg("gravity"), py::arg("q0"), py::arg("v0"), py::arg("dt"),
         py::arg("n_steps"),
         "(q, v) of a free rigid body after n_steps of the closed chain's Lie-group RK4 step");
+  auto view = [](auto pm) {
+    return [pm](CarryRun& r) -> Eigen::Ref<std::decay_t<decltype(r.*pm)>> { return r.*pm; };
+  };
+  py::class_<CarryRun>(m, "CarryRun", "A closed-chain run's result (CarryChain.run), N rows")
+      .def_readonly("filled", &CarryRun::filled, "samples filled (before a non-finite state)")
+      .def_readonly("status", &CarryRun::status, "Status: ok or diverged")
+      .def_property_readonly("Q", view(&CarryRun::Q), "(N, nq) the chain's q")
+      .def_property_readonly("V", view(&CarryRun::V), "(N, nv) the chain's v")
+      .def_property_readonly("D", view(&CarryRun::D), "(N,) the dissipated energy [J]")
+      .def_property_readonly("lam", view(&CarryRun::Lam),
+                             "(N, 2 d) the constraint forces (object on each hand)")
+      .def_property_readonly("F", view(&CarryRun::F),
+                             "(N, 12) each hand's wrench on the object, world axes [N, N m]")
+      .def_property_readonly("X", view(&CarryRun::X), "(N, 6) the hand points, world [m]")
+      .def_property_readonly("Xo", view(&CarryRun::Xo),
+                             "(N, 3) the object's centre of mass, world [m]")
+      .def_property_readonly("potential", view(&CarryRun::Pot),
+                             "(N, 2) each arm's gravity potential [J]")
+      .def_property_readonly("drift", view(&CarryRun::Drift),
+                             "(N, 2) largest hand-to-grasp distance [m], weld rotation [rad]")
+      .def_property_readonly("E", view(&CarryRun::E),
+                             "(N,) kinetic + gravity potential energy [J]")
+      .def_property_readonly("power", view(&CarryRun::Power),
+                             "(N,) the constraint power lambda^T J_c v [W]");
+  py::class_<ChainSpec> spec(m, "ChainSpec",
+                             "The engine's description of a closed chain, by name "
+                             "(CarryChain(spec)): two arms and the object they hold.");
+  spec.def(py::init<>())
+#define CHAIN_FIELD(name, doc) .def_readwrite(#name, &ChainSpec::name, doc)
+      CHAIN_FIELD(arms, "list of JointSpec (nv): the arms' revolute joints, each after its parent")
+      CHAIN_FIELD(object_joint, "str: 'planar' (a pinned bar) or 'free_flyer' (a welded box)")
+      CHAIN_FIELD(object_placement, "(4, 4): the object joint's placement in the world [m]")
+      CHAIN_FIELD(object_mass, "float: the object's mass [kg]")
+      CHAIN_FIELD(object_lever, "(3,): the object's centre of mass in its joint's frame [m]")
+      CHAIN_FIELD(object_inertia, "(3, 3): the object's rotational inertia at its centre "
+                                  "[kg m^2]")
+      CHAIN_FIELD(gravity, "(3,): gravity, world frame [m/s^2]")
+      CHAIN_FIELD(armature, "(nv of the chain,): rotor inertias, arms then object [kg m^2]")
+      CHAIN_FIELD(hand_parents, "list of int (2): each hand frame's parent joint")
+      CHAIN_FIELD(hand_placements, "list of (4, 4) (2): each hand frame in its parent [m]")
+      CHAIN_FIELD(grasp_placements, "list of (4, 4) (2): each grasp frame on the object [m]")
+      CHAIN_FIELD(arm_roots, "list of int (2): each arm's first joint")
+      CHAIN_FIELD(baumgarte_Kp, "float: the constraints' Baumgarte stiffness [1/s^2]")
+      CHAIN_FIELD(baumgarte_Kd, "float: the constraints' Baumgarte damping [1/s]")
+      CHAIN_FIELD(accuracy, "float: the proximal solver's absolute accuracy")
+      CHAIN_FIELD(mu, "float: the proximal solver's mu")
+      CHAIN_FIELD(max_iter, "int: the proximal solver's iterations at most")
+      CHAIN_FIELD(v_starts, "list of int (2): each arm's first velocity index")
+      CHAIN_FIELD(v_sizes, "list of int (2): each arm's number of velocities")
+      CHAIN_FIELD(task_dim, "int: k, the task dimension: 2 (planar) or 3");
+#undef CHAIN_FIELD
+  spec.attr("FIELDS") = py::make_tuple(
+      "arms", "object_joint", "object_placement", "object_mass", "object_lever",
+      "object_inertia", "gravity", "armature", "hand_parents", "hand_placements",
+      "grasp_placements", "arm_roots", "baumgarte_Kp", "baumgarte_Kd", "accuracy", "mu",
+      "max_iter", "v_starts", "v_sizes", "task_dim");
   py::class_<CarryChain>(m, "CarryChain")
-      .def(py::init<const std::vector<JointSpec>&, bool, const Eigen::Matrix4d&, double,
-                    const Eigen::Vector3d&, const Eigen::Matrix3d&, const Eigen::Vector3d&,
-                    const VectorXd&, const std::vector<int>&,
-                    const std::vector<Eigen::Matrix4d>&, const std::vector<Eigen::Matrix4d>&,
-                    const std::vector<int>&, double, double, double, double, int,
-                    const std::vector<int>&, const std::vector<int>&, int>())
+      .def(py::init<const ChainSpec&>(), py::arg("spec"))
       .def("set_linear", &CarryChain::set_linear)
       .def("add_spring", &CarryChain::add_spring)
       .def("set_gravity", &CarryChain::set_gravity)
@@ -47,19 +98,6 @@ inline void bind_carry(pybind11::module_& m) {
           py::gil_scoped_release release;
           r = c.run(q0, v0, dt, every, n_out);
         }
-        py::dict out;
-        out["filled"] = r.filled;
-        out["Q"] = r.Q;
-        out["V"] = r.V;
-        out["D"] = r.D;
-        out["lam"] = r.Lam;
-        out["F"] = r.F;
-        out["X"] = r.X;
-        out["Xo"] = r.Xo;
-        out["potential"] = r.Pot;
-        out["drift"] = r.Drift;
-        out["E"] = r.E;
-        out["power"] = r.Power;
-        return out;
+        return r;
       });
 }

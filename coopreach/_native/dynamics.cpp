@@ -10,13 +10,17 @@
 //     (a task spring may be saturated: f = Kp dx min(1, r0 / r), r = |dx|_Kp)
 //     a   = ABA(q, v, tau)
 //
-// The acceleration runs Pinocchio's ABA (world convention) pass by pass: its first forward
-// pass, which reads q and v but not tau, leaves the joint placements data.oMi and the joint
-// Jacobian data.J exactly as computeJointJacobians leaves them; the torque is assembled from
-// them (the end frames' placements and Jacobians), then ABA's backward and second forward
-// passes run on it. The kinematics are computed once per evaluation instead of twice; the
-// arithmetic of each quantity is Pinocchio's own (pinocchio::impl's pass visitors, which
-// pinocchio::aba(..., Convention::WORLD) runs in the same order).
+// The acceleration runs ABA (world convention) pass by pass (aba_world.hpp: Pinocchio's own
+// passes, vendored): its first forward pass, which reads q and v but not tau, leaves the
+// joint placements data.oMi and the joint Jacobian data.J exactly as computeJointJacobians
+// leaves them; the torque is assembled from them (the end frames' placements and
+// Jacobians), then ABA's backward and second forward passes run on it. The kinematics are
+// computed once per evaluation instead of twice; the arithmetic of each quantity is
+// Pinocchio's own, in the order pinocchio::aba(..., Convention::WORLD) runs it.
+//
+// Every acceleration the engine computes goes through FastLoop::evaluate (the integrators,
+// the sampled run's plant, the bindings): the one place where the rigid-body dynamics meet
+// the controller's torque.
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
@@ -25,46 +29,44 @@
 
 #include <chrono>
 
+#include "aba_world.hpp"
 #include "pin_model.hpp"
 
-namespace {
-
-using JointIndex = Model::JointIndex;
-
-}  // namespace
-
-// ABA's first forward pass (pinocchio::impl::abaWorldConvention): placements, Jacobian
-// columns, spatial velocities, bias accelerations and articulated inertias at (q, v).
+// ABA's first forward pass (aba_world::kinematics): placements, Jacobian columns, spatial
+// velocities, bias accelerations and articulated inertias at (q, v).
 void FastLoop::aba_forward_kinematics(const VectorXd& q, const VectorXd& v) {
-  const Model& model = pin_->model;
-  Data& data = pin_->data;
-  typedef pin::impl::AbaWorldConventionForwardStep1<double, 0, RevoluteCollectionTpl,
-                                                    VectorXd, VectorXd>
-      Pass1;
-  data.oa_gf[0] = -model.gravity;
-  data.of[0].setZero();
-  for (JointIndex i = 1; i < static_cast<JointIndex>(model.njoints); ++i)
-    Pass1::run(model.joints[i], data.joints[i], Pass1::ArgsType(model, data, q, v));
+  coopreach::aba_world::kinematics(pin_->model, pin_->data, q, v);
 }
 
-namespace {
-
-// ABA's backward and second forward passes under tau, after aba_forward_kinematics at the
-// same (q, v); returns data.ddq.
-const VectorXd& aba_finish(const Model& model, Data& data, const VectorXd& tau) {
-  typedef pin::impl::AbaWorldConventionBackwardStep<double, 0, RevoluteCollectionTpl> Pass2;
-  typedef pin::impl::AbaWorldConventionForwardStep2<double, 0, RevoluteCollectionTpl> Pass3;
-  data.u = tau;
-  for (JointIndex i = static_cast<JointIndex>(model.njoints) - 1; i > 0; --i)
-    Pass2::run(model.joints[i], data.joints[i], Pass2::ArgsType(model, data));
-  for (JointIndex i = 1; i < static_cast<JointIndex>(model.njoints); ++i)
-    Pass3::run(model.joints[i], data.joints[i], Pass3::ArgsType(model, data));
-  for (JointIndex i = static_cast<JointIndex>(model.njoints) - 1; i > 0; --i)
-    data.of[model.parents[i]] += data.of[i];
-  return data.ddq;
+// The dynamics evaluation: a = ABA(q, v, tau(t_, q, v) + extra), extra (nv) or none. The
+// rigid-body kinematics of ABA's first pass serve the torque, then ABA finishes under it.
+const VectorXd& FastLoop::evaluate(const VectorXd& q, const VectorXd& v,
+                                   const VectorXd* extra) {
+  aba_forward_kinematics(q, v);
+  torques_from_kinematics(q, v);
+  if (extra) tau_ += *extra;
+  return coopreach::aba_world::finish(pin_->model, pin_->data, tau_);
 }
 
-}  // namespace
+VectorXd FastLoop::aba(const VectorXd& q, const VectorXd& v, const VectorXd& tau) {
+  if (q.size() != pin_->model.nq || v.size() != nv_ || tau.size() != nv_)
+    throw std::invalid_argument("aba: q (nq), v (nv) and tau (nv)");
+  aba_forward_kinematics(q, v);
+  return coopreach::aba_world::finish(pin_->model, pin_->data, tau);
+}
+
+MatrixXd FastLoop::end_jacobian(int i, const VectorXd& q, const VectorXd& v) {
+  if (i < 0 || i >= static_cast<int>(pin_->frames.size()))
+    throw std::invalid_argument("end_jacobian: an end frame index");
+  if (q.size() != pin_->model.nq || v.size() != nv_)
+    throw std::invalid_argument("end_jacobian: q (nq) and v (nv)");
+  aba_forward_kinematics(q, v);
+  pin::updateFramePlacement(pin_->model, pin_->data, pin_->frames[i]);
+  pin_->J.setZero();
+  pin::getFrameJacobian(pin_->model, pin_->data, pin_->frames[i], pin::LOCAL_WORLD_ALIGNED,
+                        pin_->J);
+  return pin_->J;
+}
 
 // q_out = q (+) dq on the configuration manifold (pinocchio::integrate)
 void FastLoop::integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const {
@@ -79,18 +81,13 @@ bool FastLoop::needs_kinematics() const {
 }
 
 const VectorXd& FastLoop::acceleration(const VectorXd& q, const VectorXd& v) {
-  aba_forward_kinematics(q, v);
-  torques_from_kinematics(q, v);
-  return aba_finish(pin_->model, pin_->data, tau_);
+  return evaluate(q, v, nullptr);
 }
 
 const VectorXd& FastLoop::acceleration_with(double t, const VectorXd& q, const VectorXd& v,
                                             const VectorXd& extra) {
   t_ = t;
-  aba_forward_kinematics(q, v);
-  torques_from_kinematics(q, v);
-  tau_ += extra;
-  return aba_finish(pin_->model, pin_->data, tau_);
+  return evaluate(q, v, &extra);
 }
 
 const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
@@ -131,7 +128,7 @@ const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const Vecto
           pin_->J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * b.force(x);
     }
   }
-  if (gravity_arms_[0] || gravity_arms_[1]) {
+  if (std::any_of(gravity_arms_.begin(), gravity_arms_.end(), [](int g) { return g != 0; })) {
     const VectorXd& g = pin::computeGeneralizedGravity(model, data, q);
     for (size_t i = 0; i < v_starts_.size(); ++i)
       if (gravity_arms_[i]) tau_.segment(v_starts_[i], v_sizes_[i]) += g.segment(v_starts_[i], v_sizes_[i]);
@@ -271,7 +268,7 @@ double FastLoop::floor_us(const VectorXd& q, const VectorXd& v, const VectorXd& 
       pin::getFrameJacobian(model, data, f, pin::LOCAL_WORLD_ALIGNED, pin_->J);
       sink += pin_->J(0, 0);
     }
-    sink += pin::impl::abaWorldConvention(model, data, q, v, tau)(0);  // aba(..., WORLD)
+    sink += pin::aba(model, data, q, v, tau, pin::Convention::WORLD)(0);
   }
   const double us = std::chrono::duration<double, std::micro>(
       std::chrono::steady_clock::now() - start).count();

@@ -157,10 +157,12 @@ std::vector<FixedRun> run_many_fixed(const std::vector<FastLoop*>& loops,
     out[i].D = VectorXd::Zero(n_out);
   }
   auto work = [&](size_t start, size_t stride) {
-    for (size_t i = start; i < n; i += stride)
+    for (size_t i = start; i < n; i += stride) {
       out[i].filled = loops[i]->run_fixed(q0s[i], v0s[i], dt, every, n_out, last_dt,
                                           last_steps, rk4, blowup, out[i].Q, out[i].V,
                                           out[i].D);
+      out[i].status = out[i].filled < n_out ? Status::diverged : Status::ok;
+    }
   };
   const size_t T = std::max(1, threads);
   std::vector<std::thread> pool;

@@ -23,15 +23,53 @@ using Eigen::MatrixXd;
 using Eigen::VectorXd;
 using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+// One revolute joint of the model (coopreach/sim/compiled.py joint_specs).
 struct JointSpec {
-  int parent;
-  char axis;  // 'x', 'y' or 'z'
-  Eigen::Matrix4d placement;
-  double mass;
-  Eigen::Vector3d lever;
-  Eigen::Matrix3d inertia;
+  int parent = -1;  // the parent joint's index (0: the world), before this joint's
+  char axis = '?';  // 'x', 'y' or 'z'
+  Eigen::Matrix4d placement = Eigen::Matrix4d::Constant(NAN);  // in the parent joint's frame
+  double mass = NAN;                                            // the body's mass [kg]
+  Eigen::Vector3d lever = Eigen::Vector3d::Constant(NAN);       // its centre of mass [m]
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Constant(NAN);     // at the centre [kg m^2]
   std::string name;
 };
+
+// What a run ended with (every run's result: AdaptiveRun, FixedRun, SampledAdvance,
+// CarryRun). The values are the engine's former integer codes.
+enum class Status : int {
+  ok = 0,                // done: every sample filled
+  diverged = 1,          // a non-finite or blown-up state (at t_bad)
+  over_evaluations = 2,  // over the evaluation budget
+  over_wall_time = 3,    // over the wall-time budget
+  interrupted = 4,       // a signal (SIGINT, SIGTERM): its Python exception is set
+  stiff = 5,             // too stiff: the projected evaluations are over the budget
+  invisible = 6,         // sampled run: a camera frame missed an end point
+};
+
+// The engine's description of a closed loop (FastLoop's constructor), filled by name
+// (coopreach/sim/compiled.py engine_spec). A field left at its default is missing:
+// check_spec (model.cpp) names it. n: the arms (2 for a pair), nv: the joints, k: the task
+// dimension; the controller is tau = c - A q - B v - sum_s J_s^T Kp_s (x_s - x_d,s) + g_i(q).
+struct EngineSpec {
+  std::vector<JointSpec> joints;  // the model's joints (nv), each after its parent
+  Eigen::Vector3d gravity = Eigen::Vector3d::Constant(NAN);  // [m/s^2], world frame
+  VectorXd armature;                                        // (nv,) rotor inertias [kg m^2]
+  std::vector<int> ee_parents;                  // (n,) each arm's end frame's parent joint
+  std::vector<Eigen::Matrix4d> ee_placements;   // (n,) each end frame in its parent (4, 4)
+  std::vector<int> v_starts, v_sizes;           // (n,) each arm's velocity slice
+  int task_dim = 0;                             // k: 2 (planar) or 3
+  std::vector<int> spring_arms;                 // (s,) each task spring's arm
+  std::vector<MatrixXd> spring_Kp;              // (s,) its stiffness (k, k) [N/m]
+  std::vector<VectorXd> spring_xd;              // (s,) its rest point (k,) [m]
+  MatrixXd A, B;                                // (nv, nv) [N m/rad], [N m s/rad]
+  VectorXd c;                                   // (nv,) [N m]
+  MatrixXd D;                                   // (nv, nv) the dissipation matrix [N m s/rad]
+  std::vector<int> gravity_arms;                // (n,) 1: the arm's gravity compensated
+};
+
+// model.cpp: throws std::invalid_argument naming the first field missing or of the wrong
+// shape (what was received, what was expected).
+void check_spec(const EngineSpec& spec);
 
 // T(t) = T0 + sum_k a_k sin(w_k t + phi_k): coopreach/delays.py's DelayProfile.
 struct Profile {
@@ -160,15 +198,14 @@ struct Diagnostics {
 // What an adaptive run returns (FastLoop::run_adaptive).
 struct AdaptiveRun {
   int filled = 0;          // samples filled
-  int status = 0;          // 0 done, 1 diverged (at t_bad), 2 over the evaluation budget,
-                           // 3 over the wall-time budget, 4 interrupted by a signal (its
-                           // Python exception set), 5 too stiff (projected over budget)
+  Status status = Status::ok;  // ok, diverged (at t_bad), over_evaluations, over_wall_time,
+                               // interrupted (its Python exception set), stiff
   double t_bad = NAN;      // time of the divergence [s]
   double t_reached = 0.0;  // last accepted step [s]
   long evaluations = 0;    // right-hand-side evaluations
   long steps = 0, rejected = 0;
-  double projected = 0.0;  // status 5: evaluations the run would need at its last rate
-  double h_mean = 0.0;     // status 5: the mean accepted step of the last window [s]
+  double projected = 0.0;  // stiff: evaluations the run would need at its last rate
+  double h_mean = 0.0;     // stiff: the mean accepted step of the last window [s]
   RowMatrixXd Q, V, Tau;   // samples (N, nv); Tau only for delayed loops
   VectorXd D;              // the dissipation integral at the samples [J]
 };
@@ -177,13 +214,7 @@ struct PinModel;  // Pinocchio's model, data and work arrays (pin_model.hpp)
 
 class FastLoop {
  public:
-  FastLoop(const std::vector<JointSpec>& joints, const Eigen::Vector3d& gravity,
-           const VectorXd& armature, const std::vector<int>& ee_parents,
-           const std::vector<Eigen::Matrix4d>& ee_placements, const std::vector<int>& v_starts,
-           const std::vector<int>& v_sizes, int k, const std::vector<int>& spring_arms,
-           const std::vector<MatrixXd>& spring_Kp, const std::vector<VectorXd>& spring_xd,
-           const MatrixXd& A, const MatrixXd& B, const VectorXd& c, const MatrixXd& D,
-           const std::vector<int>& gravity_arms);  // model.cpp
+  explicit FastLoop(const EngineSpec& spec);  // model.cpp (check_spec first)
   ~FastLoop();
   FastLoop(const FastLoop&) = delete;
   FastLoop& operator=(const FastLoop&) = delete;
@@ -248,8 +279,12 @@ class FastLoop {
                            const std::function<void(double)>& progress,
                            const std::function<bool()>& interrupted = nullptr);
 
-  // dynamics.cpp: a = ABA(q, v, tau(t, q, v)); also leaves tau_ set.
+  // dynamics.cpp: a = ABA(q, v, tau(t, q, v)); also leaves tau_ set (evaluate).
   const VectorXd& acceleration(const VectorXd& q, const VectorXd& v);
+  // dynamics.cpp: the rigid-body dynamics alone, a = ABA(q, v, tau) (aba_world.hpp), and
+  // end frame i's 6 x nv LOCAL_WORLD_ALIGNED Jacobian from ABA's first pass (for the tests)
+  VectorXd aba(const VectorXd& q, const VectorXd& v, const VectorXd& tau);
+  MatrixXd end_jacobian(int i, const VectorXd& q, const VectorXd& v);
   const VectorXd& torques(const VectorXd& q, const VectorXd& v);
   // tau(t, q, v) from the kinematics already in the data (data.oMi and data.J at q: after
   // computeJointJacobians or ABA's first pass), when the terms need them
@@ -289,6 +324,9 @@ class FastLoop {
   std::vector<ImageBlock> images_;
   std::vector<EnergyBlock> energies_;
   void energy_torques(const VectorXd& q, const VectorXd& v);  // dynamics.cpp
+  // dynamics.cpp: THE dynamics evaluation, which every acceleration goes through:
+  // a = ABA(q, v, tau(t_, q, v) + extra) with extra (nv) or nullptr
+  const VectorXd& evaluate(const VectorXd& q, const VectorXd& v, const VectorXd* extra);
   std::vector<int> v_starts_, v_sizes_;
   MatrixXd A_, B_;
   VectorXd c_;
@@ -304,11 +342,15 @@ class FastLoop {
   VectorXd past_;
 };
 
-// integrators.cpp: many loops' fixed-step runs in parallel threads (each owns its model).
+// What a fixed-step run returns (FastLoop::run_fixed; run_many_fixed, in parallel threads,
+// each loop its own model).
 struct FixedRun {
-  int filled;
-  RowMatrixXd Q, V;
-  VectorXd D;
+  int filled = 0;              // samples filled (stops at a non-finite or blown-up state)
+  Status status = Status::ok;  // ok or diverged
+  RowMatrixXd Q, V;            // (N, nv) [rad], [rad/s]
+  VectorXd D;                  // (N,) the dissipation integral [J]
+  RowMatrixXd Tau;             // (N, nv) the torque at the samples [N m]; delayed runs only
+  RowMatrixXd Live;            // (N, 2 waves) each wave's storage [J], supply [W]; idem
 };
 std::vector<FixedRun> run_many_fixed(const std::vector<FastLoop*>& loops,
                                      const std::vector<VectorXd>& q0s,
@@ -368,6 +410,13 @@ struct SampledState {
   long invisible_at = -1;                   // the sample whose frame missed a point
 };
 
+// What SampledRun::advance returns: ok, diverged (the period of `sample` diverged) or
+// invisible (the frame of `sample` missed an end point); a signal raises in Python.
+struct SampledAdvance {
+  Status status = Status::ok;
+  long sample = -1;  // the sample k that stopped the call, or -1
+};
+
 class SampledRun {
  public:
   SampledRun(FastLoop* ctrl, FastLoop* plant, const SampledSettings& s, const VectorXd& q0,
@@ -375,11 +424,11 @@ class SampledRun {
   // Samples k in [k0, k1): read, compute, hold, write output row k / per_out when due, then
   // (k < n_samples) integrate over [k T_s, (k + 1) T_s). noise: (rows, nv) sigma * N(0, 1)
   // for sample k at row k - k0 (or empty); frame_noise: one row per frame exposed in
-  // [k0, k1) (the left point's pixel noise, then the right's), or empty. Returns -1, or
-  // the k whose period diverged, or the k whose frame missed a point (state().invisible_at),
-  // or -2 when `interrupted` (polled every 50 ms) returned true (a signal: its Python
-  // exception is set).
-  long advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
+  // [k0, k1) (the left point's pixel noise, then the right's), or empty. Returns ok, or
+  // diverged at the k whose period diverged, or invisible at the k whose frame missed a
+  // point (state().invisible_at), or interrupted when `interrupted` (polled every 50 ms)
+  // returned true (a signal: its Python exception is set).
+  SampledAdvance advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
                Eigen::Ref<RowMatrixXd> Q, Eigen::Ref<RowMatrixXd> V,
                Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau,
                const RowMatrixXd& frame_noise = RowMatrixXd(),

@@ -130,7 +130,7 @@ void SampledRun::stage(double t, const VectorXd& q, const VectorXd& v, VectorXd&
   re = v.dot(st_.held - tc_);
 }
 
-long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
+SampledAdvance SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& noise,
                          Eigen::Ref<RowMatrixXd> Q, Eigen::Ref<RowMatrixXd> V,
                          Eigen::Ref<RowMatrixXd> DE, Eigen::Ref<RowMatrixXd> Tau,
                          const RowMatrixXd& frame_noise,
@@ -161,7 +161,7 @@ long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& no
       frame_row += 1;
       if (!expose(t, q, with_noise ? &pn : nullptr)) {
         st_.invisible_at = k;
-        return k;
+        return {Status::invisible, k};
       }
     }
     if (noisy) nk = noise.row(k - k0).transpose();
@@ -203,7 +203,7 @@ long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& no
           last_poll = now;
           if (interrupted()) {  // the period is left unfinished: the run ends here
             st_.q = q; st_.v = v;
-            return -2;
+            return {Status::interrupted, -1};
           }
         }
       }
@@ -211,7 +211,7 @@ long SampledRun::advance(long k0, long k1, long n_samples, const RowMatrixXd& no
     st_.q = q; st_.v = v;
     if (!q.allFinite() || !v.allFinite() || q.cwiseAbs().maxCoeff() >= s_.blowup ||
         v.cwiseAbs().maxCoeff() >= s_.blowup)
-      return k;
+      return {Status::diverged, k};
   }
-  return -1;
+  return {Status::ok, -1};
 }

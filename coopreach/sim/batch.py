@@ -36,7 +36,13 @@ from .common import (
     run_metadata,
     steps_per_sample,
 )
-from .compiled import COMPILED_ADAPTIVE_METHODS, compile_loop, run_many, run_many_adaptive
+from .compiled import (
+    COMPILED_ADAPTIVE_METHODS,
+    Status,
+    compile_loop,
+    run_many,
+    run_many_adaptive,
+)
 from .integrators import FIXED_STEP_METHODS
 from .simulate import simulate
 
@@ -115,7 +121,8 @@ def simulate_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
                         [s[1] for s in starts], dt, every, len(t_out), last_dt, last_steps,
                         method == "rk4", BLOWUP_LIMIT, threads or os.cpu_count() or 1)
         per_step = 4 if method == "rk4" else 1
-        for i, (filled, Q, V, D) in zip(todo, runs, strict=True):
+        for i, r in zip(todo, runs, strict=True):
+            filled, Q, V, D = r.filled, r.Q, r.V, r.D
             meta = run_metadata(loops[i], method, "compiled", infos[i], dt=dt)
             meta["n_evaluations"] = per_step * every * (filled - 1)
             S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
@@ -158,21 +165,20 @@ def _adaptive_batch(loops: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any]
                              [budget.max_evaluations] * len(todo),
                              [budget.max_wall_s] * len(todo), threads or os.cpu_count() or 1)
     for i, run in zip(todo, runs, strict=True):
-        loop, filled = loops[i], run["filled"]
+        loop, filled = loops[i], run.filled
         meta = run_metadata(loop, method, "compiled", infos[i], rtol=rtol, atol=atol)
-        meta["n_evaluations"] = run["evaluations"]
+        meta["n_evaluations"] = run.evaluations
         S = None if signs[i] is None else np.asarray(signs[i], dtype=float)
-        traj = assemble(loop, t_out[:filled], run["Q"][:filled], run["V"][:filled],
-                        run["D"][:filled], meta, compiled[i], S, run=loop.start_run())
-        if run["status"] == 1:
-            results[i] = diverged(float(run["t_bad"]), run["Q"][filled - 1],
-                                  run["V"][filled - 1], traj)
-        elif run["status"] == 2:
-            results[i] = over_budget(budget.check(run["evaluations"], float(run["t_reached"]))
+        traj = assemble(loop, t_out[:filled], run.Q[:filled], run.V[:filled],
+                        run.D[:filled], meta, compiled[i], S, run=loop.start_run())
+        if run.status is Status.diverged:
+            results[i] = diverged(float(run.t_bad), run.Q[filled - 1], run.V[filled - 1], traj)
+        elif run.status is Status.over_evaluations:
+            results[i] = over_budget(budget.check(run.evaluations, float(run.t_reached))
                                      or "over the evaluation budget", traj)
-        elif run["status"] == 3:
+        elif run.status is Status.over_wall_time:
             results[i] = over_budget(f"the run went over its wall-time budget of "
-                                     f"{budget.max_wall_s:g} s by t = {run['t_reached']:.6g} s",
+                                     f"{budget.max_wall_s:g} s by t = {run.t_reached:.6g} s",
                                      traj)
         else:
             results[i] = traj

@@ -24,10 +24,14 @@ from typing import Any
 import numpy as np
 
 from ..carry.primitives import CHAIN_ENGINE_RUNS, combine_chain
+from ..exceptions import DimensionError
 from . import compiled as _engine
 
 _fastloop = _engine._fastloop  # coopreach.sim.compiled is the one module importing it
 AXES = _engine.AXES
+CHAIN_ARRAYS = ("Q", "V", "D", "lam", "F", "X", "Xo", "potential", "drift", "E", "power")
+"""The arrays of the engine's ``CarryRun`` (one row per sample) that :func:`run_chain`
+returns."""
 
 
 def why_not_chain_compiled(chain: Any, loop: Any) -> str | None:
@@ -55,6 +59,44 @@ def why_not_chain_compiled(chain: Any, loop: Any) -> str | None:
     return None
 
 
+def chain_fields(chain: Any, system: Any) -> dict[str, Any]:
+    """The fields of the engine's ``ChainSpec`` for ``chain`` held by the arms of ``system``."""
+    model = chain.model
+    obj = model.inertias[chain.object_joint]
+    hands = [model.frames[f] for f in system.ee_frame_ids]
+    prox = chain.prox
+    return dict(
+        arms=_engine.joint_specs(model, chain.object_joint),  # the arms' joints
+        object_joint="planar" if chain.planar else "free_flyer",
+        object_placement=model.jointPlacements[chain.object_joint].homogeneous,
+        object_mass=float(obj.mass), object_lever=np.array(obj.lever),
+        object_inertia=np.array(obj.inertia), gravity=np.array(model.gravity.linear),
+        armature=np.array(model.armature), hand_parents=[int(f.parentJoint) for f in hands],
+        hand_placements=[f.placement.homogeneous for f in hands],
+        grasp_placements=[M.homogeneous for M in chain.grasp_placements],
+        arm_roots=[int(r) for r in system._arm_roots], baumgarte_Kp=float(chain.gains.Kp),
+        baumgarte_Kd=float(chain.gains.Kd), accuracy=float(prox.absolute_accuracy),
+        mu=float(prox.mu), max_iter=int(prox.max_iter),
+        v_starts=[sl.start for sl in system.v_slices],
+        v_sizes=[sl.stop - sl.start for sl in system.v_slices],
+        task_dim=int(system.task_dim))
+
+
+def new_chain(spec: Any) -> Any:
+    """The engine's ``CarryChain`` of a ``ChainSpec`` (:func:`~coopreach.sim.compiled.fill_spec`).
+
+    Raises
+    ------
+    DimensionError
+        If a field of ``spec`` is missing or out of range (the engine's own check: the
+        message names the field, what it received and what it expected).
+    """
+    try:
+        return _fastloop.CarryChain(spec)
+    except ValueError as exc:
+        raise DimensionError(f"the compiled engine's chain spec: {exc}") from None
+
+
 def compile_chain(chain: Any, loop: Any) -> Any:
     """The compiled twin of ``chain`` under ``loop`` (a ``CarryChain``), or ``None``.
 
@@ -63,20 +105,7 @@ def compile_chain(chain: Any, loop: Any) -> Any:
     if why_not_chain_compiled(chain, loop) is not None:
         return None
     system = loop.system
-    model = chain.model
-    joints = _engine.joint_specs(model, chain.object_joint)  # the arms' joints
-    obj = model.inertias[chain.object_joint]
-    hands = [model.frames[f] for f in system.ee_frame_ids]
-    prox = chain.prox
-    fast = _fastloop.CarryChain(
-        joints, bool(chain.planar), model.jointPlacements[chain.object_joint].homogeneous,
-        float(obj.mass), np.array(obj.lever), np.array(obj.inertia),
-        np.array(model.gravity.linear), np.array(model.armature),
-        [int(f.parentJoint) for f in hands], [f.placement.homogeneous for f in hands],
-        [M.homogeneous for M in chain.grasp_placements], [int(r) for r in system._arm_roots],
-        float(chain.gains.Kp), float(chain.gains.Kd), float(prox.absolute_accuracy),
-        float(prox.mu), int(prox.max_iter), [sl.start for sl in system.v_slices],
-        [sl.stop - sl.start for sl in system.v_slices], int(system.task_dim))
+    fast = new_chain(_engine.fill_spec(_fastloop.ChainSpec, chain_fields(chain, system)))
     form = combine_chain([p for t in loop.terms for p in t.primitives(system)], system.nv,
                          system.task_dim)
     fast.set_linear(form.A, form.B, form.c, form.D)
@@ -108,11 +137,11 @@ def run_chain(fast: Any, q: Any, v: Any, dt: float, every: int, n_out: int,
     while True:
         n = min(chunk, n_out - 1 - i0) + 1
         run = fast.run(np.asarray(q, dtype=float), np.asarray(v, dtype=float), dt, every, n)
-        run["D"] = run["D"] + d0
-        parts.append({k: (val if i0 == 0 else val[1:]) for k, val in run.items()
-                      if k != "filled"})
-        if run["filled"] < n:
-            filled = i0 + run["filled"]
+        arrays = {k: getattr(run, k) for k in CHAIN_ARRAYS}
+        arrays["D"] = arrays["D"] + d0
+        parts.append({k: (val if i0 == 0 else val[1:]) for k, val in arrays.items()})
+        if run.filled < n:
+            filled = i0 + run.filled
             break
         filled = i0 + n
         i0 += n - 1
@@ -120,7 +149,7 @@ def run_chain(fast: Any, q: Any, v: Any, dt: float, every: int, n_out: int,
             progress(i0 * every * dt)
         if i0 >= n_out - 1:
             break
-        q, v, d0 = run["Q"][-1], run["V"][-1], float(run["D"][-1])
+        q, v, d0 = arrays["Q"][-1], arrays["V"][-1], float(arrays["D"][-1])
     out = {k: np.concatenate([p[k] for p in parts])[:filled] for k in parts[0]}
     out["filled"] = filled
     out["t"] = np.arange(filled) * (every * dt)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..budget import stiff_message
+from ..exceptions import DimensionError, UnknownNameError
 from ..terms import EnergyBlock, combine
 from ..terms.delayed_base import window_rule
 from .common import last_interval
@@ -33,6 +34,10 @@ try:  # the optional extension (setup.py builds it)
 except ImportError:  # pragma: no cover - exercised only without a compiler
     _fastloop = None  # type: ignore[assignment]
 
+Status = getattr(_fastloop, "Status", None)
+"""How an engine run ended (a Python enum: ``ok``, ``diverged``, ``over_evaluations``,
+``over_wall_time``, ``interrupted``, ``stiff``, ``invisible``), the ``status`` of every result
+object the engine returns; ``None`` without the engine."""
 AXES = {"JointModelRX": "x", "JointModelRY": "y", "JointModelRZ": "z"}
 COMPILED_ADAPTIVE_METHODS = ("DOP853", "RK45")
 """Adaptive methods the engine runs itself (:func:`run_adaptive_compiled`); scipy steps the
@@ -84,10 +89,110 @@ def joint_specs(model: Any, stop: int) -> list[Any]:
     for j in range(1, stop):
         inertia = model.inertias[j]
         specs.append(_fastloop.JointSpec(
-            int(model.parents[j]), AXES[model.joints[j].shortname()],
-            model.jointPlacements[j].homogeneous, float(inertia.mass),
-            np.array(inertia.lever), np.array(inertia.inertia), model.names[j]))
+            parent=int(model.parents[j]), axis=AXES[model.joints[j].shortname()],
+            placement=model.jointPlacements[j].homogeneous, mass=float(inertia.mass),
+            lever=np.array(inertia.lever), inertia=np.array(inertia.inertia),
+            name=model.names[j]))
     return specs
+
+
+def _received(value: Any) -> str:
+    """A short description of ``value`` for an error message: its shape, or its type."""
+    try:
+        shape = np.shape(value)
+    except (TypeError, ValueError):  # ragged sequences
+        return f"a {type(value).__name__} of {len(value)} items"
+    return f"shape {shape}" if shape else f"{value!r} ({type(value).__name__})"
+
+
+def engine_spec(**fields: Any) -> Any:
+    """The engine's ``EngineSpec`` with every field given by name.
+
+    Parameters
+    ----------
+    **fields
+        One value per name of ``EngineSpec.FIELDS`` (each field's docstring states its unit
+        and shape: ``help(coopreach._fastloop.EngineSpec)``).
+
+    Returns
+    -------
+    EngineSpec
+        The filled spec; :func:`new_engine` builds the ``FastLoop`` from it.
+
+    Raises
+    ------
+    UnknownNameError
+        If a name is not a field of ``EngineSpec``.
+    DimensionError
+        If a field is missing or its value does not convert (a wrong shape or type).
+    """
+    return fill_spec(_fastloop.EngineSpec, fields)
+
+
+def fill_spec(kind: Any, fields: dict[str, Any]) -> Any:
+    """A new ``kind`` (the engine's ``EngineSpec`` or ``ChainSpec``), filled by name.
+
+    Every field of ``kind.FIELDS`` is set from ``fields``.
+
+    Raises
+    ------
+    UnknownNameError
+        If a name is not a field of ``kind``.
+    DimensionError
+        If a field is missing or its value does not convert (a wrong shape or type).
+    """
+    names, what = tuple(kind.FIELDS), kind.__name__
+    unknown = sorted(set(fields) - set(names))
+    if unknown:
+        raise UnknownNameError(f"{what} has no field {unknown}: its fields are {list(names)}")
+    missing = [n for n in names if n not in fields]
+    if missing:
+        raise DimensionError(f"{what}: the fields {missing} are missing (received "
+                             f"{sorted(fields)}); give every field of {list(names)} by name")
+    spec = kind()
+    for name in names:
+        try:
+            setattr(spec, name, fields[name])
+        except TypeError:
+            doc = getattr(kind, name).__doc__
+            raise DimensionError(f"{what}.{name}: received {_received(fields[name])}, "
+                                 f"expected {doc}") from None
+    return spec
+
+
+def new_engine(spec: Any) -> Any:
+    """The engine (a ``FastLoop``) of an :func:`engine_spec`.
+
+    Raises
+    ------
+    DimensionError
+        If a field of ``spec`` has the wrong shape for the others (the engine's own check:
+        the message names the field, what it received and what it expected).
+    """
+    try:
+        return _fastloop.FastLoop(spec)
+    except ValueError as exc:
+        raise DimensionError(f"the compiled engine's spec: {exc}") from None
+
+
+def spec_fields(system: Any, form: Any) -> dict[str, Any]:
+    """The fields of the engine's ``EngineSpec`` for ``system`` under the controller ``form``.
+
+    ``form`` is the :func:`~coopreach.terms.combine` of the loop's primitives; the result
+    goes to :func:`engine_spec` (by name).
+    """
+    model = system.model
+    frames = [model.frames[f] for f in system.ee_frame_ids]
+    return dict(
+        joints=joint_specs(model, model.njoints), gravity=np.array(model.gravity.linear),
+        armature=np.array(model.armature), ee_parents=[int(f.parentJoint) for f in frames],
+        ee_placements=[f.placement.homogeneous for f in frames],
+        v_starts=[sl.start for sl in system.v_slices],
+        v_sizes=[sl.stop - sl.start for sl in system.v_slices], task_dim=system.task_dim,
+        spring_arms=[s.side for s in form.springs],
+        spring_Kp=[np.asarray(s.Kp, dtype=float) for s in form.springs],
+        spring_xd=[np.asarray(s.x_d, dtype=float) for s in form.springs],
+        A=form.A, B=form.B, c=form.c, D=form.D, gravity_arms=[int(g) for g in form.gravity])
 
 
 def compile_loop(loop: Any) -> Any:
@@ -99,18 +204,7 @@ def compile_loop(loop: Any) -> Any:
         return None
     system = loop.system
     form = combine([p for t in loop.terms for p in t.primitives(system)], system.nv)
-    model = system.model
-    joints = joint_specs(model, model.njoints)
-    frames = [model.frames[f] for f in system.ee_frame_ids]
-    starts = [sl.start for sl in system.v_slices]
-    sizes = [sl.stop - sl.start for sl in system.v_slices]
-    fast = _fastloop.FastLoop(
-        joints, np.array(model.gravity.linear), np.array(model.armature),
-        [int(f.parentJoint) for f in frames], [f.placement.homogeneous for f in frames],
-        starts, sizes, system.task_dim, [s.side for s in form.springs],
-        [np.asarray(s.Kp, dtype=float) for s in form.springs],
-        [np.asarray(s.x_d, dtype=float) for s in form.springs],
-        form.A, form.B, form.c, form.D, [int(g) for g in form.gravity])
+    fast = new_engine(engine_spec(**spec_fields(system, form)))
     for i, spring in enumerate(form.springs):
         if np.isfinite(spring.r0):
             fast.set_spring_saturation(i, float(spring.r0))
@@ -166,7 +260,10 @@ def _add_image(fast: Any, block: Any, k: int) -> None:
 def run_many(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: float,
              every: int, n_out: int, last_dt: float, last_steps: int, rk4: bool,
              blowup: float, threads: int) -> list[Any]:
-    """Fixed-step runs of many compiled loops in C++ threads (GIL released)."""
+    """Fixed-step runs of many compiled loops in C++ threads (GIL released).
+
+    One ``FixedRun`` per loop (``filled``, ``status``, ``Q``, ``V``, ``D``).
+    """
     return _fastloop.run_many(list(fasts), list(q0s), list(v0s), dt, every, n_out, last_dt,
                               last_steps, rk4, blowup, threads)
 
@@ -174,11 +271,13 @@ def run_many(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: f
 def _run_many_adaptive(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
                        t_out: Any, method: str, rtol: float, atol: float, blowup: float,
                        max_evaluations: Sequence[int], max_wall_s: Sequence[float],
-                       threads: int) -> list[dict[str, Any]]:
+                       threads: int) -> list[Any]:
     """Adaptive runs (DOP853, RK45) of many undelayed compiled loops in C++ threads.
 
-    Each is the engine's ``run_adaptive`` of its loop (the dict it returns), with its own
-    budget: ``max_evaluations[i]`` evaluations and ``max_wall_s[i]`` seconds from its start.
+    Each is the engine's ``run_adaptive`` of its loop (the ``AdaptiveRun`` it returns:
+    ``filled``, ``status``, ``t_bad``, ``t_reached``, ``evaluations``, ``Q``, ``V``, …),
+    with its own budget: ``max_evaluations[i]`` evaluations and ``max_wall_s[i]`` seconds
+    from its start.
     """
     return _fastloop.run_many_adaptive(
         list(fasts), [np.asarray(q, dtype=float) for q in q0s],
@@ -220,13 +319,14 @@ def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: 
         if tau is not None:
             # t restarts at each sample's time, as on the Python path: a constant delay's
             # t − T then meets the past's kink at 0 on the same side
-            filled, Qc, Vc, Dc, Tc, Wc = fast.run_fixed_at(
-                float(t_out[i0]), *args, np.asarray(t_out[i0: i1 + 1], dtype=float))
-            tau[i0: i0 + filled] = Tc[:filled]
-            if Wc.shape[1]:  # the wave channels' storage and supply at the samples
-                loop.record_engine_live(i0, Wc[:filled], run=run)
+            r = fast.run_fixed_at(float(t_out[i0]), *args,
+                                  np.asarray(t_out[i0: i1 + 1], dtype=float))
+            tau[i0: i0 + r.filled] = r.tau[:r.filled]
+            if r.live.shape[1]:  # the wave channels' storage and supply at the samples
+                loop.record_engine_live(i0, r.live[:r.filled], run=run)
         else:
-            filled, Qc, Vc, Dc = fast.run_fixed(*args)
+            r = fast.run_fixed(*args)
+        filled, Qc, Vc, Dc = r.filled, r.Q, r.V, r.D
         run.n_evaluations += (4 if method == "rk4" else 1) * every * (filled - 1)
         Q[i0 + 1: i0 + filled], Vv[i0 + 1: i0 + filled] = Qc[1:filled], Vc[1:filled]
         D[i0 + 1: i0 + filled] = d0 + Dc[1:filled]
@@ -272,22 +372,22 @@ def run_adaptive_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, meth
                             float(max_step),
                             np.asarray(breaks, dtype=float), blowup,
                             int(budget.max_evaluations), float(wall_left), progress)
-    state.n_evaluations += run["evaluations"]
-    filled = run["filled"]
-    Q[:filled], Vv[:filled], D[:filled] = run["Q"][:filled], run["V"][:filled], run["D"][:filled]
+    state.n_evaluations += run.evaluations
+    filled = run.filled
+    Q[:filled], Vv[:filled], D[:filled] = run.Q[:filled], run.V[:filled], run.D[:filled]
     if tau is not None:
-        tau[:filled] = run["tau"][:filled]
-    if run["status"] == 1:
-        return filled, float(run["t_bad"]), None
-    if run["status"] == 5:  # the engine's stiffness watch (coopreach.budget.StiffnessWatch)
-        return filled, None, stiff_message(method, float(run["t_reached"]),
-                                           float(run["h_mean"]), float(run["projected"]),
-                                           budget.max_evaluations, float(t_out[-1]))
-    if run["status"] in (2, 3):
-        evaluations = run["evaluations"] if run["status"] == 2 else 0
-        why = budget.check(evaluations, float(run["t_reached"]))
+        tau[:filled] = run.tau[:filled]
+    if run.status is Status.diverged:
+        return filled, float(run.t_bad), None
+    if run.status is Status.stiff:  # the engine's stiffness watch (budget.StiffnessWatch)
+        return filled, None, stiff_message(method, float(run.t_reached), float(run.h_mean),
+                                           float(run.projected), budget.max_evaluations,
+                                           float(t_out[-1]))
+    if run.status in (Status.over_evaluations, Status.over_wall_time):
+        evaluations = run.evaluations if run.status is Status.over_evaluations else 0
+        why = budget.check(evaluations, float(run.t_reached))
         return filled, None, why or (f"the run went over its wall-time budget of "
-                                     f"{budget.max_wall_s:g} s by t = {run['t_reached']:.6g} s")
+                                     f"{budget.max_wall_s:g} s by t = {run.t_reached:.6g} s")
     return filled, None, None
 
 
@@ -390,11 +490,12 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
         if visual is not None:
             n_frames = len(range(-(-k0 // frames_every) * frames_every, k1, frames_every))
             pixels = visual.draws(n_frames)
-        bad = run.advance(k0, k1, n_samples, empty if noise is None else noise, Q, Vv, DE, tau,
-                          np.zeros((0, 0)) if pixels is None else pixels)
-        if bad >= 0 and run.state()["invisible_at"] >= 0:
+        step = run.advance(k0, k1, n_samples, empty if noise is None else noise, Q, Vv, DE,
+                           tau, np.zeros((0, 0)) if pixels is None else pixels)
+        bad = -1 if step.status is Status.ok else step.sample
+        if step.status is Status.invisible:
             state = run.state()  # the frame at sample `bad` missed a point: say which
-            x = controller.system.end_points(state["q"])
+            x = controller.system.end_points(state.q)
             visual.rig.check_visible(x[0], "left end point", bad * controller.period)
             visual.rig.check_visible(x[1], "right end point", bad * controller.period)
         rows = range(-(-k0 // per_out), min(-(-k1 // per_out), len(t_out)))
@@ -416,10 +517,10 @@ def run_sampled_compiled(fasts: tuple[Any, Any], controller: Any, encoders: Any,
         chunk = int(min(most, max(1, min(8 * chunk, (k1 - k0) * SAMPLED_CHUNK_S / spent))))
         k0 = k1
     state = run.state()
-    controller.restore(held=state["held"], pending=state["pending"],
-                       v_estimate=state["v_estimate"], n_steps=int(state["steps"]),
-                       q_prev=state["q_prev"] if state["has_prev"] else None,
-                       clipped=state["clipped"], clipped_samples=int(state["clipped_samples"]))
+    controller.restore(held=state.held, pending=state.pending, v_estimate=state.v_estimate,
+                       n_steps=int(state.steps),
+                       q_prev=state.q_prev if state.has_prev else None,
+                       clipped=state.clipped, clipped_samples=int(state.clipped_samples))
     if visual is not None:
-        visual.n_frames = int(state["frames"])
+        visual.n_frames = int(state.frames)
     return filled, t_bad, why
