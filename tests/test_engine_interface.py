@@ -244,3 +244,14 @@ def test_a_chain_spec_field_missing_or_out_of_range_is_named():
                                       r"\(nv,\) = \(7,\)")):
         with pytest.raises(DimensionError, match=message):
             new_chain(compiled.fill_spec(_fastloop.ChainSpec, {**fields, name: value}))
+
+
+def test_a_build_from_before_the_spec_falls_back_to_python(monkeypatch):
+    """A stale extension without EngineSpec is not used: the run says to rebuild it."""
+    import types
+
+    stale = types.SimpleNamespace(FastLoop=_fastloop.FastLoop)
+    monkeypatch.setattr(compiled, "_fastloop", stale)
+    loop = scenarios.get("planar2-shared-base").closed_loop()
+    assert "predates its named spec" in compiled.why_not_compiled(loop)
+    assert compile_loop(loop) is None

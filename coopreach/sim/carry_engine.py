@@ -40,6 +40,8 @@ def why_not_chain_compiled(chain: Any, loop: Any) -> str | None:
         return "the compiled engine was not built (no C++ compiler at install)"
     if not hasattr(_fastloop, "CarryChain"):
         return "this build of the engine has no closed chain (rebuild the extension)"
+    if not hasattr(_fastloop, "ChainSpec"):
+        return "this build of the engine predates its named spec (rebuild the extension)"
     slow = loop.python_only_terms()
     if slow:
         return f"the terms {slow} have no compiled form"

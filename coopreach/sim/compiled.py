@@ -53,6 +53,8 @@ def why_not_compiled(loop: Any) -> str | None:
     """Why ``loop`` cannot run on the compiled engine, or ``None`` if it can."""
     if _fastloop is None:
         return "it was not built (no C++ compiler at install)"
+    if not hasattr(_fastloop, "EngineSpec"):
+        return "this build of the engine predates its named spec (rebuild the extension)"
     slow = loop.python_only_terms()
     if slow:
         return f"the terms {slow} have no compiled form"
