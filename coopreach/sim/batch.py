@@ -35,6 +35,7 @@ from .common import (
 )
 from .compiled import (
     COMPILED_ADAPTIVE_METHODS,
+    Status,
     compile_loop,
     dynamics_of,
     run_many,
@@ -167,9 +168,8 @@ class Batch:
         if self.fixed:
             dt = settings["dt"]
             last_steps, last_dt = last_interval(t_out, self.every, dt)
-            runs = run_many(self.fasts, q0s, v0s, dt, self.every, len(t_out), last_dt,
-                            last_steps, method == "rk4", BLOWUP_LIMIT, self.threads)
-            self.runs = [dict(filled=filled, Q=Q, V=V, D=D) for filled, Q, V, D in runs]
+            self.runs = run_many(self.fasts, q0s, v0s, dt, self.every, len(t_out), last_dt,
+                                 last_steps, method == "rk4", BLOWUP_LIMIT, self.threads)
         else:
             assert budget is not None
             self.runs = run_many_adaptive(
@@ -183,30 +183,30 @@ class Batch:
         """Per run, its trajectory, or the error (with the trajectory) of a run cut short."""
         return [self._result(k, r) for k, r in enumerate(self.runs)]
 
-    def _result(self, k: int, run: dict[str, Any]) -> Result:
-        loop, filled, t_out = self.loops[k], run["filled"], self.t_out
+    def _result(self, k: int, run: Any) -> Result:
+        loop, filled, t_out = self.loops[k], run.filled, self.t_out
         meta = run_metadata(loop, self.method, "compiled", self.infos[k], **self.settings)
         if self.fixed:
             per_step = 4 if self.method == "rk4" else 1
             meta["n_evaluations"] = per_step * self.every * (filled - 1)
-            status = 0 if filled == len(t_out) else 1
-            t_bad = float(t_out[filled]) if status else None
+            t_bad = float(t_out[filled]) if filled != len(t_out) else None
+            status = Status.ok if t_bad is None else Status.diverged
         else:
-            meta["n_evaluations"] = run["evaluations"]
-            status = run["status"]
-            t_bad = float(run["t_bad"]) if status == 1 else None
+            meta["n_evaluations"] = run.evaluations
+            status = run.status
+            t_bad = float(run.t_bad) if status is Status.diverged else None
         meta["dynamics"] = dynamics_of(self.fasts[k])
         mine = Outcome(filled, t_bad)
-        traj = trajectory_of(loop, t_out, run["Q"], run["V"], run["D"], mine, meta,
+        traj = trajectory_of(loop, t_out, run.Q, run.V, run.D, mine, meta,
                              self.fasts[k], sign_map_of(self.signs[k]), run=loop.start_run())
-        if status == 2:
+        if status is Status.over_evaluations:
             assert self.budget is not None
-            mine.why = (self.budget.check(run["evaluations"], float(run["t_reached"]))
+            mine.why = (self.budget.check(run.evaluations, float(run.t_reached))
                         or "over the evaluation budget")
-        elif status == 3:
+        elif status is Status.over_wall_time:
             assert self.budget is not None
             mine.why = (f"the run went over its wall-time budget of "
-                        f"{self.budget.max_wall_s:g} s by t = {run['t_reached']:.6g} s")
+                        f"{self.budget.max_wall_s:g} s by t = {run.t_reached:.6g} s")
         return outcome_error(mine, traj) or traj
 
 
