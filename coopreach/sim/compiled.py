@@ -200,7 +200,8 @@ def spec_fields(system: Any, form: Any) -> dict[str, Any]:
         spring_arms=[s.side for s in form.springs],
         spring_Kp=[np.asarray(s.Kp, dtype=float) for s in form.springs],
         spring_xd=[np.asarray(s.x_d, dtype=float) for s in form.springs],
-        A=form.A, B=form.B, c=form.c, D=form.D, gravity_arms=[int(g) for g in form.gravity])
+        A=form.A, B=form.B, c=form.c, D=form.D, gravity_arms=[int(g) for g in form.gravity]
+        + [0] * (len(system.v_slices) - len(form.gravity)))
 
 
 def compile_loop(loop: Any, dynamics: str | None = None) -> Any:

@@ -25,7 +25,7 @@ the graph does not have is an error, never dropped.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -37,14 +37,21 @@ from ..terms import (
     ChannelDelayed,
     CouplingDamper,
     CouplingSpring,
+    DelayedJointBlock,
     DelayedSpring,
+    GravityBlock,
+    JointBarrierBlock,
     JointDamping,
     JointSpring,
+    JointTanhBlock,
+    LinearJointBlock,
     LoopState,
     OutputCoupling,
+    Primitive,
     Samples,
     SignMapCoupling,
     TaskSpring,
+    TaskSpringBlock,
     Term,
 )
 from .graph import CouplingGraph, Edge
@@ -167,6 +174,29 @@ class OnArms(Term):
     def supply_samples(self, samples: Samples) -> Vector:
         """The inner term's [W]."""
         return self.inner.supply_samples(self.samples_at(samples))
+
+    def primitives(self, system: Any = None) -> tuple[Primitive, ...] | None:
+        """The inner term's compiled form on the team's stacked state, or ``None``.
+
+        The inner term builds its blocks on the view (its slices are the team's, its ``nv``
+        the team's), so a linear joint block is already over the whole state; a block's
+        side (0, 1 of the view) becomes the team's arm index. Blocks that read two arms'
+        end frames or a channel of their own (image springs, wave channels, energy terms)
+        keep the term on the Python path. ``system`` is ignored: the view is the system.
+        """
+        blocks = self.inner.primitives(self.view)  # type: ignore[arg-type]
+        if blocks is None:
+            return None
+        arms, out = self.view.arms, []
+        for b in blocks:
+            if isinstance(b, (TaskSpringBlock, GravityBlock)):
+                b = replace(b, side=arms[b.side])
+            elif isinstance(b, DelayedJointBlock):
+                b = replace(b, receiver=arms[b.receiver], source=arms[b.source])
+            elif not isinstance(b, (LinearJointBlock, JointTanhBlock, JointBarrierBlock)):
+                return None
+            out.append(b)
+        return tuple(out)
 
     def delays(self) -> tuple[DelayProfile, ...]:
         """The inner term's (T_ij, T_ji) for an edge."""

@@ -121,6 +121,10 @@ class TeamLoop:
         """min T(t) over the edges' delays [s] (inf when none)."""
         return min((p.T_min for p in self.delays), default=np.inf)
 
+    def python_only_terms(self) -> list[str]:
+        """The terms that have no compiled form (they keep the run on the Python path)."""
+        return [t.describe() for t in self.terms if t.primitives(self.system) is None]
+
     def edge_terms(self) -> list[OnArms]:
         """The terms on the graph's edges."""
         return [t for t in self.terms if t.edge is not None]

@@ -297,6 +297,7 @@ def combine(primitives: Sequence[Primitive], nv: int) -> CompiledForm:
         elif isinstance(p, TaskSpringBlock):
             form.springs.append(p)
         elif isinstance(p, GravityBlock):
+            form.gravity += [False] * (p.side + 1 - len(form.gravity))  # a team's arm i
             form.gravity[p.side] = True
         elif isinstance(p, DelayedJointBlock):
             form.delayed.append(p)
