@@ -33,16 +33,20 @@ def end_point_gap(a, b) -> float:
     return max(float(np.abs(xa - xb).max()) for xa, xb in zip(a.x, b.x, strict=True))
 
 
-@pytest.mark.parametrize(("name", "coupling", "t_final"), [
-    ("planar2-three-ring", "spring", 3.0), ("planar2-three-ring", "damper", 3.0),
-    ("planar2-three-ring", "output", 3.0), ("panda4-table-ring", "spring", 1.0)])
-def test_compiled_team_agrees_with_the_python_path(name: str, coupling: str,
-                                                   t_final: float) -> None:
+@pytest.mark.parametrize(("name", "coupling", "t_final", "dynamics"), [
+    ("planar2-three-ring", "spring", 3.0, "generated"),
+    ("planar2-three-ring", "spring", 3.0, "pinocchio"),
+    ("planar2-three-ring", "damper", 3.0, "pinocchio"),
+    ("planar2-three-ring", "output", 3.0, "generated"),
+    ("panda4-table-ring", "spring", 1.0, "pinocchio"),
+    ("panda4-table-ring", "spring", 1.0, "generated")])
+def test_compiled_team_agrees_with_the_python_path(name: str, coupling: str, t_final: float,
+                                                   dynamics: str) -> None:
     sc = scenarios.get(name, coupling=coupling)
-    tc = sc.simulate(t_final, **TIGHT)
+    tc = sc.simulate(t_final, dynamics=dynamics, **TIGHT)
     tp = sc.simulate(t_final, backend="python", **TIGHT)
     assert tc.info["backend"] == "compiled" and tp.info["backend"] == "python"
-    assert tc.info["dynamics"] == "pinocchio"  # generated dynamics take two arms
+    assert tc.info["dynamics"] == dynamics  # N-arm generated dynamics: every arm's frame
     assert end_point_gap(tc, tp) <= AGREE_M
     assert np.abs(tc.q - tp.q).max() <= AGREE_M  # rad, the same bound
     # the torques at the samples come from the same Python formula at nearly the same state
@@ -53,7 +57,7 @@ def test_compiled_team_agrees_with_the_python_path(name: str, coupling: str,
 def test_fixed_step_team_on_the_engine_matches_the_python_rk4() -> None:
     """RK4 is the same arithmetic on both paths: agreement to rounding (1e-12 m)."""
     sc = scenarios.get("planar2-three-ring")
-    tc = sc.simulate(0.5, method="rk4", dt=1e-3)
+    tc = sc.simulate(0.5, method="rk4", dt=1e-3, dynamics="pinocchio")
     tp = sc.simulate(0.5, method="rk4", dt=1e-3, backend="python")
     assert tc.info["backend"] == "compiled"
     assert end_point_gap(tc, tp) <= 1e-12  # m: same steps, sums in another order

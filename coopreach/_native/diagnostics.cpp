@@ -1,5 +1,6 @@
-// Per sample: end points (N, 2k), torques (N, nv), each arm's kinetic energy (N, 2) (its
-// block of M, not M itself), gravity potential (N, 2) and end-point velocity J(q) v (N, 2k:
+// Per sample, for n arms (2 for a pair): end points (N, n k), torques (N, nv), each arm's
+// kinetic energy (N, n) (its block of M, not M itself), gravity potential (N, n) and
+// end-point velocity J(q) v (N, n k:
 // the translational rows of the frame Jacobian, LOCAL_WORLD_ALIGNED, as DualArm.jacobians
 // and coopreach.natural_motion.end_point_velocities take them). The joint Jacobians are
 // computed once per sample, for the torque and the end frames.
@@ -15,11 +16,12 @@ Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
   Data& data = pin_->data;
   const int N = static_cast<int>(Q.rows());
   Diagnostics out;
-  out.X.resize(N, 2 * k_);
+  const int n_arms = static_cast<int>(pin_->frames.size());  // 2 for a pair, N for a team
+  out.X.resize(N, n_arms * k_);
   out.T.resize(N, nv_);
-  out.K = RowMatrixXd::Zero(N, 2);
-  out.P = RowMatrixXd::Zero(N, 2);
-  out.Xdot.resize(N, 2 * k_);
+  out.K = RowMatrixXd::Zero(N, n_arms);
+  out.P = RowMatrixXd::Zero(N, n_arms);
+  out.Xdot.resize(N, n_arms * k_);
   // the arm (0 left, 1 right) that moves each joint's body, by its velocity index
   std::vector<int> arm_of(model.njoints, -1);
   for (int jj = 1; jj < model.njoints; ++jj) {

@@ -65,8 +65,8 @@ void FastLoop::set_generated(std::uintptr_t kinematics, const std::vector<long>&
                              std::uintptr_t aba, const std::vector<long>& aba_work,
                              std::uintptr_t energies, const std::vector<long>& energies_work,
                              int n_frames) {
-  if (n_frames != 2 || v_starts_.size() != 2)
-    throw std::invalid_argument("generated dynamics: two arms and their end frames");
+  if (n_frames < 2 || static_cast<size_t>(n_frames) != v_starts_.size())
+    throw std::invalid_argument("generated dynamics: one end frame per arm (2 or more arms)");
   GeneratedDynamics& gd = gen_;
   gd.kinematics.setup(kinematics, kin_work);
   gd.gravity.setup(gravity, grav_work);
@@ -126,5 +126,6 @@ void FastLoop::gen_energies(const VectorXd& q, const VectorXd& v, double* K, dou
   gd.energies.arg[2] = gd.cs.data();
   gd.energies.res[0] = K;
   gd.energies.res[1] = P;
-  if (!gd.energies.call()) K[0] = K[1] = P[0] = P[1] = NAN;
+  if (!gd.energies.call())
+    for (size_t i = 0; i < v_starts_.size(); ++i) K[i] = P[i] = NAN;
 }

@@ -44,9 +44,6 @@ DYNAMICS = ("generated", "pinocchio")
 ABI = 2
 """The generated functions' signatures (:mod:`.symbolic`) the engine must call
 (``_fastloop.GENERATED_DYNAMICS_ABI``)."""
-TWO_ARMS = 2
-"""The arms the generated dynamics take (the engine's ``set_generated``): an engine of N != 2
-arms (a team's) runs native Pinocchio."""
 FOLDER = "dynamics"
 """The cache's sub-folder (under :func:`coopreach.sym.codegen.cache_root`)."""
 _CHOICE: contextvars.ContextVar[str | None] = contextvars.ContextVar("dynamics", default=None)
@@ -233,13 +230,13 @@ def attach(fast: Any, model: Any, frames: list[int], arms: list[tuple[int, int]]
         _notice(f"this build of the engine has no generated dynamics of version {ABI} "
                 "(rebuild the extension)")
         return None
-    if len(arms) != TWO_ARMS:
-        _notice(f"the generated dynamics take two arms (coopreach/_native/generated.cpp), "
-                f"and this engine has {len(arms)}")
-        return None
     gen = generated_dynamics(model, frames, arms)
     if gen is None:
         return None
-    fast.set_generated(*gen.address("kinematics"), *gen.address("gravity"),
-                       *gen.address("aba"), *gen.address("energies"), len(gen.frames))
+    try:
+        fast.set_generated(*gen.address("kinematics"), *gen.address("gravity"),
+                           *gen.address("aba"), *gen.address("energies"), len(gen.frames))
+    except ValueError as exc:  # an engine built when they took two arms only (N-arm teams)
+        _notice(f"this build of the engine refuses them ({exc}); rebuild the extension")
+        return None
     return gen

@@ -5,9 +5,9 @@ Modules: :mod:`~.graph` (the coupling graph, its adjacency and Laplacian), :mod:
 arm or one edge, delays per edge and direction), :mod:`~.compact` (energy and user terms on an
 edge's pair-shaped state), :mod:`~.mirror` (mirror maps per edge), :mod:`~.conditions` (the
 graph's P+d condition and its Krasovskii storage), :mod:`~.loop` (:class:`TeamLoop`),
-:mod:`~.simulate` (:func:`simulate_team`, Python path), :mod:`~.trajectory`
-(:class:`TeamTrajectory`), :mod:`~.results` (the run folder and plot) and :mod:`~.ring` (the
-exact delay margin of the linear ring).
+:mod:`~.simulate` (:func:`simulate_team`, on the compiled engine or the Python path),
+:mod:`~.trajectory` (:class:`TeamTrajectory`), :mod:`~.results` (the run folder and plot) and
+:mod:`~.ring` (the exact delay margin of the linear ring).
 """
 
 from .compact import OnPairCompact, on_edge_compact

@@ -94,6 +94,13 @@ class OnPairCompact(OnArms):
         self.inner.add_torque(sc, part)
         tau += self._scatter(part, tau.shape[0])
 
+    def primitives(self, system: Any = None) -> None:
+        """``None``: a compact term runs on the Python path.
+
+        Its inner term's blocks, if any, are shaped for the pair's state, not the team's.
+        """
+        return None
+
     def conditions(self, terms: Sequence[Term] = (), system: Any = None) -> tuple[Any, ...]:
         """The inner term's, checked on the pair (an energy term's V and R are checked)."""
         return tuple(self.inner.conditions((), self.pair))

@@ -8,8 +8,9 @@ delayed team, or one with a term without a compiled form, takes the Python path
 (:mod:`coopreach.sim.reference`: scipy's adaptive methods with the delays' breakpoints and
 step bound, or fixed-step RK4/Euler, the past in a
 :class:`~coopreach.delays.history.History`), and its info says why (``compiled_note``).
-The generated dynamics (:mod:`coopreach.codegen`) take two arms: a team of N != 2 arms
-runs native Pinocchio on the engine.
+On the engine the arms' kinematics, gravity and ABA are the generated dynamics of the
+combined model (:mod:`coopreach.codegen`: every arm's end frame) or native Pinocchio, as
+``dynamics`` chooses.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 from .._checks import check_positive_float
 from ..budget import BLOWUP_LIMIT, RunBudget, check_run_size, check_tolerances
-from ..codegen import current_dynamics
+from ..codegen.generated import check_dynamics
 from ..delays.profiles import BREAKPOINT_DEPTH, breakpoints, check_run
 from ..exceptions import DimensionError, OptionError, WrongTypeError
 from ..sim.assemble import cumulative_work
@@ -57,7 +58,8 @@ def simulate_team(loop: TeamLoop, q0: Any, v0: Any, t_final: float, *, dt_out: f
                   atol: float = DEFAULT_ATOL, dt: float = 1e-3, backend: str = "auto",
                   info: dict[str, Any] | None = None, max_evaluations: int | None = None,
                   max_wall_s: float | None = None,
-                  progress: Callable[[float], Any] | None = None) -> TeamTrajectory:
+                  progress: Callable[[float], Any] | None = None,
+                  dynamics: str | None = None) -> TeamTrajectory:
     """Simulate the team from (q0, v0) (stacked, arm order) for ``t_final`` seconds.
 
     Parameters are those of :func:`coopreach.simulate` (``progress`` is called with the
@@ -65,7 +67,9 @@ def simulate_team(loop: TeamLoop, q0: Any, v0: Any, t_final: float, *, dt_out: f
     :func:`why_not_compiled_team` allows it, else the Python path), ``"python"`` or
     ``"compiled"`` (required). The run's info gives ``backend``, on the engine its
     ``dynamics``, on the Python path ``compiled_note`` (why not compiled) when the engine
-    was not refused by ``backend="python"``.
+    was not refused by ``backend="python"``. ``dynamics``: the engine's arm dynamics,
+    ``"generated"`` or ``"pinocchio"`` (``None``: :func:`coopreach.codegen.current_dynamics`),
+    as for :func:`coopreach.simulate`.
 
     Raises
     ------
@@ -81,6 +85,8 @@ def simulate_team(loop: TeamLoop, q0: Any, v0: Any, t_final: float, *, dt_out: f
         raise WrongTypeError(f"simulate_team needs a TeamLoop (coopreach.team.team_loop(...)); "
                              f"received {repr(loop)[:60]} ({type(loop).__name__})")
     check_backend(backend)
+    if dynamics is not None:
+        check_dynamics(dynamics)
     team = loop.system
     q0, v0 = team.check_q(q0), team.check_v(v0, "stacked v0")
     t_final = check_positive_float(t_final, "t_final [s]")
@@ -98,7 +104,7 @@ def simulate_team(loop: TeamLoop, q0: Any, v0: Any, t_final: float, *, dt_out: f
     run = loop.start_run()
     fixed = method in FIXED_STEP_METHODS
     settings: dict[str, Any]
-    fast, note = _team_engine(loop, backend, method)
+    fast, note = _team_engine(loop, backend, method, dynamics)
     if delayed:
         loop.start_history(q0, v0, order=1 if method == "euler" else 3, run=run)
     on_sample = loop.sample_hook(tau, n, run=run)
@@ -169,7 +175,8 @@ def why_not_compiled_team(loop: TeamLoop) -> str | None:
     return why_not_compiled(loop)
 
 
-def _team_engine(loop: TeamLoop, backend: str, method: str) -> tuple[Any, str | None]:
+def _team_engine(loop: TeamLoop, backend: str, method: str, dynamics: str | None = None
+                 ) -> tuple[Any, str | None]:
     """The engine for the run (or ``None``) and, on the Python path, why not compiled.
 
     Raises
@@ -181,8 +188,6 @@ def _team_engine(loop: TeamLoop, backend: str, method: str) -> tuple[Any, str | 
         return None, None
     why = why_not_compiled_team(loop)
     if why is None:
-        # the generated dynamics take two arms: a larger team runs native Pinocchio
-        dynamics = current_dynamics() if loop.system.n_arms == 2 else "pinocchio"
         fast = compile_loop(loop, dynamics)
         if fast is not None and (method in FIXED_STEP_METHODS or runs_adaptive(fast, method)):
             return fast, None
