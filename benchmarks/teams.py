@@ -107,10 +107,10 @@ def main(argv: list[str] | None = None) -> int:
             times[key]["call"].append(time_calls(fast, q, CALLS // slow))
             times[key]["step"].append(time_steps(fast, q, STEPS // slow))
     med = {k: {m: float(np.min(t)) for m, t in d.items()} for k, d in times.items()}
-    print(f"{'option':24s} {'call µs':>8s} {'/arm':>7s} {'ratio':>6s}   "
+    print(f"{'option':28s} {'call µs':>8s} {'/arm':>7s} {'ratio':>6s}   "
           f"{'step µs':>8s} {'/arm':>7s} {'ratio':>6s}")
     for key, (_f, _q, n, _s, ref) in options.items():
-        row = [f"{key:24s}"]
+        row = [f"{key:28s}"]
         for m in ("call", "step"):
             per_arm, ref_arm = med[key][m] / n, med[ref][m] / 2
             row.append(f"{med[key][m]:8.2f} {per_arm:7.2f} {per_arm / ref_arm:6.2f}")

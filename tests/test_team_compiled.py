@@ -16,9 +16,18 @@ import pytest
 from coopreach import scenarios
 from coopreach.codegen import use_dynamics
 from coopreach.exceptions import OptionError
-from coopreach.sim import available, simulate
-from coopreach.team import CouplingGraph, Team, simulate_team, team_loop
+from coopreach.sim import available, compile_loop, simulate
+from coopreach.team import (
+    CouplingGraph,
+    Team,
+    TeamLoop,
+    arm_damping,
+    on_edge_compact,
+    simulate_team,
+    team_loop,
+)
 from coopreach.team.simulate import why_not_compiled_team
+from coopreach.terms import CouplingSpring
 
 pytestmark = pytest.mark.skipif(not available(), reason="the compiled engine was not built")
 
@@ -101,3 +110,37 @@ def test_delayed_team_keeps_the_python_path_and_says_why() -> None:
 
 def test_undelayed_team_compiles() -> None:
     assert why_not_compiled_team(scenarios.get("panda4-table-ring").closed_loop()) is None
+
+
+def test_a_compact_edge_term_keeps_the_python_path() -> None:
+    """A term on an edge's pair-shaped state is shaped for the pair's arrays: never compiled
+    on the team's, even when the inner term has blocks of its own."""
+    sc = scenarios.get("planar2-three-ring")
+    team, graph = sc.system, sc.coupling_graph()
+    terms = [arm_damping(team, i, [4.0, 1.0]) for i in range(3)]
+    terms += [on_edge_compact(CouplingSpring(np.ones(2), 20 * np.eye(2), 20 * np.eye(2)),
+                              team, e) for e in graph.edges]
+    loop = TeamLoop(team, graph, terms)
+    why = why_not_compiled_team(loop)
+    assert why is not None and "no compiled form" in why
+    traj = simulate_team(loop, sc.q0(), np.zeros(6), 0.1)
+    assert traj.info["backend"] == "python" and traj.info["compiled_note"] == why
+
+
+@pytest.mark.parametrize("dynamics", ["pinocchio", "generated"])
+def test_engine_diagnostics_of_three_arms(dynamics: str) -> None:
+    """The engine's per-sample end points and kinetic energies have one block per arm (they
+    were sized for two)."""
+    sc = scenarios.get("planar2-three-ring")
+    loop, team = sc.closed_loop(), sc.system
+    traj = sc.simulate(0.5, dynamics=dynamics)
+    fast = compile_loop(loop, dynamics)
+    X, _T, K, _P, _Xdot = fast.diagnostics(traj.q, traj.v)
+    assert X.shape == (len(traj.t), 3 * team.task_dim) and K.shape == (len(traj.t), 3)
+    for i in range(3):
+        np.testing.assert_allclose(X[:, 2 * i: 2 * i + 2], traj.x[i], rtol=0,
+                                   atol=1e-12)  # m, the same kinematics up to round-off
+    M = team.mass_matrix(traj.q[-1])
+    for i, sl in enumerate(team.v_slices):
+        w = traj.v[-1, sl]
+        assert K[-1, i] == pytest.approx(0.5 * w @ M[sl, sl] @ w, rel=1e-12, abs=1e-15)
