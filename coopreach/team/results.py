@@ -126,6 +126,9 @@ def _write_files(folder: Path, traj: TeamTrajectory, plots: bool) -> None:
                "coupling": traj.info.get("coupling"), "method": traj.info.get("method"),
                "backend": traj.info.get("backend"), "settings": traj.info.get("settings", {}),
                **traj.summary()}
+    for key in ("dynamics", "compiled_note"):  # the engine's dynamics, or why not compiled
+        if key in traj.info:
+            summary[key] = traj.info[key]
     text = strict_json.dumps(summary, indent=2, sort_keys=False)
     atomic_write(folder / "summary.json", lambda fh: fh.write(text), mode="w")
     if plots:
