@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -72,7 +73,16 @@ import pinocchio as pin
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from coopreach import scenarios  # noqa: E402
 from coopreach.codegen import current_dynamics, use_dynamics  # noqa: E402
-from coopreach.sim import available, simulate_batch  # noqa: E402
+from coopreach.sim import (  # noqa: E402
+    BLOWUP_LIMIT,
+    DEFAULT_ATOL,
+    DEFAULT_RTOL,
+    available,
+    compile_loop,
+    simulate_batch,
+)
+from coopreach.sim.common import output_times  # noqa: E402
+from coopreach.sim.compiled import run_many_adaptive  # noqa: E402
 
 DT = 1e-3
 T_SIM = 10.0
@@ -679,6 +689,23 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  dynamics sweep skipped ({exc})")
             return
         n_sweep = 40 if args.quick else 400
+
+        def engine_seconds(dyn: str, repeats: int = 15) -> float:
+            """CPU time [s] of the engine's run_adaptive alone for one 10 s seed 000 run."""
+            sc = scenarios.get(SCENARIO)
+            loop = sc.closed_loop()
+            with use_dynamics(dyn):
+                fast = compile_loop(loop)
+            t_out = output_times(10.0, DT_OUT)
+            q0, v0 = sc.q0(), np.zeros(sc.system.nv)
+            times = []
+            for _ in range(repeats):
+                c0 = time.process_time()
+                run_many_adaptive([fast], [q0], [v0], t_out, "DOP853", DEFAULT_RTOL,
+                                  DEFAULT_ATOL, BLOWUP_LIMIT, [10**9], [math.inf], 1)
+                times.append(time.process_time() - c0)
+            return statistics.median(times)
+
         rates: dict[str, list[float]] = {"pinocchio": [], "generated": []}
         with tempfile.TemporaryDirectory(prefix="coopreach-dyn-") as tmp:
             for rep in range(1 if args.quick else 3):
@@ -692,14 +719,21 @@ def main(argv: list[str] | None = None) -> int:
                                 "dynamics": dyn}})
                     wall = _timed(spec, Path(tmp) / f"{dyn}-{rep}", workers=WORKERS)[0]
                     rates[dyn].append(n_sweep / wall)
+        engine_s = {dyn: engine_seconds(dyn) for dyn in rates}
         for dyn, r in rates.items():
             rps = statistics.median(r)
+            # the ceiling: every worker busy in the engine alone, 2 / (engine time of one run)
+            ceiling = WORKERS / engine_s[dyn]
             records.append(dict(workload="W1-dynamics-sweep", option=f"sweep, {dyn}",
                                 integrator="DOP853", us_per_step=0.0, whole_run_s=n_sweep / rps,
                                 peak_mib=0.0, ratio_to_baseline=statistics.median(rates[
-                                    "pinocchio"]) / rps, dynamics=dyn, runs_per_s=rps))
+                                    "pinocchio"]) / rps, dynamics=dyn, runs_per_s=rps,
+                                engine_s_per_run=engine_s[dyn], ceiling_runs_per_s=ceiling,
+                                share_of_ceiling=rps / ceiling))
             print(f"W1-dynamics-sweep {n_sweep} runs of 10 s, {WORKERS} workers, {dyn}: "
-                  f"{rps:.1f} runs/s")
+                  f"{rps:.1f} runs/s; engine {engine_s[dyn] * 1e3:.2f} ms CPU per run, ceiling "
+                  f"{WORKERS} / engine = {ceiling:.0f} runs/s, share {rps / ceiling:.0%} "
+                  f"(goal >= 80 %)")
         ratio = statistics.median(rates["generated"]) / statistics.median(rates["pinocchio"])
         print(f"  {'':9s} sweep runs/s generated / pinocchio = {ratio:.2f} (goal >= 4)")
 
