@@ -152,7 +152,8 @@ class Batch:
 
     def prepare(self, plan: RunPlan, budget: RunBudget | None) -> None:
         """The engines, the sample times and the start states (checked)."""
-        self.fasts = [compile_loop(loop) for loop in self.loops]
+        # simulate_batch batched only loops that why_not_compiled passed
+        self.fasts = [compile_loop(loop, checked=True) for loop in self.loops]
         if self.fixed:
             self.every = steps_per_sample(plan.dt_out, self.settings["dt"])
         self.t_out = output_times(plan.t_final, plan.dt_out)

@@ -74,9 +74,7 @@ def why_not_compiled(loop: Any) -> str | None:
     if energy and not hasattr(_fastloop.FastLoop, "add_energy"):
         return (f"this build of the engine has no energy blocks, which the terms {energy} "
                 "need (rebuild the extension)")
-    model = loop.system.model
-    bad = sorted({model.joints[j].shortname() for j in range(1, model.njoints)
-                  if model.joints[j].shortname() not in AXES})
+    bad = _per_model(loop.system.model)[0]
     if bad:
         return f"it runs revolute joints about x, y or z only, and this model has {bad}"
     return None
@@ -85,6 +83,29 @@ def why_not_compiled(loop: Any) -> str | None:
 def dynamics_of(fast: Any) -> str:
     """The arm dynamics the engine ``fast`` evaluates: ``"generated"`` or ``"pinocchio"``."""
     return "generated" if getattr(fast, "generated", bool)() else "pinocchio"
+
+
+RECENT_MODELS = 8
+"""Models whose joint check and joint specs are kept (:func:`_per_model`)."""
+_RECENT: dict[int, tuple[Any, list[str], list[Any] | None]] = {}
+
+
+def _per_model(model: Any) -> tuple[list[str], list[Any] | None]:
+    """The joints of ``model`` the engine cannot run, and its :func:`joint_specs` (or None).
+
+    Kept for the last :data:`RECENT_MODELS` model objects (a sweep's or a batch's runs share
+    one): each run of a sweep compiles its own loop on the same model.
+    """
+    recent = _RECENT.get(id(model))
+    if recent is not None and recent[0] is model:
+        return recent[1], recent[2]
+    bad = sorted({model.joints[j].shortname() for j in range(1, model.njoints)
+                  if model.joints[j].shortname() not in AXES})
+    specs = None if bad or _fastloop is None else joint_specs(model, model.njoints)
+    if len(_RECENT) >= RECENT_MODELS:
+        _RECENT.pop(next(iter(_RECENT)))
+    _RECENT[id(model)] = (model, bad, specs)
+    return bad, specs
 
 
 def joint_specs(model: Any, stop: int) -> list[Any]:
@@ -191,8 +212,10 @@ def spec_fields(system: Any, form: Any) -> dict[str, Any]:
     """
     model = system.model
     frames = [model.frames[f] for f in system.ee_frame_ids]
+    kept = _per_model(model)[1]
     return dict(
-        joints=joint_specs(model, model.njoints), gravity=np.array(model.gravity.linear),
+        joints=kept if kept is not None else joint_specs(model, model.njoints),
+        gravity=np.array(model.gravity.linear),
         armature=np.array(model.armature), ee_parents=[int(f.parentJoint) for f in frames],
         ee_placements=[f.placement.homogeneous for f in frames],
         v_starts=[sl.start for sl in system.v_slices],
@@ -203,14 +226,15 @@ def spec_fields(system: Any, form: Any) -> dict[str, Any]:
         A=form.A, B=form.B, c=form.c, D=form.D, gravity_arms=[int(g) for g in form.gravity])
 
 
-def compile_loop(loop: Any, dynamics: str | None = None) -> Any:
+def compile_loop(loop: Any, dynamics: str | None = None, checked: bool = False) -> Any:
     """The compiled twin of ``loop`` (a ``FastLoop``), or ``None`` when it cannot be compiled.
 
     See :func:`why_not_compiled` for the reason. ``dynamics`` (``"generated"`` or
     ``"pinocchio"``; ``None``: :func:`coopreach.codegen.current_dynamics`) chooses how the
     engine evaluates the arms' kinematics, gravity and ABA (:mod:`coopreach.codegen`).
+    ``checked=True``: the caller has just found ``why_not_compiled(loop)`` to be ``None``.
     """
-    if why_not_compiled(loop) is not None:
+    if not checked and why_not_compiled(loop) is not None:
         return None
     system = loop.system
     form = combine([p for t in loop.terms for p in t.primitives(system)], system.nv)

@@ -258,8 +258,21 @@ def reach_bound(arm: Any) -> tuple[Vector, float]:
     """Origin of the first joint (world, first k axes) and an upper bound of the reach [m].
 
     The bound sums the distances between successive joint origins and the end-point offset
-    along the chain from the first joint to the end-point frame.
+    along the chain from the first joint to the end-point frame. An :class:`Arm` keeps it
+    (like its ``planar`` and ``task_dim``, it is read from the model once): every closed loop
+    of a sweep checks its targets against it.
     """
+    kept = getattr(arm, "_reach_kept", None)
+    if kept is not None and kept[0] == (arm.ee_frame_id, arm.task_dim):
+        return kept[1].copy(), kept[2]
+    origin, reach = _reach_bound(arm)
+    if isinstance(arm, Arm):
+        arm._reach_kept = ((arm.ee_frame_id, arm.task_dim), origin.copy(), reach)
+    return origin, reach
+
+
+def _reach_bound(arm: Any) -> tuple[Vector, float]:
+    """:func:`reach_bound`, computed from the model."""
     model = arm.model
     frame = model.frames[arm.ee_frame_id]
     chain = []
