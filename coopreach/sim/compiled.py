@@ -59,8 +59,8 @@ def why_not_compiled(loop: Any) -> str | None:
     slow = loop.python_only_terms()
     if slow:
         return f"the terms {slow} have no compiled form"
-    chain = [t.describe() for t in loop.terms if any(
-        p.closed_chain_only for p in t.primitives(loop.system))]
+    prims = [(t, t.primitives(loop.system)) for t in loop.terms]  # once per term
+    chain = [t.describe() for t, ps in prims if any(p.closed_chain_only for p in ps)]
     if chain:
         return (f"the terms {chain} compile for the closed chain only (both hands holding one "
                 "object: coopreach.sim.simulate_carry)")
@@ -69,8 +69,7 @@ def why_not_compiled(loop: Any) -> str | None:
     if any(t.signals_size for t in loop.terms) and not hasattr(
             _fastloop.FastLoop, "add_wave"):
         return "this build of the engine has no wave channel (rebuild the extension)"
-    energy = [t.describe() for t in loop.terms if any(
-        isinstance(p, EnergyBlock) for p in t.primitives(loop.system))]
+    energy = [t.describe() for t, ps in prims if any(isinstance(p, EnergyBlock) for p in ps)]
     if energy and not hasattr(_fastloop.FastLoop, "add_energy"):
         return (f"this build of the engine has no energy blocks, which the terms {energy} "
                 "need (rebuild the extension)")

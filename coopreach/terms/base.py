@@ -19,6 +19,7 @@ the gravity potential P(q)) plus every term's; see :class:`coopreach.ClosedLoop`
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -366,9 +367,17 @@ class Term:
 
 def _declared_field(term: Term, name: str) -> Any:
     """The value of ``term``'s dataclass field ``name``, or ``None`` if it declares none."""
-    if dataclasses.is_dataclass(term) and name in {f.name for f in dataclasses.fields(term)}:
+    if name in _field_names(type(term)):
         return getattr(term, name)
     return None
+
+
+@functools.lru_cache(maxsize=256)
+def _field_names(cls: type) -> frozenset[str]:
+    """The dataclass fields of the class ``cls`` (none if it is not a dataclass)."""
+    if not dataclasses.is_dataclass(cls):
+        return frozenset()
+    return frozenset(f.name for f in dataclasses.fields(cls))
 
 
 def failed(conditions: Sequence[Condition]) -> list[Condition]:
