@@ -13,6 +13,22 @@ Vector = npt.NDArray[np.float64]
 Matrix = npt.NDArray[np.float64]
 
 
+
+def row_norms(a: Any) -> Vector:
+    """‖a_i‖ of every row of ``a`` (N, k): ``np.linalg.norm(a, axis=1)``, bit for bit.
+
+    For float rows of fewer than 8 entries numpy sums the squares left to right, and so
+    does this, column by column, in a quarter of the time (a sweep's run takes some ten
+    norms of its samples); anything else goes to ``np.linalg.norm``.
+    """
+    if not (isinstance(a, np.ndarray) and a.ndim == 2 and a.dtype == np.float64
+            and 0 < a.shape[1] < 8):
+        return np.linalg.norm(a, axis=1)
+    s = a[:, 0] * a[:, 0]
+    for j in range(1, a.shape[1]):
+        s += a[:, j] * a[:, j]
+    return np.sqrt(s)
+
 def check_vector(value: Any, size: int, name: str, hint: str = "") -> Vector:
     """Return ``value`` as a finite float vector of shape ``(size,)`` or raise.
 

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import Vector
+from ._checks import Vector, row_norms
 from .exceptions import WrongTypeError
 from .files import strict_json
 from .files.atomic import atomic_write
@@ -120,15 +120,15 @@ class Trajectory:
     def reach_error(self, side: str) -> Vector:
         """‖x_i − x_d‖ over time, shape (N,) [m]."""
         x = self.x_left if side == "left" else self.x_right
-        return np.linalg.norm(x - self.x_d, axis=1)
+        return row_norms(x - self.x_d)
 
     def sync_error(self) -> Vector:
         """‖q_L − S q_R‖ over time, shape (N,) [rad]."""
-        return np.linalg.norm(self.q_left - self.sign_map * self.q_right, axis=1)
+        return row_norms(self.q_left - self.sign_map * self.q_right)
 
     def sync_velocity_error(self) -> Vector:
         """‖v_L − S v_R‖ over time, shape (N,) [rad/s]."""
-        return np.linalg.norm(self.v_left - self.sign_map * self.v_right, axis=1)
+        return row_norms(self.v_left - self.sign_map * self.v_right)
 
     def power_balance_residual(self) -> Vector:
         """V(t) + ∫dissipation − V(0), shape (N,) [J]; zero along exact trajectories."""

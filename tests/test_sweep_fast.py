@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from coopreach import scenarios
+from coopreach._checks import row_norms
 from coopreach.sim import available, compiled
 from coopreach.sweep import SweepSpec
 from coopreach.sweep.chunk import run_chunk
@@ -64,3 +65,20 @@ def test_sweep_rows_on_two_models_equal_single_runs() -> None:
         for key in row:
             if key != "elapsed_s":  # exact: the same engine code on the same numbers
                 np.testing.assert_equal(row[key], alone[key], err_msg=key)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 7, 8, 12])
+def test_row_norms_equal_numpys_bit_for_bit(k: int) -> None:
+    rng = np.random.default_rng(k)
+    a = rng.normal(size=(1001, k)) * 10.0 ** rng.integers(-100, 100, size=(1001, 1))
+    a[3, 0], a[5, -1], a[7] = np.inf, np.nan, -0.0  # a row of -0: norm +0
+    got, want = row_norms(a), np.linalg.norm(a, axis=1)
+    np.testing.assert_array_equal(got, want)  # exact: the same sums in the same order
+    assert got.tobytes() == want.tobytes()  # also the sign of zero and the NaN's bits
+
+
+def test_row_norms_of_other_arrays_are_numpys() -> None:
+    ints = np.arange(12).reshape(6, 2)
+    np.testing.assert_array_equal(row_norms(ints), np.linalg.norm(ints, axis=1))
+    strided = np.arange(40.0).reshape(10, 4)[:, ::2]  # a column-strided view
+    assert row_norms(strided).tobytes() == np.linalg.norm(strided, axis=1).tobytes()

@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from .._checks import Vector, check_matrix, check_vector
+from .._checks import Vector, check_matrix, check_vector, row_norms
 from ..exceptions import DimensionError
 
 SPEED_THRESHOLD = 0.05
@@ -204,7 +204,7 @@ def natural_motion(t: Vector, x: Vector, xdot: Vector) -> NaturalMotion:
                              "pass one end-point row per sample time")
     x = check_matrix(x, (len(t), np.shape(x)[1]), "x", diagonal_ok=False)
     xdot = check_matrix(xdot, x.shape, "xdot", diagonal_ok=False)
-    speed = np.linalg.norm(xdot, axis=1)
+    speed = row_norms(xdot)
     if len(t) == 0:
         return _undefined("no samples")
     i_peak = int(np.argmax(speed))
@@ -228,14 +228,14 @@ def natural_motion(t: Vector, x: Vector, xdot: Vector) -> NaturalMotion:
     known["chord"] = chord
     window = slice(i_on, i_off + 1)
     rel = x[window] - x[i_on]
-    excursion = float(np.linalg.norm(rel, axis=1).max())
+    excursion = float(row_norms(rel).max())
     if not chord >= MIN_CHORD_RATIO * excursion:
         return _undefined(f"the path ends where it began (chord {chord:.1e} m, under "
                           f"{MIN_CHORD_RATIO:.0%} of its largest excursion {excursion:.3g} m)",
                           **known)
     u = chord_vec / chord
     perpendicular = rel - np.outer(rel @ u, u)
-    straightness = float(np.linalg.norm(perpendicular, axis=1).max()) / chord
+    straightness = float(row_norms(perpendicular).max()) / chord
     t_move = known["t_off"] - known["t_on"]
     symmetry = (known["t_peak"] - known["t_on"]) / t_move
     tau5 = MIN_JERK_TAU_ONSET
