@@ -1,7 +1,9 @@
 """``coopreach run`` for a team scenario (tag ``"team"``): N arms on a coupling graph.
 
 ``--set`` takes the team's parameters (:data:`coopreach.scenarios.team.SETTABLE`: ``n_arms``,
-``graph``, ``delay``, ``Kd``, ``Kc``, ``Dc``, ``Lambda``, ``t_final``) and run settings
+``graph``, ``edge_weights`` (one weight per edge in the graph's edge order, e.g.
+``--set "edge_weights=[1, 2, 0.5]"`` for a ring of three: edges 0-1, 1-2, 2-0), ``delay``,
+``Kd``, ``Kc``, ``Dc``, ``Lambda``, ``t_final``) and run settings
 (``dt_out``, ``method``, ``rtol``, ``atol``, ``enforce_theorem``), each checked as every
 ``--set`` value is; any other known parameter exits 2 naming the ones a team takes (never
 silently ignored). The run is on the Python path; its folder holds ``trajectory.npz``

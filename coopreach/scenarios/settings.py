@@ -58,8 +58,9 @@ class Parameter:
         What it sets, with its unit.
     kind : str
         ``"number"``, ``"gain"`` (a number or a list of diagonal entries), ``"choice"``,
-        ``"int"``, ``"bool"``, ``"friction"`` (``"urdf"``, a number or a list, each >= 0)
-        or ``"joints"`` (a number or a list, each >= 0).
+        ``"int"``, ``"bool"``, ``"friction"`` (``"urdf"``, a number or a list, each >= 0),
+        ``"joints"`` (a number or a list, each >= 0) or ``"weights"`` (a non-empty list of
+        numbers, each within ``bound``).
     bound : str
         ``""`` (any finite number), ``"> 0"``, ``">= 0"``, ``"> -1"`` or ``"in [0, 1)"``;
         every number also lies within ±:data:`MAX_MAGNITUDE`.
@@ -130,6 +131,12 @@ _TABLE = (
                     f"[N·m·s/rad], {_GAIN_NOTE}", "gain"),
     Parameter("graph", f"coupling graph of a team scenario (tag team), one of "
                        f"{', '.join(GRAPHS)}", "choice", choices=GRAPHS),
+    Parameter("edge_weights", "weights w_ij > 0 of a team scenario's edges (tag team), a "
+                              "list of one number per edge in the graph's edge order: ring "
+                              "0-1, 1-2, …, (N−1)-0; path 0-1, 1-2, …; star 0-1, 0-2, …; "
+                              "complete 0-1, 0-2, …, 1-2, … (each edge's gain is w_ij Kc or "
+                              "w_ij Dc) [-]", "weights", bound="> 0",
+              why="an edge of weight 0 is no edge: leave it out of the graph"),
     Parameter("joint_damping", "viscous joint friction b of the plant [N·m·s/rad]: \"urdf\" "
                                "(its <dynamics damping>), a number, or a list of n (each joint) "
                                "or 2n (left, right) numbers >= 0", "friction"),
@@ -205,7 +212,7 @@ EXCLUSIVE = (("Kd", "Kd_scale", "Kd_scale multiplies the scenario's Kd"),
              ("delay", "delay_left", "delay sets delay_left and delay_right"),
              ("delay", "delay_right", "delay sets delay_left and delay_right"))
 """Pairs of parameters that cannot be given together, and why."""
-TEAM_ONLY = ("n_arms", "Kc", "Dc", "graph")
+TEAM_ONLY = ("n_arms", "Kc", "Dc", "graph", "edge_weights")
 """Parameters that only a team scenario (tag ``"team"``) takes."""
 
 
@@ -303,6 +310,17 @@ def check_value(name: str, value: Any, where: str) -> Any:
             raise OptionError(f"{name} in {where} must be an integer >= 0 and <= 2**63 - 1; "
                               f"received {shown(value)}")
         return value
+    if p.kind == "weights":
+        if not isinstance(value, (list, tuple)) or not value:
+            raise OptionError(f"{name} in {where} must be a list of numbers > 0, one per edge "
+                              f"of the graph in its edge order (e.g. [1, 2, 0.5] for a ring of "
+                              f"3); received {shown(value)}")
+        out = [check_number(name, v, where) for v in value]
+        bad = [v for v in out if not _in_bound(v, p.bound)]
+        if bad:
+            raise OptionError(f"{name} must be > 0 each ({p.why}); received {shown(value)} "
+                              f"in {where}")
+        return out
     if p.kind == "gain" and isinstance(value, (list, tuple)):
         if not value:
             raise OptionError(f"{name} in {where} is an empty list; give a number or the "

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import Vector
-from ..exceptions import OptionError
+from ..exceptions import CoopreachError, OptionError
 from ..model.planar import URDF_DIR
 from ..system.arm import load_arm
 from ..team import (
@@ -50,7 +50,7 @@ from ..team import (
 from ..team.mirror import with_mirror_maps
 from .registry import register as _register_any
 
-SETTABLE = ("n_arms", "graph", "delay", "Kd", "Kc", "Dc", "Lambda", "t_final")
+SETTABLE = ("n_arms", "graph", "edge_weights", "delay", "Kd", "Kc", "Dc", "Lambda", "t_final")
 """The parameters of :data:`~coopreach.scenarios.settings.PARAMETERS` a team scenario takes."""
 SETTABLE_RUN = ("dt_out", "method", "rtol", "atol", "enforce_theorem")
 """The run settings it takes."""
@@ -98,6 +98,9 @@ class TeamScenario:
         ``(n_arms) -> q0`` (stacked) [rad]; at rest, constant past.
     sign_map : float, list or "mirror"
         S of every edge, or ``"mirror"``: each edge's mirror map, derived from the arms.
+    edge_weights : list of float or None
+        w_ij > 0 of each edge, in the graph's edge order
+        (:meth:`~coopreach.team.CouplingGraph.edge_order`); ``None``: every weight 1.
     t_final : float
         Default duration [s].
     """
@@ -122,6 +125,7 @@ class TeamScenario:
     Dc: Any = None
     Lambda: Any = None
     t_final: float = 10.0
+    edge_weights: Any = None
     settable: tuple[str, ...] = field(default=SETTABLE)
     oracle: Callable[[TeamScenario], dict[str, float]] | None = None
     """What theory predicts for this run (summary entries), or ``None``."""
@@ -136,6 +140,27 @@ class TeamScenario:
                 np.isfinite(self.delay) and self.delay >= 0):
             raise OptionError(f"scenario {self.name!r}: delay must be a number of seconds >= 0; "
                               f"received {self.delay!r}")
+        if self.edge_weights is not None:
+            self._weighted(CouplingGraph.named(self.graph, int(n)))
+
+    def _weighted(self, graph: CouplingGraph) -> CouplingGraph:
+        """``graph`` with :attr:`edge_weights` (unchanged when ``None``).
+
+        Raises
+        ------
+        OptionError
+            Not one weight per edge (the message names the graph's edges in their order), or
+            a weight that is not a finite number > 0.
+        """
+        if self.edge_weights is None:
+            return graph
+        weights = self.edge_weights
+        if isinstance(weights, np.ndarray):
+            weights = weights.tolist()
+        try:
+            return graph.with_weights(weights)
+        except CoopreachError as exc:
+            raise OptionError(f"scenario {self.name!r}: edge_weights: {exc}") from None
 
     @cached_property
     def system(self) -> Team:
@@ -153,11 +178,11 @@ class TeamScenario:
         (:mod:`coopreach.team.mirror`).
         """
         if isinstance(self.sign_map, str):
-            return with_mirror_maps(self.system, CouplingGraph.named(self.graph,
-                                                                     int(self.n_arms)))
+            return self._weighted(with_mirror_maps(self.system, CouplingGraph.named(
+                self.graph, int(self.n_arms))))
         n = self.system.arms[0].nv
         S = np.broadcast_to(np.asarray(self.sign_map, dtype=float), (n,)).copy()
-        return CouplingGraph.named(self.graph, int(self.n_arms), sign_map=S)
+        return self._weighted(CouplingGraph.named(self.graph, int(self.n_arms), sign_map=S))
 
     def closed_loop(self, enforce_theorem: bool = True) -> TeamLoop:
         """The team's loop: damping and law on every arm, the coupling on every edge."""
@@ -181,6 +206,8 @@ class TeamScenario:
         info.setdefault("scenario", self.name)
         if self.oracle is not None:
             info["oracle"] = self.oracle(self)
+        if self.edge_weights is not None:
+            info.setdefault("edge_weights", [float(w) for w in np.ravel(self.edge_weights)])
         return simulate_team(loop, self.q0(), np.zeros(self.system.nv),
                              self.t_final if t_final is None else t_final, info=info, **kwargs)
 
@@ -190,15 +217,16 @@ def configure_team(base: TeamScenario, values: dict[str, Any], *,
     """``(scenario, coupling, t_final)`` of ``base`` with the checked parameter ``values``.
 
     The team's counterpart of :func:`coopreach.scenarios.settings.configure`, used by a
-    sweep's runs: the :data:`SETTABLE` names (``n_arms``, ``graph``, ``delay``, ``Kd``,
-    ``Kc``, ``Dc``, ``Lambda``) replace the scenario's fields of that name, ``coupling`` its
-    edge kind; the duration [s] is ``values``' ``t_final``, then ``t_final``, then the
-    scenario's.
+    sweep's runs: the :data:`SETTABLE` names (``n_arms``, ``graph``, ``edge_weights``,
+    ``delay``, ``Kd``, ``Kc``, ``Dc``, ``Lambda``) replace the scenario's fields of that
+    name, ``coupling`` its edge kind; the duration [s] is ``values``' ``t_final``, then
+    ``t_final``, then the scenario's.
 
     Raises
     ------
     OptionError
-        An ``n_arms`` outside the scenario's range, a coupling that is not an edge kind.
+        An ``n_arms`` outside the scenario's range, a coupling that is not an edge kind,
+        ``edge_weights`` that are not one number > 0 per edge of the graph.
     """
     coupling = values.get("coupling", base.coupling)
     if coupling not in TEAM_COUPLINGS:
@@ -242,20 +270,27 @@ def _one_dof_team(n: int, with_visuals: bool = False) -> Team:
 def _ring_oracle(sc: TeamScenario) -> dict[str, float]:
     """The exact margins of the ring and the graph condition's bound on the delay [s].
 
-    Nothing when the gains are not one number each (the closed form is for equal arms), or
-    on another graph than the ring or another coupling than the spring (the closed form is
-    the ring's P+d).
+    Nothing when the gains are not one number each (the closed form is for equal arms), when
+    the edges' weights differ (the closed form is for one weight w on every edge: the bound
+    is then b / (2 w k_c)), or on another graph than the ring or another coupling than the
+    spring (the closed form is the ring's P+d).
     """
     if sc.graph != "ring" or sc.coupling != "spring":
         return {}
     Kd, Kc = np.asarray(sc.Kd, dtype=float), np.asarray(sc.Kc, dtype=float)
     if Kd.size != 1 or Kc.size != 1:
         return {}
+    w = 1.0
+    if sc.edge_weights is not None:
+        weights = np.asarray(sc.edge_weights, dtype=float).ravel()
+        if not np.all(weights == weights[0]):
+            return {}
+        w = float(weights[0])
     b, k = float(Kd.ravel()[0]), float(Kc.ravel()[0])
-    m = ring_delay_margin(int(sc.n_arms), Kd=b, Kc=k)
+    m = ring_delay_margin(int(sc.n_arms), Kd=b, Kc=k, weight=w)
     return {"delay_s": float(sc.delay), "delay_margin_sync_s": m.T_sync,
             "delay_margin_consensus_s": m.T_consensus,
-            "delay_condition_bound_s": b / (2.0 * k)}
+            "delay_condition_bound_s": b / (2.0 * w * k)}
 
 
 @register("linear-1dof-ring")

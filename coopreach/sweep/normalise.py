@@ -145,6 +145,8 @@ def normalise(raw: Mapping[str, Any], root: Path | None = None
             seen[name] = table
     if not team:
         _check_together([n for n in seen if "." not in n], base)
+    elif "edge_weights" in seen:
+        _check_weights(base, grid, rand, fixed)
     if mode == "grid":
         if rand:
             raise SweepError("mode 'grid' takes no [random] table; set [sweep] mode = "
@@ -213,6 +215,8 @@ def _check_team_value(base: Any) -> Any:
                                  f"{', '.join(TEAM_COUPLINGS)}")
             return value
         value = _check_value(name, value, where)
+        if name == "edge_weights":  # their count depends on n_arms and graph: _check_weights
+            return value
         try:
             configure_team(base, {name: value})
         except CoopreachError as exc:
@@ -220,6 +224,35 @@ def _check_team_value(base: Any) -> Any:
         return value
 
     return check
+
+
+def _check_weights(base: Any, grid: dict[str, Any], rand: dict[str, Any],
+                   fixed: dict[str, Any]) -> None:
+    """Every ``edge_weights`` value fits every graph it meets: one weight per edge.
+
+    The graphs are those of the ``n_arms`` and ``graph`` values of the tables (a grid's every
+    value, a random choice's every choice, the fixed value, else the scenario's), so that a
+    wrong count is refused when the description is read, not in every run's row.
+    """
+    from ..scenarios.team import configure_team
+
+    def values(name: str) -> list[Any]:
+        if name in grid:
+            return list(grid[name])
+        if name in rand:
+            return list(rand[name].get("choices", [getattr(base, name)]))
+        return [fixed.get(name, getattr(base, name))]
+
+    table = next(t for t, d in (("grid", grid), ("random", rand), ("fixed", fixed))
+                 if "edge_weights" in d)
+    for weights in values("edge_weights"):
+        for n_arms in values("n_arms"):
+            for graph in values("graph"):
+                try:
+                    configure_team(base, {"n_arms": n_arms, "graph": graph,
+                                          "edge_weights": weights})
+                except CoopreachError as exc:
+                    raise SweepError(f"[{table}] edge_weights: {exc}") from None
 
 
 def _load_terms(specs: Any, root: Path | None, base: scenarios.Scenario

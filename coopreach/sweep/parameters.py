@@ -22,7 +22,8 @@ from ..scenarios.settings import PARAMETERS, SPECS, did_you_mean
 
 __all__ = ["PARAMETERS"]
 
-_MATRIX_PARAMS = tuple(name for name, p in SPECS.items() if p.kind in ("gain", "friction"))
+_MATRIX_PARAMS = tuple(name for name, p in SPECS.items()
+                       if p.kind in ("gain", "friction", "weights"))
 _TEXT_PARAMS = tuple(name for name, p in SPECS.items() if p.kind == "choice")
 _TABLES = ("sweep", "grid", "random", "fixed", "run")
 _SWEEP_KEYS = ("scenario", "mode", "seed", "samples", "terms", "description")

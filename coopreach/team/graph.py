@@ -201,6 +201,34 @@ class CouplingGraph:
                                            for e, S in zip(self.edges, maps, strict=True)],
                              name=self.name)
 
+    def with_weights(self, weights: Sequence[Any]) -> CouplingGraph:
+        """The same graph with w of edge k replaced by ``weights[k]`` (one per edge).
+
+        The edges keep their order (:meth:`edge_order`), ends, sign maps and directions.
+
+        Raises
+        ------
+        DimensionError
+            Not one weight per edge (the message names the edges in their order).
+        GainError
+            A weight that is not a finite number > 0.
+        """
+        if isinstance(weights, (str, bytes)) or not hasattr(weights, "__len__") \
+                or len(weights) != len(self.edges):
+            got = (f"{len(weights)} weights" if hasattr(weights, "__len__")
+                   and not isinstance(weights, (str, bytes)) else repr(weights))
+            raise DimensionError(f"expected one weight per edge: the graph {self.name!r} of "
+                                 f"{self.n_arms} arms has {len(self.edges)} edges, in the "
+                                 f"order {self.edge_order()}; received {got}; give "
+                                 f"{len(self.edges)} numbers > 0 in that order")
+        return CouplingGraph(self.n_arms, [Edge(e.i, e.j, w, e.sign_map, e.directed)
+                                           for e, w in zip(self.edges, weights, strict=True)],
+                             name=self.name)
+
+    def edge_order(self) -> str:
+        """The edges in their order, ``"[0-1, 1-2, 2-0]"`` (the order of per-edge values)."""
+        return "[" + ", ".join(e.describe() for e in self.edges) + "]"
+
     def __repr__(self) -> str:
         return (f"CouplingGraph({self.name!r}, n_arms={self.n_arms}, edges="
                 f"[{', '.join(e.describe() for e in self.edges)}])")
