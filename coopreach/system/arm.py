@@ -82,6 +82,7 @@ class Arm:
         self.task_dim = int(task_dim) if task_dim is not None else (2 if self.planar else 3)
         self.nq = int(self.model.nq)
         self.nv = int(self.model.nv)
+        self._reach_kept: tuple[Any, Vector, float] | None = None
 
     def __repr__(self) -> str:
         return (f"Arm({self.name!r}, model={self.model.name!r}, nq={self.nq}, "
@@ -170,6 +171,18 @@ class Arm:
         lo = np.maximum(self.model.lowerPositionLimit, -np.pi)
         hi = np.minimum(self.model.upperPositionLimit, np.pi)
         return rng.uniform(lo, hi)
+
+    def reach_bound(self) -> tuple[Vector, float]:
+        """:func:`reach_bound` of this arm, computed once and kept (a copy is returned).
+
+        Kept with the end frame and task dimension it was computed for, so a changed
+        ``ee_frame_id`` or ``task_dim`` computes it again.
+        """
+        key = (self.ee_frame_id, self.task_dim)
+        if self._reach_kept is None or self._reach_kept[0] != key:
+            origin, reach = _reach_bound(self)
+            self._reach_kept = (key, origin.copy(), reach)
+        return self._reach_kept[1].copy(), self._reach_kept[2]
 
     def scaled(self, factor: float) -> Arm:
         """A copy of this arm with every link's mass and inertia multiplied by ``factor``."""
@@ -262,13 +275,9 @@ def reach_bound(arm: Any) -> tuple[Vector, float]:
     (like its ``planar`` and ``task_dim``, it is read from the model once): every closed loop
     of a sweep checks its targets against it.
     """
-    kept = getattr(arm, "_reach_kept", None)
-    if kept is not None and kept[0] == (arm.ee_frame_id, arm.task_dim):
-        return kept[1].copy(), kept[2]
-    origin, reach = _reach_bound(arm)
     if isinstance(arm, Arm):
-        arm._reach_kept = ((arm.ee_frame_id, arm.task_dim), origin.copy(), reach)
-    return origin, reach
+        return arm.reach_bound()
+    return _reach_bound(arm)
 
 
 def _reach_bound(arm: Any) -> tuple[Vector, float]:
