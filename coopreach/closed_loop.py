@@ -480,15 +480,17 @@ class ClosedLoop:
                           lambda j: self.state(float(t[j]), Q[j], Vv[j], everything=True,
                                                run=r),
                           potential)
-        parts = np.zeros((N, 3))
-        parts[:, :2] = potential
+        # filled part by part as rows of a (3, N) array (contiguous adds), returned as its
+        # (N, 3) transpose: the same sums in the same order
+        rows = np.zeros((3, N))
+        rows[:2] = potential.T
         index = {"left": 0, "right": 1, "coupling": 2}
         live = r.live
         for term in self.terms:
             if id(term) in live:
-                parts[:, index[term.part]] += live[id(term)][0][:N]
+                rows[index[term.part]] += live[id(term)][0][:N]
             else:
-                parts[:, index[term.part]] += term.storage_samples(samples)
+                rows[index[term.part]] += term.storage_samples(samples)
         if kinetic is None or any(term.reference_velocity(i, 0.0) is not None
                                   for term in self.terms for i in (0, 1)):
             kinetic = np.empty((N, 2))
@@ -497,8 +499,8 @@ class ClosedLoop:
                 for i, sl in enumerate(self._vs):
                     w = self._kinetic_velocity(i, float(t[j]), Vv[j, sl])
                     kinetic[j, i] = 0.5 * float(w @ M[sl, sl] @ w)
-        parts[:, :2] += kinetic
-        return parts
+        rows[:2] += kinetic.T
+        return rows.T
 
     def dissipation_rate(self, t: float, q: Vector, v: Vector, run: RunState | None = None
                          ) -> float:
