@@ -283,7 +283,9 @@ PYBIND11_MODULE(_fastloop, m) {
          py::arg("blowup"), py::arg("times") = VectorXd())
       .def("diagnostics", [](FastLoop& s, const RowMatrixXd& Q, const RowMatrixXd& V) {
         Diagnostics d = s.diagnostics(Q, V);
-        return py::make_tuple(d.X, d.T, d.K, d.P, d.Xdot);
+        // moved: numpy takes the buffers (no copy of the (N, .) arrays)
+        return py::make_tuple(std::move(d.X), std::move(d.T), std::move(d.K), std::move(d.P),
+                              std::move(d.Xdot));
       })
       .def("run_adaptive", [](FastLoop& s, const VectorXd& q0, const VectorXd& v0,
                               const VectorXd& t_out, const std::string& method, double rtol, double atol, double max_step,

@@ -40,9 +40,15 @@ Diagnostics FastLoop::diagnostics(const RowMatrixXd& Q, const RowMatrixXd& V) {
     for (size_t i = 0; i < pin_->frames.size(); ++i) {
       const FrameView fr = end_frame(static_cast<int>(i));
       out.X.row(j).segment(i * k_, k_) = fr.x.head(k_).transpose();
-      out.Xdot.row(j).segment(i * k_, k_) =
-          (fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]) *
-           v.segment(v_starts_[i], v_sizes_[i])).transpose();
+      // J_i v_i row by row, summed over the columns in order from 0: the sums of Eigen's
+      // gemv kernel (no FMA in this build) without its dispatch for a 2x2 block (~0.1 ms of
+      // a 6001-sample run)
+      const int c0 = v_starts_[i], nc = v_sizes_[i];
+      for (int r = 0; r < k_; ++r) {
+        double acc = 0.0;
+        for (int c = 0; c < nc; ++c) acc += fr.J(r, c0 + c) * v(c0 + c);
+        out.Xdot(j, i * k_ + r) = acc;
+      }
     }
     if (gen_.on) {  // generated.cpp: K and P of both arms
       gen_energies(q, v, out.K.row(j).data(), out.P.row(j).data());
