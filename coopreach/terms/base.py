@@ -417,18 +417,23 @@ def stacked(system: DualArm, side: int, value: Vector) -> Vector:
 
 _QUADRATIC_COLUMNS = 8
 """Widest E that :func:`quadratic_samples` sums column by column (beyond, einsum's loop)."""
+_QUADRATIC_ROWS = 16
+"""Fewest rows it does so for: einsum orders its loop otherwise for a few rows (measured:
+m = 2 with N = 1 or 2), and a few rows cost nothing either way."""
 
 
 def quadratic_samples(E: Vector, K: Matrix) -> Vector:
     """½ eᵢᵀ K eᵢ for each row of E (N, m) [J].
 
-    For C-ordered float E and K with m ≤ 8 columns the sum runs column pair by column pair,
+    For C-ordered float E (16 rows or more) and K with m ≤ 8 columns the sum runs column
+    pair by column pair,
     ``acc += (E[:, i] K[i, j]) E[:, j]`` for i, then j, from 0: the very products and order
     of ``np.einsum("ni,ij,nj->n", E, K, E)`` on such arrays (bit for bit, tested), in a
     sixth of its time for m = 2 (its nditer steps one row at a time). Else einsum itself.
     """
     m = E.shape[1] if E.ndim == 2 else 0
-    if (0 < m <= _QUADRATIC_COLUMNS and E.dtype == np.float64 and K.dtype == np.float64
+    if (0 < m <= _QUADRATIC_COLUMNS and E.shape[0] >= _QUADRATIC_ROWS
+            and E.dtype == np.float64 and K.dtype == np.float64
             and K.shape == (m, m) and E.flags.c_contiguous and K.flags.c_contiguous):
         acc = np.zeros(E.shape[0])
         tmp = np.empty(E.shape[0])
