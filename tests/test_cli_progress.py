@@ -43,7 +43,7 @@ def test_run_prints_a_line_per_tenth_of_the_run(tmp_path):
                cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = progress_lines(proc.stderr)
-    assert len(lines) == 10, proc.stderr  # _RUN_PROGRESS_LINES: every 10 %
+    assert len(lines) == 10, proc.stderr  # progress.RUN_PROGRESS_LINES: every 10 %
     assert {m["unit"] for m in lines} == {"s simulated"}
     assert float(lines[-1]["done"]) == pytest.approx(1.0)
     assert all(m["left"] is not None for m in lines)  # every line after some work estimates

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import os
 import shutil
 import signal
@@ -31,8 +30,6 @@ from .. import scenarios
 from ..exceptions import BudgetExceeded, CoopreachError, GainError, SimulationDiverged, UsageError
 from ..scenarios import settings
 from .argtypes import positive_factor, positive_float, positive_int
-from .progress import RUN_PROGRESS_LINES
-from .progress import progress_bar as _progress_bar
 from .ros import add_commands as add_ros_commands
 from .sweep import add_commands as add_sweep_commands
 
@@ -70,7 +67,6 @@ def _add_set(parser: argparse.ArgumentParser, when: str = "") -> None:
 
 _QUIET_HELP = ("print no progress (by default: a bar on a terminal, else a line per step with "
                "the time elapsed and an estimate of the time left)")
-_RUN_PROGRESS_LINES = RUN_PROGRESS_LINES
 
 
 def _add_term(parser: argparse.ArgumentParser) -> None:
@@ -392,29 +388,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     _usage(check_writable, args.out)
     _usage(check_run_folder, folder)
     _check_run(run.scenario, t_final, run.dt_out)
-    from .progress import LineProgress, progress_mode
+    from .progress import simulated_time_progress
 
-    mode = progress_mode(getattr(args, "quiet", False))
-    bar = _progress_bar(t_final, f"{sc.name} [{label}]") if mode == "bar" else None
-    lines = (LineProgress(f"run {sc.name} [{label}]", total=t_final, unit="s simulated")
-             if mode == "lines" else None)
-    last = [0.0]
-    mark = [t_final / _RUN_PROGRESS_LINES]
-
-    def progress(t: float) -> None:
-        if bar is not None:
-            bar.update(round(t - last[0], 3))
-            last[0] = t
-        if lines is not None and t >= mark[0] * (1 - 1e-9):
-            lines.step(f"{100 * t / t_final:.0f} % simulated", done=round(t, 6))
-            mark[0] = (math.floor(t / t_final * _RUN_PROGRESS_LINES + 1e-9) + 1) * (
-                t_final / _RUN_PROGRESS_LINES)
-
+    progress, close = simulated_time_progress(getattr(args, "quiet", False), t_final,
+                                              f"{sc.name} [{label}]")
     try:
         traj = run.simulate(progress=progress)
     finally:
-        if bar is not None:
-            bar.close()
+        close()
     try:
         with _undo_on_failure(args.out):
             write_run(folder, traj, run.scenario.system, plots=not args.no_plots,
