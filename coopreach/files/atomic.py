@@ -166,6 +166,48 @@ def remove_folders(made: list[Path]) -> None:
             pass
 
 
+def replace_folder(directory: Path, fill: Callable[[Path], Any]) -> Path:
+    """Build ``directory`` whole with ``fill(tmp)`` in a hidden sibling, then rename it in.
+
+    The folder appears complete or not at all: ``fill`` writes into a new hidden sibling
+    ``.NAME.PID-RANDOM.tmp`` (mode 0o777 & ~umask, unlike ``tempfile.mkdtemp``'s 0700),
+    which is fsynced and renamed into place, and the parent fsynced. An existing
+    ``directory`` is first moved aside and removed after the rename; on any error (an
+    interrupt included) the sibling and the folders made for it are removed and the previous
+    ``directory`` is put back. After success, siblings left by killed writers are removed.
+    The caller checks beforehand that ``directory`` may be replaced.
+
+    Returns
+    -------
+    Path
+        ``directory``.
+    """
+    directory = Path(directory)
+    made = make_folders(directory.parent)
+    tmp = temp_sibling(directory)
+    old = None
+    try:
+        os.mkdir(tmp)
+        fill(tmp)
+        fsync_dir(tmp)
+        if os.path.lexists(directory):
+            old = temp_sibling(directory, "old")
+            os.replace(directory, old)
+        os.replace(tmp, directory)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and not os.path.lexists(directory):
+            os.replace(old, directory)  # put the previous folder back
+            old = None
+        remove_folders(made)
+        raise
+    fsync_dir(directory.parent)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    remove_stale_temps(directory)
+    return directory
+
+
 def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "wb") -> None:
     """Call ``write(fh)`` on a temporary sibling of ``path``, then rename it into place.
 

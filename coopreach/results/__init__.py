@@ -3,23 +3,25 @@
 Modules: :mod:`~.run_folder` (:func:`write_run`, :func:`write_json`, the run's metrics).
 """
 
+from ..files.atomic import (  # noqa: F401  (the old module's names)
+    fsync_dir,
+    make_folders,
+    remove_folders,
+    remove_stale_temps,
+    temp_sibling,
+)
 from .run_folder import (  # noqa: F401  (the old module's names)
     RUN_FILES,
     Trajectory,
     atomic_write,
     check_run_folder,
     check_writable,
-    fsync_dir,
     json_ready,
-    make_folders,
     natural_motion_metrics,
     natural_motion_notes,
-    remove_folders,
-    remove_stale_temps,
     run_folder_name,
     run_metrics,
     save_plots,
-    temp_sibling,
     trajectory_natural_motion,
     write_json,
     write_run,

@@ -11,7 +11,6 @@ from __future__ import annotations
 import errno
 import math
 import os
-import shutil
 import stat
 import tempfile
 from pathlib import Path
@@ -26,11 +25,7 @@ from ..exceptions import CoopreachError
 from ..files import strict_json
 from ..files.atomic import (
     atomic_write,
-    fsync_dir,
-    make_folders,
-    remove_folders,
-    remove_stale_temps,
-    temp_sibling,
+    replace_folder,
 )
 from ..trajectory import Trajectory
 
@@ -226,11 +221,8 @@ def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool
     """
     directory = Path(directory)
     check_run_folder(directory)
-    made = make_folders(directory.parent)
-    tmp = temp_sibling(directory)
-    old = None
-    try:
-        os.mkdir(tmp)  # mode 0o777 & ~umask, unlike tempfile.mkdtemp's 0700
+
+    def fill(tmp: Path) -> None:
         traj.save(tmp / "trajectory.npz")
         metrics, notes = run_metrics(traj, system)
         summary = {"scenario": traj.info.get("scenario"),
@@ -247,20 +239,5 @@ def write_run(directory: Path, traj: Trajectory, system: Any = None, plots: bool
         write_json(tmp / "summary.json", summary)
         if plots:
             save_plots(traj, tmp, system, camera)
-        fsync_dir(tmp)
-        if os.path.lexists(directory):
-            old = temp_sibling(directory, "old")
-            os.replace(directory, old)
-        os.replace(tmp, directory)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and not os.path.lexists(directory):
-            os.replace(old, directory)  # put the previous run back
-            old = None
-        remove_folders(made)
-        raise
-    fsync_dir(directory.parent)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-    remove_stale_temps(directory)
-    return directory
+
+    return replace_folder(directory, fill)

@@ -9,8 +9,6 @@ time (:func:`plot_team`, when matplotlib is installed).
 
 from __future__ import annotations
 
-import os
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +18,7 @@ from ..exceptions import OptionalDependencyError
 from ..files import strict_json
 from ..files.atomic import (
     atomic_write,
-    fsync_dir,
-    make_folders,
-    remove_folders,
-    remove_stale_temps,
-    temp_sibling,
+    replace_folder,
 )
 from ..results.run_folder import check_run_folder
 from .trajectory import TeamTrajectory
@@ -92,29 +86,7 @@ def write_team_run(directory: str | Path, traj: TeamTrajectory, plots: bool = Tr
     """
     directory = Path(directory)
     check_run_folder(directory)
-    made = make_folders(directory.parent)
-    tmp = temp_sibling(directory)
-    old = None
-    try:
-        os.mkdir(tmp)
-        _write_files(tmp, traj, plots)
-        fsync_dir(tmp)
-        if os.path.lexists(directory):
-            old = temp_sibling(directory, "old")
-            os.replace(directory, old)
-        os.replace(tmp, directory)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and not os.path.lexists(directory):
-            os.replace(old, directory)  # put the previous run back
-            old = None
-        remove_folders(made)
-        raise
-    fsync_dir(directory.parent)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-    remove_stale_temps(directory)
-    return directory
+    return replace_folder(directory, lambda tmp: _write_files(tmp, traj, plots))
 
 
 def _write_files(folder: Path, traj: TeamTrajectory, plots: bool) -> None:
