@@ -130,7 +130,10 @@ def _received(value: Any) -> str:
         shape = np.shape(value)
     except (TypeError, ValueError):  # ragged sequences
         return f"a {type(value).__name__} of {len(value)} items"
-    return f"shape {shape}" if shape else f"{value!r} ({type(value).__name__})"
+    if not shape:
+        return f"{value!r} ({type(value).__name__})"
+    text = "" if isinstance(value, np.ndarray) else repr(value)  # a list: its values
+    return f"shape {shape}" if not text or len(text) > 60 else f"{text} (shape {shape})"
 
 
 def engine_spec(**fields: Any) -> Any:
@@ -198,9 +201,64 @@ def new_engine(spec: Any) -> Any:
         the message names the field, what it received and what it expected).
     """
     try:
-        return _fastloop.FastLoop(spec)
+        fast = _fastloop.FastLoop(spec)
     except ValueError as exc:
         raise DimensionError(f"the compiled engine's spec: {exc}") from None
+    _check_values(spec)  # the shapes are right (the engine's check): now the values
+    return fast
+
+
+SPEC_FINITE = ("armature", "A", "B", "c", "D", "ee_placements", "spring_Kp", "spring_xd")
+"""The ``EngineSpec`` fields whose entries must all be finite numbers."""
+
+
+def _check_values(spec: Any) -> None:
+    """Refuse the values that the engine's shape check lets through.
+
+    Non-finite entries, a negative armature or mass, ``gravity_arms`` other than 0/1, empty
+    or overlapping velocity slices (the engine has checked that there is one per arm).
+
+    Raises
+    ------
+    DimensionError
+        Naming the field, what it received and what it expected.
+    """
+    def refuse(name: str, got: str, expected: str) -> None:
+        raise DimensionError(f"the compiled engine's spec: EngineSpec.{name}: received {got}, "
+                             f"expected {expected} (set spec.{name})")
+
+    for name in SPEC_FINITE:
+        for i, part in enumerate(_parts(getattr(spec, name))):
+            bad = np.flatnonzero(~np.isfinite(np.asarray(part, dtype=float)))
+            if bad.size:
+                where = f"{name}[{i}]" if isinstance(getattr(spec, name), list) else name
+                refuse(where, f"{bad.size} non-finite entries (the first at flat index "
+                       f"{bad[0]})", "finite numbers only")
+    for j, joint in enumerate(spec.joints):
+        for part in ("placement", "lever", "inertia", "mass"):
+            value = np.asarray(getattr(joint, part), dtype=float)
+            if not np.all(np.isfinite(value)):
+                refuse(f"joints[{j}].{part}", "a non-finite entry", "finite numbers only")
+        if not joint.mass >= 0:
+            refuse(f"joints[{j}].mass", f"{joint.mass!r} kg", "a mass >= 0")
+    if np.any(np.asarray(spec.armature) < 0):
+        refuse("armature", f"{np.asarray(spec.armature).tolist()}", "rotor inertias >= 0")
+    if any(g not in (0, 1) for g in spec.gravity_arms):
+        refuse("gravity_arms", f"{list(spec.gravity_arms)}", "0 or 1 per arm")
+    taken: dict[int, int] = {}
+    for arm, (start, size) in enumerate(zip(spec.v_starts, spec.v_sizes, strict=True)):
+        if size < 1:
+            refuse("v_sizes", f"{size} for arm {arm}", "at least one velocity per arm")
+        for k in range(start, start + size):
+            if k in taken:
+                refuse("v_starts, v_sizes", f"arm {arm} at {start} + {size}, which shares "
+                       f"velocity {k} with arm {taken[k]}", "one slice per arm, disjoint")
+            taken[k] = arm
+
+
+def _parts(value: Any) -> list[Any]:
+    """A list field's items, or ``[value]`` for an array field."""
+    return list(value) if isinstance(value, list) else [value]
 
 
 def spec_fields(system: Any, form: Any) -> dict[str, Any]:
