@@ -375,6 +375,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .team import cmd_run_team, team_names
 
     if args.name in team_names():
+        if bag is not None:
+            raise UsageError(f"--bag records two free arms' joint states; {args.name!r} is "
+                             "a team scenario: leave out --bag")
         return cmd_run_team(args)
     sc = _scenario(args.name)
     _check_coupling(args.coupling)
@@ -470,7 +473,13 @@ def _write_bag(bag: Path, traj: Any, run: _Configured, name: str, label: str) ->
 def cmd_ros(args: argparse.Namespace) -> int:
     """``coopreach ros plant|controller``: the extra checked, ``--set`` applied, then run."""
     from .ros import check_extra, run_ros
+    from .team import team_names
 
+    if args.name in carry_names() or args.name in team_names():
+        kind = "carrying" if args.name in carry_names() else "team"
+        raise UsageError(f"coopreach ros {args.ros_command} {args.name!r}: a {kind} scenario "
+                         "cannot be bridged (the bridge carries two free arms' "
+                         "/joint_states); pass a two-arm scenario of `coopreach list`")
     check_extra()
     sc = _scenario(args.name)
     _check_coupling(args.coupling)
@@ -650,7 +659,12 @@ def _bag_target(target: Path, args: argparse.Namespace) -> tuple[Any, scenarios.
         raise UsageError(f"--set applies to a scenario run; {str(target)!r} is a ROS 2 bag, "
                          "replayed as it was recorded")
     found = _usage(read_bag, target)
-    sc = _scenario(str(found.info["scenario"]))
+    name = str(found.info["scenario"])
+    if name in carry_names() or name in scenarios.names("team"):
+        raise UsageError(f"bag {str(target)[:60]!r} names scenario {name!r}, which is not "
+                         "two free arms (run --bag records only those); pass a bag written "
+                         "by coopreach run --bag")
+    sc = _scenario(name)
     recorded = _usage(settings.check_recorded, found.info.get("settings") or {},
                       f"bag {str(target)[:60]!r}")
     if recorded.get("camera", "none") != "none":  # the run's cameras, as for a .npz file

@@ -143,6 +143,9 @@ def read_bag(path: Path) -> BagRun:
             for conn, _, raw in reader.messages():
                 if conn.topic == INFO_TOPIC and info is None:
                     info = json.loads(store.deserialize_cdr(raw, conn.msgtype).data)
+                    if not isinstance(info, dict):
+                        raise ValueError(f"its {INFO_TOPIC} message holds "
+                                         f"{type(info).__name__} JSON, expected an object")
                 elif conn.topic == JOINT_STATES and conn.msgtype == JOINT_STATE_TYPE:
                     states.append(store.deserialize_cdr(raw, conn.msgtype))
         rows = [_state_row(msg, info) for msg in states]
@@ -169,6 +172,11 @@ def _state_row(msg: Any, info: dict[str, Any] | None) -> tuple[float, Vector, Ve
     if missing:
         raise ValueError(f"a joint state lacks joints {missing}")
     order = [where[n] for n in expected]
+    for field in ("position", "velocity", "effort"):
+        size = len(getattr(msg, field))
+        if size not in (0, len(names)):
+            raise ValueError(f"a joint state with {len(names)} names carries {size} "
+                             f"{field} values, expected one per name (or none)")
     t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
     def pick(values: Any) -> Vector:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import Vector
-from ..exceptions import PeerTimeout
+from ..exceptions import PeerTimeout, UsageError
 from .controller import ControllerCore
 from .names import JOINT_STATES, command_label, command_topic, label_stamp, require_ros
 
@@ -32,6 +32,9 @@ QOS_DEPTH = 10
 """History depth of both topics (reliable, keep last)."""
 POLL_S = 0.01
 """How often the waits for a peer look again [s]."""
+ALONE_EVERY = 10
+"""The plant looks for a second plant on ``/joint_states`` every this many samples (a graph
+query of a few microseconds), and once before the run."""
 
 
 def _qos() -> Any:
@@ -100,6 +103,7 @@ class RosPlantLink:
         self._newest: tuple[int, Vector] | None = None
         self.latencies: dict[int, float] = {}
         self.rejected = 0
+        self.received = 0
         self._thread = threading.Thread(target=self._spin, name="coopreach-plant-ros",
                                         daemon=True)
         self._thread.start()
@@ -134,6 +138,7 @@ class RosPlantLink:
             return
         stamp = label_stamp(msg.layout.dim[0].label) if msg.layout.dim else None
         with self._cond:
+            self.received += 1
             if stamp is not None:
                 if stamp in self._sent and stamp not in self.latencies:
                     self.latencies[stamp] = (now - self._sent[stamp]) * 1e-9
@@ -163,6 +168,20 @@ class RosPlantLink:
                     "controller` with the same scenario and --controller, in the same "
                     "ROS_DOMAIN_ID (or raise --wait)")
             time.sleep(POLL_S)
+        self._alone()
+
+    def _alone(self) -> None:
+        """Refuse a second plant on ``/joint_states`` (:class:`UsageError`).
+
+        Its states would get this run's commands (a controller answers one stamp once), and
+        this run its commands.
+        """
+        others = self._ros.node.count_publishers(JOINT_STATES) - 1
+        if others > 0:
+            raise UsageError(
+                f"another node ({others}) publishes on {JOINT_STATES} in this ROS_DOMAIN_ID: "
+                "a controller cannot serve two plants; stop the other plant or give each "
+                "pair its own ROS_DOMAIN_ID")
 
     def publish_state(self, stamp: int, q: Vector, v: Vector, effort: Vector) -> None:
         """Publish the state stamped ``stamp`` [ns]; its first publication starts the clock.
@@ -179,7 +198,10 @@ class RosPlantLink:
         msg.velocity = [float(x) for x in v]
         msg.effort = [float(x) for x in effort]
         with self._cond:
+            first = stamp not in self._sent
             self._sent.setdefault(stamp, time.time_ns())
+        if first and len(self._sent) % ALONE_EVERY == 0:
+            self._alone()
         self.pub.publish(msg)
 
     def command(self, stamp: int, timeout: float) -> Vector | None:

@@ -43,6 +43,11 @@ REALTIME_INNER_STEP = 1e-3
 """Real time: the largest default inner RK4 step [s] (the Python plant must integrate a
 period within the period; 1e-3 s keeps the built-in loops' RK4 error small, see
 :data:`coopreach.sim.sampled.INNER_STEP`)."""
+REALTIME_STALE_S = 1.0
+"""Real time: with no new command for this long [s] after the first one, the plant stops
+(:class:`~coopreach.exceptions.PeerTimeout`, nothing written) rather than hold a dead
+controller's last effort to the end of the run (as the controller's own ``--state-timeout``
+default)."""
 
 
 class PlantLink(Protocol):
@@ -50,6 +55,9 @@ class PlantLink(Protocol):
 
     latencies: dict[int, float]
     """Stamp [ns] → seconds from the state's publication to its command's receipt."""
+    received: int
+    """Commands accepted so far (real time: a count that stops rising is a dead controller;
+    a link without it is not watched)."""
     rejected: int
     """Commands refused (wrong length, not finite)."""
 
@@ -101,6 +109,8 @@ class RemoteController(SampledController):
         self.published: list[float] = []
         self.late_samples = 0
         self.held_samples = 0
+        self.stale_samples = 0
+        self._fresh: tuple[int, float] | None = None  # (commands received, at t [s])
 
     def step(self, t: float, q_measured: Any, v_measured: Any = None) -> Vector:
         """Publish the readings at t [s]; the effort to hold on [t, t + T_s) [N·m]."""
@@ -125,9 +135,26 @@ class RemoteController(SampledController):
             if tau is None:
                 tau = self.tau_held
                 self.held_samples += 1
+            else:
+                self._watch(t)
         self.n_steps += 1
         self.tau_held = np.array(tau, dtype=float)
         return self.tau_held.copy()
+
+    def _watch(self, t: float) -> None:
+        """Real time: count a sample with no new command; stop after REALTIME_STALE_S."""
+        count = getattr(self.link, "received", None)
+        if count is None:
+            return
+        if self._fresh is None or count != self._fresh[0]:
+            self._fresh = (count, t)
+            return
+        self.stale_samples += 1
+        if t - self._fresh[1] > REALTIME_STALE_S:
+            raise PeerTimeout(
+                f"real time: no new command since t = {self._fresh[1]:.6g} s (for "
+                f"{REALTIME_STALE_S:g} s of the run, at t = {t:.6g} s): the controller "
+                "stopped; the run is not written (restart both nodes)")
 
     def _answer(self, stamp: int, q_m: Vector, v_m: Vector) -> Vector:
         waited = 0.0
@@ -168,7 +195,8 @@ class RemoteController(SampledController):
                        ros_latency_max_s=float(lat.max()))
         if not self.lockstep:
             out.update(ros_late_samples=self.late_samples,
-                       ros_samples_without_command=self.held_samples)
+                       ros_samples_without_command=self.held_samples,
+                       ros_samples_without_new_command=self.stale_samples)
         return out
 
 
