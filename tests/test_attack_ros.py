@@ -206,3 +206,40 @@ def test_the_scenarios_specs_pass_the_value_check():
     fast = compiled.new_engine(compiled.engine_spec(**fields))
     run = fast.run_fixed(np.zeros(4), np.zeros(4), 1e-3, 10, 5, 1e-3, 10, True, 1e-9)
     assert run.status is compiled.Status.ok
+
+
+# --- bad input found before the wait for a peer ------------------------------------------
+
+class _NeverLink(_SilentLink):
+    """A link that must not be waited on: the input is bad before any peer matters."""
+
+    def wait_for_peer(self, wait_s: float) -> None:
+        raise AssertionError("waited for a controller with bad input")
+
+
+@pytest.mark.parametrize("params, kwargs, error, message", [
+    ({}, dict(dt=0.003), "OptionError", r"the inner step dt = 0\.003 s must divide"),
+    ({}, dict(t_final=0.015), "OptionError", r"t_final = 0\.015 s is not a whole number"),
+    ({"rate_hz": 1e12}, {}, "BudgetExceeded", r"needs 2\.4e\+14|240,000,000,000,000"),
+])
+def test_the_plant_refuses_bad_input_before_the_wait(params, kwargs, error, message):
+    """Were refused only after the controller was found (DDS discovery, ~1-2 s, and then
+    the controller waited 20 s for states that never came)."""
+    from coopreach import exceptions
+    from coopreach.ros.plant import run_plant
+
+    sc, label, _ = settings.configure(scenarios.get(NAME), {"rate_hz": 100.0, **params})
+    args = dict(t_final=60.0 if params else 1.0, lockstep=True, dt_out=0.01)
+    args.update(kwargs)
+    with pytest.raises(getattr(exceptions, error), match=message):
+        run_plant(sc, label, args.pop("t_final"), _NeverLink(), **args)
+
+
+def test_a_bad_controller_name_is_one_line_before_the_banner(capsys):
+    """Was the banner (efforts on //commands) and then the error: two lines."""
+    pytest.importorskip("rclpy", reason='the controller needs the ROS 2 extra: pip install '
+                                        '"coopreach[ros]"')
+    assert main(["ros", "controller", NAME, "--set", "rate_hz=100", "--controller", "",
+                 "--wait", "1"]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and "is not a ROS name" in out.err and len(out.err.splitlines()) == 1

@@ -128,6 +128,7 @@ def _plant(args: argparse.Namespace, run: Any) -> int:
 
 def _controller(args: argparse.Namespace, run: Any) -> int:
     from ..ros.controller import ControllerCore
+    from ..ros.names import command_topic
     from ..ros.node import run_controller
 
     sc = run.scenario
@@ -135,6 +136,7 @@ def _controller(args: argparse.Namespace, run: Any) -> int:
         raise UsageError(f"the ROS controller is a sampled controller; scenario {sc.name!r} "
                          f"has rate_hz = {sc.rate_hz:g}; pass --set rate_hz=R (e.g. "
                          "rate_hz=100)")
+    command_topic(args.controller)  # a name that is not a ROS name: refused before the banner
     loop = sc.closed_loop(run.coupling, _options(run))
     core = ControllerCore(sc.sampled_controller(loop))
     t_final = args.t_final  # None: until the states stop

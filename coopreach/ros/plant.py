@@ -30,9 +30,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from .._checks import Vector
-from ..exceptions import OptionError, PeerTimeout
+from ..budget import RunBudget
+from ..exceptions import BudgetExceeded, OptionError, PeerTimeout
 from ..sampled.controller import Encoders, SampledController
-from ..sim.sampled import simulate_sampled
+from ..sim.sampled import check_rate, inner_steps, sampled_cost, simulate_sampled
 from ..trajectory import Trajectory
 from .names import check_one_position_per_joint, stamp_ns
 
@@ -257,6 +258,13 @@ def run_plant(scenario: Any, coupling: str, t_final: float, link: PlantLink, *,
     period = 1.0 / scenario.rate_hz
     if dt is None and not lockstep:
         dt = period / int(np.ceil(period / REALTIME_INNER_STEP * (1 - 1e-9)))
+    # Refused before the wait for a peer (no work, no controller kept waiting): a grid the
+    # run cannot take, or more evaluations than the budget (as simulate_sampled would).
+    n_samples = check_rate(period, dt_out, t_final)[1]
+    cost = sampled_cost(period, t_final, n_samples, inner_steps(period, dt))
+    limit = RunBudget.create().max_evaluations
+    if cost.need > limit:
+        raise BudgetExceeded(cost.refusal(limit))
     controller = RemoteController(loop, period, link, lockstep=lockstep, wait_s=wait_s)
     encoders = Encoders(scenario.encoder_resolution_rad, scenario.encoder_noise_rad,
                         scenario.encoder_seed)
