@@ -243,3 +243,21 @@ def test_a_bad_controller_name_is_one_line_before_the_banner(capsys):
                  "--wait", "1"]) == 2
     out = capsys.readouterr()
     assert out.out == "" and "is not a ROS name" in out.err and len(out.err.splitlines()) == 1
+
+
+def test_a_bag_that_cannot_be_written_takes_the_new_run_folder_along(tmp_path, monkeypatch,
+                                                                     capsys):
+    """Was exit 2 with the run folder (and --out) left behind, against the CLI's rule that a
+    command failing late removes what it created (probe: --bag /proc/nope as root)."""
+    from coopreach.ros import bag as bag_module
+
+    def refuse(path, *args):
+        raise PermissionError(1, "Operation not permitted", str(path))
+
+    monkeypatch.setattr(bag_module, "check_bag_path", lambda path: None)  # no rosbags needed
+    monkeypatch.setattr(bag_module, "write_bag", refuse)
+    out = tmp_path / "o"
+    assert main(["run", NAME, "--t-final", "0.05", "--no-plots", "--quiet", "--out", str(out),
+                 "--bag", str(tmp_path / "bag")]) == 2
+    assert "cannot write the bag" in capsys.readouterr().err
+    assert not out.exists()

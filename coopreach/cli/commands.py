@@ -419,15 +419,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     try:
-        with _undo_on_failure(args.out):
+        with _undo_on_failure(args.out, [folder] if bag is not None else []):
             write_run(folder, traj, run.scenario.system, plots=not args.no_plots,
                       camera=run.scenario.camera_rig())
+            if bag is not None:  # a bag that cannot be written takes the new run folder along
+                _write_bag(bag, traj, run, sc.name, label)
     except OSError as exc:
         raise UsageError(f"cannot write the run folder {str(folder)!r} ({exc.strerror}: "
                          f"{exc.filename!s}); pass --out with a folder you can write to"
                          ) from None
-    if bag is not None:
-        _write_bag(bag, traj, run, sc.name, label)
     print(f"{sc.name} with coupling {label!r} ({sc.source}), {t_final:g} s:")
     if run.given:
         print("  set: " + ", ".join(f"{k}={v}" for k, v in run.given.items()))
