@@ -261,3 +261,14 @@ def test_a_bag_that_cannot_be_written_takes_the_new_run_folder_along(tmp_path, m
                  "--bag", str(tmp_path / "bag")]) == 2
     assert "cannot write the bag" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("spec", [None, {}, "EngineSpec"])
+def test_new_engine_of_something_else_is_a_wrong_type(spec):
+    """Was pybind11's TypeError ('incompatible constructor arguments ... Invoked with')."""
+    from coopreach.exceptions import WrongTypeError
+
+    compiled, _ = _fields()
+    with pytest.raises(WrongTypeError, match=r"new_engine: received \w+, expected the "
+                                             r"EngineSpec of engine_spec"):
+        compiled.new_engine(spec)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..budget import stiff_message
 from ..codegen.generated import attach as attach_dynamics
-from ..exceptions import DimensionError, UnknownNameError
+from ..exceptions import DimensionError, UnknownNameError, WrongTypeError
 from ..terms import EnergyBlock, combine
 from ..terms.delayed_base import window_rule
 from .common import last_interval
@@ -198,8 +198,14 @@ def new_engine(spec: Any) -> Any:
     ------
     DimensionError
         If a field of ``spec`` has the wrong shape for the others (the engine's own check:
-        the message names the field, what it received and what it expected).
+        the message names the field, what it received and what it expected), or a value the
+        engine cannot run with (non-finite, negative mass or armature, overlapping arms).
+    WrongTypeError
+        If ``spec`` is not an ``EngineSpec``.
     """
+    if not isinstance(spec, _fastloop.EngineSpec):
+        raise WrongTypeError(f"new_engine: received {type(spec).__name__}, expected the "
+                             "EngineSpec of engine_spec(**fields); build it with engine_spec")
     try:
         fast = _fastloop.FastLoop(spec)
     except ValueError as exc:
