@@ -15,7 +15,9 @@ effort held, and holds the effort the controller sent (zero-order hold) until t_
   latency is below T_s acts one period after its state (as ``computation_delay = true``).
   The run reports the achieved rate, the command latency (publication of a state to receipt
   of the command computed from it: median, 99th percentile, largest) and the samples that
-  started more than a period late.
+  started more than a period late. With no new command for :data:`REALTIME_STALE_S` after
+  the first one (the controller died), it stops with
+  :class:`~coopreach.exceptions.PeerTimeout` rather than hold the last effort to the end.
 
 The link is anything with the methods of :class:`PlantLink` (:class:`coopreach.ros.node.
 RosPlantLink` over ROS 2 topics; a test's in-process one without ROS).
