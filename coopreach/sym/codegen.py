@@ -213,9 +213,42 @@ def _build(functions: dict[str, ca.Function], stem: str, cc: str, folder: Path) 
     return target
 
 
+def _check_whole(path: Path) -> None:
+    """Raise OSError unless ``path`` is a whole 64-bit ELF file (not truncated, not garbage).
+
+    dlopen maps a truncated library's segments past the end of the file and the process dies
+    of SIGBUS when they are touched, so a cut cache file must be caught before it is loaded:
+    its headers name where its program segments and section table end.
+    """
+    with open(path, "rb") as f:
+        head = f.read(64)
+        size = os.fstat(f.fileno()).st_size
+        if len(head) < 64 or head[:4] != b"\x7fELF" or head[4] != 2 or head[5] not in (1, 2):
+            raise OSError(f"{path} is not a 64-bit ELF shared library")
+        order = "little" if head[5] == 1 else "big"
+
+        def num(a: int, n: int) -> int:
+            return int.from_bytes(head[a:a + n], order)
+
+        phoff, shoff = num(32, 8), num(40, 8)
+        phentsize, phnum, shentsize, shnum = num(54, 2), num(56, 2), num(58, 2), num(60, 2)
+        end = max(phoff + phnum * phentsize, shoff + shnum * shentsize)
+        if end <= size and phentsize >= 56:
+            f.seek(phoff)
+            table = f.read(phnum * phentsize)
+            for k in range(phnum):
+                ph = table[k * phentsize:(k + 1) * phentsize]
+                offset = int.from_bytes(ph[8:16], order)
+                filesz = int.from_bytes(ph[32:40], order)
+                end = max(end, offset + filesz)
+    if end > size:
+        raise OSError(f"{path} is cut short: {size} bytes, its headers need {end}")
+
+
 def _load(functions: dict[str, ca.Function], stem: str, path: Path
           ) -> tuple[dict[str, Any], ctypes.CDLL]:
     """The compiled functions of the library at ``path`` (CasADi's and ctypes' handles)."""
+    _check_whole(path)
     loaded = {name: ca.external(f"{stem}_{name}", str(path)) for name in functions}
     lib = ctypes.CDLL(str(path))
     if lib[f"{stem}_casadi_int_size"]() != 8:  # DirectCall passes 64-bit work sizes
@@ -265,7 +298,7 @@ def evaluator(functions: dict[str, ca.Function], folder: str = "energy") -> Eval
                 raise
             # a cached library that does not load (truncated, damaged, another build):
             # set it aside and build it again, once
-            log.warning("energy-term cache %s does not load (%s); rebuilding it", path,
+            log.warning("compiled cache %s does not load (%s); rebuilding it", path,
                         str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
             path.unlink(missing_ok=True)
             _build(functions, stem, cc, where)

@@ -27,6 +27,25 @@ GRAPHS = ("ring", "path", "star", "complete")
 """The graphs known by name."""
 MIN_ARMS = 2
 """A team has at least two arms."""
+MAX_ARMS = 1000
+"""At most this many arms: the adjacency and Laplacian are dense (N, N) arrays."""
+
+
+def _check_n_arms(n_arms: Any) -> int:
+    """``n_arms`` as an int in [MIN_ARMS, MAX_ARMS], or the error that says what to give."""
+    if isinstance(n_arms, bool) or not isinstance(n_arms, (int, np.integer)):
+        raise WrongTypeError(f"n_arms must be an integer from {MIN_ARMS} to {MAX_ARMS}; "
+                             f"received {n_arms!r} ({type(n_arms).__name__}); give a whole "
+                             "number such as 3")
+    if n_arms < MIN_ARMS:
+        raise ModelError(f"a team needs at least {MIN_ARMS} arms; received n_arms = "
+                         f"{n_arms}; add arms (a single arm has nothing to synchronise "
+                         "with)")
+    if n_arms > MAX_ARMS:
+        raise ModelError(f"a team has at most {MAX_ARMS} arms (its adjacency and Laplacian "
+                         f"are dense N x N arrays); received n_arms = {n_arms}; use fewer "
+                         "arms")
+    return int(n_arms)
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,15 +104,13 @@ class CouplingGraph:
 
     def __init__(self, n_arms: int, edges: Sequence[Any], directed: bool = False,
                  name: str = "edges") -> None:
-        if isinstance(n_arms, bool) or not isinstance(n_arms, (int, np.integer)):
-            raise WrongTypeError(f"n_arms must be an integer >= {MIN_ARMS}; received "
-                                 f"{n_arms!r} ({type(n_arms).__name__})")
-        if n_arms < MIN_ARMS:
-            raise ModelError(f"a team needs at least {MIN_ARMS} arms; received n_arms = "
-                             f"{n_arms}; add arms (a single arm has nothing to synchronise "
-                             "with)")
-        self.n_arms = int(n_arms)
+        self.n_arms = _check_n_arms(n_arms)
         self.name = name
+        if edges is None or isinstance(edges, (str, bytes, dict)) \
+                or not hasattr(edges, "__iter__"):
+            raise WrongTypeError(f"edges must be a sequence of (i, j), (i, j, w), (i, j, w, S) "
+                                 f"or Edge; received {edges!r} ({type(edges).__name__}); give "
+                                 "e.g. [(0, 1), (1, 2)]")
         self.edges = tuple(self._edge(e, directed) for e in edges)
         if not self.edges:
             raise ModelError(f"the coupling graph of {self.n_arms} arms has no edge; give at "
@@ -170,9 +187,7 @@ class CouplingGraph:
         if name not in GRAPHS:
             raise OptionError(f"no graph {name!r}; named graphs: {', '.join(GRAPHS)}, or give "
                               "an explicit edge list (CouplingGraph.from_edges)")
-        N = int(n_arms) if isinstance(n_arms, (int, np.integer)) else n_arms
-        if isinstance(N, int) and N < MIN_ARMS:
-            cls(N, [])  # raises the N < 2 error
+        N = _check_n_arms(n_arms)
         if name == "ring":
             if N == 2:
                 raise OptionError("a ring of 2 arms would have the edge 0-1 twice; use the "
@@ -194,9 +209,13 @@ class CouplingGraph:
 
     def with_sign_maps(self, maps: Sequence[Any]) -> CouplingGraph:
         """The same graph with S_ij of edge k replaced by ``maps[k]`` (one per edge)."""
-        if len(maps) != len(self.edges):
+        if isinstance(maps, (str, bytes)) or not hasattr(maps, "__len__") \
+                or len(maps) != len(self.edges):
+            got = (f"{len(maps)} maps" if hasattr(maps, "__len__")
+                   and not isinstance(maps, (str, bytes)) else repr(maps))
             raise DimensionError(f"with_sign_maps needs one sign map per edge: {len(self.edges)}"
-                                 f" edges, received {len(maps)} maps")
+                                 f" edges in the order {self.edge_order()}, received {got}; "
+                                 "give one list of ±1 per edge")
         return CouplingGraph(self.n_arms, [Edge(e.i, e.j, e.weight, S, e.directed)
                                            for e, S in zip(self.edges, maps, strict=True)],
                              name=self.name)
@@ -264,6 +283,14 @@ class CouplingGraph:
 
         The spring on every edge gives that joint τ = −k_c L_S q (one joint per arm).
         """
+        if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) or joint < 0:
+            raise WrongTypeError(f"joint must be a joint index (an int >= 0); received "
+                                 f"{joint!r} ({type(joint).__name__})")
+        for e in self.edges:
+            if e.sign_map is not None and joint >= len(e.sign_map):
+                raise DimensionError(f"joint {joint} is past edge {e.describe()}'s sign map of "
+                                     f"{len(e.sign_map)} joints; use an index below "
+                                     f"{len(e.sign_map)}")
         L = np.diag(self.degrees())
         for i, j, w, e in self.receptions():
             S = 1.0 if e.sign_map is None else float(e.sign_map[joint])
@@ -272,6 +299,10 @@ class CouplingGraph:
 
     def neighbours(self, i: int) -> list[int]:
         """The arms arm i receives from."""
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) \
+                or not 0 <= i < self.n_arms:
+            raise ModelError(f"arm {i!r} is not in the team: it has arms 0 … {self.n_arms - 1};"
+                             " give an index below n_arms")
         return [j for r, j, _, _ in self.receptions() if r == i]
 
     @property

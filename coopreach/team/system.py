@@ -50,6 +50,10 @@ class Team:
     """
 
     def __init__(self, arms: Sequence[Arm]) -> None:
+        if isinstance(arms, (str, bytes, Arm)) or not hasattr(arms, "__iter__"):
+            raise WrongTypeError(f"a Team takes a list of Arm objects (coopreach.load_arm(...)),"
+                                 f" at least {MIN_ARMS}; received {repr(arms)[:60]} "
+                                 f"({type(arms).__name__}); give e.g. [arm_a, arm_b, arm_c]")
         arms = tuple(arms)
         if len(arms) < MIN_ARMS:
             raise ModelError(f"a team needs at least {MIN_ARMS} arms; received {len(arms)}")

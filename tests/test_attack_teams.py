@@ -1,0 +1,113 @@
+"""Hostile inputs to the N-arm teams and the generated-dynamics cache (an outside user's probes).
+
+Each test failed before its fix: a raw TypeError, an out-of-memory kill, a silent wrong result
+or a crash of the whole process (SIGBUS) on a truncated cached library.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coopreach.exceptions import CoopreachError, DimensionError, ModelError, WrongTypeError
+from coopreach.team import CouplingGraph, Team
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("n_arms", [float("nan"), float("inf"), 2.5, "3", None])
+def test_named_graph_refuses_a_non_integer_n_arms(n_arms):
+    # before: TypeError "'float' object cannot be interpreted as an integer" from range()
+    with pytest.raises(WrongTypeError, match="n_arms must be an integer"):
+        CouplingGraph.named("ring", n_arms)
+
+
+@pytest.mark.parametrize("build", [lambda: CouplingGraph.named("ring", 10**9),
+                                   lambda: CouplingGraph(10**9, [(0, 1)])])
+def test_a_huge_team_is_refused_before_allocating(build):
+    # before: named() built 10**9 edges (the process was killed for memory); __init__
+    # accepted it, and its dense (N, N) adjacency would need 8e18 bytes
+    with pytest.raises(ModelError, match="at most 1000 arms"):
+        build()
+
+
+@pytest.mark.parametrize("edges", [None, 5, "01", {(0, 1): 1.0}])
+def test_edges_that_are_not_a_sequence_of_pairs(edges):
+    # before: None and 5 raised a raw TypeError; a str or a dict was iterated silently
+    with pytest.raises(WrongTypeError, match="edges must be a sequence"):
+        CouplingGraph(3, edges)
+
+
+def test_with_sign_maps_none():
+    # before: TypeError "object of type 'NoneType' has no len()"
+    with pytest.raises(DimensionError, match="one sign map per edge"):
+        CouplingGraph.named("ring", 3).with_sign_maps(None)
+
+
+@pytest.mark.parametrize("i", [7, -1, 1.0, True])
+def test_neighbours_of_an_arm_that_is_not_in_the_team(i):
+    # before: [] (silently: arm 7 of a 3-arm team "has no neighbours")
+    with pytest.raises(ModelError, match="not in the team"):
+        CouplingGraph.named("ring", 3).neighbours(i)
+
+
+def test_signed_laplacian_joint_index_is_checked():
+    g = CouplingGraph.named("ring", 3)
+    # before: 'a' returned the plain Laplacian; 5 raised a raw IndexError with sign maps
+    with pytest.raises(WrongTypeError, match="joint index"):
+        g.signed_laplacian("a")
+    with pytest.raises(DimensionError, match="past edge"):
+        g.with_sign_maps([[1.0, -1.0]] * 3).signed_laplacian(5)
+    assert np.array_equal(g.signed_laplacian(0), g.laplacian())  # no sign map: plain L
+
+
+@pytest.mark.parametrize("arms", [None, 3, "ab"])
+def test_team_of_something_that_is_not_a_list_of_arms(arms):
+    # before: None and 3 raised a raw TypeError ("object is not iterable")
+    with pytest.raises(WrongTypeError):
+        Team(arms)
+    with pytest.raises(CoopreachError):
+        Team.from_arms(arms)
+
+
+def test_a_truncated_cached_library_is_rebuilt_not_a_crash(tmp_path):
+    # before: dlopen mapped the cut file and the process died of SIGBUS (exit -7); after: the
+    # cut file is caught by its ELF headers, rebuilt once, and the functions are compiled C
+    pytest.importorskip("casadi")
+    from coopreach.sym import codegen
+
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    script = textwrap.dedent("""
+        import casadi as ca
+        from coopreach.sym import codegen
+        x = ca.SX.sym("x", 3)
+        ev = codegen.evaluator({"attack_f": ca.Function("attack_f", [x], [ca.sin(x) * 2.5])},
+                               folder="attack")
+        print(ev.backend, float(ev.functions["attack_f"]([1.0, 0.0, 0.0])[0]))
+    """)
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path), PYTHONPATH=str(ROOT))
+
+    def run():
+        return subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                              text=True, timeout=120)
+
+    first = run()
+    assert first.returncode == 0, first.stderr
+    (lib,) = (tmp_path / "coopreach" / "attack").glob("*.so")
+    whole = lib.stat().st_size
+    with open(lib, "r+b") as f:
+        f.truncate(whole // 3)
+    second = run()
+    assert second.returncode == 0, f"exit {second.returncode}: {second.stderr[-300:]}"
+    backend, value = second.stdout.split()
+    assert backend == "C"
+    assert abs(float(value) - 2.5 * np.sin(1.0)) < 1e-12  # double rounding only
+    assert lib.stat().st_size == whole  # rebuilt whole
+    assert "cut short" in second.stderr
