@@ -111,3 +111,36 @@ def test_a_truncated_cached_library_is_rebuilt_not_a_crash(tmp_path):
     assert abs(float(value) - 2.5 * np.sin(1.0)) < 1e-12  # double rounding only
     assert lib.stat().st_size == whole  # rebuilt whole
     assert "cut short" in second.stderr
+
+
+def test_run_team_set_coupling_is_an_edge_kind(tmp_path, capsys):
+    # before: --set coupling=damper exited 2 with "coupling 'damper' ... is unknown; couplings:
+    # none, joint, mirror, velocity, output, wave" (a pair's), though --coupling damper and a
+    # sweep's [grid] coupling = ["damper"] both run it
+    from coopreach.cli import main
+
+    out = tmp_path / "r"
+    assert main(["run", "linear-1dof-ring", "--set", "coupling=damper", "--set", "t_final=0.5",
+                 "--out", str(out), "--no-plots", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "coupling 'damper'" in text
+    assert (out / "linear-1dof-ring-damper" / "summary.json").exists()
+    assert main(["run", "linear-1dof-ring", "--set", "coupling=wave", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "edge kinds none, spring, damper, output" in err
+    assert "received 'wave'" in err
+
+
+def test_run_team_says_where_it_ran(tmp_path, capsys):
+    # before: every team run printed "(Python path)", also when its summary.json said
+    # "backend": "compiled"
+    import json
+
+    from coopreach.cli import main
+
+    out = tmp_path / "r"
+    assert main(["run", "linear-1dof-ring", "--set", "t_final=0.5", "--out", str(out),
+                 "--no-plots", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    backend = json.loads((out / "linear-1dof-ring" / "summary.json").read_text())["backend"]
+    assert ("(compiled engine)" if backend == "compiled" else "(Python path)") in text

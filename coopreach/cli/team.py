@@ -6,7 +6,8 @@
 ``Kd``, ``Kc``, ``Dc``, ``Lambda``, ``t_final``) and run settings
 (``dt_out``, ``method``, ``rtol``, ``atol``, ``enforce_theorem``), each checked as every
 ``--set`` value is; any other known parameter exits 2 naming the ones a team takes (never
-silently ignored). The run is on the Python path; its folder holds ``trajectory.npz``
+silently ignored). The run is on the compiled engine when it can take the team, else
+on the Python path (the line printed says which); its folder holds ``trajectory.npz``
 (``q_arm0`` …), ``summary.json`` and ``team.png``. Progress goes to stderr as a pair's run
 reports it (a bar on a terminal, a line per tenth of the run when redirected, nothing with
 ``--quiet``). ``coopreach view`` of a team is :func:`cmd_view_team` (a scenario) and
@@ -29,6 +30,11 @@ PRINTED = ("disagreement_max_rad", "disagreement_final_rad", "storage_largest_ri
            "lyapunov_krasovskii_largest_rise_J", "power_balance_with_supply_max_J",
            "supply_work_J", "q_max_abs_rad")
 """The summary entries ``run`` prints for a team."""
+
+
+def where_run(info: dict[str, Any]) -> str:
+    """``"compiled engine"`` or ``"Python path"``: where the run was, from its info."""
+    return "compiled engine" if info.get("backend") == "compiled" else "Python path"
 
 
 def team_names() -> list[str]:
@@ -60,11 +66,30 @@ def configure_team(name: str, args: argparse.Namespace) -> tuple[Any, dict[str, 
                          f"{', '.join(kinds)}; received {coupling!r}")
     if getattr(args, "terms", None):
         raise UsageError(f"{name!r} is a team scenario: it takes no --term")
-    given = _checked(lambda: settings.parse_assignments(list(args.settings)))
-    foreign = [k for k in given if k not in SETTABLE + SETTABLE_RUN]
+    # --set coupling=KIND names an edge kind of the team (as a sweep's coupling does), not
+    # one of a pair's couplings: read it here, before the pair's value check refuses it
+    raw, set_coupling = [], None
+    for item in getattr(args, "settings", None) or []:
+        key, sep, value = str(item).partition("=")
+        if sep and key.strip() == "coupling":
+            set_coupling = value.strip().strip("'\"")
+            if set_coupling not in kinds:
+                raise UsageError(f"{name!r} is a team scenario: --set coupling is one of its "
+                                 f"edge kinds {', '.join(kinds)}; received {value.strip()!r}")
+        else:
+            raw.append(item)
+    if set_coupling is not None:
+        if coupling is not None and coupling != set_coupling:
+            raise UsageError(f"--coupling {coupling} and --set coupling={set_coupling} "
+                             "disagree; give one")
+        coupling = set_coupling
+    given = _checked(lambda: settings.parse_assignments(raw))
+    if set_coupling is not None:
+        given["coupling"] = set_coupling
+    foreign = [k for k in given if k not in (*SETTABLE, *SETTABLE_RUN, "coupling")]
     if foreign:
         raise UsageError(f"{', '.join(foreign)} does not apply to the team scenario {name!r}; "
-                         f"it takes --set {', '.join(SETTABLE + SETTABLE_RUN)}")
+                         f"it takes --set {', '.join(SETTABLE + SETTABLE_RUN)}, coupling")
     for key, option in (("t_final", "--t-final"), ("dt_out", "--dt-out")):
         if key in given and getattr(args, key, None) is not None:
             raise UsageError(f"{option} and --set {key} both set {key}; give one")
@@ -107,7 +132,7 @@ def cmd_run_team(args: argparse.Namespace) -> int:
                          "pass --out with a folder you can write to") from None
     summary = traj.summary()
     print(f"{sc.name} ({sc.source}), {sc.n_arms} arms on a {traj.info['graph']} graph, "
-          f"coupling {sc.coupling!r}, {t_final:g} s (Python path):")
+          f"coupling {sc.coupling!r}, {t_final:g} s ({where_run(traj.info)}):")
     if given:
         print("  set: " + ", ".join(f"{k}={v}" for k, v in given.items()))
     for key in PRINTED:
