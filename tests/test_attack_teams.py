@@ -125,6 +125,10 @@ def test_run_team_set_coupling_is_an_edge_kind(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "coupling 'damper'" in text
     assert (out / "linear-1dof-ring-damper" / "summary.json").exists()
+    html = tmp_path / "v.html"  # and its file replays (the coupling is not a pair's setting)
+    assert main(["view", str(out / "linear-1dof-ring-damper" / "trajectory.npz"), "--html",
+                 str(html)]) == 0
+    assert html.stat().st_size > 0
     assert main(["run", "linear-1dof-ring", "--set", "coupling=wave", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "edge kinds none, spring, damper, output" in err

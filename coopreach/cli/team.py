@@ -83,10 +83,9 @@ def configure_team(name: str, args: argparse.Namespace) -> tuple[Any, dict[str, 
             raise UsageError(f"--coupling {coupling} and --set coupling={set_coupling} "
                              "disagree; give one")
         coupling = set_coupling
+    # the coupling is the run's (its folder, its summary), not a recorded pair setting
     given = _checked(lambda: settings.parse_assignments(raw))
-    if set_coupling is not None:
-        given["coupling"] = set_coupling
-    foreign = [k for k in given if k not in (*SETTABLE, *SETTABLE_RUN, "coupling")]
+    foreign = [k for k in given if k not in SETTABLE + SETTABLE_RUN]
     if foreign:
         raise UsageError(f"{', '.join(foreign)} does not apply to the team scenario {name!r}; "
                          f"it takes --set {', '.join(SETTABLE + SETTABLE_RUN)}, coupling")
