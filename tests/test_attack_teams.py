@@ -148,3 +148,21 @@ def test_run_team_says_where_it_ran(tmp_path, capsys):
     text = capsys.readouterr().out
     backend = json.loads((out / "linear-1dof-ring" / "summary.json").read_text())["backend"]
     assert ("(compiled engine)" if backend == "compiled" else "(Python path)") in text
+
+
+@pytest.mark.parametrize(("fields", "words"), [
+    ({"Dc": float("nan")}, "Dc must be finite"),
+    ({"Dc": "x"}, "Dc must be a number"),
+    ({"Dc": -5.0}, "Dc must be >= 0"),
+    ({"Lambda": float("inf")}, "Lambda must be finite"),
+    ({"coupling": "damper", "Kc": float("nan")}, "Kc must be finite"),
+    ({"coupling": "none", "Kc": float("nan")}, "Kc must be finite"),
+])
+def test_a_gain_the_coupling_does_not_use_is_still_checked(fields, words):
+    # before: a spring ring with Dc = nan or 'x', or a damper ring with Kc = nan, ran and gave
+    # the same numbers as the default: the bad value was silently ignored
+    from coopreach import scenarios
+    from coopreach.exceptions import GainError
+
+    with pytest.raises(GainError, match=words):
+        scenarios.get("linear-1dof-ring", n_arms=3, **fields)

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import Vector
-from ..exceptions import CoopreachError, OptionError
+from ..exceptions import CoopreachError, GainError, OptionError
 from ..model.planar import URDF_DIR
 from ..system.arm import load_arm
 from ..team import (
@@ -140,6 +140,8 @@ class TeamScenario:
                 np.isfinite(self.delay) and self.delay >= 0):
             raise OptionError(f"scenario {self.name!r}: delay must be a number of seconds >= 0; "
                               f"received {self.delay!r}")
+        for gain in ("Kc", "Kd", "Dc", "Lambda"):  # each checked, also when the coupling
+            _check_gain_values(self.name, gain, getattr(self, gain))  # does not use it
         if self.edge_weights is not None:
             self._weighted(CouplingGraph.named(self.graph, int(n)))
 
@@ -210,6 +212,36 @@ class TeamScenario:
             info.setdefault("edge_weights", [float(w) for w in np.ravel(self.edge_weights)])
         return simulate_team(loop, self.q0(), np.zeros(self.system.nv),
                              self.t_final if t_final is None else t_final, info=info, **kwargs)
+
+
+def _check_gain_values(scenario: str, name: str, value: Any) -> None:
+    """Refuse a gain that is not numbers, not finite, or a negative scalar (``None`` passes).
+
+    The shapes are checked where the team is built (they depend on the arms); this check
+    runs for every gain, so that a gain the coupling does not use (a damper's ``Dc`` on a
+    spring ring) cannot hold a NaN or a string unnoticed.
+    """
+    if value is None:
+        return
+
+    def numbers(v: Any) -> list[float]:
+        if isinstance(v, (str, bytes)):
+            raise TypeError(v)
+        if np.ndim(v) == 0 and not isinstance(v, (list, tuple)):
+            return [float(v)]
+        return [x for item in v for x in numbers(item)]
+
+    try:
+        flat = numbers(value)
+    except (TypeError, ValueError):
+        raise GainError(f"scenario {scenario!r}: {name} must be a number, a list or a matrix "
+                        f"of numbers; received {value!r}; give e.g. {name}=2.0") from None
+    if not all(np.isfinite(flat)):
+        raise GainError(f"scenario {scenario!r}: {name} must be finite; received {value!r}; "
+                        "give finite numbers")
+    if np.ndim(value) == 0 and flat[0] < 0:
+        raise GainError(f"scenario {scenario!r}: {name} must be >= 0; received {value!r}; give "
+                        "a gain >= 0")
 
 
 def configure_team(base: TeamScenario, values: dict[str, Any], *,
