@@ -166,3 +166,17 @@ def test_a_gain_the_coupling_does_not_use_is_still_checked(fields, words):
 
     with pytest.raises(GainError, match=words):
         scenarios.get("linear-1dof-ring", n_arms=3, **fields)
+
+
+def test_dynamics_choice_of_a_wrong_type(monkeypatch):
+    # before: an array raised a raw ValueError (its truth value is ambiguous); the message of
+    # a junk COOPREACH_DYNAMICS did not say how to fix it
+    from coopreach import codegen
+    from coopreach.exceptions import OptionError
+
+    with pytest.raises(OptionError, match="dynamics is array"):
+        with codegen.use_dynamics(np.array(["generated", "pinocchio"])):
+            pass
+    monkeypatch.setenv("COOPREACH_DYNAMICS", "junk")
+    with pytest.raises(OptionError, match="COOPREACH_DYNAMICS: dynamics is 'junk'.*unset it"):
+        codegen.current_dynamics()

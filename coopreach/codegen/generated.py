@@ -60,9 +60,9 @@ are changed in place keeps, in this process, the dynamics of its first run."""
 
 def check_dynamics(name: Any) -> str:
     """``name`` if it is one of :data:`DYNAMICS`, else an :class:`OptionError`."""
-    if name not in DYNAMICS:
+    if not isinstance(name, str) or name not in DYNAMICS:
         raise OptionError(f"dynamics is {name!r}; expected one of {list(DYNAMICS)} "
-                          "(generated C, or native Pinocchio)")
+                          "(generated C, or native Pinocchio); give one of those names")
     return str(name)
 
 
@@ -79,7 +79,8 @@ def current_dynamics() -> str:
         try:
             return check_dynamics(env)
         except OptionError as exc:
-            raise OptionError(f"COOPREACH_DYNAMICS: {exc}") from None
+            raise OptionError(f"COOPREACH_DYNAMICS: {exc}; set it to one of them, or unset "
+                              "it for the default 'generated'") from None
     return "generated"
 
 
