@@ -180,3 +180,19 @@ def test_dynamics_choice_of_a_wrong_type(monkeypatch):
     monkeypatch.setenv("COOPREACH_DYNAMICS", "junk")
     with pytest.raises(OptionError, match="COOPREACH_DYNAMICS: dynamics is 'junk'.*unset it"):
         codegen.current_dynamics()
+
+
+def test_team_loop_checks_its_team_and_graph():
+    # before: a 4-arm graph on a 3-arm team raised a raw IndexError; a None team or the str
+    # 'ring' as the graph raised a raw AttributeError
+    from coopreach import scenarios
+    from coopreach.exceptions import OptionError
+    from coopreach.team import team_loop
+
+    team = scenarios.get("linear-1dof-ring", n_arms=3).system
+    with pytest.raises(OptionError, match="couples 4 arms but the team has 3"):
+        team_loop(team, CouplingGraph.named("ring", 4), "spring", 1.0, 1.0)
+    with pytest.raises(WrongTypeError, match="needs a Team"):
+        team_loop(None, CouplingGraph.named("ring", 3), "spring", 1.0, 1.0)
+    with pytest.raises(WrongTypeError, match="needs a CouplingGraph"):
+        team_loop(team, "ring", "spring", 1.0, 1.0)

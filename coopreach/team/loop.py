@@ -291,6 +291,16 @@ def team_loop(team: Team, graph: CouplingGraph, coupling: str, gain: Any, Kd: An
         As :func:`~coopreach.team.coupling.edge_terms`.
     """
     laws = ("none", "reaching", "joint")
+    if not isinstance(team, Team):
+        raise WrongTypeError(f"team_loop needs a Team (coopreach.team.Team.from_arms(...)); "
+                             f"received {repr(team)[:60]} ({type(team).__name__})")
+    if not isinstance(graph, CouplingGraph):
+        raise WrongTypeError(f"team_loop needs a CouplingGraph (CouplingGraph.named('ring', "
+                             f"{team.n_arms}) or CouplingGraph.from_edges(...)); received "
+                             f"{repr(graph)[:60]} ({type(graph).__name__})")
+    if graph.n_arms != team.n_arms:
+        raise OptionError(f"the graph {graph.name!r} couples {graph.n_arms} arms but the team "
+                          f"has {team.n_arms}; build the graph with n_arms = {team.n_arms}")
     if coupling != "none" and coupling not in EDGE_KINDS:
         raise OptionError(f"no edge coupling {coupling!r}; edge couplings: none, "
                           f"{', '.join(EDGE_KINDS)}")
