@@ -196,3 +196,19 @@ def test_team_loop_checks_its_team_and_graph():
         team_loop(None, CouplingGraph.named("ring", 3), "spring", 1.0, 1.0)
     with pytest.raises(WrongTypeError, match="needs a CouplingGraph"):
         team_loop(team, "ring", "spring", 1.0, 1.0)
+
+
+def test_a_fixed_step_team_run_over_its_budget_is_refused_before_it_starts():
+    # before: the budget was checked at the output samples only, so rk4 at dt = 1e-12 s (1e10
+    # steps between two samples) ran on past max_wall_s = 5 s (killed after 60 s); now the
+    # count t_final / dt x 4 stages is refused up front. Here 1 s / 1e-4 s x 4 = 40,000 > 1,000.
+    from coopreach import scenarios
+    from coopreach.exceptions import BudgetExceeded
+    from coopreach.team import simulate_team, team_loop
+
+    team = scenarios.get("linear-1dof-ring", n_arms=3).system
+    loop = team_loop(team, CouplingGraph.named("ring", 3), "spring", 1.0, 1.0)
+    for backend in ("python", "compiled"):
+        with pytest.raises(BudgetExceeded, match="needs 40,000 right-hand-side evaluations"):
+            simulate_team(loop, [0.1, 0.0, 0.0], [0.0] * 3, 1.0, method="rk4", dt=1e-4,
+                          backend=backend, max_evaluations=1000)

@@ -21,7 +21,14 @@ from typing import Any
 import numpy as np
 
 from .._checks import check_positive_float
-from ..budget import BLOWUP_LIMIT, RunBudget, check_run_size, check_tolerances
+from ..budget import (
+    BLOWUP_LIMIT,
+    FIXED_STAGES,
+    RunBudget,
+    check_fixed_evaluations,
+    check_run_size,
+    check_tolerances,
+)
 from ..codegen.generated import check_dynamics
 from ..delays.profiles import BREAKPOINT_DEPTH, breakpoints, check_run
 from ..exceptions import DimensionError, OptionError, WrongTypeError
@@ -114,6 +121,11 @@ def simulate_team(loop: TeamLoop, q0: Any, v0: Any, t_final: float, *, dt_out: f
             raise OptionError(f"dt = {dt:g} s is longer than the smallest delay "
                               f"{loop.smallest_delay:g} s; use dt <= {loop.smallest_delay:g} s")
         settings = dict(dt=dt)
+        # refused before it starts: the budget is checked at the output samples only, and a
+        # tiny dt puts billions of steps between two of them
+        check_fixed_evaluations(f"{method} at dt = {dt:g} s over {float(t_out[-1]):g} s",
+                                float(t_out[-1]) / dt, FIXED_STAGES[method],
+                                budget.max_evaluations)
         every = steps_per_sample(dt_out, dt)
         if fast is not None:
             filled, t_bad, why = run_fixed_compiled(fast, loop, q0, v0, t_out, every, dt,
