@@ -76,27 +76,38 @@ def test_team_of_something_that_is_not_a_list_of_arms(arms):
         Team.from_arms(arms)
 
 
-def test_a_truncated_cached_library_is_rebuilt_not_a_crash(tmp_path):
-    # before: dlopen mapped the cut file and the process died of SIGBUS (exit -7); after: the
-    # cut file is caught by its ELF headers, rebuilt once, and the functions are compiled C
+EVALUATE = textwrap.dedent("""
+    import casadi as ca
+    from coopreach.sym import codegen
+    x = ca.SX.sym("x", 3)
+    ev = codegen.evaluator({"attack_f": ca.Function("attack_f", [x], [ca.sin(x) * 2.5])},
+                           folder="attack")
+    print(ev.backend, float(ev.functions["attack_f"]([1.0, 0.0, 0.0])[0]))
+""")
+"""Compile (or load from the cache under $XDG_CACHE_HOME) one small function and call it."""
+CACHE_RUN_TIMEOUT_S = 30.0
+"""A run of EVALUATE takes ~1 s (one compile of a 3-entry function); 30 s means it hung."""
+
+
+def _evaluate_in_a_process(cache: Path) -> subprocess.CompletedProcess:
     pytest.importorskip("casadi")
     from coopreach.sym import codegen
 
     if codegen.compiler() is None:
         pytest.skip("no C compiler")
-    script = textwrap.dedent("""
-        import casadi as ca
-        from coopreach.sym import codegen
-        x = ca.SX.sym("x", 3)
-        ev = codegen.evaluator({"attack_f": ca.Function("attack_f", [x], [ca.sin(x) * 2.5])},
-                               folder="attack")
-        print(ev.backend, float(ev.functions["attack_f"]([1.0, 0.0, 0.0])[0]))
-    """)
-    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path), PYTHONPATH=str(ROOT))
+    env = dict(os.environ, XDG_CACHE_HOME=str(cache), PYTHONPATH=str(ROOT))
+    try:
+        return subprocess.run([sys.executable, "-c", EVALUATE], env=env, capture_output=True,
+                              text=True, timeout=CACHE_RUN_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"loading the cache hung (over {CACHE_RUN_TIMEOUT_S} s)")
 
+
+def test_a_truncated_cached_library_is_rebuilt_not_a_crash(tmp_path):
+    # before: dlopen mapped the cut file and the process died of SIGBUS (exit -7); after: the
+    # cut file is caught by its ELF headers, rebuilt once, and the functions are compiled C
     def run():
-        return subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                              text=True, timeout=120)
+        return _evaluate_in_a_process(tmp_path)
 
     first = run()
     assert first.returncode == 0, first.stderr
@@ -212,3 +223,16 @@ def test_a_fixed_step_team_run_over_its_budget_is_refused_before_it_starts():
         with pytest.raises(BudgetExceeded, match="needs 40,000 right-hand-side evaluations"):
             simulate_team(loop, [0.1, 0.0, 0.0], [0.0] * 3, 1.0, method="rk4", dt=1e-4,
                           backend=backend, max_evaluations=1000)
+
+
+def test_a_fifo_in_place_of_a_cached_library_is_rebuilt_not_a_hang(tmp_path):
+    # before: open() of the fifo (checking its headers), or dlopen, blocked for ever
+    first = _evaluate_in_a_process(tmp_path)
+    assert first.returncode == 0, first.stderr
+    (lib,) = (tmp_path / "coopreach" / "attack").glob("*.so")
+    lib.unlink()
+    os.mkfifo(lib)
+    second = _evaluate_in_a_process(tmp_path)
+    assert second.returncode == 0, second.stderr
+    assert second.stdout.split()[0] == "C" and "not a regular file" in second.stderr
+    assert lib.is_file()

@@ -25,6 +25,7 @@ import hashlib
 import logging
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 import time
@@ -218,8 +219,11 @@ def _check_whole(path: Path) -> None:
 
     dlopen maps a truncated library's segments past the end of the file and the process dies
     of SIGBUS when they are touched, so a cut cache file must be caught before it is loaded:
-    its headers name where its program segments and section table end.
+    its headers name where its program segments and section table end. A fifo or a device
+    in its place is refused too (opening a fifo blocks until someone writes to it).
     """
+    if not stat.S_ISREG(os.stat(path).st_mode):  # a fifo would block open() (and dlopen)
+        raise OSError(f"{path} is not a regular file")
     with open(path, "rb") as f:
         head = f.read(64)
         size = os.fstat(f.fileno()).st_size
