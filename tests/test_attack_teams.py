@@ -236,3 +236,20 @@ def test_a_fifo_in_place_of_a_cached_library_is_rebuilt_not_a_hang(tmp_path):
     assert second.returncode == 0, second.stderr
     assert second.stdout.split()[0] == "C" and "not a regular file" in second.stderr
     assert lib.is_file()
+
+
+@pytest.mark.parametrize(("kwargs", "error", "words"), [
+    ({"n_arms": float("nan")}, WrongTypeError, "n_arms must be an integer"),
+    ({"n_arms": "3"}, WrongTypeError, "n_arms must be an integer"),
+    ({"n_arms": 5000}, ModelError, "at most 1000"),
+    ({"n_arms": 3, "Kd": 1e300}, DimensionError, "Kd must be at most 1e\\+12"),
+    ({"n_arms": 3, "Kc": 1e300}, DimensionError, "Kc must be at most"),
+    ({"n_arms": 3, "weight": 1e300}, DimensionError, "weight must be at most"),
+])
+def test_ring_delay_margin_of_hostile_values(kwargs, error, words):
+    # before: nan -> raw ValueError (arange), '3' -> raw TypeError, 1e300 -> raw OverflowError
+    # (its square), 5000 arms -> a 5000-mode Python loop (10**9: 8 GB)
+    from coopreach.team import ring_delay_margin
+
+    with pytest.raises(error, match=words):
+        ring_delay_margin(**kwargs)

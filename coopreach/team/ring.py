@@ -39,7 +39,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._checks import Vector, check_positive_float
-from ..exceptions import ModelError
+from ..exceptions import DimensionError, ModelError, WrongTypeError
+from .graph import MAX_ARMS
+
+MAX_MAGNITUDE = 1e12
+"""The largest gain, weight or inertia taken (as ``--set`` takes): its square stays
+far inside double precision."""
 
 ZERO_FREQUENCY = 1e-9
 """ω below which a magnitude solution is the consensus mode's permanent root s = 0 (not a
@@ -100,8 +105,14 @@ class RingMargin:
 
 def ring_mode_eigenvalues(n_arms: int, weight: float = 1.0) -> Vector:
     """μ_k = 2 w cos(2πk/N), k = 0 … N−1: the ring adjacency's eigenvalues [-]."""
-    if n_arms < 3:
-        raise ModelError(f"a ring needs at least 3 arms; received n_arms = {n_arms}")
+    if isinstance(n_arms, bool) or not isinstance(n_arms, (int, np.integer)):
+        raise WrongTypeError(f"n_arms must be an integer from 3 to {MAX_ARMS}; received "
+                             f"{n_arms!r} ({type(n_arms).__name__}); give a whole number such "
+                             "as 6")
+    if not 3 <= n_arms <= MAX_ARMS:
+        raise ModelError(f"a ring needs at least 3 arms and at most {MAX_ARMS} (a team's "
+                         f"bound); received n_arms = {n_arms}")
+    check_positive_float(weight, "weight")
     k = np.arange(n_arms)
     return 2.0 * weight * np.cos(2.0 * np.pi * k / n_arms)
 
@@ -144,7 +155,9 @@ def ring_delay_margin(n_arms: int, Kd: float = 1.0, Kc: float = 1.0, weight: flo
         Each arm's inertia m [kg·m²], > 0.
     """
     for name, value in (("Kd", Kd), ("Kc", Kc), ("weight", weight), ("inertia", inertia)):
-        check_positive_float(value, name)
+        if check_positive_float(value, name) > MAX_MAGNITUDE:  # their squares would overflow
+            raise DimensionError(f"{name} must be at most {MAX_MAGNITUDE:g}; received "
+                                 f"{value!r}; give a physical value (SI units)")
     mus = ring_mode_eigenvalues(n_arms, weight)
     modes = []
     for k, mu in enumerate(mus):
