@@ -191,8 +191,12 @@ def fill_spec(kind: Any, fields: dict[str, Any]) -> Any:
     return spec
 
 
-def new_engine(spec: Any) -> Any:
+def new_engine(spec: Any, *, finite_gains: bool = True) -> Any:
     """The engine (a ``FastLoop``) of an :func:`engine_spec`.
+
+    ``finite_gains=False`` lets the controller's gains (:data:`GAIN_FIELDS`) be non-finite:
+    :func:`compile_loop` builds a loop whose gain overflowed (K_d x 1e308) so that its run
+    reports the divergence at t = 0, as every run with a non-finite right-hand side does.
 
     Raises
     ------
@@ -210,15 +214,17 @@ def new_engine(spec: Any) -> Any:
         fast = _fastloop.FastLoop(spec)
     except ValueError as exc:
         raise DimensionError(f"the compiled engine's spec: {exc}") from None
-    _check_values(spec)  # the shapes are right (the engine's check): now the values
+    _check_values(spec, finite_gains)  # the shapes are right (the engine's check): the values
     return fast
 
 
 SPEC_FINITE = ("armature", "A", "B", "c", "D", "ee_placements", "spring_Kp", "spring_xd")
 """The ``EngineSpec`` fields whose entries must all be finite numbers."""
+GAIN_FIELDS = ("A", "B", "c", "D", "spring_Kp", "spring_xd")
+"""The fields of :data:`SPEC_FINITE` that hold the controller's gains and targets."""
 
 
-def _check_values(spec: Any) -> None:
+def _check_values(spec: Any, finite_gains: bool = True) -> None:
     """Refuse the values that the engine's shape check lets through.
 
     Non-finite entries, a negative armature or mass, ``gravity_arms`` other than 0/1, empty
@@ -234,6 +240,8 @@ def _check_values(spec: Any) -> None:
                              f"expected {expected} (set spec.{name})")
 
     for name in SPEC_FINITE:
+        if not finite_gains and name in GAIN_FIELDS:
+            continue
         for i, part in enumerate(_parts(getattr(spec, name))):
             bad = np.flatnonzero(~np.isfinite(np.asarray(part, dtype=float)))
             if bad.size:
@@ -302,7 +310,7 @@ def compile_loop(loop: Any, dynamics: str | None = None, checked: bool = False) 
         return None
     system = loop.system
     form = combine([p for t in loop.terms for p in t.primitives(system)], system.nv)
-    fast = new_engine(engine_spec(**spec_fields(system, form)))
+    fast = new_engine(engine_spec(**spec_fields(system, form)), finite_gains=False)
     attach_dynamics(fast, system.model, [int(f) for f in system.ee_frame_ids],
                     [(sl.start, sl.stop - sl.start) for sl in system.v_slices], dynamics)
     for i, spring in enumerate(form.springs):
