@@ -82,7 +82,56 @@ class RunState:
     live: dict[int, tuple[Vector, Vector]] = field(default_factory=dict)
 
 
-class ClosedLoop:
+class LoopRecords:
+    """What :class:`ClosedLoop` and :class:`coopreach.team.TeamLoop` share.
+
+    The proof's record, the delays' summary, the compiled-form check and the scratch run.
+
+    A subclass sets ``system``, ``terms``, ``delays`` (the delay profiles its terms read),
+    ``_proof_notes`` (why the theorem does not apply, ``""`` entries ignored) and
+    ``_scratch`` (the :class:`RunState` of evaluations made without ``run=``).
+    """
+
+    system: Any
+    terms: list[Any]
+    delays: list[Any]
+    _proof_notes: list[str]
+    _scratch: RunState
+
+    @property
+    def proof_applies(self) -> bool:
+        """False if a condition of the stability theorem was waived or does not hold."""
+        return not self._proof_notes
+
+    @property
+    def proof_note(self) -> str:
+        """Why the stability proof does not apply, or ``""``."""
+        return "; ".join(n for n in self._proof_notes if n)
+
+    @property
+    def has_delays(self) -> bool:
+        """True if a term reads the past through a delayed channel."""
+        return bool(self.delays)
+
+    @property
+    def smallest_delay(self) -> float:
+        """min T(t) over the loop's delays [s] (inf when none): the step bound of a run."""
+        return min((p.T_min for p in self.delays), default=np.inf)
+
+    def python_only_terms(self) -> list[str]:
+        """The terms that have no compiled form (they keep the run on the Python path)."""
+        return [t.describe() for t in self.terms if t.primitives(self.system) is None]
+
+    def _run_state(self, data: Any) -> RunState:
+        nq, nv = self.system.nq, self.system.nv
+        return RunState(data, LoopState(0.0, np.zeros(nq), np.zeros(nv), self.system),
+                        LoopState(0.0, np.zeros(nq), np.zeros(nv), self.system))
+
+    def _run(self, run: RunState | None) -> RunState:
+        return self._scratch if run is None else run
+
+
+class ClosedLoop(LoopRecords):
     """Two arms and the terms of their controller.
 
     Parameters
@@ -188,16 +237,6 @@ class ClosedLoop:
 
     # ---- what the run records ------------------------------------------------------------
     @property
-    def proof_applies(self) -> bool:
-        """False if a condition of the stability theorem was waived or does not hold."""
-        return not self._proof_notes
-
-    @property
-    def proof_note(self) -> str:
-        """Why the stability proof does not apply, or ``""``."""
-        return "; ".join(n for n in self._proof_notes if n)
-
-    @property
     def coupling_kind(self) -> str:
         """The coupling's kind (``"none"`` when no coupling term), for run metadata."""
         extra = [t.kind for t in self.terms if t.part == "coupling"
@@ -213,16 +252,7 @@ class ClosedLoop:
                 return np.asarray(S, dtype=float)
         return np.ones(self.system.left.nv)
 
-    def python_only_terms(self) -> list[str]:
-        """The terms that have no compiled form (they keep the run on the Python path)."""
-        return [t.describe() for t in self.terms if t.primitives(self.system) is None]
-
     # ---- a run's state ---------------------------------------------------------------------
-    def _run_state(self, data: Any) -> RunState:
-        nq, nv = self.system.nq, self.system.nv
-        return RunState(data, LoopState(0.0, np.zeros(nq), np.zeros(nv), self.system),
-                        LoopState(0.0, np.zeros(nq), np.zeros(nv), self.system))
-
     def start_run(self, q0: Vector | None = None, v0: Vector | None = None, order: int = 3
                   ) -> RunState:
         """A fresh :class:`RunState` for one run: no evaluations, its own Pinocchio data.
@@ -234,9 +264,6 @@ class ClosedLoop:
         if q0 is not None and v0 is not None and self.has_delays:
             self.start_history(q0, v0, order, run=run)
         return run
-
-    def _run(self, run: RunState | None) -> RunState:
-        return self._scratch if run is None else run
 
     @property
     def n_evaluations(self) -> int:
@@ -260,16 +287,6 @@ class ClosedLoop:
     def has_supply(self) -> bool:
         """True when a term puts power into the storage that no theorem balances."""
         return any(type(t).supply is not Term.supply for t in self.terms)
-
-    @property
-    def has_delays(self) -> bool:
-        """True if a term reads the past through a delayed channel."""
-        return bool(self.delays)
-
-    @property
-    def smallest_delay(self) -> float:
-        """min T(t) over the loop's delays [s] (inf when none): the step bound of a run."""
-        return min((p.T_min for p in self.delays), default=np.inf)
 
     def start_history(self, q0: Vector, v0: Vector, order: int = 3,
                       run: RunState | None = None) -> History:

@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import Vector
-from ..closed_loop import RunState
+from ..closed_loop import LoopRecords, RunState
 from ..delays.history import History
 from ..exceptions import GainError, OptionError, WrongTypeError
 from ..terms import GravityCompensation, LoopState, Samples, enforce
@@ -39,7 +39,7 @@ from .system import Team
 LWA = pin.LOCAL_WORLD_ALIGNED
 
 
-class TeamLoop:
+class TeamLoop(LoopRecords):
     """A team, its coupling graph and the terms of its controller.
 
     Parameters
@@ -97,44 +97,15 @@ class TeamLoop:
 
     # ---- what a run records ----------------------------------------------------------------
     @property
-    def proof_applies(self) -> bool:
-        """False if a condition of the stability theorem was waived or does not hold."""
-        return not self._proof_notes
-
-    @property
-    def proof_note(self) -> str:
-        """Why the stability proof does not apply, or ``""``."""
-        return "; ".join(n for n in self._proof_notes if n)
-
-    @property
-    def has_delays(self) -> bool:
-        """True if an edge reads the past through a delayed channel."""
-        return bool(self.delays)
-
-    @property
     def has_supply(self) -> bool:
         """True when a term may put power into the storage (the delays' cross terms)."""
         return self.has_delays
-
-    @property
-    def smallest_delay(self) -> float:
-        """min T(t) over the edges' delays [s] (inf when none)."""
-        return min((p.T_min for p in self.delays), default=np.inf)
-
-    def python_only_terms(self) -> list[str]:
-        """The terms that have no compiled form (they keep the run on the Python path)."""
-        return [t.describe() for t in self.terms if t.primitives(self.system) is None]
 
     def edge_terms(self) -> list[OnArms]:
         """The terms on the graph's edges."""
         return [t for t in self.terms if t.edge is not None]
 
     # ---- a run's state ---------------------------------------------------------------------
-    def _run_state(self, data: Any) -> RunState:
-        nq, nv = self.system.nq, self.system.nv
-        return RunState(data, LoopState(0.0, np.zeros(nq), np.zeros(nv), self.system),  # type: ignore
-                        LoopState(0.0, np.zeros(nq), np.zeros(nv), self.system))  # type: ignore
-
     def start_run(self, q0: Vector | None = None, v0: Vector | None = None, order: int = 3
                   ) -> RunState:
         """A fresh :class:`~coopreach.closed_loop.RunState` (and its past, with (q0, v0))."""
@@ -142,9 +113,6 @@ class TeamLoop:
         if q0 is not None and v0 is not None and self.has_delays:
             self.start_history(q0, v0, order, run=run)
         return run
-
-    def _run(self, run: RunState | None) -> RunState:
-        return self._scratch if run is None else run
 
     def start_history(self, q0: Vector, v0: Vector, order: int = 3,
                       run: RunState | None = None) -> History:
