@@ -357,17 +357,25 @@ THREE_START = ((-np.pi / 2, 0.0), (80 * np.pi / 180, 0.0), (np.pi / 6, np.pi / 3
 """Start postures [rad]: seed 000's left (−90°, 0°) and right (80°, 0°), and (30°, 60°)."""
 
 
-def _three_planar_team(n: int, with_visuals: bool = False) -> Team:
+def _bases_around(n: int, radius: float) -> list[Any]:
+    """``n`` base placements (world frame) evenly on a circle of ``radius`` [m].
+
+    Arm i stands at the angle 2 pi i / n about the origin, turned to face the centre.
+    """
     import pinocchio as pin
 
-    arms = []
+    bases = []
     for i in range(n):
         phi = 2.0 * np.pi * i / n
-        base = pin.SE3(pin.utils.rotate("z", phi + np.pi),
-                       np.array([THREE_RADIUS * np.cos(phi), THREE_RADIUS * np.sin(phi), 0.0]))
-        arms.append(load_arm("planar_2link_a", "end_point", name=f"arm{i}",
-                             base_placement=base, with_visuals=with_visuals))
-    return Team.from_arms(arms)
+        bases.append(pin.SE3(pin.utils.rotate("z", phi + np.pi),
+                             np.array([radius * np.cos(phi), radius * np.sin(phi), 0.0])))
+    return bases
+
+
+def _three_planar_team(n: int, with_visuals: bool = False) -> Team:
+    return Team.from_arms([load_arm("planar_2link_a", "end_point", name=f"arm{i}",
+                                    base_placement=base, with_visuals=with_visuals)
+                           for i, base in enumerate(_bases_around(n, THREE_RADIUS))])
 
 
 @register("planar2-three-ring")
@@ -411,16 +419,10 @@ mirror of its neighbour, so synchronisation has work to do."""
 
 
 def _panda_table_team(n: int, with_visuals: bool = False) -> Team:
-    import pinocchio as pin
-
-    arms = []
-    for i in range(n):
-        phi = 2.0 * np.pi * i / n
-        base = pin.SE3(pin.utils.rotate("z", phi + np.pi),
-                       np.array([TABLE_RADIUS * np.cos(phi), TABLE_RADIUS * np.sin(phi), 0.0]))
-        arms.append(load_arm("panda", "panda_hand", name=f"panda{i}", base_placement=base,
-                             locked_joints=PANDA_LOCKED, with_visuals=with_visuals))
-    return Team.from_arms(arms)
+    return Team.from_arms([load_arm("panda", "panda_hand", name=f"panda{i}",
+                                    base_placement=base, locked_joints=PANDA_LOCKED,
+                                    with_visuals=with_visuals)
+                           for i, base in enumerate(_bases_around(n, TABLE_RADIUS))])
 
 
 @register("panda4-table-ring")
