@@ -5,6 +5,7 @@
 #include <pybind11/stl.h>
 
 #include "carry_bindings.hpp"
+#include "lanes.hpp"
 #include "loop.hpp"
 
 namespace py = pybind11;
@@ -42,6 +43,23 @@ std::vector<AdaptiveRun> run_many_adaptive_py(
   py::gil_scoped_release release;
   return run_many_adaptive(loops, q0s, v0s, t_out, method, rtol, atol, blowup,
                            max_evaluations, max_wall_s, threads);
+}
+
+// run_lanes_adaptive (lanes.hpp) with the GIL released; kinematics == 0: no lane functions
+std::vector<AdaptiveRun> run_lanes_adaptive_py(
+    std::vector<FastLoop*> loops, const std::vector<VectorXd>& q0s,
+    const std::vector<VectorXd>& v0s, const VectorXd& t_out, const std::string& method,
+    double rtol, double atol, double blowup, const std::vector<long>& max_evaluations,
+    const std::vector<double>& max_wall_s, std::uintptr_t kinematics, std::uintptr_t gravity,
+    std::uintptr_t aba, int width, int threads) {
+  LaneFns fns;
+  fns.kinematics = reinterpret_cast<LaneFn>(kinematics);
+  fns.gravity = reinterpret_cast<LaneFn>(gravity);
+  fns.aba = reinterpret_cast<LaneFn>(aba);
+  fns.width = width;
+  py::gil_scoped_release release;
+  return run_lanes_adaptive(loops, q0s, v0s, t_out, method, rtol, atol, blowup,
+                            max_evaluations, max_wall_s, fns, threads);
 }
 
 // A fixed-step run of s into a fresh FixedRun (Tau and Live with `delayed`).
@@ -201,6 +219,8 @@ PYBIND11_MODULE(_fastloop, m) {
   m.doc() = "coopreach's compiled closed loop (Pinocchio, header-only).";
   // the generated functions' signatures set_generated calls (coopreach/codegen/generated.py)
   m.attr("GENERATED_DYNAMICS_ABI") = 2;
+  // run_lanes_adaptive's lane functions (coopreach/codegen/lanes.py): f(arg, res), interleaved
+  m.attr("LANES_ABI") = 1;
   bind_results(m);
   bind_spec(m);
   py::class_<FastLoop>(m, "FastLoop")
@@ -219,6 +239,7 @@ PYBIND11_MODULE(_fastloop, m) {
       .def("set_generated", &FastLoop::set_generated)  // generated.cpp (coopreach/codegen)
       .def("clear_generated", &FastLoop::clear_generated)
       .def("generated", &FastLoop::generated)
+      .def("generated_address", &FastLoop::generated_address)  // lanes.cpp: one model's
       .def("rhs", [](FastLoop& s, double t, const VectorXd& y) { return s.rhs(t, y); })
       .def("add_delayed", &FastLoop::add_delayed)
       .def("set_coulomb", &FastLoop::set_coulomb)
@@ -315,6 +336,13 @@ PYBIND11_MODULE(_fastloop, m) {
   m.def("run_many", &run_many);
   bind_carry(m);  // the closed chain (carry.hpp)
   m.def("run_many_adaptive", &run_many_adaptive_py);
+  m.def("run_lanes_adaptive", &run_lanes_adaptive_py, py::arg("loops"), py::arg("q0s"),
+        py::arg("v0s"), py::arg("t_out"), py::arg("method"), py::arg("rtol"), py::arg("atol"),
+        py::arg("blowup"), py::arg("max_evaluations"), py::arg("max_wall_s"),
+        py::arg("kinematics"), py::arg("gravity"), py::arg("aba"), py::arg("width"),
+        py::arg("threads"),
+        "adaptive runs of one model's loops, their right-hand sides evaluated `width` at a "
+        "time by the lane functions at these addresses (0: each lane's own dynamics)");
   py::class_<SampledSettings>(m, "SampledSettings")
       .def(py::init<>())
       .def_readwrite("period", &SampledSettings::period)

@@ -118,7 +118,8 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
 const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;
-  if (gen_.on) gen_kinematics(q);  // the end frames, cos q and sin q (generated.cpp)
+  // the end frames, cos q and sin q (generated.cpp), unless the lanes computed them
+  if (gen_.on && !lane_fed_) gen_kinematics(q);
   tau_.noalias() = c_;
   tau_.noalias() -= A_ * q;
   tau_.noalias() -= B_ * v;

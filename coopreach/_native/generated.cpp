@@ -82,10 +82,15 @@ void FastLoop::set_generated(std::uintptr_t kinematics, const std::vector<long>&
 
 void FastLoop::clear_generated() { gen_.on = false; }
 
-// cos q and sin q (sin_cos), then the end frames' points and Jacobians at q
+// cos q and sin q (sin_cos) into gen_.cs
+void FastLoop::gen_trig(const VectorXd& q) {
+  for (int j = 0; j < nv_; ++j) sin_cos(q(j), &gen_.cs(nv_ + j), &gen_.cs(j));
+}
+
+// cos q and sin q, then the end frames' points and Jacobians at q
 void FastLoop::gen_kinematics(const VectorXd& q) {
   GeneratedDynamics& gd = gen_;
-  for (int j = 0; j < nv_; ++j) sin_cos(q(j), &gd.cs(nv_ + j), &gd.cs(j));
+  gen_trig(q);
   gd.kinematics.arg[0] = q.data();
   gd.kinematics.arg[1] = gd.cs.data();
   gd.kinematics.res[0] = gd.x.data();
@@ -99,6 +104,7 @@ void FastLoop::gen_kinematics(const VectorXd& q) {
 // after gen_kinematics at the same q
 const VectorXd& FastLoop::gen_gravity(const VectorXd& q) {
   GeneratedDynamics& gd = gen_;
+  if (lane_fed_) return gd.g;  // lanes.cpp computed it with the lane's kinematics
   gd.gravity.arg[0] = q.data();
   gd.gravity.arg[1] = gd.cs.data();
   gd.gravity.res[0] = gd.g.data();

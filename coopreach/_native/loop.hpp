@@ -315,6 +315,14 @@ class FastLoop {
                      int n_frames);
   void clear_generated();
   bool generated() const { return gen_.on; }
+  int generated_frames() const { return static_cast<int>(gen_.x.size() / 3); }
+  bool compensates_gravity() const {
+    return std::any_of(gravity_arms_.begin(), gravity_arms_.end(), [](int g) { return g != 0; });
+  }
+  // the generated kinematics' address (0: none): loops of one model share it (lanes.cpp)
+  std::uintptr_t generated_address() const {
+    return gen_.on ? reinterpret_cast<std::uintptr_t>(gen_.kinematics.fn) : 0;
+  }
 
   // dynamics.cpp: q_out = q (+) dq on the configuration manifold (pinocchio::integrate).
   void integrate(const VectorXd& q, const VectorXd& dq, VectorXd& q_out) const;
@@ -325,6 +333,11 @@ class FastLoop {
  private:
   std::unique_ptr<PinModel> pin_;
   GeneratedDynamics gen_;                                  // generated.cpp
+  friend class LaneRunner;  // lanes.cpp: fills gen_'s outputs for L runs at a time
+  // lanes.cpp: gen_.x, gen_.J and gen_.g were filled by the lane functions at this state:
+  // torques_from_kinematics reads them instead of calling the generated kinematics/gravity
+  bool lane_fed_ = false;
+  void gen_trig(const VectorXd& q);  // gen_.cs = [cos q; sin q]
   void gen_kinematics(const VectorXd& q);
   FrameView end_frame(int i);  // end frame i at the last kinematics (generated or Pinocchio's)
   const VectorXd& gen_gravity(const VectorXd& q);

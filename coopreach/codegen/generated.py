@@ -116,6 +116,9 @@ class GeneratedDynamics:
 
     evaluator: Evaluator
     frames: list[int]
+    functions: dict[str, Any] | None = None
+    """The SX functions (:func:`coopreach.codegen.symbolic.dynamics_functions`): what the
+    lanes' emitter (:mod:`coopreach.codegen.lanes`) writes again as C for L runs per call."""
 
     def address(self, name: str) -> tuple[int, list[int]]:
         """The function ``name``'s address and its four work sizes."""
@@ -211,9 +214,21 @@ def generated_dynamics(model: Any, frames: list[int], arms: list[tuple[int, int]
         _notice(ev.note)
         out = None
     else:
-        out = GeneratedDynamics(ev, frames)
+        out = GeneratedDynamics(ev, frames, functions)
     _BUILT[key] = out
     return out
+
+
+def by_address(address: int) -> GeneratedDynamics | None:
+    """The generated dynamics whose kinematics are at ``address``, or ``None``.
+
+    ``address``: an engine's ``generated_address()``; among those built in this process.
+    """
+    if address:
+        for gen in _BUILT.values():
+            if gen is not None and gen.address("kinematics")[0] == address:
+                return gen
+    return None
 
 
 def attach(fast: Any, model: Any, frames: list[int], arms: list[tuple[int, int]],

@@ -40,6 +40,7 @@ from .compiled import (
     dynamics_of,
     run_many,
     run_many_adaptive,
+    run_many_adaptive_lanes,
     why_not_compiled,
 )
 from .integrators import FIXED_STEP_METHODS
@@ -173,7 +174,8 @@ class Batch:
                                  last_steps, method == "rk4", BLOWUP_LIMIT, self.threads)
         else:
             assert budget is not None
-            self.runs = run_many_adaptive(
+            # the runs of one model's generated dynamics in SIMD lanes (coopreach.codegen.lanes)
+            self.runs = run_many_adaptive_lanes(
                 self.fasts, q0s, v0s, t_out, method, settings["rtol"], settings["atol"],
                 BLOWUP_LIMIT, [budget.max_evaluations] * len(self.loops),
                 [budget.max_wall_s] * len(self.loops), self.threads)

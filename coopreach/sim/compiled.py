@@ -398,6 +398,103 @@ run_many_adaptive = (_run_many_adaptive if _fastloop is not None
                      and hasattr(_fastloop, "run_many_adaptive") else None)
 """Batched adaptive runs, or ``None`` when this build of the engine has none."""
 
+LANES_ABI = 1
+"""The lane functions' signature ``run_lanes_adaptive`` calls (``_fastloop.LANES_ABI``)."""
+
+
+def lanes_available() -> bool:
+    """Whether this build of the engine has the lane runner (``run_lanes_adaptive``)."""
+    return getattr(_fastloop, "LANES_ABI", None) == LANES_ABI
+
+
+def lane_groups(fasts: Sequence[Any]) -> tuple[list[tuple[Any, list[int]]], list[int]]:
+    """The runs the lanes take, by model, and the others (one run per call).
+
+    A group: the lane library (:class:`coopreach.codegen.lanes.LaneDynamics`) and the
+    indices of the engines with that model's generated dynamics, two runs or more. The rest:
+    native Pinocchio engines, lanes off (:func:`coopreach.codegen.lanes.lanes_enabled`), a
+    model the lane emitter does not write, a lone run of its model.
+    """
+    from ..codegen import lanes
+    from ..codegen.generated import by_address
+
+    if not lanes.lanes_enabled() or not lanes_available():
+        return [], list(range(len(fasts)))
+    by_model: dict[int, list[int]] = {}
+    rest = []
+    for i, fast in enumerate(fasts):
+        address = int(fast.generated_address())
+        if address:
+            by_model.setdefault(address, []).append(i)
+        else:
+            rest.append(i)
+    groups = []
+    for address, idx in by_model.items():
+        gen = by_address(address)
+        lib = (lanes.lane_dynamics(gen.functions, gen.functions["aba"].numel_in(1))
+               if len(idx) > 1 and gen is not None and gen.functions is not None else None)
+        if lib is None:
+            rest.extend(idx)
+        else:
+            groups.append((lib, idx))
+    return groups, sorted(rest)
+
+
+def run_lanes(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], t_out: Any,
+              method: str, rtol: float, atol: float, blowup: float,
+              max_evaluations: Sequence[int], max_wall_s: Sequence[float], threads: int,
+              lib: Any = None) -> list[Any]:
+    """Adaptive runs of one model's engines, their right-hand sides in SIMD lanes.
+
+    The engine's ``run_lanes_adaptive``: ``lib`` (a
+    :class:`~coopreach.codegen.lanes.LaneDynamics`) evaluates the kinematics, gravity and ABA
+    of ``lib.width`` runs per call; ``None``: every lane its own engine's dynamics (the
+    state machine alone, for the tests). Each run's ``AdaptiveRun`` is what
+    :func:`run_many_adaptive` gives for it; ``threads`` lane groups, at most one per
+    ``lib.width`` runs.
+    """
+    width = lib.width if lib is not None else 1
+    addresses = ([lib.address(n) for n in ("kinematics", "gravity", "aba")]
+                 if lib is not None else [0, 0, 0])
+    groups = max(1, min(int(threads), -(-len(fasts) // width)))
+    return _fastloop.run_lanes_adaptive(
+        list(fasts), [np.asarray(q, dtype=float) for q in q0s],
+        [np.asarray(v, dtype=float) for v in v0s], np.asarray(t_out, dtype=float), method,
+        float(rtol), float(atol), float(blowup), [int(m) for m in max_evaluations],
+        [float(w) for w in max_wall_s], *addresses, int(width), groups)
+
+
+def run_many_adaptive_lanes(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
+                            t_out: Any, method: str, rtol: float, atol: float, blowup: float,
+                            max_evaluations: Sequence[int], max_wall_s: Sequence[float],
+                            threads: int) -> list[Any]:
+    """:func:`run_many_adaptive`, the runs of one model's generated dynamics in SIMD lanes.
+
+    The same arguments and results, run for run (the lanes' arithmetic is the single run's:
+    ``tests/test_lanes_batch.py``); the groups of :func:`lane_groups` go to :func:`run_lanes`,
+    the rest to :func:`run_many_adaptive`.
+    """
+    assert run_many_adaptive is not None
+    groups, rest = lane_groups(fasts)
+    out: list[Any] = [None] * len(fasts)
+
+    def pick(idx: list[int], seq: Sequence[Any]) -> list[Any]:
+        return [seq[i] for i in idx]
+
+    for lib, idx in groups:
+        runs = run_lanes(pick(idx, fasts), pick(idx, q0s), pick(idx, v0s), t_out, method,
+                         rtol, atol, blowup, pick(idx, max_evaluations),
+                         pick(idx, max_wall_s), threads, lib)
+        for i, r in zip(idx, runs, strict=True):
+            out[i] = r
+    if rest:
+        runs = run_many_adaptive(pick(rest, fasts), pick(rest, q0s), pick(rest, v0s), t_out,
+                                 method, rtol, atol, blowup, pick(rest, max_evaluations),
+                                 pick(rest, max_wall_s), threads)
+        for i, r in zip(rest, runs, strict=True):
+            out[i] = r
+    return out
+
 
 def run_fixed_compiled(fast: Any, loop: Any, q: Any, v: Any, t_out: Any, every: int,
                        dt: float, method: str, Q: Any, Vv: Any, D: Any, progress: Any,
