@@ -261,11 +261,15 @@ def _flags(simd: bool) -> tuple[str, ...]:
 
 
 def lane_key(functions: dict[str, Any], cc: str, simd: bool) -> str:
-    """The cache hash: the expressions, CasADi's version, the compiler, flags and width."""
+    """The cache hash: the expressions, CasADi's version, the compiler, flags and width.
+
+    And the emitter's C templates (a changed template is never served from the cache).
+    """
     import casadi as ca
 
     h = hashlib.sha256(f"{VERSION}|{ca.__version__}|{cc}|{' '.join(_flags(simd))}|"
-                       f"{WIDTH}".encode())
+                       f"{WIDTH}|{PRELUDE}|{_BINARY}|{_UNARY}|{_LANEWISE1}|{_LANEWISE2}"
+                       .encode())
     for name in NAMES:
         h.update(name.encode())
         h.update(functions[name].serialize().encode())
