@@ -48,8 +48,13 @@ W1-dynamics, W2-dynamics  (issue 28) a 60 s DOP853 run of seed 000 and of the Pa
   end points equal to 1e-9 m. Every record carries ``dynamics``: the engine's dynamics it
   ran on (the default's, "generated" where a C compiler is present, unless the record says).
 
+W1-lanes, W2-lanes  (issue 28) a batch of 256 10 s DOP853 runs of seed 000 and of the Panda
+  pair (λ drawn in [0.25, 1], q0 perturbed), in SIMD lanes (coopreach.codegen.lanes) against
+  one run per call, interleaved: the engine's batch call (CPU time) and simulate_batch (wall
+  time); goal per-run time <= 0.5x; records carry ``lanes`` and ``dynamics``.
+
 Usage: python benchmarks/run.py [--json PATH] [--repeats N] [--quick] [--skip-sweep]
-                                [--only sampled|camera|sweep|delay|energy|dynamics]
+                                [--only sampled|camera|sweep|delay|energy|dynamics|lanes]
 """
 
 from __future__ import annotations
@@ -515,6 +520,99 @@ def w2_batch(t_sim: float, repeats: int, record: Callable[..., None],
             over_floor(records[-1], floor, 1)
 
 
+LANES_BATCH = 256
+"""Runs in each lanes batch (issue 28: per-run time of a 256-run batch)."""
+
+
+def bench_lanes(t_sim: float, n: int, repeats: int) -> list[dict[str, Any]]:
+    """Batches of ``n`` ``t_sim``-second DOP853 runs of one model, in SIMD lanes against one
+    run per call (issue 28: per-run time <= 0.5x), for the seed 000 pair and the Panda pair.
+
+    Two levels, each interleaved and the same runs: the engine's batch call alone
+    (``run_many_adaptive_lanes`` against ``run_many_adaptive``, 1 thread, this process's CPU
+    time: the steadier on a shared machine) and :func:`simulate_batch` (1 thread, wall time,
+    with each run's Python assembly, what a sweep chunk calls), lanes on and off
+    (:func:`coopreach.codegen.lanes.use_lanes`). The lanes' results must equal one run per
+    call exactly; the record says whether they did.
+    """
+    from coopreach.codegen import lanes
+    from coopreach.sim.compiled import lane_groups, run_many_adaptive_lanes
+
+    out: list[dict[str, Any]] = []
+    for workload, name in (("W1-lanes", "planar2-shared-base"), ("W2-lanes", "panda-pair")):
+        rng = np.random.default_rng(28)
+        loops, q0s = [], []
+        for _ in range(n):
+            s = scenarios.get(name, lam=float(rng.uniform(0.25, 1.0)))
+            loops.append(s.closed_loop())
+            q0s.append(s.q0() + rng.normal(0.0, 0.02, s.system.nq))
+        v0s = [np.zeros(len(q0s[0]))] * n
+        fasts = [compile_loop(loop) for loop in loops]
+        groups, rest = lane_groups(fasts)  # builds (or loads) the lane library: not timed
+        if not groups:
+            print(f"  {workload}: no lanes here (engine {'built' if available() else 'absent'}"
+                  f", {len(rest)} runs one per call)")
+            continue
+        lib = groups[0][0]
+        t_out = output_times(t_sim, 0.01)
+        args = (t_out, "DOP853", DEFAULT_RTOL, DEFAULT_ATOL, BLOWUP_LIMIT, [10**9] * n,
+                [math.inf] * n, 1)
+        runs: dict[str, Any] = {}
+        cpu: dict[str, list[float]] = {"one run per call": [], "lanes": []}
+        wall: dict[str, list[float]] = {"one run per call": [], "lanes": []}
+        for _ in range(repeats):
+            for opt in cpu:
+                c0, w0 = time.process_time(), time.perf_counter()
+                with lanes.use_lanes(opt == "lanes"):
+                    runs[opt] = run_many_adaptive_lanes(fasts, q0s, v0s, *args)
+                wall[opt].append(time.perf_counter() - w0)
+                cpu[opt].append(time.process_time() - c0)
+        same = all(np.array_equal(a.Q, b.Q) and np.array_equal(a.V, b.V)
+                   and a.evaluations == b.evaluations and a.status == b.status
+                   for a, b in zip(runs["lanes"], runs["one run per call"], strict=True))
+        n_eval = sum(r.evaluations for r in runs["one run per call"])
+        base = statistics.median(cpu["one run per call"])
+        for opt in cpu:
+            c = statistics.median(cpu[opt])
+            out.append(dict(workload=workload, option=f"engine batch of {n}, {opt}",
+                            integrator="DOP853", us_per_step=c / n_eval * 1e6,
+                            whole_run_s=statistics.median(wall[opt]), peak_mib=0.0,
+                            ratio_to_baseline=c / base, dynamics=current_dynamics(),
+                            lanes=opt == "lanes", per_run_ms=c / n * 1e3, cpu_s=c,
+                            width=lib.width, simd=lib.simd, equal_bitwise=same))
+        print(f"{workload} {name}: {n} runs of {t_sim:g} s, engine CPU per run: one run per "
+              f"call {base / n * 1e3:.3f} ms, lanes {out[-1]['per_run_ms']:.3f} ms "
+              f"({lib.width} lanes, {'AVX2' if lib.simd else 'portable'}): ratio "
+              f"{out[-1]['ratio_to_baseline']:.3f} (goal <= 0.50: "
+              f"{'met' if out[-1]['ratio_to_baseline'] <= 0.5 else 'NOT met'}); "
+              f"{n_eval / n:.0f} evaluations per run; results equal bit for bit: {same}")
+        # the whole batch through simulate_batch (a sweep chunk's call), wall time
+        sims = {}
+        for opt in ("one run per call", "lanes"):
+            def sim(opt: str = opt, loops: list = loops, q0s: list = q0s,
+                    v0s: list = v0s) -> None:
+                with lanes.use_lanes(opt == "lanes"):
+                    simulate_batch(loops, q0s, v0s, t_sim, method="DOP853", threads=1)
+            sims[f"simulate_batch, {opt}"] = sim
+        times: dict[str, list[float]] = {k: [] for k in sims}
+        for _ in range(repeats):
+            for k, fn in sims.items():
+                t0 = time.perf_counter()
+                fn()
+                times[k].append(time.perf_counter() - t0)
+        b = statistics.median(times["simulate_batch, one run per call"])
+        for k, v in times.items():
+            el = statistics.median(v)
+            out.append(dict(workload=workload, option=f"{k} ({n} runs, 1 thread)",
+                            integrator="DOP853", us_per_step=el / n_eval * 1e6,
+                            whole_run_s=el, peak_mib=0.0, ratio_to_baseline=el / b,
+                            dynamics=current_dynamics(), lanes=k.endswith("lanes"),
+                            per_run_ms=el / n * 1e3))
+        print(f"  {'':9s} simulate_batch wall per run: one run per call {b / n * 1e3:.3f} ms, "
+              f"lanes {out[-1]['per_run_ms']:.3f} ms: ratio {out[-1]['ratio_to_baseline']:.3f}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
@@ -522,7 +620,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="1 s workloads, 1 repeat (smoke test)")
     ap.add_argument("--skip-sweep", action="store_true")
     ap.add_argument("--only", choices=("sampled", "camera", "sweep", "delay", "energy",
-                                       "dynamics"),
+                                       "dynamics", "lanes"),
                     default=None,
                     help="run one section only")
     args = ap.parse_args(argv)
@@ -737,10 +835,14 @@ def main(argv: list[str] | None = None) -> int:
         ratio = statistics.median(rates["generated"]) / statistics.median(rates["pinocchio"])
         print(f"  {'':9s} sweep runs/s generated / pinocchio = {ratio:.2f} (goal >= 4)")
 
+    def lanes_section() -> None:  # issue 28: batches in SIMD lanes, per run <= 0.5x
+        records.extend(bench_lanes(t_sim, 32 if args.quick else LANES_BATCH, max(repeats, 3)))
+
     if args.only is not None:
         {"sampled": sampled_section, "camera": camera_section,
          "sweep": sweep_section, "delay": delay_section,
-         "energy": energy_section, "dynamics": dynamics_section}[args.only]()
+         "energy": energy_section, "dynamics": dynamics_section,
+         "lanes": lanes_section}[args.only]()
         print(f"finished in {time.perf_counter() - started:.0f} s")
         if args.json:
             args.json.write_text(json.dumps(records, indent=2))
@@ -858,6 +960,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # ---- generated dynamics (issue 28): against native Pinocchio, 60 s DOP853 runs --------
     dynamics_section()
+    lanes_section()
 
     # ---- delayed couplings (issue 13): 20 ms each way against the undelayed coupling -------
     # goal: at most 1.3x the undelayed run per simulated second, fixed-step and adaptive
