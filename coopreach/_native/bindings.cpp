@@ -51,8 +51,9 @@ std::vector<AdaptiveRun> run_lanes_adaptive_py(
     const std::vector<VectorXd>& v0s, const VectorXd& t_out, const std::string& method,
     double rtol, double atol, double blowup, const std::vector<long>& max_evaluations,
     const std::vector<double>& max_wall_s, std::uintptr_t kinematics, std::uintptr_t gravity,
-    std::uintptr_t aba, int width, int threads) {
+    std::uintptr_t aba, std::uintptr_t trig, int width, int threads) {
   LaneFns fns;
+  fns.trig = reinterpret_cast<LaneFn>(trig);
   fns.kinematics = reinterpret_cast<LaneFn>(kinematics);
   fns.gravity = reinterpret_cast<LaneFn>(gravity);
   fns.aba = reinterpret_cast<LaneFn>(aba);
@@ -339,7 +340,8 @@ PYBIND11_MODULE(_fastloop, m) {
   m.def("run_lanes_adaptive", &run_lanes_adaptive_py, py::arg("loops"), py::arg("q0s"),
         py::arg("v0s"), py::arg("t_out"), py::arg("method"), py::arg("rtol"), py::arg("atol"),
         py::arg("blowup"), py::arg("max_evaluations"), py::arg("max_wall_s"),
-        py::arg("kinematics"), py::arg("gravity"), py::arg("aba"), py::arg("width"),
+        py::arg("kinematics"), py::arg("gravity"), py::arg("aba"), py::arg("trig"),
+        py::arg("width"),
         py::arg("threads"),
         "adaptive runs of one model's loops, their right-hand sides evaluated `width` at a "
         "time by the lane functions at these addresses (0: each lane's own dynamics)");

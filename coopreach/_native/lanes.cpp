@@ -385,14 +385,21 @@ class LaneRunner {
     for (int l = 0; l < L; ++l) {
       if (!loops[l]) continue;
       Stepper& s = st[l];
-      FastLoop& lp = *loops[l];
       s.qb = s.req_y->head(nv);
       s.vb = s.req_y->segment(nv, nv);
-      lp.gen_trig(s.qb);
       for (int e = 0; e < nv; ++e) q_[e * L + l] = s.qb(e);
-      for (int e = 0; e < 2 * nv; ++e) cs_[e * L + l] = lp.gen_.cs(e);
+      if (!fns_.trig) {
+        FastLoop& lp = *loops[l];
+        lp.gen_trig(s.qb);
+        for (int e = 0; e < 2 * nv; ++e) cs_[e * L + l] = lp.gen_.cs(e);
+      }
     }
     {
+      if (fns_.trig) {
+        const double* targ[1] = {q_.data()};
+        double* tres[1] = {cs_.data()};
+        fns_.trig(targ, tres);
+      }
       const double* arg[2] = {q_.data(), cs_.data()};
       double* res[2] = {x_.data(), J_.data()};
       fns_.kinematics(arg, res);
@@ -412,9 +419,7 @@ class LaneRunner {
       if (gravity_)
         for (int e = 0; e < nv; ++e) gd.g(e) = g_[e * L + l];
       lp.t_ = s.req_t;
-      lp.lane_fed_ = true;
-      const VectorXd& tau = lp.torques_from_kinematics(s.qb, s.vb);
-      lp.lane_fed_ = false;
+      const VectorXd& tau = torques(lp, s.qb, s.vb);
       for (int e = 0; e < nv; ++e) {
         tau_[e * L + l] = tau(e);
         v_[e * L + l] = s.vb(e);
@@ -433,6 +438,74 @@ class LaneRunner {
       double* dst = st[l].req_out;
       for (int e = 0; e < nv; ++e) dst[nv + e] = a_[e * L + l];
     }
+  }
+
+  // tau(t, q, v) of lp from the lane's kinematics (in lp.gen_): FastLoop's
+  // torques_from_kinematics, or, for a loop of linear joint terms, task springs and gravity
+  // only, the same arithmetic without Eigen's matrix-vector dispatch (~50 ns of a seed 000
+  // evaluation): each product summed as Eigen's gemv kernels sum it in this build (no FMA):
+  // per row from 0 in column order (column-major A), or, for J^T f (a row-major product of
+  // k <= 3 columns), (0 + J_0 f_0) + (0 + J_1 f_1) + J_2 f_2, which is the sum in order; the
+  // result res + alpha sum (alpha = -1, or 0 + sum for an assignment). Checked bit for bit
+  // against FastLoop's runs (tests/test_lanes_batch.py).
+  static const VectorXd& torques(FastLoop& lp, const VectorXd& q, const VectorXd& v) {
+    const bool plain = lp.coulomb_f_.size() == 0 && lp.bar_k_.size() == 0 &&
+                       lp.images_.empty() && lp.blocks_.empty() && lp.waves_.empty() &&
+                       lp.energies_.empty() && lp.k_ >= 2 && lp.k_ <= 3;
+    if (!plain) {
+      lp.lane_fed_ = true;
+      const VectorXd& tau = lp.torques_from_kinematics(q, v);
+      lp.lane_fed_ = false;
+      return tau;
+    }
+    const int nv = lp.nv_, k = lp.k_;
+    VectorXd& tau = lp.tau_;
+    const double* A = lp.A_.data();
+    const double* B = lp.B_.data();
+    for (int i = 0; i < nv; ++i) tau(i) = lp.c_(i);
+    for (int i = 0; i < nv; ++i) {  // tau -= A q
+      double acc = 0.0;
+      for (int j = 0; j < nv; ++j) acc += A[i + static_cast<long>(j) * nv] * q(j);
+      tau(i) += -1.0 * acc;
+    }
+    for (int i = 0; i < nv; ++i) {  // tau -= B v
+      double acc = 0.0;
+      for (int j = 0; j < nv; ++j) acc += B[i + static_cast<long>(j) * nv] * v(j);
+      tau(i) += -1.0 * acc;
+    }
+    for (size_t s = 0; s < lp.spring_arms_.size(); ++s) {
+      const int arm = lp.spring_arms_[s];
+      const double* x = lp.gen_.x.data() + 3 * arm;
+      const double* J = lp.gen_.J.data() + 3 * static_cast<long>(nv) * arm;  // (3, nv)
+      VectorXd& dx = lp.dx_;
+      VectorXd& f = lp.f_;
+      dx.resize(k);
+      f.resize(k);
+      for (int r = 0; r < k; ++r) dx(r) = x[r] - lp.spring_xd_[s](r);
+      const MatrixXd& Kp = lp.spring_Kp_[s];
+      for (int r = 0; r < k; ++r) {  // f = Kp dx
+        double acc = 0.0;
+        for (int c = 0; c < k; ++c) acc += Kp(r, c) * dx(c);
+        f(r) = 0.0 + acc;
+      }
+      if (std::isfinite(lp.spring_r0_[s])) {
+        const double rr = std::sqrt(std::max(dx.dot(f), 0.0));
+        if (rr > lp.spring_r0_[s]) f *= lp.spring_r0_[s] / rr;
+      }
+      const int c0 = lp.v_starts_[arm], nc = lp.v_sizes_[arm];
+      for (int c = c0; c < c0 + nc; ++c) {  // tau_arm -= J_arm^T f
+        const double* Jc = J + 3 * static_cast<long>(c);
+        double acc = (0.0 + Jc[0] * f(0)) + (0.0 + Jc[1] * f(1));
+        if (k == 3) acc += Jc[2] * f(2);
+        tau(c) += -1.0 * acc;
+      }
+    }
+    if (lp.compensates_gravity())
+      for (size_t i = 0; i < lp.v_starts_.size(); ++i)
+        if (lp.gravity_arms_[i])
+          for (int j = lp.v_starts_[i]; j < lp.v_starts_[i] + lp.v_sizes_[i]; ++j)
+            tau(j) += lp.gen_.g(j);
+    return tau;
   }
 
  private:

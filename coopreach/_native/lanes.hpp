@@ -18,9 +18,10 @@ using LaneFn = void (*)(const double** arg, double** res);
 
 // The lane versions of a model's kinematics(q, cs), gravity(q, cs) and aba(q, v, tau, cs),
 // L lanes each (1 <= L <= 16); kinematics == 0: no lane functions, every lane evaluates
-// FastLoop::acceleration_at (its scalar generated or native dynamics).
+// FastLoop::acceleration_at (its scalar generated or native dynamics). trig(q) -> cs, the
+// engine's sin_cos over the lanes (or 0: each lane's FastLoop computes its cs).
 struct LaneFns {
-  LaneFn kinematics = nullptr, gravity = nullptr, aba = nullptr;
+  LaneFn kinematics = nullptr, gravity = nullptr, aba = nullptr, trig = nullptr;
   int width = 4;
 };
 

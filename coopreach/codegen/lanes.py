@@ -75,6 +75,7 @@ _LANEWISE2 = {"OP_POW": "pow", "OP_CONSTPOW": "pow", "OP_ATAN2": "atan2", "OP_FM
 """C library functions of two arguments, applied lane by lane."""
 
 PRELUDE = """\
+#define _GNU_SOURCE /* sincos */
 #include <math.h>
 #include <string.h>
 /* coopreach/codegen/lanes.py: CasADi SX instruction lists as C over cr_t (double, or a
@@ -89,6 +90,55 @@ static inline cr_v cr_vmap2(double (*f)(double, double), cr_v x, cr_v y) {{
   cr_v r; for (int l = 0; l < CR_L; ++l) r[l] = f(x[l], y[l]); return r; }}
 """
 """The C before the functions (format with ``bytes`` and ``width``)."""
+
+
+TRIG_C = """\
+/* cos q and sin q of CR_L runs: the engine's sin_cos (coopreach/_native/generated.cpp),
+   operation for operation (a three-part Cody-Waite reduction, fdlibm's kernels), lane by
+   lane; |q| >= 1e6: the C library's sincos, as the engine does */
+static inline cr_v cr_k(double c) {{ cr_v r; for (int l = 0; l < CR_L; ++l) r[l] = c; return r; }}
+void {symbol}(const double** arg, double** res) {{
+  for (int e = 0; e < {nv}; ++e) {{
+    const cr_v x = cr_vld(arg[0] + e * CR_L);
+    const cr_v n = (x * cr_k(0.63661977236758134308) + cr_k(6755399441055744.0)) -
+                   cr_k(6755399441055744.0);
+    const cr_v r = ((x - n * cr_k(1.5707963267341256)) - n * cr_k(6.077100506303966e-11)) -
+                   n * cr_k(2.0222662487959506e-21);
+    const cr_v z = r * r;
+    const cr_v sr =
+        r + r * z * (cr_k(-1.66666666666666324348e-01) +
+                     z * (cr_k(8.33333333332248946124e-03) +
+                          z * (cr_k(-1.98412698298579493134e-04) +
+                               z * (cr_k(2.75573137070700676789e-06) +
+                                    z * (cr_k(-2.50507602534068634195e-08) +
+                                         z * cr_k(1.58969099521155010221e-10))))));
+    const cr_v cr =
+        cr_k(1.0) - cr_k(0.5) * z +
+        z * z * (cr_k(4.16666666666666019037e-02) +
+                 z * (cr_k(-1.38888888888741095749e-03) +
+                      z * (cr_k(2.48015872894767294178e-05) +
+                           z * (cr_k(-2.75573143513906633035e-07) +
+                                z * (cr_k(2.08757232129817482790e-09) +
+                                     z * cr_k(-1.13596475577881948265e-11))))));
+    double* c = res[0] + e * CR_L;
+    double* s = res[0] + ({nv} + e) * CR_L;
+    for (int l = 0; l < CR_L; ++l) {{
+      if (!(fabs(x[l]) < 1e6)) {{
+        sincos(x[l], s + l, c + l);
+        continue;
+      }}
+      switch ((long long)n[l] & 3) {{
+        case 0: s[l] = sr[l]; c[l] = cr[l]; break;
+        case 1: s[l] = cr[l]; c[l] = -sr[l]; break;
+        case 2: s[l] = -sr[l]; c[l] = -cr[l]; break;
+        default: s[l] = -cr[l]; c[l] = sr[l]; break;
+      }}
+    }}
+  }}
+}}
+"""
+"""``<stem>_trig_l(arg, res)``: ``cs = [cos q; sin q]`` of the lanes (format with ``symbol``
+and ``nv``); the engine's own ``sin_cos`` written over the vectors."""
 
 
 class LanesUnsupported(ValueError):
@@ -235,7 +285,10 @@ class LaneDynamics:
     symbols: dict[str, str]
 
     def address(self, name: str, lanes: bool = True) -> int:
-        """The address of the function ``name``'s lane (or scalar) version."""
+        """The address of the function ``name``'s lane (or scalar) version.
+
+        ``"trig"``: the lanes' ``cs`` (:data:`TRIG_C`; lanes only).
+        """
         fn = getattr(self.lib, self.symbols[name] + ("_l" if lanes else "_s"))
         return int(ctypes.cast(fn, ctypes.c_void_p).value or 0)
 
@@ -268,7 +321,7 @@ def lane_key(functions: dict[str, Any], cc: str, simd: bool) -> str:
     import casadi as ca
 
     h = hashlib.sha256(f"{VERSION}|{ca.__version__}|{cc}|{' '.join(_flags(simd))}|"
-                       f"{WIDTH}|{PRELUDE}|{_BINARY}|{_UNARY}|{_LANEWISE1}|{_LANEWISE2}"
+                       f"{WIDTH}|{PRELUDE}|{TRIG_C}|{_BINARY}|{_UNARY}|{_LANEWISE1}|{_LANEWISE2}"
                        .encode())
     for name in NAMES:
         h.update(name.encode())
@@ -277,8 +330,12 @@ def lane_key(functions: dict[str, Any], cc: str, simd: bool) -> str:
 
 
 def source(functions: dict[str, Any], stem: str) -> str:
-    """The library's C: each of :data:`NAMES` as ``<stem>_<name>_l`` and ``_s``."""
-    parts = [PRELUDE.format(bytes=8 * WIDTH, width=WIDTH)]
+    """The library's C: each of :data:`NAMES` as ``<stem>_<name>_l`` and ``_s``.
+
+    And ``<stem>_trig_l`` (:data:`TRIG_C`), the lanes' ``cs`` input from their ``q``.
+    """
+    parts = [PRELUDE.format(bytes=8 * WIDTH, width=WIDTH),
+             TRIG_C.format(symbol=f"{stem}_trig_l", nv=functions["aba"].numel_in(0))]
     for name in NAMES:
         parts.append(emit(functions[name], f"{stem}_{name}_l", WIDTH))
         parts.append(emit(functions[name], f"{stem}_{name}_s", 1))
@@ -341,7 +398,8 @@ def lane_dynamics(functions: dict[str, Any], nv: int) -> LaneDynamics | None:
                 if attempt:
                     raise
                 path.unlink(missing_ok=True)  # a damaged cache file: build it again, once
-        out = LaneDynamics(WIDTH, simd, path, lib, {n: f"{stem}_{n}" for n in NAMES})
+        out = LaneDynamics(WIDTH, simd, path, lib,
+                           {n: f"{stem}_{n}" for n in (*NAMES, "trig")})
     except LanesUnsupported as exc:
         _notice(str(exc))
     except (OSError, subprocess.SubprocessError) as exc:

@@ -454,8 +454,8 @@ def run_lanes(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], t_ou
     ``lib.width`` runs.
     """
     width = lib.width if lib is not None else 1
-    addresses = ([lib.address(n) for n in ("kinematics", "gravity", "aba")]
-                 if lib is not None else [0, 0, 0])
+    addresses = ([lib.address(n) for n in ("kinematics", "gravity", "aba", "trig")]
+                 if lib is not None else [0, 0, 0, 0])
     groups = max(1, min(int(threads), -(-len(fasts) // width)))
     return _fastloop.run_lanes_adaptive(
         list(fasts), [np.asarray(q, dtype=float) for q in q0s],
