@@ -103,10 +103,20 @@ class Stepper {
 
   const double* a_row(int s) const { return dp5_ ? rk45::A[s] : dop853::A[s]; }
   // out = sum_j w_j K_j over the first m stages (numpy's K[:m].T @ w)
+  // (run_adaptive's Eigen statements o.setZero(); o += w_j K_j, element by element: the same
+  // operations, o_e = o_e + w_j K_je in the order of j, without a dispatch per term)
   void combine(const double* w, int m, VectorXd& o) const {
-    o.setZero();
+    const int n = n_;
+    double* out = o.data();
+    const double* K = K_.data();
+    int nz[dop853::N_STAGES_EXTENDED], nnz = 0;
     for (int j = 0; j < m; ++j)
-      if (w[j] != 0.0) o.noalias() += w[j] * K_.col(j);
+      if (w[j] != 0.0) nz[nnz++] = j;
+    for (int e = 0; e < n; ++e) {  // each element's sum in a register (independent chains)
+      double acc = 0.0;
+      for (int t = 0; t < nnz; ++t) acc += w[nz[t]] * K[e + static_cast<long>(nz[t]) * n];
+      out[e] = acc;
+    }
   }
   bool finite(const VectorXd& y) const {
     const auto qv = y.head(2 * nv_);
@@ -460,18 +470,19 @@ class LaneRunner {
     }
     const int nv = lp.nv_, k = lp.k_;
     VectorXd& tau = lp.tau_;
+    double* t = tau.data();
     const double* A = lp.A_.data();
     const double* B = lp.B_.data();
-    for (int i = 0; i < nv; ++i) tau(i) = lp.c_(i);
-    for (int i = 0; i < nv; ++i) {  // tau -= A q
+    for (int i = 0; i < nv; ++i) t[i] = lp.c_(i);
+    for (int i = 0; i < nv; ++i) {  // tau -= A q: each row's sum in column order
       double acc = 0.0;
       for (int j = 0; j < nv; ++j) acc += A[i + static_cast<long>(j) * nv] * q(j);
-      tau(i) += -1.0 * acc;
+      t[i] += -1.0 * acc;
     }
     for (int i = 0; i < nv; ++i) {  // tau -= B v
       double acc = 0.0;
       for (int j = 0; j < nv; ++j) acc += B[i + static_cast<long>(j) * nv] * v(j);
-      tau(i) += -1.0 * acc;
+      t[i] += -1.0 * acc;
     }
     for (size_t s = 0; s < lp.spring_arms_.size(); ++s) {
       const int arm = lp.spring_arms_[s];
