@@ -216,3 +216,38 @@ def test_lanes_off_by_the_environment(monkeypatch, planar) -> None:
     assert lane_groups(fasts) == ([], list(range(len(fasts))))
     with lanes.use_lanes(True):
         assert lane_groups(fasts)[0]
+
+
+def test_lanes_with_friction_barrier_saturation_and_gravity() -> None:
+    """Terms outside the lanes' plain torque (Coulomb friction, a joint-limit barrier, a
+    saturated spring: FastLoop's own torque code) and the Panda pair's gravity and 3-D
+    springs, in one batch of two models: equal bit for bit."""
+    from coopreach.terms import JointCoulombFriction, JointLimitBarrier, SaturatedTaskSpring
+
+    base = scenarios.get(PLANAR)
+    system = base.system
+    loop = base.closed_loop("mirror")
+    x_d = loop.laws[0].x_d
+    loops = [loop.with_terms(JointCoulombFriction.create(system, 0, [0.2, 0.1])),
+             loop.with_terms(JointLimitBarrier.create(system, 1, k=[5.0, 5.0],
+                                                      lower=[-3.0, -2.0], upper=[3.0, 2.0])),
+             loop.with_terms(SaturatedTaskSpring.create(system, 0, 50.0 * np.eye(2), x_d,
+                                                        F_max=0.5)),
+             loop]
+    loops[0] = loops[0].with_terms(JointCoulombFriction.create(system, 1, [0.3, 0.3]))
+    q0s = [base.q0()] * 4
+    for lam in (0.3, 0.6, 0.9):
+        sc = scenarios.get("panda-pair", lam=lam)
+        loops.append(sc.closed_loop("mirror"))
+        q0s.append(sc.q0())
+    v0s = [np.zeros(len(q)) for q in q0s]
+    fasts = [compile_loop(loop, dynamics="generated") for loop in loops]
+    groups, rest = lane_groups(fasts)
+    assert sorted(idx for _, idx in groups) == [[0, 1, 2, 3], [4, 5, 6]] and rest == []
+    t_out = output_times(1.0, 0.01)
+    args = (t_out, "DOP853", DEFAULT_RTOL, DEFAULT_ATOL, BLOWUP_LIMIT, [10**6] * 7,
+            [math.inf] * 7, 1)
+    for a, b in zip(run_many_adaptive_lanes(fasts, q0s, v0s, *args),
+                    run_many_adaptive(fasts, q0s, v0s, *args), strict=True):
+        assert a.status.name == "ok"
+        _same(a, b)
