@@ -251,3 +251,27 @@ def test_lanes_with_friction_barrier_saturation_and_gravity() -> None:
                     run_many_adaptive(fasts, q0s, v0s, *args), strict=True):
         assert a.status.name == "ok"
         _same(a, b)
+
+
+def test_a_failed_lane_build_runs_one_per_call_with_one_notice(planar, monkeypatch, caplog,
+                                                               tmp_path) -> None:
+    """A compiler that fails: one warning, and the batch runs as before (same results)."""
+    import subprocess
+
+    def fail(*args, **kwargs):
+        raise subprocess.CalledProcessError(1, "cc", stderr=b"cc: error: no space left")
+
+    fasts, q0s, v0s, budgets, walls = planar
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(lanes, "_BUILT", {})
+    monkeypatch.setattr(lanes, "_NOTED", set())
+    monkeypatch.setattr(lanes, "_build", fail)
+    caplog.set_level(logging.WARNING)
+    assert lane_groups(fasts) == ([], list(range(len(fasts))))
+    t_out = output_times(1.0, 0.01)
+    args = (t_out, "DOP853", DEFAULT_RTOL, DEFAULT_ATOL, BLOWUP_LIMIT, budgets, walls, 1)
+    for a, b in zip(run_many_adaptive_lanes(fasts, q0s, v0s, *args),
+                    run_many_adaptive(fasts, q0s, v0s, *args), strict=True):
+        _same(a, b)
+    notes = [r.getMessage() for r in caplog.records if "SIMD lanes" in r.getMessage()]
+    assert len(notes) == 1 and "no space left" in notes[0]

@@ -5,8 +5,10 @@ start states, mass ratios, arms) and returns one result per loop, equal to runni
 :func:`coopreach.simulate` on each with the same integrator (tests check 1e-12). Fixed-step
 methods (``"rk4"``, ``"euler"``) run in the engine's ``run_many``, the engine's adaptive
 methods (``"DOP853"``, ``"RK45"``) in its ``run_many_adaptive`` (each run its own
-``run_adaptive``, with its own evaluation and wall-time budget), in C++ threads with the GIL
-released; other methods, delayed loops and loops that cannot be compiled run one at a time.
+``run_adaptive``, with its own evaluation and wall-time budget; the runs of one model's
+generated dynamics four per call in SIMD lanes, :mod:`coopreach.codegen.lanes`, with the same
+results bit for bit), in C++ threads with the GIL released; other methods, delayed loops and
+loops that cannot be compiled run one at a time.
 :func:`run_batch` does the same for scenarios, which is what sweeps call.
 """
 
