@@ -63,6 +63,25 @@ std::vector<AdaptiveRun> run_lanes_adaptive_py(
                             max_evaluations, max_wall_s, fns, threads);
 }
 
+// run_lanes_fixed (lanes.hpp) with the GIL released; kinematics == 0: no lane functions
+std::vector<FixedRun> run_lanes_fixed_py(std::vector<FastLoop*> loops,
+                                         const std::vector<VectorXd>& q0s,
+                                         const std::vector<VectorXd>& v0s, double dt,
+                                         int every, int n_out, double last_dt, int last_steps,
+                                         bool rk4, double blowup, std::uintptr_t kinematics,
+                                         std::uintptr_t gravity, std::uintptr_t aba,
+                                         std::uintptr_t trig, int width, int threads) {
+  LaneFns fns;
+  fns.kinematics = reinterpret_cast<LaneFn>(kinematics);
+  fns.gravity = reinterpret_cast<LaneFn>(gravity);
+  fns.aba = reinterpret_cast<LaneFn>(aba);
+  fns.trig = reinterpret_cast<LaneFn>(trig);
+  fns.width = width;
+  py::gil_scoped_release release;
+  return run_lanes_fixed(loops, q0s, v0s, dt, every, n_out, last_dt, last_steps, rk4, blowup,
+                         fns, threads);
+}
+
 // A fixed-step run of s into a fresh FixedRun (Tau and Live with `delayed`).
 FixedRun fixed_run(FastLoop& s, double t0, const VectorXd& q0, const VectorXd& v0, double dt,
                    int every, int n_out, double last_dt, int last_steps, bool rk4,
@@ -345,6 +364,12 @@ PYBIND11_MODULE(_fastloop, m) {
         py::arg("threads"),
         "adaptive runs of one model's loops, their right-hand sides evaluated `width` at a "
         "time by the lane functions at these addresses (0: each lane's own dynamics)");
+  m.def("run_lanes_fixed", &run_lanes_fixed_py, py::arg("loops"), py::arg("q0s"),
+        py::arg("v0s"), py::arg("dt"), py::arg("every"), py::arg("n_out"), py::arg("last_dt"),
+        py::arg("last_steps"), py::arg("rk4"), py::arg("blowup"), py::arg("kinematics"),
+        py::arg("gravity"), py::arg("aba"), py::arg("trig"), py::arg("width"),
+        py::arg("threads"),
+        "fixed-step runs (run_many's) of one model's loops, evaluated `width` at a time");
   py::class_<SampledSettings>(m, "SampledSettings")
       .def(py::init<>())
       .def_readwrite("period", &SampledSettings::period)

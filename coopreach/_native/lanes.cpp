@@ -29,16 +29,22 @@ namespace coopreach_lanes {
 
 using Clock = std::chrono::steady_clock;
 
+// What a run asks for: a = ABA(q, v, tau(t, q, v)) into a (nv doubles) and the dissipation
+// rate at v into rate (FastLoop::acceleration_at, then FastLoop::rate); a == nullptr: the
+// torque and the rate only (FastLoop::torques_at, then rate).
+struct Request {
+  double t = 0.0;
+  VectorXd q, v;
+  double* a = nullptr;
+  double* rate = nullptr;
+};
+
 // One undelayed adaptive run, stepped by requests (see the file's head).
 class Stepper {
  public:
-  // the request: f(req_t, *req_y) into req_out (2 nv + 1 doubles: v, a, the rate)
-  double req_t = 0.0;
-  const VectorXd* req_y = nullptr;
-  double* req_out = nullptr;
+  Request req;  // f(t, y) = (v, a, rate) into a column: req.q, req.v copied from y
   bool done = true;
   AdaptiveRun out;
-  VectorXd qb, vb;  // the request's q and v (the evaluator's copies, as run_adaptive's fun)
 
   void start(const VectorXd& q0, const VectorXd& v0, const VectorXd* t_out, bool dp5,
              double rtol, double atol, double blowup, long max_evaluations,
@@ -63,8 +69,6 @@ class Stepper {
     out.Q = RowMatrixXd::Constant(N_, nv_, NAN);
     out.V = out.Q;
     out.D = VectorXd::Zero(N_);
-    qb.resize(nv_);
-    vb.resize(nv_);
     for (VectorXd* x : {&y_, &y_new_, &f_, &y_old_, &ys_, &scale_, &err5_, &err3_, &tmp_, &dy_})
       x->resize(n_);
     K_.resize(n_, dop853::N_STAGES_EXTENDED);
@@ -155,16 +159,20 @@ class Stepper {
   }
 };
 
-// ask for f(time, y) into dst; resumed here once it is there (counted, as run_adaptive's fun)
-#define LANE_ASK(point, time, y, dst) \
-  do {                                \
-    req_t = (time);                   \
-    req_y = &(y);                     \
-    req_out = (dst);                  \
-    pc_ = (point);                    \
-    return;                           \
-    case (point):                     \
-      ++out.evaluations;              \
+// ask for f(time, y) = (v, a, rate) into dst; resumed here once it is there (counted, as
+// run_adaptive's fun, which copies q and v out of y, writes v, then a, then the rate)
+#define LANE_ASK(point, time, y, dst)                     \
+  do {                                                    \
+    req.t = (time);                                       \
+    req.q = (y).head(nv_);                                \
+    req.v = (y).segment(nv_, nv_);                        \
+    Eigen::Map<VectorXd>((dst), nv_) = req.v;             \
+    req.a = (dst) + nv_;                                  \
+    req.rate = (dst) + 2 * nv_;                           \
+    pc_ = (point);                                        \
+    return;                                               \
+    case (point):                                         \
+      ++out.evaluations;                                  \
   } while (0)
 #define LANE_END() \
   do {             \
@@ -358,11 +366,135 @@ void Stepper::resume() {
   }
 }
 
+// One undelayed fixed-step run: FastLoop::run_fixed (integrators.cpp) with t0 = 0 and no
+// torque or wave samples (run_many_fixed's case), statement for statement, stepped by
+// requests as Stepper is. Euler's second request is its torques_at(t, q, v), for the rate.
+class FixedStepper {
+ public:
+  Request req;
+  bool done = true;
+  FixedRun out;
+
+  void start(FastLoop* loop, const VectorXd& q0, const VectorXd& v0, double dt, int every,
+             int n_out, double last_dt, int last_steps, bool rk4, double blowup) {
+    loop_ = loop;
+    dt_ = dt;
+    last_dt_ = last_dt;
+    every_ = every;
+    n_out_ = n_out;
+    last_steps_ = last_steps;
+    rk4_ = rk4;
+    blowup_ = blowup;
+    const int nv = static_cast<int>(q0.size());
+    out = FixedRun();
+    out.Q = RowMatrixXd::Constant(n_out, nv, NAN);
+    out.V = RowMatrixXd::Constant(n_out, nv, NAN);
+    out.D = VectorXd::Zero(n_out);
+    q_ = q0;
+    v_ = v0;
+    for (VectorXd* x : {&q2_, &q3_, &q4_, &v2_, &v3_, &v4_, &a1_, &a2_, &a3_, &a4_, &tmp_, &dq_})
+      x->resize(nv);
+    pc_ = 0;
+    done = false;
+  }
+  void resume();
+
+ private:
+  FastLoop* loop_ = nullptr;
+  double dt_ = 0.0, last_dt_ = 0.0, blowup_ = 0.0;
+  int every_ = 0, n_out_ = 0, last_steps_ = 0, pc_ = 0;
+  bool rk4_ = true;
+  VectorXd q_, v_, q2_, q3_, q4_, v2_, v3_, v4_, a1_, a2_, a3_, a4_, tmp_, dq_;
+  double d_ = 0.0, t_ = 0.0, h_ = 0.0, h2_ = 0.0, r1_ = 0.0, r2_ = 0.0, r3_ = 0.0, r4_ = 0.0;
+  double r_unused_ = 0.0;
+  int i_ = 0, s_ = 0, steps_ = 0;
+};
+
+// ask for a = acceleration_at(time, q, v) into a and rate(v) into r; resumed here
+#define FIXED_ASK(point, time, qq, vv, aa, rr) \
+  do {                                         \
+    req.t = (time);                            \
+    req.q = (qq);                              \
+    req.v = (vv);                              \
+    req.a = (aa);                              \
+    req.rate = &(rr);                          \
+    pc_ = (point);                             \
+    return;                                    \
+    case (point):;                             \
+  } while (0)
+
+void FixedStepper::resume() {
+  switch (pc_) {
+    case 0:
+      d_ = 0.0;
+      t_ = 0.0;
+      out.Q.row(0) = q_;
+      out.V.row(0) = v_;
+      out.D(0) = 0.0;
+      for (i_ = 1; i_ < n_out_; ++i_) {
+        steps_ = (i_ < n_out_ - 1) ? every_ : last_steps_;
+        h_ = (i_ < n_out_ - 1) ? dt_ : last_dt_;
+        for (s_ = 0; s_ < steps_; ++s_) {
+          if (rk4_) {
+            h2_ = 0.5 * h_;
+            FIXED_ASK(1, t_, q_, v_, a1_.data(), r1_);
+            dq_ = h2_ * v_;
+            loop_->integrate(q_, dq_, q2_);
+            v2_ = v_ + h2_ * a1_;
+            FIXED_ASK(2, t_ + h2_, q2_, v2_, a2_.data(), r2_);
+            dq_ = h2_ * v2_;
+            loop_->integrate(q_, dq_, q3_);
+            v3_ = v_ + h2_ * a2_;
+            FIXED_ASK(3, t_ + h2_, q3_, v3_, a3_.data(), r3_);
+            dq_ = h_ * v3_;
+            loop_->integrate(q_, dq_, q4_);
+            v4_ = v_ + h_ * a3_;
+            FIXED_ASK(4, t_ + h_, q4_, v4_, a4_.data(), r4_);
+            {
+              const double w = h_ / 6.0;
+              dq_ = w * (v_ + 2.0 * v2_ + 2.0 * v3_ + v4_);
+              loop_->integrate(q_, dq_, tmp_);
+              v_ = v_ + w * (a1_ + 2.0 * a2_ + 2.0 * a3_ + a4_);
+              q_ = tmp_;
+              d_ = d_ + w * (r1_ + 2.0 * r2_ + 2.0 * r3_ + r4_);
+            }
+          } else {
+            FIXED_ASK(5, t_, q_, v_, a1_.data(), r_unused_);
+            v_ += h_ * a1_;
+            dq_ = h_ * v_;
+            loop_->integrate(q_, dq_, tmp_);
+            q_ = tmp_;
+            FIXED_ASK(6, t_, q_, v_, nullptr, r1_);  // the rate reads the torque at (t, q, v+)
+            d_ = d_ + h_ * r1_;
+          }
+          t_ += h_;
+        }
+        if (!q_.allFinite() || !v_.allFinite() || q_.cwiseAbs().maxCoeff() >= blowup_ ||
+            v_.cwiseAbs().maxCoeff() >= blowup_) {
+          out.filled = i_;
+          out.status = Status::diverged;
+          LANE_END();
+        }
+        out.Q.row(i_) = q_;
+        out.V.row(i_) = v_;
+        out.D(i_) = d_;
+      }
+      out.filled = n_out_;
+      out.status = Status::ok;
+      LANE_END();
+    default:
+      throw std::logic_error("lanes: a finished run was resumed");
+  }
+}
+
+#undef FIXED_ASK
 #undef LANE_ASK
 #undef LANE_END
 
 }  // namespace coopreach_lanes
 
+using coopreach_lanes::FixedStepper;
+using coopreach_lanes::Request;
 using coopreach_lanes::Stepper;
 
 // A thread's lane group: L runs, their requests evaluated together (FastLoop's friend).
@@ -385,22 +517,21 @@ class LaneRunner {
   int width() const { return L_; }
 
   // Evaluates the requests of the lanes l with loops[l] != nullptr.
-  void evaluate(std::vector<Stepper>& st, const std::vector<FastLoop*>& loops) {
+  template <class S>
+  void evaluate(std::vector<S>& st, const std::vector<FastLoop*>& loops) {
     const int nv = nv_, L = L_;
     if (!fns_.kinematics) {  // each lane's own (scalar) dynamics
       for (int l = 0; l < L; ++l)
-        if (loops[l]) scalar(st[l], *loops[l]);
+        if (loops[l]) scalar(st[l].req, *loops[l]);
       return;
     }
     for (int l = 0; l < L; ++l) {
       if (!loops[l]) continue;
-      Stepper& s = st[l];
-      s.qb = s.req_y->head(nv);
-      s.vb = s.req_y->segment(nv, nv);
-      for (int e = 0; e < nv; ++e) q_[e * L + l] = s.qb(e);
+      const Request& s = st[l].req;
+      for (int e = 0; e < nv; ++e) q_[e * L + l] = s.q(e);
       if (!fns_.trig) {
         FastLoop& lp = *loops[l];
-        lp.gen_trig(s.qb);
+        lp.gen_trig(s.q);
         for (int e = 0; e < 2 * nv; ++e) cs_[e * L + l] = lp.gen_.cs(e);
       }
     }
@@ -420,7 +551,7 @@ class LaneRunner {
     }
     for (int l = 0; l < L; ++l) {
       if (!loops[l]) continue;
-      Stepper& s = st[l];
+      const Request& s = st[l].req;
       FastLoop& lp = *loops[l];
       GeneratedDynamics& gd = lp.gen_;
       for (long e = 0; e < gd.x.size(); ++e) gd.x(e) = x_[e * L + l];
@@ -428,25 +559,26 @@ class LaneRunner {
       for (long e = 0; e < gd.J.size(); ++e) J[e] = J_[e * L + l];
       if (gravity_)
         for (int e = 0; e < nv; ++e) gd.g(e) = g_[e * L + l];
-      lp.t_ = s.req_t;
-      const VectorXd& tau = torques(lp, s.qb, s.vb);
+      lp.t_ = s.t;
+      const VectorXd& tau = torques(lp, s.q, s.v);
       for (int e = 0; e < nv; ++e) {
         tau_[e * L + l] = tau(e);
-        v_[e * L + l] = s.vb(e);
+        v_[e * L + l] = s.v(e);
       }
-      double* dst = s.req_out;
-      for (int e = 0; e < nv; ++e) dst[e] = s.vb(e);
-      dst[2 * nv] = lp.rate(s.vb);  // reads the torque's rates: before the next lane's
+      *s.rate = lp.rate(s.v);  // reads the torque's rates: before the next lane's torque
     }
+    bool aba = false;
+    for (int l = 0; l < L; ++l) aba = aba || (loops[l] && st[l].req.a);
+    if (!aba) return;  // torques and rates only
     {
       const double* arg[4] = {q_.data(), v_.data(), tau_.data(), cs_.data()};
       double* res[1] = {a_.data()};
       fns_.aba(arg, res);
     }
     for (int l = 0; l < L; ++l) {
-      if (!loops[l]) continue;
-      double* dst = st[l].req_out;
-      for (int e = 0; e < nv; ++e) dst[nv + e] = a_[e * L + l];
+      double* a = loops[l] ? st[l].req.a : nullptr;
+      if (a)
+        for (int e = 0; e < nv; ++e) a[e] = a_[e * L + l];
     }
   }
 
@@ -520,16 +652,13 @@ class LaneRunner {
   }
 
  private:
-  // run_adaptive's fun: f(t, y) = (v, acceleration_at(t, q, v), rate(v))
-  void scalar(Stepper& s, FastLoop& lp) {
-    const int nv = nv_;
-    s.qb = s.req_y->head(nv);
-    s.vb = s.req_y->segment(nv, nv);
-    double* dst = s.req_out;
-    Eigen::Map<VectorXd> dy(dst, 2 * nv + 1);
-    dy.head(nv) = s.vb;
-    dy.segment(nv, nv) = lp.acceleration_at(s.req_t, s.qb, s.vb);
-    dy(2 * nv) = lp.rate(s.vb);
+  // the request by the lane's own engine: acceleration_at(t, q, v), then rate(v)
+  void scalar(const Request& s, FastLoop& lp) {
+    if (s.a)
+      Eigen::Map<VectorXd>(s.a, nv_) = lp.acceleration_at(s.t, s.q, s.v);
+    else
+      lp.torques_at(s.t, s.q, s.v);
+    *s.rate = lp.rate(s.v);
   }
   LaneFns fns_;
   int L_, nv_, frames_;
@@ -537,66 +666,66 @@ class LaneRunner {
   std::vector<double> q_, cs_, v_, tau_, x_, J_, g_, a_;
 };
 
-std::vector<AdaptiveRun> run_lanes_adaptive(const std::vector<FastLoop*>& loops,
-                                            const std::vector<VectorXd>& q0s,
-                                            const std::vector<VectorXd>& v0s,
-                                            const VectorXd& t_out, const std::string& method,
-                                            double rtol, double atol, double blowup,
-                                            const std::vector<long>& max_evaluations,
-                                            const std::vector<double>& max_wall_s,
-                                            const LaneFns& fns, int threads) {
+namespace {
+
+// The checks shared by the lane runs; sets `gravity` (any loop compensates it) and lowers
+// `threads` to 1 when a loop is given twice.
+void check_lanes(const char* what, const std::vector<FastLoop*>& loops,
+                 const std::vector<VectorXd>& q0s, const std::vector<VectorXd>& v0s,
+                 const LaneFns& fns, bool& gravity, int& threads) {
+  const std::string w(what);
   const size_t n = loops.size();
-  if (q0s.size() != n || v0s.size() != n || max_evaluations.size() != n ||
-      max_wall_s.size() != n)
-    throw std::invalid_argument("run_lanes_adaptive: one q0, v0 and budget per loop");
-  if (method != "DOP853" && method != "RK45")
-    throw std::invalid_argument("adaptive method '" + method + "': the engine runs DOP853, RK45");
+  if (q0s.size() != n || v0s.size() != n)
+    throw std::invalid_argument(w + ": one q0 and v0 per loop");
   if (fns.width < 1 || fns.width > 16)
-    throw std::invalid_argument("run_lanes_adaptive: a lane width of 1 to 16");
+    throw std::invalid_argument(w + ": a lane width of 1 to 16");
   if (fns.kinematics && (!fns.gravity || !fns.aba))
-    throw std::invalid_argument("run_lanes_adaptive: kinematics, gravity and aba, or none");
-  if (t_out.size() < 1) throw std::invalid_argument("run_lanes_adaptive: no sample times");
+    throw std::invalid_argument(w + ": kinematics, gravity and aba, or none");
   std::uintptr_t model = 0;
-  bool gravity = false;
+  gravity = false;
   for (size_t i = 0; i < n; ++i) {
-    if (!loops[i]) throw std::invalid_argument("run_lanes_adaptive: a loop is None");
+    if (!loops[i]) throw std::invalid_argument(w + ": a loop is None");
     if (loops[i]->delayed())
-      throw std::invalid_argument("run_lanes_adaptive: delayed loops run one at a time");
+      throw std::invalid_argument(w + ": delayed loops run one at a time");
     if (q0s[i].size() != loops[i]->nv() || v0s[i].size() != loops[i]->nv())
-      throw std::invalid_argument("run_lanes_adaptive: q0 and v0 need nv entries");
+      throw std::invalid_argument(w + ": q0 and v0 need nv entries");
     if (fns.kinematics) {
       const std::uintptr_t m = loops[i]->generated_address();
       if (m == 0 || (model != 0 && m != model) || loops[i]->nv() != loops[0]->nv())
-        throw std::invalid_argument(
-            "run_lanes_adaptive: the loops of a lane batch need one model's generated "
-            "dynamics (FastLoop.generated_address)");
+        throw std::invalid_argument(w + ": the loops of a lane batch need one model's "
+                                    "generated dynamics (FastLoop.generated_address)");
       model = m;
     }
+    gravity = gravity || loops[i]->compensates_gravity();
   }
-  std::vector<AdaptiveRun> out(n);
-  if (n == 0) return out;
-  for (size_t i = 0; i < n; ++i) gravity = gravity || loops[i]->compensates_gravity();
   std::vector<FastLoop*> sorted(loops);
   std::sort(sorted.begin(), sorted.end());
   if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end()) threads = 1;
+}
+
+// `threads` lane groups run the n runs (S: a stepper with start(k), resume(), done, out, req);
+// runs are handed out one at a time, and a run that ends leaves its lane to the next.
+template <class S, class Result, class Start>
+void lane_pool(const std::vector<FastLoop*>& loops, const LaneFns& fns, bool gravity,
+               int threads, std::vector<Result>& out, const Start& start) {
+  const size_t n = loops.size();
+  if (n == 0) return;
   const int nv = loops[0]->nv();
   const int frames = loops[0]->generated() ? loops[0]->generated_frames() : 0;
-  const bool dp5 = method == "RK45";
   std::atomic<size_t> next{0};
   std::vector<std::exception_ptr> errors(static_cast<size_t>(std::max(1, threads)));
   auto work = [&](size_t worker) {
     try {
       LaneRunner runner(fns, nv, frames, gravity);
       const int L = runner.width();
-      std::vector<Stepper> st(L);
+      std::vector<S> st(L);
       std::vector<FastLoop*> lane(L, nullptr);
       std::vector<size_t> job(L, 0);
       // give lane l the next queued run (or leave it idle), storing the runs that end
       auto refill = [&](int l) {
         lane[l] = nullptr;
         for (size_t k = next++; k < n; k = next++) {
-          st[l].start(q0s[k], v0s[k], &t_out, dp5, rtol, atol, blowup, max_evaluations[k],
-                      max_wall_s[k]);
+          start(st[l], k);
           st[l].resume();
           if (!st[l].done) {
             job[l] = k;
@@ -630,5 +759,46 @@ std::vector<AdaptiveRun> run_lanes_adaptive(const std::vector<FastLoop*>& loops,
   for (auto& th : pool) th.join();
   for (auto& e : errors)
     if (e) std::rethrow_exception(e);
+}
+
+}  // namespace
+
+std::vector<AdaptiveRun> run_lanes_adaptive(const std::vector<FastLoop*>& loops,
+                                            const std::vector<VectorXd>& q0s,
+                                            const std::vector<VectorXd>& v0s,
+                                            const VectorXd& t_out, const std::string& method,
+                                            double rtol, double atol, double blowup,
+                                            const std::vector<long>& max_evaluations,
+                                            const std::vector<double>& max_wall_s,
+                                            const LaneFns& fns, int threads) {
+  const size_t n = loops.size();
+  if (max_evaluations.size() != n || max_wall_s.size() != n)
+    throw std::invalid_argument("run_lanes_adaptive: one budget per loop");
+  if (method != "DOP853" && method != "RK45")
+    throw std::invalid_argument("adaptive method '" + method + "': the engine runs DOP853, RK45");
+  if (t_out.size() < 1) throw std::invalid_argument("run_lanes_adaptive: no sample times");
+  bool gravity = false;
+  check_lanes("run_lanes_adaptive", loops, q0s, v0s, fns, gravity, threads);
+  const bool dp5 = method == "RK45";
+  std::vector<AdaptiveRun> out(n);
+  lane_pool<Stepper>(loops, fns, gravity, threads, out, [&](Stepper& st, size_t k) {
+    st.start(q0s[k], v0s[k], &t_out, dp5, rtol, atol, blowup, max_evaluations[k],
+             max_wall_s[k]);
+  });
+  return out;
+}
+
+std::vector<FixedRun> run_lanes_fixed(const std::vector<FastLoop*>& loops,
+                                      const std::vector<VectorXd>& q0s,
+                                      const std::vector<VectorXd>& v0s, double dt, int every,
+                                      int n_out, double last_dt, int last_steps, bool rk4,
+                                      double blowup, const LaneFns& fns, int threads) {
+  if (n_out < 1) throw std::invalid_argument("run_lanes_fixed: no samples");
+  bool gravity = false;
+  check_lanes("run_lanes_fixed", loops, q0s, v0s, fns, gravity, threads);
+  std::vector<FixedRun> out(loops.size());
+  lane_pool<FixedStepper>(loops, fns, gravity, threads, out, [&](FixedStepper& st, size_t k) {
+    st.start(loops[k], q0s[k], v0s[k], dt, every, n_out, last_dt, last_steps, rk4, blowup);
+  });
   return out;
 }

@@ -37,3 +37,11 @@ std::vector<AdaptiveRun> run_lanes_adaptive(const std::vector<FastLoop*>& loops,
                                             const std::vector<long>& max_evaluations,
                                             const std::vector<double>& max_wall_s,
                                             const LaneFns& fns, int threads);
+
+// Undelayed fixed-step runs (as run_many_fixed: RK4 or semi-implicit Euler, one FastLoop,
+// q0 and v0 per run), their evaluations fns.width at a time, as run_lanes_adaptive's.
+std::vector<FixedRun> run_lanes_fixed(const std::vector<FastLoop*>& loops,
+                                      const std::vector<VectorXd>& q0s,
+                                      const std::vector<VectorXd>& v0s, double dt, int every,
+                                      int n_out, double last_dt, int last_steps, bool rk4,
+                                      double blowup, const LaneFns& fns, int threads);

@@ -40,9 +40,9 @@ from .compiled import (
     Status,
     compile_loop,
     dynamics_of,
-    run_many,
     run_many_adaptive,
     run_many_adaptive_lanes,
+    run_many_lanes,
     why_not_compiled,
 )
 from .integrators import FIXED_STEP_METHODS
@@ -172,8 +172,9 @@ class Batch:
         if self.fixed:
             dt = settings["dt"]
             last_steps, last_dt = last_interval(t_out, self.every, dt)
-            self.runs = run_many(self.fasts, q0s, v0s, dt, self.every, len(t_out), last_dt,
-                                 last_steps, method == "rk4", BLOWUP_LIMIT, self.threads)
+            self.runs = run_many_lanes(self.fasts, q0s, v0s, dt, self.every, len(t_out),
+                                       last_dt, last_steps, method == "rk4", BLOWUP_LIMIT,
+                                       self.threads)
         else:
             assert budget is not None
             # the runs of one model's generated dynamics in SIMD lanes (coopreach.codegen.lanes)

@@ -464,6 +464,49 @@ def run_lanes(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], t_ou
         [float(w) for w in max_wall_s], *addresses, int(width), groups)
 
 
+def run_lanes_fixed(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: float,
+                    every: int, n_out: int, last_dt: float, last_steps: int, rk4: bool,
+                    blowup: float, threads: int, lib: Any = None) -> list[Any]:
+    """Fixed-step runs (:func:`run_many`'s) of one model's engines in SIMD lanes.
+
+    The engine's ``run_lanes_fixed``, as :func:`run_lanes` is for adaptive runs: each
+    ``FixedRun`` is what :func:`run_many` gives for it.
+    """
+    width = lib.width if lib is not None else 1
+    addresses = ([lib.address(n) for n in ("kinematics", "gravity", "aba", "trig")]
+                 if lib is not None else [0, 0, 0, 0])
+    groups = max(1, min(int(threads), -(-len(fasts) // width)))
+    return _fastloop.run_lanes_fixed(
+        list(fasts), [np.asarray(q, dtype=float) for q in q0s],
+        [np.asarray(v, dtype=float) for v in v0s], float(dt), int(every), int(n_out),
+        float(last_dt), int(last_steps), bool(rk4), float(blowup), *addresses, int(width),
+        groups)
+
+
+def run_many_lanes(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: float,
+                   every: int, n_out: int, last_dt: float, last_steps: int, rk4: bool,
+                   blowup: float, threads: int) -> list[Any]:
+    """:func:`run_many`, the runs of one model's generated dynamics in SIMD lanes.
+
+    The same arguments and results, run for run (``tests/test_lanes_fixed.py``): the groups
+    of :func:`lane_groups` go to :func:`run_lanes_fixed`, the rest to :func:`run_many`.
+    """
+    groups, rest = lane_groups(fasts)
+    out: list[Any] = [None] * len(fasts)
+    settings = (dt, every, n_out, last_dt, last_steps, rk4, blowup, threads)
+    for lib, idx in groups:
+        runs = run_lanes_fixed([fasts[i] for i in idx], [q0s[i] for i in idx],
+                               [v0s[i] for i in idx], *settings, lib=lib)
+        for i, r in zip(idx, runs, strict=True):
+            out[i] = r
+    if rest:
+        runs = run_many([fasts[i] for i in rest], [q0s[i] for i in rest],
+                        [v0s[i] for i in rest], *settings)
+        for i, r in zip(rest, runs, strict=True):
+            out[i] = r
+    return out
+
+
 def run_many_adaptive_lanes(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any],
                             t_out: Any, method: str, rtol: float, atol: float, blowup: float,
                             max_evaluations: Sequence[int], max_wall_s: Sequence[float],
