@@ -522,13 +522,17 @@ def w2_batch(t_sim: float, repeats: int, record: Callable[..., None],
 
 LANES_BATCH = 256
 """Runs in each lanes batch (issue 28: per-run time of a 256-run batch)."""
+LANES_FIXED_BATCH = 32
+"""Runs in each fixed-step lanes batch (as W2-batch's)."""
 
 
 def bench_lanes(t_sim: float, n: int, repeats: int) -> list[dict[str, Any]]:
     """Batches of ``n`` ``t_sim``-second DOP853 runs of one model, in SIMD lanes against one
     run per call (issue 28: per-run time <= 0.5x), for the seed 000 pair and the Panda pair.
 
-    Two levels, each interleaved and the same runs: the engine's batch call alone
+    Also the first ``LANES_FIXED_BATCH`` runs with RK4 and Euler at 1 ms (``run_many_lanes``
+    against ``run_many``, engine CPU per step). Two levels, each interleaved and the same
+    runs: the engine's batch call alone
     (``run_many_adaptive_lanes`` against ``run_many_adaptive``, 1 thread, this process's CPU
     time: the steadier on a shared machine) and :func:`simulate_batch` (1 thread, wall time,
     with each run's Python assembly, what a sweep chunk calls), lanes on and off
@@ -536,7 +540,8 @@ def bench_lanes(t_sim: float, n: int, repeats: int) -> list[dict[str, Any]]:
     call exactly; the record says whether they did.
     """
     from coopreach.codegen import lanes
-    from coopreach.sim.compiled import lane_groups, run_many_adaptive_lanes
+    from coopreach.sim.common import last_interval
+    from coopreach.sim.compiled import lane_groups, run_many_adaptive_lanes, run_many_lanes
 
     out: list[dict[str, Any]] = []
     for workload, name in (("W1-lanes", "planar2-shared-base"), ("W2-lanes", "panda-pair")):
@@ -586,6 +591,35 @@ def bench_lanes(t_sim: float, n: int, repeats: int) -> list[dict[str, Any]]:
               f"{out[-1]['ratio_to_baseline']:.3f} (goal <= 0.50: "
               f"{'met' if out[-1]['ratio_to_baseline'] <= 0.5 else 'NOT met'}); "
               f"{n_eval / n:.0f} evaluations per run; results equal bit for bit: {same}")
+        # fixed-step batches (run_many's, W*-batch's integrators): engine CPU per step
+        n_fixed = min(n, LANES_FIXED_BATCH)
+        every = int(round(0.01 / DT))
+        last_steps, last_dt = last_interval(t_out, every, DT)
+        for integ in ("euler", "rk4"):
+            fargs = (DT, every, len(t_out), last_dt, last_steps, integ == "rk4", BLOWUP_LIMIT, 1)
+            fcpu: dict[str, list[float]] = {"one run per call": [], "lanes": []}
+            fruns: dict[str, Any] = {}
+            for _ in range(repeats):
+                for opt in fcpu:
+                    c0 = time.process_time()
+                    with lanes.use_lanes(opt == "lanes"):
+                        fruns[opt] = run_many_lanes(fasts[:n_fixed], q0s[:n_fixed],
+                                                    v0s[:n_fixed], *fargs)
+                    fcpu[opt].append(time.process_time() - c0)
+            fsame = all(np.array_equal(a.Q, b.Q) and np.array_equal(a.D, b.D)
+                        for a, b in zip(fruns["lanes"], fruns["one run per call"], strict=True))
+            n_steps = n_fixed * int(round(t_sim / DT))
+            fbase = statistics.median(fcpu["one run per call"])
+            for opt, v in fcpu.items():
+                c = statistics.median(v)
+                out.append(dict(workload=workload, option=f"engine batch of {n_fixed}, {opt}",
+                                integrator=integ, us_per_step=c / n_steps * 1e6,
+                                whole_run_s=c, peak_mib=0.0, ratio_to_baseline=c / fbase,
+                                dynamics=current_dynamics(), lanes=opt == "lanes",
+                                per_run_ms=c / n_fixed * 1e3, cpu_s=c, equal_bitwise=fsame))
+            print(f"  {'':9s} {integ}: {n_fixed} runs, engine CPU per step: one run per call "
+                  f"{fbase / n_steps * 1e6:.3f} us, lanes {out[-1]['us_per_step']:.3f} us: "
+                  f"ratio {out[-1]['ratio_to_baseline']:.3f}; equal bit for bit: {fsame}")
         # the whole batch through simulate_batch (a sweep chunk's call), wall time
         sims = {}
         for opt in ("one run per call", "lanes"):

@@ -3,7 +3,8 @@
 :func:`simulate_batch` takes closed loops that may differ in anything (gains, couplings,
 start states, mass ratios, arms) and returns one result per loop, equal to running
 :func:`coopreach.simulate` on each with the same integrator (tests check 1e-12). Fixed-step
-methods (``"rk4"``, ``"euler"``) run in the engine's ``run_many``, the engine's adaptive
+methods (``"rk4"``, ``"euler"``) run in the engine's ``run_many`` (or, for one model's
+generated dynamics, its SIMD lanes), the engine's adaptive
 methods (``"DOP853"``, ``"RK45"``) in its ``run_many_adaptive`` (each run its own
 ``run_adaptive``, with its own evaluation and wall-time budget; the runs of one model's
 generated dynamics four per call in SIMD lanes, :mod:`coopreach.codegen.lanes`, with the same
