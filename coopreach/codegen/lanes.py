@@ -58,6 +58,9 @@ COMPILE_TIMEOUT_S = 300.0
 _CHOICE: contextvars.ContextVar[bool | None] = contextvars.ContextVar("lanes", default=None)
 _BUILT: dict[str, LaneDynamics | None] = {}
 _NOTED: set[str] = set()
+_KEYS: dict[tuple[int, str, bool], tuple[dict[str, Any], str]] = {}
+"""Each functions dict's :func:`lane_key` by identity (the dict is kept, so its id is not
+reused): serializing the Panda pair's expressions costs 2.5 ms, once per sweep chunk."""
 
 _BINARY = {"OP_ADD": "{0} + {1}", "OP_SUB": "{0} - {1}", "OP_MUL": "{0} * {1}",
            "OP_DIV": "{0} / {1}"}
@@ -373,11 +376,16 @@ def lane_dynamics(functions: dict[str, Any], nv: int) -> LaneDynamics | None:
     if cc is None:
         return None
     simd = simd_available()
-    try:
-        key = lane_key(functions, cc, simd)
-    except KeyError as exc:
-        _notice(f"the generated dynamics have no function {exc}")
-        return None
+    memo = _KEYS.get((id(functions), cc, simd))
+    if memo is not None and memo[0] is functions:
+        key = memo[1]
+    else:
+        try:
+            key = lane_key(functions, cc, simd)
+        except KeyError as exc:
+            _notice(f"the generated dynamics have no function {exc}")
+            return None
+        _KEYS[(id(functions), cc, simd)] = (functions, key)
     if key in _BUILT:
         return _BUILT[key]
     stem = f"crl_{key}"
