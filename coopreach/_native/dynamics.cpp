@@ -115,6 +115,8 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
   return torques_from_kinematics(q, v);
 }
 
+// (lanes.cpp's LaneRunner::torques repeats this sum for loops of linear terms, task springs
+// and gravity only, its `plain` test naming every other block: a new block joins that test)
 const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;
