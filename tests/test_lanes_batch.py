@@ -275,3 +275,27 @@ def test_a_failed_lane_build_runs_one_per_call_with_one_notice(planar, monkeypat
         _same(a, b)
     notes = [r.getMessage() for r in caplog.records if "SIMD lanes" in r.getMessage()]
     assert len(notes) == 1 and "no space left" in notes[0]
+
+
+def test_a_lane_run_over_its_wall_budget_stops_alone() -> None:
+    """A run's wall time in the lanes is its share of its group's; the others finish."""
+    import time
+
+    base = scenarios.get(PLANAR)
+    stiff = scenarios.get(PLANAR, Kp=np.diag([1e7, 1e7]))  # ~1.5e7 evaluations: ~3 s here
+    loops = [base.closed_loop("mirror"), stiff.closed_loop("mirror"),
+             base.closed_loop("velocity"), base.closed_loop("output")]
+    fasts = [compile_loop(loop, dynamics="generated") for loop in loops]
+    q0s, v0s = [base.q0(), stiff.q0(), base.q0(), base.q0()], [np.zeros(4)] * 4
+    t_out = output_times(T_FINAL, 0.01)
+    args = (t_out, "DOP853", DEFAULT_RTOL, DEFAULT_ATOL, BLOWUP_LIMIT, [10**9] * 4,
+            [0.05] * 4, 1)
+    t0 = time.perf_counter()
+    runs = run_many_adaptive_lanes(fasts, q0s, v0s, *args)
+    # stops near its 0.05 s share, not after its ~3 s of work (a margin of 20x for load)
+    assert time.perf_counter() - t0 < 1.0
+    assert [r.status.name for r in runs] == ["ok", "over_wall_time", "ok", "ok"]
+    assert runs[1].t_reached < T_FINAL
+    single = run_many_adaptive([fasts[0]], [q0s[0]], [v0s[0]], t_out, "DOP853", DEFAULT_RTOL,
+                               DEFAULT_ATOL, BLOWUP_LIMIT, [10**9], [math.inf], 1)
+    _same(runs[0], single[0])

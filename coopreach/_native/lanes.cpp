@@ -49,7 +49,7 @@ class Stepper {
   void start(const VectorXd& q0, const VectorXd& v0, const VectorXd* t_out, bool dp5,
              double rtol, double atol, double blowup, long max_evaluations,
              double max_wall_s) {
-    started_ = Clock::now();
+    wall_ = 0.0;
     dp5_ = dp5;
     n_stages_ = dp5 ? rk45::N_STAGES : dop853::N_STAGES;
     error_order_ = dp5 ? 4 : 7;
@@ -81,11 +81,14 @@ class Stepper {
     done = false;
   }
 
-  // Runs to the next request (req_*), or to the end (done).
+  // Runs to the next request (req), or to the end (done).
   void resume();
+  // The lane group's wall time [s] charged to this run (lane_pool: its share of the group's
+  // time while it held a lane), which its wall-time budget and stiffness watch read.
+  void charge(double seconds) { wall_ += seconds; }
 
  private:
-  Clock::time_point started_;
+  double wall_ = 0.0;  // this run's share of its lane group's wall time so far [s]
   bool dp5_ = false;
   int n_stages_ = 0, error_order_ = 0, nv_ = 0, n_ = 0, N_ = 0, pc_ = 0;
   double error_exponent_ = 0.0;
@@ -133,12 +136,11 @@ class Stepper {
   }
   Status watch() const {
     if (out.evaluations > max_evaluations_) return Status::over_evaluations;
-    if (std::chrono::duration<double>(Clock::now() - started_).count() > max_wall_s_)
-      return Status::over_wall_time;
+    if (wall_ > max_wall_s_) return Status::over_wall_time;
     return Status::ok;
   }
   bool too_stiff(double t_now) {
-    const double wall = std::chrono::duration<double>(Clock::now() - started_).count();
+    const double wall = wall_;
     const long used = out.evaluations - ck_evaluations_;
     if (used < STIFF_MIN_EVALUATIONS ||
         (used < max_evaluations_ / STIFF_CHECKS && wall - ck_wall_ < STIFF_WINDOW_S))
@@ -398,6 +400,7 @@ class FixedStepper {
     done = false;
   }
   void resume();
+  void charge(double) {}  // no wall-time budget
 
  private:
   FastLoop* loop_ = nullptr;
@@ -703,6 +706,8 @@ void check_lanes(const char* what, const std::vector<FastLoop*>& loops,
   if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end()) threads = 1;
 }
 
+constexpr int CHARGE_ROUNDS = 8;  // lane rounds between the wall-time charges (~5 us)
+
 // `threads` lane groups run the n runs (S: a stepper with start(k), resume(), done, out, req);
 // runs are handed out one at a time, and a run that ends leaves its lane to the next.
 template <class S, class Result, class Start>
@@ -736,7 +741,22 @@ void lane_pool(const std::vector<FastLoop*>& loops, const LaneFns& fns, bool gra
         }
       };
       for (int l = 0; l < L; ++l) refill(l);
+      // each run's wall time is its share of the group's: every CHARGE_ROUNDS rounds, the
+      // time since the last charge split among the lanes then busy (one clock read per
+      // CHARGE_ROUNDS rounds instead of one per step and run)
+      auto last = coopreach_lanes::Clock::now();
+      int rounds = 0;
       while (std::any_of(lane.begin(), lane.end(), [](FastLoop* p) { return p != nullptr; })) {
+        if (++rounds == CHARGE_ROUNDS) {
+          rounds = 0;
+          const auto now = coopreach_lanes::Clock::now();
+          const int busy = static_cast<int>(
+              std::count_if(lane.begin(), lane.end(), [](FastLoop* p) { return p != nullptr; }));
+          const double share = std::chrono::duration<double>(now - last).count() / busy;
+          last = now;
+          for (int l = 0; l < L; ++l)
+            if (lane[l]) st[l].charge(share);
+        }
         runner.evaluate(st, lane);
         for (int l = 0; l < L; ++l) {
           if (!lane[l]) continue;
