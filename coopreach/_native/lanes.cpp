@@ -1,18 +1,22 @@
-// Runs batched across SIMD lanes (lanes.hpp): each run is an ask/tell state machine (Stepper)
-// that asks for f(t, y), is told it, and advances to its next request; a lane group of L
-// runs evaluates their L requests at once: the lane kinematics (+ gravity) for the L states,
-// then each run's controller torque (its FastLoop's own scalar code, reading the lane's
-// kinematics), then the lane ABA. A run that finishes or fails leaves its lane to the next
-// queued run.
+// Runs batched across SIMD lanes (lanes.hpp): each run is an ask/tell state machine that asks
+// for an evaluation, is told it, and advances to its next request; a lane group of L runs
+// evaluates their L requests at once: the lane trig, kinematics (+ gravity) for the L states,
+// then each run's controller torque (its FastLoop's own scalar code, or LaneRunner::torques
+// for a loop of linear terms, task springs and gravity only, reading the lane's kinematics),
+// then the lane ABA. A run that finishes or fails leaves its lane to the next queued run.
 //
 // Stepper::resume is FastLoop::run_adaptive (adaptive.cpp) for an undelayed run (no
 // breakpoints, no maximum step, no progress callback, no signal polling: run_many_adaptive's
-// case), statement for statement, its locals made members so that it can return at each
-// evaluation and resume there (a switch on the point it stopped at, Duff's device style).
+// case), and FixedStepper::resume FastLoop::run_fixed (integrators.cpp) for run_many_fixed's
+// case, statement for statement, their locals made members so that they can return at each
+// evaluation and resume there (a switch on the point they stopped at, Duff's device style).
 // The lane functions are the generated functions' arithmetic, operation for operation
-// (coopreach/codegen/lanes.py), so a run's numbers are those of run_adaptive on its own
-// loop: tests/test_lanes*.py check them bit for bit. Uses adaptive.cpp's constants (SAFETY,
-// the budget's POLL_S and STIFF_*, rms): compiled after it in integration.cpp.
+// (coopreach/codegen/lanes.py), so a run's numbers are those of its single run:
+// tests/test_lanes*.py check them bit for bit (and so catch a change to run_adaptive or
+// run_fixed that is not made here too). One difference: a run's wall time (its budget, its
+// stiffness watch) is its share of its lane group's time. Uses adaptive.cpp's constants
+// (SAFETY, MIN_FACTOR, MAX_FACTOR, SAMPLE_SLACK, STIFF_*, rms): compiled after it in
+// integration.cpp.
 #include <atomic>
 #include <chrono>
 #include <cmath>
