@@ -572,7 +572,7 @@ class LaneRunner {
         tau_[e * L + l] = tau(e);
         v_[e * L + l] = s.v(e);
       }
-      *s.rate = lp.rate(s.v);  // reads the torque's rates: before the next lane's torque
+      *s.rate = rate(lp, s.v);  // reads the torque's rates: before the next lane's torque
     }
     bool aba = false;
     for (int l = 0; l < L; ++l) aba = aba || (loops[l] && st[l].req.a);
@@ -587,6 +587,23 @@ class LaneRunner {
       if (a)
         for (int e = 0; e < nv; ++e) a[e] = a_[e * L + l];
     }
+  }
+
+  // FastLoop::rate(v): for a loop with no friction, delayed block or energy term, v . D v
+  // with D v summed as Eigen's kernel sums it (0 + each row's sum in column order) and the
+  // dot product Eigen's own
+  static double rate(FastLoop& lp, const VectorXd& v) {
+    if (lp.coulomb_f_.size() || !lp.blocks_.empty() || !lp.energies_.empty())
+      return lp.rate(v);
+    const int nv = lp.nv_;
+    const double* D = lp.D_.data();
+    double* Dv = lp.Dv_.data();
+    for (int i = 0; i < nv; ++i) {
+      double acc = 0.0;
+      for (int j = 0; j < nv; ++j) acc += D[i + static_cast<long>(j) * nv] * v(j);
+      Dv[i] = 0.0 + acc;
+    }
+    return v.dot(lp.Dv_);
   }
 
   // tau(t, q, v) of lp from the lane's kinematics (in lp.gen_): FastLoop's
