@@ -129,6 +129,22 @@ class Stepper {
       out[e] = acc;
     }
   }
+  // o = y + (sum_j w_j K_j) h, the sum as combine's: run_adaptive's combine(w, m, dy);
+  // tmp = y + dy * h, in one pass
+  void stage_point(const double* w, int m, const VectorXd& y, double h, VectorXd& o) const {
+    const int n = n_;
+    const double* K = K_.data();
+    const double* yy = y.data();
+    double* out = o.data();
+    int nz[dop853::N_STAGES_EXTENDED], nnz = 0;
+    for (int j = 0; j < m; ++j)
+      if (w[j] != 0.0) nz[nnz++] = j;
+    for (int e = 0; e < n; ++e) {
+      double acc = 0.0;
+      for (int t = 0; t < nnz; ++t) acc += w[nz[t]] * K[e + static_cast<long>(nz[t]) * n];
+      out[e] = yy[e] + acc * h;
+    }
+  }
   bool finite(const VectorXd& y) const {
     const auto qv = y.head(2 * nv_);
     return qv.allFinite() && qv.cwiseAbs().maxCoeff() < blowup_;
@@ -243,8 +259,7 @@ void Stepper::resume() {
           h_abs_ = std::abs(h_);
           K_.col(0) = f_;
           for (s_ = 1; s_ < n_stages_; ++s_) {
-            combine(a_row(s_), s_, dy_);
-            tmp_ = y_ + dy_ * h_;
+            stage_point(a_row(s_), s_, y_, h_, tmp_);  // combine, then tmp = y + dy * h
             LANE_ASK(3, t_ + c_[s_] * h_, tmp_, K_.col(s_).data());
           }
           combine(b_, n_stages_, dy_);
@@ -309,8 +324,7 @@ void Stepper::resume() {
             }
           } else {  // DOP853._dense_output_impl: three more stages
             for (s_ = dop853::N_STAGES + 1; s_ < dop853::N_STAGES_EXTENDED; ++s_) {
-              combine(dop853::A[s_], s_, dy_);
-              tmp_ = y_old_ + dy_ * h_;
+              stage_point(dop853::A[s_], s_, y_old_, h_, tmp_);
               LANE_ASK(5, t_old_ + dop853::C[s_] * h_, tmp_, K_.col(s_).data());
             }
             F_.col(0) = y_ - y_old_;
