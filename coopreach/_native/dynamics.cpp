@@ -115,41 +115,112 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
   return torques_from_kinematics(q, v);
 }
 
+namespace {
+
+// sum_p val[p] x[col[p]] over row i's nonzeros, in column order from 0.0: the sum Eigen's dense
+// gemv kernel forms for row i (no FMA in this build; fewer than 128 columns, one column
+// block), less its terms of a structural zero, which add an exact zero to it (for a finite x)
+inline double row_dot(const SparseRows& M, int i, const double* x) {
+  double acc = 0.0;
+  for (int p = M.start[i]; p < M.start[i + 1]; ++p) acc += M.val[p] * x[M.col[p]];
+  return acc;
+}
+
+// tau[c0 + c] -= sum_{r < k} J(r, c0 + c) f[r] for the n columns c0.. of J (column-major, its
+// columns `stride` apart): J^T f column by column, each summed over r in order from 0.0, as
+// Eigen's row-major gemv kernel sums a row of J^T (packets of two, then the remainder)
+inline void subtract_jt_f(const double* J, long stride, int c0, int n, int k, const double* f,
+                          double* tau) {
+  for (int c = c0; c < c0 + n; ++c) {
+    const double* col = J + c * stride;
+    double acc = 0.0;
+    for (int r = 0; r < k; ++r) acc += col[r] * f[r];
+    tau[c] -= acc;
+  }
+}
+
+// row i of M's nonzeros, in column order (M is column-major: one pass over its rows)
+void find_nonzeros(const MatrixXd& M, SparseRows& out) {
+  out.start.assign(1, 0);
+  out.col.clear();
+  out.val.clear();
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    for (Eigen::Index j = 0; j < M.cols(); ++j)
+      if (M(i, j) != 0.0) {  // NaN and infinite gains stay: they make the torque non-finite
+        out.col.push_back(static_cast<int>(j));
+        out.val.push_back(M(i, j));
+      }
+    out.start.push_back(static_cast<int>(out.col.size()));
+  }
+}
+
+}  // namespace
+
+// Once, at construction (model.cpp): the structural zeros of A and B, and whether any arm's
+// gravity is compensated.
+void FastLoop::prepare_torques() {
+  find_nonzeros(A_, A_nz_);
+  find_nonzeros(B_, B_nz_);
+  gravity_any_ = std::any_of(gravity_arms_.begin(), gravity_arms_.end(),
+                             [](int g) { return g != 0; });
+  image_x_ = VectorXd::Zero(k_);
+}
+
+// The torque's sums are Eigen's own, term by term (row_dot, subtract_jt_f): the loops below
+// replace its dynamic-size gemv calls, whose dispatch cost more than the arithmetic of these
+// 2x2 to 14x14 products, without changing a bit of the result.
 const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;
   if (gen_.on) gen_kinematics(q);  // the end frames, cos q and sin q (generated.cpp)
-  tau_.noalias() = c_;
-  tau_.noalias() -= A_ * q;
-  tau_.noalias() -= B_ * v;
-  if (!spring_arms_.empty()) {
-    for (size_t s = 0; s < spring_arms_.size(); ++s) {
-      const int i = spring_arms_[s];
-      const FrameView fr = end_frame(i);
-      dx_ = fr.x.head(k_) - spring_xd_[s];
-      f_.noalias() = spring_Kp_[s] * dx_;
-      if (std::isfinite(spring_r0_[s])) {
-        const double r = std::sqrt(std::max(dx_.dot(f_), 0.0));
-        if (r > spring_r0_[s]) f_ *= spring_r0_[s] / r;
+  double* tau = tau_.data();
+  {  // tau = c - A q - B v (A q and B v over their nonzeros)
+    const double* qd = q.data();
+    const double* vd = v.data();
+    const double* c = c_.data();
+    for (int i = 0; i < nv_; ++i)
+      tau[i] = (c[i] - row_dot(A_nz_, i, qd)) - row_dot(B_nz_, i, vd);
+  }
+  const int k = k_;  // 2 or 3 (check_spec)
+  for (size_t s = 0; s < spring_arms_.size(); ++s) {
+    const int i = spring_arms_[s];
+    const FrameView fr = end_frame(i);
+    const double* x = fr.x.data();
+    const double* xd = spring_xd_[s].data();
+    const double* Kp = spring_Kp_[s].data();  // (k, k), column-major
+    double dx[3], f[3];
+    for (int r = 0; r < k; ++r) dx[r] = x[r] - xd[r];
+    for (int r = 0; r < k; ++r) {  // f = Kp dx, each row summed from column 0
+      double acc = 0.0;
+      for (int c = 0; c < k; ++c) acc += Kp[r + c * k] * dx[c];
+      f[r] = acc;
+    }
+    if (std::isfinite(spring_r0_[s])) {
+      double e = 0.0;  // dx^T f, summed from 0 (Eigen's dot of k <= 3 terms)
+      for (int r = 0; r < k; ++r) e += dx[r] * f[r];
+      const double rad = std::sqrt(std::max(e, 0.0));
+      if (rad > spring_r0_[s]) {
+        const double scale = spring_r0_[s] / rad;
+        for (int r = 0; r < k; ++r) f[r] *= scale;
       }
-      tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
-          fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * f_;
     }
+    subtract_jt_f(fr.J.data(), fr.J.outerStride(), v_starts_[i], v_sizes_[i], k, f, tau);
   }
-  if (!images_.empty()) {
-    for (const auto& b : images_) {
-      const int i = b.side;
-      const FrameView fr = end_frame(i);
-      const VectorXd x = fr.x.head(k_);
-      tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
-          fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * b.force(x);
-    }
+  for (const auto& b : images_) {
+    const int i = b.side;
+    const FrameView fr = end_frame(i);
+    image_x_ = fr.x.head(k);  // no allocation: image_x_ has k entries (prepare_torques)
+    const VectorXd f = b.force(image_x_);
+    subtract_jt_f(fr.J.data(), fr.J.outerStride(), v_starts_[i], v_sizes_[i], k, f.data(),
+                  tau);
   }
-  if (std::any_of(gravity_arms_.begin(), gravity_arms_.end(), [](int g) { return g != 0; })) {
+  if (gravity_any_) {
     const VectorXd& g =
         gen_.on ? gen_gravity(q) : pin::computeGeneralizedGravity(model, data, q);
+    const double* gd = g.data();
     for (size_t i = 0; i < v_starts_.size(); ++i)
-      if (gravity_arms_[i]) tau_.segment(v_starts_[i], v_sizes_[i]) += g.segment(v_starts_[i], v_sizes_[i]);
+      if (gravity_arms_[i])
+        for (int j = v_starts_[i]; j < v_starts_[i] + v_sizes_[i]; ++j) tau[j] += gd[j];
   }
   if (coulomb_f_.size())
     for (int j = 0; j < nv_; ++j)

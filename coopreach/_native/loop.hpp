@@ -213,6 +213,13 @@ struct AdaptiveRun {
 
 struct PinModel;  // Pinocchio's model, data and work arrays (pin_model.hpp)
 
+// A matrix's nonzeros row by row (compressed rows): row i's are val[start[i] .. start[i + 1])
+// at the columns col[..], in column order (dynamics.cpp: the torque's A q and B v).
+struct SparseRows {
+  std::vector<int> start, col;
+  std::vector<double> val;
+};
+
 class FastLoop {
  public:
   explicit FastLoop(const EngineSpec& spec);  // model.cpp (check_spec first)
@@ -348,7 +355,13 @@ class FastLoop {
   MatrixXd A_, B_;
   VectorXd c_;
   MatrixXd D_;
-  VectorXd tau_, dx_, f_, Dv_;
+  VectorXd tau_, Dv_;
+  // dynamics.cpp, set once at construction (prepare_torques): A's and B's nonzeros, whether
+  // any arm's gravity is compensated, and the image springs' end point (k)
+  SparseRows A_nz_, B_nz_;
+  bool gravity_any_ = false;
+  VectorXd image_x_;
+  void prepare_torques();
   double t_ = 0.0;
   std::vector<DelayedBlock> blocks_;
   std::vector<WaveBlock> waves_;

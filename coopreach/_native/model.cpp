@@ -137,8 +137,7 @@ FastLoop::FastLoop(const EngineSpec& spec)
   pin_->J = Data::Matrix6x::Zero(6, model.nv);
   tau_ = VectorXd::Zero(model.nv);
   nv_ = model.nv;
-  dx_ = VectorXd::Zero(k_);
-  f_ = VectorXd::Zero(k_);
+  prepare_torques();  // dynamics.cpp: the structural zeros of A and B
   Dv_ = VectorXd::Zero(model.nv);
 }
 
