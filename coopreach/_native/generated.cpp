@@ -2,6 +2,7 @@
 // the gravity, ABA and the diagnostics' energies from generated C in place of Pinocchio's.
 // Eigen only: compiled within integration.cpp (setup.py, EIGEN_ONLY).
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
 
 #include "loop.hpp"
@@ -18,35 +19,67 @@ constexpr double PIO2_1 = 1.5707963267341256, PIO2_2 = 6.077100506303966e-11,
                  PIO2_3 = 2.0222662487959506e-21;
 constexpr double ROUND = 6755399441055744.0;  // 1.5 2^52: x + ROUND - ROUND rounds x
 
+// The reduction and the two kernels, for one double or (sin_cos2) a pair in the lanes of a
+// vector: the same operations in the same order, hence the same bits in either form.
+template <class T>
+inline void sin_cos_kernels(T x, T& t, T& sr, T& cr) {
+  t = x * TWO_OVER_PI + ROUND;  // n + ROUND: n's low bits are those of t's mantissa
+  const T n = t - ROUND;
+  const T r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
+  const T z = r * r;
+  sr = r + r * z * (-1.66666666666666324348e-01 +
+                    z * (8.33333333332248946124e-03 +
+                         z * (-1.98412698298579493134e-04 +
+                              z * (2.75573137070700676789e-06 +
+                                   z * (-2.50507602534068634195e-08 +
+                                        z * 1.58969099521155010221e-10)))));
+  cr = 1.0 - 0.5 * z + z * z * (4.16666666666666019037e-02 +
+                                z * (-1.38888888888741095749e-03 +
+                                     z * (2.48015872894767294178e-05 +
+                                          z * (-2.75573143513906633035e-07 +
+                                               z * (2.08757232129817482790e-09 +
+                                                    z * -1.13596475577881948265e-11)))));
+}
+
 inline void sin_cos(double x, double* s, double* c) {
   if (!(std::abs(x) < 1e6)) {
     ::sincos(x, s, c);
     return;
   }
-  const double n = (x * TWO_OVER_PI + ROUND) - ROUND;
-  const double r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
-  const double z = r * r;
-  const double sr =
-      r + r * z * (-1.66666666666666324348e-01 +
-                   z * (8.33333333332248946124e-03 +
-                        z * (-1.98412698298579493134e-04 +
-                             z * (2.75573137070700676789e-06 +
-                                  z * (-2.50507602534068634195e-08 +
-                                       z * 1.58969099521155010221e-10)))));
-  const double cr =
-      1.0 - 0.5 * z + z * z * (4.16666666666666019037e-02 +
-                               z * (-1.38888888888741095749e-03 +
-                                    z * (2.48015872894767294178e-05 +
-                                         z * (-2.75573143513906633035e-07 +
-                                              z * (2.08757232129817482790e-09 +
-                                                   z * -1.13596475577881948265e-11)))));
-  switch (static_cast<long long>(n) & 3) {
+  double t, sr, cr;
+  sin_cos_kernels(x, t, sr, cr);
+  switch (static_cast<long long>(t - ROUND) & 3) {
     case 0: *s = sr; *c = cr; break;
     case 1: *s = cr; *c = -sr; break;
     case 2: *s = -sr; *c = -cr; break;
     default: *s = -cr; *c = sr; break;
   }
 }
+
+#if defined(__GNUC__)  // GCC and Clang: their vector extensions (SSE2 lanes on x86-64)
+#define COOPREACH_SIN_COS2 1
+using Double2 = double __attribute__((vector_size(16)));
+using Bits2 = unsigned long long __attribute__((vector_size(16)));
+
+// sin and cos of x[0] and x[1] (|x| < 1e6 each) into s[0..1] and c[0..1]: sin_cos's bits, two
+// at a time. The quadrant n & 3 is read from t's low mantissa bits (t = n + 1.5 2^52, so they
+// are n's two's complement), and selected without a branch: odd quadrants swap sin and cos
+// (cos takes -sin), quadrants 2 and 3 flip both signs.
+inline void sin_cos2(const double* x, double* s, double* c) {
+  Double2 xv, t, sr, cr;
+  std::memcpy(&xv, x, sizeof xv);
+  sin_cos_kernels(xv, t, sr, cr);
+  const Bits2 quadrant = (Bits2)t & 3u;  // a vector cast keeps the bits
+  const Bits2 odd = -(quadrant & 1u);       // all ones in the odd lanes
+  const Bits2 flip = (quadrant & 2u) << 62;  // the sign bit in quadrants 2 and 3
+  const Bits2 sign = {1ull << 63, 1ull << 63};
+  const Bits2 sb = (Bits2)sr, cb = (Bits2)cr;
+  const Bits2 s_out = ((cb & odd) | (sb & ~odd)) ^ flip;
+  const Bits2 c_out = (((sb ^ sign) & odd) | (cb & ~odd)) ^ flip;
+  std::memcpy(s, &s_out, sizeof s_out);
+  std::memcpy(c, &c_out, sizeof c_out);
+}
+#endif
 
 }  // namespace
 
@@ -85,7 +118,21 @@ void FastLoop::clear_generated() { gen_.on = false; }
 // cos q and sin q (sin_cos), then the end frames' points and Jacobians at q
 void FastLoop::gen_kinematics(const VectorXd& q) {
   GeneratedDynamics& gd = gen_;
-  for (int j = 0; j < nv_; ++j) sin_cos(q(j), &gd.cs(nv_ + j), &gd.cs(j));
+  const double* x = q.data();
+  double* c = gd.cs.data();
+  double* s = c + nv_;
+  int j = 0;
+#ifdef COOPREACH_SIN_COS2
+  for (; j + 1 < nv_; j += 2) {  // two joints per call; a pair out of range joint by joint
+    if (std::abs(x[j]) < 1e6 && std::abs(x[j + 1]) < 1e6) {
+      sin_cos2(x + j, s + j, c + j);
+    } else {
+      sin_cos(x[j], s + j, c + j);
+      sin_cos(x[j + 1], s + j + 1, c + j + 1);
+    }
+  }
+#endif
+  for (; j < nv_; ++j) sin_cos(x[j], s + j, c + j);
   gd.kinematics.arg[0] = q.data();
   gd.kinematics.arg[1] = gd.cs.data();
   gd.kinematics.res[0] = gd.x.data();
