@@ -126,17 +126,48 @@ inline double row_dot(const SparseRows& M, int i, const double* x) {
   return acc;
 }
 
-// tau[c0 + c] -= sum_{r < k} J(r, c0 + c) f[r] for the n columns c0.. of J (column-major, its
-// columns `stride` apart): J^T f column by column, each summed over r in order from 0.0, as
-// Eigen's row-major gemv kernel sums a row of J^T (packets of two, then the remainder)
-inline void subtract_jt_f(const double* J, long stride, int c0, int n, int k, const double* f,
+// tau[c] -= sum_{r < K} J(r, c) f[r] for the n columns c0.. of J (column-major, its columns
+// `stride` apart): J^T f column by column, each summed over r in order from 0.0, as Eigen's
+// row-major gemv kernel sums a row of J^T (a packet of two, then the remainder). K is fixed
+// (2 or 3) so that f stays in registers: a loop over a runtime k stored f to the stack and
+// read it back as one packet, a store-forwarding stall of ~a fifth of the torque's time.
+template <int K>
+inline void subtract_jt_f(const double* J, long stride, int c0, int n, const double* f,
                           double* tau) {
+  double fr[K];
+  for (int r = 0; r < K; ++r) fr[r] = f[r];
   for (int c = c0; c < c0 + n; ++c) {
     const double* col = J + c * stride;
     double acc = 0.0;
-    for (int r = 0; r < k; ++r) acc += col[r] * f[r];
+    for (int r = 0; r < K; ++r) acc += col[r] * fr[r];
     tau[c] -= acc;
   }
+}
+
+// A task spring's torque on its arm: tau -= J^T f, f = Kp (x - x_d) (each row summed from
+// column 0, as Eigen's gemv), scaled by r0 / r when r = sqrt(dx^T f) > r0 (dx^T f summed from
+// 0: Eigen's dot of K <= 3 terms).
+template <int K>
+inline void spring_torque(const FrameView& fr, const double* xd, const double* Kp, double r0,
+                          int c0, int n, double* tau) {
+  const double* x = fr.x.data();
+  double dx[K], f[K];
+  for (int r = 0; r < K; ++r) dx[r] = x[r] - xd[r];
+  for (int r = 0; r < K; ++r) {
+    double acc = 0.0;
+    for (int c = 0; c < K; ++c) acc += Kp[r + c * K] * dx[c];  // Kp (K, K) column-major
+    f[r] = acc;
+  }
+  if (std::isfinite(r0)) {
+    double e = 0.0;
+    for (int r = 0; r < K; ++r) e += dx[r] * f[r];
+    const double rad = std::sqrt(std::max(e, 0.0));
+    if (rad > r0) {
+      const double scale = r0 / rad;
+      for (int r = 0; r < K; ++r) f[r] *= scale;
+    }
+  }
+  subtract_jt_f<K>(fr.J.data(), fr.J.outerStride(), c0, n, f, tau);
 }
 
 // row i of M's nonzeros, in column order (M is column-major: one pass over its rows)
@@ -181,38 +212,25 @@ const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const Vecto
     for (int i = 0; i < nv_; ++i)
       tau[i] = (c[i] - row_dot(A_nz_, i, qd)) - row_dot(B_nz_, i, vd);
   }
-  const int k = k_;  // 2 or 3 (check_spec)
-  for (size_t s = 0; s < spring_arms_.size(); ++s) {
+  for (size_t s = 0; s < spring_arms_.size(); ++s) {  // k_ = 2 or 3 (check_spec)
     const int i = spring_arms_[s];
     const FrameView fr = end_frame(i);
-    const double* x = fr.x.data();
     const double* xd = spring_xd_[s].data();
-    const double* Kp = spring_Kp_[s].data();  // (k, k), column-major
-    double dx[3], f[3];
-    for (int r = 0; r < k; ++r) dx[r] = x[r] - xd[r];
-    for (int r = 0; r < k; ++r) {  // f = Kp dx, each row summed from column 0
-      double acc = 0.0;
-      for (int c = 0; c < k; ++c) acc += Kp[r + c * k] * dx[c];
-      f[r] = acc;
-    }
-    if (std::isfinite(spring_r0_[s])) {
-      double e = 0.0;  // dx^T f, summed from 0 (Eigen's dot of k <= 3 terms)
-      for (int r = 0; r < k; ++r) e += dx[r] * f[r];
-      const double rad = std::sqrt(std::max(e, 0.0));
-      if (rad > spring_r0_[s]) {
-        const double scale = spring_r0_[s] / rad;
-        for (int r = 0; r < k; ++r) f[r] *= scale;
-      }
-    }
-    subtract_jt_f(fr.J.data(), fr.J.outerStride(), v_starts_[i], v_sizes_[i], k, f, tau);
+    const double* Kp = spring_Kp_[s].data();
+    if (k_ == 2)
+      spring_torque<2>(fr, xd, Kp, spring_r0_[s], v_starts_[i], v_sizes_[i], tau);
+    else
+      spring_torque<3>(fr, xd, Kp, spring_r0_[s], v_starts_[i], v_sizes_[i], tau);
   }
   for (const auto& b : images_) {
     const int i = b.side;
     const FrameView fr = end_frame(i);
-    image_x_ = fr.x.head(k);  // no allocation: image_x_ has k entries (prepare_torques)
+    image_x_ = fr.x.head(k_);  // no allocation: image_x_ has k entries (prepare_torques)
     const VectorXd f = b.force(image_x_);
-    subtract_jt_f(fr.J.data(), fr.J.outerStride(), v_starts_[i], v_sizes_[i], k, f.data(),
-                  tau);
+    if (k_ == 2)
+      subtract_jt_f<2>(fr.J.data(), fr.J.outerStride(), v_starts_[i], v_sizes_[i], f.data(), tau);
+    else
+      subtract_jt_f<3>(fr.J.data(), fr.J.outerStride(), v_starts_[i], v_sizes_[i], f.data(), tau);
   }
   if (gravity_any_) {
     const VectorXd& g =
