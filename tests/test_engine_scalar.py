@@ -131,6 +131,24 @@ def test_the_linear_block_is_eigens_sum_bit_for_bit(name: str, dynamics: str) ->
         np.testing.assert_array_equal(fast.torques_at(0.0, q, v), ref)
 
 
+@pytest.mark.parametrize("name", ["planar2-shared-base", "panda-pair"])
+def test_zero_rows_and_a_zero_damping_bit_for_bit(name: str) -> None:
+    """A joint spring on the left arm only: the right arm's rows of A are zero and B = 0 (the
+    engine skips the whole product); the sums stay Eigen's."""
+    system = scenarios.get(name).system
+    rng = np.random.default_rng(9)
+    n = system.left.nv
+    loop = ClosedLoop(system, [JointSpring.create(system, 0, _spd(rng, n, 1.5),
+                                                  rng.uniform(-0.5, 0.5, n))],
+                      enforce_theorem=False)
+    form = combine([p for t in loop.terms for p in t.primitives(system)], system.nv)
+    assert not np.any(form.B) and not np.any(form.A[n:])
+    fast = compile_loop(loop, "pinocchio")
+    for q, v in _states(system.nv, seed=8, count=4):
+        np.testing.assert_array_equal(fast.torques_at(0.0, q, v),
+                                      _linear_reference(form.A, form.B, form.c, q, v))
+
+
 @pytest.mark.parametrize("dynamics", DYNAMICS)
 def test_the_sparse_couplings_of_seed_000_are_eigens_sum_bit_for_bit(dynamics: str) -> None:
     """Seed 000's A (two nonzeros a row) and B (diagonal): the zeros the engine skips would

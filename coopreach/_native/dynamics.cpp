@@ -117,13 +117,36 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
 
 namespace {
 
-// sum_p val[p] x[col[p]] over row i's nonzeros, in column order from 0.0: the sum Eigen's dense
-// gemv kernel forms for row i (no FMA in this build; fewer than 128 columns, one column
-// block), less its terms of a structural zero, which add an exact zero to it (for a finite x)
-inline double row_dot(const SparseRows& M, int i, const double* x) {
-  double acc = 0.0;
-  for (int p = M.start[i]; p < M.start[i + 1]; ++p) acc += M.val[p] * x[M.col[p]];
-  return acc;
+// tau_i -= sum_p val x over row i's entries, for every row: the sum Eigen's dense gemv kernel
+// forms for row i (in column order from 0.0; no FMA in this build; fewer than 128 columns, one
+// column block), less the terms of its structural zeros, which add exact zeros to it (for a
+// finite x). W entries a row (padded, SparseRows), unrolled.
+template <int W>
+inline void subtract_rows(const SparseRows& M, const double* x, int n, double* tau) {
+  const int* col = M.col.data();
+  const double* val = M.val.data();
+  for (int i = 0; i < n; ++i, col += W, val += W) {
+    double acc = 0.0;
+    for (int p = 0; p < W; ++p) acc += val[p] * x[col[p]];
+    tau[i] -= acc;
+  }
+}
+
+// tau -= M x over M's nonzeros (find_nonzeros), each row's sum in column order from 0.0
+void subtract_product(const SparseRows& M, const double* x, int n, double* tau) {
+  switch (M.width) {
+    case 0: return;  // M = 0: tau - 0 is tau
+    case 1: subtract_rows<1>(M, x, n, tau); return;
+    case 2: subtract_rows<2>(M, x, n, tau); return;
+    case 3: subtract_rows<3>(M, x, n, tau); return;
+    case 4: subtract_rows<4>(M, x, n, tau); return;
+    default:
+      for (int i = 0; i < n; ++i) {
+        double acc = 0.0;
+        for (int p = M.start[i]; p < M.start[i + 1]; ++p) acc += M.val[p] * x[M.col[p]];
+        tau[i] -= acc;
+      }
+  }
 }
 
 // tau[c] -= sum_{r < K} J(r, c) f[r] for the n columns c0.. of J (column-major, its columns
@@ -170,17 +193,29 @@ inline void spring_torque(const FrameView& fr, const double* xd, const double* K
   subtract_jt_f<K>(fr.J.data(), fr.J.outerStride(), c0, n, f, tau);
 }
 
-// row i of M's nonzeros, in column order (M is column-major: one pass over its rows)
+// M's nonzeros row by row in column order (SparseRows): padded to `width` entries a row when
+// no row has more than 4, compressed rows otherwise
 void find_nonzeros(const MatrixXd& M, SparseRows& out) {
-  out.start.assign(1, 0);
-  out.col.clear();
-  out.val.clear();
+  std::vector<std::vector<Eigen::Index>> rows(M.rows());
+  int width = 0;
   for (Eigen::Index i = 0; i < M.rows(); ++i) {
     for (Eigen::Index j = 0; j < M.cols(); ++j)
-      if (M(i, j) != 0.0) {  // NaN and infinite gains stay: they make the torque non-finite
-        out.col.push_back(static_cast<int>(j));
-        out.val.push_back(M(i, j));
-      }
+      if (M(i, j) != 0.0) rows[i].push_back(j);  // NaN and infinite gains stay (non-finite tau)
+    width = std::max(width, static_cast<int>(rows[i].size()));
+  }
+  out = SparseRows();
+  out.width = width;
+  out.start.push_back(0);
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    for (const Eigen::Index j : rows[i]) {
+      out.col.push_back(static_cast<int>(j));
+      out.val.push_back(M(i, j));
+    }
+    // padding: a zero gain times x_0, an exact zero added last (after the row's own terms)
+    for (size_t p = rows[i].size(); width <= 4 && p < static_cast<size_t>(width); ++p) {
+      out.col.push_back(0);
+      out.val.push_back(0.0);
+    }
     out.start.push_back(static_cast<int>(out.col.size()));
   }
 }
@@ -197,21 +232,18 @@ void FastLoop::prepare_torques() {
   image_x_ = VectorXd::Zero(k_);
 }
 
-// The torque's sums are Eigen's own, term by term (row_dot, subtract_jt_f): the loops below
-// replace its dynamic-size gemv calls, whose dispatch cost more than the arithmetic of these
-// 2x2 to 14x14 products, without changing a bit of the result.
+// The torque's sums are Eigen's own, term by term (subtract_product, spring_torque): these
+// loops replace its dynamic-size gemv calls, whose dispatch cost more than the arithmetic of
+// these 2x2 to 14x14 products, without changing a bit of the result (for finite q and v).
 const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;
   if (gen_.on) gen_kinematics(q);  // the end frames, cos q and sin q (generated.cpp)
   double* tau = tau_.data();
-  {  // tau = c - A q - B v (A q and B v over their nonzeros)
-    const double* qd = q.data();
-    const double* vd = v.data();
-    const double* c = c_.data();
-    for (int i = 0; i < nv_; ++i)
-      tau[i] = (c[i] - row_dot(A_nz_, i, qd)) - row_dot(B_nz_, i, vd);
-  }
+  // tau = c, tau -= A q, tau -= B v: Eigen's three passes, over A's and B's nonzeros
+  std::copy(c_.data(), c_.data() + nv_, tau);
+  subtract_product(A_nz_, q.data(), nv_, tau);
+  subtract_product(B_nz_, v.data(), nv_, tau);
   for (size_t s = 0; s < spring_arms_.size(); ++s) {  // k_ = 2 or 3 (check_spec)
     const int i = spring_arms_[s];
     const FrameView fr = end_frame(i);

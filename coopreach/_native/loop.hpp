@@ -213,9 +213,12 @@ struct AdaptiveRun {
 
 struct PinModel;  // Pinocchio's model, data and work arrays (pin_model.hpp)
 
-// A matrix's nonzeros row by row (compressed rows): row i's are val[start[i] .. start[i + 1])
-// at the columns col[..], in column order (dynamics.cpp: the torque's A q and B v).
+// A matrix's nonzeros row by row, in column order (dynamics.cpp: the torque's A q and B v):
+// row i's are val[start[i] .. start[i + 1]) at the columns col[..]. width: the most in a
+// row; when it is 4 or less every row is padded to width entries (zeros at column 0), so
+// that row i starts at i * width.
 struct SparseRows {
+  int width = 0;
   std::vector<int> start, col;
   std::vector<double> val;
 };
