@@ -230,3 +230,23 @@ def test_generated_and_native_torques_and_accelerations_agree(name: str) -> None
         for f in ("torques", "acceleration"):
             mine, ref = getattr(gen, f)(q, v), getattr(nat, f)(q, v)
             assert np.abs(mine - ref).max() <= REL * max(1.0, np.abs(ref).max()), f
+
+
+def test_sin_cos_pairs_with_one_joint_out_of_range() -> None:
+    """The generated dynamics take sin and cos two joints at a time (generated.cpp); a pair
+    with one angle beyond 1e6 rad goes joint by joint (the C library's sincos for that one).
+    Every pairing of small, large and negative angles agrees with native Pinocchio."""
+    loop = scenarios.get("panda-pair").closed_loop()
+    gen, nat = compile_loop(loop, "generated"), compile_loop(loop, "pinocchio")
+    if not gen.generated():
+        pytest.skip("no generated dynamics here (no C compiler)")
+    rng = np.random.default_rng(12)
+    nv = loop.system.nv
+    for big in (2.0e6 + 0.3, -3.0e7 - 0.1):
+        for first in (0, 1):  # the large angle first or second in its pair
+            q = rng.uniform(-4.0, 4.0, nv)
+            q[first::4] = big
+            v = rng.uniform(-1.0, 1.0, nv)
+            for f in ("acceleration", "torques"):
+                mine, ref = getattr(gen, f)(q, v), getattr(nat, f)(q, v)
+                assert np.abs(mine - ref).max() <= REL * max(1.0, np.abs(ref).max()), (f, big)
