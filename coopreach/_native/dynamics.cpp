@@ -115,44 +115,163 @@ const VectorXd& FastLoop::torques(const VectorXd& q, const VectorXd& v) {
   return torques_from_kinematics(q, v);
 }
 
-// (lanes.cpp's LaneRunner::torques repeats this sum for loops of linear terms, task springs
-// and gravity only, its `plain` test naming every other block: a new block joins that test)
+namespace {
+
+// tau_i -= sum_p val x over row i's entries, for every row: the sum Eigen's dense gemv kernel
+// forms for row i (in column order from 0.0; no FMA in this build; fewer than 128 columns, one
+// column block), less the terms of its structural zeros, which add exact zeros to it (for a
+// finite x). W entries a row (padded, SparseRows), unrolled.
+template <int W>
+inline void subtract_rows(const SparseRows& M, const double* x, int n, double* tau) {
+  const int* col = M.col.data();
+  const double* val = M.val.data();
+  for (int i = 0; i < n; ++i, col += W, val += W) {
+    double acc = 0.0;
+    for (int p = 0; p < W; ++p) acc += val[p] * x[col[p]];
+    tau[i] -= acc;
+  }
+}
+
+// tau -= M x over M's nonzeros (find_nonzeros), each row's sum in column order from 0.0
+void subtract_product(const SparseRows& M, const double* x, int n, double* tau) {
+  switch (M.width) {
+    case 0: return;  // M = 0: tau - 0 is tau
+    case 1: subtract_rows<1>(M, x, n, tau); return;
+    case 2: subtract_rows<2>(M, x, n, tau); return;
+    case 3: subtract_rows<3>(M, x, n, tau); return;
+    case 4: subtract_rows<4>(M, x, n, tau); return;
+    default:
+      for (int i = 0; i < n; ++i) {
+        double acc = 0.0;
+        for (int p = M.start[i]; p < M.start[i + 1]; ++p) acc += M.val[p] * x[M.col[p]];
+        tau[i] -= acc;
+      }
+  }
+}
+
+// tau[c] -= sum_{r < K} J(r, c) f[r] for the n columns c0.. of J (column-major, its columns
+// `stride` apart): J^T f column by column, each summed over r in order from 0.0, as Eigen's
+// row-major gemv kernel sums a row of J^T (a packet of two, then the remainder). K is fixed
+// (2 or 3) so that f stays in registers: a loop over a runtime k stored f to the stack and
+// read it back as one packet, a store-forwarding stall of ~a fifth of the torque's time.
+template <int K>
+inline void subtract_jt_f(const double* J, long stride, int c0, int n, const double* f,
+                          double* tau) {
+  double fr[K];
+  for (int r = 0; r < K; ++r) fr[r] = f[r];
+  for (int c = c0; c < c0 + n; ++c) {
+    const double* col = J + c * stride;
+    double acc = 0.0;
+    for (int r = 0; r < K; ++r) acc += col[r] * fr[r];
+    tau[c] -= acc;
+  }
+}
+
+// A task spring's torque on its arm: tau -= J^T f, f = Kp (x - x_d) (each row summed from
+// column 0, as Eigen's gemv), scaled by r0 / r when r = sqrt(dx^T f) > r0 (dx^T f summed from
+// 0: Eigen's dot of K <= 3 terms).
+template <int K>
+inline void spring_torque(const FrameView& fr, const double* xd, const double* Kp, double r0,
+                          int c0, int n, double* tau) {
+  const double* x = fr.x.data();
+  double dx[K], f[K];
+  for (int r = 0; r < K; ++r) dx[r] = x[r] - xd[r];
+  for (int r = 0; r < K; ++r) {
+    double acc = 0.0;
+    for (int c = 0; c < K; ++c) acc += Kp[r + c * K] * dx[c];  // Kp (K, K) column-major
+    f[r] = acc;
+  }
+  if (std::isfinite(r0)) {
+    double e = 0.0;
+    for (int r = 0; r < K; ++r) e += dx[r] * f[r];
+    const double rad = std::sqrt(std::max(e, 0.0));
+    if (rad > r0) {
+      const double scale = r0 / rad;
+      for (int r = 0; r < K; ++r) f[r] *= scale;
+    }
+  }
+  subtract_jt_f<K>(fr.J.data(), fr.J.outerStride(), c0, n, f, tau);
+}
+
+// M's nonzeros row by row in column order (SparseRows): padded to `width` entries a row when
+// no row has more than 4, compressed rows otherwise
+void find_nonzeros(const MatrixXd& M, SparseRows& out) {
+  std::vector<std::vector<Eigen::Index>> rows(M.rows());
+  int width = 0;
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    for (Eigen::Index j = 0; j < M.cols(); ++j)
+      if (M(i, j) != 0.0) rows[i].push_back(j);  // NaN and infinite gains stay (non-finite tau)
+    width = std::max(width, static_cast<int>(rows[i].size()));
+  }
+  out = SparseRows();
+  out.width = width;
+  out.start.push_back(0);
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    for (const Eigen::Index j : rows[i]) {
+      out.col.push_back(static_cast<int>(j));
+      out.val.push_back(M(i, j));
+    }
+    // padding: a zero gain times x_0, an exact zero added last (after the row's own terms)
+    for (size_t p = rows[i].size(); width <= 4 && p < static_cast<size_t>(width); ++p) {
+      out.col.push_back(0);
+      out.val.push_back(0.0);
+    }
+    out.start.push_back(static_cast<int>(out.col.size()));
+  }
+}
+
+}  // namespace
+
+// Once, at construction (model.cpp): the structural zeros of A and B, and whether any arm's
+// gravity is compensated.
+void FastLoop::prepare_torques() {
+  find_nonzeros(A_, A_nz_);
+  find_nonzeros(B_, B_nz_);
+  gravity_any_ = std::any_of(gravity_arms_.begin(), gravity_arms_.end(),
+                             [](int g) { return g != 0; });
+  image_x_ = VectorXd::Zero(k_);
+}
+
+// The torque's sums are Eigen's own, term by term (subtract_product, spring_torque): these
+// loops replace its dynamic-size gemv calls, whose dispatch cost more than the arithmetic of
+// these 2x2 to 14x14 products, without changing a bit of the result (for finite q and v).
 const VectorXd& FastLoop::torques_from_kinematics(const VectorXd& q, const VectorXd& v) {
   const Model& model = pin_->model;
   Data& data = pin_->data;
   // the end frames, cos q and sin q (generated.cpp), unless the lanes computed them
   if (gen_.on && !lane_fed_) gen_kinematics(q);
-  tau_.noalias() = c_;
-  tau_.noalias() -= A_ * q;
-  tau_.noalias() -= B_ * v;
-  if (!spring_arms_.empty()) {
-    for (size_t s = 0; s < spring_arms_.size(); ++s) {
-      const int i = spring_arms_[s];
-      const FrameView fr = end_frame(i);
-      dx_ = fr.x.head(k_) - spring_xd_[s];
-      f_.noalias() = spring_Kp_[s] * dx_;
-      if (std::isfinite(spring_r0_[s])) {
-        const double r = std::sqrt(std::max(dx_.dot(f_), 0.0));
-        if (r > spring_r0_[s]) f_ *= spring_r0_[s] / r;
-      }
-      tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
-          fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * f_;
-    }
+  double* tau = tau_.data();
+  // tau = c, tau -= A q, tau -= B v: Eigen's three passes, over A's and B's nonzeros
+  std::copy(c_.data(), c_.data() + nv_, tau);
+  subtract_product(A_nz_, q.data(), nv_, tau);
+  subtract_product(B_nz_, v.data(), nv_, tau);
+  for (size_t s = 0; s < spring_arms_.size(); ++s) {  // k_ = 2 or 3 (check_spec)
+    const int i = spring_arms_[s];
+    const FrameView fr = end_frame(i);
+    const double* xd = spring_xd_[s].data();
+    const double* Kp = spring_Kp_[s].data();
+    if (k_ == 2)
+      spring_torque<2>(fr, xd, Kp, spring_r0_[s], v_starts_[i], v_sizes_[i], tau);
+    else
+      spring_torque<3>(fr, xd, Kp, spring_r0_[s], v_starts_[i], v_sizes_[i], tau);
   }
-  if (!images_.empty()) {
-    for (const auto& b : images_) {
-      const int i = b.side;
-      const FrameView fr = end_frame(i);
-      const VectorXd x = fr.x.head(k_);
-      tau_.segment(v_starts_[i], v_sizes_[i]).noalias() -=
-          fr.J.topRows(k_).middleCols(v_starts_[i], v_sizes_[i]).transpose() * b.force(x);
-    }
+  for (const auto& b : images_) {
+    const int i = b.side;
+    const FrameView fr = end_frame(i);
+    image_x_ = fr.x.head(k_);  // no allocation: image_x_ has k entries (prepare_torques)
+    const VectorXd f = b.force(image_x_);
+    if (k_ == 2)
+      subtract_jt_f<2>(fr.J.data(), fr.J.outerStride(), v_starts_[i], v_sizes_[i], f.data(), tau);
+    else
+      subtract_jt_f<3>(fr.J.data(), fr.J.outerStride(), v_starts_[i], v_sizes_[i], f.data(), tau);
   }
-  if (std::any_of(gravity_arms_.begin(), gravity_arms_.end(), [](int g) { return g != 0; })) {
+  if (gravity_any_) {
     const VectorXd& g =
         gen_.on ? gen_gravity(q) : pin::computeGeneralizedGravity(model, data, q);
+    const double* gd = g.data();
     for (size_t i = 0; i < v_starts_.size(); ++i)
-      if (gravity_arms_[i]) tau_.segment(v_starts_[i], v_sizes_[i]) += g.segment(v_starts_[i], v_sizes_[i]);
+      if (gravity_arms_[i])
+        for (int j = v_starts_[i]; j < v_starts_[i] + v_sizes_[i]; ++j) tau[j] += gd[j];
   }
   if (coulomb_f_.size())
     for (int j = 0; j < nv_; ++j)

@@ -1,8 +1,8 @@
 // Runs batched across SIMD lanes (lanes.hpp): each run is an ask/tell state machine that asks
 // for an evaluation, is told it, and advances to its next request; a lane group of L runs
 // evaluates their L requests at once: the lane trig, kinematics (+ gravity) for the L states,
-// then each run's controller torque (its FastLoop's own scalar code, or LaneRunner::torques
-// for a loop of linear terms, task springs and gravity only, reading the lane's kinematics),
+// then each run's controller torque (its FastLoop's own scalar code, reading the lane's
+// kinematics),
 // then the lane ABA. A run that finishes or fails leaves its lane to the next queued run.
 //
 // Stepper::resume is FastLoop::run_adaptive (adaptive.cpp) for an undelayed run (no
@@ -603,89 +603,15 @@ class LaneRunner {
     }
   }
 
-  // FastLoop::rate(v): for a loop with no friction, delayed block or energy term, v . D v
-  // with D v summed as Eigen's kernel sums it (0 + each row's sum in column order) and the
-  // dot product Eigen's own
-  static double rate(FastLoop& lp, const VectorXd& v) {
-    if (lp.coulomb_f_.size() || !lp.blocks_.empty() || !lp.energies_.empty())
-      return lp.rate(v);
-    const int nv = lp.nv_;
-    const double* D = lp.D_.data();
-    double* Dv = lp.Dv_.data();
-    for (int i = 0; i < nv; ++i) {
-      double acc = 0.0;
-      for (int j = 0; j < nv; ++j) acc += D[i + static_cast<long>(j) * nv] * v(j);
-      Dv[i] = 0.0 + acc;
-    }
-    return v.dot(lp.Dv_);
-  }
+  // FastLoop::rate(v) (integrators.cpp), after the lane's torque
+  static double rate(FastLoop& lp, const VectorXd& v) { return lp.rate(v); }
 
-  // tau(t, q, v) of lp from the lane's kinematics (in lp.gen_): FastLoop's
-  // torques_from_kinematics, or, for a loop of linear joint terms, task springs and gravity
-  // only, the same arithmetic without Eigen's matrix-vector dispatch (~50 ns of a seed 000
-  // evaluation): each product summed as Eigen's gemv kernels sum it in this build (no FMA):
-  // per row from 0 in column order (column-major A), or, for J^T f (a row-major product of
-  // k <= 3 columns), (0 + J_0 f_0) + (0 + J_1 f_1) + J_2 f_2, which is the sum in order; the
-  // result res + alpha sum (alpha = -1, or 0 + sum for an assignment). Checked bit for bit
-  // against FastLoop's runs (tests/test_lanes_batch.py).
+  // tau(t, q, v) of lp from the lane's kinematics (in lp.gen_): FastLoop's own
+  // torques_from_kinematics (dynamics.cpp), told not to compute the kinematics again
   static const VectorXd& torques(FastLoop& lp, const VectorXd& q, const VectorXd& v) {
-    const bool plain = lp.coulomb_f_.size() == 0 && lp.bar_k_.size() == 0 &&
-                       lp.images_.empty() && lp.blocks_.empty() && lp.waves_.empty() &&
-                       lp.energies_.empty() && lp.k_ >= 2 && lp.k_ <= 3;
-    if (!plain) {
-      lp.lane_fed_ = true;
-      const VectorXd& tau = lp.torques_from_kinematics(q, v);
-      lp.lane_fed_ = false;
-      return tau;
-    }
-    const int nv = lp.nv_, k = lp.k_;
-    VectorXd& tau = lp.tau_;
-    double* t = tau.data();
-    const double* A = lp.A_.data();
-    const double* B = lp.B_.data();
-    for (int i = 0; i < nv; ++i) t[i] = lp.c_(i);
-    for (int i = 0; i < nv; ++i) {  // tau -= A q: each row's sum in column order
-      double acc = 0.0;
-      for (int j = 0; j < nv; ++j) acc += A[i + static_cast<long>(j) * nv] * q(j);
-      t[i] += -1.0 * acc;
-    }
-    for (int i = 0; i < nv; ++i) {  // tau -= B v
-      double acc = 0.0;
-      for (int j = 0; j < nv; ++j) acc += B[i + static_cast<long>(j) * nv] * v(j);
-      t[i] += -1.0 * acc;
-    }
-    for (size_t s = 0; s < lp.spring_arms_.size(); ++s) {
-      const int arm = lp.spring_arms_[s];
-      const double* x = lp.gen_.x.data() + 3 * arm;
-      const double* J = lp.gen_.J.data() + 3 * static_cast<long>(nv) * arm;  // (3, nv)
-      VectorXd& dx = lp.dx_;
-      VectorXd& f = lp.f_;
-      dx.resize(k);
-      f.resize(k);
-      for (int r = 0; r < k; ++r) dx(r) = x[r] - lp.spring_xd_[s](r);
-      const MatrixXd& Kp = lp.spring_Kp_[s];
-      for (int r = 0; r < k; ++r) {  // f = Kp dx
-        double acc = 0.0;
-        for (int c = 0; c < k; ++c) acc += Kp(r, c) * dx(c);
-        f(r) = 0.0 + acc;
-      }
-      if (std::isfinite(lp.spring_r0_[s])) {
-        const double rr = std::sqrt(std::max(dx.dot(f), 0.0));
-        if (rr > lp.spring_r0_[s]) f *= lp.spring_r0_[s] / rr;
-      }
-      const int c0 = lp.v_starts_[arm], nc = lp.v_sizes_[arm];
-      for (int c = c0; c < c0 + nc; ++c) {  // tau_arm -= J_arm^T f
-        const double* Jc = J + 3 * static_cast<long>(c);
-        double acc = (0.0 + Jc[0] * f(0)) + (0.0 + Jc[1] * f(1));
-        if (k == 3) acc += Jc[2] * f(2);
-        tau(c) += -1.0 * acc;
-      }
-    }
-    if (lp.compensates_gravity())
-      for (size_t i = 0; i < lp.v_starts_.size(); ++i)
-        if (lp.gravity_arms_[i])
-          for (int j = lp.v_starts_[i]; j < lp.v_starts_[i] + lp.v_sizes_[i]; ++j)
-            tau(j) += lp.gen_.g(j);
+    lp.lane_fed_ = true;
+    const VectorXd& tau = lp.torques_from_kinematics(q, v);
+    lp.lane_fed_ = false;
     return tau;
   }
 

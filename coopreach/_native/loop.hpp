@@ -213,6 +213,16 @@ struct AdaptiveRun {
 
 struct PinModel;  // Pinocchio's model, data and work arrays (pin_model.hpp)
 
+// A matrix's nonzeros row by row, in column order (dynamics.cpp: the torque's A q and B v):
+// row i's are val[start[i] .. start[i + 1]) at the columns col[..]. width: the most in a
+// row; when it is 4 or less every row is padded to width entries (zeros at column 0), so
+// that row i starts at i * width.
+struct SparseRows {
+  int width = 0;
+  std::vector<int> start, col;
+  std::vector<double> val;
+};
+
 class FastLoop {
  public:
   explicit FastLoop(const EngineSpec& spec);  // model.cpp (check_spec first)
@@ -361,7 +371,13 @@ class FastLoop {
   MatrixXd A_, B_;
   VectorXd c_;
   MatrixXd D_;
-  VectorXd tau_, dx_, f_, Dv_;
+  VectorXd tau_, Dv_;
+  // dynamics.cpp, set once at construction (prepare_torques): A's and B's nonzeros, whether
+  // any arm's gravity is compensated, and the image springs' end point (k)
+  SparseRows A_nz_, B_nz_;
+  bool gravity_any_ = false;
+  VectorXd image_x_;
+  void prepare_torques();
   double t_ = 0.0;
   std::vector<DelayedBlock> blocks_;
   std::vector<WaveBlock> waves_;
