@@ -121,32 +121,48 @@ namespace {
 // forms for row i (in column order from 0.0; no FMA in this build; fewer than 128 columns, one
 // column block), less the terms of its structural zeros, which add exact zeros to it (for a
 // finite x). W entries a row (padded, SparseRows), unrolled.
-template <int W>
-inline void subtract_rows(const SparseRows& M, const double* x, int n, double* tau) {
+// Sub: tau_i -= the row's sum; else out_i = the sum (an assignment's 0 + sum, which is the
+// sum: it starts from +0.0, so it is never -0.0)
+template <int W, bool Sub>
+inline void rows_product(const SparseRows& M, const double* x, int n, double* tau) {
   const int* col = M.col.data();
   const double* val = M.val.data();
   for (int i = 0; i < n; ++i, col += W, val += W) {
     double acc = 0.0;
     for (int p = 0; p < W; ++p) acc += val[p] * x[col[p]];
-    tau[i] -= acc;
+    if (Sub)
+      tau[i] -= acc;
+    else
+      tau[i] = acc;
   }
 }
 
-// tau -= M x over M's nonzeros (find_nonzeros), each row's sum in column order from 0.0
-void subtract_product(const SparseRows& M, const double* x, int n, double* tau) {
+// tau -= M x (Sub) or tau = M x over M's nonzeros (find_nonzeros), each row's sum in column
+// order from 0.0
+template <bool Sub>
+void product(const SparseRows& M, const double* x, int n, double* tau) {
   switch (M.width) {
-    case 0: return;  // M = 0: tau - 0 is tau
-    case 1: subtract_rows<1>(M, x, n, tau); return;
-    case 2: subtract_rows<2>(M, x, n, tau); return;
-    case 3: subtract_rows<3>(M, x, n, tau); return;
-    case 4: subtract_rows<4>(M, x, n, tau); return;
+    case 0:  // M = 0: tau - 0 is tau
+      if (!Sub) std::fill(tau, tau + n, 0.0);
+      return;
+    case 1: rows_product<1, Sub>(M, x, n, tau); return;
+    case 2: rows_product<2, Sub>(M, x, n, tau); return;
+    case 3: rows_product<3, Sub>(M, x, n, tau); return;
+    case 4: rows_product<4, Sub>(M, x, n, tau); return;
     default:
       for (int i = 0; i < n; ++i) {
         double acc = 0.0;
         for (int p = M.start[i]; p < M.start[i + 1]; ++p) acc += M.val[p] * x[M.col[p]];
-        tau[i] -= acc;
+        if (Sub)
+          tau[i] -= acc;
+        else
+          tau[i] = acc;
       }
   }
+}
+
+void subtract_product(const SparseRows& M, const double* x, int n, double* tau) {
+  product<true>(M, x, n, tau);
 }
 
 // tau[c] -= sum_{r < K} J(r, c) f[r] for the n columns c0.. of J (column-major, its columns
@@ -227,9 +243,15 @@ void find_nonzeros(const MatrixXd& M, SparseRows& out) {
 void FastLoop::prepare_torques() {
   find_nonzeros(A_, A_nz_);
   find_nonzeros(B_, B_nz_);
+  find_nonzeros(D_, D_nz_);
   gravity_any_ = std::any_of(gravity_arms_.begin(), gravity_arms_.end(),
                              [](int g) { return g != 0; });
   image_x_ = VectorXd::Zero(k_);
+}
+
+// Dv_ = D v over D's nonzeros, each row summed as Eigen's gemv sums it (rate, integrators.cpp)
+void FastLoop::damping_product(const VectorXd& v) {
+  product<false>(D_nz_, v.data(), nv_, Dv_.data());
 }
 
 // The torque's sums are Eigen's own, term by term (subtract_product, spring_torque): these

@@ -47,17 +47,11 @@ void FastLoop::record(double t, const VectorXd& q, const VectorXd& v, const Vect
 
 // The dissipation rate at v, with the delayed blocks' received signals of the last
 // torque evaluation (the integrators call it right after acceleration at the same state).
-// v . D v (+ friction, delayed blocks, energy terms). D v is summed as Eigen's gemv kernel
-// sums it in this build (0 + each row's sum in column order; no FMA), without its
-// dispatch for these small products (tests/test_lanes_batch.py, tests/test_engine_scalar.py)
+// v . D v (+ friction, delayed blocks, energy terms). D v over D's nonzeros, each row summed
+// as Eigen's gemv kernel sums it in this build, without its dispatch (damping_product,
+// dynamics.cpp; tests/test_lanes_batch.py, tests/test_engine_scalar.py)
 double FastLoop::rate(const VectorXd& v) {
-  const double* D = D_.data();
-  double* Dv = Dv_.data();
-  for (int i = 0; i < nv_; ++i) {
-    double acc = 0.0;
-    for (int j = 0; j < nv_; ++j) acc += D[i + static_cast<long>(j) * nv_] * v(j);
-    Dv[i] = 0.0 + acc;
-  }
+  damping_product(v);
   double r = v.dot(Dv_);
   if (coulomb_f_.size())
     for (int j = 0; j < nv_; ++j)

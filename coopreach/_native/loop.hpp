@@ -372,9 +372,10 @@ class FastLoop {
   VectorXd c_;
   MatrixXd D_;
   VectorXd tau_, Dv_;
-  // dynamics.cpp, set once at construction (prepare_torques): A's and B's nonzeros, whether
+  // dynamics.cpp, set once at construction (prepare_torques): A's, B's and D's nonzeros, whether
   // any arm's gravity is compensated, and the image springs' end point (k)
-  SparseRows A_nz_, B_nz_;
+  SparseRows A_nz_, B_nz_, D_nz_;
+  void damping_product(const VectorXd& v);  // Dv_ = D v (D_nz_)
   bool gravity_any_ = false;
   VectorXd image_x_;
   void prepare_torques();

@@ -137,7 +137,7 @@ FastLoop::FastLoop(const EngineSpec& spec)
   pin_->J = Data::Matrix6x::Zero(6, model.nv);
   tau_ = VectorXd::Zero(model.nv);
   nv_ = model.nv;
-  prepare_torques();  // dynamics.cpp: the structural zeros of A and B
+  prepare_torques();  // dynamics.cpp: the structural zeros of A, B and D
   Dv_ = VectorXd::Zero(model.nv);
 }
 

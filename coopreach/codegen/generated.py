@@ -120,8 +120,18 @@ class GeneratedDynamics:
     """The SX functions (:func:`coopreach.codegen.symbolic.dynamics_functions`): what the
     lanes' emitter (:mod:`coopreach.codegen.lanes`) writes again as C for L runs per call."""
 
+    plain: Any = None
+    """The lane library (:class:`coopreach.codegen.lanes.LaneDynamics`) whose scalar
+    kinematics, gravity and ABA the engine's one-run path calls in place of CasADi's C (the
+    same operations in the same order, so the same bits; written over local variables,
+    which the compiler keeps in registers: the Panda pair's ABA 670 -> 402 ns measured), or
+    ``None`` (CasADi's C)."""
+
     def address(self, name: str) -> tuple[int, list[int]]:
         """The function ``name``'s address and its four work sizes."""
+        if self.plain is not None and name in self.plain.symbols and name != "trig":
+            f = self.evaluator.functions[name]
+            return self.plain.casadi_address(name), [f.n_in(), f.n_out(), 1, 1]
         d = self.evaluator.direct[name]
         return d.address, [int(n) for n in d.work]
 
@@ -214,7 +224,10 @@ def generated_dynamics(model: Any, frames: list[int], arms: list[tuple[int, int]
         _notice(ev.note)
         out = None
     else:
-        out = GeneratedDynamics(ev, frames, functions)
+        from .lanes import lane_dynamics
+
+        out = GeneratedDynamics(ev, frames, functions,
+                                lane_dynamics(functions, functions["aba"].numel_in(1)))
     _BUILT[key] = out
     return out
 

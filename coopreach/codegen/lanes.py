@@ -144,6 +144,17 @@ void {symbol}(const double** arg, double** res) {{
 and ``nv``); the engine's own ``sin_cos`` written over the vectors."""
 
 
+CASADI_SIGNATURE_C = """\
+int {symbol}_c(const double** arg, double** res, long long* iw, double* w, int mem) {{
+  (void)iw; (void)w; (void)mem;
+  {symbol}_s(arg, res);
+  return 0;
+}}
+"""
+"""``<symbol>_c``: the scalar version under CasADi's signature (``casadi_int`` = long long),
+the one the engine's one-run path calls (``FastLoop.set_generated``)."""
+
+
 class LanesUnsupported(ValueError):
     """A function has an operation or a sparsity the emitter does not write."""
 
@@ -287,6 +298,11 @@ class LaneDynamics:
     lib: ctypes.CDLL
     symbols: dict[str, str]
 
+    def casadi_address(self, name: str) -> int:
+        """The address of the scalar version of ``name`` under CasADi's signature."""
+        fn = getattr(self.lib, self.symbols[name] + "_c")
+        return int(ctypes.cast(fn, ctypes.c_void_p).value or 0)
+
     def address(self, name: str, lanes: bool = True) -> int:
         """The address of the function ``name``'s lane (or scalar) version.
 
@@ -324,7 +340,7 @@ def lane_key(functions: dict[str, Any], cc: str, simd: bool) -> str:
     import casadi as ca
 
     h = hashlib.sha256(f"{VERSION}|{ca.__version__}|{cc}|{' '.join(_flags(simd))}|"
-                       f"{WIDTH}|{PRELUDE}|{TRIG_C}|{_BINARY}|{_UNARY}|{_LANEWISE1}|{_LANEWISE2}"
+                       f"{WIDTH}|{PRELUDE}|{TRIG_C}|{CASADI_SIGNATURE_C}|{_BINARY}|{_UNARY}|{_LANEWISE1}|{_LANEWISE2}"
                        .encode())
     for name in NAMES:
         h.update(name.encode())
@@ -342,6 +358,7 @@ def source(functions: dict[str, Any], stem: str) -> str:
     for name in NAMES:
         parts.append(emit(functions[name], f"{stem}_{name}_l", WIDTH))
         parts.append(emit(functions[name], f"{stem}_{name}_s", 1))
+        parts.append(CASADI_SIGNATURE_C.format(symbol=f"{stem}_{name}"))
     return "\n".join(parts)
 
 
