@@ -11,14 +11,13 @@ chunk is used only when its bytes still have that hash. A chunk without its chec
 
 from __future__ import annotations
 
-import hashlib
 import re
 from pathlib import Path
 
 from ..exceptions import SweepError
 from ..files.atomic import atomic_write
 from .spec import SweepSpec
-from .tables import CHUNK_DIR, finished_chunks
+from .tables import CHUNK_DIR, file_sha256, finished_chunks
 
 CHECKSUM_DIR = "checksums"
 """Folder of the results folder that holds one ``NAME.sha256`` per chunk file."""
@@ -33,19 +32,15 @@ def checksum_path(chunk_file: Path) -> Path:
     return chunk_file.parent.parent / CHECKSUM_DIR / f"{chunk_file.name}.sha256"
 
 
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of the bytes of ``path``."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+def record_checksum(chunk_file: Path, sha256: str | None = None) -> Path:
+    """Write the checksum file of ``chunk_file`` (just written) atomically; return its path.
 
-
-def record_checksum(chunk_file: Path) -> Path:
-    """Write the checksum file of ``chunk_file`` (just written) atomically; return its path."""
+    ``sha256``: the hex SHA-256 of the bytes the writer put in ``chunk_file``
+    (:func:`~coopreach.sweep.tables.write_table`'s ``into``); by default the file is read
+    and hashed.
+    """
     chunk_file = Path(chunk_file)
-    line = f"{file_sha256(chunk_file)}  {chunk_file.name}\n"
+    line = f"{sha256 or file_sha256(chunk_file)}  {chunk_file.name}\n"
     target = checksum_path(chunk_file)
     atomic_write(target, lambda fh: fh.write(line), mode="w")
     return target

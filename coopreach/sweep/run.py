@@ -328,6 +328,7 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
         return bar
 
     t0 = time.perf_counter()
+    known: dict[int, tuple[str, Any]] = {}  # the chunks written here: not read back
     try:
         if n_todo:
             with _deferring_stops(), \
@@ -336,12 +337,13 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
                 # cancelled one by one
                 _execute(spec, out, ex, todo, lambda: make_bar(note),
                          cancel=executor is not None or scheduler is not None,
-                         group=(n_todo, threads) if threads else None)
+                         group=(n_todo, threads) if threads else None, known=known)
     finally:
         for bar in bars:
             bar.close()
     elapsed = time.perf_counter() - t0
-    cols = merge_chunks(out, spec, complete=True)  # every run id exactly once, or SweepError
+    # every run id exactly once, or SweepError
+    cols = merge_chunks(out, spec, complete=True, known=known)
     check_finished(out, spec)  # and every chunk's bytes as they were written
     final = out / f"results{tables.table_suffix()}"
     write_columns(final, cols, results_meta(spec))
@@ -370,27 +372,53 @@ def _checksummed(out: Path, done: dict[int, Path]) -> dict[int, Path]:
 
 def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
              make_bar: Callable[[], Any], cancel: bool = True,
-             group: tuple[int, int] | None = None) -> None:
+             group: tuple[int, int] | None = None,
+             known: dict[int, tuple[str, Any]] | None = None) -> None:
     """Submit the chunks of ``todo``, at most MAX_IN_FLIGHT at a time; write each as it arrives.
 
     ``group`` = (chunks to do, cluster threads) sends several chunks per task (Dask);
-    otherwise each task is one :func:`run_chunk`.
+    otherwise each task is one :func:`run_chunk`. The rows of a chunk are checked here as
+    they arrive, and its table and checksum written by one of :data:`WRITER_THREADS`
+    threads (:func:`_write_chunk`); the progress bar counts a chunk once both are written.
+    ``known`` receives, per chunk written, the SHA-256 and columns of its table
+    (:func:`~coopreach.sweep.tables.merge_chunks` then need not read it again). On any
+    error every write under way is finished before this returns or raises.
     """
     data = spec.to_dict()
     suffix = tables.table_suffix()
     pending: dict[cf.Future, list[int]] = {}
+    writes: dict[cf.Future, int] = {}
+    writer: list[cf.ThreadPoolExecutor] = []  # made at the first chunk (after the pool forks)
     written = 0
     bar = None
     left = group[0] if group else 0
+    known = {} if known is None else known
 
     def save_rows(rows: Any, chunk: int) -> None:
-        nonlocal written
         check_rows(rows, spec, chunk)
-        path = write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk))
-        record_checksum(path)  # after the table: a chunk without it is recomputed
+        if not writer:
+            writer.append(cf.ThreadPoolExecutor(WRITER_THREADS,
+                                                thread_name_prefix="coopreach-chunk-writer"))
+        writes[writer[0].submit(_write_chunk, out, spec, chunk, suffix, rows, known)] = chunk
+
+    def saved(fut: cf.Future) -> None:
+        nonlocal written
+        chunk = writes.pop(fut)
+        fut.result()  # the write's error, if it failed
         written += 1
         if bar is not None:
             bar.update(len(spec.chunk_runs(chunk)))
+
+    def drain() -> list[BaseException]:
+        """Wait for every write under way; count those that succeeded, return the errors."""
+        errors = []
+        for fut in sorted(writes, key=writes.__getitem__):
+            try:
+                fut.exception()  # waits
+                saved(fut)
+            except Exception as exc:  # noqa: BLE001 - reported by the caller
+                errors.append(exc)
+        return errors
 
     def save(fut: cf.Future, chunks: list[int]) -> None:
         if group is None:
@@ -423,10 +451,14 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
     try:
         fill()
         bar = make_bar()
-        while pending:
-            finished, _ = cf.wait(pending, timeout=STOP_POLL_S, return_when=cf.FIRST_COMPLETED)
-            for fut in sorted(finished, key=lambda f: pending[f][0]):
+        while pending or writes:
+            finished, _ = cf.wait([*pending, *writes], timeout=STOP_POLL_S,
+                                  return_when=cf.FIRST_COMPLETED)
+            for fut in sorted((f for f in finished if f in pending),
+                              key=lambda f: pending[f][0]):
                 save(fut, pending.pop(fut))
+            for fut in sorted((f for f in finished if f in writes), key=writes.__getitem__):
+                saved(fut)
             _check_stop()
             fill()
     except BaseException as exc:
@@ -440,8 +472,36 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
                 except (CoopreachError, OSError) as later:
                     log.warning("chunk %s is not saved: %s",
                                 ", ".join(str(c) for c in chunks), later)
+        for later in drain():
+            log.warning("a chunk is not saved: %s", later)
         if isinstance(exc, (KeyboardInterrupt, CoopreachError)):
             raise
         what = _one_line(f"{type(exc).__name__}: {exc}", 300)
         raise SweepError(f"a chunk of the sweep failed ({what}); the "
                          f"{written} finished chunks are kept: rerun to resume") from exc
+    finally:
+        if writer:
+            writer[0].shutdown(wait=True)
+
+
+WRITER_THREADS = 8
+"""Threads that write chunk tables and their checksums at once. Each write waits on the
+disk (every atomic write fsyncs its file and its folder: ~4 ms per fsync here), and
+fsyncs waiting together share the disk's flushes (16 at once took 12 ms on this machine,
+one after the other 68 ms), so that the parent keeps up with workers that send a chunk
+every few milliseconds."""
+
+
+def _write_chunk(out: Path, spec: SweepSpec, chunk: int, suffix: str, rows: Any,
+                 known: dict[int, tuple[str, Any]]) -> Path:
+    """Write chunk ``chunk``'s table, then its checksum (of the bytes written); its path.
+
+    Adds ``(sha256, columns)`` of a Parquet table to ``known``.
+    """
+    into: dict[str, Any] = {}
+    path = write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk),
+                       into=into)
+    record_checksum(path, into.get("sha256"))  # after the table: a chunk without it reruns
+    if "sha256" in into:
+        known[chunk] = (into["sha256"], into["columns"])
+    return path

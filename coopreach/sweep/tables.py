@@ -17,6 +17,8 @@ and its columns have the expected kinds (:func:`check_chunk`).
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
 import json
 import logging
 import math
@@ -69,14 +71,25 @@ def _columns(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Any]]:
 
 
 def write_table(path: Path, rows: Sequence[Mapping[str, Any]],
-                meta: Mapping[str, Any] | None = None) -> Path:
-    """Write rows to ``path`` (.parquet or .csv) atomically, with the record ``meta``."""
-    return write_columns(path, _columns(rows), meta)
+                meta: Mapping[str, Any] | None = None, *,
+                into: dict[str, Any] | None = None) -> Path:
+    """Write rows to ``path`` (.parquet or .csv) atomically, with the record ``meta``.
+
+    ``into`` (a dict), for a Parquet table: receives ``"sha256"``, the SHA-256 of the bytes
+    written, and ``"columns"``, the columns as :func:`read_table` reads them back from those
+    bytes (so that a sweep can merge the chunks it wrote without reading them again). A CSV
+    table leaves it empty.
+    """
+    return write_columns(path, _columns(rows), meta, into=into)
 
 
 def write_columns(path: Path, cols: Mapping[str, Sequence[Any] | np.ndarray],
-                  meta: Mapping[str, Any] | None = None) -> Path:
-    """Write columns (equal lengths) to ``path`` atomically, with the record ``meta``."""
+                  meta: Mapping[str, Any] | None = None, *,
+                  into: dict[str, Any] | None = None) -> Path:
+    """Write columns (equal lengths) to ``path`` atomically, with the record ``meta``.
+
+    ``into``: as for :func:`write_table`.
+    """
     path = Path(path)
     record = json.dumps(dict(meta), separators=(",", ":")) if meta is not None else None
     if path.suffix == ".parquet":
@@ -87,7 +100,15 @@ def write_columns(path: Path, cols: Mapping[str, Sequence[Any] | np.ndarray],
                           else c for n, c in cols.items()})
         if record is not None:
             table = table.replace_schema_metadata({META_KEY: record})
-        atomic_write(path, lambda fh: pq.write_table(table, fh))
+        if into is None:
+            atomic_write(path, lambda fh: pq.write_table(table, fh))
+        else:  # the same bytes, known before they go to the file
+            buffer = io.BytesIO()
+            pq.write_table(table, buffer)
+            data = buffer.getvalue()
+            atomic_write(path, lambda fh: fh.write(data))
+            into["sha256"] = hashlib.sha256(data).hexdigest()
+            into["columns"] = _arrow_columns(table)
     else:
         lists = [c.tolist() if isinstance(c, np.ndarray) else list(c) for c in cols.values()]
 
@@ -101,6 +122,15 @@ def write_columns(path: Path, cols: Mapping[str, Sequence[Any] | np.ndarray],
 
         atomic_write(path, write, mode="w")
     return path
+
+
+def file_sha256(path: Path) -> str:
+    """Hex SHA-256 of the bytes of ``path``."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def read_table(path: Path) -> dict[str, np.ndarray]:
@@ -133,6 +163,13 @@ def _parse_meta(text: str) -> dict[str, Any] | None:
     return meta if isinstance(meta, dict) else None
 
 
+def _arrow_columns(table: Any) -> dict[str, np.ndarray]:
+    """The columns of a pyarrow table as :func:`read_table` gives them (text as objects)."""
+    return {n: np.asarray(table.column(n).to_pylist(),
+                          dtype=object if table.schema.field(n).type == "string" else None)
+            for n in table.column_names}
+
+
 def _read(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any] | None]:
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
@@ -140,9 +177,7 @@ def _read(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any] | None]:
         table = pq.read_table(path)
         raw = (table.schema.metadata or {}).get(META_KEY.encode())
         meta = _parse_meta(raw.decode("utf-8")) if raw is not None else None
-        return {n: np.asarray(table.column(n).to_pylist(),
-                              dtype=object if table.schema.field(n).type == "string" else None)
-                for n in table.column_names}, meta
+        return _arrow_columns(table), meta
     with open(path, newline="", encoding="utf-8") as fh:
         meta = None
         first = fh.readline()
@@ -425,8 +460,15 @@ def check_run_ids(ids: np.ndarray, spec: SweepSpec, complete: bool, where: str) 
                          "recompute the missing chunks")
 
 
-def merge_chunks(out: Path, spec: SweepSpec, complete: bool = False) -> dict[str, np.ndarray]:
+def merge_chunks(out: Path, spec: SweepSpec, complete: bool = False,
+                 known: Mapping[int, tuple[str, dict[str, np.ndarray]]] | None = None
+                 ) -> dict[str, np.ndarray]:
     """Every finished chunk's rows, sorted by run id; each chunk checked as it is read.
+
+    ``known`` maps a chunk to ``(sha256, columns)`` of the table this process wrote
+    (:func:`write_table`'s ``into``): a chunk file whose bytes still have that SHA-256 holds
+    those columns, so it is not read again (they pass the same checks); any other chunk
+    file is read and checked by :func:`load_chunk`.
 
     Raises
     ------
@@ -435,8 +477,11 @@ def merge_chunks(out: Path, spec: SweepSpec, complete: bool = False) -> dict[str
         a run id of ``spec`` is missing.
     """
     parts = []
+    known = known or {}
     for c, p in sorted(finished_chunks(out, spec).items()):
-        cols, why = load_chunk(p, spec, c)
+        cols = _known_columns(p, spec, c, known.get(c))
+        if cols is None:
+            cols, why = load_chunk(p, spec, c)
         if cols is None:
             raise SweepError(f"chunk {c} ({CHUNK_DIR}/{p.name} in {str(out)!r}) cannot be used: "
                              f"{why}; rerun "
@@ -446,3 +491,22 @@ def merge_chunks(out: Path, spec: SweepSpec, complete: bool = False) -> dict[str
     check_run_ids(merged.get("run_id", np.array([], dtype=int)), spec, complete,
                   f"the sweep in {str(out)!r}")
     return merged
+
+
+def _known_columns(path: Path, spec: SweepSpec, chunk: int,
+                   entry: tuple[str, dict[str, np.ndarray]] | None
+                   ) -> dict[str, np.ndarray] | None:
+    """The columns of ``entry`` if ``path`` still holds its bytes and they pass the checks."""
+    if entry is None:
+        return None
+    digest, cols = entry
+    try:
+        if file_sha256(path) != digest:
+            return None
+    except OSError:
+        return None
+    want = spec.chunk_runs(chunk)
+    if (_kinds_problem(cols, spec) is not None or cols["run_id"].tolist() != list(want)
+            or cols["sample"].tolist() != [r % spec.samples for r in want]):
+        return None  # load_chunk says why
+    return cols
