@@ -17,6 +17,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -88,15 +89,23 @@ class LoopRecords:
     The proof's record, the delays' summary, the compiled-form check and the scratch run.
 
     A subclass sets ``system``, ``terms``, ``delays`` (the delay profiles its terms read),
-    ``_proof_notes`` (why the theorem does not apply, ``""`` entries ignored) and
-    ``_scratch`` (the :class:`RunState` of evaluations made without ``run=``).
+    ``_proof_notes`` (why the theorem does not apply, ``""`` entries ignored) and may set
+    ``_scratch`` (the :class:`RunState` of evaluations made without ``run=``; by default
+    made at its first use from ``system.model``).
     """
 
     system: Any
     terms: list[Any]
     delays: list[Any]
     _proof_notes: list[str]
-    _scratch: RunState
+
+    @cached_property
+    def _scratch(self) -> RunState:
+        """The scratch run, made at its first use (a subclass may set its own).
+
+        A sweep's loops run through :meth:`start_run` only, and a workspace costs ~9 us.
+        """
+        return self._run_state(self.system.model.createData())
 
     @property
     def proof_applies(self) -> bool:
@@ -188,8 +197,8 @@ class ClosedLoop(LoopRecords):
         self._foreign = {id(t) for t in self.terms
                          if not type(t).__module__.startswith("coopreach.")}
         self.delays = tuple(p for term in self.terms for p in term.delays() if not p.is_zero)
-        # the scratch run of calls made without run= (evaluations outside a run)
-        self._scratch = self._run_state(self._model.createData())
+        # the scratch run of calls made without run= (evaluations outside a run) is made at
+        # its first use (LoopRecords._scratch)
 
     @classmethod
     def from_laws(cls, system: DualArm, law_left: Law, law_right: Law,

@@ -195,23 +195,38 @@ def _check_field_types(sc: Any) -> None:
     OptionError
         A seed below 0.
     """
-    for f in fields(sc):
-        kind, value = f.type, getattr(sc, f.name)
-        ok = {"float": lambda v: isinstance(v, numbers.Real) and not isinstance(v, bool),
-              "int": lambda v: isinstance(v, numbers.Integral) and not isinstance(v, bool),
-              "bool": lambda v: isinstance(v, (bool, np.bool_)),
-              "str": lambda v: isinstance(v, str)}.get(str(kind))
-        if ok is None:
-            continue
-        if not ok(value):
+    for f, kind in _typed_fields(type(sc)):
+        value = getattr(sc, f.name)
+        if not _FIELD_TYPE_OK[kind](value):
             what = {"float": "a number", "int": "an integer", "bool": "True or False",
-                    "str": "a str"}[str(kind)]
+                    "str": "a str"}[kind]
             raise WrongTypeError(
                 f"Scenario field {f.name} must be {what}; received {repr(value)[:60]} "
                 f"({type(value).__name__}); e.g. {f.name}={f.default!r}")
         if f.name.endswith("_seed") and value < 0:
             raise OptionError(f"Scenario field {f.name} must be an integer >= 0 (a random "
                               f"seed); received {value!r}")
+
+
+_FIELD_TYPE_OK: dict[str, Callable[[Any], bool]] = {
+    "float": lambda v: isinstance(v, numbers.Real) and not isinstance(v, bool),
+    "int": lambda v: isinstance(v, numbers.Integral) and not isinstance(v, bool),
+    "bool": lambda v: isinstance(v, (bool, np.bool_)),
+    "str": lambda v: isinstance(v, str)}
+"""The test of each scalar field annotation checked by :func:`_check_field_types`."""
+_TYPED_FIELDS: dict[type, list[tuple[Any, str]]] = {}
+
+
+def _typed_fields(cls: type) -> list[tuple[Any, str]]:
+    """The fields of the dataclass ``cls`` annotated float, int, bool or str, with that type.
+
+    Found once per class (a sweep builds a scenario per run).
+    """
+    kept = _TYPED_FIELDS.get(cls)
+    if kept is None:
+        kept = [(f, str(f.type)) for f in fields(cls) if str(f.type) in _FIELD_TYPE_OK]
+        _TYPED_FIELDS[cls] = kept
+    return kept
 
 
 def _joint_gain(K: Any, n: int) -> Any:
@@ -435,6 +450,16 @@ class Scenario:
         n = self.system.left.nq
         return self.system.join(check_vector(self.q0_left, n, "q0_left"),
                                 check_vector(self.q0_right, n, "q0_right"), "q")
+
+    @property
+    def loop_reads_start(self) -> bool:
+        """Whether :meth:`closed_loop` reads the start posture :meth:`q0`.
+
+        A camera rig is placed from the start's end points and joint-limit barriers are
+        checked at it; otherwise the loop is the same whatever the start (a sweep reuses it
+        across start postures, :mod:`coopreach.sweep.reuse`).
+        """
+        return self.camera != "none" or self.joint_limit_barrier > 0
 
     def closed_loop(self, coupling: str | None = None, enforce_theorem: bool = True
                     ) -> ClosedLoop:

@@ -13,7 +13,7 @@ released; other methods, delayed loops and loops that cannot be compiled run one
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -222,12 +222,17 @@ def _one(loop: Any, q0: Any, v0: Any, t_final: float, info: dict[str, Any], sign
 def run_batch(scenarios: Sequence[Any], couplings: Sequence[str | None], t_final: float | None,
               dt_out: float = 0.01, method: str = DEFAULT_METHOD, dt: float = 1e-3,
               threads: int | None = None, rtol: float = DEFAULT_RTOL,
-              atol: float = DEFAULT_ATOL) -> list[Result]:
+              atol: float = DEFAULT_ATOL,
+              build_loop: Callable[[Any, str | None], tuple[Any, Any]] | None = None
+              ) -> list[Result]:
     """Run scenarios (each with its coupling label) as one batch; errors are returned.
 
     Equal to ``[sc.simulate(c, t_final, method=..., dt_out=..., rtol=..., atol=...) for sc,
     c in ...]``.
     ``t_final=None`` uses each scenario's own duration (they must then agree).
+    ``build_loop(sc, label)`` gives a scenario's ``(closed loop, sign map)`` (default
+    ``sc.closed_loop(label)``, ``sc.checked_sign_map``); a sweep passes the loops it reuses
+    (:class:`coopreach.sweep.reuse.LoopCache`).
     """
     loops, q0s, v0s, infos, signs, results = [], [], [], [], [], {}
     slots = []
@@ -239,8 +244,12 @@ def run_batch(scenarios: Sequence[Any], couplings: Sequence[str | None], t_final
                 results[idx] = exc
             continue
         try:
-            loop = sc.closed_loop(label)
-            signs.append(sc.checked_sign_map)
+            if build_loop is None:
+                loop = sc.closed_loop(label)
+                signs.append(sc.checked_sign_map)
+            else:
+                loop, sign = build_loop(sc, label)
+                signs.append(sign)
         except CoopreachError as exc:
             results[idx] = exc
             continue

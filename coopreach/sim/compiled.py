@@ -18,6 +18,7 @@ the engine: the controller's terms and the plant's as two ``FastLoop``, one ``Sa
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Sequence
 from typing import Any
 
@@ -56,10 +57,10 @@ def why_not_compiled(loop: Any) -> str | None:
         return "it was not built (no C++ compiler at install)"
     if not hasattr(_fastloop, "EngineSpec"):
         return "this build of the engine predates its named spec (rebuild the extension)"
-    slow = loop.python_only_terms()
+    prims = _term_primitives(loop)
+    slow = [t.describe() for t, ps in prims if ps is None]  # loop.python_only_terms()
     if slow:
         return f"the terms {slow} have no compiled form"
-    prims = [(t, t.primitives(loop.system)) for t in loop.terms]  # once per term
     chain = [t.describe() for t, ps in prims if any(p.closed_chain_only for p in ps)]
     if chain:
         return (f"the terms {chain} compile for the closed chain only (both hands holding one "
@@ -239,6 +240,8 @@ def _check_values(spec: Any, finite_gains: bool = True) -> None:
         raise DimensionError(f"the compiled engine's spec: EngineSpec.{name}: received {got}, "
                              f"expected {expected} (set spec.{name})")
 
+    if _values_pass(spec, finite_gains):
+        return  # every check below passes (one pass over all the numbers)
     for name in SPEC_FINITE:
         if not finite_gains and name in GAIN_FIELDS:
             continue
@@ -270,6 +273,35 @@ def _check_values(spec: Any, finite_gains: bool = True) -> None:
             taken[k] = arm
 
 
+def _values_pass(spec: Any, finite_gains: bool) -> bool:
+    """Whether every check of :func:`_check_values` passes, in a few numpy calls.
+
+    The entries of every checked field in one array (one finiteness test), the masses, the
+    armature and the velocity slices; ``False`` sends :func:`_check_values` through its
+    field-by-field checks, which say what failed (sweeps build an engine per run, and the
+    checks one field at a time took 45 us of the ~130 us of :func:`compile_loop`).
+    """
+    arrays = [np.asarray(part, dtype=float).ravel()
+              for name in SPEC_FINITE if finite_gains or name not in GAIN_FIELDS
+              for part in _parts(getattr(spec, name))]
+    joints = spec.joints
+    masses = np.array([joint.mass for joint in joints], dtype=float)
+    arrays.extend(np.asarray(getattr(joint, part), dtype=float).ravel()
+                  for joint in joints for part in ("placement", "lever", "inertia"))
+    arrays.append(masses)
+    if not np.isfinite(np.concatenate(arrays)).all() or not (masses >= 0).all():
+        return False
+    if np.any(np.asarray(spec.armature) < 0) or any(g not in (0, 1) for g in spec.gravity_arms):
+        return False
+    taken: set[int] = set()
+    for start, size in zip(spec.v_starts, spec.v_sizes, strict=True):
+        span = set(range(start, start + size))
+        if size < 1 or span & taken:
+            return False
+        taken |= span
+    return True
+
+
 def _parts(value: Any) -> list[Any]:
     """A list field's items, or ``[value]`` for an array field."""
     return list(value) if isinstance(value, list) else [value]
@@ -298,6 +330,27 @@ def spec_fields(system: Any, form: Any) -> dict[str, Any]:
         + [0] * (len(system.v_slices) - len(form.gravity)))
 
 
+_KEPT_SPECS: weakref.WeakKeyDictionary[Any, tuple[Any, Any]] = weakref.WeakKeyDictionary()
+"""Each live loop's combined controller and checked ``EngineSpec`` (:func:`compile_loop`);
+an entry goes with its loop (a loop does not change, and is left untouched)."""
+_KEPT_PRIMITIVES: weakref.WeakKeyDictionary[Any, list[tuple[Any, Any]]] = (
+    weakref.WeakKeyDictionary())
+"""Each live loop's terms with their primitives (:func:`_term_primitives`)."""
+
+
+def _term_primitives(loop: Any) -> list[tuple[Any, Any]]:
+    """``(term, term.primitives(loop.system))`` of each term of ``loop`` (``None``: none).
+
+    Found once per loop: :func:`why_not_compiled` and :func:`compile_loop` both read them,
+    for every run of a sweep (13 us a loop for the seed 000 pair's six terms).
+    """
+    kept = _KEPT_PRIMITIVES.get(loop)
+    if kept is None:
+        kept = [(t, t.primitives(loop.system)) for t in loop.terms]
+        _KEPT_PRIMITIVES[loop] = kept
+    return kept
+
+
 def compile_loop(loop: Any, dynamics: str | None = None, checked: bool = False) -> Any:
     """The compiled twin of ``loop`` (a ``FastLoop``), or ``None`` when it cannot be compiled.
 
@@ -305,12 +358,26 @@ def compile_loop(loop: Any, dynamics: str | None = None, checked: bool = False) 
     ``"pinocchio"``; ``None``: :func:`coopreach.codegen.current_dynamics`) chooses how the
     engine evaluates the arms' kinematics, gravity and ABA (:mod:`coopreach.codegen`).
     ``checked=True``: the caller has just found ``why_not_compiled(loop)`` to be ``None``.
+
+    Each call returns a new engine. The loop keeps its combined controller and its checked
+    ``EngineSpec`` (a loop does not change), so compiling it again, as a sweep does for every
+    run that reuses its loop (:mod:`coopreach.sweep.reuse`), only builds the engine from them.
     """
     if not checked and why_not_compiled(loop) is not None:
         return None
     system = loop.system
-    form = combine([p for t in loop.terms for p in t.primitives(system)], system.nv)
-    fast = new_engine(engine_spec(**spec_fields(system, form)), finite_gains=False)
+    kept = _KEPT_SPECS.get(loop)
+    if kept is not None:  # this loop's spec, its values checked when it was first built
+        form, spec = kept
+        try:
+            fast = _fastloop.FastLoop(spec)
+        except ValueError as exc:  # pragma: no cover - the same spec built before
+            raise DimensionError(f"the compiled engine's spec: {exc}") from None
+    else:
+        form = combine([p for _, ps in _term_primitives(loop) for p in ps], system.nv)
+        spec = engine_spec(**spec_fields(system, form))
+        fast = new_engine(spec, finite_gains=False)
+        _KEPT_SPECS[loop] = (form, spec)
     attach_dynamics(fast, system.model, [int(f) for f in system.ee_frame_ids],
                     [(sl.start, sl.stop - sl.start) for sl in system.v_slices], dynamics)
     for i, spring in enumerate(form.springs):

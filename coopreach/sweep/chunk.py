@@ -15,6 +15,7 @@ from typing import Any
 from ..codegen import use_dynamics
 from ..results.run_folder import run_metrics
 from ..sim import run_batch
+from .reuse import LOOPS, run_key
 from .spec import SweepSpec
 
 
@@ -35,9 +36,11 @@ def _simulate_chunk(spec: SweepSpec, run_ids: Sequence[int], kw: dict[str, Any]
     row's natural-motion measures need the scenario's arms.
 
     Uses ``coopreach.sim.run_batch(scenarios, couplings, t_final, dt_out, method=...,
-    rtol=..., atol=..., threads=1)`` when the runs share ``t_final`` and the theorem is
-    enforced; one thread, since the sweep's parallelism is its workers. Anything else, or a
-    batch that raises, runs :meth:`Scenario.simulate` one at a time.
+    rtol=..., atol=..., threads=1, build_loop=...)`` when the runs share ``t_final`` and the
+    theorem is enforced; one thread, since the sweep's parallelism is its workers. Runs whose
+    parameters give equal loops share one (:data:`coopreach.sweep.reuse.LOOPS`, kept by the
+    parameters' values). Anything else, or a batch that raises, runs
+    :meth:`Scenario.simulate` one at a time.
     """
     setups: list[Any] = []
     for r in run_ids:
@@ -54,10 +57,18 @@ def _simulate_chunk(spec: SweepSpec, run_ids: Sequence[int], kw: dict[str, Any]
     if (ok and len({s[2] for s in ok}) == 1
             and set(kw) - set(tolerances) == {"dt_out", "method", "enforce_theorem"}
             and kw["enforce_theorem"]):
+        sweep = spec.sha256
+        keys = {id(s[0]): run_key(sweep, spec.parameters(r), r % spec.samples,
+                                  getattr(s[0], "loop_reads_start", True))
+                for r, s in zip(run_ids, setups, strict=True) if not isinstance(s, Exception)}
+
+        def build_loop(sc: Any, label: str | None) -> tuple[Any, Any]:
+            return LOOPS.loop(sc, label, keys.get(id(sc)))
+
         try:
             results = list(batch([s[0] for s in ok], [s[1] for s in ok], ok[0][2],
                                  dt_out=kw["dt_out"], method=kw["method"], threads=1,
-                                 **tolerances))
+                                 build_loop=build_loop, **tolerances))
         except Exception:  # noqa: BLE001 - fall back to single runs, which record errors
             results = []
         if len(results) == len(ok):
