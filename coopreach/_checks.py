@@ -91,6 +91,18 @@ def check_matrix(value: Any, shape: tuple[int, int], name: str, diagonal_ok: boo
     return arr
 
 
+def all_close(a: Any, b: Any, atol: float) -> bool:
+    """``np.allclose(a, b, rtol=0.0, atol=atol)``, for float arrays, in a third of the time.
+
+    The same test entry by entry: ``|a − b| <= atol`` where ``b`` is finite, or ``a == b``
+    (so inf equals inf and NaN nothing). Gain checks run it a few times per loop built, and a
+    sweep builds a loop per run.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return bool((((np.abs(a - b) <= atol) & np.isfinite(b)) | (a == b)).all())
+
+
 def check_positive_definite(A: Matrix, name: str, semi: bool = False, rtol: float = 1e-12) -> None:
     """Raise :class:`GainError` unless ``A`` is symmetric positive (semi-)definite.
 
@@ -106,7 +118,7 @@ def check_positive_definite(A: Matrix, name: str, semi: bool = False, rtol: floa
     if not np.all(np.isfinite(arr)):
         raise GainError(f"{name} must be finite; received {arr.tolist()}")
     scale = max(float(np.max(np.abs(arr))), 1.0)
-    if not np.allclose(arr, arr.T, rtol=0.0, atol=rtol * scale):
+    if not all_close(arr, arr.T, rtol * scale):
         raise GainError(
             f"{name} must be symmetric; received {np.round(A, 6).tolist()}; "
             "use a symmetric (e.g. diagonal) gain matrix"

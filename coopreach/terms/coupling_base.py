@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from .._checks import Matrix, Vector, check_positive_definite
+from .._checks import Matrix, Vector, all_close, check_positive_definite
 from ..exceptions import GainError
 from .base import Condition, LoopState, Term
 
@@ -95,8 +95,7 @@ class SignMapCoupling(Term):
         a, b, c = self.names
         scale = max(float(np.max(np.abs(self.K_left))), float(np.max(np.abs(self.K_right))),
                     1e-300)
-        equal = bool(np.allclose(self.K_left, self.K_right, rtol=0.0,
-                                 atol=GAIN_CONDITION_RTOL * scale))
+        equal = all_close(self.K_left, self.K_right, GAIN_CONDITION_RTOL * scale)
         out = [Condition(f"{a} = {b}", equal, "" if equal else (
             f"the theorem needs {a} = {b}; received {np.round(self.K_left, 6).tolist()} and "
             f"{np.round(self.K_right, 6).tolist()}"), MATCH_FIX)]
