@@ -19,17 +19,18 @@ from .reuse import LOOPS, run_key
 from .spec import SweepSpec
 
 
-def _simulate_all(spec: SweepSpec, run_ids: Sequence[int]) -> tuple[list[Any], list[Any]]:
+def _simulate_all(spec: SweepSpec, run_ids: Sequence[int], params: Sequence[Any]
+                  ) -> tuple[list[Any], list[Any]]:
     """Simulate runs (:func:`_simulate_chunk`) on the ``[run] dynamics`` when it is given."""
     kw = spec.simulate_kwargs()
     if "dynamics" not in kw:
-        return _simulate_chunk(spec, run_ids, kw)
+        return _simulate_chunk(spec, run_ids, kw, params)
     with use_dynamics(kw.pop("dynamics")):
-        return _simulate_chunk(spec, run_ids, kw)
+        return _simulate_chunk(spec, run_ids, kw, params)
 
 
-def _simulate_chunk(spec: SweepSpec, run_ids: Sequence[int], kw: dict[str, Any]
-                    ) -> tuple[list[Any], list[Any]]:
+def _simulate_chunk(spec: SweepSpec, run_ids: Sequence[int], kw: dict[str, Any],
+                    params: Sequence[Any]) -> tuple[list[Any], list[Any]]:
     """Simulate runs: each run's setup, and a Trajectory or the exception that stopped it.
 
     The setups are ``(scenario, coupling, t_final)`` or the exception that stopped it; the
@@ -43,9 +44,9 @@ def _simulate_chunk(spec: SweepSpec, run_ids: Sequence[int], kw: dict[str, Any]
     :meth:`Scenario.simulate` one at a time.
     """
     setups: list[Any] = []
-    for r in run_ids:
+    for r, p in zip(run_ids, params, strict=True):
         try:
-            setups.append(spec.setup(r))
+            setups.append(spec.setup(r, p))
         except Exception as exc:  # noqa: BLE001 - recorded in the run's row
             setups.append(exc)
     if spec.is_team:  # a team runs on the Python path, one run at a time
@@ -58,9 +59,10 @@ def _simulate_chunk(spec: SweepSpec, run_ids: Sequence[int], kw: dict[str, Any]
             and set(kw) - set(tolerances) == {"dt_out", "method", "enforce_theorem"}
             and kw["enforce_theorem"]):
         sweep = spec.sha256
-        keys = {id(s[0]): run_key(sweep, spec.parameters(r), r % spec.samples,
+        keys = {id(s[0]): run_key(sweep, p, r % spec.samples,
                                   getattr(s[0], "loop_reads_start", True))
-                for r, s in zip(run_ids, setups, strict=True) if not isinstance(s, Exception)}
+                for r, p, s in zip(run_ids, params, setups, strict=True)
+                if not isinstance(s, Exception)}
 
         def build_loop(sc: Any, label: str | None) -> tuple[Any, Any]:
             return LOOPS.loop(sc, label, keys.get(id(sc)))
@@ -130,15 +132,13 @@ def run_chunk(spec_data: Mapping[str, Any], run_ids: Sequence[int]) -> list[dict
     names, text = spec.parameter_names, set(spec.text_columns)
     rows = []
     t0 = time.perf_counter()
-    setups, results = _simulate_all(spec, list(run_ids))
+    run_ids = list(run_ids)
+    every = [_parameters(spec, r) for r in run_ids]
+    setups, results = _simulate_all(spec, run_ids, every)
     elapsed = (time.perf_counter() - t0) / max(len(results), 1)
-    for r, setup, res in zip(run_ids, setups, results, strict=True):
-        try:
-            params = spec.parameters(r)
-        except Exception:  # noqa: BLE001 - cannot happen for ids from chunk_runs
-            params = {}
+    for r, params, setup, res in zip(run_ids, every, setups, results, strict=True):
         row: dict[str, Any] = {"run_id": int(r), "sample": int(r % spec.samples)}
-        row.update({n: _cell(params.get(n), n in text) for n in names})
+        row.update({n: _cell((params or {}).get(n), n in text) for n in names})
         if isinstance(res, Exception):
             row.update(error=_one_line(f"{type(res).__name__}: {res}"),
                        error_type=type(res).__name__)
@@ -148,6 +148,14 @@ def run_chunk(spec_data: Mapping[str, Any], run_ids: Sequence[int]) -> list[dict
         row["elapsed_s"] = elapsed
         rows.append(row)
     return rows
+
+
+def _parameters(spec: SweepSpec, run_id: int) -> Any:
+    """The run's parameters; ``None`` if they raise (then its setup raises, for its row)."""
+    try:
+        return spec.parameters(run_id)
+    except Exception:  # noqa: BLE001 - cannot happen for ids from chunk_runs
+        return None
 
 
 def run_chunks(spec_data: Mapping[str, Any], chunks: Sequence[Sequence[int]]

@@ -192,8 +192,12 @@ class SweepSpec:
         """``[sweep] terms``: the user's terms, ``/absolute/FILE.py:CLASS`` or ``module:CLASS``."""
         return list(self.data["sweep"].get("terms", []))
 
-    def setup(self, run_id: int) -> tuple[scenarios.Scenario, str, float]:
+    def setup(self, run_id: int, params: Mapping[str, Any] | None = None
+              ) -> tuple[scenarios.Scenario, str, float]:
         """``(scenario, coupling, t_final)`` of run ``run_id``, ready to simulate.
+
+        ``params``: the run's :meth:`parameters`, when the caller has them already (each
+        random draw makes a generator: ~12 us).
 
         :func:`coopreach.scenarios.settings.configure` of the run's parameters, as
         ``coopreach run --set`` does; ``q0_perturbation`` draws from the stream of the
@@ -202,7 +206,7 @@ class SweepSpec:
         and added to its loop, as ``coopreach run --term FILE.py:CLASS --set CLASS.FIELD=V``
         does; each class is imported here, in the process that runs the sweep's chunk.
         """
-        params = self.parameters(run_id)
+        params = self.parameters(run_id) if params is None else params
         if self.is_team:
             from ..scenarios.team import configure_team
 
