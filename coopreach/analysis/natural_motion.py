@@ -88,6 +88,11 @@ def min_jerk_position(tau: Vector) -> Vector:
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
 
 
+_MIN_JERK_CHORD_FRACTION = 1.0 - 2.0 * float(min_jerk_position(np.array([MIN_JERK_TAU_ONSET]))[0])
+"""1 − 2 s(τ₅): the fraction of its distance D a minimum-jerk movement covers between its 5 %
+onset and offset (computed once, as :func:`natural_motion` computed it for every arm)."""
+
+
 def min_jerk_speed(t: Vector, distance: float, duration: float, t_start: float = 0.0) -> Vector:
     r"""Speed of the minimum-jerk movement of ``distance`` in ``duration`` (Flash & Hogan 1985).
 
@@ -240,7 +245,7 @@ def natural_motion(t: Vector, x: Vector, xdot: Vector) -> NaturalMotion:
     symmetry = (known["t_peak"] - known["t_on"]) / t_move
     tau5 = MIN_JERK_TAU_ONSET
     duration = t_move / (1.0 - 2.0 * tau5)
-    distance = chord / (1.0 - 2.0 * float(min_jerk_position(np.array([tau5]))[0]))
+    distance = chord / _MIN_JERK_CHORD_FRACTION
     start = known["t_on"] - tau5 * duration
     ref = min_jerk_speed(t[window], distance, duration, start)
     rms = float(np.sqrt(np.mean((speed[window] - ref) ** 2)))

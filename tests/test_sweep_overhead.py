@@ -1,0 +1,202 @@
+"""Per-run overhead of sweep chunks (issue 28): loops reused by value, the rows unchanged.
+
+A chunk hands a run the closed loop (with its checks and engine spec) of an earlier run whose
+parameters are equal (:mod:`coopreach.sweep.reuse`); the parent merges the chunks it wrote
+from memory. Every comparison here is of the same runs computed twice by the same arithmetic
+(the loop built again, or reused): equal bit for bit, so the rows are compared exactly.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from sweep_helpers import NOT_COMPARED, T_SHORT, InlineExecutor, grid_spec
+
+from coopreach.sim import available
+from coopreach.sweep import SweepSpec, run_sweep
+from coopreach.sweep import chunk as chunk_module
+from coopreach.sweep.chunk import run_chunk
+from coopreach.sweep.reuse import LOOPS, LoopCache, run_key, value_key
+from coopreach.sweep.tables import merge_chunks, read_table
+
+pytestmark = pytest.mark.skipif(not available(), reason="the compiled engine was not built")
+
+SHARED = {"sweep": {"scenario": "planar2-shared-base", "samples": 4},
+          "grid": {"lam": [0.3, 0.6]}, "fixed": {"q0_perturbation": 0.02},
+          "run": {"t_final": T_SHORT, "chunk_size": 8}}
+"""Two grid points x four start postures: each point's four runs share one loop."""
+SINGLE_RTOL = 1e-12
+"""A batch row against the same run simulated alone (tests/sweep_helpers.py's RTOL): the
+same arithmetic, so equal to round-off."""
+
+
+def spec_data(raw: dict[str, Any]) -> dict[str, Any]:
+    return SweepSpec.from_dict(raw).to_dict()
+
+
+def fresh_rows(raw: dict[str, Any], ids: list[int], monkeypatch: pytest.MonkeyPatch
+               ) -> list[dict[str, Any]]:
+    """The chunk's rows with every loop built for its own run (no key: nothing reused)."""
+    with monkeypatch.context() as m:
+        m.setattr(chunk_module, "run_key", lambda *args: None)
+        LOOPS.clear()
+        built = LOOPS.built
+        rows = run_chunk(spec_data(raw), ids)
+        assert LOOPS.built - built == sum(1 for r in rows if not r["error"])
+    return rows
+
+
+def assert_identical(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> None:
+    assert [r["run_id"] for r in a] == [r["run_id"] for r in b]
+    for ra, rb in zip(a, b, strict=True):
+        assert list(ra) == list(rb)
+        for key, value in ra.items():
+            if key in NOT_COMPARED:
+                continue
+            other = rb[key]
+            if isinstance(value, float) and math.isnan(value):
+                assert isinstance(other, float) and math.isnan(other), key
+            else:
+                assert value == other, (ra["run_id"], key, value, other)
+
+
+def test_reused_loops_give_the_rows_of_fresh_builds(monkeypatch: pytest.MonkeyPatch) -> None:
+    LOOPS.clear()
+    built, reused = LOOPS.built, LOOPS.reused
+    rows = run_chunk(spec_data(SHARED), list(range(8)))
+    assert (LOOPS.built - built, LOOPS.reused - reused) == (2, 6), "one loop per grid point"
+    assert not any(r["error"] for r in rows)
+    assert_identical(rows, fresh_rows(SHARED, list(range(8)), monkeypatch))
+    # each run kept its own start posture: the four samples of a point end apart
+    finals = [r["final_error_left_m"] for r in rows[:4]]
+    assert len(set(finals)) == 4
+    # and a reused run is the run alone
+    spec = SweepSpec.from_dict(SHARED)
+    sc, label, t_final = spec.setup(5)
+    from coopreach.results.run_folder import run_metrics
+
+    alone = run_metrics(sc.simulate(label, t_final), sc.system)[0]
+    for key, value in alone.items():
+        np.testing.assert_allclose(rows[5][key], value, rtol=SINGLE_RTOL, atol=0, err_msg=key)
+
+
+def test_loops_are_kept_across_chunks_of_a_sweep_not_across_sweeps(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    LOOPS.clear()
+    small = {**SHARED, "run": {**SHARED["run"], "chunk_size": 2}}
+    first = run_chunk(spec_data(small), [0, 1])
+    built = LOOPS.built
+    second = run_chunk(spec_data(small), [2, 3])  # the same grid point, a later chunk
+    assert LOOPS.built == built, "the worker's loop of lam = 0.3 is reused"
+    assert_identical([*first, *second], fresh_rows(small, [0, 1, 2, 3], monkeypatch))
+    # the same parameters on other arms (another sweep, another robot): loops of their own
+    LOOPS.clear()
+    run_chunk(spec_data(small), [0, 1])
+    for scenario in ("planar2-shoulders", "panda-pair"):
+        other = {**small, "sweep": {**small["sweep"], "scenario": scenario}}
+        built = LOOPS.built
+        rows = run_chunk(spec_data(other), [0, 1])
+        assert LOOPS.built == built + 1
+        assert_identical(rows, fresh_rows(other, [0, 1], monkeypatch))
+
+
+def test_a_bad_run_in_a_chunk_gets_its_error_row_and_its_twin_too(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # K_p of the right arm unlike the left's breaks the theorem's K_L = K_R (GainError): runs
+    # 2, 3 and 6, 7 of the chunk, between runs that reuse their loops
+    raw = {"sweep": {"scenario": "planar2-shared-base", "samples": 2},
+           "grid": {"lam": [0.3, 0.6], "Kp_right": [40.0, 80.0]},
+           "fixed": {"q0_perturbation": 0.02}, "run": {"t_final": T_SHORT, "chunk_size": 8}}
+    LOOPS.clear()
+    rows = run_chunk(spec_data(raw), list(range(8)))
+    bad = [r["run_id"] for r in rows if r["error"]]
+    assert bad == [2, 3, 6, 7]
+    assert {r["error_type"] for r in rows if r["error"]} == {"GainError"}
+    spec = SweepSpec.from_dict(raw)
+    sc, label, t_final = spec.setup(3)
+    with pytest.raises(Exception) as alone:
+        sc.simulate(label, t_final)
+    assert rows[3]["error"] == chunk_module._one_line(f"GainError: {alone.value}")
+    assert rows[2]["error"] == rows[3]["error"], "the twin of a failed build fails again"
+    assert all(math.isnan(rows[3].get(k, math.nan)) for k in ("final_error_left_m",))
+    assert_identical(rows, fresh_rows(raw, list(range(8)), monkeypatch))
+
+
+def test_a_chunk_of_structurally_different_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    raw = {"sweep": {"scenario": "planar2-shared-base"},
+           "grid": {"coupling": ["none", "mirror", "velocity", "output", "joint"],
+                    "joint_damping": [0.0, 0.5], "left_mass_scale": [1.0, 2.0]},
+           "fixed": {"Lambda": 2.0}, "run": {"t_final": T_SHORT, "chunk_size": 20}}
+    fresh = fresh_rows(raw, list(range(20)), monkeypatch)
+    LOOPS.clear()
+    rows = run_chunk(spec_data(raw), list(range(20)))
+    assert not any(r["error"] for r in rows), [r["error"] for r in rows if r["error"]]
+    assert_identical(rows, fresh)
+    # run the chunk again: every loop now comes from the worker's cache
+    reused = LOOPS.reused
+    assert_identical(rows, run_chunk(spec_data(raw), list(range(20))))
+    assert LOOPS.reused - reused == 20
+
+
+def test_the_start_only_parameters_reach_the_key_when_the_loop_reads_the_start() -> None:
+    params = {"lam": 0.3, "q0_perturbation": 0.02, "t_final": 2.0, "coupling": "mirror"}
+    free = run_key("s", params, 3, reads_start=False)
+    assert free == run_key("s", params, 4, reads_start=False)
+    assert free == run_key("s", {**params, "t_final": 9.0, "q0_perturbation": 0.5}, 4, False)
+    assert run_key("s", params, 3, reads_start=True) != run_key("s", params, 4, True)
+    assert free != run_key("s", {**params, "lam": 0.3 + 1e-16 * 3}, 3, False)
+    assert free != run_key("t", params, 3, False), "another sweep"
+    assert value_key(0.0) != value_key(-0.0) and value_key(1) != value_key(1.0)
+    assert value_key(object()) is None and run_key("s", {"x": object()}, 0, False) is None
+
+
+def test_a_failed_build_is_not_kept() -> None:
+    class Failing:
+        calls = 0
+        checked_sign_map = None
+
+        def closed_loop(self, label: Any) -> Any:
+            Failing.calls += 1
+            raise ValueError("gain condition")
+
+    cache = LoopCache(size=2)
+    for _ in range(2):
+        with pytest.raises(ValueError):
+            cache.loop(Failing(), "mirror", ("k",))
+    assert Failing.calls == 2 and cache.built == 0
+
+
+def test_the_merge_from_memory_equals_the_chunks_read_back(tmp_path: Path) -> None:
+    spec = SweepSpec.from_dict(grid_spec())
+    res = run_sweep(spec, tmp_path, executor=InlineExecutor(), progress=False)
+    on_disk = merge_chunks(tmp_path, spec, complete=True)  # every chunk file read
+    final = read_table(tmp_path / "results.parquet")
+    assert list(on_disk) == list(final) == list(res.columns)
+    for name, col in on_disk.items():
+        for other in (final[name], res.columns[name]):
+            assert col.dtype == other.dtype, name
+            if col.dtype.kind == "f":
+                np.testing.assert_array_equal(col, other, err_msg=name)  # NaN equal NaN
+            else:
+                assert col.tolist() == other.tolist(), name
+
+
+VALUES = [0.0, -0.0, 1.0, 1.0 + 1e-13, -1.0, math.inf, -math.inf, math.nan, 1e308, 5e-324]
+
+
+@pytest.mark.parametrize("atol", [0.0, 1e-12, 1e296, math.inf])
+def test_all_close_is_numpys_allclose_without_rtol(atol: float) -> None:
+    from coopreach._checks import all_close
+
+    for a, b in itertools.product(VALUES, repeat=2):
+        x, y = np.array([[a, 1.0], [2.0, b]]), np.array([[b, 1.0], [2.0, a]])
+        with warnings.catch_warnings():  # inf - inf, 1e308 - -1e308: numpy says so too
+            warnings.simplefilter("ignore")
+            want = bool(np.allclose(x, y, rtol=0.0, atol=atol))
+            assert all_close(x, y, atol) is want, (a, b, atol)
