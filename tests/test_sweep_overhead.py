@@ -172,9 +172,17 @@ def test_a_failed_build_is_not_kept() -> None:
     assert Failing.calls == 2 and cache.built == 0
 
 
-def test_the_merge_from_memory_equals_the_chunks_read_back(tmp_path: Path) -> None:
+def test_the_merge_from_memory_equals_the_chunks_read_back(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    from coopreach.sweep import tables
+
     spec = SweepSpec.from_dict(grid_spec())
+    read, load = [], tables.load_chunk
+    monkeypatch.setattr(tables, "load_chunk", lambda *a: read.append(a[2]) or load(*a))
     res = run_sweep(spec, tmp_path, executor=InlineExecutor(), progress=False)
+    assert read == [], "the chunks written by this sweep are not read back"
+    monkeypatch.undo()
     on_disk = merge_chunks(tmp_path, spec, complete=True)  # every chunk file read
     final = read_table(tmp_path / "results.parquet")
     assert list(on_disk) == list(final) == list(res.columns)
