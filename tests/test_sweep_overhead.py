@@ -208,3 +208,45 @@ def test_all_close_is_numpys_allclose_without_rtol(atol: float) -> None:
             warnings.simplefilter("ignore")
             want = bool(np.allclose(x, y, rtol=0.0, atol=atol))
             assert all_close(x, y, atol) is want, (a, b, atol)
+
+
+class RecordingExecutor(InlineExecutor):
+    """Runs each task inline and records the run ids it was given."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tasks: list[list[int]] = []
+
+    def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> Any:
+        self.tasks.append(list(args[1]))
+        return super().submit(fn, *args, **kwargs)
+
+
+def test_the_last_chunks_are_split_across_the_workers(tmp_path: Path) -> None:
+    from coopreach.sweep import run as run_module
+
+    raw = {**grid_spec(), "run": {**grid_spec()["run"], "chunk_size": 5}}  # 12 runs: 5, 5, 2
+    spec = SweepSpec.from_dict(raw)
+    whole = run_sweep(spec, tmp_path / "whole", executor=InlineExecutor(), progress=False)
+    out = tmp_path / "split"
+    (out / "chunks").mkdir(parents=True)
+    (out / "checksums").mkdir()
+    ex = RecordingExecutor()
+    run_module._execute(spec, out, ex, iter(range(3)), lambda: None, split=(3, 2))
+    assert ex.tasks == [[0, 1, 2, 3, 4], [5, 6, 7, 8, 9], [10], [11]]
+    assert sorted(p.name for p in (out / "chunks").iterdir()) == [
+        f"chunk-0000{c}.parquet" for c in range(3)]
+    merged = merge_chunks(out, spec, complete=True)
+    assert_identical([{n: merged[n][i].item() if hasattr(merged[n][i], "item") else
+                       merged[n][i] for n in merged} for i in range(12)], whole.rows())
+
+
+@pytest.mark.parametrize(("n_runs", "parts", "sizes"), [
+    (16, 2, [8, 8]), (5, 2, [2, 3]), (1, 2, [1]), (7, 3, [2, 2, 3]), (3, 8, [1, 1, 1])])
+def test_a_chunk_is_split_into_near_equal_parts(n_runs: int, parts: int, sizes: list[int]
+                                                ) -> None:
+    from coopreach.sweep.run import _split_runs
+
+    got = _split_runs(list(range(n_runs)), parts)
+    assert [len(p) for p in got] == sizes
+    assert [r for p in got for r in p] == list(range(n_runs))

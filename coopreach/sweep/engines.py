@@ -151,14 +151,28 @@ def dask_summary(client: Any) -> str:
             f"{client.dashboard_link}{wait}")
 
 
-def _local_pool(workers: int | None, n_chunks: int) -> cf.ProcessPoolExecutor:
+def local_workers(workers: int | None, n_chunks: int) -> int:
+    """The processes of the local pool for ``n_chunks`` chunks.
+
+    ``workers`` (None: one per core), at most one per chunk.
+
+    Raises
+    ------
+    SweepError
+        ``workers`` is not an integer >= 1.
+    """
     n = workers or os.cpu_count() or 1
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise SweepError(f"workers must be an integer >= 1; received {workers!r}")
+    return min(n, max(n_chunks, 1))
+
+
+def _local_pool(workers: int | None, n_chunks: int) -> cf.ProcessPoolExecutor:
+    n = local_workers(workers, n_chunks)
     method = _start_method()
     ctx = multiprocessing.get_context(method)
     # Under forkserver the workers' parent is the fork server, not this process.
-    return cf.ProcessPoolExecutor(max_workers=min(n, max(n_chunks, 1)), mp_context=ctx,
+    return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx,
                                   initializer=_worker_init,
                                   initargs=(os.getpid(), method != "forkserver"))
 

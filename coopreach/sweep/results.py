@@ -30,8 +30,8 @@ class SweepResults:
     ----------
     columns : dict of str to ndarray
         ``run_id``, ``sample``, the parameters, the metrics of SPEC §5 (units in the names),
-        ``error``, ``error_type`` and ``elapsed_s`` (wall time per run, averaged over its
-        chunk [s]).
+        ``error``, ``error_type`` and ``elapsed_s`` (wall time per run, averaged over the
+        task that ran it: its chunk, or the part of its chunk a worker ran [s]).
     spec : SweepSpec or None
         The description, when read from a results folder.
     complete : bool

@@ -31,7 +31,7 @@ from ..files.atomic import atomic_write
 from . import tables
 from .checksums import check_finished, checksum_problem, record_checksum
 from .chunk import _one_line, run_chunk, run_chunks
-from .engines import _executor
+from .engines import _executor, local_workers
 from .lock import folder_lock
 from .parameters import _TABLES
 from .results import SweepResults
@@ -335,9 +335,11 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
                     _executor(executor, workers, scheduler, n_todo) as (ex, note, threads):
                 # the local pool is stopped as a whole; another executor's futures are
                 # cancelled one by one
+                local = executor is None and scheduler is None
                 _execute(spec, out, ex, todo, lambda: make_bar(note),
-                         cancel=executor is not None or scheduler is not None,
-                         group=(n_todo, threads) if threads else None, known=known)
+                         cancel=not local, group=(n_todo, threads) if threads else None,
+                         known=known,
+                         split=(n_todo, local_workers(workers, n_todo)) if local else None)
     finally:
         for bar in bars:
             bar.close()
@@ -373,11 +375,15 @@ def _checksummed(out: Path, done: dict[int, Path]) -> dict[int, Path]:
 def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
              make_bar: Callable[[], Any], cancel: bool = True,
              group: tuple[int, int] | None = None,
-             known: dict[int, tuple[str, Any]] | None = None) -> None:
+             known: dict[int, tuple[str, Any]] | None = None,
+             split: tuple[int, int] | None = None) -> None:
     """Submit the chunks of ``todo``, at most MAX_IN_FLIGHT at a time; write each as it arrives.
 
     ``group`` = (chunks to do, cluster threads) sends several chunks per task (Dask);
-    otherwise each task is one :func:`run_chunk`. The rows of a chunk are checked here as
+    otherwise each task is one :func:`run_chunk`. ``split`` = (chunks to do, workers): the
+    last ``chunks % workers`` chunks are each run as ``workers`` tasks of a part of their runs
+    (:func:`_split_runs`), so that no worker idles while another runs the last chunk alone;
+    a split chunk is written once all its parts are in. The rows of a chunk are checked here as
     they arrive, and its table and checksum written by one of :data:`WRITER_THREADS`
     threads (:func:`_write_chunk`); the progress bar counts a chunk once both are written.
     ``known`` receives, per chunk written, the SHA-256 and columns of its table
@@ -393,6 +399,9 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
     bar = None
     left = group[0] if group else 0
     known = {} if known is None else known
+    submitted = 0
+    pieces: dict[int, list[Any]] = {}  # a split chunk's rows, part by part (None: not in)
+    part_of: dict[cf.Future, int] = {}  # the part of its chunk each split task runs
 
     def save_rows(rows: Any, chunk: int) -> None:
         check_rows(rows, spec, chunk)
@@ -421,6 +430,12 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
         return errors
 
     def save(fut: cf.Future, chunks: list[int]) -> None:
+        if fut in part_of:
+            parts = pieces[chunks[0]]
+            parts[part_of.pop(fut)] = fut.result()
+            if all(p is not None for p in parts):
+                save_rows([row for p in parts for row in p], chunks[0])
+            return
         if group is None:
             save_rows(fut.result(), chunks[0])
             return
@@ -432,13 +447,22 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
             save_rows(rows, chunk)
 
     def fill() -> None:
-        nonlocal left
+        nonlocal left, submitted
         while sum(len(c) for c in pending.values()) < MAX_IN_FLIGHT:
             if group is None:
                 c = next(todo, None)
                 if c is None:
                     return
-                pending[ex.submit(run_chunk, data, list(spec.chunk_runs(c)))] = [c]
+                submitted += 1
+                runs = list(spec.chunk_runs(c))
+                if split is None or submitted <= split[0] - split[0] % split[1]:
+                    pending[ex.submit(run_chunk, data, runs)] = [c]
+                    continue
+                parts = _split_runs(runs, split[1])
+                pieces[c] = [None] * len(parts)
+                for i, part in enumerate(parts):
+                    fut = ex.submit(run_chunk, data, part)
+                    pending[fut], part_of[fut] = [c], i
                 continue
             size = min(MAX_CHUNKS_PER_TASK, max(1, -(-left // (TASKS_PER_THREAD * group[1]))))
             chunks = [c for _, c in zip(range(size), todo, strict=False)]
@@ -482,6 +506,13 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
     finally:
         if writer:
             writer[0].shutdown(wait=True)
+
+
+def _split_runs(runs: list[int], n: int) -> list[list[int]]:
+    """``runs`` cut into at most ``n`` consecutive parts of nearly equal sizes, none empty."""
+    n = max(1, min(n, len(runs)))
+    cuts = [len(runs) * i // n for i in range(n + 1)]
+    return [runs[a:b] for a, b in zip(cuts, cuts[1:], strict=False)]
 
 
 WRITER_THREADS = 8
