@@ -59,6 +59,7 @@ import json
 import math
 import os
 import platform
+import resource
 import statistics
 import sys
 import time
@@ -707,6 +708,15 @@ def main(argv: list[str] | None = None) -> int:
             return statistics.median(times)
 
         rates: dict[str, list[float]] = {"pinocchio": [], "generated": []}
+        # CPU time per run of the sweep's own process and of its pool's workers (children:
+        # with the memory sampler of _timed, a few ms a sweep), to split a run's cost into
+        # the engine's and the rest (worker, parent, IPC, all on the same cores)
+        cpu: dict[str, list[tuple[float, float]]] = {"pinocchio": [], "generated": []}
+
+        def children_cpu() -> float:
+            r = resource.getrusage(resource.RUSAGE_CHILDREN)
+            return r.ru_utime + r.ru_stime
+
         with tempfile.TemporaryDirectory(prefix="coopreach-dyn-") as tmp:
             for rep in range(1 if args.quick else 3):
                 for dyn in rates:
@@ -717,23 +727,32 @@ def main(argv: list[str] | None = None) -> int:
                         "fixed": {"q0_perturbation": 0.02},
                         "run": {"t_final": 10.0, "dt_out": DT_OUT, "chunk_size": 16,
                                 "dynamics": dyn}})
+                    c0, k0 = time.process_time(), children_cpu()
                     wall = _timed(spec, Path(tmp) / f"{dyn}-{rep}", workers=WORKERS)[0]
+                    cpu[dyn].append(((time.process_time() - c0) / n_sweep,
+                                     (children_cpu() - k0) / n_sweep))
                     rates[dyn].append(n_sweep / wall)
         engine_s = {dyn: engine_seconds(dyn) for dyn in rates}
         for dyn, r in rates.items():
             rps = statistics.median(r)
             # the ceiling: every worker busy in the engine alone, 2 / (engine time of one run)
             ceiling = WORKERS / engine_s[dyn]
+            parent_s = statistics.median(c[0] for c in cpu[dyn])
+            workers_s = statistics.median(c[1] for c in cpu[dyn])
             records.append(dict(workload="W1-dynamics-sweep", option=f"sweep, {dyn}",
                                 integrator="DOP853", us_per_step=0.0, whole_run_s=n_sweep / rps,
                                 peak_mib=0.0, ratio_to_baseline=statistics.median(rates[
                                     "pinocchio"]) / rps, dynamics=dyn, runs_per_s=rps,
                                 engine_s_per_run=engine_s[dyn], ceiling_runs_per_s=ceiling,
-                                share_of_ceiling=rps / ceiling))
+                                share_of_ceiling=rps / ceiling, parent_cpu_s_per_run=parent_s,
+                                workers_cpu_s_per_run=workers_s,
+                                overhead_cpu_s_per_run=parent_s + workers_s - engine_s[dyn]))
             print(f"W1-dynamics-sweep {n_sweep} runs of 10 s, {WORKERS} workers, {dyn}: "
                   f"{rps:.1f} runs/s; engine {engine_s[dyn] * 1e3:.2f} ms CPU per run, ceiling "
                   f"{WORKERS} / engine = {ceiling:.0f} runs/s, share {rps / ceiling:.0%} "
-                  f"(goal >= 80 %)")
+                  f"(goal >= 80 %); CPU per run: workers {workers_s * 1e3:.2f} ms + parent "
+                  f"{parent_s * 1e3:.2f} ms, of which not the engine "
+                  f"{(parent_s + workers_s - engine_s[dyn]) * 1e3:.2f} ms")
         ratio = statistics.median(rates["generated"]) / statistics.median(rates["pinocchio"])
         print(f"  {'':9s} sweep runs/s generated / pinocchio = {ratio:.2f} (goal >= 4)")
 
