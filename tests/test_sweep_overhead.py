@@ -250,3 +250,17 @@ def test_a_chunk_is_split_into_near_equal_parts(n_runs: int, parts: int, sizes: 
     got = _split_runs(list(range(n_runs)), parts)
     assert [len(p) for p in got] == sizes
     assert [r for p in got for r in p] == list(range(n_runs))
+
+
+def test_warming_the_caches_never_raises_and_changes_no_row(tmp_path: Path) -> None:
+    from coopreach.sweep.chunk import warm
+
+    bad = {"sweep": {"scenario": "planar2-shared-base"}, "grid": {"Kp_right": [80.0, 40.0]},
+           "run": {"t_final": T_SHORT, "chunk_size": 2}}  # run 0 breaks K_L = K_R
+    spec = SweepSpec.from_dict(bad)
+    warm(spec)  # run 0 raises GainError inside: the cache stays cold, nothing is raised
+    rows = run_sweep(spec, tmp_path / "bad", workers=1, progress=False).rows()
+    assert [r["error_type"] for r in rows] == ["GainError", ""]
+    warm(SweepSpec.from_dict({"sweep": {"scenario": "linear-1dof-ring"},
+                              "grid": {"n_arms": [3, 4]},
+                              "run": {"t_final": T_SHORT}}))  # a team: nothing to warm

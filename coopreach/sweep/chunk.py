@@ -7,6 +7,7 @@ it. A run that raises records its error in its row; the other runs go on.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections.abc import Mapping, Sequence
@@ -15,6 +16,7 @@ from typing import Any
 from ..codegen import use_dynamics
 from ..results.run_folder import run_metrics
 from ..sim import run_batch
+from ..sim.compiled import compile_loop, why_not_compiled
 from .reuse import LOOPS, run_key
 from .spec import SweepSpec
 
@@ -156,6 +158,28 @@ def _parameters(spec: SweepSpec, run_id: int) -> Any:
         return spec.parameters(run_id)
     except Exception:  # noqa: BLE001 - cannot happen for ids from chunk_runs
         return None
+
+
+def warm(spec: SweepSpec) -> None:
+    """Fill in this process the caches a worker fills at its first run; never raises.
+
+    Run 0's closed loop and engine are built once (the arms, their URDF checks, the engine's
+    generated dynamics and the imports behind them: ~50 ms the first time, a worker's first
+    chunk cost that much more than its next). A local pool forked after this starts warm,
+    and so does every later sweep of this process. Whatever raises here is left to the runs,
+    which report it in their rows.
+    """
+    if spec.is_team:
+        return
+    kw = spec.simulate_kwargs()
+    try:
+        with use_dynamics(kw["dynamics"]) if "dynamics" in kw else contextlib.nullcontext():
+            sc, label, _ = spec.setup(0)
+            loop = sc.closed_loop(label)
+            if why_not_compiled(loop) is None:
+                compile_loop(loop, checked=True)
+    except Exception:  # noqa: BLE001 - a cache left cold: the runs report their own errors
+        return
 
 
 def run_chunks(spec_data: Mapping[str, Any], chunks: Sequence[Sequence[int]]

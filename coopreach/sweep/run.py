@@ -30,8 +30,8 @@ from ..exceptions import CoopreachError, SweepError, WrongTypeError
 from ..files.atomic import atomic_write
 from . import tables
 from .checksums import check_finished, checksum_problem, record_checksum
-from .chunk import _one_line, run_chunk, run_chunks
-from .engines import _executor, local_workers
+from .chunk import _one_line, run_chunk, run_chunks, warm
+from .engines import _executor, _start_method, local_workers
 from .lock import folder_lock
 from .parameters import _TABLES
 from .results import SweepResults
@@ -329,6 +329,8 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
 
     t0 = time.perf_counter()
     known: dict[int, tuple[str, Any]] = {}  # the chunks written here: not read back
+    if n_todo and executor is None and scheduler is None and _start_method() == "fork":
+        warm(spec)  # the forked workers inherit what the first run fills
     try:
         if n_todo:
             with _deferring_stops(), \
