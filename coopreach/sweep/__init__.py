@@ -62,6 +62,8 @@ One concept per module, dependencies pointing down the list:
   checks and their translation into a scenario are :mod:`coopreach.scenarios.settings`)
 - ``normalise``: checking a raw description and filling in its defaults
 - ``spec``: :class:`SweepSpec`, :func:`load_spec`
+- ``reuse``: :class:`~coopreach.sweep.reuse.LoopCache`, a worker's closed loops kept by
+  their runs' parameter values (a run whose parameters repeat an earlier run's gets its loop)
 - ``chunk``: :func:`run_chunk`, which a worker runs
 - ``tables``: :func:`write_table`, :func:`read_table`, :func:`table_suffix`, chunk files
   and their checks

@@ -4,8 +4,10 @@ The folder is locked for the run (:func:`~coopreach.sweep.lock.folder_lock`). Ch
 table exists and passes its check (its bytes included: their SHA-256 is recorded in
 ``DIR/checksums/`` as each chunk is written, :mod:`~coopreach.sweep.checksums`) are not rerun;
 any other chunk file is set aside and its chunk recomputed, with a warning saying why. Each
-new chunk's table is written as it arrives, so an interrupted sweep keeps every finished
-chunk; at most :data:`MAX_IN_FLIGHT` chunks are submitted at a time, and no list of every
+new chunk's table is written as it arrives (by :data:`WRITER_THREADS` threads, whose fsyncs
+share the disk's flushes), so an interrupted sweep keeps every finished chunk, and the final
+merge takes the chunks written here from memory; at most :data:`MAX_IN_FLIGHT` chunks are
+submitted at a time, and no list of every
 chunk is ever built, so a huge sweep starts at once. A sweep larger than ``max_runs``
 (default :data:`DEFAULT_MAX_RUNS`) is refused before anything is enumerated or written. A
 progress bar shows runs/s.
