@@ -330,9 +330,11 @@ def spec_fields(system: Any, form: Any) -> dict[str, Any]:
         + [0] * (len(system.v_slices) - len(form.gravity)))
 
 
-_KEPT_SPECS: weakref.WeakKeyDictionary[Any, tuple[Any, Any]] = weakref.WeakKeyDictionary()
-"""Each live loop's combined controller and checked ``EngineSpec`` (:func:`compile_loop`);
-an entry goes with its loop (a loop does not change, and is left untouched)."""
+_KEPT_SPECS: weakref.WeakKeyDictionary[Any, tuple[Any, Any, Any]] = weakref.WeakKeyDictionary()
+"""Each live loop's ``(probe, combined controller, checked EngineSpec)`` (:func:`compile_loop`);
+an entry goes with its loop, which is left untouched (its terms do not change; the probe, the
+model's armature and gravity, catches a model changed in place, as the generated dynamics'
+cache does)."""
 _KEPT_PRIMITIVES: weakref.WeakKeyDictionary[Any, list[tuple[Any, Any]]] = (
     weakref.WeakKeyDictionary())
 """Each live loop's terms with their primitives (:func:`_term_primitives`)."""
@@ -359,16 +361,18 @@ def compile_loop(loop: Any, dynamics: str | None = None, checked: bool = False) 
     engine evaluates the arms' kinematics, gravity and ABA (:mod:`coopreach.codegen`).
     ``checked=True``: the caller has just found ``why_not_compiled(loop)`` to be ``None``.
 
-    Each call returns a new engine. The loop keeps its combined controller and its checked
-    ``EngineSpec`` (a loop does not change), so compiling it again, as a sweep does for every
-    run that reuses its loop (:mod:`coopreach.sweep.reuse`), only builds the engine from them.
+    Each call returns a new engine. A live loop's combined controller and checked
+    ``EngineSpec`` are kept (:data:`_KEPT_SPECS`), so compiling it again, as a sweep does for
+    every run that reuses its loop (:mod:`coopreach.sweep.reuse`), builds the engine from them.
     """
     if not checked and why_not_compiled(loop) is not None:
         return None
     system = loop.system
+    model = system.model
+    probe = (np.asarray(model.armature).tobytes(), np.asarray(model.gravity.linear).tobytes())
     kept = _KEPT_SPECS.get(loop)
-    if kept is not None:  # this loop's spec, its values checked when it was first built
-        form, spec = kept
+    if kept is not None and kept[0] == probe:  # its spec, checked when it was first built
+        _, form, spec = kept
         try:
             fast = _fastloop.FastLoop(spec)
         except ValueError as exc:  # pragma: no cover - the same spec built before
@@ -377,7 +381,7 @@ def compile_loop(loop: Any, dynamics: str | None = None, checked: bool = False) 
         form = combine([p for _, ps in _term_primitives(loop) for p in ps], system.nv)
         spec = engine_spec(**spec_fields(system, form))
         fast = new_engine(spec, finite_gains=False)
-        _KEPT_SPECS[loop] = (form, spec)
+        _KEPT_SPECS[loop] = (probe, form, spec)
     attach_dynamics(fast, system.model, [int(f) for f in system.ee_frame_ids],
                     [(sl.start, sl.stop - sl.start) for sl in system.v_slices], dynamics)
     for i, spring in enumerate(form.springs):
