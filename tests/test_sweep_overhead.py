@@ -264,3 +264,22 @@ def test_warming_the_caches_never_raises_and_changes_no_row(tmp_path: Path) -> N
     warm(SweepSpec.from_dict({"sweep": {"scenario": "linear-1dof-ring"},
                               "grid": {"n_arms": [3, 4]},
                               "run": {"t_final": T_SHORT}}))  # a team: nothing to warm
+
+
+def test_a_kept_engine_spec_follows_a_model_changed_in_place() -> None:
+    from coopreach import scenarios
+    from coopreach.sim.compiled import compile_loop
+
+    loop = scenarios.get("planar2-shared-base").closed_loop()
+    model = loop.system.model
+    q, v = np.array([0.3, -0.2, 0.5, 0.1]), np.array([0.1, 0.2, -0.3, 0.4])
+    before = compile_loop(loop, "pinocchio").acceleration(q, v)
+    np.testing.assert_array_equal(compile_loop(loop, "pinocchio").acceleration(q, v), before)
+    saved = model.armature.copy()
+    try:
+        model.armature = saved + 0.5  # in place: the same loop, the same model object
+        changed = compile_loop(loop, "pinocchio").acceleration(q, v)
+    finally:
+        model.armature = saved
+    assert not np.allclose(changed, before, rtol=1e-3, atol=0)  # 0.5 kg m² moves a by >> 0.1 %
+    np.testing.assert_array_equal(compile_loop(loop, "pinocchio").acceleration(q, v), before)
