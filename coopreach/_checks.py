@@ -58,7 +58,7 @@ def check_vector(value: Any, size: int, name: str, hint: str = "") -> Vector:
             f"{name} has shape {arr.shape}, expected ({size},){extra}; "
             f"pass a 1-D array of {size} numbers"
         )
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise DimensionError(f"{name} must be finite; received {arr.tolist()}")
     return arr
 
@@ -86,7 +86,7 @@ def check_matrix(value: Any, shape: tuple[int, int], name: str, diagonal_ok: boo
     if arr.shape != shape:
         forms = f"{shape}" + (f", a scalar, or a diagonal of length {shape[0]}" if square else "")
         raise DimensionError(f"{name} has shape {arr.shape}, expected {forms}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise DimensionError(f"{name} must be finite; received {arr.tolist()}")
     return arr
 
@@ -115,7 +115,7 @@ def check_positive_definite(A: Matrix, name: str, semi: bool = False, rtol: floa
     key = (arr.shape, arr.tobytes(), bool(semi), float(rtol))
     if key in _PASSED:
         return
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise GainError(f"{name} must be finite; received {arr.tolist()}")
     scale = max(float(np.max(np.abs(arr))), 1.0)
     if not all_close(arr, arr.T, rtol * scale):

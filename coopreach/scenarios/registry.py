@@ -209,11 +209,14 @@ def _check_field_types(sc: Any) -> None:
 
 
 _FIELD_TYPE_OK: dict[str, Callable[[Any], bool]] = {
-    "float": lambda v: isinstance(v, numbers.Real) and not isinstance(v, bool),
-    "int": lambda v: isinstance(v, numbers.Integral) and not isinstance(v, bool),
+    "float": lambda v: type(v) is float or (isinstance(v, numbers.Real)
+                                            and not isinstance(v, bool)),
+    "int": lambda v: type(v) is int or (isinstance(v, numbers.Integral)
+                                        and not isinstance(v, bool)),
     "bool": lambda v: isinstance(v, (bool, np.bool_)),
     "str": lambda v: isinstance(v, str)}
-"""The test of each scalar field annotation checked by :func:`_check_field_types`."""
+"""The test of each scalar field annotation checked by :func:`_check_field_types` (a plain
+float or int passes before the slower test of the numbers ABCs)."""
 _TYPED_FIELDS: dict[type, list[tuple[Any, str]]] = {}
 
 
