@@ -283,3 +283,20 @@ def test_a_kept_engine_spec_follows_a_model_changed_in_place() -> None:
         model.armature = saved
     assert not np.allclose(changed, before, rtol=1e-3, atol=0)  # 0.5 kg m² moves a by >> 0.1 %
     np.testing.assert_array_equal(compile_loop(loop, "pinocchio").acceleration(q, v), before)
+
+
+def test_a_dask_sweep_splits_its_last_chunks_too(tmp_path: Path) -> None:
+    from coopreach.sweep import run as run_module
+
+    raw = {**grid_spec(), "run": {**grid_spec()["run"], "chunk_size": 5}}  # 12 runs: 5, 5, 2
+    spec = SweepSpec.from_dict(raw)
+    whole = run_sweep(spec, tmp_path / "whole", executor=InlineExecutor(), progress=False)
+    out = tmp_path / "dask"
+    (out / "chunks").mkdir(parents=True)
+    (out / "checksums").mkdir()
+    ex = RecordingExecutor()  # as a cluster of 2 threads: tasks of run_chunks
+    run_module._execute(spec, out, ex, iter(range(3)), lambda: None, group=(3, 2))
+    assert ex.tasks == [[[0, 1, 2, 3, 4]], [[5, 6, 7, 8, 9]], [[10]], [[11]]]
+    merged = merge_chunks(out, spec, complete=True)
+    assert_identical([{n: merged[n][i].item() if hasattr(merged[n][i], "item") else
+                       merged[n][i] for n in merged} for i in range(12)], whole.rows())

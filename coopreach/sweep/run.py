@@ -384,10 +384,11 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
     """Submit the chunks of ``todo``, at most MAX_IN_FLIGHT at a time; write each as it arrives.
 
     ``group`` = (chunks to do, cluster threads) sends several chunks per task (Dask);
-    otherwise each task is one :func:`run_chunk`. ``split`` = (chunks to do, workers): the
-    last ``chunks % workers`` chunks are each run as ``workers`` tasks of a part of their runs
-    (:func:`_split_runs`), so that no worker idles while another runs the last chunk alone;
-    a split chunk is written once all its parts are in. The rows of a chunk are checked here as
+    otherwise each task is one :func:`run_chunk`. ``split`` = (chunks to do, workers) for
+    the local pool, or ``group`` for Dask: the last ``chunks % workers`` chunks are each run
+    as ``workers`` tasks of a part of their runs (:func:`_split_runs`), so that no worker
+    idles while another runs the last chunk alone; a split chunk is written once all its
+    parts are in. The rows of a chunk are checked here as
     they arrive, and its table and checksum written by one of :data:`WRITER_THREADS`
     threads (:func:`_write_chunk`); the progress bar counts a chunk once both are written.
     ``known`` receives, per chunk written, the SHA-256 and columns of its table
@@ -436,7 +437,13 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
     def save(fut: cf.Future, chunks: list[int]) -> None:
         if fut in part_of:
             parts = pieces[chunks[0]]
-            parts[part_of.pop(fut)] = fut.result()
+            got = fut.result()
+            if group is not None:  # run_chunks of one part: a list of one row list
+                if not isinstance(got, list) or len(got) != 1:
+                    raise SweepError(f"a task of a part of chunk {chunks[0]} came back with "
+                                     f"{type(got).__name__} rather than one row list")
+                got = got[0]
+            parts[part_of.pop(fut)] = got
             if all(p is not None for p in parts):
                 save_rows([row for p in parts for row in p], chunks[0])
             return
@@ -450,29 +457,43 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
         for rows, chunk in zip(got, chunks, strict=True):
             save_rows(rows, chunk)
 
+    # (chunks to do, workers or cluster threads): the chunks after the first `whole` (a
+    # multiple of the workers) run as one part per worker (_split_runs)
+    plan = split if group is None else group
+    whole = plan[0] - plan[0] % plan[1] if plan else None
+
+    def submit_parts(c: int) -> None:
+        parts = _split_runs(list(spec.chunk_runs(c)), plan[1])  # type: ignore[index]
+        pieces[c] = [None] * len(parts)
+        for i, part in enumerate(parts):
+            fut = (ex.submit(run_chunk, data, part) if group is None
+                   else ex.submit(run_chunks, data, [part]))
+            pending[fut], part_of[fut] = [c], i
+
     def fill() -> None:
         nonlocal left, submitted
         while sum(len(c) for c in pending.values()) < MAX_IN_FLIGHT:
+            if whole is not None and submitted >= whole:
+                c = next(todo, None)
+                if c is None:
+                    return
+                submitted, left = submitted + 1, left - 1
+                submit_parts(c)
+                continue
             if group is None:
                 c = next(todo, None)
                 if c is None:
                     return
                 submitted += 1
-                runs = list(spec.chunk_runs(c))
-                if split is None or submitted <= split[0] - split[0] % split[1]:
-                    pending[ex.submit(run_chunk, data, runs)] = [c]
-                    continue
-                parts = _split_runs(runs, split[1])
-                pieces[c] = [None] * len(parts)
-                for i, part in enumerate(parts):
-                    fut = ex.submit(run_chunk, data, part)
-                    pending[fut], part_of[fut] = [c], i
+                pending[ex.submit(run_chunk, data, list(spec.chunk_runs(c)))] = [c]
                 continue
             size = min(MAX_CHUNKS_PER_TASK, max(1, -(-left // (TASKS_PER_THREAD * group[1]))))
+            if whole is not None:
+                size = min(size, whole - submitted)
             chunks = [c for _, c in zip(range(size), todo, strict=False)]
             if not chunks:
                 return
-            left -= len(chunks)
+            submitted, left = submitted + len(chunks), left - len(chunks)
             pending[ex.submit(run_chunks, data,
                               [list(spec.chunk_runs(c)) for c in chunks])] = chunks
 
