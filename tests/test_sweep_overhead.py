@@ -300,3 +300,29 @@ def test_a_dask_sweep_splits_its_last_chunks_too(tmp_path: Path) -> None:
     merged = merge_chunks(out, spec, complete=True)
     assert_identical([{n: merged[n][i].item() if hasattr(merged[n][i], "item") else
                        merged[n][i] for n in merged} for i in range(12)], whole.rows())
+
+
+def test_stale_temporaries_are_removed_once_at_the_start_not_at_every_chunk(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import subprocess
+    import sys
+
+    from coopreach.files import atomic
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    spec = SweepSpec.from_dict(grid_spec())
+    stale = []
+    for folder, name in (("chunks", "chunk-00001.parquet"),
+                         ("checksums", "chunk-00001.parquet.sha256")):
+        (tmp_path / folder).mkdir(parents=True, exist_ok=True)
+        stale.append(tmp_path / folder / f".{name}.{dead}-0123456789ab.tmp")
+        stale[-1].write_bytes(b"half a table")
+    listings = []
+    scan = atomic._remove_stale
+    monkeypatch.setattr(atomic, "_remove_stale", lambda *a: listings.append(a) or scan(*a))
+    res = run_sweep(spec, tmp_path, executor=InlineExecutor(), progress=False)
+    assert res.complete and not any(p.exists() for p in stale)
+    # the two folders once, then sweep.toml's and results.parquet's own writes: none per chunk
+    chunk_scans = [a for a in listings if a[0].name in ("chunks", "checksums")]
+    assert chunk_scans == [(tmp_path / "chunks", None), (tmp_path / "checksums", None)]

@@ -92,14 +92,30 @@ def remove_stale_temps(path: Path) -> list[Path]:
     left by a killed writer; one whose PID runs may be another writer's work in progress and
     is kept. Returns what was removed.
     """
+    return _remove_stale(Path(path).parent, Path(path).name)
+
+
+def remove_stale_temps_in(folder: Path) -> list[Path]:
+    """:func:`remove_stale_temps` of every file of ``folder``: one listing of the folder.
+
+    For a writer of many files into one folder (a sweep's chunk tables), which writes them
+    with ``atomic_write(..., remove_stale=False)``: listing the folder after each write cost
+    2.7 ms per write with 6,250 files there, so the writes of a large sweep took time
+    quadratic in its chunks.
+    """
+    return _remove_stale(Path(folder), None)
+
+
+def _remove_stale(folder: Path, name: str | None) -> list[Path]:
+    """The stale temporaries in ``folder`` (of the file ``name``, or of any), removed."""
     removed = []
     try:
-        entries = list(os.scandir(path.parent))
+        entries = list(os.scandir(folder))
     except OSError:
         return removed
     for entry in entries:
         m = _TEMP.fullmatch(entry.name)
-        if m is None or m["name"] != path.name or _alive(int(m["pid"])):
+        if m is None or (name is not None and m["name"] != name) or _alive(int(m["pid"])):
             continue
         p = Path(entry.path)
         try:
@@ -208,14 +224,16 @@ def replace_folder(directory: Path, fill: Callable[[Path], Any]) -> Path:
     return directory
 
 
-def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "wb") -> None:
+def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "wb", *,
+                 remove_stale: bool = True) -> None:
     """Call ``write(fh)`` on a temporary sibling of ``path``, then rename it into place.
 
     The data are fsynced before the rename and the folder after it. The temporary file is
     created with ``open(..., "x")``, so the result gets the usual umask-based permissions
     (``tempfile.mkstemp`` would make it private, 0600). On any error the temporary file
     and the folders made for it are removed and ``path`` is left as it was; after success,
-    temporary siblings left by killed writers are removed (:func:`remove_stale_temps`).
+    temporary siblings left by killed writers are removed (:func:`remove_stale_temps`), unless
+    ``remove_stale`` is false (the caller removes them once, :func:`remove_stale_temps_in`).
 
     Raises
     ------
@@ -239,7 +257,8 @@ def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "wb") -> N
         remove_folders(made)
         raise
     fsync_dir(path.parent)
-    remove_stale_temps(path)
+    if remove_stale:
+        remove_stale_temps(path)
 
 
 # ---- reading .npz archives -----------------------------------------------------------------

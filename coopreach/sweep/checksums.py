@@ -32,17 +32,18 @@ def checksum_path(chunk_file: Path) -> Path:
     return chunk_file.parent.parent / CHECKSUM_DIR / f"{chunk_file.name}.sha256"
 
 
-def record_checksum(chunk_file: Path, sha256: str | None = None) -> Path:
+def record_checksum(chunk_file: Path, sha256: str | None = None, *,
+                    remove_stale: bool = True) -> Path:
     """Write the checksum file of ``chunk_file`` (just written) atomically; return its path.
 
     ``sha256``: the hex SHA-256 of the bytes the writer put in ``chunk_file``
     (:func:`~coopreach.sweep.tables.write_table`'s ``into``); by default the file is read
-    and hashed.
+    and hashed. ``remove_stale``: as for :func:`~coopreach.files.atomic.atomic_write`.
     """
     chunk_file = Path(chunk_file)
     line = f"{sha256 or file_sha256(chunk_file)}  {chunk_file.name}\n"
     target = checksum_path(chunk_file)
-    atomic_write(target, lambda fh: fh.write(line), mode="w")
+    atomic_write(target, lambda fh: fh.write(line), mode="w", remove_stale=remove_stale)
     return target
 
 

@@ -29,9 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import CoopreachError, SweepError, WrongTypeError
-from ..files.atomic import atomic_write
+from ..files.atomic import atomic_write, remove_stale_temps_in
 from . import tables
-from .checksums import check_finished, checksum_problem, record_checksum
+from .checksums import CHECKSUM_DIR, check_finished, checksum_problem, record_checksum
 from .chunk import _one_line, run_chunk, run_chunks, warm
 from .engines import _executor, _start_method, local_workers
 from .lock import folder_lock
@@ -205,10 +205,16 @@ def _check_folder(out: Path, spec: SweepSpec) -> None:
 
 
 def _prepare(out: Path, spec: SweepSpec) -> None:
-    """Under the lock: check ``out`` again, write its sweep.toml if new, make chunks/."""
+    """Under the lock: check ``out`` again, write its sweep.toml if new, make chunks/.
+
+    The temporary files that killed sweeps left in chunks/ and checksums/ are removed here,
+    once: the chunk writes of the run do not list those folders again.
+    """
     _check_folder(out, spec)
     try:
         (out / CHUNK_DIR).mkdir(exist_ok=True)
+        for folder in (out / CHUNK_DIR, out / CHECKSUM_DIR):  # left by killed sweeps
+            remove_stale_temps_in(folder)
         stored = out / "sweep.toml"
         if not stored.is_file():
             text = spec.to_toml()
@@ -555,9 +561,10 @@ def _write_chunk(out: Path, spec: SweepSpec, chunk: int, suffix: str, rows: Any,
     Adds ``(sha256, columns)`` of a Parquet table to ``known``.
     """
     into: dict[str, Any] = {}
+    # the folders' stale temporaries were removed at the start (_prepare), once
     path = write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk),
-                       into=into)
-    record_checksum(path, into.get("sha256"))  # after the table: a chunk without it reruns
+                       into=into, remove_stale=False)
+    record_checksum(path, into.get("sha256"), remove_stale=False)  # after the table
     if "sha256" in into:
         known[chunk] = (into["sha256"], into["columns"])
     return path

@@ -72,23 +72,24 @@ def _columns(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Any]]:
 
 def write_table(path: Path, rows: Sequence[Mapping[str, Any]],
                 meta: Mapping[str, Any] | None = None, *,
-                into: dict[str, Any] | None = None) -> Path:
+                into: dict[str, Any] | None = None, remove_stale: bool = True) -> Path:
     """Write rows to ``path`` (.parquet or .csv) atomically, with the record ``meta``.
 
     ``into`` (a dict), for a Parquet table: receives ``"sha256"``, the SHA-256 of the bytes
     written, and ``"columns"``, the columns as :func:`read_table` reads them back from those
     bytes (so that a sweep can merge the chunks it wrote without reading them again). A CSV
-    table leaves it empty.
+    table leaves it empty. ``remove_stale``: as for
+    :func:`~coopreach.files.atomic.atomic_write`.
     """
-    return write_columns(path, _columns(rows), meta, into=into)
+    return write_columns(path, _columns(rows), meta, into=into, remove_stale=remove_stale)
 
 
 def write_columns(path: Path, cols: Mapping[str, Sequence[Any] | np.ndarray],
                   meta: Mapping[str, Any] | None = None, *,
-                  into: dict[str, Any] | None = None) -> Path:
+                  into: dict[str, Any] | None = None, remove_stale: bool = True) -> Path:
     """Write columns (equal lengths) to ``path`` atomically, with the record ``meta``.
 
-    ``into``: as for :func:`write_table`.
+    ``into`` and ``remove_stale``: as for :func:`write_table`.
     """
     path = Path(path)
     record = json.dumps(dict(meta), separators=(",", ":")) if meta is not None else None
@@ -101,12 +102,13 @@ def write_columns(path: Path, cols: Mapping[str, Sequence[Any] | np.ndarray],
         if record is not None:
             table = table.replace_schema_metadata({META_KEY: record})
         if into is None:
-            atomic_write(path, lambda fh: pq.write_table(table, fh))
+            atomic_write(path, lambda fh: pq.write_table(table, fh),
+                         remove_stale=remove_stale)
         else:  # the same bytes, known before they go to the file
             buffer = io.BytesIO()
             pq.write_table(table, buffer)
             data = buffer.getvalue()
-            atomic_write(path, lambda fh: fh.write(data))
+            atomic_write(path, lambda fh: fh.write(data), remove_stale=remove_stale)
             into["sha256"] = hashlib.sha256(data).hexdigest()
             into["columns"] = _arrow_columns(table)
     else:
@@ -120,7 +122,7 @@ def write_columns(path: Path, cols: Mapping[str, Sequence[Any] | np.ndarray],
             w.writerows(zip(*[[repr(v) if isinstance(v, float) else v for v in c]
                               for c in lists], strict=True))
 
-        atomic_write(path, write, mode="w")
+        atomic_write(path, write, mode="w", remove_stale=remove_stale)
     return path
 
 
