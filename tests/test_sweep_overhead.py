@@ -326,3 +326,25 @@ def test_stale_temporaries_are_removed_once_at_the_start_not_at_every_chunk(
     # the two folders once, then sweep.toml's and results.parquet's own writes: none per chunk
     chunk_scans = [a for a in listings if a[0].name in ("chunks", "checksums")]
     assert chunk_scans == [(tmp_path / "chunks", None), (tmp_path / "checksums", None)]
+
+
+def test_a_failed_chunk_write_stops_the_sweep_and_keeps_the_others(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from coopreach.exceptions import SweepError
+    from coopreach.sweep import run as run_module
+
+    write = run_module.write_table
+
+    def failing(path: Path, *args: Any, **kwargs: Any) -> Any:
+        if path.name == "chunk-00001.parquet":
+            raise OSError(28, "No space left on device")
+        return write(path, *args, **kwargs)
+
+    monkeypatch.setattr(run_module, "write_table", failing)
+    with pytest.raises(SweepError, match=r"a chunk of the sweep failed \(OSError: \[Errno 28\] "
+                                         r"No space left on device\); the 2 finished chunks"):
+        run_sweep(grid_spec(), tmp_path, executor=InlineExecutor(), progress=False)
+    assert sorted(p.name for p in (tmp_path / "chunks").iterdir()) == [
+        "chunk-00000.parquet", "chunk-00002.parquet"]
+    monkeypatch.undo()
+    assert run_sweep(grid_spec(), tmp_path, executor=InlineExecutor(), progress=False).complete
