@@ -58,7 +58,7 @@ def check_vector(value: Any, size: int, name: str, hint: str = "") -> Vector:
             f"{name} has shape {arr.shape}, expected ({size},){extra}; "
             f"pass a 1-D array of {size} numbers"
         )
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise DimensionError(f"{name} must be finite; received {arr.tolist()}")
     return arr
 
@@ -86,9 +86,21 @@ def check_matrix(value: Any, shape: tuple[int, int], name: str, diagonal_ok: boo
     if arr.shape != shape:
         forms = f"{shape}" + (f", a scalar, or a diagonal of length {shape[0]}" if square else "")
         raise DimensionError(f"{name} has shape {arr.shape}, expected {forms}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise DimensionError(f"{name} must be finite; received {arr.tolist()}")
     return arr
+
+
+def all_close(a: Any, b: Any, atol: float) -> bool:
+    """``np.allclose(a, b, rtol=0.0, atol=atol)``, for float arrays, in a third of the time.
+
+    The same test entry by entry: ``|a − b| <= atol`` where ``b`` is finite, or ``a == b``
+    (so inf equals inf and NaN nothing). Gain checks run it a few times per loop built, and a
+    sweep builds a loop per run.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return bool((((np.abs(a - b) <= atol) & np.isfinite(b)) | (a == b)).all())
 
 
 def check_positive_definite(A: Matrix, name: str, semi: bool = False, rtol: float = 1e-12) -> None:
@@ -103,10 +115,10 @@ def check_positive_definite(A: Matrix, name: str, semi: bool = False, rtol: floa
     key = (arr.shape, arr.tobytes(), bool(semi), float(rtol))
     if key in _PASSED:
         return
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise GainError(f"{name} must be finite; received {arr.tolist()}")
     scale = max(float(np.max(np.abs(arr))), 1.0)
-    if not np.allclose(arr, arr.T, rtol=0.0, atol=rtol * scale):
+    if not all_close(arr, arr.T, rtol * scale):
         raise GainError(
             f"{name} must be symmetric; received {np.round(A, 6).tolist()}; "
             "use a symmetric (e.g. diagonal) gain matrix"

@@ -4,8 +4,10 @@ The folder is locked for the run (:func:`~coopreach.sweep.lock.folder_lock`). Ch
 table exists and passes its check (its bytes included: their SHA-256 is recorded in
 ``DIR/checksums/`` as each chunk is written, :mod:`~coopreach.sweep.checksums`) are not rerun;
 any other chunk file is set aside and its chunk recomputed, with a warning saying why. Each
-new chunk's table is written as it arrives, so an interrupted sweep keeps every finished
-chunk; at most :data:`MAX_IN_FLIGHT` chunks are submitted at a time, and no list of every
+new chunk's table is written as it arrives (by :data:`WRITER_THREADS` threads, whose fsyncs
+share the disk's flushes), so an interrupted sweep keeps every finished chunk, and the final
+merge takes the chunks written here from memory; at most :data:`MAX_IN_FLIGHT` chunks are
+submitted at a time, and no list of every
 chunk is ever built, so a huge sweep starts at once. A sweep larger than ``max_runs``
 (default :data:`DEFAULT_MAX_RUNS`) is refused before anything is enumerated or written. A
 progress bar shows runs/s.
@@ -27,11 +29,11 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import CoopreachError, SweepError, WrongTypeError
-from ..files.atomic import atomic_write
+from ..files.atomic import atomic_write, remove_stale_temps_in
 from . import tables
-from .checksums import check_finished, checksum_problem, record_checksum
-from .chunk import _one_line, run_chunk, run_chunks
-from .engines import _executor
+from .checksums import CHECKSUM_DIR, check_finished, checksum_problem, record_checksum
+from .chunk import _one_line, run_chunk, run_chunks, warm
+from .engines import _executor, _start_method, local_workers
 from .lock import folder_lock
 from .parameters import _TABLES
 from .results import SweepResults
@@ -203,10 +205,16 @@ def _check_folder(out: Path, spec: SweepSpec) -> None:
 
 
 def _prepare(out: Path, spec: SweepSpec) -> None:
-    """Under the lock: check ``out`` again, write its sweep.toml if new, make chunks/."""
+    """Under the lock: check ``out`` again, write its sweep.toml if new, make chunks/.
+
+    The temporary files that killed sweeps left in chunks/ and checksums/ are removed here,
+    once: the chunk writes of the run do not list those folders again.
+    """
     _check_folder(out, spec)
     try:
         (out / CHUNK_DIR).mkdir(exist_ok=True)
+        for folder in (out / CHUNK_DIR, out / CHECKSUM_DIR):  # left by killed sweeps
+            remove_stale_temps_in(folder)
         stored = out / "sweep.toml"
         if not stored.is_file():
             text = spec.to_toml()
@@ -328,20 +336,26 @@ def _run_locked(spec: SweepSpec, out: Path, executor: cf.Executor | None, worker
         return bar
 
     t0 = time.perf_counter()
+    known: dict[int, tuple[str, Any]] = {}  # the chunks written here: not read back
+    if n_todo and executor is None and scheduler is None and _start_method() == "fork":
+        warm(spec)  # the forked workers inherit what the first run fills
     try:
         if n_todo:
             with _deferring_stops(), \
                     _executor(executor, workers, scheduler, n_todo) as (ex, note, threads):
                 # the local pool is stopped as a whole; another executor's futures are
                 # cancelled one by one
+                local = executor is None and scheduler is None
                 _execute(spec, out, ex, todo, lambda: make_bar(note),
-                         cancel=executor is not None or scheduler is not None,
-                         group=(n_todo, threads) if threads else None)
+                         cancel=not local, group=(n_todo, threads) if threads else None,
+                         known=known,
+                         split=(n_todo, local_workers(workers, n_todo)) if local else None)
     finally:
         for bar in bars:
             bar.close()
     elapsed = time.perf_counter() - t0
-    cols = merge_chunks(out, spec, complete=True)  # every run id exactly once, or SweepError
+    # every run id exactly once, or SweepError
+    cols = merge_chunks(out, spec, complete=True, known=known)
     check_finished(out, spec)  # and every chunk's bytes as they were written
     final = out / f"results{tables.table_suffix()}"
     write_columns(final, cols, results_meta(spec))
@@ -370,29 +384,75 @@ def _checksummed(out: Path, done: dict[int, Path]) -> dict[int, Path]:
 
 def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
              make_bar: Callable[[], Any], cancel: bool = True,
-             group: tuple[int, int] | None = None) -> None:
+             group: tuple[int, int] | None = None,
+             known: dict[int, tuple[str, Any]] | None = None,
+             split: tuple[int, int] | None = None) -> None:
     """Submit the chunks of ``todo``, at most MAX_IN_FLIGHT at a time; write each as it arrives.
 
     ``group`` = (chunks to do, cluster threads) sends several chunks per task (Dask);
-    otherwise each task is one :func:`run_chunk`.
+    otherwise each task is one :func:`run_chunk`. ``split`` = (chunks to do, workers) for
+    the local pool, or ``group`` for Dask: the last ``chunks % workers`` chunks are each run
+    as ``workers`` tasks of a part of their runs (:func:`_split_runs`), so that no worker
+    idles while another runs the last chunk alone; a split chunk is written once all its
+    parts are in. The rows of a chunk are checked here as
+    they arrive, and its table and checksum written by one of :data:`WRITER_THREADS`
+    threads (:func:`_write_chunk`); the progress bar counts a chunk once both are written.
+    ``known`` receives, per chunk written, the SHA-256 and columns of its table
+    (:func:`~coopreach.sweep.tables.merge_chunks` then need not read it again). On any
+    error every write under way is finished before this returns or raises.
     """
     data = spec.to_dict()
     suffix = tables.table_suffix()
     pending: dict[cf.Future, list[int]] = {}
+    writes: dict[cf.Future, int] = {}
+    writer: list[cf.ThreadPoolExecutor] = []  # made at the first chunk (after the pool forks)
     written = 0
     bar = None
     left = group[0] if group else 0
+    known = {} if known is None else known
+    submitted = 0
+    pieces: dict[int, list[Any]] = {}  # a split chunk's rows, part by part (None: not in)
+    part_of: dict[cf.Future, int] = {}  # the part of its chunk each split task runs
 
     def save_rows(rows: Any, chunk: int) -> None:
-        nonlocal written
         check_rows(rows, spec, chunk)
-        path = write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk))
-        record_checksum(path)  # after the table: a chunk without it is recomputed
+        if not writer:
+            writer.append(cf.ThreadPoolExecutor(WRITER_THREADS,
+                                                thread_name_prefix="coopreach-chunk-writer"))
+        writes[writer[0].submit(_write_chunk, out, spec, chunk, suffix, rows, known)] = chunk
+
+    def saved(fut: cf.Future) -> None:
+        nonlocal written
+        chunk = writes.pop(fut)
+        fut.result()  # the write's error, if it failed
         written += 1
         if bar is not None:
             bar.update(len(spec.chunk_runs(chunk)))
 
+    def drain() -> list[BaseException]:
+        """Wait for every write under way; count those that succeeded, return the errors."""
+        errors = []
+        for fut in sorted(writes, key=writes.__getitem__):
+            try:
+                fut.exception()  # waits
+                saved(fut)
+            except Exception as exc:  # noqa: BLE001 - reported by the caller
+                errors.append(exc)
+        return errors
+
     def save(fut: cf.Future, chunks: list[int]) -> None:
+        if fut in part_of:
+            parts = pieces[chunks[0]]
+            got = fut.result()
+            if group is not None:  # run_chunks of one part: a list of one row list
+                if not isinstance(got, list) or len(got) != 1:
+                    raise SweepError(f"a task of a part of chunk {chunks[0]} came back with "
+                                     f"{type(got).__name__} rather than one row list")
+                got = got[0]
+            parts[part_of.pop(fut)] = got
+            if all(p is not None for p in parts):
+                save_rows([row for p in parts for row in p], chunks[0])
+            return
         if group is None:
             save_rows(fut.result(), chunks[0])
             return
@@ -403,30 +463,57 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
         for rows, chunk in zip(got, chunks, strict=True):
             save_rows(rows, chunk)
 
+    # (chunks to do, workers or cluster threads): the chunks after the first `whole` (a
+    # multiple of the workers) run as one part per worker (_split_runs)
+    plan = split if group is None else group
+    whole = plan[0] - plan[0] % plan[1] if plan else None
+
+    def submit_parts(c: int) -> None:
+        parts = _split_runs(list(spec.chunk_runs(c)), plan[1])  # type: ignore[index]
+        pieces[c] = [None] * len(parts)
+        for i, part in enumerate(parts):
+            fut = (ex.submit(run_chunk, data, part) if group is None
+                   else ex.submit(run_chunks, data, [part]))
+            pending[fut], part_of[fut] = [c], i
+
     def fill() -> None:
-        nonlocal left
+        nonlocal left, submitted
         while sum(len(c) for c in pending.values()) < MAX_IN_FLIGHT:
+            if whole is not None and submitted >= whole:
+                c = next(todo, None)
+                if c is None:
+                    return
+                submitted, left = submitted + 1, left - 1
+                submit_parts(c)
+                continue
             if group is None:
                 c = next(todo, None)
                 if c is None:
                     return
+                submitted += 1
                 pending[ex.submit(run_chunk, data, list(spec.chunk_runs(c)))] = [c]
                 continue
             size = min(MAX_CHUNKS_PER_TASK, max(1, -(-left // (TASKS_PER_THREAD * group[1]))))
+            if whole is not None:
+                size = min(size, whole - submitted)
             chunks = [c for _, c in zip(range(size), todo, strict=False)]
             if not chunks:
                 return
-            left -= len(chunks)
+            submitted, left = submitted + len(chunks), left - len(chunks)
             pending[ex.submit(run_chunks, data,
                               [list(spec.chunk_runs(c)) for c in chunks])] = chunks
 
     try:
         fill()
         bar = make_bar()
-        while pending:
-            finished, _ = cf.wait(pending, timeout=STOP_POLL_S, return_when=cf.FIRST_COMPLETED)
-            for fut in sorted(finished, key=lambda f: pending[f][0]):
+        while pending or writes:
+            finished, _ = cf.wait([*pending, *writes], timeout=STOP_POLL_S,
+                                  return_when=cf.FIRST_COMPLETED)
+            for fut in sorted((f for f in finished if f in pending),
+                              key=lambda f: pending[f][0]):
                 save(fut, pending.pop(fut))
+            for fut in sorted((f for f in finished if f in writes), key=writes.__getitem__):
+                saved(fut)
             _check_stop()
             fill()
     except BaseException as exc:
@@ -440,8 +527,44 @@ def _execute(spec: SweepSpec, out: Path, ex: cf.Executor, todo: Iterator[int],
                 except (CoopreachError, OSError) as later:
                     log.warning("chunk %s is not saved: %s",
                                 ", ".join(str(c) for c in chunks), later)
+        for later in drain():
+            log.warning("a chunk is not saved: %s", later)
         if isinstance(exc, (KeyboardInterrupt, CoopreachError)):
             raise
         what = _one_line(f"{type(exc).__name__}: {exc}", 300)
         raise SweepError(f"a chunk of the sweep failed ({what}); the "
                          f"{written} finished chunks are kept: rerun to resume") from exc
+    finally:
+        if writer:
+            writer[0].shutdown(wait=True)
+
+
+def _split_runs(runs: list[int], n: int) -> list[list[int]]:
+    """``runs`` cut into at most ``n`` consecutive parts of nearly equal sizes, none empty."""
+    n = max(1, min(n, len(runs)))
+    cuts = [len(runs) * i // n for i in range(n + 1)]
+    return [runs[a:b] for a, b in zip(cuts, cuts[1:], strict=False)]
+
+
+WRITER_THREADS = 8
+"""Threads that write chunk tables and their checksums at once. Each write waits on the
+disk (every atomic write fsyncs its file and its folder: ~4 ms per fsync here), and
+fsyncs waiting together share the disk's flushes (16 at once took 12 ms on this machine,
+one after the other 68 ms), so that the parent keeps up with workers that send a chunk
+every few milliseconds."""
+
+
+def _write_chunk(out: Path, spec: SweepSpec, chunk: int, suffix: str, rows: Any,
+                 known: dict[int, tuple[str, Any]]) -> Path:
+    """Write chunk ``chunk``'s table, then its checksum (of the bytes written); its path.
+
+    Adds ``(sha256, columns)`` of a Parquet table to ``known``.
+    """
+    into: dict[str, Any] = {}
+    # the folders' stale temporaries were removed at the start (_prepare), once
+    path = write_table(chunk_path(out, chunk, suffix), rows, chunk_meta(spec, chunk),
+                       into=into, remove_stale=False)
+    record_checksum(path, into.get("sha256"), remove_stale=False)  # after the table
+    if "sha256" in into:
+        known[chunk] = (into["sha256"], into["columns"])
+    return path
