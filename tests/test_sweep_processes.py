@@ -36,11 +36,17 @@ scenario = "planar2-shoulders"
 lam = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
 left_mass_scale = [1.0, 2.0, 3.0, 4.0]
 [run]
-t_final = 200.0
+t_final = 2000.0
+method = "rk4"
+dt_out = 0.1
 chunk_size = 1
 """
-"""40 runs of 200 s simulated time, ~0.6 s of work each here: a sweep busy for ~12 s on two
-workers, so that it is still running when killed a few seconds after its start."""
+"""40 runs of 2000 s simulated time on fixed-step RK4 (dt = 1 ms: 8e6 evaluations each), ~0.6 s
+of work each here: a sweep busy for ~12 s on two workers, so that it is still running when
+killed a few seconds after its start. A fixed step count keeps the work from shrinking as
+the engine gets faster (the adaptive 200 s runs this spec had took 0.6 s each when it was
+written, 0.04 s with issue 28's engine, and the sweep ended before the test's second
+process came)."""
 START_S = 60.0
 """Longest wait for the sweep to reach the state a test needs (imports, first chunks) [s]."""
 GONE_S = 5.0
