@@ -17,7 +17,7 @@ import pytest
 from coopreach import scenarios
 from coopreach.closed_loop import ClosedLoop
 from coopreach.codegen import lanes
-from coopreach.sim import available, compile_loop, simulate_batch
+from coopreach.sim import available, compile_loop, compiled, simulate_batch
 from coopreach.sim.common import BLOWUP_LIMIT, last_interval, output_times, steps_per_sample
 from coopreach.sim.compiled import lane_groups, lanes_available, run_many, run_many_lanes
 
@@ -69,7 +69,9 @@ def batch():
 
 @pytest.mark.parametrize("rk4", [True, False], ids=["rk4", "euler"])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_fixed_step_lanes_equal_run_many(batch, rk4: bool, threads: int) -> None:
+def test_fixed_step_lanes_equal_run_many(batch, rk4: bool, threads: int,
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(compiled, "EULER_LANES_MIN_NV", 0)  # the planar pair's Euler too
     _, fasts, q0s = batch
     v0s = [np.zeros(4)] * len(fasts)
     groups, rest = lane_groups(fasts)
@@ -132,3 +134,24 @@ def test_the_fixed_state_machine_alone_is_run_fixed(batch) -> None:
         for a, b in zip(run_lanes_fixed(fasts, q0s, v0s, *args, lib=None),
                         run_many(fasts, q0s, v0s, *args), strict=True):
             _same(a, b)
+
+
+@pytest.mark.parametrize("rk4", [True, False], ids=["rk4", "euler"])
+def test_euler_batches_of_small_models_skip_the_lanes(batch, rk4: bool,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """seed 000's pair (nv = 4 < EULER_LANES_MIN_NV): Euler one run per call, RK4 in lanes."""
+    _, fasts, q0s = batch
+    calls: list[int] = []
+    real = compiled.run_lanes_fixed
+
+    def spy(fasts_: list, *args: object, **kw: object) -> list:
+        calls.append(len(fasts_))
+        return real(fasts_, *args, **kw)
+
+    monkeypatch.setattr(compiled, "run_lanes_fixed", spy)
+    v0s = [np.zeros(4)] * len(fasts)
+    args = (*_settings(), rk4, BLOWUP_LIMIT, 1)
+    for a, b in zip(run_many_lanes(fasts, q0s, v0s, *args), run_many(fasts, q0s, v0s, *args),
+                    strict=True):
+        _same(a, b)
+    assert calls == ([len(fasts)] if rk4 else [])

@@ -554,15 +554,27 @@ def run_lanes_fixed(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any]
         groups)
 
 
+EULER_LANES_MIN_NV = 8
+"""Fewest joints of a model whose explicit-Euler batches run in the lanes. Engine CPU per
+step, lanes / one run per call, 32 runs (2026-12-24, this 2-core machine): seed 000's pair
+(nv = 4) 1.12, the planar 4-link pair (8) 0.89, the Panda pair (14) 0.56; RK4 (four
+evaluations a step) 0.98, 0.73 and 0.47, so RK4 batches always use them."""
+
+
 def run_many_lanes(fasts: Sequence[Any], q0s: Sequence[Any], v0s: Sequence[Any], dt: float,
                    every: int, n_out: int, last_dt: float, last_steps: int, rk4: bool,
                    blowup: float, threads: int) -> list[Any]:
     """:func:`run_many`, the runs of one model's generated dynamics in SIMD lanes.
 
     The same arguments and results, run for run (``tests/test_lanes_fixed.py``): the groups
-    of :func:`lane_groups` go to :func:`run_lanes_fixed`, the rest to :func:`run_many`.
+    of :func:`lane_groups` go to :func:`run_lanes_fixed` (Euler's only for models of
+    :data:`EULER_LANES_MIN_NV` joints or more), the rest to :func:`run_many`.
     """
     groups, rest = lane_groups(fasts)
+    if not rk4:  # Euler: one evaluation a step, the lanes pay only for larger models
+        small = [(lib, idx) for lib, idx in groups if len(v0s[idx[0]]) < EULER_LANES_MIN_NV]
+        groups = [g for g in groups if g not in small]
+        rest = sorted(rest + [i for _, idx in small for i in idx])
     out: list[Any] = [None] * len(fasts)
     settings = (dt, every, n_out, last_dt, last_steps, rk4, blowup, threads)
     for lib, idx in groups:
