@@ -412,8 +412,9 @@ def lane_dynamics(functions: dict[str, Any], nv: int) -> LaneDynamics | None:
     try:
         for attempt in range(2):
             if not path.exists():
-                print(f"coopreach: compiling the {WIDTH}-lane dynamics of a {nv}-joint model "
-                      f"(once; cached in {folder})", file=sys.stderr, flush=True)
+                print(f"coopreach: compiling the one-run and {WIDTH}-lane dynamics of a "
+                      f"{nv}-joint model (once; cached in {folder})", file=sys.stderr,
+                      flush=True)
                 _build(functions, stem, cc, simd, folder)
             try:
                 codegen._check_whole(path)
