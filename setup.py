@@ -26,10 +26,10 @@ constraint dynamics; 44), the Pinocchio algorithms (ABA, Jacobians, gravity; 19)
 diagnostics (kinematics, CRBA; 12), the pybind11 bindings (12) and the model builder (9),
 then ``integration.cpp``, which compiles the Eigen-only sources (``EIGEN_ONLY``) as one
 unit (10 against 14.8 for the five apart: Eigen and loop.hpp are parsed once)."""
-EIGEN_ONLY = ["adaptive.cpp", "integrators.cpp", "wave.cpp", "sampled.cpp", "camera.cpp",
-              "generated.cpp", "lanes.cpp"]
+EIGEN_ONLY = ["stepper.cpp", "adaptive.cpp", "integrators.cpp", "wave.cpp", "sampled.cpp",
+              "camera.cpp", "generated.cpp", "lanes.cpp"]
 HEADERS = ["loop.hpp", "pin_model.hpp", "aba_world.hpp", "dop853.hpp", "rk45.hpp", "camera.hpp",
-           "carry.hpp", "carry_bindings.hpp", "generated.hpp", "lanes.hpp"]
+           "carry.hpp", "carry_bindings.hpp", "generated.hpp", "lanes.hpp", "stepper.hpp"]
 GLUE_OPT = {"bindings.cpp": "-O1", "model.cpp": "-O1"}
 """Units that run no per-step arithmetic (the pybind11 glue, the model builder, once per
 loop) build at -O1 when the others build at -O3: 5 s of CPU less to install (bindings 15.0

@@ -2,8 +2,9 @@
 // loops of one model whose right-hand sides are evaluated L at a time by the lane versions
 // of the generated kinematics, gravity and ABA (inputs and outputs interleaved by lane,
 // entry e of lane l at [e * L + l]). Each run keeps its own DOP853/RK45 step, rejections,
-// dense output, budget and status, stepped by an ask/tell state machine whose arithmetic is
-// FastLoop::run_adaptive's, in the same order. Eigen only (compiled in integration.cpp).
+// dense output, budget and status, stepped by the ask/tell state machine that
+// FastLoop::run_adaptive drives too (stepper.hpp's Stepper). Eigen only (compiled in
+// integration.cpp).
 #pragma once
 
 #include <cstdint>
