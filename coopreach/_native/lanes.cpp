@@ -92,7 +92,7 @@ class LaneRunner {
         tau_[e * L + l] = tau(e);
         v_[e * L + l] = s.v(e);
       }
-      *s.rate = rate(lp, s.v);  // reads the torque's rates: before the next lane's torque
+      if (s.rate) *s.rate = rate(lp, s.v);  // the torque's rates: before the next lane's
     }
     bool aba = false;
     for (int l = 0; l < L; ++l) aba = aba || (loops[l] && st[l].req.a);

@@ -21,7 +21,7 @@ using Clock = std::chrono::steady_clock;
 
 // What a run asks for: a = ABA(q, v, tau(t, q, v)) into a (nv doubles) and the dissipation
 // rate at v into rate (FastLoop::acceleration_at, then FastLoop::rate); a == nullptr: the
-// torque and the rate only (FastLoop::torques_at, then rate).
+// torque and the rate only (FastLoop::torques_at, then rate); rate == nullptr: no rate.
 struct Request {
   double t = 0.0;
   VectorXd q, v;
@@ -36,7 +36,7 @@ inline void answer(const Request& r, FastLoop& loop) {
     Eigen::Map<VectorXd>(r.a, r.v.size()) = loop.acceleration_at(r.t, r.q, r.v);
   else
     loop.torques_at(r.t, r.q, r.v);
-  *r.rate = loop.rate(r.v);
+  if (r.rate) *r.rate = loop.rate(r.v);
 }
 
 // What an adaptive run takes beyond its state, method and budget (FastLoop::run_adaptive's
@@ -156,10 +156,20 @@ class Stepper {
   bool too_stiff(double t_now);
 };
 
-// One fixed-step run, RK4 or semi-implicit Euler: FastLoop::run_fixed (integrators.cpp) with
-// t0 = 0 and no torque or wave samples (run_many_fixed's case), statement for statement,
-// stepped by requests as Stepper is. Euler's second request is its torques_at(t, q, v), for
-// the rate.
+// What a fixed-step run takes beyond its state and steps (FastLoop::run_fixed's arguments;
+// the defaults are a lane's run: run_many_fixed's case).
+struct FixedOptions {
+  double t0 = 0.0;                  // the start time [s]
+  const VectorXd* times = nullptr;  // n_out: t restarts at times(i) at sample i (t0 ignored)
+  bool torques = false;             // out.Tau: the torque at the samples (torques_at)
+  bool live = false;  // out.Live: each wave's storage and supply at them (with torques)
+};
+
+// One fixed-step run, RK4 or semi-implicit Euler on the manifold (FastLoop::integrate),
+// exactly like coopreach/integrators.py, stepped by requests as Stepper is: FastLoop::run_fixed
+// drives it, answering each request itself, and so do the lanes (run_many_fixed's case).
+// A delayed loop records its past at each step's start. Euler's second request is its
+// torques_at(t, q, v), for the rate; its first asks for no rate.
 class FixedStepper {
  public:
   Request req;
@@ -167,19 +177,27 @@ class FixedStepper {
   FixedRun out;
 
   void start(FastLoop* loop, const VectorXd& q0, const VectorXd& v0, double dt, int every,
-             int n_out, double last_dt, int last_steps, bool rk4, double blowup);
+             int n_out, double last_dt, int last_steps, bool rk4, double blowup,
+             const FixedOptions& options = FixedOptions());
   void resume();
   void charge(double) {}  // no wall-time budget
 
  private:
   FastLoop* loop_ = nullptr;
-  double dt_ = 0.0, last_dt_ = 0.0, blowup_ = 0.0;
+  double dt_ = 0.0, last_dt_ = 0.0, blowup_ = 0.0, t0_ = 0.0;
   int every_ = 0, n_out_ = 0, last_steps_ = 0, pc_ = 0;
-  bool rk4_ = true;
+  bool rk4_ = true, rec_ = false, torques_ = false, live_ = false;
+  const VectorXd* times_ = nullptr;
   VectorXd q_, v_, q2_, q3_, q4_, v2_, v3_, v4_, a1_, a2_, a3_, a4_, tmp_, dq_;
   double d_ = 0.0, t_ = 0.0, h_ = 0.0, h2_ = 0.0, r1_ = 0.0, r2_ = 0.0, r3_ = 0.0, r4_ = 0.0;
-  double r_unused_ = 0.0;
   int i_ = 0, s_ = 0, steps_ = 0;
+
+  // sample i's torque (and waves) at the run's t, q, v
+  void sample_torques(int i) {
+    if (torques_) out.Tau.row(i) = loop_->torques_at(t_, q_, v_).transpose();
+    if (torques_ && live_ && loop_->n_waves() > 0)
+      loop_->wave_audit(t_, v_, out.Live.row(i).data());
+  }
 };
 
 }  // namespace coopreach_step
