@@ -371,7 +371,7 @@ class StiffnessWatch:
     windows (:data:`STIFF_CHECKS`, :data:`STIFF_WINDOW_S`, :data:`STIFF_MIN_EVALUATIONS`)
     and projects the evaluations the
     whole run would need; :data:`STIFF_STRIKES` windows in a row over :data:`STIFF_FACTOR`
-    times the budget stop the run. The compiled engine (coopreach/_native/adaptive.cpp)
+    times the budget stop the run. The compiled engine (coopreach/_native/stepper.cpp)
     does the same with the same constants.
 
     Parameters

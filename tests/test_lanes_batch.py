@@ -3,9 +3,9 @@
 ``run_many_adaptive_lanes`` (what ``simulate_batch`` and sweep chunks call) evaluates the
 right-hand sides of 4 runs of one model per call (``coopreach.codegen.lanes``: the generated
 kinematics, gravity and ABA written again over 4-double vectors), each run stepped by its
-own ask/tell state machine (``lanes.cpp``), which is ``FastLoop::run_adaptive``'s code. A
-lane's arithmetic is the scalar function's operation for operation, and the state machine's
-the single run's statement for statement, so every number of every run (samples, step
+own ask/tell state machine (``stepper.cpp``'s ``Stepper``, which ``FastLoop::run_adaptive``
+drives too). A lane's arithmetic is the scalar function's operation for operation, and the
+state machine is the single run's, so every number of every run (samples, step
 counts, status, where it stopped) equals ``run_many_adaptive``'s exactly: these tests
 compare with ``==``, no tolerance.
 """

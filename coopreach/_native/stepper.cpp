@@ -84,7 +84,8 @@ void Stepper::start(const VectorXd& q0, const VectorXd& v0, const VectorXd* t_ou
       if (tb > 0.0 && tb < t_final_) ends_.push_back(tb);
     }
   ends_.push_back(t_final_);
-  for (VectorXd* x : {&y_, &y_new_, &f_, &y_old_, &ys_, &scale_, &err5_, &err3_, &tmp_, &dy_})
+  for (VectorXd* x : {&y_, &y_new_, &f_, &y_old_, &ys_, &scale_, &err5_, &err3_, &tmp_, &dy_,
+                      &acc_})
     x->resize(n_);
   K_.resize(n_, dop853::N_STAGES_EXTENDED);
   F_.resize(n_, dop853::INTERPOLATOR_POWER);

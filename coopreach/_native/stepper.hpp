@@ -93,6 +93,7 @@ class Stepper {
   double ck_t_ = 0.0, ck_wall_ = 0.0;
   int strikes_ = 0;
   VectorXd y_, y_new_, f_, y_old_, ys_, scale_, err5_, err3_, tmp_, dy_;
+  mutable VectorXd acc_;  // stage_point's sum
   MatrixXd K_, F_;
   // run_adaptive's locals
   int i_ = 0, s_ = 0, e_ = 0;
@@ -101,8 +102,10 @@ class Stepper {
   bool rejected_ = false;
 
   const double* a_row(int s) const { return dp5_ ? rk45::A[s] : dop853::A[s]; }
-  // o = sum_j w_j K_j over the first m stages (numpy's K[:m].T @ w): o_e = 0 + w_j K_je
-  // in the order of j, each element's sum in a register (independent chains)
+  // o = sum_j w_j K_j over the first m stages (numpy's K[:m].T @ w) as Eigen's o.setZero();
+  // o += w_j K_j sums it: o_e = 0 + w_j K_je in the order of j, a column at a time (loops
+  // over e the compiler vectorises; a register per element took 2.5 % more time per
+  // evaluation of the Panda pair's lone run), the zero weights skipped
   void combine(const double* w, int m, VectorXd& o) const {
     const int n = n_;
     double* res = o.data();
@@ -110,13 +113,14 @@ class Stepper {
     int nz[dop853::N_STAGES_EXTENDED], nnz = 0;
     for (int j = 0; j < m; ++j)
       if (w[j] != 0.0) nz[nnz++] = j;
-    for (int e = 0; e < n; ++e) {
-      double acc = 0.0;
-      for (int t = 0; t < nnz; ++t) acc += w[nz[t]] * K[e + static_cast<long>(nz[t]) * n];
-      res[e] = acc;
+    for (int e = 0; e < n; ++e) res[e] = 0.0;
+    for (int t = 0; t < nnz; ++t) {
+      const double wj = w[nz[t]];
+      const double* Kj = K + static_cast<long>(nz[t]) * n;
+      for (int e = 0; e < n; ++e) res[e] += wj * Kj[e];
     }
   }
-  // o = y + (sum_j w_j K_j) h, the sum as combine's (combine, then y + dy * h, in one pass)
+  // o = y + (sum_j w_j K_j) h, the sum as combine's (combine, then y + dy * h)
   void stage_point(const double* w, int m, const VectorXd& y, double h, VectorXd& o) const {
     const int n = n_;
     const double* K = K_.data();
@@ -125,11 +129,14 @@ class Stepper {
     int nz[dop853::N_STAGES_EXTENDED], nnz = 0;
     for (int j = 0; j < m; ++j)
       if (w[j] != 0.0) nz[nnz++] = j;
-    for (int e = 0; e < n; ++e) {
-      double acc = 0.0;
-      for (int t = 0; t < nnz; ++t) acc += w[nz[t]] * K[e + static_cast<long>(nz[t]) * n];
-      res[e] = yy[e] + acc * h;
+    double* acc = acc_.data();
+    for (int e = 0; e < n; ++e) acc[e] = 0.0;
+    for (int t = 0; t < nnz; ++t) {
+      const double wj = w[nz[t]];
+      const double* Kj = K + static_cast<long>(nz[t]) * n;
+      for (int e = 0; e < n; ++e) acc[e] += wj * Kj[e];
     }
+    for (int e = 0; e < n; ++e) res[e] = yy[e] + acc[e] * h;
   }
   bool finite(const VectorXd& y) const {
     const auto qv = y.head(2 * nv_);
