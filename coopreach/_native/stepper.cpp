@@ -87,6 +87,8 @@ void Stepper::start(const VectorXd& q0, const VectorXd& v0, const VectorXd* t_ou
   for (VectorXd* x : {&y_, &y_new_, &f_, &y_old_, &ys_, &scale_, &err5_, &err3_, &tmp_, &dy_,
                       &acc_})
     x->resize(n_);
+  qb_.resize(nv_);
+  vb_.resize(nv_);
   K_.resize(n_, dop853::N_STAGES_EXTENDED);
   F_.resize(n_, dop853::INTERPOLATOR_POWER);
   ck_evaluations_ = ck_steps_ = 0;
@@ -141,9 +143,11 @@ bool Stepper::too_stiff(double t_now) {
 #define STEP_ASK(point, time, y, dst)                     \
   do {                                                    \
     req.t = (time);                                       \
-    req.q = (y).head(nv_);                                \
-    req.v = (y).segment(nv_, nv_);                        \
-    Eigen::Map<VectorXd>((dst), nv_) = req.v;             \
+    qb_ = (y).head(nv_);                                  \
+    vb_ = (y).segment(nv_, nv_);                          \
+    Eigen::Map<VectorXd>((dst), nv_) = vb_;               \
+    req.q = &qb_;                                         \
+    req.v = &vb_;                                         \
     req.a = (dst) + nv_;                                  \
     req.rate = (dst) + 2 * nv_;                           \
     pc_ = (point);                                        \
@@ -392,8 +396,8 @@ void FixedStepper::start(FastLoop* loop, const VectorXd& q0, const VectorXd& v0,
 #define FIXED_ASK(point, time, qq, vv, aa, rr) \
   do {                                         \
     req.t = (time);                            \
-    req.q = (qq);                              \
-    req.v = (vv);                              \
+    req.q = &(qq);                             \
+    req.v = &(vv);                             \
     req.a = (aa);                              \
     req.rate = (rr);                           \
     pc_ = (point);                             \
@@ -401,7 +405,10 @@ void FixedStepper::start(FastLoop* loop, const VectorXd& q0, const VectorXd& v0,
     case (point):;                             \
   } while (0)
 
-void FixedStepper::resume() {
+// flatten: the vector statements between the requests inlined in resume (they were calls out
+// of it): the Panda pair's lone RK4 run 2.7 % more time per evaluation than run_fixed's own
+// loop without it, 0.3 % with it
+__attribute__((flatten)) void FixedStepper::resume() {
   switch (pc_) {
     case 0:
       d_ = 0.0;

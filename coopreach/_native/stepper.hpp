@@ -22,9 +22,11 @@ using Clock = std::chrono::steady_clock;
 // What a run asks for: a = ABA(q, v, tau(t, q, v)) into a (nv doubles) and the dissipation
 // rate at v into rate (FastLoop::acceleration_at, then FastLoop::rate); a == nullptr: the
 // torque and the rate only (FastLoop::torques_at, then rate); rate == nullptr: no rate.
+// q and v point to the stepper's vectors (unchanged until it is resumed).
 struct Request {
   double t = 0.0;
-  VectorXd q, v;
+  const VectorXd* q = nullptr;
+  const VectorXd* v = nullptr;
   double* a = nullptr;
   double* rate = nullptr;
 };
@@ -33,10 +35,10 @@ struct Request {
 // rate(v).
 inline void answer(const Request& r, FastLoop& loop) {
   if (r.a)
-    Eigen::Map<VectorXd>(r.a, r.v.size()) = loop.acceleration_at(r.t, r.q, r.v);
+    Eigen::Map<VectorXd>(r.a, r.v->size()) = loop.acceleration_at(r.t, *r.q, *r.v);
   else
-    loop.torques_at(r.t, r.q, r.v);
-  if (r.rate) *r.rate = loop.rate(r.v);
+    loop.torques_at(r.t, *r.q, *r.v);
+  if (r.rate) *r.rate = loop.rate(*r.v);
 }
 
 // What an adaptive run takes beyond its state, method and budget (FastLoop::run_adaptive's
@@ -60,7 +62,7 @@ struct StepperOptions {
 // return at each evaluation and resume there (a switch on the point it stopped at).
 class Stepper {
  public:
-  Request req;  // f(t, y) = (v, a, rate) into a column: req.q, req.v copied from y
+  Request req;  // f(t, y) = (v, a, rate) into a column: q and v copied from y
   bool done = true;
   AdaptiveRun out;
 
@@ -93,6 +95,7 @@ class Stepper {
   double ck_t_ = 0.0, ck_wall_ = 0.0;
   int strikes_ = 0;
   VectorXd y_, y_new_, f_, y_old_, ys_, scale_, err5_, err3_, tmp_, dy_;
+  VectorXd qb_, vb_;  // the request's q and v
   mutable VectorXd acc_;  // stage_point's sum
   MatrixXd K_, F_;
   // run_adaptive's locals
