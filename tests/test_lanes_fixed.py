@@ -1,7 +1,7 @@
 """Fixed-step batches (RK4, semi-implicit Euler) in SIMD lanes equal ``run_many``, bit for bit.
 
 ``run_many_lanes`` (what ``simulate_batch`` calls for ``"rk4"`` and ``"euler"``) steps each
-run with the ``FixedStepper`` that ``FastLoop::run_fixed`` drives too (``stepper.cpp``) and
+run with ``FastLoop::run_fixed``'s statements (``stepper.cpp``'s ``FixedStepper``) and
 evaluates 4 runs' dynamics per call, as the adaptive lanes do (``tests/test_lanes_batch.py``):
 every number equals ``run_many``'s exactly, compared with ``==``.
 """

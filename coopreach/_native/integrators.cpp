@@ -1,12 +1,11 @@
-// Fixed-step integration of the loop: RK4 or semi-implicit Euler (run_fixed, stepped by
-// stepper.cpp's FixedStepper); the delayed blocks' history; the dissipation rate; the scipy
-// right-hand side; many loops in threads. Eigen only.
+// Fixed-step integration of the loop: RK4 or semi-implicit Euler on the manifold
+// (FastLoop::integrate), exactly like coopreach/integrators.py; the delayed blocks' history;
+// the dissipation rate; the scipy right-hand side; many loops in threads. Eigen only.
 #include <algorithm>
 #include <stdexcept>
 #include <thread>
 
 #include "loop.hpp"
-#include "stepper.hpp"
 
 void FastLoop::add_delayed(int receiver, int source, int signal, const MatrixXd& G, double T0,
                            const VectorXd& a, const VectorXd& w, const VectorXd& phi,
@@ -71,29 +70,79 @@ double FastLoop::rate(const VectorXd& v) {
   return r;
 }
 
-// Fixed-step run: returns the number of samples filled (stops at a non-finite state). The
-// run is a coopreach_step::FixedStepper (stepper.cpp: the lanes' fixed-step runs too) whose
-// every request this loop answers itself; the rows it filled are copied into Q, V, Dint, Tau.
+// Fixed-step run: returns the number of samples filled (stops at a non-finite state).
+// stepper.cpp's FixedStepper repeats its undelayed case for the lanes, statement for
+// statement (tests/test_lanes_fixed.py: bit for bit); driving run_fixed by it cost a lone
+// RK4 run 3 % more time per evaluation (the Panda pair), so it keeps its own loop.
 int FastLoop::run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int every,
                         int n_out, double last_dt, int last_steps, bool rk4, double blowup,
                         RowMatrixXd& Q, RowMatrixXd& V, VectorXd& Dint, double t0,
                         RowMatrixXd* Tau, RowMatrixXd* Live, const VectorXd* times) {
   if (times && times->size() != n_out) throw std::invalid_argument("times: n_out entries");
-  coopreach_step::FixedOptions options;
-  options.t0 = t0;
-  options.times = times;
-  options.torques = Tau != nullptr;
-  options.live = Live != nullptr;
-  coopreach_step::FixedStepper st;
-  st.start(this, q0, v0, dt, every, n_out, last_dt, last_steps, rk4, blowup, options);
-  for (st.resume(); !st.done; st.resume()) coopreach_step::answer(st.req, *this);
-  const int filled = st.out.filled;
-  Q.topRows(filled) = st.out.Q.topRows(filled);
-  V.topRows(filled) = st.out.V.topRows(filled);
-  Dint.head(filled) = st.out.D.head(filled);
-  if (Tau) Tau->topRows(filled) = st.out.Tau.topRows(filled);
-  if (Live) *Live = std::move(st.out.Live);
-  return filled;
+  if (times) t0 = (*times)(0);
+  if (Live) *Live = RowMatrixXd::Constant(n_out, 2 * n_waves(), NAN);
+  VectorXd q = q0, v = v0, q2(nv_), q3(nv_), q4(nv_), v2(nv_), v3(nv_), v4(nv_), a1(nv_),
+      a2(nv_), a3(nv_), a4(nv_), tmp(nv_), dq(nv_);
+  double d = 0.0, t = t0;
+  const bool rec = delayed();
+  Q.row(0) = q;
+  V.row(0) = v;
+  Dint(0) = 0.0;
+  if (Tau) Tau->row(0) = torques_at(t, q, v).transpose();
+  if (Tau && Live && !waves_.empty()) wave_audit(t, v, Live->row(0).data());
+  for (int i = 1; i < n_out; ++i) {
+    const int steps = (i < n_out - 1) ? every : last_steps;
+    const double h = (i < n_out - 1) ? dt : last_dt;
+    for (int s = 0; s < steps; ++s) {
+      if (rk4) {
+        const double h2 = 0.5 * h;
+        a1 = acceleration_at(t, q, v);
+        const double r1 = rate(v);
+        if (rec) record(t, q, v, a1);
+        dq = h2 * v;
+        integrate(q, dq, q2);
+        v2 = v + h2 * a1;
+        a2 = acceleration_at(t + h2, q2, v2);
+        const double r2 = rate(v2);
+        dq = h2 * v2;
+        integrate(q, dq, q3);
+        v3 = v + h2 * a2;
+        a3 = acceleration_at(t + h2, q3, v3);
+        const double r3 = rate(v3);
+        dq = h * v3;
+        integrate(q, dq, q4);
+        v4 = v + h * a3;
+        a4 = acceleration_at(t + h, q4, v4);
+        const double r4 = rate(v4);
+        const double w = h / 6.0;
+        dq = w * (v + 2.0 * v2 + 2.0 * v3 + v4);
+        integrate(q, dq, tmp);
+        v = v + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+        q = tmp;
+        d = d + w * (r1 + 2.0 * r2 + 2.0 * r3 + r4);
+      } else {
+        a1 = acceleration_at(t, q, v);
+        if (rec) record(t, q, v, a1);
+        v += h * a1;
+        dq = h * v;
+        integrate(q, dq, tmp);
+        q = tmp;
+        torques_at(t, q, v);  // the rate reads the received signals at (t, q, v+)
+        d = d + h * rate(v);
+      }
+      t += h;
+    }
+    if (times) t = (*times)(i);  // the sample's own time (a delay's t - T may meet a kink)
+    if (!q.allFinite() || !v.allFinite() || q.cwiseAbs().maxCoeff() >= blowup ||
+        v.cwiseAbs().maxCoeff() >= blowup)
+      return i;
+    Q.row(i) = q;
+    V.row(i) = v;
+    Dint(i) = d;
+    if (Tau) Tau->row(i) = torques_at(t, q, v).transpose();
+    if (Tau && Live && !waves_.empty()) wave_audit(t, v, Live->row(i).data());
+  }
+  return n_out;
 }
 
 // scipy right-hand side of y = [q, v, D].

@@ -55,10 +55,10 @@ class LaneRunner {
     for (int l = 0; l < L; ++l) {
       if (!loops[l]) continue;
       const Request& s = st[l].req;
-      for (int e = 0; e < nv; ++e) q_[e * L + l] = (*s.q)(e);
+      for (int e = 0; e < nv; ++e) q_[e * L + l] = s.q(e);
       if (!fns_.trig) {
         FastLoop& lp = *loops[l];
-        lp.gen_trig(*s.q);
+        lp.gen_trig(s.q);
         for (int e = 0; e < 2 * nv; ++e) cs_[e * L + l] = lp.gen_.cs(e);
       }
     }
@@ -87,12 +87,12 @@ class LaneRunner {
       if (gravity_)
         for (int e = 0; e < nv; ++e) gd.g(e) = g_[e * L + l];
       lp.t_ = s.t;
-      const VectorXd& tau = torques(lp, *s.q, *s.v);
+      const VectorXd& tau = torques(lp, s.q, s.v);
       for (int e = 0; e < nv; ++e) {
         tau_[e * L + l] = tau(e);
-        v_[e * L + l] = (*s.v)(e);
+        v_[e * L + l] = s.v(e);
       }
-      if (s.rate) *s.rate = rate(lp, *s.v);  // the torque's rates: before the next lane's
+      *s.rate = rate(lp, s.v);  // reads the torque's rates: before the next lane's torque
     }
     bool aba = false;
     for (int l = 0; l < L; ++l) aba = aba || (loops[l] && st[l].req.a);

@@ -87,8 +87,6 @@ void Stepper::start(const VectorXd& q0, const VectorXd& v0, const VectorXd* t_ou
   for (VectorXd* x : {&y_, &y_new_, &f_, &y_old_, &ys_, &scale_, &err5_, &err3_, &tmp_, &dy_,
                       &acc_})
     x->resize(n_);
-  qb_.resize(nv_);
-  vb_.resize(nv_);
   K_.resize(n_, dop853::N_STAGES_EXTENDED);
   F_.resize(n_, dop853::INTERPOLATOR_POWER);
   ck_evaluations_ = ck_steps_ = 0;
@@ -143,11 +141,9 @@ bool Stepper::too_stiff(double t_now) {
 #define STEP_ASK(point, time, y, dst)                     \
   do {                                                    \
     req.t = (time);                                       \
-    qb_ = (y).head(nv_);                                  \
-    vb_ = (y).segment(nv_, nv_);                          \
-    Eigen::Map<VectorXd>((dst), nv_) = vb_;               \
-    req.q = &qb_;                                         \
-    req.v = &vb_;                                         \
+    req.q = (y).head(nv_);                                \
+    req.v = (y).segment(nv_, nv_);                        \
+    Eigen::Map<VectorXd>((dst), nv_) = req.v;             \
     req.a = (dst) + nv_;                                  \
     req.rate = (dst) + 2 * nv_;                           \
     pc_ = (point);                                        \
@@ -363,7 +359,7 @@ void Stepper::resume() {
 
 void FixedStepper::start(FastLoop* loop, const VectorXd& q0, const VectorXd& v0, double dt,
                          int every, int n_out, double last_dt, int last_steps, bool rk4,
-                         double blowup, const FixedOptions& options) {
+                         double blowup) {
   loop_ = loop;
   dt_ = dt;
   last_dt_ = last_dt;
@@ -372,18 +368,11 @@ void FixedStepper::start(FastLoop* loop, const VectorXd& q0, const VectorXd& v0,
   last_steps_ = last_steps;
   rk4_ = rk4;
   blowup_ = blowup;
-  times_ = options.times;
-  t0_ = times_ ? (*times_)(0) : options.t0;
-  torques_ = options.torques;
-  live_ = options.live;
-  rec_ = loop->delayed();
   const int nv = static_cast<int>(q0.size());
   out = FixedRun();
   out.Q = RowMatrixXd::Constant(n_out, nv, NAN);
   out.V = RowMatrixXd::Constant(n_out, nv, NAN);
   out.D = VectorXd::Zero(n_out);
-  if (torques_) out.Tau = out.Q;
-  if (live_) out.Live = RowMatrixXd::Constant(n_out, 2 * loop->n_waves(), NAN);
   q_ = q0;
   v_ = v0;
   for (VectorXd* x : {&q2_, &q3_, &q4_, &v2_, &v3_, &v4_, &a1_, &a2_, &a3_, &a4_, &tmp_, &dq_})
@@ -392,51 +381,46 @@ void FixedStepper::start(FastLoop* loop, const VectorXd& q0, const VectorXd& v0,
   done = false;
 }
 
-// ask for a = acceleration_at(time, q, v) into a and rate(v) into *r; resumed here
+// ask for a = acceleration_at(time, q, v) into a and rate(v) into r; resumed here
 #define FIXED_ASK(point, time, qq, vv, aa, rr) \
   do {                                         \
     req.t = (time);                            \
-    req.q = &(qq);                             \
-    req.v = &(vv);                             \
+    req.q = (qq);                              \
+    req.v = (vv);                              \
     req.a = (aa);                              \
-    req.rate = (rr);                           \
+    req.rate = &(rr);                          \
     pc_ = (point);                             \
     return;                                    \
     case (point):;                             \
   } while (0)
 
-// flatten: the vector statements between the requests inlined in resume (they were calls out
-// of it): the Panda pair's lone RK4 run 2.7 % more time per evaluation than run_fixed's own
-// loop without it, 0.3 % with it
-__attribute__((flatten)) void FixedStepper::resume() {
+void FixedStepper::resume() {
   switch (pc_) {
     case 0:
       d_ = 0.0;
-      t_ = t0_;
+      t_ = 0.0;
       out.Q.row(0) = q_;
       out.V.row(0) = v_;
       out.D(0) = 0.0;
-      sample_torques(0);
       for (i_ = 1; i_ < n_out_; ++i_) {
         steps_ = (i_ < n_out_ - 1) ? every_ : last_steps_;
         h_ = (i_ < n_out_ - 1) ? dt_ : last_dt_;
         for (s_ = 0; s_ < steps_; ++s_) {
           if (rk4_) {
             h2_ = 0.5 * h_;
-            FIXED_ASK(1, t_, q_, v_, a1_.data(), &r1_);
-            if (rec_) loop_->record(t_, q_, v_, a1_);
+            FIXED_ASK(1, t_, q_, v_, a1_.data(), r1_);
             dq_ = h2_ * v_;
             loop_->integrate(q_, dq_, q2_);
             v2_ = v_ + h2_ * a1_;
-            FIXED_ASK(2, t_ + h2_, q2_, v2_, a2_.data(), &r2_);
+            FIXED_ASK(2, t_ + h2_, q2_, v2_, a2_.data(), r2_);
             dq_ = h2_ * v2_;
             loop_->integrate(q_, dq_, q3_);
             v3_ = v_ + h2_ * a2_;
-            FIXED_ASK(3, t_ + h2_, q3_, v3_, a3_.data(), &r3_);
+            FIXED_ASK(3, t_ + h2_, q3_, v3_, a3_.data(), r3_);
             dq_ = h_ * v3_;
             loop_->integrate(q_, dq_, q4_);
             v4_ = v_ + h_ * a3_;
-            FIXED_ASK(4, t_ + h_, q4_, v4_, a4_.data(), &r4_);
+            FIXED_ASK(4, t_ + h_, q4_, v4_, a4_.data(), r4_);
             {
               const double w = h_ / 6.0;
               dq_ = w * (v_ + 2.0 * v2_ + 2.0 * v3_ + v4_);
@@ -446,18 +430,16 @@ __attribute__((flatten)) void FixedStepper::resume() {
               d_ = d_ + w * (r1_ + 2.0 * r2_ + 2.0 * r3_ + r4_);
             }
           } else {
-            FIXED_ASK(5, t_, q_, v_, a1_.data(), nullptr);
-            if (rec_) loop_->record(t_, q_, v_, a1_);
+            FIXED_ASK(5, t_, q_, v_, a1_.data(), r_unused_);
             v_ += h_ * a1_;
             dq_ = h_ * v_;
             loop_->integrate(q_, dq_, tmp_);
             q_ = tmp_;
-            FIXED_ASK(6, t_, q_, v_, nullptr, &r1_);  // the rate reads the torque at (t, q, v+)
+            FIXED_ASK(6, t_, q_, v_, nullptr, r1_);  // the rate reads the torque at (t, q, v+)
             d_ = d_ + h_ * r1_;
           }
           t_ += h_;
         }
-        if (times_) t_ = (*times_)(i_);  // the sample's own time (a delay's t - T may meet a kink)
         if (!q_.allFinite() || !v_.allFinite() || q_.cwiseAbs().maxCoeff() >= blowup_ ||
             v_.cwiseAbs().maxCoeff() >= blowup_) {
           out.filled = i_;
@@ -467,7 +449,6 @@ __attribute__((flatten)) void FixedStepper::resume() {
         out.Q.row(i_) = q_;
         out.V.row(i_) = v_;
         out.D(i_) = d_;
-        sample_torques(i_);
       }
       out.filled = n_out_;
       out.status = Status::ok;

@@ -21,12 +21,10 @@ using Clock = std::chrono::steady_clock;
 
 // What a run asks for: a = ABA(q, v, tau(t, q, v)) into a (nv doubles) and the dissipation
 // rate at v into rate (FastLoop::acceleration_at, then FastLoop::rate); a == nullptr: the
-// torque and the rate only (FastLoop::torques_at, then rate); rate == nullptr: no rate.
-// q and v point to the stepper's vectors (unchanged until it is resumed).
+// torque and the rate only (FastLoop::torques_at, then rate).
 struct Request {
   double t = 0.0;
-  const VectorXd* q = nullptr;
-  const VectorXd* v = nullptr;
+  VectorXd q, v;
   double* a = nullptr;
   double* rate = nullptr;
 };
@@ -35,10 +33,10 @@ struct Request {
 // rate(v).
 inline void answer(const Request& r, FastLoop& loop) {
   if (r.a)
-    Eigen::Map<VectorXd>(r.a, r.v->size()) = loop.acceleration_at(r.t, *r.q, *r.v);
+    Eigen::Map<VectorXd>(r.a, r.v.size()) = loop.acceleration_at(r.t, r.q, r.v);
   else
-    loop.torques_at(r.t, *r.q, *r.v);
-  if (r.rate) *r.rate = loop.rate(*r.v);
+    loop.torques_at(r.t, r.q, r.v);
+  *r.rate = loop.rate(r.v);
 }
 
 // What an adaptive run takes beyond its state, method and budget (FastLoop::run_adaptive's
@@ -62,7 +60,7 @@ struct StepperOptions {
 // return at each evaluation and resume there (a switch on the point it stopped at).
 class Stepper {
  public:
-  Request req;  // f(t, y) = (v, a, rate) into a column: q and v copied from y
+  Request req;  // f(t, y) = (v, a, rate) into a column: req.q, req.v copied from y
   bool done = true;
   AdaptiveRun out;
 
@@ -95,7 +93,6 @@ class Stepper {
   double ck_t_ = 0.0, ck_wall_ = 0.0;
   int strikes_ = 0;
   VectorXd y_, y_new_, f_, y_old_, ys_, scale_, err5_, err3_, tmp_, dy_;
-  VectorXd qb_, vb_;  // the request's q and v
   mutable VectorXd acc_;  // stage_point's sum
   MatrixXd K_, F_;
   // run_adaptive's locals
@@ -166,20 +163,10 @@ class Stepper {
   bool too_stiff(double t_now);
 };
 
-// What a fixed-step run takes beyond its state and steps (FastLoop::run_fixed's arguments;
-// the defaults are a lane's run: run_many_fixed's case).
-struct FixedOptions {
-  double t0 = 0.0;                  // the start time [s]
-  const VectorXd* times = nullptr;  // n_out: t restarts at times(i) at sample i (t0 ignored)
-  bool torques = false;             // out.Tau: the torque at the samples (torques_at)
-  bool live = false;  // out.Live: each wave's storage and supply at them (with torques)
-};
-
-// One fixed-step run, RK4 or semi-implicit Euler on the manifold (FastLoop::integrate),
-// exactly like coopreach/integrators.py, stepped by requests as Stepper is: FastLoop::run_fixed
-// drives it, answering each request itself, and so do the lanes (run_many_fixed's case).
-// A delayed loop records its past at each step's start. Euler's second request is its
-// torques_at(t, q, v), for the rate; its first asks for no rate.
+// One fixed-step run, RK4 or semi-implicit Euler: FastLoop::run_fixed (integrators.cpp) with
+// t0 = 0 and no torque or wave samples (run_many_fixed's case), statement for statement,
+// stepped by requests as Stepper is. Euler's second request is its torques_at(t, q, v), for
+// the rate.
 class FixedStepper {
  public:
   Request req;
@@ -187,27 +174,19 @@ class FixedStepper {
   FixedRun out;
 
   void start(FastLoop* loop, const VectorXd& q0, const VectorXd& v0, double dt, int every,
-             int n_out, double last_dt, int last_steps, bool rk4, double blowup,
-             const FixedOptions& options = FixedOptions());
+             int n_out, double last_dt, int last_steps, bool rk4, double blowup);
   void resume();
   void charge(double) {}  // no wall-time budget
 
  private:
   FastLoop* loop_ = nullptr;
-  double dt_ = 0.0, last_dt_ = 0.0, blowup_ = 0.0, t0_ = 0.0;
+  double dt_ = 0.0, last_dt_ = 0.0, blowup_ = 0.0;
   int every_ = 0, n_out_ = 0, last_steps_ = 0, pc_ = 0;
-  bool rk4_ = true, rec_ = false, torques_ = false, live_ = false;
-  const VectorXd* times_ = nullptr;
+  bool rk4_ = true;
   VectorXd q_, v_, q2_, q3_, q4_, v2_, v3_, v4_, a1_, a2_, a3_, a4_, tmp_, dq_;
   double d_ = 0.0, t_ = 0.0, h_ = 0.0, h2_ = 0.0, r1_ = 0.0, r2_ = 0.0, r3_ = 0.0, r4_ = 0.0;
+  double r_unused_ = 0.0;
   int i_ = 0, s_ = 0, steps_ = 0;
-
-  // sample i's torque (and waves) at the run's t, q, v
-  void sample_torques(int i) {
-    if (torques_) out.Tau.row(i) = loop_->torques_at(t_, q_, v_).transpose();
-    if (torques_ && live_ && loop_->n_waves() > 0)
-      loop_->wave_audit(t_, v_, out.Live.row(i).data());
-  }
 };
 
 }  // namespace coopreach_step
