@@ -65,6 +65,9 @@ double FastLoop::rate(const VectorXd& v) {
 }
 
 // Fixed-step run: returns the number of samples filled (stops at a non-finite state).
+// stepper.cpp's FixedStepper repeats its undelayed case for the lanes, statement for
+// statement (tests/test_lanes_fixed.py: bit for bit); driving run_fixed by it cost a lone
+// RK4 run 3 % more time per evaluation (the Panda pair), so it keeps its own loop.
 int FastLoop::run_fixed(const VectorXd& q0, const VectorXd& v0, double dt, int every,
                         int n_out, double last_dt, int last_steps, bool rk4, double blowup,
                         RowMatrixXd& Q, RowMatrixXd& V, VectorXd& Dint, double t0,
