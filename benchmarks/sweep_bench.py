@@ -18,7 +18,8 @@ pool's workers or the cluster's nannies and workers) sampled every 0.2 s, and
 ``worker_s_per_run`` the mean time a worker spent per run (the same on both engines unless
 the machine is busy: it separates contention from the engines' overhead).
 
-Each figure is the median of ``repeats`` (default 3) pool-then-Dask pairs.
+Each figure is the median of ``repeats`` (default 3) runs; the pool runs all of its repeats
+first (see :func:`bench_sweep`).
 
 Run ``python benchmarks/sweep_bench.py [N_RUNS [T_FINAL [REPEATS]]]``.
 """
@@ -147,8 +148,9 @@ def bench_sweep(n_runs: int = 1000, t_final: float = 10.0, workers: int = WORKER
                 repeats: int = 3) -> list[dict[str, Any]]:
     """Run the workload on the local pool and on a Dask LocalCluster; one record each.
 
-    Each repeat runs the pool, then starts a cluster and runs on it, so that the two runs of
-    a repeat see the same load on a shared machine. Each record gives the median over the
+    The pool runs every repeat first, then each repeat starts a cluster and runs on it (a
+    pool started after a Dask client in this process would use forkserver workers, not the
+    forked ones a user's sweep gets). Each record gives the median over the
     repeats (wall time, peak memory, worker time per run; ``whole_run_s_each`` lists every
     repeat's wall time), and Dask's ``ratio_to_baseline`` is the median of the repeats' own
     ratios Dask / pool.
@@ -161,8 +163,12 @@ def bench_sweep(n_runs: int = 1000, t_final: float = 10.0, workers: int = WORKER
     got: dict[str, list[tuple[float, float, float]]] = {"pool": [], "dask": []}
     method, started = _start_method(), []
     with tempfile.TemporaryDirectory(prefix="coopreach-bench-") as tmp:
+        # every pool run first: a Dask client leaves a thread in this process, and a pool
+        # started after it forks no more (coopreach.sweep's start method: forkserver, whose
+        # workers import coopreach and build the dynamics afresh, ~2x the sweep's time here)
         for rep in range(repeats):
             got["pool"].append(_timed(spec, Path(tmp) / f"pool-{rep}", workers=workers))
+        for rep in range(repeats):
             t0 = time.perf_counter()
             with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                           processes=True, host="127.0.0.1",
