@@ -19,11 +19,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from lanes_helpers import assert_batch_same_with_lanes_off
 
 from coopreach import scenarios
 from coopreach.closed_loop import ClosedLoop
 from coopreach.codegen import lanes, use_dynamics
-from coopreach.sim import available, compile_loop, simulate_batch
+from coopreach.sim import available, compile_loop
 from coopreach.sim.common import BLOWUP_LIMIT, DEFAULT_ATOL, DEFAULT_RTOL, output_times
 from coopreach.sim.compiled import (
     lane_groups,
@@ -172,17 +173,7 @@ def test_simulate_batch_with_lanes_equals_it_without(planar) -> None:
     loops = [base.closed_loop(c) for c in ("mirror", "velocity", "output", "joint", "none")]
     loops.insert(2, _diverging(base))
     q0s, v0s = [base.q0()] * len(loops), [np.zeros(4)] * len(loops)
-    on = simulate_batch(loops, q0s, v0s, 2.0, threads=1, max_evaluations=5_000)
-    with lanes.use_lanes(False):
-        off = simulate_batch(loops, q0s, v0s, 2.0, threads=1, max_evaluations=5_000)
-    for a, b in zip(on, off, strict=True):
-        assert type(a) is type(b)
-        if isinstance(a, Exception):
-            assert str(a) == str(b)
-            a, b = a.partial, b.partial
-        np.testing.assert_array_equal(a.q, b.q)
-        np.testing.assert_array_equal(a.dissipation, b.dissipation)
-        assert a.info == b.info
+    assert_batch_same_with_lanes_off(loops, q0s, v0s, 2.0, threads=1, max_evaluations=5_000)
 
 
 def test_the_portable_build_gives_the_same_numbers_without_a_notice(

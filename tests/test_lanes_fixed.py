@@ -13,11 +13,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from lanes_helpers import assert_batch_same_with_lanes_off
 
 from coopreach import scenarios
 from coopreach.closed_loop import ClosedLoop
-from coopreach.codegen import lanes
-from coopreach.sim import available, compile_loop, compiled, simulate_batch
+from coopreach.sim import available, compile_loop, compiled
 from coopreach.sim.common import BLOWUP_LIMIT, last_interval, output_times, steps_per_sample
 from coopreach.sim.compiled import lane_groups, lanes_available, run_many, run_many_lanes
 
@@ -110,17 +110,7 @@ def test_fixed_step_lanes_with_gravity_and_friction() -> None:
 def test_simulate_batch_fixed_step_with_lanes_equals_it_without(batch) -> None:
     loops, _, q0s = batch
     v0s = [np.zeros(4)] * len(loops)
-    on = simulate_batch(loops, q0s, v0s, 0.3, method="rk4", dt=DT, threads=1)
-    with lanes.use_lanes(False):
-        off = simulate_batch(loops, q0s, v0s, 0.3, method="rk4", dt=DT, threads=1)
-    for a, b in zip(on, off, strict=True):
-        assert type(a) is type(b)
-        if isinstance(a, Exception):
-            assert str(a) == str(b)
-            a, b = a.partial, b.partial
-        np.testing.assert_array_equal(a.q, b.q)
-        np.testing.assert_array_equal(a.dissipation, b.dissipation)
-        assert a.info == b.info
+    assert_batch_same_with_lanes_off(loops, q0s, v0s, 0.3, method="rk4", dt=DT, threads=1)
 
 
 def test_the_fixed_state_machine_alone_is_run_fixed(batch) -> None:
