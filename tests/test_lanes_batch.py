@@ -290,3 +290,17 @@ def test_a_lane_run_over_its_wall_budget_stops_alone() -> None:
     single = run_many_adaptive([fasts[0]], [q0s[0]], [v0s[0]], t_out, "DOP853", DEFAULT_RTOL,
                                DEFAULT_ATOL, BLOWUP_LIMIT, [10**9], [math.inf], 1)
     _same(runs[0], single[0])
+
+
+def test_a_users_energy_terms_run_in_the_lanes_bit_for_bit() -> None:
+    """A user's EnergyTerm subclasses (compiled energy blocks, one reading the end points) in
+    a batch: the runs share the lanes and equal one run per call."""
+    from test_energy_engine import EndPointSpring, HardeningSpring, TanhCoupling, energy_loop
+
+    sc = scenarios.get(PLANAR)
+    loops = [energy_loop(sc, (HardeningSpring(k1=10.0 + 5.0 * i), TanhCoupling(),
+                              EndPointSpring())) for i in range(5)]
+    groups, rest = lane_groups([compile_loop(lp) for lp in loops])
+    assert rest == [] and [len(idx) for _, idx in groups] == [5]
+    q0s, v0s = [sc.q0() + 0.01 * i for i in range(5)], [np.linspace(-0.8, 0.8, 4)] * 5
+    assert_batch_same_with_lanes_off(loops, q0s, v0s, 2.0, threads=1)
