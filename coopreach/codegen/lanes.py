@@ -377,7 +377,8 @@ def _build(functions: dict[str, Any], stem: str, cc: str, simd: bool, folder: Pa
 def _notice(why: str) -> None:
     if why not in _NOTED:
         _NOTED.add(why)
-        log.warning("coopreach: batches run one run per call, not in SIMD lanes: %s", why)
+        log.warning("coopreach: no emitted dynamics (one run on CasADi's C, batches one run per "
+                    "call, not in SIMD lanes): %s", why)
 
 
 def lane_dynamics(functions: dict[str, Any], nv: int) -> LaneDynamics | None:
