@@ -139,6 +139,15 @@ class GeneratedDynamics:
         return d.address, [int(n) for n in d.work]
 
 
+def model_probe(model: Any) -> tuple[bytes, bytes]:
+    """The model's armature and gravity as bytes.
+
+    What coopreach changes in a model object it keeps: the caches of a model's dynamics and
+    of a loop's engine spec compare it.
+    """
+    return (np.asarray(model.armature).tobytes(), np.asarray(model.gravity.linear).tobytes())
+
+
 def model_key(model: Any, frames: list[int], arms: list[tuple[int, int]]) -> str:
     """A hash of what the generated dynamics of ``model`` read.
 
@@ -196,8 +205,7 @@ def generated_dynamics(model: Any, frames: list[int], arms: list[tuple[int, int]
     """
     frames = [int(f) for f in frames]
     arms = [(int(a), int(b)) for a, b in arms]
-    probe = (frames, arms, np.asarray(model.armature).tobytes(),
-             np.asarray(model.gravity.linear).tobytes())
+    probe = (frames, arms, *model_probe(model))
     recent = _RECENT.get(id(model))
     if recent is not None and recent[0] is model and recent[1] == probe:
         key = recent[2]  # the same model object as a recent call (a sweep's, a batch's)

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..budget import stiff_message
 from ..codegen.generated import attach as attach_dynamics
+from ..codegen.generated import model_probe
 from ..exceptions import DimensionError, UnknownNameError, WrongTypeError
 from ..terms import EnergyBlock, combine
 from ..terms.delayed_base import window_rule
@@ -369,7 +370,7 @@ def compile_loop(loop: Any, dynamics: str | None = None, checked: bool = False) 
         return None
     system = loop.system
     model = system.model
-    probe = (np.asarray(model.armature).tobytes(), np.asarray(model.gravity.linear).tobytes())
+    probe = model_probe(model)
     kept = _KEPT_SPECS.get(loop)
     if kept is not None and kept[0] == probe:  # its spec, checked when it was first built
         _, form, spec = kept
