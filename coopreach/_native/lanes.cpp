@@ -92,7 +92,7 @@ class LaneRunner {
         tau_[e * L + l] = tau(e);
         v_[e * L + l] = s.v(e);
       }
-      *s.rate = rate(lp, s.v);  // reads the torque's rates: before the next lane's torque
+      *s.rate = lp.rate(s.v);  // reads the torque's rates: before the next lane's torque
     }
     bool aba = false;
     for (int l = 0; l < L; ++l) aba = aba || (loops[l] && st[l].req.a);
@@ -108,9 +108,6 @@ class LaneRunner {
         for (int e = 0; e < nv; ++e) a[e] = a_[e * L + l];
     }
   }
-
-  // FastLoop::rate(v) (integrators.cpp), after the lane's torque
-  static double rate(FastLoop& lp, const VectorXd& v) { return lp.rate(v); }
 
   // tau(t, q, v) of lp from the lane's kinematics (in lp.gen_): FastLoop's own
   // torques_from_kinematics (dynamics.cpp), told not to compute the kinematics again
